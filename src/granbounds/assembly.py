@@ -1,0 +1,448 @@
+"""The assembly: particles and bonded contacts in a periodic cell, and its ``.npz`` file.
+
+The file format (DESIGN.md section 1) holds the arrays ``box`` (2,), ``x`` (N, 2), ``r`` (N,),
+``contacts`` (M, 2) int, ``shift`` (M, 2) int and, optionally, ``normal`` (M, 2), ``kn`` and
+``kt`` (scalar or (M,)) and ``meta`` (a JSON string).  Every command reads and writes it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import io
+import json
+import os
+import tempfile
+import zipfile
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
+
+from .cell import branch_vectors, rot90
+from .errors import AssemblyError, AssemblyFileError
+
+REQUIRED_ARRAYS = ("box", "x", "r", "contacts", "shift")
+OPTIONAL_ARRAYS = ("normal", "kn", "kt", "meta")
+
+
+def _describe(a):
+    return f"shape {a.shape} and dtype {a.dtype}"
+
+
+def _float_array(name, value, shape):
+    """``value`` as a finite float64 array of ``shape`` (None matches any length)."""
+    a = np.asarray(value)
+    if a.dtype == object or a.dtype.kind not in "iuf":
+        raise AssemblyError(f"array '{name}' must be real numbers, got {_describe(a)}")
+    if a.ndim != len(shape) or any(s is not None and s != t for s, t in zip(shape, a.shape)):
+        want = "(" + ", ".join("N" if s is None else str(s) for s in shape) + ")"
+        raise AssemblyError(f"array '{name}' must have shape {want}, got shape {a.shape}")
+    a = np.array(a, dtype=np.float64, order="C")
+    bad = ~np.isfinite(a)
+    if bad.any():
+        idx = tuple(int(i) for i in np.argwhere(bad)[0])
+        raise AssemblyError(f"array '{name}' has a non-finite value {a[idx]} at index {idx}")
+    return a
+
+
+def _int_array(name, value, shape):
+    a = np.asarray(value)
+    if a.dtype.kind not in "iu":
+        raise AssemblyError(f"array '{name}' must be integers, got {_describe(a)}")
+    if a.ndim != len(shape) or any(s is not None and s != t for s, t in zip(shape, a.shape)):
+        want = "(" + ", ".join("M" if s is None else str(s) for s in shape) + ")"
+        raise AssemblyError(f"array '{name}' must have shape {want}, got shape {a.shape}")
+    return np.array(a, dtype=np.int64, order="C")
+
+
+def _stiffness(name, value, n_contacts, allow_zero):
+    a = np.asarray(value)
+    if a.ndim == 0:
+        a = _float_array(name, a, ())
+    else:
+        a = _float_array(name, a, (n_contacts,))
+    bad = (a < 0) | (a == 0) if not allow_zero else a < 0
+    if bad.any():
+        rule = ">= 0" if allow_zero else "> 0"
+        if a.ndim == 0:
+            raise AssemblyError(f"'{name}' must be {rule}, got {float(a)}")
+        i = int(np.argmax(bad))
+        raise AssemblyError(f"'{name}' must be {rule}, got {a[i]} at contact {i}")
+    return a
+
+
+@dataclass(frozen=True)
+class Removal:
+    """What was taken out of an assembly before analysis, and why.
+
+    Indices refer to the particles and contacts of the assembly as given.
+    """
+
+    rattlers: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    cluster_particles: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    cluster_contacts: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    n_clusters: int = 0
+
+    @property
+    def n_removed(self):
+        return len(self.rattlers) + len(self.cluster_particles)
+
+    def to_dict(self):
+        return {
+            "rattlers": {
+                "count": int(len(self.rattlers)),
+                "reason": "particles without contacts carry no load",
+                "particles": self.rattlers.tolist(),
+            },
+            "clusters": {
+                "count": int(self.n_clusters),
+                "reason": "groups of bonded particles not joined to the load-bearing network",
+                "particles": self.cluster_particles.tolist(),
+                "contacts": self.cluster_contacts.tolist(),
+            },
+        }
+
+
+@dataclass(frozen=True, eq=False)
+class Assembly:
+    """Particles and bonded contacts in a periodic rectangular cell (DESIGN.md section 1).
+
+    Parameters
+    ----------
+    box : (2,) array
+        Cell side lengths ``(Lx, Ly)``, both > 0.
+    x : (N, 2) array
+        Particle centres.
+    r : (N,) array
+        Particle radii, > 0.
+    contacts : (M, 2) int array
+        Particle pairs ``(p, q)``.
+    shift : (M, 2) int array
+        Periodic image of ``q`` seen from ``p``: ``l = x[q] + shift * box - x[p]``.
+    normal : (M, 2) array, optional
+        Unit contact normals (for non-disk shapes); default ``l / |l|``.
+    kn, kt : float or (M,) array
+        Normal and tangential contact stiffness (eq. 4), ``kn > 0``, ``kt >= 0``.
+    meta : dict
+        Free-form description (generator, seed, parameters).
+    """
+
+    box: np.ndarray
+    x: np.ndarray
+    r: np.ndarray
+    contacts: np.ndarray
+    shift: np.ndarray
+    normal: np.ndarray | None = None
+    kn: np.ndarray | float = 1.0
+    kt: np.ndarray | float = 0.5
+    meta: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        set_ = object.__setattr__
+        box = _float_array("box", self.box, (2,))
+        if (box <= 0).any():
+            raise AssemblyError(f"array 'box' must be > 0, got {box.tolist()}")
+        x = _float_array("x", self.x, (None, 2))
+        n = len(x)
+        r = _float_array("r", self.r, (n,))
+        if (r <= 0).any():
+            i = int(np.argmax(r <= 0))
+            raise AssemblyError(f"array 'r' must be > 0, got {r[i]} at particle {i}")
+        contacts = _int_array("contacts", self.contacts, (None, 2))
+        m = len(contacts)
+        shift = _int_array("shift", self.shift, (m, 2))
+        out = (contacts < 0) | (contacts >= n)
+        if out.any():
+            c, k = (int(v) for v in np.argwhere(out)[0])
+            raise AssemblyError(
+                f"array 'contacts' index {contacts[c, k]} at contact {c} is out of range "
+                f"for {n} particles"
+            )
+        self_bond = (contacts[:, 0] == contacts[:, 1]) & (shift == 0).all(axis=1)
+        if self_bond.any():
+            c = int(np.argmax(self_bond))
+            raise AssemblyError(
+                f"contact {c} bonds particle {contacts[c, 0]} to itself in the same image"
+            )
+        _check_duplicates(contacts, shift)
+        set_(self, "box", box)
+        set_(self, "x", x)
+        set_(self, "r", r)
+        set_(self, "contacts", contacts)
+        set_(self, "shift", shift)
+        if self.normal is not None:
+            normal = _float_array("normal", self.normal, (m, 2))
+            length = np.hypot(normal[:, 0], normal[:, 1])
+            bad = np.abs(length - 1.0) > 1e-6
+            if bad.any():
+                c = int(np.argmax(bad))
+                raise AssemblyError(
+                    f"array 'normal' must hold unit vectors, got length {length[c]:.6g} "
+                    f"at contact {c}"
+                )
+            set_(self, "normal", normal / length[:, None])
+        length = np.hypot(*self.branch_vectors.T) if m else np.zeros(0)
+        if self.normal is None and (length == 0).any():
+            c = int(np.argmax(length == 0))
+            raise AssemblyError(f"contact {c} has a zero branch vector (coincident centres)")
+        set_(self, "kn", _stiffness("kn", self.kn, m, allow_zero=False))
+        set_(self, "kt", _stiffness("kt", self.kt, m, allow_zero=True))
+        meta = self.meta
+        if isinstance(meta, str | bytes):
+            try:
+                meta = json.loads(meta)
+            except ValueError as exc:
+                raise AssemblyError(f"'meta' is not valid JSON: {exc}") from None
+        if not isinstance(meta, dict):
+            raise AssemblyError(f"'meta' must be a JSON object, got {type(meta).__name__}")
+        set_(self, "meta", dict(meta))
+
+    # -- sizes and derived geometry ---------------------------------------------------------
+    @property
+    def n_particles(self):
+        return len(self.x)
+
+    @property
+    def n_contacts(self):
+        return len(self.contacts)
+
+    @property
+    def area(self):
+        return float(self.box[0] * self.box[1])
+
+    @cached_property
+    def branch_vectors(self):
+        """(M, 2) branch vectors ``l_c`` from p to the bonded image of q (sec. 2)."""
+        return branch_vectors(self.x, self.box, self.contacts, self.shift)
+
+    @cached_property
+    def normals(self):
+        """(M, 2) unit contact normals ``n_c`` (given, or ``l_c / |l_c|`` for disks)."""
+        if self.normal is not None:
+            return self.normal
+        l = self.branch_vectors
+        return l / np.hypot(l[:, 0], l[:, 1])[:, None]
+
+    @property
+    def tangents(self):
+        """(M, 2) unit tangents ``t_c = rot90(n_c)``."""
+        return rot90(self.normals)
+
+    def contact_stiffness(self):
+        """Per-contact ``(kn, kt)`` as two (M,) arrays."""
+        m = self.n_contacts
+        return np.broadcast_to(self.kn, (m,)).copy(), np.broadcast_to(self.kt, (m,)).copy()
+
+    @cached_property
+    def degree(self):
+        """(N,) number of contacts of every particle."""
+        return np.bincount(self.contacts.ravel(), minlength=self.n_particles)
+
+    @property
+    def coordination_number(self):
+        """``Gamma = 2M/N`` over the particles that have contacts (sec. 2)."""
+        n = int((self.degree > 0).sum())
+        return 2.0 * self.n_contacts / n if n else 0.0
+
+    @property
+    def solid_fraction(self):
+        """``eta = sum(pi r^2) / A``."""
+        return float(np.pi * np.sum(self.r**2) / self.area)
+
+    @property
+    def stiffness_ratio(self):
+        """``lambda = kt/kn`` when both are scalars, else None."""
+        if np.ndim(self.kn) == 0 and np.ndim(self.kt) == 0:
+            return float(self.kt) / float(self.kn)
+        return None
+
+    # -- changed copies ---------------------------------------------------------------------
+    def with_stiffness(self, kn=None, kt=None):
+        """A copy with ``kn`` and/or ``kt`` replaced (scalars or (M,) arrays)."""
+        return dataclasses.replace(
+            self,
+            kn=self.kn if kn is None else kn,
+            kt=self.kt if kt is None else kt,
+        )
+
+    def subset(self, keep_particles):
+        """The assembly restricted to ``keep_particles`` (bool (N,)) and contacts among them.
+
+        Returns
+        -------
+        Assembly, (M,) bool array of the contacts kept
+        """
+        keep = np.asarray(keep_particles, bool)
+        new_index = np.cumsum(keep) - 1
+        keep_c = keep[self.contacts].all(axis=1)
+
+        def per_contact(v):
+            return v if np.ndim(v) == 0 else v[keep_c]
+
+        sub = Assembly(
+            box=self.box,
+            x=self.x[keep],
+            r=self.r[keep],
+            contacts=new_index[self.contacts[keep_c]],
+            shift=self.shift[keep_c],
+            normal=None if self.normal is None else self.normal[keep_c],
+            kn=per_contact(self.kn),
+            kt=per_contact(self.kt),
+            meta=self.meta,
+        )
+        return sub, keep_c
+
+    def without_rattlers(self):
+        """Remove particles without contacts and clusters not joined to the main network.
+
+        The load-bearing network is the largest connected cluster of bonded particles;
+        particles with no contact (rattlers) and every other cluster are removed and
+        reported, never silently.
+
+        Returns
+        -------
+        Assembly, Removal
+        """
+        n = self.n_particles
+        p, q = self.contacts.T
+        graph = sp.coo_matrix((np.ones(len(p)), (p, q)), shape=(n, n))
+        _, labels = connected_components(graph, directed=False)
+        rattler = self.degree == 0
+        sizes = np.bincount(labels, weights=~rattler, minlength=labels.max() + 1)
+        main = int(np.argmax(sizes))
+        keep = labels == main
+        others = ~keep & ~rattler
+        if keep.all():
+            return self, Removal()
+        sub, keep_c = self.subset(keep)
+        removal = Removal(
+            rattlers=np.flatnonzero(rattler),
+            cluster_particles=np.flatnonzero(others),
+            cluster_contacts=np.flatnonzero(~keep_c),
+            n_clusters=int(len(np.unique(labels[others]))),
+        )
+        return sub, removal
+
+    # -- file I/O ---------------------------------------------------------------------------
+    def to_arrays(self):
+        """The arrays of the ``.npz`` format as a dict."""
+        arrays = {
+            "box": self.box,
+            "x": self.x,
+            "r": self.r,
+            "contacts": self.contacts,
+            "shift": self.shift,
+            "kn": np.asarray(self.kn),
+            "kt": np.asarray(self.kt),
+            "meta": np.asarray(json.dumps(self.meta, sort_keys=True)),
+        }
+        if self.normal is not None:
+            arrays["normal"] = self.normal
+        return arrays
+
+    def save(self, path):
+        """Write the assembly to ``path`` (``.npz``) atomically and reproducibly.
+
+        The zip members carry a fixed time stamp, so the same assembly gives the same file
+        bit for bit.
+        """
+        buf = io.BytesIO()
+        with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+            for name, value in self.to_arrays().items():
+                info = zipfile.ZipInfo(name + ".npy", date_time=(1980, 1, 1, 0, 0, 0))
+                info.compress_type = zipfile.ZIP_DEFLATED
+                member = io.BytesIO()
+                np.lib.format.write_array(member, np.asarray(value), allow_pickle=False)
+                zf.writestr(info, member.getvalue())
+        atomic_write_bytes(path, buf.getvalue())
+
+    @classmethod
+    def load(cls, path):
+        """Read an assembly from a ``.npz`` file.
+
+        Raises
+        ------
+        AssemblyFileError
+            The file is missing, unreadable, not a ``.npz`` archive or lacks an array.
+        AssemblyError
+            An array has the wrong shape, dtype or value.
+        """
+        path = os.fspath(path)
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                if not hasattr(data, "files"):
+                    raise AssemblyFileError(f"{path}: not a .npz archive (a single .npy array)")
+                arrays = {k: data[k] for k in data.files}
+        except AssemblyFileError:
+            raise
+        except FileNotFoundError:
+            raise AssemblyFileError(f"{path}: no such file") from None
+        except IsADirectoryError:
+            raise AssemblyFileError(f"{path}: is a directory, not a .npz file") from None
+        except PermissionError:
+            raise AssemblyFileError(f"{path}: permission denied") from None
+        except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
+            raise AssemblyFileError(f"{path}: not a readable .npz file ({exc})") from None
+        missing = [k for k in REQUIRED_ARRAYS if k not in arrays]
+        if missing:
+            raise AssemblyFileError(f"{path}: missing array '{missing[0]}'")
+        kwargs = {k: arrays[k] for k in REQUIRED_ARRAYS}
+        for k in ("normal", "kn", "kt"):
+            if k in arrays:
+                kwargs[k] = arrays[k]
+        if "meta" in arrays:
+            meta = arrays["meta"]
+            if meta.dtype.kind not in "US" or meta.ndim != 0:
+                raise AssemblyFileError(f"{path}: array 'meta' must be a JSON string")
+            kwargs["meta"] = str(meta)
+        try:
+            return cls(**kwargs)
+        except AssemblyError as exc:
+            raise type(exc)(f"{path}: {exc}") from None
+
+
+def _check_duplicates(contacts, shift):
+    """Raise if a contact appears twice, also as ``(q, p, -shift)``."""
+    if len(contacts) < 2:
+        return
+    p, q = contacts[:, 0].copy(), contacts[:, 1].copy()
+    s = shift.copy()
+    # canonical orientation: p < q, or p == q with the shift lexicographically positive
+    flip = (p > q) | ((p == q) & ((s[:, 0] < 0) | ((s[:, 0] == 0) & (s[:, 1] < 0))))
+    p[flip], q[flip] = q[flip], p[flip]
+    s[flip] = -s[flip]
+    keys = np.stack([p, q, s[:, 0], s[:, 1]], axis=1)
+    order = np.lexsort(keys.T[::-1])
+    sk = keys[order]
+    same = (sk[1:] == sk[:-1]).all(axis=1)
+    if same.any():
+        i = int(np.argmax(same))
+        a, b = sorted((int(order[i]), int(order[i + 1])))
+        raise AssemblyError(
+            f"contacts {a} and {b} are the same bond (particles {contacts[a].tolist()}, "
+            f"shift {shift[a].tolist()} and {shift[b].tolist()})"
+        )
+
+
+def atomic_write_bytes(path, data):
+    """Write ``data`` to ``path`` through a temporary file and an atomic rename."""
+    path = os.fspath(path)
+    directory = os.path.dirname(os.path.abspath(path))
+    fd, tmp = tempfile.mkstemp(dir=directory, prefix=".tmp-", suffix=".part")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def atomic_write_text(path, text):
+    """Write ``text`` (UTF-8) to ``path`` atomically."""
+    atomic_write_bytes(path, text.encode("utf-8"))

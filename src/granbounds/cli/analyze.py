@@ -1,0 +1,142 @@
+"""``granbounds analyze FILE``: exact moduli and the bounds, as a table or JSON."""
+
+from __future__ import annotations
+
+import json
+import sys
+
+from ..assembly import Assembly, atomic_write_text
+from ..moduli import ESTIMATES, analyze
+from ..solve import METHODS
+from . import CommandError
+
+DEFAULT_KN = 1.0
+DEFAULT_LAMBDA = 0.5
+
+
+def add_parser(sub):
+    p = sub.add_parser(
+        "analyze",
+        help="exact moduli and the uniform and local-adjustment bounds of an assembly",
+        description="Exact effective moduli K, G_pure, G_simple, G of a bonded assembly "
+        "(.npz) and the uniform-strain, uniform-stress and local-adjustment bounds.",
+    )
+    p.add_argument("file", help="assembly file (.npz, see README)")
+    p.add_argument("--kn", type=float, help="normal contact stiffness (default: file, else 1)")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--kt", type=float, help="tangential contact stiffness")
+    g.add_argument(
+        "--lambda",
+        dest="lam",
+        type=float,
+        help="stiffness ratio kt/kn (default: file, else 0.5)",
+    )
+    p.add_argument(
+        "--json", metavar="PATH", help="write the results as JSON to PATH ('-': standard output)"
+    )
+    p.add_argument("--solver", choices=METHODS, default="auto", help="sparse solver back end")
+    p.add_argument(
+        "--no-dual-exact",
+        action="store_true",
+        help="take exact_stress from the inverse stiffness tensor (duality) instead of "
+        "solving the polygon network",
+    )
+    p.set_defaults(run=run)
+
+
+def resolve_stiffness(args, assembly, file_has_kn, file_has_kt):
+    """kn, kt from the command line, else the file, else kn = 1 and lambda = 0.5."""
+    for name in ("kn", "kt", "lam"):
+        v = getattr(args, name)
+        if v is not None and not v == v:  # NaN
+            raise CommandError(f"--{'lambda' if name == 'lam' else name} must be a number")
+    if args.kn is not None and args.kn <= 0:
+        raise CommandError(f"--kn must be > 0, got {args.kn}")
+    if args.kt is not None and args.kt < 0:
+        raise CommandError(f"--kt must be >= 0, got {args.kt}")
+    if args.lam is not None and args.lam < 0:
+        raise CommandError(f"--lambda must be >= 0, got {args.lam}")
+    kn = args.kn if args.kn is not None else (assembly.kn if file_has_kn else DEFAULT_KN)
+    if args.kt is not None:
+        kt = args.kt
+    elif args.lam is not None:
+        kt = args.lam * kn
+    elif file_has_kt and args.kn is None:
+        kt = assembly.kt
+    else:
+        kt = DEFAULT_LAMBDA * kn if not file_has_kt else assembly.kt
+    return kn, kt
+
+
+def _file_has(path, names):
+    import numpy as np
+
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            return [n in data.files for n in names]
+    except Exception:  # noqa: BLE001 - Assembly.load has already reported unreadable files
+        return [False for _ in names]
+
+
+def run(args):
+    assembly = Assembly.load(args.file)
+    has_kn, has_kt = _file_has(args.file, ("kn", "kt"))
+    kn, kt = resolve_stiffness(args, assembly, has_kn, has_kt)
+    result = analyze(assembly, kn=kn, kt=kt, solver=args.solver, dual_exact=not args.no_dual_exact)
+    doc = result.to_json()
+    doc["file"] = str(args.file)
+    text = json.dumps(doc, indent=2)
+    if args.json == "-":
+        sys.stdout.write(text + "\n")
+        return 0
+    if args.json:
+        atomic_write_text(args.json, text + "\n")
+    print(format_table(result, args.file))
+    return 0
+
+
+def format_table(result, name=""):
+    """A readable report of one :class:`~granbounds.moduli.Analysis`."""
+    d = result.diagnostics
+    kn = result.kn if isinstance(result.kn, float) else result.kn["mean"]
+    kt = result.kt if isinstance(result.kt, float) else result.kt["mean"]
+    lines = [
+        f"assembly {name}".rstrip(),
+        f"  particles {result.n_particles}   contacts {result.n_contacts}   polygons "
+        f"{result.n_polygons}   Gamma {result.coordination_number:.4f}   eta "
+        f"{result.solid_fraction:.4f}",
+        f"  kn {kn:g}   kt {kt:g}   lambda {kt / kn:g}",
+    ]
+    rem = result.removed
+    if rem.n_removed:
+        lines.append(
+            f"  removed: {len(rem.rattlers)} rattler(s), {len(rem.cluster_particles)} "
+            f"particle(s) in {rem.n_clusters} detached cluster(s)"
+        )
+    lines.append("")
+    head = f"  {'estimate':<16}" + "".join(f"{k:>12}" for k in result.moduli)
+    lines.append(head + "     (units of kn)")
+    for est in ESTIMATES:
+        row = f"  {est:<16}"
+        for m in result.moduli.values():
+            v = getattr(m, est)
+            row += f"{'refused':>12}" if v is None else f"{v:>12.6f}"
+        lines.append(row)
+    lines.append("")
+    chain = d["bound_chain"]
+    lines.append(
+        "  bound chain uniform_stress <= local_lower <= exact_stress <= exact_strain <= "
+        f"local_upper <= uniform_strain: {'holds' if chain['holds'] else 'VIOLATED'}"
+    )
+    pr = d["primal"]
+    lines.append(f"  particle network: {pr['solver']}, residual {pr['residual']:.1e}")
+    if "dual" in d:
+        du = d["dual"]
+        lines.append(
+            f"  polygon network:  {du['solver']}, residual {du['residual']:.1e}, "
+            f"duality |C D - I| {d['duality_error']:.1e}"
+        )
+    for est, why in result.refused.items():
+        lines.append(f"  {est} refused: {why}")
+    lines.append(f"  time {d['seconds']['total']:.2f} s")
+    return "\n".join(lines)

@@ -1,0 +1,45 @@
+"""Exceptions raised by granbounds.
+
+Every error that bad input can cause is one of these, so that callers (and the CLI) can turn
+it into one readable line.  They derive from :class:`ValueError` where the cause is a value
+the caller supplied.
+"""
+
+
+class GranboundsError(Exception):
+    """Base class of every error granbounds raises on purpose."""
+
+
+class AssemblyError(GranboundsError, ValueError):
+    """An assembly (arrays or file) is malformed: wrong shape, dtype, value or index."""
+
+
+class AssemblyFileError(AssemblyError):
+    """A file could not be read or written as an assembly."""
+
+
+class TopologyError(GranboundsError, ValueError):
+    """The contact network is not a planar network that spans the periodic cell."""
+
+
+class FloppyNetworkError(GranboundsError, ValueError):
+    """The network has zero-energy (floppy) modes besides the rigid translations.
+
+    Attributes
+    ----------
+    n_floppy : int
+        Number of zero-energy modes found (a lower bound when ``at_least`` is true).
+    """
+
+    def __init__(self, message, n_floppy, at_least=False):
+        super().__init__(message)
+        self.n_floppy = int(n_floppy)
+        self.at_least = bool(at_least)
+
+
+class SolverError(GranboundsError, RuntimeError):
+    """A linear solve failed or did not reach its tolerance."""
+
+
+class BoundChainError(GranboundsError, RuntimeError):
+    """The chain of bounds of DESIGN.md section 5 was violated (a bug, never bad input)."""

@@ -1,0 +1,326 @@
+"""Effective moduli and the four bounds of an assembly (DESIGN.md sections 4 and 5).
+
+For the loadings K, G_pure, G_simple (and G, their shear mean) six estimates are computed:
+
+==================  ==================================================  ===============
+name                field                                               principle
+==================  ==================================================  ===============
+``uniform_strain``  ``Delta = E l`` (eq. 9)                             upper (eq. 7)
+``local_upper``     local adjustment of displacements (eq. 21)          upper (eq. 7)
+``exact_strain``    equilibrium, strain prescribed                      exact
+``exact_stress``    compatibility, stress prescribed                    exact
+``local_lower``     local adjustment of force potentials (eq. 24)       lower (eq. 8)
+``uniform_stress``  ``f = sigma h`` (eq. 10)                            lower (eq. 8)
+==================  ==================================================  ===============
+
+Each trial field is linear in the loading, so each has a 4x4 tensor (its energy as a
+quadratic form); every modulus is a contraction of one of those tensors.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .errors import BoundChainError, GranboundsError
+from .faces import polygons
+from .network import UNIT_LOADINGS, Network, contact_matrices, exact_fluctuations
+
+ESTIMATES = (
+    "uniform_strain",
+    "local_upper",
+    "exact_strain",
+    "exact_stress",
+    "local_lower",
+    "uniform_stress",
+)
+UPPER = ("uniform_strain", "local_upper", "exact_strain")
+LOWER = ("exact_stress", "local_lower", "uniform_stress")
+
+#: Flattened unit loadings of the moduli (eq. 25), components 11, 12, 21, 22.
+LOADINGS = {
+    "K": np.array([1.0, 0.0, 0.0, 1.0]),
+    "G_pure": np.array([1.0, 0.0, 0.0, -1.0]),
+    "G_simple": np.array([0.0, 1.0, 1.0, 0.0]),
+}
+
+#: Relative slack allowed in the bound chain (round-off of sums over ~1e6 contacts).
+CHAIN_RTOL = 1e-9
+
+
+def strain_modulus(tensor, e):
+    """Modulus of a strain-controlled loading: ``w/(2 e^2) = e . C . e / 4`` (eq. 25)."""
+    return float(e @ tensor @ e) / 4.0
+
+
+def stress_modulus(tensor, e):
+    """Modulus of a stress-controlled loading: ``s^2/(2 w) = 1 / (e . D . e)`` (eq. 25)."""
+    return 1.0 / float(e @ tensor @ e)
+
+
+@dataclass(frozen=True)
+class Estimates:
+    """The six estimates of one modulus, in the units of kn; None where refused."""
+
+    loading: str
+    uniform_strain: float | None
+    local_upper: float | None
+    exact_strain: float | None
+    exact_stress: float | None
+    local_lower: float | None
+    uniform_stress: float | None
+
+    def as_dict(self):
+        return {name: getattr(self, name) for name in ESTIMATES}
+
+    def chain_violation(self):
+        """Largest relative violation of the chain of DESIGN.md section 5 (0 if it holds)."""
+        values = [getattr(self, n) for n in ESTIMATES[::-1]]
+        values = [v for v in values if v is not None]
+        worst = 0.0
+        for lo, hi in zip(values[:-1], values[1:]):
+            worst = max(worst, (lo - hi) / max(abs(hi), abs(lo), 1e-300))
+        return worst
+
+
+@dataclass(frozen=True, eq=False)
+class Analysis:
+    """Moduli, bounds, tensors and diagnostics of one assembly at one (kn, kt)."""
+
+    n_particles: int
+    n_contacts: int
+    n_polygons: int
+    coordination_number: float
+    solid_fraction: float
+    kn: float | dict
+    kt: float | dict
+    moduli: dict  # loading -> Estimates
+    stiffness_tensor: np.ndarray  # (4, 4) Cfull, primal
+    compliance_tensor: np.ndarray | None  # (4, 4) Dfull, dual
+    trial_tensors: dict  # estimate -> (4, 4)
+    removed: object  # Removal
+    refused: dict = field(default_factory=dict)  # estimate -> reason
+    diagnostics: dict = field(default_factory=dict)
+
+    def to_json(self):
+        """The public JSON contract (see README): plain numbers and lists."""
+        return {
+            "n_particles": self.n_particles,
+            "n_contacts": self.n_contacts,
+            "n_polygons": self.n_polygons,
+            "coordination_number": self.coordination_number,
+            "solid_fraction": self.solid_fraction,
+            "kn": self.kn,
+            "kt": self.kt,
+            "moduli": {k: v.as_dict() for k, v in self.moduli.items()},
+            "stiffness_tensor": self.stiffness_tensor.tolist(),
+            "compliance_tensor": (
+                None if self.compliance_tensor is None else self.compliance_tensor.tolist()
+            ),
+            "removed": self.removed.to_dict(),
+            "refused": dict(self.refused),
+            "diagnostics": self.diagnostics,
+        }
+
+
+def _stiffness_summary(k):
+    k = np.asarray(k)
+    if k.ndim == 0:
+        return float(k)
+    return {"min": float(k.min()), "mean": float(k.mean()), "max": float(k.max())}
+
+
+def particle_network(assembly):
+    """The primal network: particles, branch vectors, contact stiffnesses (sec. 4.1)."""
+    kn, kt = assembly.contact_stiffness()
+    return Network(
+        n_nodes=assembly.n_particles,
+        tail=assembly.contacts[:, 0],
+        head=assembly.contacts[:, 1],
+        vectors=assembly.branch_vectors,
+        matrices=contact_matrices(assembly.normals, kn, kt),
+        area=assembly.area,
+    )
+
+
+def polygon_network(assembly, faces):
+    """The dual network: polygons, polygon vectors, contact compliances (sec. 4.2).
+
+    Requires ``kt > 0`` on every contact (the compliance ``1/kt`` must be finite).
+    """
+    kn, kt = assembly.contact_stiffness()
+    return Network(
+        n_nodes=faces.n_polygons,
+        tail=faces.left,
+        head=faces.right,
+        vectors=faces.polygon_vectors,
+        matrices=contact_matrices(assembly.normals, 1.0 / kn, 1.0 / kt),
+        area=assembly.area,
+    )
+
+
+def analyze(assembly, kn=None, kt=None, solver="auto", check_planar=True, dual_exact=True):
+    """Exact moduli and the four bounds of an assembly.
+
+    Parameters
+    ----------
+    assembly : Assembly
+    kn, kt : float or (M,) array, optional
+        Override the contact stiffnesses stored in the assembly.
+    solver : str
+        Sparse solver back end (:mod:`granbounds.solve`).
+    check_planar : bool
+        Run the geometric crossing test on the contacts.
+    dual_exact : bool
+        Solve the polygon network exactly too (``exact_stress`` from the dual, and the
+        duality ``Cfull @ Dfull = I`` checked).  If False, ``exact_stress`` comes from the
+        inverse of the stiffness tensor, which is the same number by duality.
+
+    Returns
+    -------
+    Analysis
+
+    Raises
+    ------
+    TopologyError, FloppyNetworkError, BoundChainError
+    """
+    times = {}
+    t0 = time.perf_counter()
+    if kn is not None or kt is not None:
+        assembly = assembly.with_stiffness(kn=kn, kt=kt)
+    pruned, removal = assembly.without_rattlers()
+    faces = polygons(pruned, check_planar=check_planar)
+    times["topology"] = time.perf_counter() - t0
+
+    kn_c, kt_c = pruned.contact_stiffness()
+    rigid_tangent = bool((kt_c > 0).all())
+    refused = {}
+    diagnostics = {
+        "euler_characteristic": pruned.n_particles - pruned.n_contacts + faces.n_polygons,
+        "dangling_contacts": int((faces.left == faces.right).sum()),
+        "degree_one_particles": int((pruned.degree == 1).sum()),
+    }
+
+    # --- particle network: upper bounds and the exact strain-controlled solution ---------
+    t = time.perf_counter()
+    primal = particle_network(pruned)
+    b = primal.rhs(UNIT_LOADINGS)
+    uniform = primal.uniform_values(UNIT_LOADINGS)
+    local = primal.edge_values(UNIT_LOADINGS, primal.local_adjustment(b))
+    times["primal_assembly"] = time.perf_counter() - t
+    exact = exact_fluctuations(
+        primal, b, method=solver, check_floppy=not rigid_tangent, what="particle network"
+    )
+    times["primal_factor"] = exact.factor_seconds
+    times["primal_solve"] = exact.solve_seconds
+    t = time.perf_counter()
+    exact_values = primal.edge_values(UNIT_LOADINGS, exact.w)
+    C = {
+        "uniform_strain": primal.energy_tensor(uniform),
+        "local_upper": primal.energy_tensor(local),
+        "exact_strain": primal.energy_tensor(exact_values),
+    }
+    stress = primal.flux_tensor(exact_values).T  # column j: stress of unit strain j
+    diagnostics["primal"] = {
+        "solver": exact.method,
+        "residual": exact.residual,
+        "n_unknowns": 2 * primal.n_nodes,
+        "energy_vs_stress_tensor": _rel(C["exact_strain"], stress),
+    }
+    Cfull = 0.5 * (stress + stress.T)
+
+    # --- polygon network: lower bounds and the exact stress-controlled solution ----------
+    D = {}
+    Dfull = None
+    if rigid_tangent:
+        dual = polygon_network(pruned, faces)
+        bd = dual.rhs(UNIT_LOADINGS)
+        D["uniform_stress"] = dual.energy_tensor(dual.uniform_values(UNIT_LOADINGS))
+        D["local_lower"] = dual.energy_tensor(
+            dual.edge_values(UNIT_LOADINGS, dual.local_adjustment(bd))
+        )
+        times["dual_assembly"] = time.perf_counter() - t
+        if dual_exact:
+            dex = exact_fluctuations(dual, bd, method=solver, what="polygon network")
+            times["dual_factor"] = dex.factor_seconds
+            times["dual_solve"] = dex.solve_seconds
+            dvals = dual.edge_values(UNIT_LOADINGS, dex.w)
+            strain = dual.flux_tensor(dvals).T
+            D["exact_stress"] = dual.energy_tensor(dvals)
+            Dfull = 0.5 * (strain + strain.T)
+            diagnostics["dual"] = {
+                "solver": dex.method,
+                "residual": dex.residual,
+                "n_unknowns": 2 * dual.n_nodes,
+                "energy_vs_strain_tensor": _rel(D["exact_stress"], strain),
+            }
+            diagnostics["duality_error"] = float(np.abs(Cfull @ Dfull - np.eye(4)).max())
+        else:
+            Dfull = np.linalg.inv(Cfull)
+            D["exact_stress"] = Dfull
+            diagnostics["exact_stress_from"] = "inverse of the stiffness tensor (duality)"
+    else:
+        reason = (
+            "kt = 0 on some contacts: the contact compliance 1/kt is infinite, so no "
+            "equilibrated force field has finite complementary energy (eq. 8)"
+        )
+        refused = {"local_lower": reason, "uniform_stress": reason}
+        # stress-controlled modulus from the primal: Schur complement / pseudo-inverse,
+        # the rotation mode that kt = 0 leaves free is orthogonal to symmetric loadings
+        D["exact_stress"] = np.linalg.pinv(Cfull, hermitian=True, rcond=1e-10)
+        diagnostics["exact_stress_from"] = "pseudo-inverse of the stiffness tensor"
+
+    moduli = {}
+    for name, e in LOADINGS.items():
+        values = {}
+        for est in UPPER:
+            values[est] = strain_modulus(C[est], e)
+        for est in LOWER:
+            values[est] = stress_modulus(D[est], e) if est in D else None
+        moduli[name] = Estimates(loading=name, **values)
+    moduli["G"] = Estimates(
+        loading="G",
+        **{
+            est: None
+            if moduli["G_pure"].as_dict()[est] is None
+            else 0.5 * (moduli["G_pure"].as_dict()[est] + moduli["G_simple"].as_dict()[est])
+            for est in ESTIMATES
+        },
+    )
+    worst = max(m.chain_violation() for m in moduli.values())
+    diagnostics["bound_chain"] = {"holds": worst <= CHAIN_RTOL, "max_violation": worst}
+    if worst > CHAIN_RTOL:
+        bad = max(moduli.values(), key=lambda m: m.chain_violation())
+        raise BoundChainError(
+            f"the bound chain fails for {bad.loading} by {worst:.3g} (relative): "
+            f"{bad.as_dict()}"
+        )
+    times["total"] = time.perf_counter() - t0
+    diagnostics["seconds"] = times
+    trial = {k: C[k] for k in ("uniform_strain", "local_upper")}
+    trial.update({k: D[k] for k in ("local_lower", "uniform_stress") if k in D})
+    return Analysis(
+        n_particles=pruned.n_particles,
+        n_contacts=pruned.n_contacts,
+        n_polygons=faces.n_polygons,
+        coordination_number=pruned.coordination_number,
+        solid_fraction=pruned.solid_fraction,
+        kn=_stiffness_summary(pruned.kn),
+        kt=_stiffness_summary(pruned.kt),
+        moduli=moduli,
+        stiffness_tensor=Cfull,
+        compliance_tensor=Dfull if rigid_tangent else None,
+        trial_tensors=trial,
+        removed=removal,
+        refused=refused,
+        diagnostics=diagnostics,
+    )
+
+
+def _rel(a, b):
+    return float(np.abs(a - b).max() / max(np.abs(b).max(), 1e-300))
+
+
+__all__ = ["Analysis", "Estimates", "analyze", "ESTIMATES", "LOADINGS", "GranboundsError"]

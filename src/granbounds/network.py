@@ -1,0 +1,246 @@
+"""The one network form behind both variational principles (DESIGN.md section 2).
+
+An edge ``c`` from node ``tail[c]`` to node ``head[c]`` carries the value
+
+    d_c = A . v_c + w[head_c] - w[tail_c]          W = 1/2 sum_c d_c . M_c . d_c
+
+For the particle network (primal) nodes are particles, ``v`` branch vectors, ``M`` contact
+stiffnesses, ``A`` the displacement gradient, ``w`` displacement fluctuations and ``d`` relative
+displacements (eqs. 2, 19, 20).  For the polygon network (dual) nodes are polygons, ``v``
+polygon vectors, ``M`` contact compliances, ``A`` the stress, ``w`` force-potential
+fluctuations and ``d`` contact forces (eqs. 11, 22, 23).  Minimising ``W`` over ``w`` gives
+equilibrium (primal) or compatibility (dual); any ``w`` gives a rigorous bound (eqs. 7, 8).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+import scipy.sparse as sp
+
+from .cell import rot90
+from .errors import FloppyNetworkError, SolverError
+from .solve import Factor, count_zero_modes
+
+#: The four unit loadings ``B_i``, components ordered 11, 12, 21, 22.
+UNIT_LOADINGS = np.eye(4).reshape(4, 2, 2)
+
+
+def contact_matrices(normals, k_normal, k_tangential):
+    """(M, 2, 2) matrices ``k_n n n^T + k_t t t^T`` (eq. 5).
+
+    With ``k = (kn, kt)`` this is the contact stiffness ``S_c``; with ``k = (1/kn, 1/kt)``
+    the compliance ``C_c``.
+    """
+    t = rot90(normals)
+    kn = np.broadcast_to(k_normal, (len(normals),))
+    kt = np.broadcast_to(k_tangential, (len(normals),))
+    return (
+        kn[:, None, None] * normals[:, :, None] * normals[:, None, :]
+        + kt[:, None, None] * t[:, :, None] * t[:, None, :]
+    )
+
+
+@dataclass(frozen=True, eq=False)
+class Network:
+    """A network of 2-vector nodes joined by edges with 2x2 edge matrices.
+
+    Parameters
+    ----------
+    n_nodes : int
+    tail, head : (M,) int arrays
+        Edge ``c`` goes ``tail[c] -> head[c]`` (p -> q, or R -> S).
+    vectors : (M, 2) array
+        Edge vectors ``v_c`` (branch vectors, or polygon vectors).
+    matrices : (M, 2, 2) array
+        Symmetric positive semi-definite edge matrices ``M_c``.
+    area : float
+        Cell area; tensors are per unit area.
+    """
+
+    n_nodes: int
+    tail: np.ndarray
+    head: np.ndarray
+    vectors: np.ndarray
+    matrices: np.ndarray
+    area: float
+
+    @property
+    def n_edges(self):
+        return len(self.tail)
+
+    @cached_property
+    def operator(self):
+        """``K = D^T M D`` as CSR (2 n_nodes square): a block Laplacian with 2x2 blocks.
+
+        Its null space holds the two constant modes (rigid translations).
+        """
+        M = self.matrices
+        t2 = 2 * self.tail[:, None] + np.arange(2)
+        h2 = 2 * self.head[:, None] + np.arange(2)
+        rows, cols, vals = [], [], []
+        for a, b, sign in ((t2, t2, 1.0), (h2, h2, 1.0), (t2, h2, -1.0), (h2, t2, -1.0)):
+            rows.append(np.broadcast_to(a[:, :, None], M.shape).ravel())
+            cols.append(np.broadcast_to(b[:, None, :], M.shape).ravel())
+            vals.append((sign * M).ravel())
+        n = 2 * self.n_nodes
+        K = sp.coo_matrix(
+            (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n)
+        )
+        return K.tocsr()
+
+    def uniform_values(self, loadings):
+        """(k, M, 2) edge values ``A v_c`` of the uniform field (eqs. 9, 10)."""
+        return np.einsum("kab,cb->kca", loadings, self.vectors)
+
+    def rhs(self, loadings):
+        """(2 n_nodes, k) right-hand sides ``b = -D^T M (A v)``, one column per loading."""
+        y = np.einsum("cab,kcb->kca", self.matrices, self.uniform_values(loadings))
+        k = len(loadings)
+        b = np.zeros((k, self.n_nodes, 2))
+        for kk in range(k):
+            for comp in range(2):
+                b[kk, :, comp] = np.bincount(
+                    self.tail, weights=y[kk, :, comp], minlength=self.n_nodes
+                ) - np.bincount(self.head, weights=y[kk, :, comp], minlength=self.n_nodes)
+        return b.reshape(k, -1).T
+
+    def edge_values(self, loadings, w):
+        """(k, M, 2) ``d_c = A v_c + w[head] - w[tail]`` for fluctuations ``w`` (k, n, 2)."""
+        return self.uniform_values(loadings) + w[:, self.head] - w[:, self.tail]
+
+    def edge_duals(self, values):
+        """(k, M, 2) ``M_c d_c``: contact forces (primal) or relative displacements (dual)."""
+        return np.einsum("cab,kcb->kca", self.matrices, values)
+
+    def energy_tensor(self, values):
+        """``T_ij = (1/A) sum_c d_c(B_i) . M_c . d_c(B_j)`` for the four unit loadings.
+
+        For a trial field this is the quadratic form of its energy density (DESIGN.md
+        section 5): ``w = 1/2 e . T . e`` for a loading with flattened components ``e``.
+        """
+        return np.einsum("ica,jca->ij", values, self.edge_duals(values)) / self.area
+
+    def flux_tensor(self, values):
+        """(k, 4) ``(1/A) sum_c (M_c d_c) v_c^T`` flattened: the average stress of a primal
+        field, or the average strain of a dual field (DESIGN.md section 4)."""
+        return np.einsum("kca,cb->kab", self.edge_duals(values), self.vectors).reshape(
+            len(values), 4
+        ) / self.area
+
+    @cached_property
+    def diagonal_blocks(self):
+        """(n, 2, 2) blocks ``sum of M_c over the edges of each node`` (self-loops excluded)."""
+        blocks = np.zeros((self.n_nodes, 2, 2))
+        loop = self.tail == self.head
+        M = self.matrices[~loop]
+        np.add.at(blocks, self.tail[~loop], M)
+        np.add.at(blocks, self.head[~loop], M)
+        return blocks
+
+    def local_adjustment(self, rhs):
+        """Fluctuations of the local adjustment field (eqs. 21, 24), (k, n, 2).
+
+        Each node minimises the energy of its own edges with its neighbours held at the
+        uniform field: ``(sum M_c) w = sum M_c A v_c`` (``v_c`` pointing away), one
+        block-Jacobi step from ``w = 0``.  A singular block (a node whose edges cannot resist
+        some direction) is solved in the least-squares sense, which still minimises.
+        """
+        blocks = self.diagonal_blocks
+        k = rhs.shape[1]
+        b = rhs.T.reshape(k, self.n_nodes, 2)
+        det = blocks[:, 0, 0] * blocks[:, 1, 1] - blocks[:, 0, 1] * blocks[:, 1, 0]
+        trace = blocks[:, 0, 0] + blocks[:, 1, 1]
+        regular = det > 1e-12 * np.maximum(trace, 1e-300) ** 2
+        inv = np.zeros_like(blocks)
+        B = blocks[regular]
+        inv[regular, 0, 0] = B[:, 1, 1]
+        inv[regular, 1, 1] = B[:, 0, 0]
+        inv[regular, 0, 1] = -B[:, 0, 1]
+        inv[regular, 1, 0] = -B[:, 1, 0]
+        inv[regular] /= det[regular, None, None]
+        if (~regular).any():
+            inv[~regular] = np.linalg.pinv(blocks[~regular], hermitian=True)
+        return np.einsum("nab,knb->kna", inv, b)
+
+
+@dataclass(frozen=True)
+class ExactSolution:
+    """Exact fluctuations of a network for the unit loadings, with diagnostics."""
+
+    w: np.ndarray  # (k, n, 2)
+    residual: float  # max over loadings of the backward error |K w - b| / (|K||w| + |b|)
+    method: str
+    factor_seconds: float
+    solve_seconds: float
+
+
+def exact_fluctuations(network, rhs, method="auto", check_floppy=False, what="network"):
+    """Minimise the network energy: solve ``K w = b`` with one node pinned.
+
+    Parameters
+    ----------
+    network : Network
+    rhs : (2n, k) array
+    method : str
+        Solver back end (see :mod:`granbounds.solve`).
+    check_floppy : bool
+        Look for zero-energy modes besides the translations before factorising (needed
+        when some edge matrices are singular, e.g. ``kt = 0``).
+    what : str
+        Name of the network in error messages.
+
+    Raises
+    ------
+    FloppyNetworkError
+        The pinned operator is singular: the network has zero-energy modes.
+    """
+    import time
+
+    K = network.operator
+    n2 = K.shape[0]
+    # pin node 0: removes the two translations, the pinned operator is positive definite
+    Kp = K[2:, 2:]
+    if check_floppy and n2 > 2:
+        n_zero, at_least = count_zero_modes(Kp)
+        if n_zero:
+            more = "at least " if at_least else ""
+            raise FloppyNetworkError(
+                f"the {what} has {more}{n_zero} zero-energy (floppy) mode(s) besides the "
+                "rigid translations; its moduli are not determined",
+                n_zero,
+                at_least,
+            )
+    t0 = time.perf_counter()
+    try:
+        factor = Factor(Kp, method=method)
+    except SolverError:
+        n_zero, at_least = count_zero_modes(Kp)
+        more = "at least " if at_least else ""
+        raise FloppyNetworkError(
+            f"the {what} has {more}{n_zero} zero-energy (floppy) mode(s) besides the rigid "
+            "translations; its moduli are not determined",
+            n_zero,
+            at_least,
+        ) from None
+    t1 = time.perf_counter()
+    x = np.zeros_like(rhs)
+    if n2 > 2:
+        x[2:] = factor.solve(rhs[2:])
+    t2 = time.perf_counter()
+    r = K @ x - rhs
+    # normwise backward error |r| / (|K| |x| + |b|): meaningful even where b cancels to
+    # round-off because the uniform field is already exact (Bravais lattices)
+    k_norm = float(abs(K).sum(axis=1).max())
+    denom = k_norm * np.abs(x).max(axis=0) + np.abs(rhs).max(axis=0)
+    res = np.abs(r).max(axis=0) / np.where(denom > 0, denom, 1.0)
+    k = rhs.shape[1]
+    return ExactSolution(
+        w=x.T.reshape(k, network.n_nodes, 2),
+        residual=float(res.max()),
+        method=factor.method,
+        factor_seconds=t1 - t0,
+        solve_seconds=t2 - t1,
+    )

@@ -1,0 +1,171 @@
+"""Sparse symmetric positive-definite solves: factor once, solve every loading.
+
+Back ends, tried in this order by ``method="auto"``:
+
+``cholmod``
+    CHOLMOD through scikit-sparse (optional extra ``granbounds[cholmod]``, needs the system
+    SuiteSparse); supernodal with the machine's BLAS, the fastest.
+``cholespy``
+    CHOLMOD as shipped in the cholespy wheel (a required dependency).
+``superlu``
+    scipy's SuperLU (always there; the baseline of the benchmarks).
+``amg``
+    Conjugate gradients preconditioned by smoothed-aggregation AMG (pyamg) with the rigid
+    translations as near-null space: no factor, for networks whose factor does not fit.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from .errors import SolverError
+
+METHODS = ("auto", "cholmod", "cholespy", "superlu", "amg")
+
+
+def _have(module):
+    try:
+        __import__(module)
+    except ImportError:
+        return False
+    return True
+
+
+def available_methods():
+    """Back ends importable here, in the order ``auto`` prefers them."""
+    out = []
+    if _have("sksparse.cholmod"):
+        out.append("cholmod")
+    if _have("cholespy"):
+        out.append("cholespy")
+    out += ["superlu", "amg"]
+    return out
+
+
+class Factor:
+    """A factorised SPD matrix ``A`` (n x n): ``solve(B)`` for B of shape (n,) or (n, k).
+
+    Attributes
+    ----------
+    method : str
+        The back end used.
+    seconds : float
+        Time spent factorising (or setting up the preconditioner).
+    """
+
+    def __init__(self, A, method="auto", rtol=1e-12):
+        A = sp.csr_matrix(A)
+        if method not in METHODS:
+            raise ValueError(f"unknown solver {method!r}; choose from {', '.join(METHODS)}")
+        if method == "auto":
+            method = available_methods()[0]
+        self.method = method
+        self.n = A.shape[0]
+        self.A = A
+        self.rtol = rtol
+        self.iterations = []
+        t0 = time.perf_counter()
+        try:
+            if method == "cholmod":
+                from sksparse.cholmod import CholmodNotPositiveDefiniteError, cholesky
+
+                try:
+                    self._f = cholesky(A.tocsc())
+                except CholmodNotPositiveDefiniteError as exc:
+                    raise SolverError(f"matrix is not positive definite ({exc})") from None
+            elif method == "cholespy":
+                from cholespy import CholeskySolverD, MatrixType
+
+                low = sp.tril(A, format="csr")
+                try:
+                    self._f = CholeskySolverD(
+                        self.n,
+                        low.indptr.astype(np.int32),
+                        low.indices.astype(np.int32),
+                        low.data.astype(np.float64),
+                        MatrixType.CSR,
+                    )
+                except ValueError as exc:
+                    raise SolverError(f"matrix is not positive definite ({exc})") from None
+            elif method == "superlu":
+                try:
+                    self._f = spla.splu(A.tocsc())
+                except RuntimeError as exc:
+                    raise SolverError(f"matrix is singular ({exc})") from None
+            else:
+                import pyamg
+
+                nodes = self.n // 2
+                B = np.zeros((self.n, 2))
+                B[0::2, 0] = 1.0
+                B[1::2, 1] = 1.0
+                self._f = pyamg.smoothed_aggregation_solver(
+                    A, B=B[: 2 * nodes], symmetry="symmetric", strength="symmetric",
+                    max_coarse=500,
+                )
+                self._M = self._f.aspreconditioner(cycle="V")
+        except SolverError:
+            raise
+        self.seconds = time.perf_counter() - t0
+
+    def solve(self, b):
+        b = np.asarray(b, dtype=np.float64)
+        single = b.ndim == 1
+        B = b[:, None] if single else b
+        if self.method == "cholmod":
+            X = self._f(B)
+        elif self.method == "cholespy":
+            B = np.ascontiguousarray(B)
+            X = np.zeros_like(B)
+            self._f.solve(B, X)
+        elif self.method == "superlu":
+            X = self._f.solve(B)
+        else:
+            X = np.empty_like(B)
+            for k in range(B.shape[1]):
+                its = []
+                x, info = spla.cg(
+                    self.A, B[:, k], rtol=self.rtol, atol=0.0, M=self._M, maxiter=5000,
+                    callback=lambda xk: its.append(1),
+                )
+                if info != 0:
+                    raise SolverError(f"AMG-preconditioned CG did not converge ({info})")
+                self.iterations.append(len(its))
+                X[:, k] = x
+        X = np.asarray(X)
+        return X[:, 0] if single else X
+
+
+def count_zero_modes(A, max_modes=256):
+    """Number of eigenvalues of the SPSD matrix ``A`` that are zero to round-off.
+
+    Shift-invert Lanczos about a small negative shift finds the smallest eigenvalues; the
+    search widens until a non-zero eigenvalue is seen or ``max_modes`` is reached.
+
+    Returns
+    -------
+    n_zero : int
+    at_least : bool
+        True when every eigenvalue found was zero (the count is a lower bound).
+    """
+    A = sp.csr_matrix(A)
+    n = A.shape[0]
+    scale = float(abs(A).sum(axis=1).max())
+    if n <= 400:
+        w = np.linalg.eigvalsh(A.toarray())
+        return int((w < 1e-9 * scale).sum()), False
+    shift = 1e-8 * scale
+    shifted = Factor(A + shift * sp.identity(n, format="csr"), method="superlu")
+    op = spla.LinearOperator((n, n), matvec=shifted.solve, dtype=np.float64)
+    k = 8
+    while True:
+        k = min(k, n - 2)
+        w = spla.eigsh(A, k=k, sigma=-shift, which="LM", OPinv=op, return_eigenvectors=False)
+        zero = int((w < 1e-9 * scale).sum())
+        if zero < k or k >= max_modes or k >= n - 2:
+            return zero, zero == k
+        k *= 4
