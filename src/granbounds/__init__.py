@@ -19,7 +19,7 @@ from .errors import (
 )
 from .faces import Polygons, polygons
 from .lattice import honeycomb_lattice, square_lattice, triangular_lattice
-from .moduli import ESTIMATES, LOADINGS, Analysis, Estimates, analyze
+from .moduli import ESTIMATES, LOADINGS, Analysis, Estimates, Fields, analyze, solve_fields
 from .network import Network, contact_matrices
 from .triangulation import periodic_triangulation, random_network
 
@@ -31,6 +31,7 @@ __all__ = [
     "BoundChainError",
     "ESTIMATES",
     "Estimates",
+    "Fields",
     "FloppyNetworkError",
     "GranboundsError",
     "LOADINGS",
@@ -45,6 +46,7 @@ __all__ = [
     "periodic_triangulation",
     "polygons",
     "random_network",
+    "solve_fields",
     "square_lattice",
     "triangular_lattice",
 ]

@@ -323,4 +323,77 @@ def _rel(a, b):
     return float(np.abs(a - b).max() / max(np.abs(b).max(), 1e-300))
 
 
-__all__ = ["Analysis", "Estimates", "analyze", "ESTIMATES", "LOADINGS", "GranboundsError"]
+
+
+
+@dataclass(frozen=True, eq=False)
+class Fields:
+    """Contact fields of one loading on one network, for the exact and trial solutions.
+
+    For the particle network (``network="particles"``, loading = displacement gradient E):
+    ``w`` are displacement fluctuations u (N, 2), ``values`` relative displacements Delta
+    (M, 2) and ``duals`` contact forces f = S Delta.  For the polygon network
+    (``network="polygons"``, loading = stress sigma): ``w`` are force-potential fluctuations
+    phi (F, 2), ``values`` contact forces f and ``duals`` relative displacements C f.
+
+    Attributes
+    ----------
+    assembly : Assembly
+        The pruned assembly the fields live on (rattlers removed).
+    faces : Polygons
+    loading : (2, 2) array
+    network : str
+    w, values, duals : dict
+        ``"exact"``, ``"local"`` and ``"uniform"`` -> arrays as above.
+    residual : float
+        Backward error of the exact solve.
+    """
+
+    assembly: object
+    faces: object
+    loading: np.ndarray
+    network: str
+    w: dict
+    values: dict
+    duals: dict
+    residual: float
+
+
+def solve_fields(assembly, loading, network="particles", solver="auto", faces=None):
+    """Exact, local-adjustment and uniform fields of one loading (2x2 array or a name).
+
+    ``loading`` may be one of ``"K"``, ``"G_pure"``, ``"G_simple"`` (the unit loadings of
+    eq. 25) or a 2x2 array.  The assembly is pruned of rattlers and detached clusters first
+    (see :meth:`Assembly.without_rattlers`).
+    """
+    if isinstance(loading, str):
+        if loading not in LOADINGS:
+            raise ValueError(f"unknown loading {loading!r}; choose from {', '.join(LOADINGS)}")
+        loading = LOADINGS[loading].reshape(2, 2)
+    A = np.asarray(loading, float).reshape(1, 2, 2)
+    pruned, _ = assembly.without_rattlers()
+    if faces is None:
+        faces = polygons(pruned)
+    if network == "particles":
+        net = particle_network(pruned)
+        check = not bool((pruned.contact_stiffness()[1] > 0).all())
+    elif network == "polygons":
+        net = polygon_network(pruned, faces)
+        check = False
+    else:
+        raise ValueError(f"network must be 'particles' or 'polygons', got {network!r}")
+    b = net.rhs(A)
+    ex = exact_fluctuations(net, b, method=solver, check_floppy=check, what=network)
+    w = {"exact": ex.w[0], "local": net.local_adjustment(b)[0], "uniform": np.zeros_like(ex.w[0])}
+    values = {k: net.edge_values(A, v[None])[0] for k, v in w.items()}
+    duals = {k: net.edge_duals(v[None])[0] for k, v in values.items()}
+    return Fields(
+        assembly=pruned,
+        faces=faces,
+        loading=A[0],
+        network=network,
+        w=w,
+        values=values,
+        duals=duals,
+        residual=ex.residual,
+    )
