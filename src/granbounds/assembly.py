@@ -36,7 +36,9 @@ def _float_array(name, value, shape):
     a = np.asarray(value)
     if a.dtype == object or a.dtype.kind not in "iuf":
         raise AssemblyError(f"array '{name}' must be real numbers, got {_describe(a)}")
-    if a.ndim != len(shape) or any(s is not None and s != t for s, t in zip(shape, a.shape)):
+    if a.ndim != len(shape) or any(
+        s is not None and s != t for s, t in zip(shape, a.shape, strict=True)
+    ):
         want = "(" + ", ".join("N" if s is None else str(s) for s in shape) + ")"
         raise AssemblyError(f"array '{name}' must have shape {want}, got shape {a.shape}")
     a = np.array(a, dtype=np.float64, order="C")
@@ -51,7 +53,9 @@ def _int_array(name, value, shape):
     a = np.asarray(value)
     if a.dtype.kind not in "iu":
         raise AssemblyError(f"array '{name}' must be integers, got {_describe(a)}")
-    if a.ndim != len(shape) or any(s is not None and s != t for s, t in zip(shape, a.shape)):
+    if a.ndim != len(shape) or any(
+        s is not None and s != t for s, t in zip(shape, a.shape, strict=True)
+    ):
         want = "(" + ", ".join("M" if s is None else str(s) for s in shape) + ")"
         raise AssemblyError(f"array '{name}' must have shape {want}, got shape {a.shape}")
     return np.array(a, dtype=np.int64, order="C")

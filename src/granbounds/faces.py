@@ -12,10 +12,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
-from scipy.spatial import cKDTree
 
 from .cell import rot90, wrap
 from .errors import TopologyError
@@ -159,9 +159,12 @@ def polygons(assembly, check_planar=True):
             f"the contact network does not tile the torus: N - M + F = {n} - {m} + "
             f"{n_faces} = {chi}, expected 0 (contacts cross or the network is not planar)"
         )
-    mean_prefix = np.stack(
-        [np.bincount(face, weights=prefix[:, k], minlength=n_faces) for k in range(2)], axis=1
-    ) / sizes[:, None]
+    mean_prefix = (
+        np.stack(
+            [np.bincount(face, weights=prefix[:, k], minlength=n_faces) for k in range(2)], axis=1
+        )
+        / sizes[:, None]
+    )
     a = mean_prefix[face] - prefix  # a_h = X_face - unwrapped origin of h
     left = face[0::2]
     right = face[1::2]
@@ -179,15 +182,57 @@ def polygons(assembly, check_planar=True):
     )
 
 
-def _orient(ax, ay, bx, by, cx, cy):
-    return (bx - ax) * (cy - ay) - (by - ay) * (cx - ax)
+@numba.njit(cache=True)
+def _first_crossing(mid, half, length, box, cell_start, cell_items, ncx, ncy, csx, csy):
+    """First pair of crossing segments, or (-1, -1).
+
+    Segment ``i`` is compared with every segment ``j`` no longer than itself whose midpoint
+    lies within ``length[i]`` of its own (periodic): any crossing pair is closer than half
+    the sum of its lengths, so every such pair is seen from its longer segment.
+    """
+    m = mid.shape[0]
+    for i in range(m):
+        li = length[i]
+        rx = min(int(np.ceil(li / csx)), (ncx - 1) // 2)
+        ry = min(int(np.ceil(li / csy)), (ncy - 1) // 2)
+        cx = min(int(mid[i, 0] / csx), ncx - 1)
+        cy = min(int(mid[i, 1] / csy), ncy - 1)
+        ax, ay = -half[i, 0], -half[i, 1]
+        bx, by = half[i, 0], half[i, 1]
+        for dx in range(-rx, rx + 1):
+            for dy in range(-ry, ry + 1):
+                cell = ((cx + dx) % ncx) * ncy + (cy + dy) % ncy
+                for k in range(cell_start[cell], cell_start[cell + 1]):
+                    j = cell_items[k]
+                    lj = length[j]
+                    if lj > li or (lj == li and j <= i):
+                        continue
+                    ox = mid[j, 0] - mid[i, 0]
+                    oy = mid[j, 1] - mid[i, 1]
+                    ox -= box[0] * np.round(ox / box[0])
+                    oy -= box[1] * np.round(oy / box[1])
+                    if ox * ox + oy * oy > (0.5 * (li + lj)) ** 2:
+                        continue
+                    px, py = ox - half[j, 0], oy - half[j, 1]
+                    qx, qy = ox + half[j, 0], oy + half[j, 1]
+                    tol = 1e-9 * li * lj
+                    o1 = (bx - ax) * (py - ay) - (by - ay) * (px - ax)
+                    o2 = (bx - ax) * (qy - ay) - (by - ay) * (qx - ax)
+                    o3 = (qx - px) * (ay - py) - (qy - py) * (ax - px)
+                    o4 = (qx - px) * (by - py) - (qy - py) * (bx - px)
+                    if ((o1 > tol and o2 < -tol) or (o1 < -tol and o2 > tol)) and (
+                        (o3 > tol and o4 < -tol) or (o3 < -tol and o4 > tol)
+                    ):
+                        return i, j
+    return -1, -1
 
 
 def check_no_crossings(assembly):
     """Raise :class:`TopologyError` if two contact segments cross.
 
-    Candidate pairs come from a periodic k-d tree of contact midpoints: two segments can
-    only cross when their midpoints are closer than the sum of their half-lengths.
+    Segments are bucketed in a periodic cell list by midpoint; a compiled kernel tests each
+    pair of segments that could meet (midpoints closer than the sum of half-lengths).
+    Segments touching at a shared particle are not crossings.
     """
     l = assembly.branch_vectors
     m = len(l)
@@ -196,47 +241,22 @@ def check_no_crossings(assembly):
     box = assembly.box
     length = np.hypot(l[:, 0], l[:, 1])
     if (length >= 0.5 * box.min()).any():
-        # segments this long cannot be paired by minimum image; skip the geometric test,
-        # the Euler characteristic still guards the topology
+        # segments this long cannot be paired by minimum image; the Euler characteristic
+        # still guards the topology
         return
-    start = assembly.x[assembly.contacts[:, 0]]
-    mid, _ = wrap(start + 0.5 * l, box)
-    tree = cKDTree(mid, boxsize=box)
-    reach = 2.0 * np.median(length)
-    pairs = tree.query_pairs(reach, output_type="ndarray")
-    long_ = np.flatnonzero(length > reach)
-    if len(long_):
-        extra = tree.query_ball_point(mid[long_], 0.5 * (length[long_] + length.max()))
-        counts = np.fromiter((len(e) for e in extra), np.int64, len(extra))
-        if counts.sum():
-            first = np.repeat(long_, counts)
-            second = np.concatenate([np.asarray(e, np.int64) for e in extra])
-            pairs = np.concatenate([pairs, np.stack([first, second], axis=1)])
-    if len(pairs) == 0:
-        return
-    i, j = pairs[:, 0], pairs[:, 1]
-    keep = i != j
-    i, j = i[keep], j[keep]
-    # segment j placed next to segment i by the minimum image of their midpoints
-    d = mid[j] - mid[i]
-    d -= box * np.round(d / box)
-    near = np.hypot(d[:, 0], d[:, 1]) <= 0.5 * (length[i] + length[j])
-    i, j, d = i[near], j[near], d[near]
-    a0 = -0.5 * l[i]
-    a1 = 0.5 * l[i]
-    b0 = d - 0.5 * l[j]
-    b1 = d + 0.5 * l[j]
-    scale = (length[i] * length[j])[:, None]
-    o1 = _orient(*a0.T, *a1.T, *b0.T)
-    o2 = _orient(*a0.T, *a1.T, *b1.T)
-    o3 = _orient(*b0.T, *b1.T, *a0.T)
-    o4 = _orient(*b0.T, *b1.T, *a1.T)
-    tol = 1e-9 * scale[:, 0]
-    cross = (o1 * o2 < -tol**2) & (o3 * o4 < -tol**2)
-    cross &= (np.abs(o1) > tol) & (np.abs(o2) > tol) & (np.abs(o3) > tol) & (np.abs(o4) > tol)
-    if cross.any():
-        k = int(np.argmax(cross))
-        a, b = sorted((int(i[k]), int(j[k])))
+    mid, _ = wrap(assembly.x[assembly.contacts[:, 0]] + 0.5 * l, box)
+    target = max(float(np.median(length)), 1e-300)
+    ncx = max(1, int(box[0] / target))
+    ncy = max(1, int(box[1] / target))
+    csx, csy = box[0] / ncx, box[1] / ncy
+    cell = np.minimum((mid[:, 0] / csx).astype(np.int64), ncx - 1) * ncy + np.minimum(
+        (mid[:, 1] / csy).astype(np.int64), ncy - 1
+    )
+    items = np.argsort(cell, kind="stable")
+    start = np.searchsorted(cell[items], np.arange(ncx * ncy + 1))
+    i, j = _first_crossing(mid, 0.5 * l, length, box, start, items, ncx, ncy, csx, csy)
+    if i >= 0:
+        a, b = sorted((int(i), int(j)))
         raise TopologyError(
             f"contacts {a} {assembly.contacts[a].tolist()} and {b} "
             f"{assembly.contacts[b].tolist()} cross: the network is not planar"

@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import BoundChainError, GranboundsError
+from .errors import BoundChainError
 from .faces import polygons
 from .network import UNIT_LOADINGS, Network, contact_matrices, exact_fluctuations
 
@@ -80,7 +80,7 @@ class Estimates:
         values = [getattr(self, n) for n in ESTIMATES[::-1]]
         values = [v for v in values if v is not None]
         worst = 0.0
-        for lo, hi in zip(values[:-1], values[1:]):
+        for lo, hi in zip(values[:-1], values[1:], strict=True):
             worst = max(worst, (lo - hi) / max(abs(hi), abs(lo), 1e-300))
         return worst
 
@@ -161,7 +161,11 @@ def polygon_network(assembly, faces):
     )
 
 
-def analyze(assembly, kn=None, kt=None, solver="auto", check_planar=True, dual_exact=True):
+#: Up to this many particles the polygon network is solved exactly by default.
+DUAL_EXACT_MAX_PARTICLES = 20_000
+
+
+def analyze(assembly, kn=None, kt=None, solver="auto", check_planar=True, dual_exact=None):
     """Exact moduli and the four bounds of an assembly.
 
     Parameters
@@ -173,10 +177,12 @@ def analyze(assembly, kn=None, kt=None, solver="auto", check_planar=True, dual_e
         Sparse solver back end (:mod:`granbounds.solve`).
     check_planar : bool
         Run the geometric crossing test on the contacts.
-    dual_exact : bool
+    dual_exact : bool or None
         Solve the polygon network exactly too (``exact_stress`` from the dual, and the
-        duality ``Cfull @ Dfull = I`` checked).  If False, ``exact_stress`` comes from the
-        inverse of the stiffness tensor, which is the same number by duality.
+        duality ``Cfull @ Dfull = I`` checked and reported).  If False, ``exact_stress``
+        comes from the inverse of the exact stiffness tensor, the same number by duality
+        (DESIGN.md section 6, identity 5) at the cost of one factorisation fewer.  None
+        (default): True up to ``DUAL_EXACT_MAX_PARTICLES`` particles.
 
     Returns
     -------
@@ -194,6 +200,8 @@ def analyze(assembly, kn=None, kt=None, solver="auto", check_planar=True, dual_e
     faces = polygons(pruned, check_planar=check_planar)
     times["topology"] = time.perf_counter() - t0
 
+    if dual_exact is None:
+        dual_exact = pruned.n_particles <= DUAL_EXACT_MAX_PARTICLES
     kn_c, kt_c = pruned.contact_stiffness()
     rigid_tangent = bool((kt_c > 0).all())
     refused = {}
@@ -294,8 +302,7 @@ def analyze(assembly, kn=None, kt=None, solver="auto", check_planar=True, dual_e
     if worst > CHAIN_RTOL:
         bad = max(moduli.values(), key=lambda m: m.chain_violation())
         raise BoundChainError(
-            f"the bound chain fails for {bad.loading} by {worst:.3g} (relative): "
-            f"{bad.as_dict()}"
+            f"the bound chain fails for {bad.loading} by {worst:.3g} (relative): {bad.as_dict()}"
         )
     times["total"] = time.perf_counter() - t0
     diagnostics["seconds"] = times
@@ -321,9 +328,6 @@ def analyze(assembly, kn=None, kt=None, solver="auto", check_planar=True, dual_e
 
 def _rel(a, b):
     return float(np.abs(a - b).max() / max(np.abs(b).max(), 1e-300))
-
-
-
 
 
 @dataclass(frozen=True, eq=False)

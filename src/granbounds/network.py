@@ -43,6 +43,14 @@ def contact_matrices(normals, k_normal, k_tangential):
     )
 
 
+def _apply_blocks(blocks, vectors):
+    """``blocks[c] @ vectors[k, c]`` for (M, 2, 2) blocks and (k, M, 2) vectors."""
+    m00, m01 = blocks[:, 0, 0], blocks[:, 0, 1]
+    m10, m11 = blocks[:, 1, 0], blocks[:, 1, 1]
+    v0, v1 = vectors[..., 0], vectors[..., 1]
+    return np.stack([m00 * v0 + m01 * v1, m10 * v0 + m11 * v1], axis=-1)
+
+
 @dataclass(frozen=True, eq=False)
 class Network:
     """A network of 2-vector nodes joined by edges with 2x2 edge matrices.
@@ -93,11 +101,11 @@ class Network:
 
     def uniform_values(self, loadings):
         """(k, M, 2) edge values ``A v_c`` of the uniform field (eqs. 9, 10)."""
-        return np.einsum("kab,cb->kca", loadings, self.vectors)
+        return np.matmul(self.vectors[None], np.swapaxes(loadings, 1, 2))
 
     def rhs(self, loadings):
         """(2 n_nodes, k) right-hand sides ``b = -D^T M (A v)``, one column per loading."""
-        y = np.einsum("cab,kcb->kca", self.matrices, self.uniform_values(loadings))
+        y = self.edge_duals(self.uniform_values(loadings))
         k = len(loadings)
         b = np.zeros((k, self.n_nodes, 2))
         for kk in range(k):
@@ -113,7 +121,7 @@ class Network:
 
     def edge_duals(self, values):
         """(k, M, 2) ``M_c d_c``: contact forces (primal) or relative displacements (dual)."""
-        return np.einsum("cab,kcb->kca", self.matrices, values)
+        return _apply_blocks(self.matrices, values)
 
     def energy_tensor(self, values):
         """``T_ij = (1/A) sum_c d_c(B_i) . M_c . d_c(B_j)`` for the four unit loadings.
@@ -121,24 +129,29 @@ class Network:
         For a trial field this is the quadratic form of its energy density (DESIGN.md
         section 5): ``w = 1/2 e . T . e`` for a loading with flattened components ``e``.
         """
-        return np.einsum("ica,jca->ij", values, self.edge_duals(values)) / self.area
+        k = len(values)
+        return values.reshape(k, -1) @ self.edge_duals(values).reshape(k, -1).T / self.area
 
     def flux_tensor(self, values):
         """(k, 4) ``(1/A) sum_c (M_c d_c) v_c^T`` flattened: the average stress of a primal
         field, or the average strain of a dual field (DESIGN.md section 4)."""
-        return np.einsum("kca,cb->kab", self.edge_duals(values), self.vectors).reshape(
-            len(values), 4
-        ) / self.area
+        flux = np.matmul(np.swapaxes(self.edge_duals(values), 1, 2), self.vectors)
+        return flux.reshape(len(values), 4) / self.area
 
     @cached_property
     def diagonal_blocks(self):
         """(n, 2, 2) blocks ``sum of M_c over the edges of each node`` (self-loops excluded)."""
-        blocks = np.zeros((self.n_nodes, 2, 2))
         loop = self.tail == self.head
-        M = self.matrices[~loop]
-        np.add.at(blocks, self.tail[~loop], M)
-        np.add.at(blocks, self.head[~loop], M)
-        return blocks
+        M = self.matrices[~loop].reshape(-1, 4)
+        ends = np.concatenate([self.tail[~loop], self.head[~loop]])
+        blocks = np.stack(
+            [
+                np.bincount(ends, weights=np.tile(M[:, k], 2), minlength=self.n_nodes)
+                for k in range(4)
+            ],
+            axis=1,
+        )
+        return blocks.reshape(-1, 2, 2)
 
     def local_adjustment(self, rhs):
         """Fluctuations of the local adjustment field (eqs. 21, 24), (k, n, 2).
@@ -163,7 +176,7 @@ class Network:
         inv[regular] /= det[regular, None, None]
         if (~regular).any():
             inv[~regular] = np.linalg.pinv(blocks[~regular], hermitian=True)
-        return np.einsum("nab,knb->kna", inv, b)
+        return _apply_blocks(inv, b)
 
 
 @dataclass(frozen=True)

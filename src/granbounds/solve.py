@@ -46,6 +46,14 @@ def available_methods():
     return out
 
 
+class _Counter:
+    def __init__(self):
+        self.n = 0
+
+    def __call__(self, _xk):
+        self.n += 1
+
+
 class Factor:
     """A factorised SPD matrix ``A`` (n x n): ``solve(B)`` for B of shape (n,) or (n, k).
 
@@ -104,7 +112,10 @@ class Factor:
                 B[0::2, 0] = 1.0
                 B[1::2, 1] = 1.0
                 self._f = pyamg.smoothed_aggregation_solver(
-                    A, B=B[: 2 * nodes], symmetry="symmetric", strength="symmetric",
+                    A,
+                    B=B[: 2 * nodes],
+                    symmetry="symmetric",
+                    strength="symmetric",
                     max_coarse=500,
                 )
                 self._M = self._f.aspreconditioner(cycle="V")
@@ -127,14 +138,19 @@ class Factor:
         else:
             X = np.empty_like(B)
             for k in range(B.shape[1]):
-                its = []
+                counter = _Counter()
                 x, info = spla.cg(
-                    self.A, B[:, k], rtol=self.rtol, atol=0.0, M=self._M, maxiter=5000,
-                    callback=lambda xk: its.append(1),
+                    self.A,
+                    B[:, k],
+                    rtol=self.rtol,
+                    atol=0.0,
+                    M=self._M,
+                    maxiter=5000,
+                    callback=counter,
                 )
                 if info != 0:
                     raise SolverError(f"AMG-preconditioned CG did not converge ({info})")
-                self.iterations.append(len(its))
+                self.iterations.append(counter.n)
                 X[:, k] = x
         X = np.asarray(X)
         return X[:, 0] if single else X

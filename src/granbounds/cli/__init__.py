@@ -43,7 +43,7 @@ def build_parser():
 
     parser.add_argument("--version", action="version", version=f"granbounds {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for name, module in COMMANDS.items():
+    for module in COMMANDS.values():
         try:
             mod = importlib.import_module(f".{module}", __name__)
         except ModuleNotFoundError as exc:
@@ -68,9 +68,7 @@ def main(argv=None):
         return EXIT_INPUT
     except OSError as exc:
         where = f" {exc.filename}" if getattr(exc, "filename", None) else ""
-        print(
-            f"granbounds {args.command}: error:{where} {exc.strerror or exc}", file=sys.stderr
-        )
+        print(f"granbounds {args.command}: error:{where} {exc.strerror or exc}", file=sys.stderr)
         return EXIT_INPUT
     except KeyboardInterrupt:
         print(f"granbounds {args.command}: interrupted", file=sys.stderr)

@@ -35,11 +35,20 @@ def add_parser(sub):
         "--json", metavar="PATH", help="write the results as JSON to PATH ('-': standard output)"
     )
     p.add_argument("--solver", choices=METHODS, default="auto", help="sparse solver back end")
-    p.add_argument(
-        "--no-dual-exact",
+    d = p.add_mutually_exclusive_group()
+    d.add_argument(
+        "--dual-exact",
+        dest="dual_exact",
         action="store_true",
-        help="take exact_stress from the inverse stiffness tensor (duality) instead of "
-        "solving the polygon network",
+        default=None,
+        help="also solve the polygon network exactly and report the duality error "
+        "(default up to 20,000 particles)",
+    )
+    d.add_argument(
+        "--no-dual-exact",
+        dest="dual_exact",
+        action="store_false",
+        help="take exact_stress from the inverse stiffness tensor (duality) instead",
     )
     p.set_defaults(run=run)
 
@@ -82,7 +91,7 @@ def run(args):
     assembly = Assembly.load(args.file)
     has_kn, has_kt = _file_has(args.file, ("kn", "kt"))
     kn, kt = resolve_stiffness(args, assembly, has_kn, has_kt)
-    result = analyze(assembly, kn=kn, kt=kt, solver=args.solver, dual_exact=not args.no_dual_exact)
+    result = analyze(assembly, kn=kn, kt=kt, solver=args.solver, dual_exact=args.dual_exact)
     doc = result.to_json()
     doc["file"] = str(args.file)
     text = json.dumps(doc, indent=2)
@@ -136,6 +145,8 @@ def format_table(result, name=""):
             f"  polygon network:  {du['solver']}, residual {du['residual']:.1e}, "
             f"duality |C D - I| {d['duality_error']:.1e}"
         )
+    if "exact_stress_from" in d:
+        lines.append(f"  exact_stress from the {d['exact_stress_from']}")
     for est, why in result.refused.items():
         lines.append(f"  {est} refused: {why}")
     lines.append(f"  time {d['seconds']['total']:.2f} s")
