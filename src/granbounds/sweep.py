@@ -1,0 +1,609 @@
+"""Sweeps over coordination number Gamma and stiffness ratio lambda (sec. 6, Fig. 5).
+
+A sweep is a grid of *points* ``(Gamma, realisation, lambda)``.  One packing is made per
+``(Gamma, realisation)`` and reused for every lambda (its file is cached in
+``DIR/assemblies/``); each point is one call of :func:`granbounds.moduli.analyze` at
+``kn = 1``, ``kt = lambda`` (one factorisation of the particle network and one of the polygon
+network, reused for the loadings K, G_pure and G_simple).  Every finished point is written
+atomically to ``DIR/points/`` as one JSON file, so an interrupted sweep resumes where it
+stopped; ``DIR/results.csv`` and ``DIR/results.json`` are rebuilt from the point files.
+
+Points run on local worker processes (:class:`concurrent.futures.ProcessPoolExecutor`) or on
+a Dask distributed cluster (``scheduler=ADDRESS`` or a ``distributed.Client``).  Only the
+calling process writes files: workers receive the packing as an argument and return plain
+dicts, so a cluster needs no shared file system.
+
+The paper's grid (sec. 6.1: "nine different isotropic assemblies with average coordination
+numbers Gamma in the range 4-6, and for each ... nine different stiffness ratios lambda in the
+range 0.05-1.0"; the values themselves are not listed) is taken as
+
+* ``PAPER_GAMMAS`` = 4, 4.25, ..., 6 (equal steps of 0.25),
+* ``PAPER_LAMBDAS`` = 0.05, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.8, 1.0 (denser at small lambda,
+  where the moduli change fastest),
+
+at ``N = 50,000`` particles.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import csv
+import io
+import json
+import math
+import multiprocessing
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .assembly import Assembly, atomic_write_text
+from .errors import GranboundsError
+from .moduli import ESTIMATES
+
+PAPER_GAMMAS = (4.0, 4.25, 4.5, 4.75, 5.0, 5.25, 5.5, 5.75, 6.0)
+PAPER_LAMBDAS = (0.05, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.8, 1.0)
+PAPER_N = 50_000
+GAMMA_RANGE = (3.0, 6.0)
+MIN_PARTICLES = 16
+#: how long to try to reach a Dask scheduler given by address
+CONNECT_TIMEOUT = "10s"
+
+#: the moduli of the JSON contract, in table order
+MODULI = ("K", "G_pure", "G_simple", "G")
+#: analysis stages timed by ``analyze`` (``diagnostics["seconds"]``)
+STAGES = (
+    "topology",
+    "primal_assembly",
+    "primal_factor",
+    "primal_solve",
+    "dual_assembly",
+    "dual_factor",
+    "dual_solve",
+    "total",
+)
+
+
+class SweepError(GranboundsError, ValueError):
+    """A sweep's grid or directory is unusable, or some of its points failed."""
+
+
+# --- packings ------------------------------------------------------------------------------
+
+
+GENERATORS = ("auto", "packing", "random_network")
+
+
+def packing_generator(generator="auto"):
+    """Name of the packing generator :func:`make_assembly` uses.
+
+    ``"auto"`` is ``"packing"`` when :func:`granbounds.packing.generate_packing` is
+    importable, else ``"random_network"`` (:func:`granbounds.triangulation.random_network`, a
+    random planar network rather than a packing).
+    """
+    if generator not in GENERATORS:
+        raise SweepError(f"generator must be one of {', '.join(GENERATORS)}, got {generator!r}")
+    if generator != "auto":
+        return generator
+    try:
+        from .packing import generate_packing  # noqa: F401
+    except ImportError:
+        return "random_network"
+    return "packing"
+
+
+def make_assembly(n, gamma, seed=0, cv=None, aspect=1.0, generator="auto"):
+    """One assembly of ``n`` particles with coordination number close to ``gamma``.
+
+    The packing generator :func:`granbounds.packing.generate_packing` when available (or
+    ``generator="packing"``), otherwise the test network
+    :func:`granbounds.triangulation.random_network`.  The generator's name and the
+    generation time are added to ``meta["sweep"]``.
+    """
+    t0 = time.perf_counter()
+    generator = packing_generator(generator)
+    if generator == "packing":
+        from .packing import generate_packing
+
+        kwargs = {} if cv is None else {"cv": cv}
+        assembly = generate_packing(n, gamma, aspect=aspect, seed=seed, progress=False, **kwargs)
+    else:
+        from .triangulation import random_network
+
+        assembly = random_network(n, gamma, seed=seed)
+    meta = dict(assembly.meta)
+    meta["sweep"] = {
+        "generator": generator,
+        "n": int(n),
+        "gamma_target": float(gamma),
+        "seed": int(seed),
+        "seconds": time.perf_counter() - t0,
+    }
+    return Assembly(
+        box=assembly.box,
+        x=assembly.x,
+        r=assembly.r,
+        contacts=assembly.contacts,
+        shift=assembly.shift,
+        normal=assembly.normal,
+        kn=assembly.kn,
+        kt=assembly.kt,
+        meta=meta,
+    )
+
+
+# --- the grid ------------------------------------------------------------------------------
+
+
+def _values(name, values):
+    try:
+        out = [float(v) for v in values]
+    except (TypeError, ValueError):
+        raise SweepError(f"{name} must be numbers, got {values!r}") from None
+    if not out:
+        raise SweepError(f"the {name} grid is empty")
+    for v in out:
+        if not math.isfinite(v):
+            raise SweepError(f"{name} must be finite, got {v}")
+    return tuple(dict.fromkeys(out))  # drop repeats, keep order
+
+
+@dataclass(frozen=True)
+class Grid:
+    """The points of a sweep: every ``gamma`` x ``realisation`` x ``lambda``.
+
+    Packing ``(gamma, realisation)`` uses the seed ``seed + realisation``.
+    """
+
+    gammas: tuple = PAPER_GAMMAS
+    lambdas: tuple = PAPER_LAMBDAS
+    n: int = PAPER_N
+    realisations: int = 1
+    seed: int = 0
+
+    def __post_init__(self):
+        set_ = object.__setattr__
+        gammas = _values("Gamma", self.gammas)
+        lo, hi = GAMMA_RANGE
+        for g in gammas:
+            if not lo <= g <= hi:
+                raise SweepError(f"Gamma must lie in [{lo:g}, {hi:g}], got {g:g}")
+        lambdas = _values("lambda", self.lambdas)
+        for v in lambdas:
+            if v < 0:
+                raise SweepError(f"lambda must be >= 0, got {v:g}")
+        if int(self.n) != self.n or self.n < MIN_PARTICLES:
+            raise SweepError(f"N must be an integer >= {MIN_PARTICLES}, got {self.n}")
+        if int(self.realisations) != self.realisations or self.realisations < 1:
+            raise SweepError(f"realisations must be an integer >= 1, got {self.realisations}")
+        if int(self.seed) != self.seed or self.seed < 0:
+            raise SweepError(f"seed must be an integer >= 0, got {self.seed}")
+        set_(self, "gammas", gammas)
+        set_(self, "lambdas", lambdas)
+        set_(self, "n", int(self.n))
+        set_(self, "realisations", int(self.realisations))
+        set_(self, "seed", int(self.seed))
+
+    @property
+    def packings(self):
+        """``(gamma, realisation, seed)`` of every packing."""
+        return [(g, k, self.seed + k) for g in self.gammas for k in range(self.realisations)]
+
+    @property
+    def n_points(self):
+        return len(self.gammas) * self.realisations * len(self.lambdas)
+
+    def to_dict(self):
+        return {
+            "gammas": list(self.gammas),
+            "lambdas": list(self.lambdas),
+            "n": self.n,
+            "realisations": self.realisations,
+            "seed": self.seed,
+        }
+
+
+def packing_path(out, generator, n, gamma, seed):
+    """Cache file of one packing in ``out/assemblies/``."""
+    return Path(out) / "assemblies" / f"{generator}_N{n}_G{gamma:g}_s{seed}.npz"
+
+
+def point_path(out, generator, n, gamma, seed, lam):
+    """File of one finished point in ``out/points/``."""
+    return Path(out) / "points" / f"{generator}_N{n}_G{gamma:g}_s{seed}_L{lam:g}.json"
+
+
+def prepare_directory(out):
+    """Create ``out``, ``out/assemblies`` and ``out/points`` and check they are writable."""
+    out = Path(out)
+    try:
+        for d in (out, out / "assemblies", out / "points"):
+            d.mkdir(parents=True, exist_ok=True)
+        probe = out / ".write-test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as exc:
+        raise SweepError(f"cannot write to directory {out}: {exc.strerror or exc}") from None
+    return out
+
+
+# --- one point -----------------------------------------------------------------------------
+
+
+def analyze_point(assembly, lam, solver="auto"):
+    """Exact moduli and bounds of ``assembly`` at ``kn = 1``, ``kt = lam`` as a flat dict.
+
+    The record holds the achieved Gamma and solid fraction eta of the analysed (pruned)
+    network, the ``moduli`` block of :meth:`Analysis.to_json`, and the stage times.
+    """
+    from .moduli import analyze
+
+    t0 = time.perf_counter()
+    result = analyze(assembly, kn=1.0, kt=float(lam), solver=solver)
+    doc = result.to_json()
+    return {
+        "lambda": float(lam),
+        "gamma": float(result.coordination_number),
+        "gamma_packing": float(assembly.coordination_number),
+        "eta": float(result.solid_fraction),
+        "n_particles": int(result.n_particles),
+        "n_contacts": int(result.n_contacts),
+        "n_removed": int(result.removed.n_removed),
+        "r_avg": float(np.mean(assembly.r)),
+        "moduli": doc["moduli"],
+        "refused": doc["refused"],
+        "bound_chain": doc["diagnostics"]["bound_chain"],
+        "stage_seconds": {k: float(v) for k, v in doc["diagnostics"]["seconds"].items()},
+        "seconds": time.perf_counter() - t0,
+    }
+
+
+def _point_task(assembly, lam, solver):
+    return analyze_point(assembly, lam, solver)
+
+
+def _packing_task(n, gamma, seed, generator):
+    return make_assembly(n, gamma, seed=seed, generator=generator)
+
+
+# --- execution -----------------------------------------------------------------------------
+
+
+class _Serial(cf.Executor):
+    """Runs every task at once in this process (``workers=0``; tests and debugging)."""
+
+    def submit(self, fn, /, *args, **kwargs):
+        fut = cf.Future()
+        try:
+            fut.set_result(fn(*args, **kwargs))
+        except Exception as exc:  # noqa: BLE001 - handed to the caller through the future
+            fut.set_exception(exc)
+        return fut
+
+
+class _Backend:
+    """An executor plus a way to ship a large object to the workers once."""
+
+    def __init__(self, workers=None, scheduler=None):
+        self.client = None
+        self._own_client = False
+        if scheduler is not None:
+            try:
+                from distributed import Client
+            except ImportError:  # pragma: no cover - dask[distributed] is a dependency
+                raise SweepError("scheduler given but dask.distributed is not installed") from None
+            if isinstance(scheduler, str):
+                try:
+                    self.client = Client(scheduler, timeout=CONNECT_TIMEOUT)
+                except (OSError, TimeoutError, ValueError) as exc:
+                    raise SweepError(
+                        f"cannot connect to the Dask scheduler at {scheduler}: {exc}"
+                    ) from None
+                self._own_client = True
+            else:
+                self.client = scheduler
+            self.executor = self.client.get_executor(pure=False)
+            self.kind = f"dask {self.client.scheduler.address}"
+        elif workers == 0:
+            self.executor = _Serial()
+            self.kind = "serial"
+        else:
+            n = workers or os.cpu_count() or 1
+            self.executor = cf.ProcessPoolExecutor(
+                max_workers=n, mp_context=multiprocessing.get_context("spawn")
+            )
+            self.kind = f"{n} local process(es)"
+
+    def share(self, obj):
+        if self.client is not None:
+            return self.client.scatter(obj, broadcast=False)
+        return obj
+
+    def close(self, cancel=False):
+        if self.client is None:
+            self.executor.shutdown(wait=not cancel, cancel_futures=cancel)
+        elif self._own_client:
+            self.client.close()
+
+
+@dataclass
+class SweepResult:
+    """What a sweep did: the table rows and how many points were computed or reused."""
+
+    grid: Grid
+    out: Path
+    generator: str
+    rows: list
+    n_computed: int
+    n_reused: int
+    n_generated: int
+    seconds: float
+    backend: str
+    errors: list = field(default_factory=list)
+
+    def to_dict(self):
+        return {
+            "grid": self.grid.to_dict(),
+            "generator": self.generator,
+            "n_points": len(self.rows),
+            "n_computed": self.n_computed,
+            "n_reused": self.n_reused,
+            "n_generated": self.n_generated,
+            "seconds": self.seconds,
+            "backend": self.backend,
+        }
+
+
+def run_sweep(
+    grid, out, workers=None, scheduler=None, progress=False, solver="auto", generator="auto"
+):
+    """Run (or resume) a sweep and rebuild ``out/results.csv`` and ``out/results.json``.
+
+    Parameters
+    ----------
+    grid : Grid
+    out : path
+        Output directory (created); packings go to ``out/assemblies/``, points to
+        ``out/points/``.
+    workers : int, optional
+        Local worker processes (default: the number of cores); 0 runs every task in this
+        process.
+    scheduler : str or distributed.Client, optional
+        Run on a Dask cluster instead of local processes.
+    progress : bool
+        Show a tqdm progress bar (with the estimated time left) on standard error.
+    solver : str
+        Sparse solver back end (:mod:`granbounds.solve`).
+    generator : {"auto", "packing", "random_network"}
+        See :func:`make_assembly`; part of the cache and point file names.
+
+    Returns
+    -------
+    SweepResult
+
+    Raises
+    ------
+    SweepError
+        The directory is not writable, or points failed (the others are kept; rerun to retry).
+    """
+    t0 = time.perf_counter()
+    out = prepare_directory(out)
+    generator = packing_generator(generator)
+    todo = {}  # packing -> missing lambdas
+    for g, k, s in grid.packings:
+        missing = [
+            lam
+            for lam in grid.lambdas
+            if not point_path(out, generator, grid.n, g, s, lam).exists()
+        ]
+        if missing:
+            todo[(g, k, s)] = missing
+    n_generated = n_computed = 0
+    errors = []
+    backend = "none (every point already computed)"
+    if todo:
+        n_generated, n_computed, errors, backend = _execute(
+            grid, out, generator, todo, workers, scheduler, progress, solver
+        )
+    rows = collect(grid, out, generator)
+    write_tables(rows, out, grid, generator)
+    result = SweepResult(
+        grid=grid,
+        out=out,
+        generator=generator,
+        rows=rows,
+        n_computed=n_computed,
+        n_reused=grid.n_points - sum(len(v) for v in todo.values()),
+        n_generated=n_generated,
+        seconds=time.perf_counter() - t0,
+        backend=backend,
+        errors=errors,
+    )
+    if errors:
+        what, key, exc = errors[0]
+        raise SweepError(
+            f"{len(errors)} task(s) of the sweep failed, first: {what} Gamma={key[0]:g} "
+            f"seed={key[2]}: {type(exc).__name__}: {exc} (finished points are kept; rerun to "
+            "retry the rest)"
+        )
+    return result
+
+
+def _execute(grid, out, generator, todo, workers, scheduler, progress, solver):
+    """Generate missing packings and compute missing points; write each as it finishes."""
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        n_gen = sum(not packing_path(out, generator, grid.n, g, s).exists() for g, _, s in todo)
+        bar = tqdm(
+            total=n_gen + sum(len(v) for v in todo.values()),
+            desc="sweep (packings + points)",
+            unit="task",
+            dynamic_ncols=True,
+        )
+    backend = _Backend(workers, scheduler)
+    pending = {}  # future -> ("packing", key) or ("point", key, lam, assembly)
+    errors = []
+    counts = {"packing": 0, "point": 0}
+
+    def submit(tag, fn, *args):
+        fut = backend.executor.submit(fn, *args)
+        if backend.kind == "serial":
+            finish(fut, tag)  # done already: write it before the next task runs
+        else:
+            pending[fut] = tag
+
+    def submit_points(key, assembly):
+        shared = backend.share(assembly)
+        for lam in todo[key]:
+            submit(("point", key, lam, assembly), _point_task, shared, lam, solver)
+
+    def finish(fut, tag):
+        what, key, *rest = tag
+        g, _, s = key
+        exc = fut.exception()
+        if exc is not None:
+            errors.append((what, key, exc))
+        elif what == "packing":
+            assembly = fut.result()
+            assembly.save(packing_path(out, generator, grid.n, g, s))
+            counts["packing"] += 1
+        else:
+            lam, assembly = rest
+            record = fut.result()
+            record.update(
+                gamma_target=g,
+                n=grid.n,
+                seed=s,
+                generator=generator,
+                seconds_generation=assembly.meta.get("sweep", {}).get("seconds"),
+            )
+            atomic_write_text(
+                point_path(out, generator, grid.n, g, s, lam),
+                json.dumps(record, indent=1, sort_keys=True) + "\n",
+            )
+            counts["point"] += 1
+        if bar is not None:
+            bar.update(1)
+        if exc is None and what == "packing":
+            submit_points(key, assembly)
+
+    try:
+        for key in todo:
+            g, _, s = key
+            path = packing_path(out, generator, grid.n, g, s)
+            if path.exists():
+                submit_points(key, Assembly.load(path))
+            else:
+                submit(("packing", key), _packing_task, grid.n, g, s, generator)
+        while pending:
+            done, _ = cf.wait(list(pending), return_when=cf.FIRST_COMPLETED)
+            for fut in done:
+                finish(fut, pending.pop(fut))
+    except BaseException:
+        backend.close(cancel=True)
+        raise
+    finally:
+        if bar is not None:
+            bar.close()
+    backend.close()
+    return counts["packing"], counts["point"], errors, backend.kind
+
+
+# --- tables --------------------------------------------------------------------------------
+
+#: leading columns of the table, in order
+COLUMNS = (
+    "gamma_target",
+    "gamma",
+    "gamma_packing",
+    "eta",
+    "n",
+    "n_particles",
+    "n_contacts",
+    "n_removed",
+    "lambda",
+    "seed",
+    "realisation",
+    "generator",
+    "r_avg",
+    "seconds",
+    "seconds_generation",
+)
+
+
+def estimate_columns():
+    """``<modulus>_<estimate>`` for every modulus and estimate of the JSON contract."""
+    return [f"{m}_{e}" for m in MODULI for e in ESTIMATES]
+
+
+def collect(grid, out, generator="auto"):
+    """The records of every finished point of ``grid`` in ``out/points/`` (grid order)."""
+    generator = packing_generator(generator)
+    rows = []
+    for g, k, s in grid.packings:
+        for lam in grid.lambdas:
+            path = point_path(out, generator, grid.n, g, s, lam)
+            if not path.exists():
+                continue
+            try:
+                record = json.loads(path.read_text())
+            except (OSError, ValueError) as exc:
+                raise SweepError(f"{path}: unreadable point file ({exc})") from None
+            record["realisation"] = k
+            rows.append(record)
+    return rows
+
+
+def flat_row(record):
+    """One table row: the leading columns, every estimate, then the stage times."""
+    row = {c: record.get(c) for c in COLUMNS}
+    for m in MODULI:
+        for e in ESTIMATES:
+            row[f"{m}_{e}"] = record["moduli"].get(m, {}).get(e)
+    for st in STAGES:
+        row[f"seconds_{st}"] = record.get("stage_seconds", {}).get(st)
+    return row
+
+
+def table_csv(rows):
+    """The tidy table (one row per point) as CSV text."""
+    buf = io.StringIO()
+    names = list(COLUMNS) + estimate_columns() + [f"seconds_{s}" for s in STAGES]
+    w = csv.DictWriter(buf, fieldnames=names, lineterminator="\n")
+    w.writeheader()
+    for r in rows:
+        flat = flat_row(r)
+        w.writerow(
+            {
+                k: ("" if v is None else repr(v) if isinstance(v, float) else v)
+                for k, v in flat.items()
+            }
+        )
+    return buf.getvalue()
+
+
+def results_document(rows, grid, generator, extra=None):
+    """The ``results.json`` document: parameters and every point with its ``moduli`` block."""
+    doc = {
+        "grid": grid.to_dict(),
+        "generator": generator,
+        "columns": list(COLUMNS) + estimate_columns(),
+        "points": rows,
+    }
+    if extra:
+        doc.update(extra)
+    return doc
+
+
+def write_tables(rows, out, grid, generator, extra=None):
+    """Write ``out/results.csv`` and ``out/results.json`` atomically."""
+    out = Path(out)
+    atomic_write_text(out / "results.csv", table_csv(rows))
+    atomic_write_text(
+        out / "results.json",
+        json.dumps(results_document(rows, grid, generator, extra), indent=1) + "\n",
+    )
