@@ -1,0 +1,290 @@
+"""Shared builders of small test assemblies and a CLI runner."""
+
+from __future__ import annotations
+
+import os
+import sys
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, os.path.dirname(__file__))  # tests/reference.py
+
+import granbounds as gb  # noqa: E402
+
+
+def extend(assembly, x=(), r=(), contacts=(), shift=(), kn=None, kt=None):
+    """A copy of ``assembly`` with particles and contacts appended (scalar stiffness kept)."""
+    x = np.asarray(x, float).reshape(-1, 2)
+    r = np.asarray(r, float).reshape(-1)
+    contacts = np.asarray(contacts, np.int64).reshape(-1, 2)
+    shift = np.asarray(shift, np.int64).reshape(-1, 2)
+    return gb.Assembly(
+        box=assembly.box,
+        x=np.concatenate([assembly.x, x]),
+        r=np.concatenate([assembly.r, r]),
+        contacts=np.concatenate([assembly.contacts, contacts]),
+        shift=np.concatenate([assembly.shift, shift]),
+        kn=assembly.kn if kn is None else kn,
+        kt=assembly.kt if kt is None else kt,
+    )
+
+
+def triangular_with_dangling(kt=0.5):
+    """Triangular lattice 4 x 2 (16 particles) plus particle 16 at the centroid of the
+    triangle (0, 0), (1, 0), (1/2, sqrt(3)/2), bonded to particle 0 only (degree one)."""
+    lat = gb.triangular_lattice(4, 2, kt=kt)
+    h = np.sqrt(3.0) / 2
+    assert np.allclose(lat.x[0], [0.0, 0.0])
+    return extend(lat, x=[[0.5, h / 3]], r=[0.1], contacts=[[0, lat.n_particles]], shift=[[0, 0]])
+
+
+def square_with_rattler_and_cluster(kt=0.5):
+    """Square lattice 4 x 4 (16 particles, 32 contacts) plus a rattler (particle 16, no
+    contact) and a detached two-particle cluster (particles 17, 18, contact 32) inside the
+    unit square at the origin."""
+    lat = gb.square_lattice(4, 4, kt=kt)
+    n = lat.n_particles
+    return extend(
+        lat,
+        x=[[2.5, 2.5], [0.35, 0.5], [0.65, 0.5]],
+        r=[0.1, 0.1, 0.1],
+        contacts=[[n + 1, n + 2]],
+        shift=[[0, 0]],
+    )
+
+
+def arrays_of(assembly, **changes):
+    """The ``.npz`` arrays of an assembly with some replaced (None removes an array)."""
+    arrays = assembly.to_arrays()
+    for k, v in changes.items():
+        if v is None:
+            arrays.pop(k, None)
+        else:
+            arrays[k] = v
+    return arrays
+
+
+def write_npz(path, arrays):
+    np.savez(path, **arrays)
+    return str(path)
+
+
+@pytest.fixture
+def run_cli(capsys):
+    """Run ``granbounds.cli.main(argv)``; returns (exit code, stdout, stderr)."""
+    from granbounds.cli import main
+
+    def run(*argv):
+        capsys.readouterr()
+        code = main([str(a) for a in argv])
+        out, err = capsys.readouterr()
+        return code, out, err
+
+    return run
+
+
+# -- bad input files (shared by the library and the CLI tests)
+def _lattice_arrays(**changes):
+    return arrays_of(gb.square_lattice(4, 4), **changes)
+
+
+def _crossing_arrays():
+    a = gb.square_lattice(4, 4)  # particles 0=(0,0), 1=(0,1), 4=(1,0), 5=(1,1)
+    return arrays_of(
+        a,
+        contacts=np.concatenate([a.contacts, [[0, 5], [1, 4]]]),
+        shift=np.concatenate([a.shift, [[0, 0], [0, 0]]]),
+    )
+
+
+def _chain_arrays(n=6):
+    """A ring of particles winding once around x: connected, spans x but not y."""
+    ring = np.arange(n)
+    return {
+        "box": np.array([float(n), 2.0]),
+        "x": np.stack([ring + 0.5, np.full(n, 1.0)], 1),
+        "r": np.full(n, 0.4),
+        "contacts": np.stack([ring, (ring + 1) % n], 1),
+        "shift": np.stack([ring == n - 1, 0 * ring], 1).astype(np.int64),
+    }
+
+
+def _with(arrays, name, index, value):
+    a = np.array(arrays[name])
+    a[index] = value
+    arrays[name] = a
+    return arrays
+
+
+def _duplicate(reverse):
+    a = gb.square_lattice(4, 4)
+    c, s = a.contacts[7], a.shift[7]
+    extra_c, extra_s = (c[::-1], -s) if reverse else (c, s)
+    return arrays_of(
+        a,
+        contacts=np.concatenate([a.contacts, [extra_c]]),
+        shift=np.concatenate([a.shift, [extra_s]]),
+    )
+
+
+# (id, builder of the .npz arrays, exception class name, fragments the message must contain):
+# Assembly.load raises for BAD_ARRAYS; the files of BAD_TOPOLOGY load and analyze raises
+BAD_ARRAYS = [
+    ("missing-x", lambda: _lattice_arrays(x=None), "AssemblyFileError", ["missing array 'x'"]),
+    (
+        "missing-box",
+        lambda: _lattice_arrays(box=None),
+        "AssemblyFileError",
+        ["missing array 'box'"],
+    ),
+    ("missing-r", lambda: _lattice_arrays(r=None), "AssemblyFileError", ["missing array 'r'"]),
+    (
+        "missing-contacts",
+        lambda: _lattice_arrays(contacts=None),
+        "AssemblyFileError",
+        ["missing array 'contacts'"],
+    ),
+    (
+        "missing-shift",
+        lambda: _lattice_arrays(shift=None),
+        "AssemblyFileError",
+        ["missing array 'shift'"],
+    ),
+    (
+        "x-shape",
+        lambda: _lattice_arrays(x=np.zeros((16, 3))),
+        "AssemblyError",
+        ["'x'", "(N, 2)", "(16, 3)"],
+    ),
+    ("r-shape", lambda: _lattice_arrays(r=np.full(15, 0.5)), "AssemblyError", ["'r'", "(15,)"]),
+    (
+        "box-shape",
+        lambda: _lattice_arrays(box=np.array([4.0, 4.0, 1.0])),
+        "AssemblyError",
+        ["'box'", "(3,)"],
+    ),
+    (
+        "contacts-shape",
+        lambda: _lattice_arrays(contacts=np.zeros((32, 3), np.int64)),
+        "AssemblyError",
+        ["'contacts'", "(32, 3)"],
+    ),
+    (
+        "shift-shape",
+        lambda: _lattice_arrays(shift=np.zeros((31, 2), np.int64)),
+        "AssemblyError",
+        ["'shift'", "(31, 2)"],
+    ),
+    (
+        "x-dtype",
+        lambda: _lattice_arrays(x=np.full((16, 2), "a")),
+        "AssemblyError",
+        ["'x'", "real numbers"],
+    ),
+    (
+        "contacts-dtype",
+        lambda: _lattice_arrays(contacts=gb.square_lattice(4, 4).contacts.astype(float)),
+        "AssemblyError",
+        ["'contacts'", "integers", "float64"],
+    ),
+    (
+        "shift-dtype",
+        lambda: _lattice_arrays(shift=gb.square_lattice(4, 4).shift + 0.5),
+        "AssemblyError",
+        ["'shift'", "integers"],
+    ),
+    (
+        "x-nan",
+        lambda: _with(_lattice_arrays(), "x", (3, 1), np.nan),
+        "AssemblyError",
+        ["'x'", "non-finite", "(3, 1)"],
+    ),
+    (
+        "r-inf",
+        lambda: _with(_lattice_arrays(), "r", 5, np.inf),
+        "AssemblyError",
+        ["'r'", "non-finite", "(5,)"],
+    ),
+    (
+        "box-nan",
+        lambda: _with(_lattice_arrays(), "box", 1, np.nan),
+        "AssemblyError",
+        ["'box'", "non-finite"],
+    ),
+    (
+        "r-zero",
+        lambda: _with(_lattice_arrays(), "r", 4, 0.0),
+        "AssemblyError",
+        ["'r'", "> 0", "particle 4"],
+    ),
+    (
+        "r-negative",
+        lambda: _with(_lattice_arrays(), "r", 2, -0.1),
+        "AssemblyError",
+        ["'r'", "> 0", "particle 2"],
+    ),
+    (
+        "box-zero",
+        lambda: _with(_lattice_arrays(), "box", 0, 0.0),
+        "AssemblyError",
+        ["'box'", "> 0"],
+    ),
+    (
+        "box-negative",
+        lambda: _with(_lattice_arrays(), "box", 1, -4.0),
+        "AssemblyError",
+        ["'box'", "> 0"],
+    ),
+    (
+        "index-too-large",
+        lambda: _with(_lattice_arrays(), "contacts", (5, 1), 16),
+        "AssemblyError",
+        ["index 16", "contact 5", "out of range", "16 particles"],
+    ),
+    (
+        "index-negative",
+        lambda: _with(_lattice_arrays(), "contacts", (9, 0), -1),
+        "AssemblyError",
+        ["index -1", "contact 9", "out of range"],
+    ),
+    (
+        "self-bond",
+        lambda: _with(_with(_lattice_arrays(), "contacts", 3, [6, 6]), "shift", 3, [0, 0]),
+        "AssemblyError",
+        ["contact 3", "particle 6", "itself"],
+    ),
+    ("duplicate", lambda: _duplicate(False), "AssemblyError", ["contacts 7 and 32", "same bond"]),
+    (
+        "duplicate-reversed",
+        lambda: _duplicate(True),
+        "AssemblyError",
+        ["contacts 7 and 32", "same bond"],
+    ),
+    ("kn-zero", lambda: _lattice_arrays(kn=np.array(0.0)), "AssemblyError", ["'kn'", "> 0"]),
+    ("kn-negative", lambda: _lattice_arrays(kn=np.array(-1.0)), "AssemblyError", ["'kn'", "> 0"]),
+    (
+        "kn-per-contact-zero",
+        lambda: _lattice_arrays(kn=np.where(np.arange(32) == 11, 0.0, 1.0)),
+        "AssemblyError",
+        ["'kn'", "> 0", "contact 11"],
+    ),
+    ("kt-negative", lambda: _lattice_arrays(kt=np.array(-0.5)), "AssemblyError", ["'kt'", ">= 0"]),
+    (
+        "kn-nan",
+        lambda: _lattice_arrays(kn=np.array(np.nan)),
+        "AssemblyError",
+        ["'kn'", "non-finite"],
+    ),
+    (
+        "meta-bad-json",
+        lambda: _lattice_arrays(meta=np.array("{oops")),
+        "AssemblyError",
+        ["'meta'", "JSON"],
+    ),
+]
+
+BAD_TOPOLOGY = [
+    ("crossing", _crossing_arrays, "TopologyError", ["cross"]),
+    ("not-spanning", _chain_arrays, "TopologyError", ["span"]),
+]

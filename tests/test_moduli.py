@@ -1,0 +1,421 @@
+"""Moduli and bounds (DESIGN.md sections 4-6): closed forms on lattices, the bound chain,
+duality, Loewner order of the trial tensors, kt = 0, degree-one particles and rattlers."""
+
+import numpy as np
+import pytest
+import reference as ref
+from conftest import extend, square_with_rattler_and_cluster, triangular_with_dangling
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+import granbounds as gb
+from granbounds.errors import FloppyNetworkError
+from granbounds.moduli import ESTIMATES, LOADINGS, particle_network, polygon_network
+
+SQ3 = np.sqrt(3.0)
+CHAIN_ORDER = ESTIMATES[::-1]  # uniform_stress <= ... <= uniform_strain
+
+
+def assert_chain(analysis, rtol=1e-9):
+    for name, est in analysis.moduli.items():
+        values = [getattr(est, k) for k in CHAIN_ORDER]
+        values = [v for v in values if v is not None]
+        assert all(np.isfinite(values)), (name, values)
+        for lo, hi in zip(values[:-1], values[1:], strict=False):
+            assert lo <= hi * (1 + rtol), (name, est.as_dict())
+
+
+def modulus(analysis, loading, estimate):
+    return getattr(analysis.moduli[loading], estimate)
+
+
+def close(a, b, rtol=1e-12):
+    return abs(a - b) <= rtol * abs(b)
+
+
+# -- lattices: closed forms
+# Uniform strain (eq. 9) gives, for the flattened unit loading e = E,
+#   modulus = e.C.e / 4 = (1 / 4A) sum_c |l_c|^2 [kn (n.E.n)^2 + kt (t.E.n)^2].
+# K (E = I): n.E.n = 1, t.E.n = 0.  G_pure (E = diag(1,-1)): n.E.n = cos 2t, t.E.n = -sin 2t.
+# G_simple (E = [[0,1],[1,0]]): n.E.n = sin 2t, t.E.n = cos 2t  (t = angle of n).
+#
+# Square lattice, spacing s: M = 2N, A = N s^2, bonds at t = 0 and 90 degrees:
+#   K = kn/2, G_pure = kn/2 (cos^2 2t = 1), G_simple = kt/2 (cos^2 2t = 1 in the t-term);
+#   with m = M/A = 2/s^2, <l^2> = s^2: m kn <l^2>/4 = kn/2 = K and
+#   m (kn+kt) <l^2>/8 = (kn+kt)/4 = (G_pure + G_simple)/2.
+# Triangular lattice, spacing s: M = 3N, A = N (sqrt3/2) s^2, m = 2 sqrt3/s^2, bonds at
+#   0, 60, 120 degrees: cos^2 2t and sin^2 2t average to 1/2 over them, so
+#   K = m kn s^2/4 = sqrt3/2 kn and G_pure = G_simple = m (kn+kt) s^2/8 = sqrt3/4 (kn+kt).
+# Both are Bravais lattices: every particle is a centre of inversion symmetry, so the forces
+# of the uniform field balance and the uniform strain is the exact field.
+
+
+def square_closed_form(kn, kt):
+    s = 1.0  # the moduli do not depend on the spacing
+    m, l2 = 2.0 / s**2, s**2
+    return {
+        "K": m * kn * l2 / 4,
+        "G_pure": kn / 2,
+        "G_simple": kt / 2,
+        "G": m * (kn + kt) * l2 / 8,
+    }
+
+
+def triangular_closed_form(kn, kt):
+    s = 1.0
+    m, l2 = 2.0 * SQ3 / s**2, s**2
+    g = m * (kn + kt) * l2 / 8
+    return {"K": m * kn * l2 / 4, "G_pure": g, "G_simple": g, "G": g}
+
+
+LATTICE_PARAMS = [(4, 4, 1.0, 1.0, 0.5), (5, 3, 0.7, 2.3, 0.1), (3, 6, 1.9, 0.4, 1.7)]
+
+
+@pytest.mark.parametrize("nx, ny, spacing, kn, kt", LATTICE_PARAMS)
+def test_square_lattice_closed_form(nx, ny, spacing, kn, kt):
+    an = gb.analyze(gb.square_lattice(nx, ny, spacing=spacing, kn=kn, kt=kt))
+    expected = square_closed_form(kn, kt)
+    assert np.isclose(expected["K"], kn / 2) and np.isclose(expected["G"], (kn + kt) / 4)
+    for loading, value in expected.items():
+        # uniform strain is exact; so is uniform stress: the dual of the square lattice is
+        # the square lattice of face centres (h_c = l_c), also Bravais
+        for est in ESTIMATES:
+            assert close(modulus(an, loading, est), value), (loading, est)
+
+
+@pytest.mark.parametrize("nx, ny, spacing, kn, kt", LATTICE_PARAMS)
+def test_triangular_lattice_closed_form(nx, ny, spacing, kn, kt):
+    an = gb.analyze(gb.triangular_lattice(nx, ny, spacing=spacing, kn=kn, kt=kt))
+    expected = triangular_closed_form(kn, kt)
+    assert np.isclose(expected["K"], SQ3 / 2 * kn) and np.isclose(
+        expected["G"], SQ3 / 4 * (kn + kt)
+    )
+    for loading, value in expected.items():
+        for est in ("uniform_strain", "local_upper", "exact_strain", "exact_stress"):
+            assert close(modulus(an, loading, est), value), (loading, est)
+    # the dual (honeycomb of triangle centres) is not Bravais: the shear lower bounds are
+    # strictly below the exact value, while the bulk is exact from both sides
+    assert modulus(an, "G", "uniform_stress") < expected["G"] * (1 - 1e-3)
+    assert close(modulus(an, "K", "uniform_stress"), expected["K"], rtol=1e-11)
+    assert_chain(an)
+
+
+# Honeycomb lattice, bond length a: M = 3N/2, A = N (3 sqrt3/4) a^2, m = 2/(sqrt3 a^2).
+# Its polygon network is the triangular lattice of hexagon centres (spacing sqrt3 a), with
+# h_c parallel to n_c and |h_c|^2 = 3 a^2: a Bravais lattice, so the uniform force-potential
+# field is compatible (every polygon is an inversion centre) and uniform stress is exact.
+# Uniform stress (eq. 10) gives e.D.e = (1/A) sum_c |h_c|^2 [(n.S.n)^2/kn + (t.S.n)^2/kt]:
+#   K = 1/(m <h^2>/kn) = kn/(2 sqrt3);
+#   G = 1/(m <h^2> (1/kn + 1/kt)/2) = kn kt / (sqrt3 (kn + kt))   (bond angles 90, 210, 330).
+# The primal is not Bravais: uniform strain is exact for K only (three-fold symmetric nodes),
+#   K = m kn a^2/4 = kn/(2 sqrt3), G_uniform_strain = m (kn + kt) a^2/8 = (kn + kt)/(4 sqrt3).
+@pytest.mark.parametrize("nx, ny, spacing, kn, kt", LATTICE_PARAMS)
+def test_honeycomb_lattice_closed_form(nx, ny, spacing, kn, kt):
+    an = gb.analyze(gb.honeycomb_lattice(nx, ny, spacing=spacing, kn=kn, kt=kt))
+    m, h2, l2 = 2 / (SQ3 * spacing**2), 3 * spacing**2, spacing**2
+    K = kn / (m * h2)
+    G = 2 / (m * h2 * (1 / kn + 1 / kt))
+    assert np.isclose(K, kn / (2 * SQ3)) and np.isclose(G, kn * kt / (SQ3 * (kn + kt)))
+    for est in ESTIMATES:
+        assert close(modulus(an, "K", est), K), est
+    for loading in ("G_pure", "G_simple", "G"):
+        for est in ("exact_strain", "exact_stress", "local_lower", "uniform_stress"):
+            assert close(modulus(an, loading, est), G), (loading, est)
+        assert close(modulus(an, loading, "uniform_strain"), m * (kn + kt) * l2 / 8)
+        assert modulus(an, loading, "uniform_strain") > G * (1 + 1e-3)
+    assert_chain(an)
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="bug: faces.polygons sets g_c = 0 for contacts with the same face on both sides "
+    "in a thin cell (square_lattice(1, 3)), so the lower bounds are wrong and analyze raises "
+    "BoundChainError",
+)
+def test_thin_cell_lattice_moduli():
+    # square lattice one particle wide: every particle is bonded to its own image along x
+    an = gb.analyze(gb.square_lattice(1, 3, kn=1.0, kt=0.5))
+    for name, value in square_closed_form(1.0, 0.5).items():
+        for est in ESTIMATES:
+            assert close(modulus(an, name, est), value), (name, est)
+
+
+# -- uniform-strain formulas on any assembly
+# K needs no isotropy: n.I.n = 1 and t.I.n = 0 for every contact, so K_us = m kn <l^2>/4
+# exactly.  For G = (G_pure + G_simple)/2, cos^2 2t + sin^2 2t = 1 in both terms, so
+# G_us = m (kn + kt) <l^2>/8 exactly as well; only G_pure and G_simple separately need isotropy.
+@pytest.mark.parametrize("n, gamma, seed", [(50, 4.0, 1), (150, 5.5, 2), (300, 3.8, 3)])
+def test_uniform_strain_formulas_exact_for_k_and_mean_g(n, gamma, seed):
+    rng = np.random.default_rng(seed)
+    kn, kt = rng.uniform(0.2, 3.0), rng.uniform(0.0, 2.0)
+    a = gb.random_network(n, gamma, seed=seed)
+    an = gb.analyze(a, kn=kn, kt=kt)
+    l = ref.branch_vectors(a)
+    m, l2 = a.n_contacts / a.area, float(np.mean((l**2).sum(axis=1)))
+    assert close(modulus(an, "K", "uniform_strain"), m * kn * l2 / 4)
+    assert close(modulus(an, "G", "uniform_strain"), m * (kn + kt) * l2 / 8)
+    # and they are only statistical for the two shears separately
+    assert not close(modulus(an, "G_pure", "uniform_strain"), m * (kn + kt) * l2 / 8, rtol=1e-6)
+
+
+def test_uniform_estimates_match_loop_formulas():
+    # eqs. 9 and 10 evaluated contact by contact with the reference polygon vectors
+    a = gb.random_network(80, 4.7, seed=21)
+    rng = np.random.default_rng(0)
+    kn = rng.uniform(0.5, 2.0, a.n_contacts)
+    kt = rng.uniform(0.1, 1.0, a.n_contacts)
+    an = gb.analyze(a, kn=kn, kt=kt)
+    l = ref.branch_vectors(a)
+    h = ref.face_geometry(a)["h"]
+    for name, e in LOADINGS.items():
+        E = e.reshape(2, 2)
+        w_strain, w_stress = 0.0, 0.0
+        for c in range(a.n_contacts):
+            n = l[c] / np.hypot(*l[c])
+            S = ref.contact_matrix(n, kn[c], kt[c])
+            C = ref.contact_matrix(n, 1 / kn[c], 1 / kt[c])
+            w_strain += (E @ l[c]) @ S @ (E @ l[c])
+            w_stress += (E @ h[c]) @ C @ (E @ h[c])
+        assert close(modulus(an, name, "uniform_strain"), w_strain / a.area / 4, rtol=1e-11)
+        assert close(modulus(an, name, "uniform_stress"), a.area / w_stress, rtol=1e-11)
+
+
+# -- exact fields: equilibrium and compatibility
+@pytest.mark.parametrize("loading", ["K", "G_pure", "G_simple", [[0.3, -1.1], [0.4, 0.8]]])
+def test_exact_fields_equilibrated_and_compatible(loading):
+    a = gb.random_network(120, 4.4, seed=5, kt=0.3)
+    primal = gb.solve_fields(a, loading, network="particles")
+    f = primal.duals["exact"]
+    scale = np.abs(f).max()
+    assert np.abs(ref.particle_force_sums(primal.assembly, f)).max() < 1e-9 * scale
+    # the uniform strain field is not in equilibrium on a random network (the check bites)
+    assert (
+        np.abs(ref.particle_force_sums(primal.assembly, primal.duals["uniform"])).max()
+        > 1e-3 * scale
+    )
+    dual = gb.solve_fields(a, loading, network="polygons")
+    delta = dual.duals["exact"]
+    walks, _ = ref.face_walks(dual.assembly)
+
+    def worst_gap(d):
+        gaps = [np.abs(sum(d[h // 2] * (1 if h % 2 == 0 else -1) for h in w)).max() for w in walks]
+        return max(gaps)
+
+    assert worst_gap(delta) < 1e-9 * np.abs(delta).max()
+    assert worst_gap(dual.duals["uniform"]) > 1e-3 * np.abs(delta).max()
+
+
+# -- chain, duality, Loewner
+def loewner_and_duality(an, rtol=1e-9):
+    C = an.stiffness_tensor
+    D = an.compliance_tensor
+    scale = np.abs(C).max()
+    assert np.abs(C - C.T).max() <= 1e-12 * scale
+    np.testing.assert_allclose(C @ D, np.eye(4), rtol=0, atol=1e-10)
+    for est in ("uniform_strain", "local_upper"):
+        gap = np.linalg.eigvalsh(an.trial_tensors[est] - C)
+        assert gap.min() >= -rtol * scale, est
+    for est in ("uniform_stress", "local_lower"):
+        gap = np.linalg.eigvalsh(C - np.linalg.inv(an.trial_tensors[est]))
+        assert gap.min() >= -rtol * scale, est
+    # the local adjustment tensors sit inside the uniform ones
+    gap = np.linalg.eigvalsh(an.trial_tensors["uniform_strain"] - an.trial_tensors["local_upper"])
+    assert gap.min() >= -rtol * scale
+    gap = np.linalg.eigvalsh(an.trial_tensors["uniform_stress"] - an.trial_tensors["local_lower"])
+    assert gap.min() >= -rtol * np.abs(D).max()
+
+
+def test_trial_tensors_give_the_moduli():
+    an = gb.analyze(gb.random_network(100, 4.2, seed=6))
+    for name, e in LOADINGS.items():
+        for est in ("uniform_strain", "local_upper"):
+            assert close(modulus(an, name, est), e @ an.trial_tensors[est] @ e / 4)
+        for est in ("uniform_stress", "local_lower"):
+            assert close(modulus(an, name, est), 1 / (e @ an.trial_tensors[est] @ e))
+        assert close(modulus(an, name, "exact_strain"), e @ an.stiffness_tensor @ e / 4, 1e-10)
+        assert close(modulus(an, name, "exact_stress"), 1 / (e @ an.compliance_tensor @ e), 1e-10)
+        # certified two-sided bounds on the strain-controlled modulus (DESIGN.md section 5)
+        lo = e @ np.linalg.inv(an.trial_tensors["local_lower"]) @ e / 4
+        assert lo <= modulus(an, name, "exact_strain") * (1 + 1e-12)
+
+
+@pytest.mark.parametrize(
+    "make",
+    [
+        lambda: gb.random_network(200, 4.5, seed=1),
+        lambda: gb.random_network(300, 3.6, seed=2, kn=3.0, kt=0.05),
+        lambda: gb.random_network(100, 6.0, seed=3, kt=2.0),
+        triangular_with_dangling,
+        lambda: gb.honeycomb_lattice(3, 2),
+    ],
+)
+def test_chain_duality_loewner(make):
+    an = gb.analyze(make())
+    assert_chain(an)
+    loewner_and_duality(an)
+    assert an.diagnostics["bound_chain"]["holds"]
+
+
+def test_dual_exact_off_uses_duality():
+    a = gb.random_network(150, 4.8, seed=8)
+    full = gb.analyze(a)
+    quick = gb.analyze(a, dual_exact=False)
+    for name in full.moduli:
+        assert close(
+            modulus(quick, name, "exact_stress"), modulus(full, name, "exact_stress"), 1e-9
+        )
+
+
+@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    n=st.integers(20, 400),
+    gamma=st.floats(3.5, 6.0),
+    seed=st.integers(0, 2**31 - 1),
+    kn=st.floats(0.05, 20.0),
+    lam=st.floats(0.01, 3.0),
+)
+def test_property_random_networks(n, gamma, seed, kn, lam):
+    a = gb.random_network(n, gamma, seed=seed, kn=kn, kt=lam * kn)
+    an = gb.analyze(a)
+    assert an.n_particles == n and an.n_contacts == a.n_contacts
+    assert an.n_particles - an.n_contacts + an.n_polygons == 0
+    assert_chain(an)
+    loewner_and_duality(an)
+    faces = gb.polygons(a)
+    for net in (particle_network(a), polygon_network(a, faces)):
+        K = net.operator
+        scale = abs(K).sum(axis=1).max()
+        assert abs(K - K.T).max() <= 1e-14 * scale
+        null = np.zeros((K.shape[0], 2))
+        null[0::2, 0] = 1.0
+        null[1::2, 1] = 1.0
+        assert np.abs(K @ null).max() <= 1e-13 * scale
+        if K.shape[0] <= 300:
+            w = np.linalg.eigvalsh(K.toarray())
+            assert w.min() >= -1e-12 * scale
+            assert (w < 1e-10 * scale).sum() == 2  # only the translations
+        else:
+            # with the translations in the null space, a Cholesky factor of the operator
+            # with node 0 pinned proves K positive semi-definite with nullity exactly two
+            np.linalg.cholesky(K[2:, 2:].toarray())
+
+
+# -- degree-one particles, rattlers, clusters
+def test_degree_one_particle_kept_and_carries_no_load():
+    a = triangular_with_dangling(kt=0.5)
+    an = gb.analyze(a)
+    assert an.n_particles == 17 and an.n_contacts == a.n_contacts
+    assert an.removed.n_removed == 0
+    assert an.diagnostics["dangling_contacts"] == 1
+    assert an.diagnostics["degree_one_particles"] == 1
+    assert_chain(an)
+    # the exact moduli are those of the lattice (the dangling contact carries no force),
+    # but the dangling contact enters the uniform-strain energy
+    lattice = triangular_closed_form(1.0, 0.5)
+    for name, value in lattice.items():
+        assert close(modulus(an, name, "exact_strain"), value, 1e-10)
+        assert close(modulus(an, name, "exact_stress"), value, 1e-10)
+    assert modulus(an, "K", "uniform_strain") > lattice["K"] * (1 + 1e-4)
+    for v in an.stiffness_tensor.ravel():
+        assert np.isfinite(v)
+
+
+def test_rattler_and_detached_cluster_removed_and_reported():
+    a = square_with_rattler_and_cluster()
+    an = gb.analyze(a)
+    assert an.n_particles == 16 and an.n_contacts == 32
+    assert an.removed.rattlers.tolist() == [16]
+    assert an.removed.cluster_particles.tolist() == [17, 18]
+    assert an.removed.cluster_contacts.tolist() == [32]
+    assert an.removed.n_clusters == 1
+    d = an.to_json()["removed"]
+    assert d["rattlers"]["count"] == 1 and d["rattlers"]["particles"] == [16]
+    assert d["clusters"]["count"] == 1 and d["clusters"]["particles"] == [17, 18]
+    assert d["clusters"]["contacts"] == [32]
+    expected = square_closed_form(1.0, 0.5)
+    for name, value in expected.items():
+        for est in ESTIMATES:
+            assert close(modulus(an, name, est), value), (name, est)
+    # nothing removed from the plain lattice
+    plain = gb.analyze(gb.square_lattice(4, 4))
+    assert plain.removed.n_removed == 0
+    assert plain.to_json()["removed"]["rattlers"]["count"] == 0
+
+
+# -- kt = 0
+@pytest.mark.parametrize(
+    "make",
+    [
+        lambda: gb.triangular_lattice(4, 2, kt=0.0),
+        lambda: gb.random_network(120, 6.0, seed=4, kt=0.0),
+    ],
+    ids=["triangular", "random6"],
+)
+def test_kt_zero_rigid_network_refuses_lower_bounds(make):
+    an = gb.analyze(make())
+    assert set(an.refused) == {"local_lower", "uniform_stress"}
+    for reason in an.refused.values():
+        assert "kt = 0" in reason
+    assert an.compliance_tensor is None
+    for name, est in an.moduli.items():
+        assert est.local_lower is None and est.uniform_stress is None
+        for k in ("uniform_strain", "local_upper", "exact_strain", "exact_stress"):
+            v = getattr(est, k)
+            assert v is not None and np.isfinite(v) and v > 0, (name, k)
+    assert_chain(an)
+    doc = an.to_json()
+    assert doc["moduli"]["K"]["uniform_stress"] is None
+    assert set(doc["refused"]) == {"local_lower", "uniform_stress"}
+
+
+def test_kt_zero_triangular_closed_form():
+    an = gb.analyze(gb.triangular_lattice(4, 2, kn=1.3, kt=0.0))
+    expected = triangular_closed_form(1.3, 0.0)
+    for name, value in expected.items():
+        for est in ("uniform_strain", "local_upper", "exact_strain"):
+            assert close(modulus(an, name, est), value, 1e-11), (name, est)
+
+
+# Square lattice nx x ny with kt = 0: an x-bond only sees the x displacements of its ends and
+# a y-bond only the y displacements, so every row can slide rigidly along x (ny modes of u_x)
+# and every column along y (nx modes of u_y): nx + ny modes, two of them the translations.
+@pytest.mark.parametrize("nx, ny", [(4, 4), (5, 3), (3, 2), (15, 15)])
+def test_kt_zero_square_lattice_is_floppy(nx, ny):
+    with pytest.raises(FloppyNetworkError) as info:
+        gb.analyze(gb.square_lattice(nx, ny, kt=0.0))
+    floppy = nx + ny - 2
+    assert info.value.n_floppy == floppy
+    assert not info.value.at_least
+    assert f"{floppy} zero-energy" in str(info.value)
+
+
+def test_kt_zero_degree_one_particles_are_floppy():
+    # a degree-one particle with kt = 0 slides freely across its contact: one mode each
+    with pytest.raises(FloppyNetworkError) as info:
+        gb.analyze(triangular_with_dangling(kt=0.0))
+    assert info.value.n_floppy == 1
+    a = triangular_with_dangling(kt=0.0)
+    h = SQ3 / 2
+    # a second dangling particle in the triangle (1, 0), (2, 0), (3/2, h), bonded to particle 4
+    assert np.allclose(a.x[4], [1.0, 0.0])
+    two = extend(a, x=[[1.5, h / 3]], r=[0.1], contacts=[[4, a.n_particles]], shift=[[0, 0]])
+    with pytest.raises(FloppyNetworkError) as info:
+        gb.analyze(two)
+    assert info.value.n_floppy == 2
+    assert "2 zero-energy" in str(info.value)
+
+
+def test_kt_override_argument():
+    a = gb.random_network(80, 4.5, seed=9, kn=1.0, kt=0.5)
+    an = gb.analyze(a, kn=2.0, kt=0.2)
+    assert an.kn == 2.0 and an.kt == 0.2
+    ref_an = gb.analyze(gb.random_network(80, 4.5, seed=9, kn=2.0, kt=0.2))
+    for name in an.moduli:
+        for est in ESTIMATES:
+            assert close(modulus(an, name, est), modulus(ref_an, name, est), 1e-12)
+    # moduli scale with kn at fixed lambda
+    scaled = gb.analyze(a, kn=3.0, kt=1.5)
+    base = gb.analyze(a)
+    for name in an.moduli:
+        for est in ESTIMATES:
+            assert close(modulus(scaled, name, est), 3 * modulus(base, name, est), 1e-10)
