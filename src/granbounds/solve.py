@@ -4,9 +4,17 @@ Back ends, tried in this order by ``method="auto"``:
 
 ``cholmod``
     CHOLMOD through scikit-sparse (optional extra ``granbounds[cholmod]``, needs the system
-    SuiteSparse); supernodal with the machine's BLAS, the fastest.
+    SuiteSparse), with the node-level AMD ordering below.
+``cvxopt``
+    CHOLMOD as shipped in the cvxopt wheel (with OpenBLAS; a required dependency), given a
+    fill-reducing ordering computed by AMD on the *node* graph (one node per 2x2 block) and
+    expanded to both components.  CHOLMOD's default strategy (AMD, then METIS or other
+    orderings if the fill looks high) costs more than the factorisation itself on these
+    planar networks; the node ordering is 4x smaller and keeps each node's two unknowns
+    together in the supernodes.
 ``cholespy``
-    CHOLMOD as shipped in the cholespy wheel (a required dependency).
+    CHOLMOD as shipped in the cholespy wheel, with its default ordering strategy (which
+    cannot be changed from Python); kept as a back end, slower here (benchmarks/).
 ``superlu``
     scipy's SuperLU (always there; the baseline of the benchmarks).
 ``amg``
@@ -24,7 +32,7 @@ import scipy.sparse.linalg as spla
 
 from .errors import SolverError
 
-METHODS = ("auto", "cholmod", "cholespy", "superlu", "amg")
+METHODS = ("auto", "cholmod", "cvxopt", "cholespy", "superlu", "amg")
 
 
 def _have(module):
@@ -35,11 +43,34 @@ def _have(module):
     return True
 
 
+def node_ordering(A, block=2):
+    """Fill-reducing ordering of a matrix with ``block x block`` node blocks.
+
+    AMD (cvxopt's) on the graph of the nodes, expanded so that each node's unknowns stay
+    consecutive.  Returns an int array ``p`` with ``A[p][:, p]`` the reordered matrix.
+    """
+    import cvxopt
+    import cvxopt.amd
+
+    n_nodes = A.shape[0] // block
+    pattern = abs(A[0::block, 0::block])
+    for i in range(block):
+        for j in range(block):
+            if i or j:
+                pattern = pattern + abs(A[i::block, j::block])
+    low = sp.tril(pattern, format="coo")
+    g = cvxopt.spmatrix(1.0, low.row.astype(int), low.col.astype(int), (n_nodes, n_nodes))
+    nodes = np.asarray(cvxopt.amd.order(g, uplo="L"), dtype=np.int64).ravel()
+    return (block * nodes[:, None] + np.arange(block)).ravel()
+
+
 def available_methods():
     """Back ends importable here, in the order ``auto`` prefers them."""
     out = []
     if _have("sksparse.cholmod"):
         out.append("cholmod")
+    if _have("cvxopt.cholmod"):
+        out.append("cvxopt")
     if _have("cholespy"):
         out.append("cholespy")
     out += ["superlu", "amg"]
@@ -82,9 +113,28 @@ class Factor:
                 from sksparse.cholmod import CholmodNotPositiveDefiniteError, cholesky
 
                 try:
-                    self._f = cholesky(A.tocsc())
+                    self._f = cholesky(A.tocsc(), ordering_method="amd")
                 except CholmodNotPositiveDefiniteError as exc:
                     raise SolverError(f"matrix is not positive definite ({exc})") from None
+            elif method == "cvxopt":
+                import cvxopt
+                import cvxopt.cholmod as cholmod
+
+                p = node_ordering(A) if self.n % 2 == 0 else np.arange(self.n)
+                low = sp.tril(A, format="coo")
+                M = cvxopt.spmatrix(
+                    low.data, low.row.astype(int), low.col.astype(int), (self.n, self.n)
+                )
+                saved = dict(cholmod.options)
+                cholmod.options["nmethods"] = 1  # use the ordering given, nothing else
+                try:
+                    self._f = cholmod.symbolic(M, p=cvxopt.matrix(p.astype(int)), uplo="L")
+                    cholmod.numeric(M, self._f)
+                except ArithmeticError as exc:
+                    raise SolverError(f"matrix is not positive definite ({exc})") from None
+                finally:
+                    cholmod.options.clear()
+                    cholmod.options.update(saved)
             elif method == "cholespy":
                 from cholespy import CholeskySolverD, MatrixType
 
@@ -129,6 +179,13 @@ class Factor:
         B = b[:, None] if single else b
         if self.method == "cholmod":
             X = self._f(B)
+        elif self.method == "cvxopt":
+            import cvxopt
+            import cvxopt.cholmod as cholmod
+
+            Y = cvxopt.matrix(np.asfortranarray(B))
+            cholmod.solve(self._f, Y)
+            X = np.array(Y)
         elif self.method == "cholespy":
             B = np.ascontiguousarray(B)
             X = np.zeros_like(B)
