@@ -1,0 +1,64 @@
+"""Fig. 3 of the paper: moduli against the couple stiffness k_omega."""
+
+from __future__ import annotations
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+COLOURS = {"K": "tab:blue", "G": "tab:red"}
+
+
+def plot_rotation(table, limits, ax=None, moduli=("K", "G")):
+    """K and G (exact and upper bounds) against ``k_omega / (kn R_avg^2)``, log scale.
+
+    Parameters
+    ----------
+    table : list of dict
+        Rows with ``k_omega_scaled`` and ``<modulus>_<estimate>`` columns
+        (``exact_strain``, ``local_upper``, ``uniform_strain``), as written by
+        ``granbounds rotation``.
+    limits : dict
+        ``{"free_rotation": {"K": .., "G": ..}, "non_rotating": {"K": .., "G": ..}}``: the
+        ``k_omega = 0`` and non-rotating values, drawn as horizontal lines.
+    ax : matplotlib Axes, optional
+
+    Returns
+    -------
+    matplotlib Axes
+    """
+    if ax is None:
+        _, ax = plt.subplots(figsize=(6.0, 4.5))
+    k = [row["k_omega_scaled"] for row in table]
+    for name in moduli:
+        c = COLOURS.get(name, None)
+        ax.plot(
+            k, [row[f"{name}_exact_strain"] for row in table], "o-", color=c, label=f"{name} exact"
+        )
+        ax.plot(
+            k,
+            [row[f"{name}_local_upper"] for row in table],
+            "--",
+            color=c,
+            label=f"{name} local-adjustment upper bound",
+        )
+        ax.plot(
+            k,
+            [row[f"{name}_uniform_strain"] for row in table],
+            ":",
+            color=c,
+            label=f"{name} uniform-strain upper bound",
+        )
+        if name in limits.get("free_rotation", {}):
+            ax.axhline(limits["free_rotation"][name], color=c, lw=0.8, ls="-.", alpha=0.7)
+        if name in limits.get("non_rotating", {}):
+            ax.axhline(limits["non_rotating"][name], color=c, lw=0.8, ls="-", alpha=0.7)
+    ax.set_xscale("log")
+    ax.set_xlabel(r"$k_\omega / (k_n R_{avg}^2)$")
+    ax.set_ylabel("modulus / $k_n$")
+    ax.set_title(
+        "Effect of the couple stiffness (thin lines: $k_\\omega=0$ and non-rotating)", fontsize=9
+    )
+    ax.legend(fontsize=7, loc="best")
+    return ax
