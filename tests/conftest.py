@@ -288,3 +288,54 @@ BAD_TOPOLOGY = [
     ("crossing", _crossing_arrays, "TopologyError", ["cross"]),
     ("not-spanning", _chain_arrays, "TopologyError", ["span"]),
 ]
+
+
+# -- a stored regression assembly
+DATA = os.path.join(os.path.dirname(__file__), "data")
+CORE_MIXED = os.path.join(DATA, "core_mixed.npz")
+
+
+def build_core_mixed():
+    """The assembly stored in ``tests/data/core_mixed.npz``.
+
+    A random Delaunay network (Gamma 6) thinned to Gamma ~ 4.6, 90 particles, with: a
+    degree-one particle at the centroid of each of the first two triangular faces (bonded to
+    the face's first vertex), a rattler, a detached two-particle cluster (inside a third
+    triangle), per-contact kn and kt, and given contact normals tilted up to 0.3 rad from the
+    branch vectors (non-disk shapes).
+    """
+    rng = np.random.default_rng(2002)
+    base = gb.random_network(90, 4.6, seed=2002)
+    faces = gb.polygons(base)
+    tri = np.flatnonzero(faces.sizes == 3)[:3]
+    # a vertex of each chosen triangle: the tail of a contact with that face on its left
+    x_new, contacts, shift = [], [], []
+    n = base.n_particles
+    for k, f in enumerate(tri[:2]):
+        c = int(np.flatnonzero(faces.left == f)[0])
+        p = int(base.contacts[c, 0])
+        centre = faces.centres[f]
+        s = np.round((centre - base.x[p]) / base.box).astype(int)
+        x_new.append(centre)
+        contacts.append([p, n + k])
+        shift.append(s)  # l = centre + s*box - x[p] is the short way
+    c3 = faces.centres[tri[2]]
+    rattler = faces.centres[np.flatnonzero(faces.sizes == 3)[3]]
+    x_new += [rattler, c3 - [0.05, 0.0], c3 + [0.05, 0.0]]
+    contacts.append([n + 3, n + 4])
+    shift.append([0, 0])
+    a = extend(base, x=x_new, r=[0.1] * 5, contacts=contacts, shift=shift)
+    m = a.n_contacts
+    l = a.branch_vectors
+    angle = np.arctan2(l[:, 1], l[:, 0]) + rng.uniform(-0.3, 0.3, m)
+    return gb.Assembly(
+        box=a.box,
+        x=a.x,
+        r=a.r,
+        contacts=a.contacts,
+        shift=a.shift,
+        normal=np.stack([np.cos(angle), np.sin(angle)], 1),
+        kn=rng.uniform(0.5, 2.0, m),
+        kt=rng.uniform(0.05, 1.0, m),
+        meta={"generator": "tests/conftest.py:build_core_mixed"},
+    )

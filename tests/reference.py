@@ -235,3 +235,49 @@ def particle_force_sums(assembly, forces):
         out[p] += forces[c]
         out[q] -= forces[c]
     return out
+
+
+def exact_energy_tensor(n_nodes, tail, head, vectors, matrices, area):
+    """4x4 energy tensor of the exact field, by a dense solve with node 0 pinned.
+
+    For each unit loading ``B_i`` the fluctuations minimise the energy (``K w = b``, a dense
+    ``numpy.linalg.solve`` on the reference operator); then
+    ``T_ij = (1/A) sum_c d_c(B_i) . M_c . d_c(B_j)`` one edge at a time.
+    """
+    K = operator(n_nodes, tail, head, matrices)
+    values = []
+    for i in range(4):
+        B = np.zeros(4)
+        B[i] = 1.0
+        B = B.reshape(2, 2)
+        b = rhs(n_nodes, tail, head, vectors, matrices, B)
+        w = np.zeros(2 * n_nodes)
+        w[2:] = np.linalg.solve(K[2:, 2:], b[2:])
+        w = w.reshape(n_nodes, 2)
+        d = [B @ vectors[c] + w[int(head[c])] - w[int(tail[c])] for c in range(len(tail))]
+        values.append(d)
+    T = np.zeros((4, 4))
+    for i in range(4):
+        for j in range(4):
+            T[i, j] = sum(
+                float(values[i][c] @ matrices[c] @ values[j][c]) for c in range(len(tail))
+            )
+    return T / area
+
+
+def network_inputs(assembly, dual, normals=None):
+    """(n_nodes, tail, head, vectors, matrices) of the particle or polygon network, built
+    from the reference face walk and :func:`contact_matrix`."""
+    kn = np.broadcast_to(assembly.kn, (assembly.n_contacts,))
+    kt = np.broadcast_to(assembly.kt, (assembly.n_contacts,))
+    l = branch_vectors(assembly)
+    if normals is None:
+        normals = [l[c] / math.hypot(l[c, 0], l[c, 1]) for c in range(assembly.n_contacts)]
+    if dual:
+        geo = face_geometry(assembly)
+        mats = np.array(
+            [contact_matrix(normals[c], 1 / kn[c], 1 / kt[c]) for c in range(assembly.n_contacts)]
+        )
+        return len(geo["walks"]), geo["left"], geo["right"], geo["h"], mats
+    mats = np.array([contact_matrix(normals[c], kn[c], kt[c]) for c in range(assembly.n_contacts)])
+    return assembly.n_particles, assembly.contacts[:, 0], assembly.contacts[:, 1], l, mats

@@ -87,11 +87,6 @@ def test_directory(tmp_path):
         gb.Assembly.load(tmp_path)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="bug: Assembly.load of a single-array .npy file raises TypeError (ndarray is not "
-    "a context manager) instead of AssemblyFileError",
-)
 def test_single_npy_array(tmp_path):
     path = tmp_path / "one.npy"
     np.save(path, np.zeros(3))
@@ -208,3 +203,13 @@ def test_file_without_optional_arrays_uses_defaults(tmp_path):
     path = write_npz(tmp_path / "plain.npz", arrays)
     b = gb.Assembly.load(path)
     assert float(b.kn) == 1.0 and float(b.kt) == 0.5 and b.meta == {}
+
+
+def test_saved_file_mode_follows_umask(tmp_path):
+    old = os.umask(0o022)
+    try:
+        path = tmp_path / "a.npz"
+        gb.square_lattice(2, 2).save(path)
+    finally:
+        os.umask(old)
+    assert path.stat().st_mode & 0o777 == 0o644

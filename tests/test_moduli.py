@@ -126,12 +126,6 @@ def test_honeycomb_lattice_closed_form(nx, ny, spacing, kn, kt):
     assert_chain(an)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="bug: faces.polygons sets g_c = 0 for contacts with the same face on both sides "
-    "in a thin cell (square_lattice(1, 3)), so the lower bounds are wrong and analyze raises "
-    "BoundChainError",
-)
 def test_thin_cell_lattice_moduli():
     # square lattice one particle wide: every particle is bonded to its own image along x
     an = gb.analyze(gb.square_lattice(1, 3, kn=1.0, kt=0.5))
@@ -419,3 +413,78 @@ def test_kt_override_argument():
     for name in an.moduli:
         for est in ESTIMATES:
             assert close(modulus(scaled, name, est), 3 * modulus(base, name, est), 1e-10)
+
+
+# -- exact tensors against a dense solve of the reference operator
+def _dense_reference_tensors(a):
+    normals = None if a.normal is None else list(a.normal)
+    C = ref.exact_energy_tensor(*ref.network_inputs(a, dual=False, normals=normals), a.area)
+    D = ref.exact_energy_tensor(*ref.network_inputs(a, dual=True, normals=normals), a.area)
+    return C, D
+
+
+@pytest.mark.parametrize(
+    "make",
+    [
+        lambda: gb.random_network(40, 4.0, seed=31, kn=1.3, kt=0.4),
+        lambda: gb.random_network(70, 5.5, seed=32, kn=0.7, kt=1.1),
+        lambda: triangular_with_dangling(kt=0.3),
+    ],
+)
+def test_exact_tensors_match_dense_reference(make):
+    a = make()
+    an = gb.analyze(a)
+    C, D = _dense_reference_tensors(a)
+    np.testing.assert_allclose(an.stiffness_tensor, C, rtol=0, atol=1e-10 * np.abs(C).max())
+    np.testing.assert_allclose(an.compliance_tensor, D, rtol=0, atol=1e-10 * np.abs(D).max())
+
+
+def test_stored_core_mixed_assembly():
+    from conftest import CORE_MIXED, build_core_mixed
+
+    a = gb.Assembly.load(CORE_MIXED)
+    b = build_core_mixed()
+    for name in ("box", "x", "r", "contacts", "shift", "normal", "kn", "kt"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+    assert a.n_particles == 95 and a.n_contacts == 210
+    an = gb.analyze(a)
+    # removed: the rattler 92 and the detached pair 93-94 with its contact 209
+    assert an.removed.rattlers.tolist() == [92]
+    assert an.removed.cluster_particles.tolist() == [93, 94]
+    assert an.removed.cluster_contacts.tolist() == [209]
+    assert an.n_particles == 92 and an.n_contacts == 209
+    assert an.diagnostics["dangling_contacts"] == 2
+    assert an.n_particles - an.n_contacts + an.n_polygons == 0
+    assert_chain(an)
+    loewner_and_duality(an)
+    pruned, _ = a.without_rattlers()
+    C, D = _dense_reference_tensors(pruned)
+    np.testing.assert_allclose(an.stiffness_tensor, C, rtol=0, atol=1e-10 * np.abs(C).max())
+    np.testing.assert_allclose(an.compliance_tensor, D, rtol=0, atol=1e-10 * np.abs(D).max())
+    # uniform estimates with the given (tilted) normals, contact by contact (eqs. 9, 10)
+    kn, kt = pruned.contact_stiffness()
+    l = ref.branch_vectors(pruned)
+    h = ref.face_geometry(pruned)["h"]
+    for name, e in LOADINGS.items():
+        E = e.reshape(2, 2)
+        w_strain = sum(
+            (E @ l[c]) @ ref.contact_matrix(pruned.normal[c], kn[c], kt[c]) @ (E @ l[c])
+            for c in range(pruned.n_contacts)
+        )
+        w_stress = sum(
+            (E @ h[c]) @ ref.contact_matrix(pruned.normal[c], 1 / kn[c], 1 / kt[c]) @ (E @ h[c])
+            for c in range(pruned.n_contacts)
+        )
+        assert close(modulus(an, name, "uniform_strain"), w_strain / pruned.area / 4, 1e-11)
+        assert close(modulus(an, name, "uniform_stress"), pruned.area / w_stress, 1e-11)
+
+
+def test_some_contacts_without_tangential_stiffness():
+    # kt = 0 on a few contacts only is enough to refuse the lower bounds
+    a = gb.random_network(100, 6.0, seed=12)
+    kt = np.full(a.n_contacts, 0.5)
+    kt[::7] = 0.0
+    an = gb.analyze(a, kt=kt)
+    assert set(an.refused) == {"local_lower", "uniform_stress"}
+    assert an.moduli["K"].uniform_stress is None
+    assert_chain(an)
