@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import dataclasses
-import os
 import shutil
 from pathlib import Path
 
 import meshio
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from granbounds import (
     Assembly,
@@ -447,8 +448,8 @@ def test_vtu_without_polygons_and_wrong_fields(tmp_path):
 # -- the convert command -----------------------------------------------------------------------
 
 
-def test_cli_convert_chain(tmp_path, capsys):
-    os.chdir(tmp_path)
+def test_cli_convert_chain(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
     a = _assemblies()["random"]
     a.save("a.npz")
     assert main(["convert", "a.npz", "b.csv"]) == 0
@@ -500,8 +501,8 @@ def test_cli_convert_lammps_dump_with_contacts_option(tmp_path, capsys):
         (["bad.csv", "out.npz", "--box", "0", "1"], "--box needs two lengths > 0"),
     ],
 )
-def test_cli_convert_errors(tmp_path, capsys, argv, words):
-    os.chdir(tmp_path)
+def test_cli_convert_errors(tmp_path, capsys, monkeypatch, argv, words):
+    monkeypatch.chdir(tmp_path)
     square_lattice(3, 3).save("in.npz")
     Path("bad.csv").write_text("# box: 3 3\nx,y,r\n1,2\n")
     Path("bad_contacts.csv").write_text("p,q\n")
@@ -510,3 +511,107 @@ def test_cli_convert_errors(tmp_path, capsys, argv, words):
     assert err.count("\n") == 1 and err.startswith("granbounds convert: error:")
     assert words in err
     assert not Path("out.npz").exists() and not Path("out.csv").exists()
+
+
+def test_cli_forces_of_square_lattice_with_detached_dimer(tmp_path, capsys):
+    # uniform strain is exact on a Bravais lattice: under E = I every bond of length 1
+    # carries the normal force kn * 1 and no tangential force; the detached dimer none
+    lat = square_lattice(4, 4, kn=2.0, kt=0.5)
+    a = Assembly(
+        box=lat.box,
+        x=np.vstack([lat.x, [[0.3, 0.5], [0.7, 0.5]]]),
+        r=np.concatenate([lat.r, [0.1, 0.1]]),
+        contacts=np.vstack([lat.contacts, [[16, 17]]]),
+        shift=np.vstack([lat.shift, [[0, 0]]]),
+        kn=2.0,
+        kt=0.5,
+    )
+    a.save(tmp_path / "a.npz")
+    assert (
+        main(["convert", str(tmp_path / "a.npz"), str(tmp_path / "a.vtu"), "--forces", "K"]) == 0
+    )
+    m = meshio.read(tmp_path / "a.vtu")
+    block = [c.type for c in m.cells].index("line")
+    fn = m.cell_data["normal_force"][block]
+    ft = m.cell_data["tangential_force"][block]
+    np.testing.assert_allclose(fn[:-1], 2.0, rtol=1e-10)
+    np.testing.assert_allclose(ft[:-1], 0.0, atol=1e-10)
+    assert fn[-1] == 0.0 and ft[-1] == 0.0
+    # the polygons are those of the lattice alone (dimer removed): 16 unit squares
+    p = meshio.read(tmp_path / "a_polygons.vtu")
+    np.testing.assert_allclose(np.concatenate(p.cell_data["area"]), 1.0)
+
+
+def test_dump_variants_diameter_unwrapped_and_tilt(tmp_path):
+    dump = (DATA / "lattice.dump").read_text()
+    last = dump[dump.rindex("ITEM: TIMESTEP") :]
+    lines = last.splitlines()
+    head, rows = lines[:9], lines[9:]
+    # unscaled unwrapped coordinates and a diameter column, written from the expected lattice
+    box, x, r, _, _ = lattice_expected()
+    shifted = x + np.array([-1.0, 2.0]) + np.array([[3.0, -3.0]])  # one cell off: wrapped back
+    body = [
+        f"{k + 1} 1 {shifted[k, 0]:.17g} {shifted[k, 1]:.17g} 0.0 {2 * r[k]:.17g}"
+        for k in range(9)
+    ]
+    text = "\n".join(head[:8] + ["ITEM: ATOMS id type xu yu zu diameter"] + body) + "\n"
+    (tmp_path / "u.dump").write_text(text)
+    a = read_assembly(tmp_path / "u.dump", contacts=DATA / "lattice_pairs.txt")
+    assert_lattice(a, atol=1e-14)
+    assert len(rows) == 9
+    tilted = text.replace(
+        "BOX BOUNDS pp pp pp\n-1.0 2.0\n2.0 5.0\n-0.5 0.5",
+        "BOX BOUNDS xy xz yz pp pp pp\n-1.0 2.0 0.5\n2.0 5.0 0\n-0.5 0.5 0",
+    )
+    (tmp_path / "t.dump").write_text(tilted)
+    with pytest.raises(AssemblyFileError, match=r"t.dump: line 6: tilted"):
+        read_assembly(tmp_path / "t.dump", contacts=DATA / "lattice_pairs.txt")
+
+
+def test_hybrid_sub_style_order_and_yade_id_column(tmp_path):
+    # 'hybrid bond sphere' puts the molecule id before diameter and density
+    text = (DATA / "lattice_hybrid.data").read_text()
+    start = text.index("Atoms # hybrid sphere bond")
+    end = text.index("Velocities")
+    rows = []
+    for line in text[start:end].splitlines()[2:]:
+        f = line.split()
+        if f:
+            rows.append(" ".join(f[:5] + [f[7], f[5], f[6]] + f[8:]))
+    new = text[:start] + "Atoms # hybrid bond sphere\n\n" + "\n".join(rows) + "\n\n" + text[end:]
+    (tmp_path / "b.data").write_text(new)
+    assert_lattice(read_assembly(tmp_path / "b.data"), atol=1e-15)
+    # YADE textExt-like file with an id column: contacts name ids, not rows
+    spheres = (DATA / "lattice_yade.txt").read_text().splitlines()[2:]
+    ids = [100 + 7 * k for k in range(9)]
+    body = "\n".join(f"{i} {s}" for i, s in zip(ids, spheres, strict=True))
+    (tmp_path / "s.txt").write_text(f"#format id_x_y_z_r\n# box: 3 3\n{body}\n")
+    inter = (DATA / "lattice_yade_interactions.txt").read_text().splitlines()[1:]
+    pairs = "\n".join(f"{ids[int(l.split()[0])]} {ids[int(l.split()[1])]}" for l in inter)
+    (tmp_path / "i.txt").write_text(pairs + "\n")
+    assert_lattice(read_assembly(tmp_path / "s.txt", contacts=tmp_path / "i.txt"))
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 10_000), n_cells=st.integers(1, 3))
+def test_minimum_image_recovers_shifts_of_displaced_particles(tmp_path_factory, seed, n_cells):
+    # particles stored any whole number of cells away: the reader wraps them and finds the
+    # bonded image again (a reference loop over contacts checks the nearest image)
+    a = _assemblies()["random"]
+    rng = np.random.default_rng(seed)
+    cells = rng.integers(-n_cells, n_cells + 1, size=(a.n_particles, 2))
+    x = a.x + cells * a.box
+    d = tmp_path_factory.mktemp("mi")
+    rows = "\n".join(f"{u:.17g},{v:.17g},{w:.17g}" for (u, v), w in zip(x, a.r, strict=True))
+    (d / "p.csv").write_text(f"# box: {a.box[0]:.17g} {a.box[1]:.17g}\nx,y,r\n{rows}\n")
+    pairs = "\n".join(f"{p},{q}" for p, q in a.contacts)
+    (d / "p_contacts.csv").write_text(f"p,q\n{pairs}\n")
+    b = read_assembly(d / "p.csv")
+    np.testing.assert_allclose(b.x, a.x, atol=1e-9)
+    for c, (p, q) in enumerate(a.contacts):
+        best = min(
+            ((sx, sy) for sx in (-1, 0, 1) for sy in (-1, 0, 1)),
+            key=lambda s: np.hypot(*(b.x[q] + np.array(s) * a.box - b.x[p])),
+        )
+        assert tuple(b.shift[c]) == best
+    np.testing.assert_array_equal(b.shift, a.shift)
