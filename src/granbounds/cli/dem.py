@@ -1,0 +1,100 @@
+"""``granbounds dem FILE``: moduli from a damped explicit DEM run, next to the exact solve."""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+
+from ..assembly import Assembly, atomic_write_text
+from ..dem import dem_moduli
+from ..rotation import exact_moduli
+from . import CommandError
+from .analyze import _file_has, resolve_stiffness
+
+
+def add_parser(sub):
+    p = sub.add_parser(
+        "dem",
+        help="moduli from an explicit DEM simulation (Cundall & Strack), vs the exact solve",
+        description="Impose small strains through the periodic cell, damp the bonded "
+        "assembly to its quasi-static state (FIRE), and report K and G = (G_pure + "
+        "G_simple)/2 from sigma = (1/A) sum f l^T next to the exact solve.",
+    )
+    p.add_argument("file", help="assembly file (.npz)")
+    p.add_argument(
+        "--k-omega",
+        dest="k_omega",
+        type=float,
+        help="couple stiffness of rotating particles (default: no rotation)",
+    )
+    p.add_argument(
+        "--tol",
+        type=float,
+        default=1e-4,
+        help="unbalanced force / mean contact force to stop at (1e-4)",
+    )
+    p.add_argument("--max-steps", type=int, default=1_000_000, help="step limit per loading")
+    p.add_argument("--kn", type=float, help="normal contact stiffness (default: file, else 1)")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--kt", type=float, help="tangential contact stiffness")
+    g.add_argument(
+        "--lambda", dest="lam", type=float, help="stiffness ratio kt/kn (default: file, else 0.5)"
+    )
+    p.add_argument("--json", metavar="PATH", help="write JSON to PATH ('-': standard output)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(run=run)
+
+
+def run(args):
+    if args.k_omega is not None and not (args.k_omega >= 0 and math.isfinite(args.k_omega)):
+        raise CommandError(f"--k-omega must be finite and >= 0, got {args.k_omega}")
+    if not (args.tol > 0):
+        raise CommandError(f"--tol must be > 0, got {args.tol}")
+    if args.max_steps < 1:
+        raise CommandError(f"--max-steps must be >= 1, got {args.max_steps}")
+    assembly = Assembly.load(args.file)
+    has_kn, has_kt = _file_has(args.file, ("kn", "kt"))
+    kn, kt = resolve_stiffness(args, assembly, has_kn, has_kt)
+    assembly = assembly.with_stiffness(kn=kn, kt=kt)
+    dem = dem_moduli(
+        assembly, args.k_omega, args.tol, args.max_steps, progress=not args.no_progress
+    )
+    exact = exact_moduli(assembly, args.k_omega)
+    names = ("K", "G", "G_pure", "G_simple")
+    doc = {
+        "file": str(args.file),
+        "k_omega": args.k_omega,
+        "rotation": args.k_omega is not None,
+        "moduli": {
+            n: {
+                "dem": dem["moduli"][n],
+                "exact_strain": exact[n],
+                "relative_error": abs(dem["moduli"][n] / exact[n] - 1.0),
+            }
+            for n in names
+        },
+        "steps": dem["steps"],
+        "unbalanced_force": dem["unbalanced_force"],
+        "seconds": dem["seconds"],
+        "exact_seconds": exact["seconds"],
+        "tol": args.tol,
+        "runs": {k: r.to_dict() for k, r in dem["runs"].items()},
+    }
+    text = json.dumps(doc, indent=2)
+    if args.json == "-":
+        sys.stdout.write(text + "\n")
+        return 0
+    if args.json:
+        atomic_write_text(args.json, text + "\n")
+    rot = "no rotation" if args.k_omega is None else f"k_omega {args.k_omega:g}"
+    print(f"assembly {args.file}   {rot}   tol {args.tol:g}")
+    print(f"  {'modulus':<10}{'dem':>12}{'exact':>12}{'rel. error':>12}")
+    for n in names:
+        m = doc["moduli"][n]
+        print(f"  {n:<10}{m['dem']:>12.6f}{m['exact_strain']:>12.6f}{m['relative_error']:>12.2e}")
+    print(
+        f"  steps {dem['steps']}   unbalanced force {dem['unbalanced_force']:.2e}   "
+        f"{dem['seconds']:.2f} s (exact solve {exact['seconds']:.2f} s)"
+    )
+    return 0
