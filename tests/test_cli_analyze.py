@@ -223,11 +223,6 @@ def test_directory_is_one_line(run_cli, tmp_path):
     assert_one_line_error(*run_cli("analyze", tmp_path), "directory")
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="bug: a single-array .npy file makes Assembly.load raise TypeError, which escapes "
-    "the CLI as a traceback",
-)
 def test_npy_file_is_one_line(run_cli, tmp_path):
     path = tmp_path / "one.npy"
     np.save(path, np.zeros(3))

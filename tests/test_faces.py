@@ -161,7 +161,7 @@ THIN_BUG = (
 )
 
 
-@pytest.mark.xfail(strict=True, reason=THIN_BUG)
+
 @pytest.mark.parametrize(
     "make",
     [

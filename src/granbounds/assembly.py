@@ -375,9 +375,10 @@ class Assembly:
         """
         path = os.fspath(path)
         try:
-            with np.load(path, allow_pickle=False) as data:
-                if not hasattr(data, "files"):
-                    raise AssemblyFileError(f"{path}: not a .npz archive (a single .npy array)")
+            data = np.load(path, allow_pickle=False)
+            if not isinstance(data, np.lib.npyio.NpzFile):
+                raise AssemblyFileError(f"{path}: not a .npz archive (a single .npy array)")
+            with data:
                 arrays = {k: data[k] for k in data.files}
         except AssemblyFileError:
             raise
@@ -440,6 +441,10 @@ def atomic_write_bytes(path, data):
             fh.write(data)
             fh.flush()
             os.fsync(fh.fileno())
+        # mkstemp makes the file private (0600); give it the mode a plain open() would
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):

@@ -169,7 +169,11 @@ def polygons(assembly, check_planar=True):
     left = face[0::2]
     right = face[1::2]
     g = l + a[1::2] - a[0::2]
-    g[left == right] = 0.0  # dangling contact: exact zero, not round-off
+    # a dangling contact (same face on both sides, same image) carries no force: make its
+    # g exactly zero.  In a thin cell a face can lie on both sides of a load-bearing contact
+    # in different images; there g is a lattice vector and is kept.
+    dangling = (left == right) & (np.hypot(g[:, 0], g[:, 1]) <= 1e-9 * np.hypot(l[:, 0], l[:, 1]))
+    g[dangling] = 0.0
     centres, _ = wrap(assembly.x[origin[root]] + mean_prefix, assembly.box)
     return Polygons(
         n_polygons=int(n_faces),

@@ -207,7 +207,9 @@ def analyze(assembly, kn=None, kt=None, solver="auto", check_planar=True, dual_e
     refused = {}
     diagnostics = {
         "euler_characteristic": pruned.n_particles - pruned.n_contacts + faces.n_polygons,
-        "dangling_contacts": int((faces.left == faces.right).sum()),
+        "dangling_contacts": int(
+            ((faces.left == faces.right) & ~faces.rotated_polygon_vectors.any(axis=1)).sum()
+        ),
         "degree_one_particles": int((pruned.degree == 1).sum()),
     }
 
