@@ -1,0 +1,742 @@
+"""Certified bounds beyond the paper: neighbourhood adjustment and block conjugate gradients.
+
+The paper's bounds (eqs. 7, 8) hold for *every* admissible field: every displacement
+fluctuation ``u`` of the particle network gives an upper bound on the strain-controlled
+stiffness, every force-potential fluctuation ``phi`` of the polygon network a lower bound on the
+stress-controlled stiffness (DESIGN.md sections 2 and 5).  This module builds a hierarchy of
+ever better admissible fields on both networks and stops when the two sides meet:
+
+1. **neighbourhood local adjustment**: the local problem of eqs. (21, 24) solved for a node
+   together with its neighbours out to ``k`` rings (``k = 1``: the node alone, the paper's
+   local adjustment), everything else held at the uniform field, keeping only the value at
+   the centre node; the energy of the whole field (all nodes set at once) is the bound;
+2. **optimal scaling**: ``alpha w`` is admissible for every ``alpha``; the best ``alpha``
+   minimises the energy in closed form;
+3. **block preconditioned conjugate gradients**, started from the local adjustment field, with
+   the local adjustment (block Jacobi) as preconditioner, on all four unit loadings at once.
+   Every iterate is admissible, so its energy is a rigorous bound; block CG minimises the
+   energy over a growing (nested) subspace shared by the four loadings, so the error of the
+   4x4 trial tensor decreases in the Loewner sense and the bounds of *every* loading improve
+   at every iteration.
+
+Which modulus is certified
+--------------------------
+A particle-network field gives the trial stiffness ``C_trial`` and a polygon-network field the
+trial compliance ``D_trial`` (energy forms, DESIGN.md section 5) with
+``inv(D_trial) <= Cfull <= C_trial`` (Loewner).  ``certified_lower`` / ``certified_upper``
+bracket the **strain-controlled** modulus (``exact_strain`` of :func:`granbounds.analyze`,
+``e . Cfull . e / 4``) as ``[e . inv(D_trial) . e / 4, e . C_trial . e / 4]``;
+``certified_stress_lower`` / ``certified_stress_upper`` bracket the stress-controlled one
+(``exact_stress``, ``1 / (e . Dfull . e)``) as ``[1 / (e . D_trial . e),
+1 / (e . inv(C_trial) . e)]``.  The relative gap is ``(upper - lower) / lower``.
+The ``local_*`` estimates are of the paper's kinds: ``local_upper_k*`` strain-controlled upper
+bounds ``e . C . e / 4`` (eq. 7), ``local_lower_k*`` stress-controlled lower bounds
+``1 / (e . D . e)`` (eq. 8), so ``local_*_k1`` equal the paper's ``local_upper`` /
+``local_lower``.
+
+The energy of a field ``X`` (2n x 4, one column per unit loading ``B_i``) is the quadratic
+form (DESIGN.md section 2, ``b = -D^T M (A v)``)
+
+    A_cell T(X) = T0 - b^T X - X^T b + X^T K X = T0 - b^T X - X^T r,      r = b - K X,
+
+so the CG recurrence for ``r`` gives every iterate's 4x4 tensor for two small dot products;
+the final tensors are evaluated again directly, contact by contact.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+
+from .errors import GranboundsError
+from .faces import polygons
+from .moduli import LOADINGS, particle_network, polygon_network
+from .network import UNIT_LOADINGS
+
+#: Estimates of one modulus, in :attr:`CertifiedBounds.moduli`.
+CERTIFIED = (
+    "certified_lower",
+    "certified_upper",
+    "certified_stress_lower",
+    "certified_stress_upper",
+)
+
+#: Loadings whose gap decides convergence (the brief: K and G).
+CONVERGE_ON = ("K", "G")
+
+PRECONDITIONERS = ("local", "amg", "none")
+
+#: Bytes allowed for one batch of dense neighbourhood matrices.
+_BATCH_BYTES = 64 * 2**20
+
+
+class CertificationError(GranboundsError, ValueError):
+    """The bounds cannot be certified for this input (e.g. ``kt = 0``: no finite lower bound)."""
+
+
+# --------------------------------------------------------------------------- operators
+
+
+@dataclass(frozen=True, eq=False)
+class BlockOperator:
+    """``K = D^T M D`` of a :class:`~granbounds.network.Network` in lean block form.
+
+    Attributes
+    ----------
+    K : scipy.sparse.bsr_matrix
+        (2n, 2n) with 2x2 blocks, duplicate edges between the same two nodes summed and
+        self-loops (dangling contacts of the polygon network) dropped: they carry no energy.
+    diagonal : (n,) int array
+        Position of the diagonal block of every node in ``K.data``.
+    jacobi : (n, 2, 2) array
+        Inverses of the diagonal blocks ``(sum of M_c over the edges of the node)^-1`` (the
+        local adjustment of eqs. 21, 24); pseudo-inverse where a block is singular.
+    """
+
+    n_nodes: int
+    K: sp.bsr_matrix
+    diagonal: np.ndarray
+    jacobi: np.ndarray
+
+    @property
+    def indptr(self):
+        return self.K.indptr
+
+    @property
+    def indices(self):
+        return self.K.indices
+
+    @property
+    def blocks(self):
+        return self.K.data
+
+    def apply(self, X):
+        """``K @ X`` for (2n, k) X."""
+        return self.K @ X
+
+    def local_adjustment(self, R):
+        """Block-Jacobi step ``w_p = (sum M_c)^-1 r_p`` for (2n, k) ``R`` (eqs. 21, 24)."""
+        n, k = self.n_nodes, R.shape[1]
+        J, Rn = self.jacobi, R.reshape(n, 2, k)
+        out = np.empty_like(Rn)
+        for a in range(2):
+            np.multiply(J[:, a, 0, None], Rn[:, 0], out=out[:, a])
+            out[:, a] += J[:, a, 1, None] * Rn[:, 1]
+        return out.reshape(2 * n, k)
+
+
+def block_operator(network):
+    """Assemble :class:`BlockOperator` from the edges of ``network`` (vectorised)."""
+    n = network.n_nodes
+    loop = network.tail == network.head
+    tail = network.tail[~loop].astype(np.int64)
+    head = network.head[~loop].astype(np.int64)
+    Mc = network.matrices[~loop]
+    m = len(tail)
+    diag = np.zeros((n, 2, 2))
+    for a in range(2):
+        for b in range(2):
+            diag[:, a, b] = np.bincount(tail, Mc[:, a, b], n) + np.bincount(head, Mc[:, a, b], n)
+    # every off-diagonal block twice (both orientations), then the diagonal
+    rows = np.concatenate([tail, head, np.arange(n)])
+    cols = np.concatenate([head, tail, np.arange(n)])
+    key = rows * n + cols
+    order = np.argsort(key, kind="stable")
+    key = key[order]
+    start = np.flatnonzero(np.r_[True, key[1:] != key[:-1]])
+    src = order[start]
+    # gather -M (edges) or the diagonal block, summing duplicates of a node pair
+    data = np.empty((len(order), 2, 2))
+    edge = order < 2 * m
+    data[edge] = -Mc[order[edge] % max(m, 1)]
+    data[~edge] = diag[order[~edge] - 2 * m]
+    data = np.add.reduceat(data, start, axis=0) if len(start) else data
+    urow = rows[src]
+    ucol = cols[src]
+    indptr = np.r_[0, np.cumsum(np.bincount(urow, minlength=n))]
+    K = sp.bsr_matrix(
+        (data, ucol.astype(np.int32 if n < 2**31 else np.int64), indptr), shape=(2 * n, 2 * n)
+    )
+    diagonal = np.flatnonzero(urow == ucol)
+    return BlockOperator(n_nodes=n, K=K, diagonal=diagonal, jacobi=_invert_blocks(diag))
+
+
+def _invert_blocks(blocks):
+    """Inverse of (n, 2, 2) symmetric blocks; pseudo-inverse for the singular ones."""
+    det = blocks[:, 0, 0] * blocks[:, 1, 1] - blocks[:, 0, 1] * blocks[:, 1, 0]
+    trace = blocks[:, 0, 0] + blocks[:, 1, 1]
+    regular = det > 1e-12 * np.maximum(trace, 1e-300) ** 2
+    inv = np.empty_like(blocks)
+    inv[:, 0, 0] = blocks[:, 1, 1]
+    inv[:, 1, 1] = blocks[:, 0, 0]
+    inv[:, 0, 1] = -blocks[:, 0, 1]
+    inv[:, 1, 0] = -blocks[:, 1, 0]
+    inv /= np.where(regular, det, 1.0)[:, None, None]
+    if (~regular).any():
+        inv[~regular] = np.linalg.pinv(blocks[~regular], hermitian=True)
+    return inv
+
+
+def uniform_energy(network):
+    """``T0 = sum_c (B_i v_c) . M_c . (B_j v_c)`` (4x4, not divided by the area; eqs. 9, 10)."""
+    # (B_(ab) v)_x = delta_xa v_b  ->  T0[(ab),(cd)] = sum_c M_c[a, c] v_b v_d
+    v, Mc = network.vectors, network.matrices
+    T0 = np.einsum("mac,mb,md->abcd", Mc, v, v).reshape(4, 4)
+    return 0.5 * (T0 + T0.T)
+
+
+def field_energy(network, X, chunk=2**20):
+    """4x4 energy tensor of fluctuations ``X`` (2n, 4) evaluated contact by contact.
+
+    ``T_ij = (1/A) sum_c d_c(B_i) . M_c . d_c(B_j)`` with ``d_c = B_i v_c + w[head] - w[tail]``
+    (DESIGN.md section 5), summed in chunks of contacts to bound the memory.
+    """
+    W = X.reshape(network.n_nodes, 2, 4)
+    T = np.zeros((4, 4))
+    for s in range(0, network.n_edges, chunk):
+        sl = slice(s, s + chunk)
+        d = np.einsum("kab,cb->cak", UNIT_LOADINGS, network.vectors[sl])
+        d += W[network.head[sl]] - W[network.tail[sl]]
+        T += np.einsum("cai,cab,cbj->ij", d, network.matrices[sl], d)
+    return 0.5 * (T + T.T) / network.area
+
+
+def _tensor(T0, B, X, R, area):
+    """``(T0 - B^T X - X^T R) / A`` symmetrised: the energy tensor when ``R = B - K X``."""
+    T = T0 - B.T @ X - X.T @ R
+    return 0.5 * (T + T.T) / area
+
+
+# --------------------------------------------------------------- neighbourhood adjustment
+
+
+def neighbourhood_adjustment(op, B, rings):
+    """Fluctuations of the ``rings``-ring neighbourhood local adjustment, (2n, k).
+
+    For every node p the energy is minimised over the fluctuations of the nodes within graph
+    distance ``rings - 1`` of p (``rings = 1``: p alone, eqs. 21, 24), all other nodes held at
+    the uniform field; that is the principal sub-system ``K[N, N] w_N = b_N``.  Only the value
+    at p is kept, and all nodes are set at once.  The local systems are sorted by size and
+    solved in batches of stacked dense matrices.
+
+    Parameters
+    ----------
+    op : BlockOperator
+    B : (2n, k) array
+        Right-hand sides ``b = -D^T M (A v)``.
+    rings : int
+        ``k >= 1``.
+    """
+    if rings < 1:
+        raise ValueError(f"rings must be >= 1, got {rings}")
+    if rings == 1:
+        return op.local_adjustment(B)
+    n, k = op.n_nodes, B.shape[1]
+    nnzb = len(op.indices)
+    pattern = sp.csr_matrix((np.ones(nnzb, np.float32), op.indices, op.indptr), shape=(n, n))
+    hood = pattern
+    for _ in range(rings - 2):
+        hood = hood @ pattern
+    hood = hood.tocsr()
+    hood.sort_indices()
+    h_ptr, h_idx = hood.indptr.astype(np.int64), hood.indices.astype(np.int64)
+    del hood
+    sizes = np.diff(h_ptr)
+    order = np.argsort(sizes, kind="stable")
+    Bn = B.reshape(n, 2, k)
+    W = np.zeros((n, 2, k))
+    i = 0
+    while i < n:
+        S = int(sizes[order[min(n - 1, i)]])
+        count = max(1, int(_BATCH_BYTES // (8 * (2 * S) ** 2 * 3)))
+        # the batch ends where its own largest size would exceed the budget
+        j = min(n, i + count)
+        S = int(sizes[order[j - 1]])
+        count = max(1, int(_BATCH_BYTES // (8 * (2 * S) ** 2 * 3)))
+        j = min(j, i + count)
+        W[order[i:j]] = _solve_neighbourhoods(op, Bn, order[i:j], h_ptr, h_idx, sizes, S)
+        i = j
+    return W.reshape(2 * n, k)
+
+
+def _solve_neighbourhoods(op, Bn, centres, h_ptr, h_idx, sizes, S):
+    n, k = op.n_nodes, Bn.shape[2]
+    c = len(centres)
+    s = sizes[centres]
+    slot = np.arange(S)
+    valid = slot[None, :] < s[:, None]
+    pos = h_ptr[centres][:, None] + np.minimum(slot[None, :], s[:, None] - 1)
+    members = h_idx[pos]  # (c, S), padded by repeating the last member
+    Kl = np.zeros(c * S * 2 * S * 2)
+
+    def put(ci, la, lb, blocks):
+        # flat positions of the 2x2 block (la, lb) of local matrix ci, shaped (c, S, 2, S, 2)
+        base = ((ci * S + la) * 2 * S + lb) * 2
+        for x in range(2):
+            for y in range(2):
+                Kl[base + (x * 2 * S + y)] = blocks[..., x, y]
+
+    # padded slots: identity, zero right-hand side
+    pad_c, pad_l = np.nonzero(~valid)
+    put(pad_c, pad_l, pad_l, np.eye(2))
+    # blocks K[a, b] for a, b both in the neighbourhood (diagonal blocks included)
+    inc_c, inc_l = np.nonzero(valid)
+    a = members[inc_c, inc_l]
+    deg = op.indptr[a + 1] - op.indptr[a]
+    rep = np.repeat(np.arange(len(a)), deg)
+    offset = np.r_[0, np.cumsum(deg)[:-1]]
+    j = op.indptr[a][rep] + (np.arange(len(rep)) - offset[rep])
+    b = op.indices[j].astype(np.int64)
+    keys = inc_c.astype(np.int64) * n + a  # sorted: rows by centre, members ascending
+    rc = inc_c[rep]
+    query = rc.astype(np.int64) * n + b
+    at = np.minimum(np.searchsorted(keys, query), len(keys) - 1)
+    found = keys[at] == query
+    row_start = np.r_[0, np.cumsum(s)[:-1]]
+    sel = np.flatnonzero(found)
+    put(rc[sel], inc_l[rep][sel], at[sel] - row_start[rc[sel]], op.blocks[j[sel]])
+    rhs = np.where(valid[:, :, None, None], Bn[members], 0.0).reshape(c, 2 * S, k)
+    Kl = Kl.reshape(c, 2 * S, 2 * S)
+    # a neighbourhood covering the whole network is singular (translations): least squares
+    whole = s >= n
+    sol = np.empty_like(rhs)
+    if (~whole).any():
+        sol[~whole] = np.linalg.solve(Kl[~whole], rhs[~whole])
+    if whole.any():
+        sol[whole] = np.linalg.pinv(Kl[whole], hermitian=True) @ rhs[whole]
+    centre_slot = np.searchsorted(keys, np.arange(c, dtype=np.int64) * n + centres) - row_start
+    return sol.reshape(c, S, 2, k)[np.arange(c), centre_slot]
+
+
+def optimal_scaling(T0, B, X, KX):
+    """Energies of the optimally scaled fields ``alpha X e``, one per flattened loading.
+
+    The energy of ``alpha w`` is ``T0_e - 2 alpha b.w + alpha^2 w.K.w``, least at
+    ``alpha = b.w / w.K.w``, where it is ``T0_e - (b.w)^2 / w.K.w`` (not divided by the area).
+
+    Returns
+    -------
+    dict
+        loading name -> (energy e.T.e of the scaled field, alpha).
+    """
+    out = {}
+    for name, e in LOADINGS.items():
+        bw = float((B @ e) @ (X @ e))
+        wkw = float((X @ e) @ (KX @ e))
+        alpha = bw / wkw if wkw > 0 else 0.0
+        out[name] = (float(e @ T0 @ e) - alpha * bw, alpha)
+    return out
+
+
+# ----------------------------------------------------------------------- block CG
+
+
+def _mul(X, T):
+    """Tall-skinny ``X @ T`` (T small).
+
+    BLAS; on a machine loaded by other processes a threaded BLAS can make this shape 100x
+    slower (set ``OPENBLAS_NUM_THREADS=1``; the benchmark does).
+    """
+    return X @ T
+
+
+class _BlockCG:
+    """Breakdown-free block preconditioned CG on ``K X = B`` (Ji & Li 2017, O'Leary 1980).
+
+    The search block ``P`` is made K-orthonormal every step (eigen-decomposition of
+    ``P^T K P``, dropping dependent directions), so ``alpha = P^T R`` and the energy tensor
+    decreases by exactly ``alpha^T alpha``.
+    """
+
+    def __init__(self, op, B, X0, T0, area, precondition):
+        self.op, self.B, self.T0, self.area = op, B, T0, area
+        self.precondition = precondition
+        self.X = X0.copy()
+        self.R = B - op.apply(X0)
+        self.KX = B - self.R
+        self.energy = T0 - B.T @ self.X - self.X.T @ self.R  # A_cell * T, 4x4
+        self.energy = 0.5 * (self.energy + self.energy.T)
+        self.scale = max(float(np.abs(np.diag(T0)).max()), 1e-300)
+        self.P = self._preconditioned(self.R)
+        self.exhausted = False
+        self.rank_history = []
+
+    def _preconditioned(self, R):
+        Z = self.precondition(R)
+        # remove the rigid translations (null space of K): they carry no energy
+        n = self.op.n_nodes
+        Zn = Z.reshape(n, 2, -1)
+        Zn -= Zn.mean(axis=0, keepdims=True)
+        return Z
+
+    def step(self):
+        if self.exhausted:
+            return
+        P = self.P
+        Q = self.op.apply(P)
+        G = P.T @ Q
+        G = 0.5 * (G + G.T)
+        d2 = np.diag(G)
+        keep = d2 > 1e-24 * self.scale
+        if not keep.any():
+            self.exhausted = True
+            return
+        d = np.sqrt(d2[keep])
+        Gs = G[np.ix_(keep, keep)] / np.outer(d, d)
+        lam, V = np.linalg.eigh(Gs)
+        good = lam > 1e-10 * lam.max()
+        Tmat = np.zeros((len(d2), int(good.sum())))
+        Tmat[keep] = (V[:, good] / np.sqrt(lam[good])) / d[:, None]
+        P = _mul(P, Tmat)
+        Q = _mul(Q, Tmat)
+        self.rank_history.append(int(good.sum()))
+        alpha = P.T @ self.R
+        self.X += _mul(P, alpha)
+        self.R -= _mul(Q, alpha)
+        self.energy -= alpha.T @ alpha
+        Z = self._preconditioned(self.R)
+        Z -= _mul(P, Q.T @ Z)
+        self.P = Z
+
+    def tensor(self):
+        return 0.5 * (self.energy + self.energy.T) / self.area
+
+
+def _amg_preconditioner(op):
+    import pyamg
+
+    A = op.K.tocsr()
+    n = op.n_nodes
+    null = np.zeros((2 * n, 2))
+    null[0::2, 0] = 1.0
+    null[1::2, 1] = 1.0
+    ml = pyamg.smoothed_aggregation_solver(A, B=null, symmetry="hermitian")
+    M = ml.aspreconditioner(cycle="V")
+
+    def apply(R):
+        return np.column_stack([M @ R[:, j] for j in range(R.shape[1])])
+
+    return apply
+
+
+# ------------------------------------------------------------------------- results
+
+
+def _strain_moduli(C):
+    return {name: float(e @ C @ e) / 4.0 for name, e in LOADINGS.items()}
+
+
+def _stress_moduli(D):
+    return {name: 1.0 / float(e @ D @ e) for name, e in LOADINGS.items()}
+
+
+def _with_G(values):
+    values = dict(values)
+    values["G"] = 0.5 * (values["G_pure"] + values["G_simple"])
+    return values
+
+
+def _rel_gap(upper, lower):
+    return (upper - lower) / lower if lower > 0 else float("inf")
+
+
+@dataclass(frozen=True, eq=False)
+class TensorBounds:
+    """Loewner bounds ``C_lower = inv(D_trial) <= Cfull <= C_upper = C_trial`` (4x4).
+
+    Components ordered 11, 12, 21, 22 (flattened 2x2 loadings, as :data:`UNIT_LOADINGS`).
+    """
+
+    C_lower: np.ndarray
+    C_upper: np.ndarray
+    D_trial: np.ndarray
+    C_trial: np.ndarray
+
+    def directional(self, theta):
+        """Bounds on the uniaxial-strain modulus ``e . Cfull . e`` along directions ``theta``.
+
+        ``e`` is the flattened ``n n^T`` with ``n = (cos theta, sin theta)`` (a unit uniaxial
+        strain), so the modulus is the normal stress along ``n`` per unit strain.
+
+        Returns
+        -------
+        lower, upper : arrays shaped like ``theta``
+        """
+        theta = np.asarray(theta, float)
+        c, s = np.cos(theta), np.sin(theta)
+        e = np.stack([c * c, c * s, c * s, s * s], axis=-1)
+        lower = np.einsum("...i,ij,...j->...", e, self.C_lower, e)
+        upper = np.einsum("...i,ij,...j->...", e, self.C_upper, e)
+        return lower, upper
+
+    def to_json(self):
+        return {
+            "C_lower": self.C_lower.tolist(),
+            "C_upper": self.C_upper.tolist(),
+        }
+
+
+@dataclass(frozen=True, eq=False)
+class CertifiedBounds:
+    """Certified and hierarchical bounds of one assembly.
+
+    Attributes
+    ----------
+    moduli : dict
+        Loading (``K``, ``G_pure``, ``G_simple``, ``G``) -> dict of estimates:
+        ``certified_lower``/``certified_upper`` (strain-controlled modulus),
+        ``certified_stress_lower``/``certified_stress_upper`` (stress-controlled modulus),
+        ``gap`` (relative, strain-controlled), ``local_upper_k{k}``/``local_lower_k{k}``
+        (neighbourhood adjustment with ``k`` rings; ``k = 1`` is the paper's),
+        ``local_upper_scaled``/``local_lower_scaled`` (optimally scaled local fields).
+    history : list of dict
+        Per CG iteration (0 = the local adjustment field): loading -> ``upper``, ``lower``,
+        ``gap`` of the strain-controlled modulus.
+    iterations : int
+    converged : bool
+        The gap of every loading in ``converge_on`` is below ``gap``.
+    seconds : float
+    tensor_bounds : TensorBounds
+    gap_target : float
+    diagnostics : dict
+    """
+
+    moduli: dict
+    history: list
+    iterations: int
+    converged: bool
+    seconds: float
+    tensor_bounds: TensorBounds
+    gap_target: float
+    rings: tuple
+    diagnostics: dict = field(default_factory=dict)
+
+    def to_json(self):
+        """Plain numbers, lists and dicts (``json.dumps`` works on it)."""
+        out = {
+            "gap_target": self.gap_target,
+            "iterations": self.iterations,
+            "converged": self.converged,
+            "seconds": self.seconds,
+            "rings": list(self.rings),
+            "moduli": {k: dict(v) for k, v in self.moduli.items()},
+            "history": self.history,
+            "tensor_bounds": self.tensor_bounds.to_json(),
+            "diagnostics": self.diagnostics,
+        }
+        return json.loads(json.dumps(out))
+
+
+def _record(C, D):
+    up = _with_G(_strain_moduli(C))
+    lo = _with_G(_strain_moduli(np.linalg.inv(D)))
+    return {
+        name: {"upper": up[name], "lower": lo[name], "gap": _rel_gap(up[name], lo[name])}
+        for name in up
+    }
+
+
+def certified_bounds(
+    assembly,
+    gap=1e-3,
+    kn=None,
+    kt=None,
+    rings=(2, 3),
+    max_iter=None,
+    callback=None,
+    precondition="local",
+    converge_on=CONVERGE_ON,
+    check_planar=True,
+):
+    """Bounds on the effective moduli certified to a relative gap.
+
+    Parameters
+    ----------
+    assembly : Assembly
+    gap : float
+        Target relative gap ``(upper - lower) / lower`` of the strain-controlled modulus of
+        every loading in ``converge_on``.  ``gap = inf`` stops at the local fields.
+    kn, kt : float or (M,) array, optional
+        Override the contact stiffnesses of the assembly.
+    rings : tuple of int
+        Neighbourhood sizes ``k >= 2`` of the neighbourhood local adjustment to report (the
+        paper's ``k = 1`` is always computed).
+    max_iter : int, optional
+        Largest number of CG iterations (default ``20 sqrt(n_particles) + 200``).
+    callback : callable, optional
+        ``callback(iteration, record)`` after every iteration, ``record`` as an entry of
+        :attr:`CertifiedBounds.history`; return True to stop.
+    precondition : {"local", "amg", "none"}
+        Block-Jacobi (the local adjustment, eqs. 21, 24), pyamg smoothed aggregation, or none.
+    converge_on : tuple of str
+        Loadings whose gap decides convergence.
+    check_planar : bool
+        Run the geometric crossing test of the contacts (:func:`granbounds.polygons`).
+
+    Returns
+    -------
+    CertifiedBounds
+
+    Raises
+    ------
+    CertificationError
+        ``kt = 0`` on some contact (the compliance is infinite, no lower bound, eq. 8), or a
+        bad parameter.
+    TopologyError
+        The contact network is not planar or does not span the cell.
+    """
+    t_start = time.perf_counter()
+    if not gap > 0:
+        raise CertificationError(f"gap must be > 0, got {gap!r}")
+    if precondition not in PRECONDITIONERS:
+        raise CertificationError(
+            f"precondition must be one of {', '.join(PRECONDITIONERS)}, got {precondition!r}"
+        )
+    rings = tuple(int(k) for k in rings)
+    if any(k < 2 for k in rings):
+        raise CertificationError(f"rings must all be >= 2 (k = 1 is always computed), got {rings}")
+    unknown = [c for c in converge_on if c not in ("K", "G", *LOADINGS)]
+    if unknown:
+        raise CertificationError(f"unknown loading(s) in converge_on: {unknown}")
+    times = {}
+    if kn is not None or kt is not None:
+        assembly = assembly.with_stiffness(kn=kn, kt=kt)
+    pruned, removal = assembly.without_rattlers()
+    kn_c, kt_c = pruned.contact_stiffness()
+    if not (kt_c > 0).all():
+        bad = int(np.argmax(~(kt_c > 0)))
+        raise CertificationError(
+            f"kt = {kt_c[bad]} on contact {bad} (of the pruned assembly): the contact compliance "
+            "1/kt is infinite, so no equilibrated force field has finite energy and there is "
+            "no lower bound (eq. 8); certified bounds need kt > 0 on every contact"
+        )
+    faces = polygons(pruned, check_planar=check_planar)
+    times["topology"] = time.perf_counter() - t_start
+
+    sides = {}
+    local_tensors = {}
+    scaled = {}
+    for side, make in (
+        ("upper", lambda: particle_network(pruned)),
+        ("lower", lambda: polygon_network(pruned, faces)),
+    ):
+        t = time.perf_counter()
+        net = make()
+        op = block_operator(net)
+        B = net.rhs(UNIT_LOADINGS)
+        T0 = uniform_energy(net)
+        times[f"{side}_assembly"] = time.perf_counter() - t
+        t = time.perf_counter()
+        X1 = op.local_adjustment(B)
+        KX1 = op.apply(X1)
+        local_tensors[(side, 1)] = _tensor(T0, B, X1, B - KX1, net.area)
+        scaled[side] = optimal_scaling(T0, B, X1, KX1)
+        for k in rings:
+            Xk = neighbourhood_adjustment(op, B, k)
+            local_tensors[(side, k)] = _tensor(T0, B, Xk, B - op.apply(Xk), net.area)
+            del Xk
+        times[f"{side}_rings"] = time.perf_counter() - t
+        if precondition == "local":
+            prec = op.local_adjustment
+        elif precondition == "amg":
+            t = time.perf_counter()
+            prec = _amg_preconditioner(op)
+            times[f"{side}_amg_setup"] = time.perf_counter() - t
+        else:
+            prec = lambda R: R.copy()  # noqa: E731
+        sides[side] = (net, op, B, T0, _BlockCG(op, B, X1, T0, net.area, prec))
+        del X1, KX1
+
+    if max_iter is None:
+        max_iter = int(20 * np.sqrt(pruned.n_particles)) + 200
+    cg_up, cg_lo = sides["upper"][4], sides["lower"][4]
+    history = [_record(cg_up.tensor(), cg_lo.tensor())]
+
+    def done(rec):
+        return all(rec[name]["gap"] <= gap for name in converge_on)
+
+    t = time.perf_counter()
+    iterations = 0
+    converged = done(history[-1])
+    stop = callback is not None and bool(callback(0, history[-1]))
+    while not (converged or stop) and iterations < max_iter:
+        if cg_up.exhausted and cg_lo.exhausted:
+            break
+        cg_up.step()
+        cg_lo.step()
+        iterations += 1
+        rec = _record(cg_up.tensor(), cg_lo.tensor())
+        history.append(rec)
+        converged = done(rec)
+        stop = callback is not None and bool(callback(iterations, rec))
+    times["cg"] = time.perf_counter() - t
+
+    # final fields: direct evaluation, contact by contact
+    t = time.perf_counter()
+    C_trial = field_energy(sides["upper"][0], cg_up.X)
+    D_trial = field_energy(sides["lower"][0], cg_lo.X)
+    times["final_evaluation"] = time.perf_counter() - t
+    recurrence_error = max(
+        float(np.abs(C_trial - cg_up.tensor()).max() / np.abs(C_trial).max()),
+        float(np.abs(D_trial - cg_lo.tensor()).max() / np.abs(D_trial).max()),
+    )
+    final = _record(C_trial, D_trial)
+    converged = done(final)
+    stress_lo = _with_G(_stress_moduli(D_trial))
+    stress_up = _with_G(_stress_moduli(np.linalg.inv(C_trial)))
+
+    moduli = {}
+    for name in ("K", "G_pure", "G_simple", "G"):
+        moduli[name] = {
+            "certified_lower": final[name]["lower"],
+            "certified_upper": final[name]["upper"],
+            "gap": final[name]["gap"],
+            "certified_stress_lower": stress_lo[name],
+            "certified_stress_upper": stress_up[name],
+        }
+    for k in (1, *rings):
+        up = _with_G(_strain_moduli(local_tensors[("upper", k)]))
+        lo = _with_G(_stress_moduli(local_tensors[("lower", k)]))
+        for name in moduli:
+            moduli[name][f"local_upper_k{k}"] = up[name]
+            moduli[name][f"local_lower_k{k}"] = lo[name]
+    area = pruned.area
+    up_s = _with_G({m: v[0] / (4.0 * area) for m, v in scaled["upper"].items()})
+    lo_s = _with_G({m: area / v[0] for m, v in scaled["lower"].items()})
+    for name in moduli:
+        moduli[name]["local_upper_scaled"] = up_s[name]
+        moduli[name]["local_lower_scaled"] = lo_s[name]
+
+    times["total"] = time.perf_counter() - t_start
+    diagnostics = {
+        "n_particles": pruned.n_particles,
+        "n_contacts": pruned.n_contacts,
+        "n_polygons": faces.n_polygons,
+        "removed": removal.to_dict(),
+        "precondition": precondition,
+        "converge_on": list(converge_on),
+        "energy_recurrence_error": recurrence_error,
+        "scaling_alpha": {
+            side: {m: v[1] for m, v in scaled[side].items()} for side in ("upper", "lower")
+        },
+        "block_rank": {"upper": cg_up.rank_history[-1:], "lower": cg_lo.rank_history[-1:]},
+        "exhausted": {"upper": cg_up.exhausted, "lower": cg_lo.exhausted},
+        "seconds": times,
+    }
+    return CertifiedBounds(
+        moduli=moduli,
+        history=history,
+        iterations=iterations,
+        converged=converged,
+        seconds=times["total"],
+        tensor_bounds=TensorBounds(
+            C_lower=np.linalg.inv(D_trial), C_upper=C_trial, D_trial=D_trial, C_trial=C_trial
+        ),
+        gap_target=float(gap),
+        rings=rings,
+        diagnostics=diagnostics,
+    )
