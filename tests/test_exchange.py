@@ -615,3 +615,12 @@ def test_minimum_image_recovers_shifts_of_displaced_particles(tmp_path_factory, 
         )
         assert tuple(b.shift[c]) == best
     np.testing.assert_array_equal(b.shift, a.shift)
+
+
+def test_bond_listed_twice_names_both_lines(tmp_path):
+    text = (DATA / "lattice_pairs.txt").read_text()
+    (tmp_path / "p.txt").write_text(text + "4 1\n")  # bond 1-4 again, reversed
+    first = text.splitlines().index("1 4") + 1
+    last = len(text.splitlines()) + 1
+    with pytest.raises(AssemblyFileError, match=f"p.txt: line {last}: .* as line {first} "):
+        read_assembly(DATA / "lattice_sphere.data", contacts=tmp_path / "p.txt")

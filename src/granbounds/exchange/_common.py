@@ -261,6 +261,24 @@ def minimum_image_shifts(x, box, r, contacts, table):
     return shift
 
 
+def _check_repeated(contacts, shift, table):
+    """Refuse a bond listed twice, also as ``(q, p, -shift)``, naming both lines."""
+    if len(contacts) < 2:
+        return
+    p, q, s = contacts[:, 0], contacts[:, 1], shift
+    flip = (p > q) | ((p == q) & ((s[:, 0] < 0) | ((s[:, 0] == 0) & (s[:, 1] < 0))))
+    keys = np.column_stack(
+        [np.where(flip, q, p), np.where(flip, p, q), np.where(flip[:, None], -s, s)]
+    )
+    order = np.lexsort(keys.T[::-1])
+    same = (keys[order][1:] == keys[order][:-1]).all(axis=1)
+    if same.any():
+        i = int(np.argmax(same))
+        first, second = sorted((int(order[i]), int(order[i + 1])))
+        other = table.error(first, "").args[0].rsplit(":", 2)[-2].strip()
+        raise table.error(second, f"the same {table.what} as {other} (listed twice)")
+
+
 def build_assembly(
     path,
     box,
@@ -288,6 +306,7 @@ def build_assembly(
     else:
         # l = x_q + s L - x_p is unchanged by wrapping when s absorbs the images removed
         shift = np.asarray(shift, np.int64) + image[contacts[:, 1]] - image[contacts[:, 0]]
+    _check_repeated(contacts, shift, contacts_table)
     kwargs = {}
     if kn is not None:
         kwargs["kn"] = kn
