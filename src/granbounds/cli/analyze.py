@@ -50,6 +50,21 @@ def add_parser(sub):
         action="store_false",
         help="take exact_stress from the inverse stiffness tensor (duality) instead",
     )
+    p.add_argument(
+        "--k-omega",
+        dest="k_omega",
+        type=float,
+        metavar="KW",
+        help="couple stiffness of rotating particles (eq. 6; 'inf' = non-rotating with the "
+        "global rotation free); absent: non-rotating particles",
+    )
+    p.add_argument(
+        "--gap",
+        type=float,
+        metavar="G",
+        help="also certify the moduli by conjugate gradients on both networks until the "
+        "relative gap between rigorous upper and lower bounds is below G (e.g. 1e-3)",
+    )
     p.set_defaults(run=run)
 
 
@@ -91,21 +106,62 @@ def run(args):
     assembly = Assembly.load(args.file)
     has_kn, has_kt = _file_has(args.file, ("kn", "kt"))
     kn, kt = resolve_stiffness(args, assembly, has_kn, has_kt)
-    result = analyze(assembly, kn=kn, kt=kt, solver=args.solver, dual_exact=args.dual_exact)
+    if args.k_omega is not None and not args.k_omega >= 0:
+        raise CommandError(f"--k-omega must be >= 0 (or inf), got {args.k_omega}")
+    if args.gap is not None and not 0 < args.gap < 1:
+        raise CommandError(f"--gap must lie in (0, 1), got {args.gap}")
+    if args.k_omega is not None and args.gap is not None:
+        raise CommandError(
+            "--gap cannot be combined with --k-omega: the polygon-network lower bounds are "
+            "not rigorous for rotating particles"
+        )
+    certified = None
+    if args.k_omega is not None:
+        from ..rotation import analyze_rotating
+
+        result = analyze_rotating(assembly, args.k_omega, kn=kn, kt=kt, solver=args.solver)
+    else:
+        result = analyze(assembly, kn=kn, kt=kt, solver=args.solver, dual_exact=args.dual_exact)
+        if args.gap is not None:
+            from ..bounds import certified_bounds
+
+            certified = certified_bounds(assembly, gap=args.gap, kn=kn, kt=kt)
     doc = result.to_json()
     doc["file"] = str(args.file)
+    if args.k_omega is not None:
+        doc["k_omega"] = args.k_omega
+    if certified is not None:
+        cj = certified.to_json()
+        for name, values in cj["moduli"].items():
+            if name in doc["moduli"]:
+                doc["moduli"][name].update(values)
+        doc["certified"] = {k: v for k, v in cj.items() if k != "moduli"}
     text = json.dumps(doc, indent=2)
     if args.json == "-":
         sys.stdout.write(text + "\n")
         return 0
     if args.json:
         atomic_write_text(args.json, text + "\n")
-    print(format_table(result, args.file))
+    print(format_table(result, args.file, certified=certified))
     return 0
 
 
-def format_table(result, name=""):
-    """A readable report of one :class:`~granbounds.moduli.Analysis`."""
+CERTIFIED_ROWS = (
+    "certified_upper",
+    "local_upper_k3",
+    "local_upper_k2",
+    "local_lower_k2",
+    "local_lower_k3",
+    "certified_lower",
+)
+
+
+def format_table(result, name="", certified=None):
+    """A readable report of one :class:`~granbounds.moduli.Analysis`.
+
+    With ``certified`` (a :class:`~granbounds.bounds.CertifiedBounds`) the neighbourhood and
+    certified bounds follow the paper's six estimates.
+    """
     d = result.diagnostics
     kn = result.kn if isinstance(result.kn, float) else result.kn["mean"]
     kt = result.kt if isinstance(result.kt, float) else result.kt["mean"]
@@ -131,14 +187,31 @@ def format_table(result, name=""):
             v = getattr(m, est)
             row += f"{'refused':>12}" if v is None else f"{v:>12.6f}"
         lines.append(row)
+    if certified is not None:
+        lines.append("")
+        for est in CERTIFIED_ROWS:
+            row = f"  {est:<16}"
+            for key in result.moduli:
+                v = certified.moduli.get(key, {}).get(est)
+                row += f"{'-':>12}" if v is None else f"{v:>12.6f}"
+            lines.append(row)
+        gaps = "   ".join(
+            f"{k} {certified.moduli[k]['gap']:.1e}" for k in result.moduli if k in certified.moduli
+        )
+        state = "reached" if certified.converged else "NOT reached"
+        lines.append(
+            f"  certified gap (target {certified.gap_target:g}, {state} after "
+            f"{certified.iterations} CG iterations): {gaps}"
+        )
     lines.append("")
     chain = d["bound_chain"]
     lines.append(
         "  bound chain uniform_stress <= local_lower <= exact_stress <= exact_strain <= "
         f"local_upper <= uniform_strain: {'holds' if chain['holds'] else 'VIOLATED'}"
     )
-    pr = d["primal"]
-    lines.append(f"  particle network: {pr['solver']}, residual {pr['residual']:.1e}")
+    pr = d.get("primal")
+    if pr:
+        lines.append(f"  particle network: {pr['solver']}, residual {pr['residual']:.1e}")
     if "dual" in d:
         du = d["dual"]
         lines.append(
