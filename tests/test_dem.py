@@ -1,6 +1,7 @@
 """DEM (explicit dynamics, FIRE damping) against the exact solves."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -43,6 +44,19 @@ def test_dem_with_rotation_matches_exact(network, k_omega):
     assert out["unbalanced_force"] < 1e-4
     # rotation really changes the answer here, so the agreement is not trivial
     assert exact.moduli["G"].exact_strain < 0.99 * gb.analyze(network).moduli["G"].exact_strain
+
+
+@pytest.mark.parametrize("k_omega", [None, 0.0, 0.2])
+def test_dem_on_mixed_regression_assembly(k_omega):
+    """Rattler, detached cluster, dangling particles, tilted normals, per-contact stiffness."""
+    mixed = gb.Assembly.load(Path(__file__).parent / "data" / "core_mixed.npz")
+    if k_omega is None:
+        exact = gb.analyze(mixed).moduli
+    else:
+        exact = analyze_rotating(mixed, k_omega).moduli
+    out = dem_moduli(mixed, k_omega)
+    for name in ("K", "G"):
+        assert out["moduli"][name] == pytest.approx(exact[name].exact_strain, rel=1e-3)
 
 
 def test_dem_square_lattice_closed_form():

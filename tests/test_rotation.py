@@ -2,6 +2,7 @@
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -18,6 +19,7 @@ from granbounds.rotation import (
     sweep_k_omega,
 )
 
+DATA = Path(__file__).parent / "data"
 ANTISYMMETRIC = np.array([0.0, -1.0, 1.0, 0.0])
 UNIT = {
     "K": np.array([[1.0, 0.0], [0.0, 1.0]]),
@@ -75,7 +77,7 @@ def loop_quadratic_form(assembly, k_omega, E):
     perm = np.array([[0.0, 1.0], [-1.0, 0.0]])  # e_ij, two-dimensional permutation tensor
     for c, (p, q) in enumerate(assembly.contacts):
         l = assembly.x[q] + assembly.shift[c] * assembly.box - assembly.x[p]
-        nrm = l / np.linalg.norm(l)
+        nrm = l / np.linalg.norm(l) if assembly.normal is None else assembly.normal[c]
         tng = np.array([-nrm[1], nrm[0]])
         S = kn[c] * np.outer(nrm, nrm) + kt[c] * np.outer(tng, tng)
         r_pq, r_qp = assembly.r[p] * nrm, -assembly.r[q] * nrm
@@ -171,6 +173,21 @@ def test_exact_moduli_match_dense_loop_reference(small, k_omega):
     res = analyze_rotating(small, k_omega)
     for name in UNIT:
         ref = loop_modulus(small, k_omega, name)
+        assert res.moduli[name].exact_strain == pytest.approx(ref, rel=1e-9)
+
+
+@pytest.mark.parametrize("k_omega", [0.0, 0.2, np.inf])
+def test_mixed_regression_assembly_matches_dense_reference(k_omega):
+    """Stored assembly with a rattler, a detached cluster, dangling particles, given (tilted)
+    normals and per-contact stiffness."""
+    mixed = gb.Assembly.load(DATA / "core_mixed.npz")
+    pruned, removal = mixed.without_rattlers()
+    assert removal.n_removed > 0 and mixed.normal is not None
+    res = analyze_rotating(mixed, k_omega)
+    rolling = int((pruned.degree == 1).sum()) if k_omega == 0 else 0
+    assert res.diagnostics["zero_modes"]["rolling_and_gear"] == rolling
+    for name in UNIT:
+        ref = loop_modulus(pruned, k_omega, name)
         assert res.moduli[name].exact_strain == pytest.approx(ref, rel=1e-9)
 
 
