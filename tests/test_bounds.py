@@ -373,3 +373,15 @@ def test_bad_parameters(kwargs, match):
     a = gb.random_network(60, 4.5, seed=0)
     with pytest.raises(CertificationError, match=match):
         certified_bounds(a, **kwargs)
+
+
+def test_plots_draw_one_line_per_loading(cert300, tmp_path):
+    from granbounds.plot.bounds import plot_gap_vs_iteration, plot_gap_vs_rings
+
+    ax = plot_gap_vs_rings(cert300)
+    assert len(ax.lines) == 4 + 4 + 1  # curves, scaled levels, legend proxy
+    np.testing.assert_allclose(ax.lines[0].get_xdata(), [1, 2, 3])
+    ax2 = plot_gap_vs_iteration(cert300.to_json())
+    assert len(ax2.lines[0].get_ydata()) == cert300.iterations + 1
+    ax2.figure.savefig(tmp_path / "gap.png")
+    assert (tmp_path / "gap.png").stat().st_size > 1000
