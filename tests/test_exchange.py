@@ -624,3 +624,32 @@ def test_bond_listed_twice_names_both_lines(tmp_path):
     last = len(text.splitlines()) + 1
     with pytest.raises(AssemblyFileError, match=f"p.txt: line {last}: .* as line {first} "):
         read_assembly(DATA / "lattice_sphere.data", contacts=tmp_path / "p.txt")
+
+
+def test_truncated_dump_and_binary_file(tmp_path):
+    text = (DATA / "lattice.dump").read_text()
+    cut = text[: text.rindex("ITEM: ATOMS")]
+    (tmp_path / "cut.dump").write_text(cut)
+    line = cut.count("\n", 0, cut.rindex("ITEM: TIMESTEP")) + 1
+    with pytest.raises(
+        AssemblyFileError, match=f"snapshot \\(line {line}\\) has no 'ITEM: ATOMS'"
+    ):
+        read_assembly(tmp_path / "cut.dump", contacts=DATA / "lattice_pairs.txt")
+    (tmp_path / "b.csv").write_bytes(b"\x89PNG\r\n\x1a\n\xff\xfe\x00")
+    (tmp_path / "b_contacts.csv").write_text("p,q\n")
+    with pytest.raises(AssemblyFileError, match="b.csv: not a text file"):
+        read_assembly(tmp_path / "b.csv")
+    (tmp_path / "e.data").write_text("")
+    with pytest.raises(AssemblyFileError, match="e.data: no 'Atoms' section"):
+        read_assembly(tmp_path / "e.data")
+
+
+def test_writes_leave_no_temporary_files(tmp_path):
+    a = square_lattice(3, 3)
+    for ext in ("npz", "data", "dump", "txt", "csv", "vtu"):
+        write_assembly(a, tmp_path / f"a.{ext}")
+    names = sorted(p.name for p in tmp_path.iterdir())
+    assert names == sorted(
+        ["a.npz", "a.data", "a.dump", "a_contacts.dump", "a.txt", "a_contacts.txt", "a.csv"]
+        + ["a_contacts.csv", "a.vtu", "a_polygons.vtu"]
+    )

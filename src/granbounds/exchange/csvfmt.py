@@ -11,7 +11,8 @@ Contacts file
     ``nx,ny`` (unit normal), ``kn``, ``kt`` (per-contact stiffness); other columns (such as
     the forces ``fx,fy,fn,ft`` that :func:`write_csv` adds) are ignored.  ``p`` and ``q``
     are particle ids when the particles file has an ``id`` column, else 0-based row
-    numbers.  Without ``sx,sy`` the shift is the minimum image.
+    numbers; particles keep the order of their rows.  Without ``sx,sy`` the shift is the
+    minimum image.
 """
 
 from __future__ import annotations

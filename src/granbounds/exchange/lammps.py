@@ -30,6 +30,7 @@ Dump file (``.dump``)
     1), position ``x y`` or scaled ``xs ys`` (also unwrapped ``xu yu`` / ``xsu ysu``), and
     ``radius`` or ``diameter``.
 
+Particles are numbered in the order of their atom ids (LAMMPS writes atoms in any order).
 Contacts of a dump (or extra bonds of a data file) come from a second file, either a local
 dump (``ITEM: NUMBER OF ENTRIES`` ... ``ITEM: ENTRIES c_1[1] c_1[2] ...``, last snapshot; the
 atom ids are the columns named ``batom1 batom2`` or ``patom1 patom2`` or ``id1 id2``, else the
@@ -116,7 +117,7 @@ def atom_columns(style, path, line):
 
 
 def _sections(text, path):
-    """Header lines and {keyword: (comment, first body line index, body lines)}."""
+    """Header lines and ``{keyword: (comment, 1-based keyword line, body lines)}``."""
     lines = text.splitlines()
     line_of = _line_index(text)
     heads = [
@@ -130,7 +131,7 @@ def _sections(text, path):
         name = " ".join(words)
         if name in sections:
             raise AssemblyFileError(f"{path}: line {i + 1}: second '{name}' section")
-        sections[name] = (comment, i + 1, lines[i + 1 : end], i + 1)
+        sections[name] = (comment, i + 1, lines[i + 1 : end])
     header_end = heads[0][0] if heads else len(lines)
     return lines[1:header_end], sections
 
@@ -201,7 +202,7 @@ def read_data(path, contacts=None, box=None, atom_style=None):
     header = _parse_header(header_lines, path)
     if "Atoms" not in sections:
         raise AssemblyFileError(f"{path}: no 'Atoms' section")
-    comment, number, body, _ = sections["Atoms"]
+    comment, number, body = sections["Atoms"]
     if atom_style is None and comment:
         atom_style = comment
     if atom_style is None:
@@ -234,7 +235,7 @@ def read_data(path, contacts=None, box=None, atom_style=None):
 
     pairs, tables = [], []
     if "Bonds" in sections:
-        _, bnumber, bbody, _ = sections["Bonds"]
+        _, bnumber, bbody = sections["Bonds"]
         bonds = Table(path, bbody, bnumber + 1, "bond", n_columns=4)
         bonds.names = ["bond-ID", "bond-type", "atom1", "atom2"]
         n_bonds = header.get("bonds", ([None], None))[0][0]
