@@ -232,7 +232,7 @@ def count_zero_modes(A, max_modes=256):
         w = np.linalg.eigvalsh(A.toarray())
         return int((w < 1e-9 * scale).sum()), False
     shift = 1e-8 * scale
-    shifted = Factor(A + shift * sp.identity(n, format="csr"), method="superlu")
+    shifted = Factor(A + shift * sp.identity(n, format="csr"), method="auto")
     op = spla.LinearOperator((n, n), matvec=shifted.solve, dtype=np.float64)
     k = 8
     while True:
