@@ -13,6 +13,8 @@ from conftest import (
     triangular_with_dangling,
     write_npz,
 )
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import granbounds as gb
 from granbounds import errors
@@ -213,3 +215,54 @@ def test_saved_file_mode_follows_umask(tmp_path):
     finally:
         os.umask(old)
     assert path.stat().st_mode & 0o777 == 0o644
+
+
+def test_duplicate_of_a_self_image_bond():
+    # (p, p, s) and (p, p, -s) are the same bond to the same image
+    a = gb.square_lattice(1, 3)
+    c = int(np.flatnonzero(a.contacts[:, 0] == a.contacts[:, 1])[0])
+    with pytest.raises(errors.AssemblyError, match="same bond"):
+        gb.Assembly(
+            box=a.box,
+            x=a.x,
+            r=a.r,
+            contacts=np.concatenate([a.contacts, a.contacts[c : c + 1]]),
+            shift=np.concatenate([a.shift, -a.shift[c : c + 1]]),
+        )
+
+
+@settings(max_examples=60, deadline=None)
+@given(data=st.data())
+def test_property_any_single_corruption_is_an_assembly_error(data):
+    a = gb.random_network(30, 4.5, seed=1)
+    arrays = {k: np.array(v) for k, v in a.to_arrays().items() if k != "meta"}
+    kind = data.draw(st.sampled_from(["nonfinite", "radius", "box", "index", "self", "stiffness"]))
+    if kind == "nonfinite":
+        name = data.draw(st.sampled_from(["x", "r", "box"]))
+        flat = arrays[name].reshape(-1)
+        flat[data.draw(st.integers(0, len(flat) - 1))] = data.draw(
+            st.sampled_from([np.nan, np.inf, -np.inf])
+        )
+    elif kind == "radius":
+        name = "r"
+        arrays["r"][data.draw(st.integers(0, 29))] = -data.draw(st.floats(0, 1e6))
+    elif kind == "box":
+        name = "box"
+        arrays["box"][data.draw(st.integers(0, 1))] = -data.draw(st.floats(0, 1e6))
+    elif kind == "index":
+        name = "contacts"
+        bad = data.draw(st.one_of(st.integers(-(2**40), -1), st.integers(30, 2**40)))
+        arrays["contacts"][
+            data.draw(st.integers(0, a.n_contacts - 1)), data.draw(st.integers(0, 1))
+        ] = bad
+    elif kind == "self":
+        name = "itself"
+        c = data.draw(st.integers(0, a.n_contacts - 1))
+        arrays["contacts"][c, 1] = arrays["contacts"][c, 0]
+        arrays["shift"][c] = 0
+    else:
+        name = data.draw(st.sampled_from(["kn", "kt"]))
+        arrays[name] = np.array(-data.draw(st.floats(1e-300, 1e6)) if name == "kt" else 0.0)
+    with pytest.raises(errors.AssemblyError) as info:
+        gb.Assembly(**arrays)
+    assert name in str(info.value)

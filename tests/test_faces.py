@@ -154,14 +154,8 @@ def test_dangling_contact_has_one_face_and_zero_polygon_vector():
     assert (f.left[others] != f.right[others]).all()
 
 
-THIN_BUG = (
-    "bug: faces.polygons sets g_c = 0 for every contact with left == right, but in a thin "
-    "cell the same face lies on both sides of a load-bearing contact (in another periodic "
-    "image), where g_c is a lattice vector, not 0"
-)
-
-
-
+# In a thin cell the same face lies on both sides of a load-bearing contact (in another
+# periodic image): left == right there, yet g_c is a lattice vector, not 0 (a bug once).
 @pytest.mark.parametrize(
     "make",
     [

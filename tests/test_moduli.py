@@ -126,12 +126,40 @@ def test_honeycomb_lattice_closed_form(nx, ny, spacing, kn, kt):
     assert_chain(an)
 
 
-def test_thin_cell_lattice_moduli():
-    # square lattice one particle wide: every particle is bonded to its own image along x
-    an = gb.analyze(gb.square_lattice(1, 3, kn=1.0, kt=0.5))
+ONE_PARTICLE_BUG = pytest.mark.xfail(
+    strict=True,
+    reason="bug: Network.diagonal_blocks is int64 when every edge is a self-loop (np.bincount "
+    "of an empty array), so local_adjustment raises numpy UFuncTypeError on a one-particle cell",
+)
+
+
+@pytest.mark.parametrize(
+    "nx, ny", [(1, 3), (3, 1), pytest.param(1, 1, marks=ONE_PARTICLE_BUG), (2, 2)]
+)
+def test_thin_cell_square_lattice_moduli(nx, ny):
+    # one particle wide: every particle is bonded to its own image, and the same face lies
+    # on both sides of the other contacts (left == right with g_c a lattice vector)
+    an = gb.analyze(gb.square_lattice(nx, ny, kn=1.0, kt=0.5))
     for name, value in square_closed_form(1.0, 0.5).items():
         for est in ESTIMATES:
             assert close(modulus(an, name, est), value), (name, est)
+
+
+@pytest.mark.parametrize("nx, ny", [(1, 1), (1, 2), (2, 1)])
+def test_thin_cell_triangular_and_honeycomb_moduli(nx, ny):
+    kn, kt = 1.0, 0.5
+    an = gb.analyze(gb.triangular_lattice(nx, ny, kn=kn, kt=kt))
+    for name, value in triangular_closed_form(kn, kt).items():
+        for est in ("uniform_strain", "local_upper", "exact_strain", "exact_stress"):
+            assert close(modulus(an, name, est), value, 1e-11), (name, est)
+    assert_chain(an)
+    an = gb.analyze(gb.honeycomb_lattice(nx, ny, kn=kn, kt=kt))
+    G = kn * kt / (SQ3 * (kn + kt))
+    for name in ("G_pure", "G_simple", "G"):
+        for est in ("exact_strain", "exact_stress", "uniform_stress"):
+            assert close(modulus(an, name, est), G, 1e-11), (name, est)
+    assert close(modulus(an, "K", "uniform_stress"), kn / (2 * SQ3), 1e-11)
+    assert_chain(an)
 
 
 # -- uniform-strain formulas on any assembly

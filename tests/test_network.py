@@ -197,3 +197,19 @@ def test_solver_back_ends_agree():
         w = exact_fluctuations(net, b, method=method).w
         # fluctuations pinned at node 0 in every back end
         np.testing.assert_allclose(w, base, rtol=0, atol=1e-8 * np.abs(base).max())
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="bug: diagonal_blocks comes out int64 when every edge is a self-loop "
+    "(np.bincount of an empty array), and local_adjustment then raises UFuncTypeError",
+)
+def test_network_of_self_loops_only():
+    # one particle bonded to its own images along x and y (square_lattice(1, 1))
+    a = gb.square_lattice(1, 1)
+    assert (a.contacts[:, 0] == a.contacts[:, 1]).all()
+    net = particle_network(a)
+    assert net.diagonal_blocks.dtype == np.float64
+    assert (net.diagonal_blocks == 0).all()
+    w = net.local_adjustment(net.rhs(UNIT_LOADINGS))
+    assert (w == 0).all()
