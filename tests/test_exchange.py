@@ -653,3 +653,51 @@ def test_writes_leave_no_temporary_files(tmp_path):
         ["a.npz", "a.data", "a.dump", "a_contacts.dump", "a.txt", "a_contacts.txt", "a.csv"]
         + ["a_contacts.csv", "a.vtu", "a_polygons.vtu"]
     )
+
+
+FUZZ_TARGETS = [
+    ("lattice_hybrid.data", "lattice_hybrid.data", {}),
+    ("lattice_sphere.data", "lattice_sphere.data", {"contacts": "lattice_pairs.txt"}),
+    ("lattice_pairs.txt", "lattice_sphere.data", {"contacts": "lattice_pairs.txt"}),
+    ("lattice.dump", "lattice.dump", {"contacts": "lattice_pairs.dump"}),
+    ("lattice_pairs.dump", "lattice.dump", {"contacts": "lattice_pairs.dump"}),
+    ("lattice_yade.txt", "lattice_yade.txt", {"contacts": "lattice_yade_interactions.txt"}),
+    (
+        "lattice_yade_interactions.txt",
+        "lattice_yade.txt",
+        {"contacts": "lattice_yade_interactions.txt"},
+    ),
+    ("lattice.csv", "lattice.csv", {}),
+    ("lattice_contacts.csv", "lattice.csv", {}),
+]
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    target=st.sampled_from(FUZZ_TARGETS),
+    edits=st.lists(
+        st.tuples(
+            st.floats(0, 1, exclude_max=True),
+            st.sampled_from(["", " ", "\n", "#", ",", "x", "-", "0", "9", ".", "nan", "1e999"]),
+            st.integers(0, 3),
+        ),
+        min_size=1,
+        max_size=3,
+    ),
+)
+def test_mutated_files_fail_only_with_assembly_file_error(tmp_path_factory, target, edits):
+    edited, read, kwargs = target
+    d = tmp_path_factory.mktemp("fuzz")
+    for f in DATA.iterdir():
+        shutil.copy(f, d / f.name)
+    text = (DATA / edited).read_text()
+    for where, insert, cut in edits:
+        i = int(where * len(text))
+        text = text[:i] + insert + text[i + cut :]
+    (d / edited).write_text(text)
+    try:
+        a = read_assembly(d / read, **{k: d / v for k, v in kwargs.items()})
+    except AssemblyFileError as exc:
+        assert "\n" not in str(exc) and str(d) in str(exc)
+    else:
+        assert a.n_particles == 9 and a.n_contacts > 0

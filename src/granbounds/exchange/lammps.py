@@ -216,7 +216,9 @@ def read_data(path, contacts=None, box=None, atom_style=None):
         names = list(STYLE_COLUMNS["sphere"])
     else:
         names = atom_columns(atom_style, path, number)
-        table = Table(path, body, number + 1, "atom", n_columns=(len(names), len(names) + 3))
+        table = Table(
+            path, body, number + 1, "atom", n_columns=(len(names), len(names) + 3), names=names
+        )
     names = names + ["ix", "iy", "iz"][: table.data.shape[1] - len(names)]
     table.names = names
     col = {n: i for i, n in enumerate(names)}
@@ -236,8 +238,8 @@ def read_data(path, contacts=None, box=None, atom_style=None):
     pairs, tables = [], []
     if "Bonds" in sections:
         _, bnumber, bbody = sections["Bonds"]
-        bonds = Table(path, bbody, bnumber + 1, "bond", n_columns=4)
-        bonds.names = ["bond-ID", "bond-type", "atom1", "atom2"]
+        bond_columns = ["bond-ID", "bond-type", "atom1", "atom2"]
+        bonds = Table(path, bbody, bnumber + 1, "bond", n_columns=4, names=bond_columns)
         n_bonds = header.get("bonds", ([None], None))[0][0]
         if n_bonds is not None and n_bonds != bonds.n_rows:
             raise AssemblyFileError(
