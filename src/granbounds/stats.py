@@ -22,6 +22,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+import scipy.fft
 
 from .cell import wrap
 from .errors import GranboundsError
@@ -416,7 +417,7 @@ def pair_correlation(
         exact ``"pairs"`` estimator instead.  Cost ``O(n + G log G)`` for G grid cells,
         independent of ``r_max``, against ``O(n^2 r_max^2 / A)`` for ``"pairs"``.
     grid_spacing : float, optional
-        FFT grid spacing (default: an eighth of the bin width, coarsened if a side would
+        FFT grid spacing (default: a quarter of the bin width, coarsened if a side would
         exceed ``MAX_GRID`` cells).
     n_exact_bins : int
         Leading bins computed with exact distances by ``method="fft"``.
@@ -500,10 +501,12 @@ def _pairs_fft(x, v, box, edges, grid_spacing):
     """Pair sums over all pairs by FFT autocorrelation of the gridded field (see above)."""
     n_bins = len(edges) - 1
     width = edges[1] - edges[0]
-    h = width / 8 if grid_spacing is None else float(grid_spacing)
+    h = width / 4 if grid_spacing is None else float(grid_spacing)
     if not h > 0:
         raise StatisticsError(f"grid_spacing must be positive, got {grid_spacing}")
     ng = np.minimum(np.maximum(np.ceil(box / h).astype(np.int64), 1), MAX_GRID)
+    # FFT-friendly sizes (small prime factors): a slightly finer grid, several times faster
+    ng = np.array([scipy.fft.next_fast_len(int(k), real=True) for k in ng])
     hxy = box / ng
     cell = np.minimum((x / hxy).astype(np.int64), ng - 1)
     flat = cell[:, 0] * ng[1] + cell[:, 1]
@@ -511,8 +514,8 @@ def _pairs_fft(x, v, box, edges, grid_spacing):
 
     def autocorrelation(weights):
         g = np.bincount(flat, weights=weights, minlength=shape[0] * shape[1]).reshape(shape)
-        f = np.fft.rfft2(g)
-        return np.fft.irfft2(f * np.conj(f), s=shape)
+        f = scipy.fft.rfft2(g)
+        return scipy.fft.irfft2(f * np.conj(f), s=shape)
 
     # minimum-image distance of every grid lag
     lx = np.fft.fftfreq(shape[0], 1.0 / shape[0]) * hxy[0]
@@ -809,7 +812,7 @@ def correlations(
         used (see :func:`pair_correlation`).  ``"fft"`` counts all pairs in its other bins.
     method : {"fft", "pairs"}
     grid_spacing : float, optional
-        FFT grid spacing in units of ``R_avg`` (default: bin width / 8).
+        FFT grid spacing in units of ``R_avg`` (default: bin width / 4).
     n_exact_bins : int
         Leading bins (the contact scale) estimated from exact pair distances by ``"fft"``.
     fit_start, fit_floor : float
