@@ -505,8 +505,8 @@ def _pairs_fft(x, v, box, edges, grid_spacing):
     if not h > 0:
         raise StatisticsError(f"grid_spacing must be positive, got {grid_spacing}")
     ng = np.minimum(np.maximum(np.ceil(box / h).astype(np.int64), 1), MAX_GRID)
-    # FFT-friendly sizes (small prime factors): a slightly finer grid, several times faster
-    ng = np.array([scipy.fft.next_fast_len(int(k), real=True) for k in ng])
+    # FFT-friendly sizes (small prime factors) for large grids: slightly finer, much faster
+    ng = np.array([scipy.fft.next_fast_len(int(k), real=True) if k > 256 else k for k in ng])
     hxy = box / ng
     cell = np.minimum((x / hxy).astype(np.int64), ng - 1)
     flat = cell[:, 0] * ng[1] + cell[:, 1]
