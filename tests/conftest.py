@@ -339,3 +339,56 @@ def build_core_mixed():
         kt=rng.uniform(0.05, 1.0, m),
         meta={"generator": "tests/conftest.py:build_core_mixed"},
     )
+
+
+def transform(assembly, Q=((1, 0), (0, 1)), t=(0.0, 0.0)):
+    """The assembly mapped by ``x -> Q x + t`` (``Q`` a signed permutation: axis swaps and
+    mirrors), positions wrapped back into the cell and image shifts adjusted so that every
+    branch vector becomes ``Q l``."""
+    Q = np.asarray(Q, float)
+    box = np.abs(Q) @ assembly.box
+    x = assembly.x @ Q.T + np.asarray(t, float)
+    shift = np.rint(assembly.shift @ Q.T).astype(np.int64)
+    image = np.floor(x / box).astype(np.int64)
+    x = x - image * box
+    p, q = assembly.contacts.T
+    shift = shift + image[q] - image[p]
+    return gb.Assembly(
+        box=box,
+        x=x,
+        r=assembly.r,
+        contacts=assembly.contacts,
+        shift=shift,
+        normal=None if assembly.normal is None else assembly.normal @ Q.T,
+        kn=assembly.kn,
+        kt=assembly.kt,
+    )
+
+
+def relabel(assembly, particle_order, contact_order, reverse):
+    """The same assembly with particles and contacts renumbered and the contacts in
+    ``reverse`` (bool (M,), in the new order) written as ``(q, p, -shift)``."""
+    new_index = np.empty(assembly.n_particles, np.int64)
+    new_index[particle_order] = np.arange(assembly.n_particles)
+    contacts = new_index[assembly.contacts[contact_order]]
+    shift = assembly.shift[contact_order].copy()
+    contacts[reverse] = contacts[reverse][:, ::-1]
+    shift[reverse] = -shift[reverse]
+
+    def per_contact(v):
+        return v if np.ndim(v) == 0 else np.asarray(v)[contact_order]
+
+    normal = None
+    if assembly.normal is not None:
+        normal = assembly.normal[contact_order].copy()
+        normal[reverse] = -normal[reverse]
+    return gb.Assembly(
+        box=assembly.box,
+        x=assembly.x[particle_order],
+        r=assembly.r[particle_order],
+        contacts=contacts,
+        shift=shift,
+        normal=normal,
+        kn=per_contact(assembly.kn),
+        kt=per_contact(assembly.kt),
+    )

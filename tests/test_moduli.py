@@ -516,3 +516,68 @@ def test_some_contacts_without_tangential_stiffness():
     assert set(an.refused) == {"local_lower", "uniform_stress"}
     assert an.moduli["K"].uniform_stress is None
     assert_chain(an)
+
+
+# -- invariance: labels, orientation, position, symmetry of the cell ---------------------------
+def _assert_same_analysis(an, bn, P=None, rtol=1e-10):
+    P = np.eye(4) if P is None else P
+    assert (an.n_particles, an.n_contacts, an.n_polygons) == (
+        bn.n_particles,
+        bn.n_contacts,
+        bn.n_polygons,
+    )
+    for name in an.moduli:
+        for est in ESTIMATES:
+            assert close(modulus(bn, name, est), modulus(an, name, est), rtol), (name, est)
+    pairs = [
+        (an.stiffness_tensor, bn.stiffness_tensor),
+        (an.compliance_tensor, bn.compliance_tensor),
+    ]
+    pairs += [(an.trial_tensors[k], bn.trial_tensors[k]) for k in an.trial_tensors]
+    for T, U in pairs:
+        np.testing.assert_allclose(U, P @ T @ P.T, rtol=0, atol=rtol * np.abs(T).max())
+
+
+def _mixed():
+    from conftest import build_core_mixed
+
+    return build_core_mixed()
+
+
+@pytest.mark.parametrize("make", [lambda: gb.random_network(120, 4.4, seed=41), _mixed])
+def test_invariant_under_relabelling_and_reversal(make):
+    from conftest import relabel
+
+    a = make()
+    rng = np.random.default_rng(42)
+    b = relabel(
+        a,
+        rng.permutation(a.n_particles),
+        rng.permutation(a.n_contacts),
+        rng.random(a.n_contacts) < 0.5,
+    )
+    _assert_same_analysis(gb.analyze(a), gb.analyze(b))
+
+
+SYMMETRIES = {
+    "translate": ((1, 0), (0, 1)),
+    "mirror-x": ((-1, 0), (0, 1)),
+    "mirror-y": ((1, 0), (0, -1)),
+    "swap-axes": ((0, 1), (1, 0)),
+    "rotate90": ((0, -1), (1, 0)),
+    "rotate180": ((-1, 0), (0, -1)),
+}
+
+
+@pytest.mark.parametrize("sym", SYMMETRIES)
+@pytest.mark.parametrize("make", [lambda: gb.random_network(100, 4.8, seed=43), _mixed])
+def test_covariant_under_symmetries_of_the_cell(make, sym):
+    # x -> Q x + t maps every field, so the 4x4 tensors transform with P = Q (x) Q and the
+    # moduli K, G_pure, G_simple (invariant loadings up to sign under these Q) do not change
+    from conftest import transform
+
+    a = make()
+    Q = np.array(SYMMETRIES[sym], float)
+    b = transform(a, Q, t=(0.37 * a.box[0], -0.61 * a.box[1]))
+    np.testing.assert_allclose(b.branch_vectors, a.branch_vectors @ Q.T, atol=1e-12)
+    _assert_same_analysis(gb.analyze(a), gb.analyze(b), P=np.kron(Q, Q))
