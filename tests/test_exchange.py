@@ -15,6 +15,7 @@ from hypothesis import strategies as st
 from granbounds import (
     Assembly,
     AssemblyFileError,
+    TopologyError,
     analyze,
     honeycomb_lattice,
     polygons,
@@ -701,3 +702,21 @@ def test_mutated_files_fail_only_with_assembly_file_error(tmp_path_factory, targ
         assert "\n" not in str(exc) and str(d) in str(exc)
     else:
         assert a.n_particles == 9 and a.n_contacts > 0
+
+
+def test_cli_vtu_of_non_planar_network_skips_polygons(tmp_path, capsys):
+    a = square_lattice(4, 4)
+    crossing = dataclasses.replace(
+        a,
+        contacts=np.vstack([a.contacts, [[0, 5], [1, 4]]]),  # the two diagonals of a square
+        shift=np.vstack([a.shift, [[0, 0], [0, 0]]]),
+    )
+    crossing.save(tmp_path / "c.npz")
+    assert main(["convert", str(tmp_path / "c.npz"), str(tmp_path / "c.vtu")]) == 0
+    assert "no polygons file" in capsys.readouterr().out
+    assert not (tmp_path / "c_polygons.vtu").exists()
+    m = meshio.read(tmp_path / "c.vtu")
+    assert [len(c.data) for c in m.cells] == [16, 34]
+    with pytest.raises(TopologyError, match="cross"):
+        write_assembly(crossing, tmp_path / "d.vtu", polygons=True)
+    assert not (tmp_path / "d.vtu").exists()

@@ -115,10 +115,13 @@ def run(args):
     written = write_assembly(
         assembly, args.output, fields=forces, polygons=not args.no_polygons and "auto"
     )
+    note = ""
+    if fmt_out == "vtk" and not args.no_polygons and len(written) == 1:
+        note = "; no polygons file: the network is not planar or does not span the cell"
     print(
         f"wrote {', '.join(written)} ({assembly.n_particles} particles, "
         f"{assembly.n_contacts} contacts"
         + (f", {args.forces} forces" if args.forces else "")
-        + ")"
+        + f"){note}"
     )
     return 0

@@ -23,7 +23,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
-from ..errors import AssemblyFileError, TopologyError
+from ..errors import TopologyError
 from ..faces import _next_half_edge, _suffix_sums, polygons
 from ._common import contact_forces
 
@@ -202,26 +202,26 @@ def write_vtu(assembly, path, fields=None, polygons_file="auto"):
     list of str
         Files written.
     """
-    written = []
-    _write_mesh(contact_mesh(assembly, fields), path)
-    written.append(os.fspath(path))
+    contacts = contact_mesh(assembly, fields)
+    mesh = None
     if polygons_file:
         pruned, removal = assembly.without_rattlers()
         try:
             mesh = polygon_mesh(pruned)
         except TopologyError:
-            if polygons_file == "auto":
-                return written
-            raise
-        if removal.n_removed:
+            if polygons_file != "auto":
+                raise
+        if mesh is not None and removal.n_removed:
             kept = np.setdiff1d(
                 np.arange(assembly.n_particles),
                 np.concatenate([removal.rattlers, removal.cluster_particles]),
             )
             mesh.point_data["particle_id"] = kept[mesh.point_data["particle_id"]]
+    # both meshes are built before anything is written: an error leaves no file behind
+    _write_mesh(contacts, path)
+    written = [os.fspath(path)]
+    if mesh is not None:
         target = polygon_path(path)
-        if os.path.abspath(target) == os.path.abspath(os.fspath(path)):
-            raise AssemblyFileError(f"{path}: cannot name the polygons file")
         _write_mesh(mesh, target)
         written.append(target)
     return written
