@@ -307,13 +307,9 @@ def test_bad_file_names_file_and_line(tmp_path, name, old, new, kwargs, words):
     message = str(info.value)
     assert "\n" not in message
     assert words in message
-    if "header says" in words or "NUMBER OF ATOMS" in words:
-        assert f"line {line}" in message or f"line {line + 1}" in message
-    elif "missing header" in words or "column" in words and "columns" not in words:
-        assert str(edited) in message
-    else:
-        assert f"line {line}:" in message
-    assert str(edited) in message
+    # the edit starts on `line`; a count item names the line of the value, one below
+    expected = line + 1 if words.startswith("NUMBER OF") else line
+    assert message.startswith(f"{edited}: line {expected}: ")
 
 
 def test_missing_box_is_reported(tmp_path):
