@@ -265,3 +265,29 @@ def test_json_into_missing_directory_is_one_line(run_cli, lattice_file, tmp_path
 def test_main_without_command_is_usage_error(run_cli):
     code, out, err = run_cli()
     assert code != 0 and "Traceback" not in err
+
+
+def _missing_back_end():
+    from granbounds.solve import METHODS, available_methods
+
+    missing = [m for m in METHODS if m != "auto" and m not in available_methods()]
+    return missing[0] if missing else None
+
+
+@pytest.mark.skipif(_missing_back_end() is None, reason="every solver back end is installed")
+@pytest.mark.xfail(
+    strict=True,
+    reason="bug: --solver naming a back end that is not installed (cholmod without "
+    "scikit-sparse) ends in a ModuleNotFoundError traceback",
+)
+def test_missing_solver_back_end_is_one_line(run_cli, lattice_file):
+    method = _missing_back_end()
+    assert_one_line_error(*run_cli("analyze", lattice_file, "--solver", method), method)
+
+
+@pytest.mark.parametrize("method", ["superlu", "amg", "cholespy"])
+def test_solver_option(run_cli, lattice_file, method):
+    code, out, err = run_cli("analyze", lattice_file, "--solver", method, "--json", "-")
+    assert code == 0, err
+    doc = strict_json(out)
+    assert math.isclose(doc["moduli"]["K"]["exact_strain"], 1.0, rel_tol=1e-9)

@@ -213,3 +213,36 @@ def test_network_of_self_loops_only():
     assert (net.diagonal_blocks == 0).all()
     w = net.local_adjustment(net.rhs(UNIT_LOADINGS))
     assert (w == 0).all()
+
+
+def test_every_available_back_end_gives_the_same_moduli():
+    from granbounds.solve import available_methods
+
+    a = gb.random_network(200, 4.3, seed=13, kt=0.2)
+    base = gb.analyze(a, solver="superlu")
+    for method in available_methods():
+        an = gb.analyze(a, solver=method)
+        for name in base.moduli:
+            for est in ("exact_strain", "exact_stress"):
+                x, y = getattr(an.moduli[name], est), getattr(base.moduli[name], est)
+                assert abs(x - y) <= 1e-9 * abs(y), (method, name, est)
+
+
+def _missing_back_end():
+    from granbounds.solve import METHODS, available_methods
+
+    missing = [m for m in METHODS if m != "auto" and m not in available_methods()]
+    return missing[0] if missing else None
+
+
+@pytest.mark.skipif(_missing_back_end() is None, reason="every solver back end is installed")
+@pytest.mark.xfail(
+    strict=True,
+    reason="bug: a solver back end that is listed but not installed (e.g. cholmod without "
+    "scikit-sparse) raises ModuleNotFoundError instead of SolverError",
+)
+def test_missing_back_end_is_a_solver_error():
+    from granbounds.errors import SolverError
+
+    with pytest.raises(SolverError, match=_missing_back_end()):
+        gb.analyze(gb.square_lattice(4, 4), solver=_missing_back_end())
