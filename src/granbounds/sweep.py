@@ -229,6 +229,21 @@ def prepare_directory(out):
     return out
 
 
+def cached_assembly(out, n, gamma, seed, generator="auto"):
+    """The packing of ``(n, gamma, seed)`` from ``out/assemblies/``, made and cached if new.
+
+    Returns ``(assembly, generated)``.
+    """
+    generator = packing_generator(generator)
+    path = packing_path(out, generator, n, gamma, seed)
+    if path.exists():
+        return Assembly.load(path), False
+    assembly = make_assembly(n, gamma, seed=seed, generator=generator)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    assembly.save(path)
+    return assembly, True
+
+
 # --- one point -----------------------------------------------------------------------------
 
 

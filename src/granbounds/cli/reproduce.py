@@ -1,0 +1,84 @@
+"""``granbounds reproduce --out DIR [--quick]``: the paper's study to ``DIR/report.md``.
+
+The sweep of Fig. 5 (the paper's 9 x 9 grid at N = 50,000, or with ``--quick`` 3 Gamma x 3
+lambda at N = 2,000), Figs. 6 and 7, a finite-size study of the correlation lengths and the
+paper's findings against the measurements.  Resumable: rerun with the same ``--out``.
+"""
+
+from __future__ import annotations
+
+from .. import report, sweep
+from . import CommandError
+from .sweep import add_execution_arguments, grid_from_args, parse_list, prepare
+
+
+def add_parser(sub):
+    p = sub.add_parser(
+        "reproduce",
+        help="the paper's whole study (Figs. 5-7, findings) to DIR/report.md",
+        description="Sweep over Gamma and lambda, group averages, correlation lengths and a "
+        "finite-size study, written to DIR/report.md with figures, DIR/results.csv and "
+        "DIR/results.json. Rerun with the same DIR to resume.",
+    )
+    p.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    p.add_argument(
+        "--quick",
+        action="store_true",
+        help="reduced study: Gamma 4,5,6 x lambda 0.05,0.5,1 at N = 2,000",
+    )
+    p.add_argument("--gamma", help="override the coordination numbers (comma-separated)")
+    p.add_argument("--lambda", dest="lam", help="override the stiffness ratios")
+    p.add_argument("--n", type=int, help="override the particles per packing")
+    p.add_argument(
+        "--finite-size",
+        metavar="N,N,...",
+        help="particle numbers of the finite-size study (default: 1000,2000 with "
+        "--quick, else 5000,12500,25000,50000; 'none' to skip)",
+    )
+    p.add_argument("--realisations", type=int, default=1, help="packings per Gamma")
+    p.add_argument("--seed", type=int, default=0, help="seed of realisation 0")
+    add_execution_arguments(p)
+    p.set_defaults(run=run)
+
+
+def _finite_sizes(text, default):
+    if text is None:
+        return tuple(default)
+    if text.strip().lower() == "none":
+        return ()
+    values = parse_list(text, "finite-size")
+    for v in values:
+        if v != int(v) or v < sweep.MIN_PARTICLES:
+            raise CommandError(
+                f"--finite-size must be integers >= {sweep.MIN_PARTICLES}, got {v:g}"
+            )
+    return tuple(int(v) for v in values)
+
+
+def run(args):
+    preset = report.QUICK if args.quick else report.FULL
+    gammas = preset["gammas"] or sweep.PAPER_GAMMAS
+    lambdas = preset["lambdas"] or sweep.PAPER_LAMBDAS
+    args.gamma = args.gamma if args.gamma is not None else ",".join(f"{v:g}" for v in gammas)
+    args.lam = args.lam if args.lam is not None else ",".join(f"{v:g}" for v in lambdas)
+    args.n = args.n if args.n is not None else preset["n"]
+    grid = grid_from_args(args)
+    if not any(v > 0 for v in grid.lambdas):
+        raise CommandError("--lambda needs at least one value > 0 (lower bounds, Figs. 6, 7)")
+    finite = _finite_sizes(args.finite_size, preset["finite_size"])
+    out = prepare(args.out)
+    ctx = report.reproduce(
+        out,
+        grid,
+        finite_size=finite,
+        workers=args.workers,
+        scheduler=args.scheduler,
+        progress=not args.no_progress,
+        generator=args.generator,
+    )
+    n_yes = sum(r["agrees"] == "yes" for r in ctx["findings"])
+    print(
+        f"reproduce: {len(ctx['points'])} point(s), {n_yes}/{len(ctx['findings'])} findings "
+        f"agree, {ctx['timings']['total']:.1f} s; report {out / 'report.md'}"
+    )
+    return 0
