@@ -69,6 +69,7 @@ from functools import cached_property
 
 import numpy as np
 import scipy.sparse as sp
+import scipy.sparse.linalg as spla
 
 from .errors import BoundChainError, FloppyNetworkError, GranboundsError, SolverError
 from .faces import polygons
@@ -82,7 +83,7 @@ from .moduli import (
     strain_modulus,
 )
 from .network import UNIT_LOADINGS
-from .solve import Factor, count_zero_modes
+from .solve import Factor, available_methods, count_zero_modes
 
 #: Relative size of the regularisation of the rotation unknowns at zero-energy modes.
 REGULARISATION = 1e-10
@@ -298,9 +299,45 @@ def _backward_error(K, x, b):
     return float((np.abs(r).max(axis=1) / np.where(denom > 0, denom, 1.0)).max())
 
 
-def _factor(A, solver, what):
+def _method(solver):
+    """The back end for the 3-unknowns-per-particle operator.
+
+    ``auto`` skips ``cvxopt``: its node ordering assumes 2x2 blocks (one node per two
+    unknowns) and falls back to the natural order otherwise, 10-40x slower here.
+    """
+    if solver != "auto":
+        return solver
+    preferred = [m for m in available_methods() if m != "cvxopt"]
+    return preferred[0]
+
+
+def _count_zero_modes(K, factor, max_modes=256):
+    """Zero eigenvalues of the SPSD ``K`` (to 1e-9 of its largest row sum), using the factor
+    of the regularised ``K + eps P`` (``0 <= eps P <= 1e-10 scale``).
+
+    The regularisation lifts a zero mode of K to at most ``eps``; the other eigenvalues only
+    go up, so the count is that of the eigenvalues of ``K + eps P`` below ``1e-9 scale``:
+    the largest eigenvalues of its inverse, found by Lanczos on the factor.
+    """
+    n = K.shape[0]
+    scale = float(abs(K).sum(axis=1).max())
+    if n <= 400:
+        w = np.linalg.eigvalsh(K.toarray())
+        return int((w < 1e-9 * scale).sum()), False
+    op = spla.LinearOperator((n, n), matvec=factor.solve, dtype=np.float64)
+    k = 8
+    while True:
+        k = min(k, n - 2)
+        mu = spla.eigsh(op, k=k, which="LA", return_eigenvectors=False, tol=1e-6)
+        zero = int((mu > 1.0 / (1e-9 * scale)).sum())
+        if zero < k or k >= max_modes or k >= n - 2:
+            return zero, zero == k
+        k *= 4
+
+
+def _factor(A, solver, what, three_per_node=True):
     try:
-        return Factor(A, method=solver)
+        return Factor(A, method=_method(solver) if three_per_node else solver)
     except SolverError:
         n_zero, at_least = count_zero_modes(A)
         more = "at least " if at_least else ""
@@ -312,7 +349,7 @@ def _factor(A, solver, what):
         ) from None
 
 
-def _solve_finite(net, k_omega, b, solver):
+def _solve_finite(net, k_omega, b, solver, count_modes=True):
     """Exact fields at a finite ``k_omega``: pin particle 0, condense the free modes."""
     K = net.operator(k_omega)
     n = net.n_dofs
@@ -349,10 +386,13 @@ def _solve_finite(net, k_omega, b, solver):
             if np.abs(r).max() <= 1e-14 * max(np.abs(bk).max(), 1e-300):
                 break
             xk = xk + factor.solve(np.ascontiguousarray(r.T)).T
-        n_zero, at_least = count_zero_modes(Kk)
-        zero_modes["rolling_and_gear"] = int(n_zero)
-        if at_least:
-            zero_modes["rolling_and_gear_at_least"] = True
+        if count_modes:
+            n_zero, at_least = _count_zero_modes(Kk, factor)
+            zero_modes["rolling_and_gear"] = int(n_zero)
+            if at_least:
+                zero_modes["rolling_and_gear_at_least"] = True
+        else:
+            zero_modes["rolling_and_gear"] = None  # not counted
     t2 = time.perf_counter()
     x = np.zeros((len(b), n))
     x[:, idx] = xk
@@ -388,7 +428,7 @@ def _solve_infinite(net, b, solver):
                 at_least,
             )
     t0 = time.perf_counter()
-    factor = _factor(Kuu, solver, "non-rotating particle network")
+    factor = _factor(Kuu, solver, "non-rotating particle network", three_per_node=False)
     t1 = time.perf_counter()
     sol = factor.solve(np.ascontiguousarray(np.column_stack([bu.T, k_col]))).T
     y, z = sol[:-1], sol[-1]  # K^-1 b_u (k, n), K^-1 k (n,)
@@ -651,17 +691,20 @@ def couple_stiffness_scale(assembly):
     return float(np.mean(kn)) * float(np.mean(pruned.r)) ** 2
 
 
-def exact_moduli(assembly, k_omega=None, solver="auto"):
+def exact_moduli(assembly, k_omega=None, solver="auto", count_modes=False):
     """Exact strain-controlled moduli only (no bounds, no polygons): K, G_pure, G_simple, G.
 
     ``k_omega=None`` gives the non-rotating particles of :func:`granbounds.moduli.analyze`
     (rotations held at zero); a number gives rotating particles (eq. 6), ``np.inf`` the
     non-rotating network with the global rotation relaxed.
 
+    ``count_modes`` counts the zero-energy modes at ``k_omega = 0`` (a shift-invert Lanczos
+    run, slower than the solve itself); the moduli do not need it.
+
     Returns
     -------
     dict
-        name -> modulus, and ``"seconds"``: time of the factorisation and solve.
+        name -> modulus, and ``"seconds"``: time of the assembly, factorisation and solve.
     """
     t0 = time.perf_counter()
     pruned, _ = assembly.without_rattlers()
@@ -672,11 +715,10 @@ def exact_moduli(assembly, k_omega=None, solver="auto"):
         x, k = ex.non_rotating, np.inf
     else:
         k = _check_k_omega(k_omega)
-        ex = (
-            _solve_finite(net, k, b, solver)
-            if math.isfinite(k)
-            else _solve_infinite(net, b, solver)
-        )
+        if math.isfinite(k):
+            ex = _solve_finite(net, k, b, solver, count_modes=count_modes)
+        else:
+            ex = _solve_infinite(net, b, solver)
         x = ex.x
     C, _ = _tensor(net, k, x)
     out = {name: strain_modulus(C, e) for name, e in LOADINGS.items()}
