@@ -132,9 +132,9 @@ def test_bins_cover_all_contacts_and_reversal_is_the_same_contact(network):
     assert len(ga.theta) == 12 and np.all(np.diff(ga.theta) > 0)
     assert ga.theta[0] > 0 and ga.theta[-1] < np.pi
     # normals on the edges of [0, pi): theta = 0 and pi are the same orientation
-    n = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0], [-1.0, -1e-17]])
+    n = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0], [-1.0, -1e-17], [1, -1e-20]])
     idx, theta = stats.orientation_bins(n, 4)
-    assert idx.tolist() == [0, 0, 2, 2, 0] or idx.tolist() == [0, 0, 2, 2, 3]
+    assert idx.tolist() == [0, 0, 2, 2, 0, 0]
     assert np.all((theta >= 0) & (theta < np.pi))
     # reversing every contact (q -> p, -shift) changes nothing
     rev = gb.Assembly(

@@ -115,6 +115,7 @@ def orientation_bins(normals, n_bins):
     theta : (M,) array, the orientation in ``[0, pi)``
     """
     theta = np.mod(np.arctan2(normals[:, 1], normals[:, 0]), np.pi)
+    theta[theta >= np.pi] = 0.0  # mod of -1e-20 rounds to pi, the same orientation as 0
     index = np.minimum((theta * (n_bins / np.pi)).astype(np.int64), n_bins - 1)
     return index, theta
 
@@ -232,7 +233,12 @@ def group_averages(assembly, loading, n_bins=18, solver="auto"):
         f_n     = xi_n (sigma h)_n   f_t     = xi_t (sigma h)_t
 
     each amplitude by the count-weighted least-squares ratio of group averages
-    (:func:`amplitude`).  ``zeta = xi = 1`` for the uniform fields (eqs. 9, 10).
+    (:func:`amplitude`): ``zeta_n = sum_k n_k <Delta_n>_k <(E l)_n>_k / sum_k n_k
+    <(E l)_n>_k^2`` over the groups k with ``n_k`` contacts, and likewise for the others.
+    This fits the group-average curves the paper compares (its Fig. 6 plots the four
+    amplitudes against lambda for Gamma = 5 in shear); it is not a fit contact by contact,
+    which would weigh the scatter within a group as well.  ``zeta = xi = 1`` for the uniform
+    fields (eqs. 9, 10).
 
     Parameters
     ----------
@@ -240,8 +246,9 @@ def group_averages(assembly, loading, n_bins=18, solver="auto"):
         Rattlers and detached clusters are removed first.
     loading : str or (2, 2) array
         ``"K"``, ``"G_pure"``, ``"G_simple"`` (eq. 25) or a displacement gradient.  The
-        paper's Fig. 6 uses shear; under compression the tangential predictions vanish and
-        ``zeta_t``, ``xi_t`` are None.
+        paper's Fig. 6 uses shear.  Under compression ``(E l)_t = l.t = 0`` for disks, so
+        ``zeta_t`` is None; ``(sigma h)_t`` is small but not zero (``h`` is not parallel to
+        ``n``), so ``xi_t`` is a number, of little meaning there.
     n_bins : int
         Number of orientation groups in ``[0, pi)``.
     solver : str
