@@ -392,3 +392,20 @@ def relabel(assembly, particle_order, contact_order, reverse):
         kn=per_contact(assembly.kn),
         kt=per_contact(assembly.kt),
     )
+
+
+def crossing_k4_arrays(side=3.0, box=6.0):
+    """A lone square of particles with both diagonals, in a cell of side ``box``.
+
+    Drawn with its crossing diagonals, K4's angular order traces a torus (N - M + F =
+    4 - 6 + 2 = 0) and no face winds around the cell, so only a geometric test sees the
+    crossing; it does not span the cell either.
+    """
+    x0 = 0.5
+    return {
+        "box": np.array([box, box]),
+        "x": np.array([[x0, x0], [x0 + side, x0], [x0 + side, x0 + side], [x0, x0 + side]]),
+        "r": np.full(4, 0.3),
+        "contacts": np.array([[0, 1], [1, 2], [2, 3], [3, 0], [0, 2], [1, 3]]),
+        "shift": np.zeros((6, 2), np.int64),
+    }

@@ -291,3 +291,15 @@ def test_solver_option(run_cli, lattice_file, method):
     assert code == 0, err
     doc = strict_json(out)
     assert math.isclose(doc["moduli"]["K"]["exact_strain"], 1.0, rel_tol=1e-9)
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="bug: a crossing, non-spanning cluster with contacts of half the cell passes every "
+    "topology check and analyze ends in a ZeroDivisionError traceback",
+)
+def test_long_crossing_cluster_is_one_line(run_cli, tmp_path):
+    from conftest import crossing_k4_arrays
+
+    path = write_npz(tmp_path / "k4.npz", crossing_k4_arrays(side=3.0, box=6.0))
+    assert_one_line_error(*run_cli("analyze", path))

@@ -314,3 +314,29 @@ def test_no_contacts_is_refused():
     )
     with pytest.raises(TopologyError):
         gb.polygons(a)
+
+
+def test_crossing_k4_cluster_is_refused():
+    from conftest import crossing_k4_arrays
+
+    a = gb.Assembly(**crossing_k4_arrays(side=2.0, box=6.0))
+    # the face walk alone is fooled: Euler holds and no face winds ...
+    f = gb.polygons(a, check_planar=False)
+    assert a.n_particles - a.n_contacts + f.n_polygons == 0
+    # ... so the geometric test must see the crossing
+    with pytest.raises(TopologyError, match="cross"):
+        gb.polygons(a)
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="bug: with a contact as long as half the cell the geometric crossing test is "
+    "skipped, and a crossing cluster that does not span the cell passes Euler and the "
+    "winding test; analyze then fails with ZeroDivisionError",
+)
+def test_long_crossing_k4_cluster_is_refused():
+    from conftest import crossing_k4_arrays
+
+    a = gb.Assembly(**crossing_k4_arrays(side=3.0, box=6.0))
+    with pytest.raises(TopologyError):
+        gb.analyze(a)
