@@ -5,6 +5,8 @@ import numpy as np
 import pytest
 import reference as ref
 from conftest import extend, triangular_with_dangling
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 import granbounds as gb
 from granbounds.errors import TopologyError
@@ -340,3 +342,28 @@ def test_long_crossing_k4_cluster_is_refused():
     a = gb.Assembly(**crossing_k4_arrays(side=3.0, box=6.0))
     with pytest.raises(TopologyError):
         gb.analyze(a)
+
+
+@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(n=st.integers(20, 400), gamma=st.floats(3.5, 6.0), seed=st.integers(0, 2**31 - 1))
+def test_property_faces_and_identities(n, gamma, seed):
+    a = gb.random_network(n, gamma, seed=seed)
+    f = gb.polygons(a)
+    r = ref.face_geometry(a)
+    assert a.n_particles - a.n_contacts + f.n_polygons == 0
+    ours = np.empty(2 * a.n_contacts, np.int64)
+    ours[0::2] = f.left
+    ours[1::2] = f.right
+    assert ref.same_partition(ours, r["face_of"])
+    scale = np.abs(a.branch_vectors).max()
+    np.testing.assert_allclose(f.rotated_polygon_vectors, r["g"], rtol=0, atol=1e-12 * scale)
+    l = a.branch_vectors
+    np.testing.assert_allclose(
+        np.einsum("ca,cb->ab", f.polygon_vectors, l), a.area * np.eye(2), atol=1e-11 * a.area
+    )
+    rng = np.random.default_rng(seed)
+    sigma = rng.normal(size=(2, 2))
+    phi = rng.normal(size=(f.n_polygons, 2))
+    forces = f.polygon_vectors @ sigma.T + phi[f.right] - phi[f.left]
+    net = ref.particle_force_sums(a, forces)
+    assert np.abs(net).max() < 1e-12 * np.abs(forces).max() * a.degree.max()

@@ -581,3 +581,36 @@ def test_covariant_under_symmetries_of_the_cell(make, sym):
     b = transform(a, Q, t=(0.37 * a.box[0], -0.61 * a.box[1]))
     np.testing.assert_allclose(b.branch_vectors, a.branch_vectors @ Q.T, atol=1e-12)
     _assert_same_analysis(gb.analyze(a), gb.analyze(b), P=np.kron(Q, Q))
+
+
+@pytest.mark.parametrize("E", [[[1.0, 0.0], [0.0, 1.0]], [[0.3, -1.1], [0.4, 0.8]]])
+def test_primal_and_dual_exact_fields_coincide(E):
+    # the exact solution is unique (kt > 0): the equilibrium field of strain E and the
+    # compatible field of the stress sigma = Cfull E carry the same contact forces
+    a = gb.random_network(150, 4.6, seed=51, kt=0.4)
+    an = gb.analyze(a)
+    E = np.array(E)
+    sigma = (an.stiffness_tensor @ E.ravel()).reshape(2, 2)
+    primal = gb.solve_fields(a, E, network="particles")
+    dual = gb.solve_fields(a, sigma, network="polygons")
+    f_primal, f_dual = primal.duals["exact"], dual.values["exact"]
+    np.testing.assert_allclose(f_dual, f_primal, rtol=0, atol=1e-9 * np.abs(f_primal).max())
+    np.testing.assert_allclose(
+        dual.duals["exact"], primal.values["exact"], rtol=0, atol=1e-9 * np.abs(f_primal).max()
+    )
+
+
+def test_any_trial_field_is_a_bound():
+    # a random admissible field (any fluctuations) has a tensor above Cfull (primal) and
+    # its dual counterpart above Dfull: the variational principles of eqs. 7 and 8
+    a = gb.random_network(120, 4.2, seed=52)
+    an = gb.analyze(a)
+    rng = np.random.default_rng(0)
+    for net, exact in (
+        (particle_network(a), an.stiffness_tensor),
+        (polygon_network(a, gb.polygons(a)), an.compliance_tensor),
+    ):
+        for scale in (1e-3, 0.1, 1.0):
+            w = rng.normal(scale=scale, size=(4, net.n_nodes, 2))
+            T = net.energy_tensor(net.edge_values(np.eye(4).reshape(4, 2, 2), w))
+            assert np.linalg.eigvalsh(T - exact).min() >= -1e-10 * np.abs(exact).max()
