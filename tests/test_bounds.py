@@ -19,6 +19,7 @@ from granbounds.bounds import (
     certified_bounds,
     field_energy,
     neighbourhood_adjustment,
+    network_rhs,
     optimal_scaling,
     uniform_energy,
 )
@@ -71,6 +72,14 @@ def test_block_operator_equals_network_operator(which):
     t = np.zeros((2 * net.n_nodes, 2))
     t[0::2, 0] = t[1::2, 1] = 1.0
     assert np.abs(op.K @ t).max() < 1e-12
+
+
+@pytest.mark.parametrize("which", [0, 1])
+def test_chunked_rhs_equals_network_rhs(which):
+    net = _networks(gb.random_network(90, 4.5, seed=4))[which]
+    np.testing.assert_allclose(
+        network_rhs(net, chunk=17), net.rhs(UNIT_LOADINGS), rtol=1e-12, atol=1e-14
+    )
 
 
 @pytest.mark.parametrize("which", [0, 1])
@@ -385,3 +394,52 @@ def test_plots_draw_one_line_per_loading(cert300, tmp_path):
     assert len(ax2.lines[0].get_ydata()) == cert300.iterations + 1
     ax2.figure.savefig(tmp_path / "gap.png")
     assert (tmp_path / "gap.png").stat().st_size > 1000
+
+
+def with_dangling(a):
+    """``a`` with one extra particle bonded by a single short contact (a dangling contact:
+    a self-loop R = S of the polygon network, and a degree-one particle)."""
+    q = int(np.argmin(((a.x - a.box / 2) ** 2).sum(axis=1)))
+    x = np.vstack([a.x, a.x[q] + [0.03, 0.01]])
+    return dataclasses.replace(
+        a,
+        x=x,
+        r=np.r_[a.r, 0.01],
+        contacts=np.vstack([a.contacts, [q, len(a.x)]]),
+        shift=np.vstack([a.shift, [0, 0]]),
+    )
+
+
+def test_dangling_contact_self_loop():
+    a = with_dangling(gb.random_network(120, 4.5, seed=9))
+    primal, dual = _networks(a)
+    assert (dual.tail == dual.head).sum() == 1
+    for net in (primal, dual):
+        np.testing.assert_allclose(
+            block_operator(net).K.toarray(), net.operator.toarray(), atol=1e-13
+        )
+    an = gb.analyze(a)
+    cb = certified_bounds(a, gap=1e-4)
+    for name in NAMES:
+        m, c = an.moduli[name], cb.moduli[name]
+        assert c["certified_lower"] <= m.exact_strain <= c["certified_upper"]
+        assert c["local_upper_k1"] == pytest.approx(m.local_upper, rel=RTOL)
+        assert c["local_lower_k1"] == pytest.approx(m.local_lower, rel=RTOL)
+        assert c["local_upper_k2"] >= m.exact_strain * (1 - RTOL)
+
+
+def test_multi_edges_and_whole_network_neighbourhoods():
+    # a 2x2 periodic square lattice bonds every pair of neighbours twice (two image shifts)
+    net = particle_network(gb.square_lattice(2, 2))
+    assert len(np.unique(np.sort(np.c_[net.tail, net.head], axis=1), axis=0)) < net.n_edges
+    np.testing.assert_allclose(block_operator(net).K.toarray(), net.operator.toarray(), atol=1e-13)
+    # on 30 particles four rings reach (nearly) every node: singular local systems
+    a = gb.random_network(30, 4.5, seed=0)
+    an = gb.analyze(a)
+    cb = certified_bounds(a, gap=1e-6, rings=(2, 3, 4, 6))
+    for name in NAMES:
+        m, c = an.moduli[name], cb.moduli[name]
+        assert c["certified_lower"] <= m.exact_strain <= c["certified_upper"]
+        for k in (2, 3, 4, 6):
+            assert m.exact_strain * (1 - RTOL) <= c[f"local_upper_k{k}"] <= m.uniform_strain
+            assert m.uniform_stress <= c[f"local_lower_k{k}"] <= m.exact_stress * (1 + RTOL)

@@ -130,39 +130,64 @@ class BlockOperator:
 
 
 def block_operator(network):
-    """Assemble :class:`BlockOperator` from the edges of ``network`` (vectorised)."""
+    """Assemble :class:`BlockOperator` from the edges of ``network`` (vectorised).
+
+    Memory: one sort of the ``2M + n`` block keys; the blocks are gathered once in sorted
+    order (``32 (2M + n)`` bytes), duplicates summed only if there are any.
+    """
     n = network.n_nodes
     loop = network.tail == network.head
-    tail = network.tail[~loop].astype(np.int64)
-    head = network.head[~loop].astype(np.int64)
-    Mc = network.matrices[~loop]
+    has_loops = bool(loop.any())
+    tail = (network.tail[~loop] if has_loops else network.tail).astype(np.int64)
+    head = (network.head[~loop] if has_loops else network.head).astype(np.int64)
+    Mc = network.matrices[~loop] if has_loops else network.matrices
     m = len(tail)
     diag = np.zeros((n, 2, 2))
     for a in range(2):
         for b in range(2):
             diag[:, a, b] = np.bincount(tail, Mc[:, a, b], n) + np.bincount(head, Mc[:, a, b], n)
     # every off-diagonal block twice (both orientations), then the diagonal
-    rows = np.concatenate([tail, head, np.arange(n)])
-    cols = np.concatenate([head, tail, np.arange(n)])
-    key = rows * n + cols
+    key = np.concatenate([tail * n + head, head * n + tail, np.arange(n) * (n + 1)])
+    del tail, head
     order = np.argsort(key, kind="stable")
     key = key[order]
-    start = np.flatnonzero(np.r_[True, key[1:] != key[:-1]])
-    src = order[start]
-    # gather -M (edges) or the diagonal block, summing duplicates of a node pair
+    first = np.r_[True, key[1:] != key[:-1]]
+    urow, ucol = np.divmod(key[first], n)
+    del key
+    # gather -M (edges) or the diagonal block in sorted order
     data = np.empty((len(order), 2, 2))
     edge = order < 2 * m
-    data[edge] = -Mc[order[edge] % max(m, 1)]
+    data[edge] = Mc[order[edge] % max(m, 1)]
+    np.negative(data, out=data)
     data[~edge] = diag[order[~edge] - 2 * m]
-    data = np.add.reduceat(data, start, axis=0) if len(start) else data
-    urow = rows[src]
-    ucol = cols[src]
+    del order, edge
+    if not first.all():  # two contacts between the same two nodes: sum their blocks
+        data = np.add.reduceat(data, np.flatnonzero(first), axis=0)
+    del first
     indptr = np.r_[0, np.cumsum(np.bincount(urow, minlength=n))]
     K = sp.bsr_matrix(
         (data, ucol.astype(np.int32 if n < 2**31 else np.int64), indptr), shape=(2 * n, 2 * n)
     )
     diagonal = np.flatnonzero(urow == ucol)
     return BlockOperator(n_nodes=n, K=K, diagonal=diagonal, jacobi=_invert_blocks(diag))
+
+
+def network_rhs(network, chunk=2**20):
+    """(2n, 4) right-hand sides ``b = -D^T M (B_i v)`` of the unit loadings, C-ordered.
+
+    Same as :meth:`Network.rhs` but summed in chunks of contacts (bounded memory).
+    """
+    n = network.n_nodes
+    b = np.zeros((n, 2, 4))
+    for s in range(0, network.n_edges, chunk):
+        sl = slice(s, s + chunk)
+        # y_c = M_c (B_(ab) v_c): column (a, b) is M_c[:, a] v_b
+        y = np.einsum("cxa,cb->cxab", network.matrices[sl], network.vectors[sl]).reshape(-1, 2, 4)
+        for x in range(2):
+            for i in range(4):
+                b[:, x, i] += np.bincount(network.tail[sl], y[:, x, i], n)
+                b[:, x, i] -= np.bincount(network.head[sl], y[:, x, i], n)
+    return b.reshape(2 * n, 4)
 
 
 def _invert_blocks(blocks):
@@ -353,11 +378,10 @@ class _BlockCG:
     """
 
     def __init__(self, op, B, X0, T0, area, precondition):
-        self.op, self.B, self.T0, self.area = op, B, T0, area
+        self.op, self.T0, self.area = op, T0, area
         self.precondition = precondition
-        self.X = X0.copy()
+        self.X = X0  # updated in place
         self.R = B - op.apply(X0)
-        self.KX = B - self.R
         self.energy = T0 - B.T @ self.X - self.X.T @ self.R  # A_cell * T, 4x4
         self.energy = 0.5 * (self.energy + self.energy.T)
         self.scale = max(float(np.abs(np.diag(T0)).max()), 1e-300)
@@ -627,7 +651,7 @@ def certified_bounds(
         t = time.perf_counter()
         net = make()
         op = block_operator(net)
-        B = net.rhs(UNIT_LOADINGS)
+        B = network_rhs(net)
         T0 = uniform_energy(net)
         times[f"{side}_assembly"] = time.perf_counter() - t
         t = time.perf_counter()
@@ -648,12 +672,12 @@ def certified_bounds(
             times[f"{side}_amg_setup"] = time.perf_counter() - t
         else:
             prec = lambda R: R.copy()  # noqa: E731
-        sides[side] = (net, op, B, T0, _BlockCG(op, B, X1, T0, net.area, prec))
-        del X1, KX1
+        sides[side] = (net, _BlockCG(op, B, X1, T0, net.area, prec))
+        del X1, KX1, B
 
     if max_iter is None:
         max_iter = int(20 * np.sqrt(pruned.n_particles)) + 200
-    cg_up, cg_lo = sides["upper"][4], sides["lower"][4]
+    cg_up, cg_lo = sides["upper"][1], sides["lower"][1]
     history = [_record(cg_up.tensor(), cg_lo.tensor())]
 
     def done(rec):
