@@ -24,10 +24,12 @@ of the lowest mode (its frequency taken from an eigen-solve) 250 steps; local no
 Cundall damping (coefficient 0.7) 450 steps.
 
 Stopping.  The unbalanced force, ``sqrt(mean_p (|F_p|^2 + (T_p/R_p)^2))`` over the mean
-contact force ``mean_c |f_c|``, below ``tol``.  The error of the moduli is of the order of
-``tol`` times the ratio of the largest to the lowest eigenfrequency squared, so it shrinks
-with ``tol`` but grows with the size of the assembly; ``tol = 1e-4`` gives 1e-3 on the
-assemblies of the tests (measured against the exact solve, see ``benchmarks/bench_dem.py``).
+contact force ``mean_c |f_c|``, below ``tol``.  Measured against the exact solve (tests and
+``benchmarks/bench_dem.py``), the default ``tol = 1e-4`` leaves relative errors of K and G
+below 4e-5 on random networks of 300 to 5,000 particles and on a 4,711-disk packing, with
+and without rotation; even ``tol = 1e-3`` stayed below 1e-4 there.  The moduli error is
+quadratic in the residual only near the exact state, and slow modes of large assemblies may
+need a smaller ``tol``: check with ``granbounds dem``, which prints the error.
 
 Stress: ``sigma = (1/A) sum_c f_c l_c^T`` (DESIGN.md section 4).
 """
