@@ -68,6 +68,10 @@ def test_dem_square_lattice_closed_form():
     shear = run_dem(sq, [[0.0, 1.0], [0.0, 0.0]], k_omega=0.0)
     assert shear.modulus == pytest.approx(kt / 4, rel=1e-3)  # e:C:e/(2 e:e), C_1212 = kt/2
     assert run_dem(sq, [[0.0, 1.0], [0.0, 0.0]]).modulus == pytest.approx(kt / 2, rel=1e-3)
+    # a rigid rotation of freely rotating touching disks: no force left, and the run stops
+    spin = run_dem(sq, [[0.0, -1.0], [1.0, 0.0]], k_omega=0.0)
+    assert abs(spin.modulus) < 1e-3 * kt
+    assert np.allclose(spin.omega, 1.0, atol=1e-3)
 
 
 def test_critical_time_step_bounds_the_highest_frequency(network):

@@ -76,6 +76,7 @@ def fire_chunk(
     n_steps,
     tol,
     dt_max,
+    f_floor,
 ):
     """Run at most ``n_steps`` FIRE steps (velocity Verlet with FIRE mixing), in place.
 
@@ -83,7 +84,8 @@ def fire_chunk(
     calls.  The mixing uses the mass-weighted norms, so forces and moments mix consistently.
     ``free`` (N,) masks the particles that move (one is held to remove the translations).
     Stops early once the unbalanced force ``sqrt(mean_p |F_p|^2 + (T_p/R_p)^2)`` divided by
-    the mean contact force is below ``tol``.  Returns the number of steps taken.
+    the mean contact force (never taken below ``f_floor``) is below ``tol``.  Returns the
+    number of steps taken.
     """
     n_min, f_inc, f_dec, alpha0, f_alpha = 5, 1.1, 0.5, 0.1, 0.99
     dt = state[0]
@@ -103,7 +105,7 @@ def fire_chunk(
                 res += F[i, 0] ** 2 + F[i, 1] ** 2
                 if rotating:
                     res += (T[i] / radius[i]) ** 2
-        mean_f = total / max(M, 1)
+        mean_f = max(total / max(M, 1), f_floor)
         unbalanced = np.sqrt(res / N) / mean_f if mean_f > 0 else 0.0
         if unbalanced < tol:
             break

@@ -24,7 +24,8 @@ of the lowest mode (its frequency taken from an eigen-solve) 250 steps; local no
 Cundall damping (coefficient 0.7) 450 steps.
 
 Stopping.  The unbalanced force, ``sqrt(mean_p (|F_p|^2 + (T_p/R_p)^2))`` over the mean
-contact force ``mean_c |f_c|``, below ``tol``.  Measured against the exact solve (tests and
+contact force ``mean_c |f_c|`` (floored at 1e-6 of its affine value, for loadings that end
+with no force), below ``tol``.  Measured against the exact solve (tests and
 ``benchmarks/bench_dem.py``), the default ``tol = 1e-4`` leaves relative errors of K and G
 below 4e-5 on random networks of 300 to 5,000 particles and on a 4,711-disk packing, with
 and without rotation; even ``tol = 1e-3`` stayed below 1e-4 there.  The moduli error is
@@ -118,6 +119,13 @@ def _loading(loading):
     if E.shape != (2, 2) or not np.isfinite(E).all() or not np.abs(E).max() > 0:
         raise GranboundsError(f"loading must be a finite non-zero 2x2 array, got {loading!r}")
     return E
+
+
+def _stiffness(n, t, kn, kt):
+    return (
+        kn[:, None, None] * n[:, :, None] * n[:, None, :]
+        + kt[:, None, None] * t[:, :, None] * t[:, None, :]
+    )
 
 
 def critical_time_step(assembly, k_omega=None, density=1.0):
@@ -225,6 +233,10 @@ def run_dem(
     fc = np.zeros((len(p), 2))
     free = np.ones(n_part, np.bool_)
     kw = -1.0 if k_omega is None else k_omega
+    # a loading that ends with no force at all (a rigid rotation of freely rotating disks)
+    # must still stop: the reference force never drops below 1e-6 of the affine state's
+    f_affine = np.einsum("cab,cb->ca", _stiffness(nrm, tng, kn, kt), El)
+    f_floor = 1e-6 * float(np.mean(np.hypot(f_affine[:, 0], f_affine[:, 1]))) if len(p) else 0.0
     # start FIRE below the critical step and let it grow up to it
     state = np.array([0.1 * dt, 0.1, 0.0, np.inf])
     steps = 0
@@ -263,6 +275,7 @@ def run_dem(
                 chunk,
                 tol,
                 dt,
+                f_floor,
             )
             steps += done
             if bar is not None:
