@@ -33,6 +33,7 @@ import json
 import math
 import multiprocessing
 import os
+import signal
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -286,6 +287,11 @@ def _packing_task(n, gamma, seed, generator):
 # --- execution -----------------------------------------------------------------------------
 
 
+def _ignore_interrupts():
+    """Worker initialiser: Ctrl-C is the parent's to handle (it stops the workers)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 class _Serial(cf.Executor):
     """Runs every task at once in this process (``workers=0``; tests and debugging)."""
 
@@ -327,7 +333,9 @@ class _Backend:
         else:
             n = workers or os.cpu_count() or 1
             self.executor = cf.ProcessPoolExecutor(
-                max_workers=n, mp_context=multiprocessing.get_context("spawn")
+                max_workers=n,
+                mp_context=multiprocessing.get_context("spawn"),
+                initializer=_ignore_interrupts,
             )
             self.kind = f"{n} local process(es)"
 
@@ -338,6 +346,10 @@ class _Backend:
 
     def close(self, cancel=False):
         if self.client is None:
+            if cancel:  # interrupted: stop the running tasks too (they are recomputed later)
+                procs = getattr(self.executor, "_processes", None) or {}
+                for proc in list(procs.values()):
+                    proc.terminate()
             self.executor.shutdown(wait=not cancel, cancel_futures=cancel)
         elif self._own_client:
             self.client.close()
