@@ -443,3 +443,34 @@ def test_multi_edges_and_whole_network_neighbourhoods():
         for k in (2, 3, 4, 6):
             assert m.exact_strain * (1 - RTOL) <= c[f"local_upper_k{k}"] <= m.uniform_strain
             assert m.uniform_stress <= c[f"local_lower_k{k}"] <= m.exact_stress * (1 + RTOL)
+
+
+def test_rings_monotone_is_not_a_theorem():
+    # Keeping only the centre value of each neighbourhood solve does not make k + 1 rings
+    # at least as good as k: with strongly heterogeneous contact stiffnesses (lognormal kn,
+    # sigma = 2) the two-ring upper bound on G_pure is worse than the paper's one-ring one.
+    # Every ring field still bounds the exact moduli, and block CG still certifies them.
+    a = gb.random_network(400, 4.0, seed=6)
+    kn = np.exp(2.0 * np.random.default_rng(6).normal(size=a.n_contacts))
+    an = gb.analyze(a, kn=kn, kt=0.5 * kn)
+    cb = certified_bounds(a, gap=1e-3, kn=kn, kt=0.5 * kn, rings=(2, 3))
+    m = cb.moduli["G_pure"]
+    assert m["local_upper_k2"] > 1.05 * m["local_upper_k1"]
+    assert cb.converged
+    for name in NAMES:
+        ex, c = an.moduli[name], cb.moduli[name]
+        assert c["certified_lower"] <= ex.exact_strain <= c["certified_upper"]
+        assert c["certified_stress_lower"] <= ex.exact_stress <= c["certified_stress_upper"]
+        for k in (1, 2, 3):
+            assert c[f"local_upper_k{k}"] >= ex.exact_strain * (1 - RTOL)
+            assert c[f"local_lower_k{k}"] <= ex.exact_stress * (1 + RTOL)
+        # the optimal scaling is guaranteed to help, and here it helps a lot
+        assert c["local_upper_scaled"] <= c["local_upper_k1"]
+
+
+def test_rings_monotone_observed_with_uniform_stiffness(cert300):
+    # observed (not guaranteed, see above) on networks of equal contact stiffnesses
+    for name in NAMES:
+        m = cert300.moduli[name]
+        assert m["local_upper_k3"] <= m["local_upper_k2"] <= m["local_upper_k1"]
+        assert m["local_lower_k3"] >= m["local_lower_k2"] >= m["local_lower_k1"]
