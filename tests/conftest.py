@@ -282,6 +282,37 @@ BAD_ARRAYS = [
         "AssemblyError",
         ["'meta'", "JSON"],
     ),
+    (
+        "meta-not-string",
+        lambda: _lattice_arrays(meta=np.array(3.0)),
+        "AssemblyFileError",
+        ["'meta'", "JSON string"],
+    ),
+    ("kn-shape", lambda: _lattice_arrays(kn=np.ones(31)), "AssemblyError", ["'kn'", "(31,)"]),
+    (
+        "kt-shape",
+        lambda: _lattice_arrays(kt=np.ones((32, 2))),
+        "AssemblyError",
+        ["'kt'", "(32, 2)"],
+    ),
+    (
+        "normal-shape",
+        lambda: _lattice_arrays(normal=np.ones((32, 3))),
+        "AssemblyError",
+        ["'normal'", "(32, 3)"],
+    ),
+    (
+        "normal-not-unit",
+        lambda: _lattice_arrays(normal=2.0 * gb.square_lattice(4, 4).normals),
+        "AssemblyError",
+        ["'normal'", "unit", "contact 0"],
+    ),
+    (
+        "coincident-centres",
+        lambda: _with(_lattice_arrays(), "x", 1, [0.0, 0.0]),
+        "AssemblyError",
+        ["zero branch vector", "contact"],
+    ),
 ]
 
 BAD_TOPOLOGY = [

@@ -237,6 +237,8 @@ def test_npy_file_is_one_line(run_cli, tmp_path):
         (["--kn", "0"], ["--kn", "> 0"]),
         (["--kn", "-2"], ["--kn", "> 0"]),
         (["--kt", "nan"], ["--kt", "number"]),
+        (["--kn", "inf"], ["'kn'", "non-finite"]),
+        (["--lambda", "inf"], ["'kt'", "non-finite"]),
     ],
 )
 def test_bad_stiffness_option_is_one_line(run_cli, lattice_file, argv, fragments):

@@ -614,3 +614,44 @@ def test_any_trial_field_is_a_bound():
             w = rng.normal(scale=scale, size=(4, net.n_nodes, 2))
             T = net.energy_tensor(net.edge_values(np.eye(4).reshape(4, 2, 2), w))
             assert np.linalg.eigvalsh(T - exact).min() >= -1e-10 * np.abs(exact).max()
+
+
+# -- extreme stiffness ------------------------------------------------------------------------
+@pytest.mark.parametrize("kn", [1e-300, 1e-150, 1e150, 1e300])
+def test_moduli_scale_with_kn_over_the_float_range(kn):
+    a = gb.random_network(50, 4.5, seed=1)
+    base = gb.analyze(a, kn=1.0, kt=0.5)
+    an = gb.analyze(a, kn=kn, kt=0.5 * kn)
+    for name in base.moduli:
+        for est in ESTIMATES:
+            assert close(modulus(an, name, est) / kn, modulus(base, name, est), 1e-10), (name, est)
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="bug: a subnormal stiffness (kt = 1e-320 > 0 passes validation, 1/kt overflows) "
+    "gives NaN lower bounds silently, the chain check ignores NaN, and to_json emits NaN",
+)
+def test_subnormal_stiffness_never_gives_nan():
+    from granbounds.errors import GranboundsError
+
+    try:
+        an = gb.analyze(gb.square_lattice(4, 4), kt=1e-320)
+    except GranboundsError:
+        return  # refusing is fine
+    for est in an.moduli.values():
+        for v in est.as_dict().values():
+            assert v is None or np.isfinite(v)
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="bug: with kt/kn = 1e-16 on a rigid network the ill-conditioned polygon network "
+    "fails to factor and is reported as having ~N floppy modes, although its compliances "
+    "are positive definite (eigenvalues >= 1/kn); kt = 0 on the same network works",
+)
+def test_tiny_kt_on_rigid_network_is_not_called_floppy():
+    a = gb.random_network(200, 6.0, seed=2)
+    assert gb.analyze(a, kt=0.0).moduli["K"].exact_strain > 0
+    an = gb.analyze(a, kt=1e-16)
+    assert an.moduli["K"].exact_strain > 0
