@@ -440,3 +440,14 @@ def crossing_k4_arrays(side=3.0, box=6.0):
         "contacts": np.array([[0, 1], [1, 2], [2, 3], [3, 0], [0, 2], [1, 3]]),
         "shift": np.zeros((6, 2), np.int64),
     }
+
+
+def empty_arrays(n_particles):
+    """A cell with ``n_particles`` particles and no contact."""
+    return {
+        "box": np.array([2.0, 2.0]),
+        "x": np.linspace(0.2, 1.8, 2 * n_particles).reshape(n_particles, 2),
+        "r": np.full(n_particles, 0.1),
+        "contacts": np.zeros((0, 2), np.int64),
+        "shift": np.zeros((0, 2), np.int64),
+    }

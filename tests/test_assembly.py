@@ -266,3 +266,22 @@ def test_property_any_single_corruption_is_an_assembly_error(data):
     with pytest.raises(errors.AssemblyError) as info:
         gb.Assembly(**arrays)
     assert name in str(info.value)
+
+
+def test_no_contacts_is_a_topology_error():
+    from conftest import empty_arrays
+
+    with pytest.raises(errors.TopologyError, match="no contacts"):
+        gb.analyze(gb.Assembly(**empty_arrays(3)))
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="bug: an assembly with no particles makes without_rattlers call max() of an empty "
+    "array: a bare ValueError, not a GranboundsError",
+)
+def test_no_particles_is_a_granbounds_error():
+    from conftest import empty_arrays
+
+    with pytest.raises(errors.GranboundsError):
+        gb.analyze(gb.Assembly(**empty_arrays(0)))

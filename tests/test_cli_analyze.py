@@ -305,3 +305,22 @@ def test_long_crossing_cluster_is_one_line(run_cli, tmp_path):
 
     path = write_npz(tmp_path / "k4.npz", crossing_k4_arrays(side=3.0, box=6.0))
     assert_one_line_error(*run_cli("analyze", path))
+
+
+def test_no_contacts_is_one_line(run_cli, tmp_path):
+    from conftest import empty_arrays
+
+    path = write_npz(tmp_path / "empty.npz", empty_arrays(3))
+    assert_one_line_error(*run_cli("analyze", path), "no contacts")
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="bug: a file with no particles ends in a ValueError traceback (max of an empty "
+    "array in without_rattlers)",
+)
+def test_no_particles_is_one_line(run_cli, tmp_path):
+    from conftest import empty_arrays
+
+    path = write_npz(tmp_path / "none.npz", empty_arrays(0))
+    assert_one_line_error(*run_cli("analyze", path))
