@@ -474,3 +474,12 @@ def test_rings_monotone_observed_with_uniform_stiffness(cert300):
         m = cert300.moduli[name]
         assert m["local_upper_k3"] <= m["local_upper_k2"] <= m["local_upper_k1"]
         assert m["local_lower_k3"] >= m["local_lower_k2"] >= m["local_lower_k1"]
+
+
+def test_summary_table_lists_every_loading(cert300):
+    text = cert300.summary()
+    lines = text.splitlines()
+    assert "converged" in lines[0] and len(lines) == 2 + 4
+    for name, line in zip(NAMES, lines[2:], strict=True):
+        assert line.split()[0] == name
+        assert float(line.split()[1]) == pytest.approx(cert300.moduli[name]["certified_lower"])

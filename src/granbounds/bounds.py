@@ -539,6 +539,26 @@ class CertifiedBounds:
     rings: tuple
     diagnostics: dict = field(default_factory=dict)
 
+    def summary(self):
+        """A text table: certified interval, gap and the hierarchy of local bounds."""
+        ks = [1, *self.rings]
+        head = f"{'':8s} {'certified lower':>15s} {'certified upper':>15s} {'gap':>9s}"
+        head += "".join(f" {'local k' + str(k):>19s}" for k in ks) + f" {'local scaled':>19s}"
+        lines = [
+            f"certified bounds (strain-controlled moduli), target gap {self.gap_target:g}: "
+            f"{'converged' if self.converged else 'NOT converged'} after {self.iterations} "
+            f"block-CG iterations, {self.seconds:.2f} s",
+            head,
+        ]
+        for name, m in self.moduli.items():
+            row = f"{name:8s} {m['certified_lower']:15.8f} {m['certified_upper']:15.8f}"
+            row += f" {m['gap']:9.2e}"
+            for k in ks:
+                row += f" [{m[f'local_lower_k{k}']:8.5f},{m[f'local_upper_k{k}']:8.5f}]"
+            row += f" [{m['local_lower_scaled']:8.5f},{m['local_upper_scaled']:8.5f}]"
+            lines.append(row)
+        return "\n".join(lines)
+
     def to_json(self):
         """Plain numbers, lists and dicts (``json.dumps`` works on it)."""
         out = {
