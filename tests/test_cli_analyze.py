@@ -324,3 +324,26 @@ def test_no_particles_is_one_line(run_cli, tmp_path):
 
     path = write_npz(tmp_path / "none.npz", empty_arrays(0))
     assert_one_line_error(*run_cli("analyze", path))
+
+
+def test_stored_mixed_assembly_through_the_cli(run_cli):
+    from conftest import CORE_MIXED
+
+    code, out, err = run_cli("analyze", CORE_MIXED, "--json", "-")
+    assert code == 0, err
+    doc = strict_json(out)
+    assert doc["n_particles"] == 92 and doc["n_contacts"] == 209
+    assert doc["removed"]["rattlers"]["particles"] == [92]
+    assert doc["removed"]["clusters"]["particles"] == [93, 94]
+    # per-contact stiffness is summarised
+    assert (
+        set(doc["kn"]) == {"min", "mean", "max"}
+        and 0.5 <= doc["kn"]["min"] <= doc["kn"]["max"] <= 2
+    )
+    an = gb.analyze(gb.Assembly.load(CORE_MIXED))
+    for name in MODULI:
+        for est in ESTIMATES:
+            value = getattr(an.moduli[name], est)
+            assert math.isclose(doc["moduli"][name][est], value, rel_tol=1e-12)
+    code, out, err = run_cli("analyze", CORE_MIXED)
+    assert code == 0 and "removed: 1 rattler(s), 2 particle(s) in 1 detached cluster(s)" in out
