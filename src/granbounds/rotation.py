@@ -200,10 +200,15 @@ class RotatingNetwork:
         return sp.coo_matrix((blocks.ravel(), (rows, cols)), shape=(n, n)).tocsr()
 
     @cached_property
+    def element_matrices(self):
+        """(M, 6, 6) ``G_c^T S_c G_c``: the contact-force energy of ``[x_p; x_q]``."""
+        G = self.gradient
+        return np.matmul(G.transpose(0, 2, 1), np.matmul(self.stiffness, G))
+
+    @cached_property
     def force_operator(self):
         """CSR ``sum_c G_c^T S_c G_c`` scattered (3N square): the contact-force energy."""
-        G, S = self.gradient, self.stiffness
-        return self._coo(np.einsum("cai,cab,cbj->cij", G, S, G))
+        return self._coo(self.element_matrices)
 
     @cached_property
     def couple_operator(self):
@@ -234,12 +239,13 @@ class RotatingNetwork:
     def rhs(self, loadings):
         """(k, 3N) ``b = -sum_c G_c^T S_c E l_c`` (minus the energy gradient at x = 0)."""
         y = np.einsum("cab,kcb->kca", self.stiffness, self.uniform_values(loadings))
-        return -self.scatter(np.einsum("cai,kca->kci", self.gradient, y))
+        gt = self.gradient.transpose(0, 2, 1)
+        return -self.scatter(np.matmul(gt[None], y[..., None])[..., 0])
 
     def relative_displacements(self, x, loadings=None):
         """(k, M, 2) ``delta_c`` of fields ``x`` (k, 3N), with ``E l`` if loadings given."""
         local = x[:, self.dofs]
-        d = np.einsum("cai,kci->kca", self.gradient, local)
+        d = np.matmul(self.gradient[None], local[..., None])[..., 0]
         if loadings is not None:
             d = d + self.uniform_values(loadings)
         return d
@@ -255,8 +261,8 @@ class RotatingNetwork:
         ``k_omega = inf`` the fields must have equal rotations (``w = 0``), and the couple
         term is zero.
         """
-        f2 = np.einsum("cab,kcb->kca", self.stiffness, d2)
-        T = np.einsum("ica,jca->ij", d1, f2)
+        f2 = np.matmul(self.stiffness[None], d2[..., None])[..., 0]
+        T = d1.reshape(len(d1), -1) @ f2.reshape(len(f2), -1).T
         if k_omega > 0 and math.isfinite(k_omega):
             T = T + k_omega * (w1 @ w2.T)
         return T / self.area
@@ -268,8 +274,7 @@ class RotatingNetwork:
 
     def diagonal_blocks(self, k_omega):
         """(N, 3, 3) per-particle blocks of ``K`` (self-contacts excluded)."""
-        G, S = self.gradient, self.stiffness
-        Ke = np.einsum("cai,cab,cbj->cij", G, S, G)
+        Ke = self.element_matrices.copy()
         if k_omega > 0 and math.isfinite(k_omega):
             Ke[:, 2, 2] += k_omega
             Ke[:, 5, 5] += k_omega
