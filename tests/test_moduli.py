@@ -655,3 +655,33 @@ def test_tiny_kt_on_rigid_network_is_not_called_floppy():
     assert gb.analyze(a, kt=0.0).moduli["K"].exact_strain > 0
     an = gb.analyze(a, kt=1e-16)
     assert an.moduli["K"].exact_strain > 0
+
+
+def test_kt_zero_is_the_limit_of_small_kt():
+    # the kt = 0 path (no dual, stress-controlled modulus from the pseudo-inverse) agrees
+    # with kt -> 0: the moduli are smooth in kt, with relative change ~ kt
+    a = gb.random_network(150, 6.0, seed=4)
+    zero = gb.analyze(a, kt=0.0)
+    # kt = 0: the macroscopic rotation costs nothing (tangential springs only resist it)
+    rotation = np.array([0.0, 1.0, -1.0, 0.0])
+    assert np.abs(zero.stiffness_tensor @ rotation).max() < 1e-12
+    small = gb.analyze(a, kt=1e-6)
+    for name in ("K", "G_pure", "G_simple", "G"):
+        for est in ("uniform_strain", "local_upper", "exact_strain", "exact_stress"):
+            v0, v1 = modulus(zero, name, est), modulus(small, name, est)
+            assert -1e-12 <= (v1 - v0) / v0 < 1e-5, (name, est)
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="bug: for kt/kn <= 3e-8 the ill-conditioned polygon network of the triangular "
+    "lattice gives exact_stress above exact_strain by ~3e-9 and analyze raises "
+    "BoundChainError (CHAIN_RTOL = 1e-9 ignores the conditioning 1/lambda)",
+)
+@pytest.mark.parametrize("lam", [3e-8, 1e-8, 1e-10])
+def test_triangular_lattice_small_lambda(lam):
+    an = gb.analyze(gb.triangular_lattice(4, 2), kt=lam)
+    expected = triangular_closed_form(1.0, lam)
+    for name, value in expected.items():
+        assert close(modulus(an, name, "exact_strain"), value, 1e-10)
+        assert close(modulus(an, name, "exact_stress"), value, 1e-6)
