@@ -367,3 +367,27 @@ def test_property_faces_and_identities(n, gamma, seed):
     forces = f.polygon_vectors @ sigma.T + phi[f.right] - phi[f.left]
     net = ref.particle_force_sums(a, forces)
     assert np.abs(net).max() < 1e-12 * np.abs(forces).max() * a.degree.max()
+
+
+def test_crossing_across_the_cell_boundary_is_refused():
+    # both diagonals of the face whose corners are (7, 7), (8, 7), (7, 8), (8, 8) of an
+    # 8 x 8 square lattice: every diagonal leaves the cell
+    a = gb.square_lattice(8, 8)
+
+    def idx(i, j):
+        return (i % 8) * 8 + j % 8
+
+    bad = extend(
+        a, contacts=[[idx(7, 7), idx(0, 0)], [idx(0, 7), idx(7, 0)]], shift=[[1, 1], [-1, 1]]
+    )
+    np.testing.assert_allclose(bad.branch_vectors[-2:], [[1, 1], [-1, 1]])
+    with pytest.raises(TopologyError, match="cross"):
+        gb.polygons(bad)
+
+
+def test_overlapping_contacts_are_refused():
+    # a contact over two lattice spacings runs along the lattice contact from its start
+    a = gb.square_lattice(8, 8)
+    bad = extend(a, contacts=[[3 * 8 + 3, 5 * 8 + 3]], shift=[[0, 0]])
+    with pytest.raises(TopologyError, match="same direction|overlap"):
+        gb.polygons(bad)
