@@ -16,7 +16,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-LABELS = {"K": "bulk modulus K / k_n", "G": "shear modulus G / k_n"}
+LABELS = {"K": "bulk modulus $K / k_n$", "G": "shear modulus $G / k_n$"}
 
 
 def _table(points, modulus):
