@@ -401,7 +401,7 @@ def test_kt_zero_triangular_closed_form():
 # Square lattice nx x ny with kt = 0: an x-bond only sees the x displacements of its ends and
 # a y-bond only the y displacements, so every row can slide rigidly along x (ny modes of u_x)
 # and every column along y (nx modes of u_y): nx + ny modes, two of them the translations.
-@pytest.mark.parametrize("nx, ny", [(4, 4), (5, 3), (3, 2), (15, 15)])
+@pytest.mark.parametrize("nx, ny", [(4, 4), (5, 3), (3, 2), (15, 15), (40, 10)])
 def test_kt_zero_square_lattice_is_floppy(nx, ny):
     with pytest.raises(FloppyNetworkError) as info:
         gb.analyze(gb.square_lattice(nx, ny, kt=0.0))
@@ -627,11 +627,6 @@ def test_moduli_scale_with_kn_over_the_float_range(kn):
             assert close(modulus(an, name, est) / kn, modulus(base, name, est), 1e-10), (name, est)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="bug: a subnormal stiffness (kt = 1e-320 > 0 passes validation, 1/kt overflows) "
-    "gives NaN lower bounds silently, the chain check ignores NaN, and to_json emits NaN",
-)
 def test_subnormal_stiffness_never_gives_nan():
     from granbounds.errors import GranboundsError
 
@@ -644,12 +639,6 @@ def test_subnormal_stiffness_never_gives_nan():
             assert v is None or np.isfinite(v)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="bug: with kt/kn = 1e-16 on a rigid network the ill-conditioned polygon network "
-    "fails to factor and is reported as having ~N floppy modes, although its compliances "
-    "are positive definite (eigenvalues >= 1/kn); kt = 0 on the same network works",
-)
 def test_tiny_kt_on_rigid_network_is_not_called_floppy():
     a = gb.random_network(200, 6.0, seed=2)
     assert gb.analyze(a, kt=0.0).moduli["K"].exact_strain > 0
@@ -672,12 +661,6 @@ def test_kt_zero_is_the_limit_of_small_kt():
             assert -1e-12 <= (v1 - v0) / v0 < 1e-5, (name, est)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="bug: for kt/kn <= 3e-8 the ill-conditioned polygon network of the triangular "
-    "lattice gives exact_stress above exact_strain by ~3e-9 and analyze raises "
-    "BoundChainError (CHAIN_RTOL = 1e-9 ignores the conditioning 1/lambda)",
-)
 @pytest.mark.parametrize("lam", [3e-8, 1e-8, 1e-10])
 def test_triangular_lattice_small_lambda(lam):
     an = gb.analyze(gb.triangular_lattice(4, 2), kt=lam)
