@@ -87,10 +87,14 @@ def child(n, gap, rings, direct, seed):
     }
     if direct:
         del cb
+        base = _rss()
+        sampler = _PeakSampler()
+        sampler.start()
         t, cpu = time.perf_counter(), time.process_time()
         an = gb.analyze(a)
         out["direct_seconds"] = time.perf_counter() - t
         out["direct_cpu_seconds"] = time.process_time() - cpu
+        out["direct_rss_growth"] = sampler.stop() - base
         out["exact"] = {k: [v.exact_stress, v.exact_strain] for k, v in an.moduli.items()}
     print(json.dumps(out))
 
@@ -146,7 +150,8 @@ def main():
                 ex = r["exact"][name][1]
                 print(
                     f"       exact_strain {ex:.7f} bracketed: {lo <= ex <= hi}; direct solve "
-                    f"{r['direct_seconds']:.1f} s wall {r['direct_cpu_seconds']:.1f} s CPU, "
+                    f"{r['direct_seconds']:.1f} s wall {r['direct_cpu_seconds']:.1f} s CPU "
+                    f"+{r['direct_rss_growth'] / 2**30:.2f} GB, "
                     "certify/direct CPU time ratio "
                     f"{r['certify_cpu_seconds'] / r['direct_cpu_seconds']:.2f}"
                 )
