@@ -14,10 +14,13 @@ ever better admissible fields on both networks and stops when the two sides meet
    minimises the energy in closed form;
 3. **block preconditioned conjugate gradients**, started from the local adjustment field, with
    the local adjustment (block Jacobi) as preconditioner, on all four unit loadings at once.
-   Every iterate is admissible, so its energy is a rigorous bound; block CG minimises the
-   energy over a growing (nested) subspace shared by the four loadings, so the error of the
-   4x4 trial tensor decreases in the Loewner sense and the bounds of *every* loading improve
-   at every iteration.
+   Every iterate is admissible, so its energy is a rigorous bound.  Each step minimises the
+   energy over the current (K-orthonormalised) search block for all loadings at once, so the
+   error of the 4x4 trial tensor, ``T(X) - T(X_exact) = E^T K E / A`` with ``E`` the error of
+   the fluctuations, decreases in the Loewner sense at every step (this holds step by step,
+   whatever the loss of conjugacy in floating point) and the bounds of *every* loading
+   combination improve at every iteration; in exact arithmetic the iterate minimises over
+   the nested block Krylov spaces.
 
 Which modulus is certified
 --------------------------
@@ -283,6 +286,7 @@ def neighbourhood_adjustment(op, B, rings):
         S = int(sizes[order[j - 1]])
         count = max(1, int(_BATCH_BYTES // (8 * (2 * S) ** 2 * 3)))
         j = min(j, i + count)
+        S = int(sizes[order[j - 1]])
         W[order[i:j]] = _solve_neighbourhoods(op, Bn, order[i:j], h_ptr, h_idx, sizes, S)
         i = j
     return W.reshape(2 * n, k)
