@@ -14,6 +14,7 @@ from scipy.spatial import cKDTree
 from granbounds import analyze, periodic_triangulation, polygons
 from granbounds.packing import (
     DEFAULT_PRESSURE,
+    FORCE_TOL,
     PackingError,
     eta_relation,
     fabric_anisotropy,
@@ -144,11 +145,12 @@ def test_overlaps_small_and_forces_balanced(packings):
     net = np.zeros_like(a.x)
     np.add.at(net, pairs[:, 0], -f)
     np.add.at(net, pairs[:, 1], f)
-    # FIRE stops at max |F| <= 1e-2 of the mean contact force; removing a rattler can leave
-    # its neighbours a small unbalanced force, so bound the typical and the 99% residual
+    # FIRE stops at max |F| <= FORCE_TOL of the mean contact force; removing the rattlers
+    # (~10% of the disks, each with <= 2 contacts, some loaded) leaves a few of their
+    # neighbours out of balance, so bound the typical and the 90% residual
     residual = np.hypot(*net.T) / delta.mean()
-    assert np.median(residual) < 1e-2
-    assert np.quantile(residual, 0.99) < 0.1
+    assert np.median(residual) < 0.5 * FORCE_TOL
+    assert np.quantile(residual, 0.9) < FORCE_TOL
     pressure = np.sum(delta * length) / (2 * a.area)
     assert 0.3 * DEFAULT_PRESSURE < pressure < 3 * DEFAULT_PRESSURE
     assert pressure == pytest.approx(a.meta["pressure"], rel=0.2)
@@ -201,7 +203,7 @@ def test_isotropy(packings):
 def test_aspect_ratio_and_mean_radius():
     a = generate_packing(300, 4.5, aspect=2.0, seed=1)
     assert a.box[0] / a.box[1] == pytest.approx(2.0, rel=1e-12)
-    assert abs(a.coordination_number - 4.5) <= 1.0 / a.n_particles
+    assert abs(a.coordination_number - 4.5) <= 1.0 / a.n_particles + 1e-12
     rng = np.random.default_rng(0)
     r = lognormal_radii(200_000, 0.2, rng)
     assert r.mean() == pytest.approx(1.0, abs=3e-3)

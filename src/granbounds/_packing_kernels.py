@@ -1,9 +1,7 @@
 """Numba kernels of the packing generator: cell lists, harmonic disk forces, FIRE.
 
-Everything here is deterministic: the cell list is a counting sort, every particle sums the
-forces of its own neighbours in a fixed order (so the parallel loops write disjoint entries),
-and all reductions over particles run serially.  The same input gives the same bits whatever
-the number of threads.
+Everything here is serial and deterministic: the cell lists are counting sorts and every sum
+runs in a fixed order, so the same input gives the same bits.
 """
 
 from __future__ import annotations
@@ -30,7 +28,7 @@ def _count_or_fill(x, box, rad, skin, cell_size, fill, start, nbr, off):
             for j in range(n):
                 for sx in range(-1, 2):
                     for sy in range(-1, 2):
-                        if j == i and sx == 0 and sy == 0:
+                        if j < i or (j == i and sx == 0 and sy == 0):
                             continue
                         ox = sx * box[0]
                         oy = sy * box[1]
@@ -89,7 +87,7 @@ def _count_or_fill(x, box, rad, skin, cell_size, fill, start, nbr, off):
                 oy = sy * box[1]
                 for t in range(head[c], head[c + 1]):
                     j = members[t]
-                    if j == i and sx == 0 and sy == 0:
+                    if j < i or (j == i and sx == 0 and sy == 0):
                         continue
                     dx = x[j, 0] + ox - x[i, 0]
                     dy = x[j, 1] + oy - x[i, 1]
@@ -106,7 +104,7 @@ def _count_or_fill(x, box, rad, skin, cell_size, fill, start, nbr, off):
 
 
 def neighbour_list(x, box, rad, skin):
-    """Full (both directions) Verlet list of the disks ``x`` (in the cell) within ``skin``.
+    """Half Verlet list (pairs ``i < j``, every image) of the disks ``x`` within ``skin``.
 
     Returns
     -------
@@ -129,46 +127,70 @@ def neighbour_list(x, box, rad, skin):
 
 
 @nb.njit(cache=True)
-def _forces(x, rad, start, nbr, off, force, energy, virial, n_touch, fsum):
-    """Harmonic repulsion ``f = delta`` (unit stiffness) of overlapping disks."""
+def cell_order(x, box, cell_size):
+    """Particle order sorted by cell (stable counting sort), for memory locality."""
     n = x.shape[0]
+    ncx = max(int(box[0] // cell_size), 1)
+    ncy = max(int(box[1] // cell_size), 1)
+    cell = np.empty(n, np.int64)
     for i in range(n):
+        cx = min(int(x[i, 0] / box[0] * ncx), ncx - 1)
+        cy = min(int(x[i, 1] / box[1] * ncy), ncy - 1)
+        # boustrophedon columns keep consecutive cells adjacent
+        cell[i] = cx * ncy + (cy if cx % 2 == 0 else ncy - 1 - cy)
+    head = np.zeros(ncx * ncy + 1, np.int64)
+    for i in range(n):
+        head[cell[i] + 1] += 1
+    for c in range(ncx * ncy):
+        head[c + 1] += head[c]
+    order = np.empty(n, np.int64)
+    for i in range(n):
+        order[head[cell[i]]] = i
+        head[cell[i]] += 1
+    return order
+
+
+@nb.njit(cache=True)
+def _forces(x, rad, start, nbr, off, force):
+    """Harmonic repulsion ``f = delta`` (unit stiffness) of overlapping disks (half list).
+
+    Returns the energy, the virial ``sum f |l|``, the number of touching pairs and the sum
+    of their forces.
+    """
+    n = x.shape[0]
+    force[:] = 0.0
+    e = 0.0
+    w = 0.0
+    touch = 0
+    fs = 0.0
+    for i in range(n):
+        xi = x[i, 0]
+        yi = x[i, 1]
+        ri = rad[i]
         fx = 0.0
         fy = 0.0
-        e = 0.0
-        w = 0.0
-        t = 0
-        fs = 0.0
         for k in range(start[i], start[i + 1]):
             j = nbr[k]
-            dx = x[j, 0] + off[k, 0] - x[i, 0]
-            dy = x[j, 1] + off[k, 1] - x[i, 1]
-            s = rad[i] + rad[j]
+            dx = x[j, 0] + off[k, 0] - xi
+            dy = x[j, 1] + off[k, 1] - yi
+            s = ri + rad[j]
             d2 = dx * dx + dy * dy
             if d2 < s * s and d2 > 0.0:
                 d = np.sqrt(d2)
                 delta = s - d
-                fx -= delta * dx / d
-                fy -= delta * dy / d
-                e += 0.25 * delta * delta
-                w += 0.5 * delta * d
-                t += 1
-                fs += 0.5 * delta
-        force[i, 0] = fx
-        force[i, 1] = fy
-        energy[i] = e
-        virial[i] = w
-        n_touch[i] = t
-        fsum[i] = fs
-
-
-@nb.njit(cache=True)
-def _displacement2(x, x_ref, out):
-    n = x.shape[0]
-    for i in range(n):
-        dx = x[i, 0] - x_ref[i, 0]
-        dy = x[i, 1] - x_ref[i, 1]
-        out[i] = dx * dx + dy * dy
+                gx = delta * dx / d
+                gy = delta * dy / d
+                fx -= gx
+                fy -= gy
+                force[j, 0] += gx
+                force[j, 1] += gy
+                e += 0.5 * delta * delta
+                w += delta * d
+                touch += 1
+                fs += delta
+        force[i, 0] += fx
+        force[i, 1] += fy
+    return e, w, touch, fs
 
 
 @nb.njit(cache=True)
@@ -180,8 +202,8 @@ def fire(x, v, rad, start, nbr, off, x_ref, skin, ftol, max_steps, fabs, state, 
     x, v : (N, 2) arrays, updated in place (unit masses).
     state : (6,) float array, updated in place: dt, alpha, n_positive, n_negative, dt_max,
         total steps.
-    out : (5,) float array: energy, virial ``sum f |l| / 2`` per pair, max |F|, mean contact
-        force, number of touching pairs.
+    out : (5,) float array: energy, virial ``sum_pairs f |l|``, max |F|, mean contact force,
+        number of touching pairs.
 
     Returns
     -------
@@ -191,11 +213,6 @@ def fire(x, v, rad, start, nbr, off, x_ref, skin, ftol, max_steps, fabs, state, 
     """
     n = x.shape[0]
     force = np.empty((n, 2))
-    energy = np.empty(n)
-    virial = np.empty(n)
-    n_touch = np.empty(n, np.int64)
-    fsum = np.empty(n)
-    disp2 = np.empty(n)
     dt, alpha, n_pos, n_neg, dt_max = state[0], state[1], state[2], state[3], state[4]
     dt_min = 0.02 * dt_max / 10.0
     alpha0 = 0.25
@@ -203,42 +220,35 @@ def fire(x, v, rad, start, nbr, off, x_ref, skin, ftol, max_steps, fabs, state, 
     limit2 = (0.5 * skin) ** 2
     status = MAX_STEPS
     for step in range(max_steps + 1):
-        _forces(x, rad, start, nbr, off, force, energy, virial, n_touch, fsum)
-        e_tot = 0.0
-        w_tot = 0.0
-        touch = 0
-        f_tot = 0.0
+        e_tot, w_tot, touch, f_tot = _forces(x, rad, start, nbr, off, force)
         fmax2 = 0.0
+        disp2 = 0.0
+        power = 0.0
+        fnorm2 = 0.0
         for i in range(n):
-            e_tot += energy[i]
-            w_tot += virial[i]
-            touch += n_touch[i]
-            f_tot += fsum[i]
             f2 = force[i, 0] ** 2 + force[i, 1] ** 2
+            fnorm2 += f2
             if f2 > fmax2:
                 fmax2 = f2
-        pairs = touch / 2.0
+            dx = x[i, 0] - x_ref[i, 0]
+            dy = x[i, 1] - x_ref[i, 1]
+            d2 = dx * dx + dy * dy
+            if d2 > disp2:
+                disp2 = d2
+            power += force[i, 0] * v[i, 0] + force[i, 1] * v[i, 1]
         out[0] = e_tot
         out[1] = w_tot
         out[2] = np.sqrt(fmax2)
-        out[3] = f_tot / pairs if pairs > 0 else 0.0
-        out[4] = pairs
-        if pairs == 0 or fmax2 <= max(ftol * out[3], fabs) ** 2:
+        out[3] = f_tot / touch if touch > 0 else 0.0
+        out[4] = touch
+        if touch == 0 or fmax2 <= max(ftol * out[3], fabs) ** 2:
             status = CONVERGED
             break
         if step == max_steps:
             break
-        _displacement2(x, x_ref, disp2)
-        if disp2.max() > limit2:
+        if disp2 > limit2:
             status = REBUILD
             break
-        power = 0.0
-        vnorm2 = 0.0
-        fnorm2 = 0.0
-        for i in range(n):
-            power += force[i, 0] * v[i, 0] + force[i, 1] * v[i, 1]
-            vnorm2 += v[i, 0] ** 2 + v[i, 1] ** 2
-            fnorm2 += force[i, 0] ** 2 + force[i, 1] ** 2
         if power > 0.0:
             n_pos += 1
             n_neg = 0
@@ -256,7 +266,6 @@ def fire(x, v, rad, start, nbr, off, x_ref, skin, ftol, max_steps, fabs, state, 
                 x[i, 1] -= 0.5 * dt * v[i, 1]
                 v[i, 0] = 0.0
                 v[i, 1] = 0.0
-            vnorm2 = 0.0
         # semi-implicit Euler, then the FIRE mixing of velocity and force directions
         for i in range(n):
             v[i, 0] += dt * force[i, 0]

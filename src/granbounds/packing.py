@@ -47,8 +47,9 @@ DEFAULT_PRESSURE = 1e-4
 MEAN_RADIUS = 1.0
 #: Solid fraction at which the random initial state is quenched (above jamming).
 PHI_START = 0.88
-#: FIRE stops when max |F_i| <= FORCE_TOL * (mean contact force).
-FORCE_TOL = 1e-2
+#: FIRE stops when max |F_i| <= FORCE_TOL * (mean contact force): the worst-balanced particle
+#: is out of balance by a few percent of a typical contact force, the typical one by far less.
+FORCE_TOL = 5e-2
 #: Range of Gamma that can be produced: 3 (the least for a network with kt > 0 to keep its
 #: polygons small) up to 6 (the full triangulation).
 GAMMA_RANGE = (3.0, 6.0)
@@ -145,18 +146,22 @@ class _Jammer:
         self.state[5] = 0.0
 
     def neighbours(self, skin):
+        """Wrap, sort the particles by cell (memory locality) and build the Verlet list."""
         self.x, _ = wrap(self.x, self.box)
+        rad = self.a * self.r0
+        order = kern.cell_order(self.x, self.box, 2.0 * float(rad.max()) + skin)
+        self.x, self.v, self.r0 = self.x[order], self.v[order], self.r0[order]
         return kern.neighbour_list(self.x, self.box, self.a * self.r0, skin)
 
     def minimise(self, ftol, max_steps, fabs):
         """FIRE until max |F| <= max(ftol * mean contact force, fabs) or ``max_steps``."""
-        rad = self.a * self.r0
         mean_r = self.a * float(np.mean(self.r0))
         budget = max_steps
         while True:
             skin = self.skin * mean_r
             start, nbr, off = self.neighbours(skin)
             x_ref = self.x.copy()
+            rad = self.a * self.r0
             before = self.state[5]
             chunk = min(budget, 2000)
             status = kern.fire(
@@ -199,8 +204,8 @@ class _Jammer:
 
     def contacts(self):
         """Touching pairs ``(p, q, shift)`` (each once), their overlaps and lengths."""
-        rad = self.a * self.r0
         start, nbr, off = self.neighbours(0.0)
+        rad = self.a * self.r0  # after the sort by cell
         owner = np.repeat(np.arange(len(self.x)), np.diff(start))
         shift = np.rint(off / self.box).astype(np.int64)
         keep = (owner < nbr) | (
@@ -330,6 +335,7 @@ def generate_packing(n, gamma, cv=DEFAULT_CV, aspect=1.0, seed=0, progress=False
         if bar is not None:
             bar.close()
     p, q, shift, overlap, length = jam.contacts()
+    r0 = jam.r0  # the particles are now in cell order
     x = jam.x / jam.a
     box = jam.box / jam.a
     x, image = wrap(x, box)

@@ -1,0 +1,99 @@
+"""``granbounds demo``: generate the default assembly, analyse it and draw its force chains."""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+import os
+import sys
+
+from ..assembly import atomic_write_bytes, atomic_write_text
+from ..moduli import analyze, solve_fields
+from ..packing import GAMMA_RANGE, generate_packing
+from . import CommandError
+from .analyze import format_table
+from .generate import summary
+
+DEFAULT_DIR = "granbounds-demo"
+
+
+def add_parser(sub):
+    p = sub.add_parser(
+        "demo",
+        help="generate a 5,000-disk packing, analyse it and draw its force chains",
+        description="Generate the default assembly (5,000 lognormal disks, Gamma = 5), "
+        "compute its exact moduli and bounds at stiffness ratio lambda, and write "
+        "DIR/assembly.npz, DIR/analysis.json and DIR/assembly.png (contact forces of the "
+        "exact solution under isotropic compression K, and the polygons).",
+    )
+    p.add_argument("--out", default=DEFAULT_DIR, metavar="DIR", help="output directory")
+    p.add_argument("--n", type=int, default=5000, help="number of disks (default 5000)")
+    p.add_argument("--gamma", type=float, default=5.0, help="coordination number (default 5)")
+    p.add_argument(
+        "--lambda", dest="lam", type=float, default=0.5, help="stiffness ratio kt/kn (0.5)"
+    )
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(run=run)
+
+
+def _check(args):
+    if args.n < 10:
+        raise CommandError(f"--n must be >= 10, got {args.n}")
+    lo, hi = GAMMA_RANGE
+    if not (math.isfinite(args.gamma) and lo <= args.gamma <= hi):
+        raise CommandError(f"--gamma must be in [{lo:g}, {hi:g}], got {args.gamma}")
+    if not (math.isfinite(args.lam) and args.lam >= 0):
+        raise CommandError(f"--lambda must be >= 0, got {args.lam}")
+    if args.seed < 0:
+        raise CommandError(f"--seed must be >= 0, got {args.seed}")
+    if os.path.exists(args.out) and not os.path.isdir(args.out):
+        raise CommandError(f"--out {args.out} exists and is not a directory")
+
+
+def run(args):
+    _check(args)
+    os.makedirs(args.out, exist_ok=True)
+    if not os.access(args.out, os.W_OK):
+        raise CommandError(f"--out {args.out} is not writable")
+    show = not args.quiet and sys.stderr.isatty()
+    assembly = generate_packing(args.n, args.gamma, seed=args.seed, progress=show)
+    assembly = assembly.with_stiffness(kn=1.0, kt=args.lam)
+    npz = os.path.join(args.out, "assembly.npz")
+    assembly.save(npz)
+    print(f"generated {summary(assembly)}")
+    result = analyze(assembly)
+    print(format_table(result, npz))
+    doc = result.to_json()
+    doc["file"] = npz
+    atomic_write_text(os.path.join(args.out, "analysis.json"), json.dumps(doc, indent=2) + "\n")
+    png = os.path.join(args.out, "assembly.png")
+    atomic_write_bytes(png, picture(assembly, args.lam))
+    print(f"wrote {npz}, {os.path.join(args.out, 'analysis.json')}, {png}")
+    return 0
+
+
+def picture(assembly, lam):
+    """PNG bytes: polygons and the exact contact forces under isotropic compression."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from ..plot.assembly import plot_assembly
+
+    fields = solve_fields(assembly, "K")
+    fig, ax = plt.subplots(figsize=(10, 10))
+    plot_assembly(fields.assembly, forces=fields.duals["exact"], faces=fields.faces, ax=ax)
+    m = assembly.meta
+    ax.set_title(
+        f"{assembly.n_particles} disks, Gamma = {m['coordination_number']:.2f}, "
+        f"lambda = {lam:g}: contact forces (line width ~ |f|) under isotropic compression, "
+        "polygons coloured by number of sides",
+        fontsize=9,
+    )
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=150, bbox_inches="tight")
+    plt.close(fig)
+    return buf.getvalue()

@@ -1,0 +1,95 @@
+"""``granbounds generate``: a jammed lognormal disk packing with a chosen coordination number."""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+import time
+
+from ..packing import DEFAULT_CV, GAMMA_RANGE, generate_packing
+from . import CommandError
+
+
+def add_parser(sub):
+    p = sub.add_parser(
+        "generate",
+        help="generate an isotropic jammed packing of lognormal disks (.npz)",
+        description="Jam N frictionless lognormal disks in a periodic cell (FIRE energy "
+        "minimisation just above jamming), remove the rattlers and bond the network to "
+        "coordination number GAMMA (bridging near-contacts of the power triangulation to "
+        "raise it, unbonding the weakest contacts to lower it).",
+    )
+    p.add_argument("--n", type=int, required=True, help="number of disks placed (>= 10)")
+    p.add_argument(
+        "--gamma", type=float, required=True, help="coordination number 2M/N, in [3, 6]"
+    )
+    p.add_argument(
+        "--cv",
+        type=float,
+        default=DEFAULT_CV,
+        help=f"coefficient of variation of the lognormal radii (default {DEFAULT_CV})",
+    )
+    p.add_argument("--aspect", type=float, default=1.0, help="cell aspect ratio Lx/Ly")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("-o", "--output", required=True, metavar="OUT.npz", help="output file")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(run=run)
+
+
+def check_output(path):
+    """Raise :class:`CommandError` unless ``path`` can be written as a file."""
+    path = os.fspath(path)
+    if os.path.isdir(path):
+        raise CommandError(f"output {path} is a directory")
+    directory = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(directory):
+        raise CommandError(f"output {path}: directory {directory} does not exist")
+    if not os.access(directory, os.W_OK) or (
+        os.path.exists(path) and not os.access(path, os.W_OK)
+    ):
+        raise CommandError(f"output {path} is not writable")
+
+
+def check_arguments(args):
+    """The one-line complaints about bad generator arguments."""
+    if args.n < 10:
+        raise CommandError(f"--n must be >= 10, got {args.n}")
+    lo, hi = GAMMA_RANGE
+    if not (math.isfinite(args.gamma) and lo <= args.gamma <= hi):
+        raise CommandError(f"--gamma must be in [{lo:g}, {hi:g}], got {args.gamma}")
+    if not (math.isfinite(args.cv) and args.cv >= 0):
+        raise CommandError(f"--cv must be >= 0, got {args.cv}")
+    if not (math.isfinite(args.aspect) and args.aspect > 0):
+        raise CommandError(f"--aspect must be > 0, got {args.aspect}")
+    if args.seed < 0:
+        raise CommandError(f"--seed must be >= 0, got {args.seed}")
+
+
+def summary(assembly, seconds=None):
+    """One line describing a generated assembly from its ``meta``."""
+    m = assembly.meta
+    line = (
+        f"{m['n_particles']} disks ({m['rattlers_removed']} rattlers removed), "
+        f"{m['n_contacts']} bonds (+{m['bonds_added']} -{m['bonds_removed']}), "
+        f"Gamma {m['coordination_number']:.4f} (target {m['gamma']:g}), "
+        f"eta {m['eta']:.4f} (relation {m['eta_relation']:.4f}), "
+        f"fabric anisotropy {m['fabric_anisotropy']:.4f}, "
+        f"p {m['pressure']:.2e}, mean overlap {m['overlap']['mean']:.1e}"
+    )
+    if seconds is not None:
+        line += f", {seconds:.1f} s"
+    return line
+
+
+def run(args):
+    check_arguments(args)
+    check_output(args.output)
+    t0 = time.perf_counter()
+    show = not args.quiet and sys.stderr.isatty()
+    assembly = generate_packing(
+        args.n, args.gamma, cv=args.cv, aspect=args.aspect, seed=args.seed, progress=show
+    )
+    assembly.save(args.output)
+    print(f"wrote {args.output}: {summary(assembly, time.perf_counter() - t0)}")
+    return 0
