@@ -224,7 +224,8 @@ def _jam(r0, aspect, rng, pressure, progress):
     n = len(r0)
     area = np.pi * np.sum(r0**2) / PHI_START
     box = np.array([np.sqrt(area * aspect), np.sqrt(area / aspect)])
-    if 4.0 * r0.max() >= box.min():
+    # the Verlet lists look at the 9 nearest images only: a cut-off below the cell width
+    if 2.0 * r0.max() + SKIN_RANGE[1] * r0.mean() >= box.min():
         raise PackingError(
             f"the largest disk (radius {r0.max():.3g}) is too large for a cell of "
             f"{box[0]:.3g} x {box[1]:.3g}: use a larger n or a smaller cv"
@@ -343,7 +344,7 @@ def generate_packing(n, gamma, cv=DEFAULT_CV, aspect=1.0, seed=0, progress=False
     eta_packing = float(np.pi * np.sum(r0**2) / (box[0] * box[1]))
     keep = _remove_rattlers(n, p, q)
     n_rattlers = int(n - keep.sum())
-    if keep.sum() < 10:
+    if keep.sum() < 4:
         raise PackingError(
             f"only {int(keep.sum())} of {n} disks are in the jammed network: use a larger n"
         )
