@@ -275,11 +275,6 @@ def test_no_contacts_is_a_topology_error():
         gb.analyze(gb.Assembly(**empty_arrays(3)))
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="bug: an assembly with no particles makes without_rattlers call max() of an empty "
-    "array: a bare ValueError, not a GranboundsError",
-)
 def test_no_particles_is_a_granbounds_error():
     from conftest import empty_arrays
 

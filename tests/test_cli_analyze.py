@@ -277,11 +277,6 @@ def _missing_back_end():
 
 
 @pytest.mark.skipif(_missing_back_end() is None, reason="every solver back end is installed")
-@pytest.mark.xfail(
-    strict=True,
-    reason="bug: --solver naming a back end that is not installed (cholmod without "
-    "scikit-sparse) ends in a ModuleNotFoundError traceback",
-)
 def test_missing_solver_back_end_is_one_line(run_cli, lattice_file):
     method = _missing_back_end()
     assert_one_line_error(*run_cli("analyze", lattice_file, "--solver", method), method)
@@ -295,11 +290,6 @@ def test_solver_option(run_cli, lattice_file, method):
     assert math.isclose(doc["moduli"]["K"]["exact_strain"], 1.0, rel_tol=1e-9)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="bug: a crossing, non-spanning cluster with contacts of half the cell passes every "
-    "topology check and analyze ends in a ZeroDivisionError traceback",
-)
 def test_long_crossing_cluster_is_one_line(run_cli, tmp_path):
     from conftest import crossing_k4_arrays
 
@@ -314,11 +304,6 @@ def test_no_contacts_is_one_line(run_cli, tmp_path):
     assert_one_line_error(*run_cli("analyze", path), "no contacts")
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="bug: a file with no particles ends in a ValueError traceback (max of an empty "
-    "array in without_rattlers)",
-)
 def test_no_particles_is_one_line(run_cli, tmp_path):
     from conftest import empty_arrays
 

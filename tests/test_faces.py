@@ -322,20 +322,15 @@ def test_crossing_k4_cluster_is_refused():
     from conftest import crossing_k4_arrays
 
     a = gb.Assembly(**crossing_k4_arrays(side=2.0, box=6.0))
-    # the face walk alone is fooled: Euler holds and no face winds ...
-    f = gb.polygons(a, check_planar=False)
-    assert a.n_particles - a.n_contacts + f.n_polygons == 0
-    # ... so the geometric test must see the crossing
+    # Euler holds and no face winds, so only geometry can tell: the signed areas of the
+    # faces (which must tile the cell once) ...
+    with pytest.raises(TopologyError, match="do not tile the cell"):
+        gb.polygons(a, check_planar=False)
+    # ... and the crossing test, which names the two contacts
     with pytest.raises(TopologyError, match="cross"):
         gb.polygons(a)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="bug: with a contact as long as half the cell the geometric crossing test is "
-    "skipped, and a crossing cluster that does not span the cell passes Euler and the "
-    "winding test; analyze then fails with ZeroDivisionError",
-)
 def test_long_crossing_k4_cluster_is_refused():
     from conftest import crossing_k4_arrays
 

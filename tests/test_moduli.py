@@ -126,15 +126,10 @@ def test_honeycomb_lattice_closed_form(nx, ny, spacing, kn, kt):
     assert_chain(an)
 
 
-ONE_PARTICLE_BUG = pytest.mark.xfail(
-    strict=True,
-    reason="bug: Network.diagonal_blocks is int64 when every edge is a self-loop (np.bincount "
-    "of an empty array), so local_adjustment raises numpy UFuncTypeError on a one-particle cell",
-)
 
 
 @pytest.mark.parametrize(
-    "nx, ny", [(1, 3), (3, 1), pytest.param(1, 1, marks=ONE_PARTICLE_BUG), (2, 2)]
+    "nx, ny", [(1, 3), (3, 1), (1, 1), (2, 2)]
 )
 def test_thin_cell_square_lattice_moduli(nx, ny):
     # one particle wide: every particle is bonded to its own image, and the same face lies

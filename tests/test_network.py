@@ -199,11 +199,6 @@ def test_solver_back_ends_agree():
         np.testing.assert_allclose(w, base, rtol=0, atol=1e-8 * np.abs(base).max())
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="bug: diagonal_blocks comes out int64 when every edge is a self-loop "
-    "(np.bincount of an empty array), and local_adjustment then raises UFuncTypeError",
-)
 def test_network_of_self_loops_only():
     # one particle bonded to its own images along x and y (square_lattice(1, 1))
     a = gb.square_lattice(1, 1)
@@ -236,11 +231,6 @@ def _missing_back_end():
 
 
 @pytest.mark.skipif(_missing_back_end() is None, reason="every solver back end is installed")
-@pytest.mark.xfail(
-    strict=True,
-    reason="bug: a solver back end that is listed but not installed (e.g. cholmod without "
-    "scikit-sparse) raises ModuleNotFoundError instead of SolverError",
-)
 def test_missing_back_end_is_a_solver_error():
     from granbounds.errors import SolverError
 

@@ -68,6 +68,15 @@ def _stiffness(name, value, n_contacts, allow_zero):
     else:
         a = _float_array(name, a, (n_contacts,))
     bad = (a < 0) | (a == 0) if not allow_zero else a < 0
+    with np.errstate(divide="ignore", over="ignore"):
+        tiny = (a > 0) & ~np.isfinite(1.0 / np.where(a > 0, a, 1.0))
+    if tiny.any():
+        i = int(np.argmax(tiny)) if a.ndim else 0
+        where = f" at contact {i}" if a.ndim else ""
+        raise AssemblyError(
+            f"'{name}' = {a.ravel()[i]:g}{where} is too small: its compliance 1/{name} "
+            "overflows (use 0 for no stiffness)"
+        )
     if bad.any():
         rule = ">= 0" if allow_zero else "> 0"
         if a.ndim == 0:
@@ -150,6 +159,8 @@ class Assembly:
             raise AssemblyError(f"array 'box' must be > 0, got {box.tolist()}")
         x = _float_array("x", self.x, (None, 2))
         n = len(x)
+        if n == 0:
+            raise AssemblyError("the assembly has no particles (array 'x' is empty)")
         r = _float_array("r", self.r, (n,))
         if (r <= 0).any():
             i = int(np.argmax(r <= 0))

@@ -159,6 +159,21 @@ def polygons(assembly, check_planar=True):
             f"the contact network does not tile the torus: N - M + F = {n} - {m} + "
             f"{n_faces} = {chi}, expected 0 (contacts cross or the network is not planar)"
         )
+    # the faces must tile the cell once: signed areas (shoelace on the unwrapped walks) add
+    # up to the cell area, none negative.  This also refuses non-planar drawings whose
+    # angular order happens to have N - M + F = 0 but cover the torus zero or many times.
+    twice_area = np.bincount(
+        face, weights=prefix[:, 0] * vec[:, 1] - prefix[:, 1] * vec[:, 0], minlength=n_faces
+    )
+    cell = assembly.area
+    scale = np.abs(twice_area).sum() + 2 * cell
+    if abs(twice_area.sum() - 2 * cell) > 1e-9 * scale or twice_area.min() < -1e-9 * scale:
+        raise TopologyError(
+            "the polygons do not tile the cell: their areas add up to "
+            f"{0.5 * twice_area.sum():.6g} for a cell of area {cell:.6g}, smallest "
+            f"{0.5 * twice_area.min():.6g} (contacts cross, or the network does not span "
+            "the cell in both directions)"
+        )
     mean_prefix = (
         np.stack(
             [np.bincount(face, weights=prefix[:, k], minlength=n_faces) for k in range(2)], axis=1
@@ -187,15 +202,18 @@ def polygons(assembly, check_planar=True):
 
 
 @numba.njit(cache=True)
-def _first_crossing(mid, half, length, box, cell_start, cell_items, ncx, ncy, csx, csy):
+def _first_crossing(mid, half, length, skip, box, cell_start, cell_items, ncx, ncy, csx, csy):
     """First pair of crossing segments, or (-1, -1).
 
     Segment ``i`` is compared with every segment ``j`` no longer than itself whose midpoint
-    lies within ``length[i]`` of its own (periodic): any crossing pair is closer than half
-    the sum of its lengths, so every such pair is seen from its longer segment.
+    lies within ``length[i]`` of its own (periodic; segments marked ``skip`` are left out):
+    any crossing pair is closer than half the sum of its lengths, so every such pair is
+    seen from its longer segment.
     """
     m = mid.shape[0]
     for i in range(m):
+        if skip[i]:
+            continue
         li = length[i]
         rx = min(int(np.ceil(li / csx)), (ncx - 1) // 2)
         ry = min(int(np.ceil(li / csy)), (ncy - 1) // 2)
@@ -208,6 +226,8 @@ def _first_crossing(mid, half, length, box, cell_start, cell_items, ncx, ncy, cs
                 cell = ((cx + dx) % ncx) * ncy + (cy + dy) % ncy
                 for k in range(cell_start[cell], cell_start[cell + 1]):
                     j = cell_items[k]
+                    if skip[j]:
+                        continue
                     lj = length[j]
                     if lj > li or (lj == li and j <= i):
                         continue
@@ -231,6 +251,40 @@ def _first_crossing(mid, half, length, box, cell_start, cell_items, ncx, ncy, cs
     return -1, -1
 
 
+def _check_long_crossings(assembly, mid, half, length, long_idx):
+    """Crossings of the long segments ``long_idx`` with any segment, over all images."""
+    box = assembly.box
+    reach = int(np.ceil(length.max() / box.min())) + 1
+    k = np.arange(-reach, reach + 1)
+    images = np.stack(np.meshgrid(k, k, indexing="ij"), axis=-1).reshape(-1, 2) * box
+    others = np.arange(len(mid))
+    for i in long_idx:  # a handful: only in cells a few contacts wide
+        d = (mid[None, :, :] - mid[i] + images[:, None, :]).reshape(-1, 2)
+        j = np.tile(others, len(images))
+        near = (np.hypot(d[:, 0], d[:, 1]) <= 0.5 * (length[i] + length[j])) & (j != i)
+        d, j = d[near], j[near]
+        a0, a1 = -half[i], half[i]
+        b0, b1 = d - half[j], d + half[j]
+        tol = 1e-9 * length[i] * length[j]
+
+        def orient(p, q, r):
+            return (q[..., 0] - p[..., 0]) * (r[..., 1] - p[..., 1]) - (q[..., 1] - p[..., 1]) * (
+                r[..., 0] - p[..., 0]
+            )
+
+        o1, o2 = orient(a0, a1, b0), orient(a0, a1, b1)
+        o3, o4 = orient(b0, b1, a0), orient(b0, b1, a1)
+        cross = (((o1 > tol) & (o2 < -tol)) | ((o1 < -tol) & (o2 > tol))) & (
+            ((o3 > tol) & (o4 < -tol)) | ((o3 < -tol) & (o4 > tol))
+        )
+        if cross.any():
+            a, b = sorted((int(i), int(j[np.argmax(cross)])))
+            raise TopologyError(
+                f"contacts {a} {assembly.contacts[a].tolist()} and {b} "
+                f"{assembly.contacts[b].tolist()} cross: the network is not planar"
+            )
+
+
 def check_no_crossings(assembly):
     """Raise :class:`TopologyError` if two contact segments cross.
 
@@ -244,11 +298,11 @@ def check_no_crossings(assembly):
         return
     box = assembly.box
     length = np.hypot(l[:, 0], l[:, 1])
-    if (length >= 0.5 * box.min()).any():
-        # segments this long cannot be paired by minimum image; the Euler characteristic
-        # still guards the topology
-        return
     mid, _ = wrap(assembly.x[assembly.contacts[:, 0]] + 0.5 * l, box)
+    long_ = length >= 0.25 * box.min()
+    if long_.any():
+        # minimum image cannot pair these; test them against every segment and image
+        _check_long_crossings(assembly, mid, 0.5 * l, length, np.flatnonzero(long_))
     target = max(float(np.median(length)), 1e-300)
     ncx = max(1, int(box[0] / target))
     ncy = max(1, int(box[1] / target))
@@ -258,7 +312,8 @@ def check_no_crossings(assembly):
     )
     items = np.argsort(cell, kind="stable")
     start = np.searchsorted(cell[items], np.arange(ncx * ncy + 1))
-    i, j = _first_crossing(mid, 0.5 * l, length, box, start, items, ncx, ncy, csx, csy)
+    # the long ones were tested against everything above
+    i, j = _first_crossing(mid, 0.5 * l, length, long_, box, start, items, ncx, ncy, csx, csy)
     if i >= 0:
         a, b = sorted((int(i), int(j)))
         raise TopologyError(

@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import BoundChainError
+from .errors import BoundChainError, FloppyNetworkError, SolverError, TopologyError
 from .faces import polygons
 from .network import UNIT_LOADINGS, Network, contact_matrices, exact_fluctuations
 
@@ -57,7 +57,13 @@ def strain_modulus(tensor, e):
 
 def stress_modulus(tensor, e):
     """Modulus of a stress-controlled loading: ``s^2/(2 w) = 1 / (e . D . e)`` (eq. 25)."""
-    return 1.0 / float(e @ tensor @ e)
+    energy = float(e @ tensor @ e)
+    if not energy > 0:
+        raise TopologyError(
+            "the network carries no load in this loading (zero complementary energy): "
+            "it does not span the cell"
+        )
+    return 1.0 / energy
 
 
 @dataclass(frozen=True)
@@ -79,6 +85,8 @@ class Estimates:
         """Largest relative violation of the chain of DESIGN.md section 5 (0 if it holds)."""
         values = [getattr(self, n) for n in ESTIMATES[::-1]]
         values = [v for v in values if v is not None]
+        if not all(np.isfinite(values)):
+            return np.inf
         worst = 0.0
         for lo, hi in zip(values[:-1], values[1:], strict=True):
             worst = max(worst, (lo - hi) / max(abs(hi), abs(lo), 1e-300))
@@ -252,8 +260,16 @@ def analyze(assembly, kn=None, kt=None, solver="auto", check_planar=True, dual_e
             dual.edge_values(UNIT_LOADINGS, dual.local_adjustment(bd))
         )
         times["dual_assembly"] = time.perf_counter() - t
+        dex = None
         if dual_exact:
-            dex = exact_fluctuations(dual, bd, method=solver, what="polygon network")
+            try:
+                dex = exact_fluctuations(dual, bd, method=solver, what="polygon network")
+            except (SolverError, FloppyNetworkError) as exc:
+                # with kt > 0 the polygon network has no zero modes (its compliances are
+                # positive definite and it is connected): a failed factor is round-off
+                # from compliances 1/kt >> 1/kn, so fall back to duality and say so
+                diagnostics["dual_exact_failed"] = " ".join(str(exc).split())
+        if dex is not None:
             times["dual_factor"] = dex.factor_seconds
             times["dual_solve"] = dex.solve_seconds
             dvals = dual.edge_values(UNIT_LOADINGS, dex.w)
@@ -299,9 +315,21 @@ def analyze(assembly, kn=None, kt=None, solver="auto", check_planar=True, dual_e
             for est in ESTIMATES
         },
     )
+    for m in moduli.values():
+        for est, v in m.as_dict().items():
+            if v is not None and not np.isfinite(v):
+                raise BoundChainError(f"{m.loading} {est} is {v}: not a meaningful modulus")
+    # the exact solves lose about cond = kn/kt digits of round-off (the polygon network's
+    # compliances span 1/kn to 1/kt), so the slack of the chain grows with it
+    cond = float(np.max(kn_c) / np.min(kt_c)) if rigid_tangent else 1.0
+    tolerance = CHAIN_RTOL + 64 * np.finfo(float).eps * cond
     worst = max(m.chain_violation() for m in moduli.values())
-    diagnostics["bound_chain"] = {"holds": worst <= CHAIN_RTOL, "max_violation": worst}
-    if worst > CHAIN_RTOL:
+    diagnostics["bound_chain"] = {
+        "holds": bool(worst <= tolerance),
+        "max_violation": float(worst),
+        "tolerance": float(tolerance),
+    }
+    if worst > tolerance:
         bad = max(moduli.values(), key=lambda m: m.chain_violation())
         raise BoundChainError(
             f"the bound chain fails for {bad.loading} by {worst:.3g} (relative): {bad.as_dict()}"

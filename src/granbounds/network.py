@@ -22,7 +22,7 @@ import scipy.sparse as sp
 
 from .cell import rot90
 from .errors import FloppyNetworkError, SolverError
-from .solve import Factor, count_zero_modes
+from .solve import Factor, count_zero_modes, resolve_method
 
 #: The four unit loadings ``B_i``, components ordered 11, 12, 21, 22.
 UNIT_LOADINGS = np.eye(4).reshape(4, 2, 2)
@@ -146,7 +146,9 @@ class Network:
         ends = np.concatenate([self.tail[~loop], self.head[~loop]])
         blocks = np.stack(
             [
-                np.bincount(ends, weights=np.tile(M[:, k], 2), minlength=self.n_nodes)
+                np.bincount(ends, weights=np.tile(M[:, k], 2), minlength=self.n_nodes).astype(
+                    np.float64
+                )
                 for k in range(4)
             ],
             axis=1,
@@ -164,18 +166,22 @@ class Network:
         blocks = self.diagonal_blocks
         k = rhs.shape[1]
         b = rhs.T.reshape(k, self.n_nodes, 2)
-        det = blocks[:, 0, 0] * blocks[:, 1, 1] - blocks[:, 0, 1] * blocks[:, 1, 0]
+        # invert blocks scaled to unit trace: no overflow for stiffnesses near the float range
         trace = blocks[:, 0, 0] + blocks[:, 1, 1]
-        regular = det > 1e-12 * np.maximum(trace, 1e-300) ** 2
+        scale = np.where(trace > 0, trace, 1.0)
+        B = blocks / scale[:, None, None]
+        det = B[:, 0, 0] * B[:, 1, 1] - B[:, 0, 1] * B[:, 1, 0]
+        regular = det > 1e-12
         inv = np.zeros_like(blocks)
-        B = blocks[regular]
-        inv[regular, 0, 0] = B[:, 1, 1]
-        inv[regular, 1, 1] = B[:, 0, 0]
-        inv[regular, 0, 1] = -B[:, 0, 1]
-        inv[regular, 1, 0] = -B[:, 1, 0]
+        Br = B[regular]
+        inv[regular, 0, 0] = Br[:, 1, 1]
+        inv[regular, 1, 1] = Br[:, 0, 0]
+        inv[regular, 0, 1] = -Br[:, 0, 1]
+        inv[regular, 1, 0] = -Br[:, 1, 0]
         inv[regular] /= det[regular, None, None]
         if (~regular).any():
-            inv[~regular] = np.linalg.pinv(blocks[~regular], hermitian=True)
+            inv[~regular] = np.linalg.pinv(B[~regular], hermitian=True)
+        inv /= scale[:, None, None]
         return _apply_blocks(inv, b)
 
 
@@ -226,6 +232,7 @@ def exact_fluctuations(network, rhs, method="auto", check_floppy=False, what="ne
                 n_zero,
                 at_least,
             )
+    method = resolve_method(method)  # a missing back end is not a floppy network
     t0 = time.perf_counter()
     try:
         factor = Factor(Kp, method=method)

@@ -77,6 +77,22 @@ def available_methods():
     return out
 
 
+def resolve_method(method):
+    """The back end ``method`` stands for; SolverError if it is not installed."""
+    if method not in METHODS:
+        raise SolverError(f"unknown solver {method!r}; choose from {', '.join(METHODS)}")
+    if method == "auto":
+        return available_methods()[0]
+    if method not in available_methods():
+        hint = {
+            "cholmod": "apt-get install libsuitesparse-dev; pip install 'granbounds[cholmod]'",
+            "cvxopt": "pip install cvxopt",
+            "cholespy": "pip install cholespy",
+        }.get(method, "")
+        raise SolverError(f"solver back end '{method}' is not installed ({hint})")
+    return method
+
+
 class _Counter:
     def __init__(self):
         self.n = 0
@@ -100,8 +116,7 @@ class Factor:
         A = sp.csr_matrix(A)
         if method not in METHODS:
             raise ValueError(f"unknown solver {method!r}; choose from {', '.join(METHODS)}")
-        if method == "auto":
-            method = available_methods()[0]
+        method = resolve_method(method)
         self.method = method
         self.n = A.shape[0]
         self.A = A
