@@ -775,10 +775,6 @@ class Correlations:
         )
 
 
-#: Default largest distance of :func:`correlations`, in units of R_avg (capped at L/2).
-DEFAULT_R_MAX = 120.0
-
-
 def correlations(
     assembly,
     loading="K",
@@ -809,7 +805,10 @@ def correlations(
     loading : str or (2, 2) array
         ``"K"`` (compression, the paper's Fig. 7) by default.
     r_max : float, optional
-        Largest distance in units of ``R_avg`` (default ``min(120, L_min / 2)``).
+        Largest distance in units of ``R_avg`` (default ``L_min / 2``, half the smaller cell
+        side: the whole range the minimum image sees; on packings of 5,000 to 50,000 disks
+        ``rho_u`` keeps a tail out to a fixed fraction of the cell, so a shorter range would
+        cut the integral).
     n_bins : int
         Bins of ``(0, r_max]``.
     solver : str
@@ -838,7 +837,7 @@ def correlations(
         raise StatisticsError(f"the mean particle radius must be positive, got {R_avg}")
     box = pruned.box / R_avg
     half = 0.5 * float(box.min())
-    r_max = min(DEFAULT_R_MAX, half) if r_max is None else float(r_max)
+    r_max = half if r_max is None else float(r_max)
     prim = solve_fields(pruned, E, "particles", solver=solver, faces=faces)
     dual = solve_fields(pruned, _stress(prim), "polygons", solver=solver, faces=faces)
     u = prim.w["exact"] - prim.w["exact"].mean(axis=0)
