@@ -126,11 +126,7 @@ def test_honeycomb_lattice_closed_form(nx, ny, spacing, kn, kt):
     assert_chain(an)
 
 
-
-
-@pytest.mark.parametrize(
-    "nx, ny", [(1, 3), (3, 1), (1, 1), (2, 2)]
-)
+@pytest.mark.parametrize("nx, ny", [(1, 3), (3, 1), (1, 1), (2, 2)])
 def test_thin_cell_square_lattice_moduli(nx, ny):
     # one particle wide: every particle is bonded to its own image, and the same face lies
     # on both sides of the other contacts (left == right with g_c a lattice vector)
