@@ -659,3 +659,21 @@ def test_triangular_lattice_small_lambda(lam):
     for name, value in expected.items():
         assert close(modulus(an, name, "exact_strain"), value, 1e-10)
         assert close(modulus(an, name, "exact_stress"), value, 1e-6)
+
+
+@settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(n=st.integers(20, 300), seed=st.integers(0, 2**31 - 1), kn=st.floats(0.1, 10.0))
+def test_property_kt_zero_on_triangulations(n, seed, kn):
+    # a periodic triangulation (Gamma = 6) is rigid with central forces alone: kt = 0 gives
+    # the exact and upper estimates, refuses the lower bounds, and the chain holds
+    a = gb.random_network(n, 6.0, seed=seed, kn=kn, kt=0.0)
+    an = gb.analyze(a)
+    assert an.coordination_number == 6.0
+    assert set(an.refused) == {"local_lower", "uniform_stress"}
+    assert_chain(an)
+    for est in an.moduli.values():
+        assert est.exact_strain > 0 and est.uniform_stress is None
+    # the strain-controlled exact moduli are below those of any kt > 0
+    stiffer = gb.analyze(a, kt=0.1 * kn)
+    for name in an.moduli:
+        assert modulus(an, name, "exact_strain") < modulus(stiffer, name, "exact_strain")
