@@ -677,3 +677,26 @@ def test_property_kt_zero_on_triangulations(n, seed, kn):
     stiffer = gb.analyze(a, kt=0.1 * kn)
     for name in an.moduli:
         assert modulus(an, name, "exact_strain") < modulus(stiffer, name, "exact_strain")
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="bug: without_rattlers keeps the largest cluster, not the one that spans the cell; "
+    "a detached cluster bigger than a sparse spanning network is kept and the spanning "
+    "network removed, so analyze raises TopologyError",
+)
+def test_detached_cluster_larger_than_the_spanning_network():
+    # a 2 x 2 square lattice of spacing 10 (4 particles, spans the cell) and, inside one of
+    # its faces, a detached 5 x 5 grid (25 particles, 40 contacts) that does not span
+    lattice = gb.square_lattice(2, 2, spacing=10.0)
+    n = lattice.n_particles
+    g = np.arange(5) + 3.0
+    grid = np.stack(np.meshgrid(g, g, indexing="ij"), -1).reshape(-1, 2)
+    bonds = [[n + 5 * i + j, n + 5 * i + j + 5] for i in range(4) for j in range(5)]
+    bonds += [[n + 5 * i + j, n + 5 * i + j + 1] for i in range(5) for j in range(4)]
+    a = extend(lattice, x=grid, r=[0.1] * 25, contacts=bonds, shift=[[0, 0]] * len(bonds))
+    an = gb.analyze(a)
+    assert an.n_particles == 4
+    assert an.removed.cluster_particles.tolist() == list(range(4, 29))
+    for name, value in square_closed_form(1.0, 0.5).items():
+        assert close(modulus(an, name, "exact_strain"), value)
