@@ -700,3 +700,21 @@ def test_detached_cluster_larger_than_the_spanning_network():
     assert an.removed.cluster_particles.tolist() == list(range(4, 29))
     for name, value in square_closed_form(1.0, 0.5).items():
         assert close(modulus(an, name, "exact_strain"), value)
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="bug: solve_fields(network='polygons') with kt = 0 divides by kt and returns NaN "
+    "forces silently (RuntimeWarning only) instead of raising",
+)
+def test_polygon_fields_with_kt_zero_are_refused():
+    from granbounds.errors import GranboundsError
+
+    with pytest.raises(GranboundsError, match="kt"):
+        gb.solve_fields(gb.triangular_lattice(4, 2, kt=0.0), "K", network="polygons")
+
+
+def test_particle_fields_of_a_floppy_network_are_refused():
+    with pytest.raises(FloppyNetworkError) as info:
+        gb.solve_fields(gb.square_lattice(4, 4, kt=0.0), "K", network="particles")
+    assert info.value.n_floppy == 6
