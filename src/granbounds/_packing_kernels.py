@@ -202,8 +202,8 @@ def fire(x, v, rad, start, nbr, off, x_ref, skin, ftol, max_steps, fabs, state, 
     x, v : (N, 2) arrays, updated in place (unit masses).
     state : (6,) float array, updated in place: dt, alpha, n_positive, n_negative, dt_max,
         total steps.
-    out : (5,) float array: energy, virial ``sum_pairs f |l|``, max |F|, mean contact force,
-        number of touching pairs.
+    out : (6,) float array: energy, virial ``sum_pairs f |l|``, max |F|, mean contact force,
+        number of touching pairs, root mean square |F|.
 
     Returns
     -------
@@ -241,7 +241,8 @@ def fire(x, v, rad, start, nbr, off, x_ref, skin, ftol, max_steps, fabs, state, 
         out[2] = np.sqrt(fmax2)
         out[3] = f_tot / touch if touch > 0 else 0.0
         out[4] = touch
-        if touch == 0 or fmax2 <= max(ftol * out[3], fabs) ** 2:
+        out[5] = np.sqrt(fnorm2 / n)
+        if touch == 0 or out[2] <= max(ftol * out[3], fabs):
             status = CONVERGED
             break
         if step == max_steps:

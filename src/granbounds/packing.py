@@ -47,9 +47,11 @@ DEFAULT_PRESSURE = 1e-4
 MEAN_RADIUS = 1.0
 #: Solid fraction at which the random initial state is quenched (above jamming).
 PHI_START = 0.88
-#: FIRE stops when max |F_i| <= FORCE_TOL * (mean contact force): the worst-balanced particle
-#: is out of balance by a few percent of a typical contact force, the typical one by far less.
-FORCE_TOL = 5e-2
+#: FIRE stops when the largest net force on a particle is FORCE_TOL times the mean contact
+#: force in the final stage (the typical particle is much better balanced); the intermediate
+#: stages, which only need the pressure, stop at STAGE_FORCE_TOL.
+FORCE_TOL = 2e-2
+STAGE_FORCE_TOL = 5e-2
 #: Range of Gamma that can be produced: 3 (the least for a network with kt > 0 to keep its
 #: polygons small) up to 6 (the full triangulation).
 GAMMA_RANGE = (3.0, 6.0)
@@ -125,7 +127,7 @@ class _Jammer:
         self.a = 1.0
         self.state = np.array([0.1 * DT_MAX, 0.25, 0.0, 0.0, DT_MAX, 0.0])
         self.skin = SKIN_RANGE[0]
-        self.out = np.zeros(5)
+        self.out = np.zeros(6)
         self.steps = 0
         self.rebuilds = 0
         self.progress = progress
@@ -235,8 +237,10 @@ def _jam(r0, aspect, rng, pressure, progress):
     jammed = []  # (phi, p) of jammed states, in order
     phi_unjammed = 0.0
     stages = []
+    final = False
     for _stage in range(_MAX_STAGES):
-        converged = jam.minimise(FORCE_TOL, _STEPS_PER_STAGE, fabs)
+        tol = FORCE_TOL if final else STAGE_FORCE_TOL
+        converged = jam.minimise(tol, _STEPS_PER_STAGE, fabs)
         p = jam.pressure
         stages.append(
             {"phi": jam.phi, "pressure": p, "steps": jam.steps, "converged": bool(converged)}
@@ -244,9 +248,15 @@ def _jam(r0, aspect, rng, pressure, progress):
         if p > 1e-2 * pressure:
             jammed.append((jam.phi, p))
         else:
+            # unjammed (or a loosely converged state that relaxed away): jamming lies above
             phi_unjammed = max(phi_unjammed, jam.phi)
+            jammed = [s for s in jammed if s[0] > phi_unjammed]
         if converged and 0.7 * pressure <= p <= 1.5 * pressure:
-            break
+            if final:
+                break
+            final = True  # the pressure is right: balance the forces more tightly
+            continue
+        final = False
         # p is linear in phi above jamming: secant slope of the last two jammed states
         slope = 0.0
         if len(jammed) >= 2 and jammed[-1][0] != jammed[-2][0]:
@@ -254,16 +264,17 @@ def _jam(r0, aspect, rng, pressure, progress):
             slope = (p2 - p1) / (f2 - f1)
         if slope <= 0:
             slope = 0.5  # about the bulk modulus of a jammed harmonic packing, units of k
-        if jammed:
-            f_last, p_last = jammed[-1]
+        if p > 1e-2 * pressure:
             # large decompressions cost many FIRE steps: at most a factor 8 per stage,
             # and aim slightly high so the state stays jammed
-            aim = max(pressure, p_last / 8.0)
-            phi_new = f_last - 0.9 * (p_last - aim) / slope
+            aim = max(pressure, p / 8.0)
+            phi_new = jam.phi - 0.9 * (p - aim) / slope
             if phi_new <= phi_unjammed:
-                phi_new = 0.5 * (phi_unjammed + f_last)
+                phi_new = 0.5 * (phi_unjammed + jam.phi)
         else:
-            phi_new = jam.phi + 0.01
+            phi_new = phi_unjammed + 1.2 * pressure / slope
+            if jammed:
+                phi_new = min(phi_new, 0.5 * (phi_unjammed + jammed[-1][0]))
         jam.set_phi(phi_new)
     else:
         raise PackingError(
@@ -445,6 +456,7 @@ def generate_packing(n, gamma, cv=DEFAULT_CV, aspect=1.0, seed=0, progress=False
         "pressure": jam.pressure,
         "residual_force": {
             "max": float(jam.out[2]),
+            "rms": float(jam.out[5]),
             "mean_contact_force": float(jam.out[3]),
         },
         "eta_packing": eta_packing,
