@@ -483,3 +483,13 @@ def test_summary_table_lists_every_loading(cert300):
     for name, line in zip(NAMES, lines[2:], strict=True):
         assert line.split()[0] == name
         assert float(line.split()[1]) == pytest.approx(cert300.moduli[name]["certified_lower"])
+
+
+def test_infinite_gap_stops_at_the_local_fields(net300):
+    a, an = net300
+    cb = certified_bounds(a, gap=float("inf"), rings=())
+    assert cb.iterations == 0 and cb.converged
+    assert cb.moduli["K"]["certified_upper"] == pytest.approx(an.moduli["K"].local_upper, rel=RTOL)
+    d = cb.to_json()
+    assert d["gap_target"] is None
+    json.dumps(d, allow_nan=False)

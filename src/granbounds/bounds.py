@@ -576,7 +576,20 @@ class CertifiedBounds:
             "tensor_bounds": self.tensor_bounds.to_json(),
             "diagnostics": self.diagnostics,
         }
-        return json.loads(json.dumps(out))
+        return json.loads(json.dumps(_finite(out)))
+
+
+def _finite(obj):
+    """Non-finite floats (an infinite gap target) as None: strict JSON has no Infinity."""
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_finite(v) for v in obj]
+    if isinstance(obj, (float, np.floating)):
+        return float(obj) if np.isfinite(obj) else None
+    if isinstance(obj, np.integer):
+        return int(obj)
+    return obj
 
 
 def _record(C, D):
