@@ -679,12 +679,6 @@ def test_property_kt_zero_on_triangulations(n, seed, kn):
         assert modulus(an, name, "exact_strain") < modulus(stiffer, name, "exact_strain")
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="bug: without_rattlers keeps the largest cluster, not the one that spans the cell; "
-    "a detached cluster bigger than a sparse spanning network is kept and the spanning "
-    "network removed, so analyze raises TopologyError",
-)
 def test_detached_cluster_larger_than_the_spanning_network():
     # a 2 x 2 square lattice of spacing 10 (4 particles, spans the cell) and, inside one of
     # its faces, a detached 5 x 5 grid (25 particles, 40 contacts) that does not span
@@ -702,11 +696,6 @@ def test_detached_cluster_larger_than_the_spanning_network():
         assert close(modulus(an, name, "exact_strain"), value)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="bug: solve_fields(network='polygons') with kt = 0 divides by kt and returns NaN "
-    "forces silently (RuntimeWarning only) instead of raising",
-)
 def test_polygon_fields_with_kt_zero_are_refused():
     from granbounds.errors import GranboundsError
 

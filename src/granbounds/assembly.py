@@ -17,10 +17,8 @@ from dataclasses import dataclass, field
 from functools import cached_property
 
 import numpy as np
-import scipy.sparse as sp
-from scipy.sparse.csgraph import connected_components
 
-from .cell import branch_vectors, rot90
+from .cell import branch_vectors, cluster_windings, rot90
 from .errors import AssemblyError, AssemblyFileError
 
 REQUIRED_ARRAYS = ("box", "x", "r", "contacts", "shift")
@@ -31,6 +29,15 @@ def _describe(a):
     return f"shape {a.shape} and dtype {a.dtype}"
 
 
+def _shape_text(shape, free):
+    dims = (
+        ["N" if s is None else str(s) for s in shape]
+        if free == "N"
+        else ["M" if s is None else str(s) for s in shape]
+    )
+    return "(" + ", ".join(dims) + ("," if len(dims) == 1 else "") + ")"
+
+
 def _float_array(name, value, shape):
     """``value`` as a finite float64 array of ``shape`` (None matches any length)."""
     a = np.asarray(value)
@@ -39,7 +46,7 @@ def _float_array(name, value, shape):
     if a.ndim != len(shape) or any(
         s is not None and s != t for s, t in zip(shape, a.shape, strict=True)
     ):
-        want = "(" + ", ".join("N" if s is None else str(s) for s in shape) + ")"
+        want = _shape_text(shape, "N")
         raise AssemblyError(f"array '{name}' must have shape {want}, got shape {a.shape}")
     a = np.array(a, dtype=np.float64, order="C")
     bad = ~np.isfinite(a)
@@ -56,7 +63,7 @@ def _int_array(name, value, shape):
     if a.ndim != len(shape) or any(
         s is not None and s != t for s, t in zip(shape, a.shape, strict=True)
     ):
-        want = "(" + ", ".join("M" if s is None else str(s) for s in shape) + ")"
+        want = _shape_text(shape, "M")
         raise AssemblyError(f"array '{name}' must have shape {want}, got shape {a.shape}")
     return np.array(a, dtype=np.int64, order="C")
 
@@ -312,7 +319,8 @@ class Assembly:
     def without_rattlers(self):
         """Remove particles without contacts and clusters not joined to the main network.
 
-        The load-bearing network is the largest connected cluster of bonded particles;
+        The load-bearing network is the cluster of bonded particles that spans the cell in
+        both directions (the largest one if none does);
         particles with no contact (rattlers) and every other cluster are removed and
         reported, never silently.
 
@@ -320,13 +328,12 @@ class Assembly:
         -------
         Assembly, Removal
         """
-        n = self.n_particles
-        p, q = self.contacts.T
-        graph = sp.coo_matrix((np.ones(len(p)), (p, q)), shape=(n, n))
-        _, labels = connected_components(graph, directed=False)
+        labels, spans = cluster_windings(self.n_particles, self.contacts, self.shift)
         rattler = self.degree == 0
-        sizes = np.bincount(labels, weights=~rattler, minlength=labels.max() + 1)
-        main = int(np.argmax(sizes))
+        sizes = np.bincount(labels, weights=~rattler, minlength=len(spans))
+        # the cluster that spans the cell (at most one can, in a planar network); if none
+        # does, the largest, which the polygon construction then refuses with the reason
+        main = int(np.argmax(spans)) if spans.any() else int(np.argmax(sizes))
         keep = labels == main
         others = ~keep & ~rattler
         if keep.all():

@@ -55,3 +55,71 @@ def minimum_image(d, box):
 def rot90(v):
     """Counter-clockwise rotation by 90 degrees of the last axis: ``(a, b) -> (-b, a)``."""
     return np.stack([-v[..., 1], v[..., 0]], axis=-1)
+
+
+def cluster_windings(n, contacts, shift):
+    """Connected clusters of a periodic network and whether each spans the cell.
+
+    A cluster spans the cell in both directions when the image windings of its cycles have
+    rank 2.  A spanning forest is grown by one breadth-first search from a virtual root
+    joined to every particle; each particle's image offset from its tree root comes from
+    pointer jumping along the parents; every contact then closes a cycle of winding
+    ``offset[p] + shift - offset[q]``.
+
+    Parameters
+    ----------
+    n : int
+        Number of particles.
+    contacts : (M, 2) int array
+    shift : (M, 2) int array
+
+    Returns
+    -------
+    labels : (N,) int array
+        Cluster of every particle.
+    spans : (n_clusters,) bool array
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import breadth_first_order, connected_components
+
+    p, q = contacts[:, 0], contacts[:, 1]
+    graph = coo_matrix((np.ones(len(p)), (p, q)), shape=(n, n))
+    n_clusters, labels = connected_components(graph, directed=False)
+    # virtual root n joined to the first particle of each cluster
+    first = np.unique(labels, return_index=True)[1]
+    rows = np.concatenate([p, np.full(n_clusters, n)])
+    cols = np.concatenate([q, first])
+    big = coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(n + 1, n + 1)).tocsr()
+    _, parent = breadth_first_order(big, n, directed=False, return_predecessors=True)
+    # image shift of each particle seen from its parent, through one contact joining them
+    key = np.concatenate([p * (n + 1) + q, q * (n + 1) + p])
+    val = np.concatenate([shift, -shift])
+    order = np.argsort(key, kind="stable")
+    key, val = key[order], val[order]
+    child = np.arange(n)
+    par = parent[:n]
+    tree = par != n  # children of the virtual root start a cluster
+    step = np.zeros((n, 2), np.int64)
+    idx = np.searchsorted(key, par[tree] * (n + 1) + child[tree])
+    step[tree] = val[idx]
+    # offset of each particle from its cluster's root: sum of steps up the tree
+    succ = np.where(tree, par, n)
+    offset = step.copy()
+    succ = np.append(succ, n)
+    offset = np.vstack([offset, np.zeros((1, 2), np.int64)])
+    while (succ[:n] != n).any():
+        offset[:n] += offset[succ[:n]]
+        succ[:n] = succ[succ[:n]]
+    offset = offset[:n]
+    winding = offset[p] + shift - offset[q]
+    comp = labels[p]
+    nonzero = winding.any(axis=1)
+    spans = np.zeros(n_clusters, bool)
+    if nonzero.any():
+        c_nz, w_nz = comp[nonzero], winding[nonzero]
+        firsts, at = np.unique(c_nz, return_index=True)
+        ref = np.zeros((n_clusters, 2), np.int64)
+        ref[firsts] = w_nz[at]
+        cross = ref[c_nz, 0] * w_nz[:, 1] - ref[c_nz, 1] * w_nz[:, 0]
+        spans[np.unique(c_nz[cross != 0])] = True
+    return labels, spans

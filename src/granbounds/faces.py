@@ -202,18 +202,15 @@ def polygons(assembly, check_planar=True):
 
 
 @numba.njit(cache=True)
-def _first_crossing(mid, half, length, skip, box, cell_start, cell_items, ncx, ncy, csx, csy):
+def _first_crossing(mid, half, length, box, cell_start, cell_items, ncx, ncy, csx, csy):
     """First pair of crossing segments, or (-1, -1).
 
     Segment ``i`` is compared with every segment ``j`` no longer than itself whose midpoint
-    lies within ``length[i]`` of its own (periodic; segments marked ``skip`` are left out):
-    any crossing pair is closer than half the sum of its lengths, so every such pair is
-    seen from its longer segment.
+    lies within ``length[i]`` of its own (periodic): any crossing pair is closer than half
+    the sum of its lengths, so every such pair is seen from its longer segment.
     """
     m = mid.shape[0]
     for i in range(m):
-        if skip[i]:
-            continue
         li = length[i]
         rx = min(int(np.ceil(li / csx)), (ncx - 1) // 2)
         ry = min(int(np.ceil(li / csy)), (ncy - 1) // 2)
@@ -226,8 +223,6 @@ def _first_crossing(mid, half, length, skip, box, cell_start, cell_items, ncx, n
                 cell = ((cx + dx) % ncx) * ncy + (cy + dy) % ncy
                 for k in range(cell_start[cell], cell_start[cell + 1]):
                     j = cell_items[k]
-                    if skip[j]:
-                        continue
                     lj = length[j]
                     if lj > li or (lj == li and j <= i):
                         continue
@@ -251,46 +246,13 @@ def _first_crossing(mid, half, length, skip, box, cell_start, cell_items, ncx, n
     return -1, -1
 
 
-def _check_long_crossings(assembly, mid, half, length, long_idx):
-    """Crossings of the long segments ``long_idx`` with any segment, over all images."""
-    box = assembly.box
-    reach = int(np.ceil(length.max() / box.min())) + 1
-    k = np.arange(-reach, reach + 1)
-    images = np.stack(np.meshgrid(k, k, indexing="ij"), axis=-1).reshape(-1, 2) * box
-    others = np.arange(len(mid))
-    for i in long_idx:  # a handful: only in cells a few contacts wide
-        d = (mid[None, :, :] - mid[i] + images[:, None, :]).reshape(-1, 2)
-        j = np.tile(others, len(images))
-        near = (np.hypot(d[:, 0], d[:, 1]) <= 0.5 * (length[i] + length[j])) & (j != i)
-        d, j = d[near], j[near]
-        a0, a1 = -half[i], half[i]
-        b0, b1 = d - half[j], d + half[j]
-        tol = 1e-9 * length[i] * length[j]
-
-        def orient(p, q, r):
-            return (q[..., 0] - p[..., 0]) * (r[..., 1] - p[..., 1]) - (q[..., 1] - p[..., 1]) * (
-                r[..., 0] - p[..., 0]
-            )
-
-        o1, o2 = orient(a0, a1, b0), orient(a0, a1, b1)
-        o3, o4 = orient(b0, b1, a0), orient(b0, b1, a1)
-        cross = (((o1 > tol) & (o2 < -tol)) | ((o1 < -tol) & (o2 > tol))) & (
-            ((o3 > tol) & (o4 < -tol)) | ((o3 < -tol) & (o4 > tol))
-        )
-        if cross.any():
-            a, b = sorted((int(i), int(j[np.argmax(cross)])))
-            raise TopologyError(
-                f"contacts {a} {assembly.contacts[a].tolist()} and {b} "
-                f"{assembly.contacts[b].tolist()} cross: the network is not planar"
-            )
-
-
 def check_no_crossings(assembly):
     """Raise :class:`TopologyError` if two contact segments cross.
 
     Segments are bucketed in a periodic cell list by midpoint; a compiled kernel tests each
     pair of segments that could meet (midpoints closer than the sum of half-lengths).
-    Segments touching at a shared particle are not crossings.
+    Segments touching at a shared particle are not crossings.  A cell less than four
+    contact lengths across is tiled first, so that minimum image pairs the segments right.
     """
     l = assembly.branch_vectors
     m = len(l)
@@ -299,10 +261,19 @@ def check_no_crossings(assembly):
     box = assembly.box
     length = np.hypot(l[:, 0], l[:, 1])
     mid, _ = wrap(assembly.x[assembly.contacts[:, 0]] + 0.5 * l, box)
-    long_ = length >= 0.25 * box.min()
-    if long_.any():
-        # minimum image cannot pair these; test them against every segment and image
-        _check_long_crossings(assembly, mid, 0.5 * l, length, np.flatnonzero(long_))
+    half = 0.5 * l
+    index = np.arange(m)
+    # minimum image pairs segments correctly only if they are short against the cell: tile
+    # the cell (a strip cell only across) until it is 4 times the longest contact
+    reps = np.maximum(1, np.ceil(4.0 * length.max() / box).astype(np.int64))
+    if (reps > 1).any():
+        ix, iy = np.meshgrid(np.arange(reps[0]), np.arange(reps[1]), indexing="ij")
+        offsets = np.stack([ix.ravel(), iy.ravel()], axis=1) * box
+        mid = (mid[None] + offsets[:, None]).reshape(-1, 2)
+        half = np.tile(half, (len(offsets), 1))
+        length = np.tile(length, len(offsets))
+        index = np.tile(index, len(offsets))
+        box = box * reps
     target = max(float(np.median(length)), 1e-300)
     ncx = max(1, int(box[0] / target))
     ncy = max(1, int(box[1] / target))
@@ -312,10 +283,9 @@ def check_no_crossings(assembly):
     )
     items = np.argsort(cell, kind="stable")
     start = np.searchsorted(cell[items], np.arange(ncx * ncy + 1))
-    # the long ones were tested against everything above
-    i, j = _first_crossing(mid, 0.5 * l, length, long_, box, start, items, ncx, ncy, csx, csy)
+    i, j = _first_crossing(mid, half, length, box, start, items, ncx, ncy, csx, csy)
     if i >= 0:
-        a, b = sorted((int(i), int(j)))
+        a, b = sorted((int(index[i]), int(index[j])))
         raise TopologyError(
             f"contacts {a} {assembly.contacts[a].tolist()} and {b} "
             f"{assembly.contacts[b].tolist()} cross: the network is not planar"

@@ -24,7 +24,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import BoundChainError, FloppyNetworkError, SolverError, TopologyError
+from .errors import (
+    BoundChainError,
+    FloppyNetworkError,
+    GranboundsError,
+    SolverError,
+    TopologyError,
+)
 from .faces import polygons
 from .network import UNIT_LOADINGS, Network, contact_matrices, exact_fluctuations
 
@@ -412,12 +418,18 @@ def solve_fields(assembly, loading, network="particles", solver="auto", faces=No
         net = particle_network(pruned)
         check = not bool((pruned.contact_stiffness()[1] > 0).all())
     elif network == "polygons":
+        if not (pruned.contact_stiffness()[1] > 0).all():
+            raise GranboundsError(
+                "the polygon network needs kt > 0 on every contact: with kt = 0 the contact "
+                "compliance 1/kt is infinite (eq. 5)"
+            )
         net = polygon_network(pruned, faces)
         check = False
     else:
         raise ValueError(f"network must be 'particles' or 'polygons', got {network!r}")
     b = net.rhs(A)
-    ex = exact_fluctuations(net, b, method=solver, check_floppy=check, what=network)
+    what = {"particles": "particle network", "polygons": "polygon network"}[network]
+    ex = exact_fluctuations(net, b, method=solver, check_floppy=check, what=what)
     w = {"exact": ex.w[0], "local": net.local_adjustment(b)[0], "uniform": np.zeros_like(ex.w[0])}
     values = {k: net.edge_values(A, v[None])[0] for k, v in w.items()}
     duals = {k: net.edge_duals(v[None])[0] for k, v in values.items()}
