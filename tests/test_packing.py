@@ -156,6 +156,17 @@ def test_overlaps_small_and_forces_balanced(packings):
     assert pressure == pytest.approx(a.meta["pressure"], rel=0.2)
 
 
+def test_jammed_network_is_isostatic_and_in_the_triangulation(packings):
+    # frictionless jammed disks without rattlers: Gamma_J = 4 + O(sqrt(p)) (isostaticity;
+    # a finite cell and the 2% force tolerance allow a little below), every touching pair an
+    # edge of the power triangulation
+    for a in packings.values():
+        jammed = a.meta["jammed"]
+        assert 3.9 < jammed["coordination_number"] < 4.2
+        assert jammed["contacts_not_in_triangulation"] == 0
+        assert 0 < a.meta["rattlers_removed"] < 0.15 * N
+
+
 def test_solid_fraction_sane(packings):
     for a in packings.values():
         assert 0.80 < a.meta["eta_packing"] < 0.88  # jammed polydisperse disks ~0.84
@@ -236,3 +247,12 @@ def test_same_seed_same_file(tmp_path):
 def test_bad_parameters(kwargs):
     with pytest.raises(PackingError):
         generate_packing(**kwargs)
+
+
+def test_isotropy_moderate_n():
+    # 5,000 disks, M ~ 11,700 bonds: sigma = (8M)^-1/2 ~ 0.0033 per fabric component, the
+    # anisotropy 4 |(F_xx - F_yy)/2, F_xy| is Rayleigh with scale 0.013; 0.06 is 4.6 scales
+    # (chance 2e-5 for independent normals; packing normals are, if anything, more regular)
+    a = generate_packing(5000, 5.0, seed=11)
+    assert a.meta["fabric_anisotropy"] < 0.06
+    assert a.meta["jammed"]["fabric_anisotropy"] < 0.06
