@@ -146,6 +146,7 @@ class _Jammer:
         self.v[:] = 0.0
         self.state[:4] = [0.1 * DT_MAX, 0.25, 0.0, 0.0]
         self.state[5] = 0.0
+        self.skin = SKIN_RANGE[0]
 
     def neighbours(self, skin):
         """Wrap, sort the particles by cell (memory locality) and build the Verlet list."""
@@ -200,6 +201,8 @@ class _Jammer:
                 continue
             if status == kern.CONVERGED or budget <= 0:
                 return status == kern.CONVERGED
+            # a whole chunk without a rebuild: the motions are small, narrow the skin
+            self.skin = max(self.skin / 1.5, SKIN_RANGE[0])
 
     def _frel(self):
         return float(self.out[2] / self.out[3]) if self.out[3] > 0 else 0.0
