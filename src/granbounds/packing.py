@@ -38,8 +38,11 @@ from .errors import GranboundsError, TopologyError
 from .faces import polygons
 from .triangulation import periodic_triangulation
 
-#: Coefficient of variation of the lognormal radii: with it, 50,000 jammed disks of mean
-#: radius 1 fill a square cell about 425 mean radii wide, as in the paper (sec. 6.3).
+#: Coefficient of variation of the lognormal radii.  The cell of N jammed disks of mean radius
+#: 1 is ``L = sqrt(N pi (1 + cv^2) / eta_J)`` wide; measured eta_J = 0.843, 0.845, 0.849 at
+#: cv = 0.1, 0.2, 0.3 give L = 434, 440, 449 at N = 50,000, against L_box ~ 425 R_avg in the
+#: paper (sec. 6.3), which no cv reaches at the jammed density (eta_J <= 0.85 makes L >= 430).
+#: 0.2 keeps the distribution wide enough not to crystallise, within 3.5% of the paper's cell.
 DEFAULT_CV = 0.2
 #: Target pressure of the jammed packing, in units of the disk stiffness (f = k delta).
 DEFAULT_PRESSURE = 1e-4
