@@ -430,6 +430,11 @@ class _BlockCG:
         Z -= _mul(P, Q.T @ Z)
         self.P = Z
 
+    def release(self):
+        """Drop the search state (residual, search block), keep the field and its energy."""
+        self.R = self.P = None
+        self.exhausted = True
+
     def tensor(self):
         return 0.5 * (self.energy + self.energy.T) / self.area
 
@@ -681,12 +686,9 @@ def certified_bounds(
     sides = {}
     local_tensors = {}
     scaled = {}
-    for side, make in (
-        ("upper", lambda: particle_network(pruned)),
-        ("lower", lambda: polygon_network(pruned, faces)),
-    ):
+    for side in ("upper", "lower"):
         t = time.perf_counter()
-        net = make()
+        net = particle_network(pruned) if side == "upper" else polygon_network(pruned, faces)
         op = block_operator(net)
         B = network_rhs(net)
         T0 = uniform_energy(net)
@@ -709,8 +711,12 @@ def certified_bounds(
             times[f"{side}_amg_setup"] = time.perf_counter() - t
         else:
             prec = lambda R: R.copy()  # noqa: E731
-        sides[side] = (net, _BlockCG(op, B, X1, T0, net.area, prec))
-        del X1, KX1, B
+        # keep the polygon network for the final evaluation, not the faces it came from;
+        # the particle network is cheap to rebuild (memory at 10^7 particles)
+        sides[side] = (net if side == "lower" else None, _BlockCG(op, B, X1, T0, net.area, prec))
+        del X1, KX1, B, net
+    n_polygons = faces.n_polygons
+    del faces
 
     if max_iter is None:
         max_iter = int(20 * np.sqrt(pruned.n_particles)) + 200
@@ -738,8 +744,11 @@ def certified_bounds(
 
     # final fields: direct evaluation, contact by contact
     t = time.perf_counter()
-    C_trial = field_energy(sides["upper"][0], cg_up.X)
+    for cg in (cg_up, cg_lo):
+        cg.release()
     D_trial = field_energy(sides["lower"][0], cg_lo.X)
+    del sides
+    C_trial = field_energy(particle_network(pruned), cg_up.X)
     times["final_evaluation"] = time.perf_counter() - t
     recurrence_error = max(
         float(np.abs(C_trial - cg_up.tensor()).max() / np.abs(C_trial).max()),
@@ -776,7 +785,7 @@ def certified_bounds(
     diagnostics = {
         "n_particles": pruned.n_particles,
         "n_contacts": pruned.n_contacts,
-        "n_polygons": faces.n_polygons,
+        "n_polygons": n_polygons,
         "removed": removal.to_dict(),
         "precondition": precondition,
         "converge_on": list(converge_on),
