@@ -27,10 +27,10 @@ Stopping.  The unbalanced force, ``sqrt(mean_p (|F_p|^2 + (T_p/R_p)^2))`` over t
 contact force ``mean_c |f_c|`` (floored at 1e-6 of its affine value, for loadings that end
 with no force), below ``tol``.  Measured against the exact solve (tests and
 ``benchmarks/bench_dem.py``), the default ``tol = 1e-4`` leaves relative errors of K and G
-below 4e-5 on random networks of 300 to 5,000 particles and on a 4,711-disk packing, with
-and without rotation; even ``tol = 1e-3`` stayed below 1e-4 there.  The moduli error is
-quadratic in the residual only near the exact state, and slow modes of large assemblies may
-need a smaller ``tol``: check with ``granbounds dem``, which prints the error.
+below 3e-5 on random networks of 300 to 50,000 particles and on packings of 4,711 and
+47,267 disks, with and without rotation; ``tol = 1e-3`` stayed below 1.5e-4 there.  Slow
+modes of other assemblies may need a smaller ``tol``: ``granbounds dem`` prints the error
+against the exact solve.
 
 Stress: ``sigma = (1/A) sum_c f_c l_c^T`` (DESIGN.md section 4).
 """
