@@ -910,6 +910,15 @@ def finite_size_study(assemblies, loading="K", **kwargs):
     fraction of ``L_box``) is a finite-size effect: over a periodic cell the mean-free
     fluctuations correlate to exactly zero.
 
+    Measured (``generate_packing``, Gamma = 5, lambda = 0.5, compression, default
+    arguments): ``L_u / R_avg`` = 8.5 and 6.0 (two seeds, N = 5,000, L_box = 138), 15.6 and
+    16.1 (N = 20,000, L_box = 276), 28.7 (N = 50,000, L_box = 436), 38.3 (N = 100,000,
+    L_box = 617), 40.5 (N = 200,000, L_box = 873): ``L_box / L_u`` stays between 15 and 23,
+    so in these packings ``L_u`` is set by the cell, not by the packing, as for the
+    response of a 2D elastic continuum to random local disorder (``u`` decaying like
+    ``1/r`` from each source, correlations like ``log(L_box / r)``).  ``L_phi`` grows
+    likewise (14.0, 10.9; 12.0, 16.8; 25.6; 33.7; 42.1).
+
     Parameters
     ----------
     assemblies : iterable of Assembly
