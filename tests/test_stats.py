@@ -364,6 +364,46 @@ def test_correlations_are_invariant_under_rotation(network):
     assert a.L_u == pytest.approx(b.L_u, rel=1e-9)
 
 
+def test_honeycomb_fluctuation_alternates_between_sublattices():
+    """Under shear the exact u of a honeycomb is +-u0/2 on its two sublattices (see the
+    group-average test), so rho over a shell is the mean of s_i s_j, s = +-1 the sublattice:
+    -1 for nearest neighbours.  Its polygons form a Bravais lattice: phi vanishes."""
+    a = gb.honeycomb_lattice(6, 4)
+    s = np.where(np.arange(a.n_particles) % 4 % 2 == 0, 1.0, -1.0)  # sites 0, 2 vs 1, 3
+    assert (s[a.contacts[:, 0]] * s[a.contacts[:, 1]] == -1).all()  # bipartite
+    r_max, n_bins = 9.1, 13  # in R_avg = 0.5; no neighbour shell on a bin edge
+    R = a.r.mean()
+    for angle in (0.0, 0.7):
+        E = rotation(angle) @ np.diag([1.0, -1.0]) @ rotation(angle).T
+        c = stats.correlations(a, E, r_max=r_max, n_bins=n_bins, method="pairs")
+        edges = np.linspace(0, r_max, n_bins + 1)
+        cnt, rho = brute_force(a.x / R, s[:, None], a.box / R, edges)
+        assert np.array_equal(c.n_pairs_u[1:], cnt)
+        assert np.allclose(c.rho_u[1:], rho, atol=1e-9, equal_nan=True)
+        first = int(np.flatnonzero(cnt)[0])
+        assert c.rho_u[1 + first] == pytest.approx(-1.0, abs=1e-9)
+        assert c.diagnostics["vanishing"] == ["phi"]
+        assert c.L_phi is None and np.isnan(c.rho_phi).all() and c.pair_phi is None
+        assert c.L_u is not None
+        json.dumps(c.to_dict(), allow_nan=False)
+
+
+def test_triangular_lattice_phi_alternates_between_up_and_down_triangles():
+    a = gb.triangular_lattice(6, 4)
+    faces = gb.polygons(a)
+    h = math.sqrt(3.0) / 2  # row spacing: up triangles have centres h/3 above a row
+    s = np.where(np.mod(faces.centres[:, 1] / h, 1.0) < 0.5, 1.0, -1.0)
+    assert (s[faces.left] * s[faces.right] == -1).all()
+    R = a.r.mean()
+    r_max, n_bins = 5.9, 10
+    c = stats.correlations(a, "G_simple", r_max=r_max, n_bins=n_bins, method="pairs")
+    cnt, rho = brute_force(faces.centres / R, s[:, None], a.box / R, np.linspace(0, r_max, 11))
+    assert c.diagnostics["vanishing"] == ["u"] and c.L_u is None
+    assert c.n_required == {"2d": None, "3d": None}
+    assert np.array_equal(c.n_pairs_phi[1:], cnt)
+    assert np.allclose(c.rho_phi[1:], rho, atol=1e-9, equal_nan=True)
+
+
 def test_correlation_bad_input(network):
     with pytest.raises(stats.StatisticsError, match="r_max"):
         stats.correlations(network, r_max=1e6)

@@ -691,7 +691,7 @@ class Correlations:
         Mean pair separation of each bin (where ``rho`` is plotted and integrated).
     n_pairs_u, n_pairs_phi : (n_bins + 1,) int arrays
         Ordered pairs per bin (the first entry: the points themselves).
-    L_u, L_phi : float
+    L_u, L_phi : float or None
         Correlation lengths ``integral rho dr`` (eq. 27), truncated at the first zero
         crossing (:func:`correlation_length`).
     L_u_fit, L_phi_fit : float or None
@@ -709,8 +709,11 @@ class Correlations:
         (sec. 6.3) ``L_box / 2 >= 5 L_u`` with ``N^(1/d) 2 R_avg = L_box``, i.e.
         ``N >= (5 L_u / R_avg)^d``.
     n_particles, n_polygons : int
-    pair_u, pair_phi : PairCorrelation
-        The raw binned estimates (distances in units of ``R_avg``).
+    pair_u, pair_phi : PairCorrelation or None
+        The raw binned estimates (distances in units of ``R_avg``).  None for a fluctuation
+        that vanishes to round-off (its uniform field is exact, e.g. ``u`` on a Bravais
+        lattice, ``phi`` on a honeycomb): its ``rho`` is then NaN, its lengths None, and
+        ``diagnostics["vanishing"]`` names it.
     """
 
     loading: str
@@ -766,13 +769,17 @@ class Correlations:
                 "r_phi": self.r_phi,
                 "n_pairs_u": self.n_pairs_u,
                 "n_pairs_phi": self.n_pairs_phi,
-                "method": self.pair_u.method,
-                "grid_spacing": self.pair_u.grid_spacing,
-                "n_centres_u": self.pair_u.n_centres,
-                "n_centres_phi": self.pair_phi.n_centres,
+                "method": None if self.pair_u is None else self.pair_u.method,
+                "grid_spacing": None if self.pair_u is None else self.pair_u.grid_spacing,
+                "n_centres_u": None if self.pair_u is None else self.pair_u.n_centres,
+                "n_centres_phi": None if self.pair_phi is None else self.pair_phi.n_centres,
                 "diagnostics": self.diagnostics,
             }
         )
+
+
+#: Relative size (against the uniform field) below which a fluctuation is round-off.
+VANISHING = 1e-10
 
 
 def correlations(
@@ -851,12 +858,26 @@ def correlations(
         "max_pairs": max_pairs,
         "seed": seed,
     }
-    pu = pair_correlation(pruned.x / R_avg, u, box, **kw)
-    pp = pair_correlation(faces.centres / R_avg, phi, box, **kw)
-    centres = 0.5 * (pu.edges[1:] + pu.edges[:-1])
-    r = np.concatenate([[0.0], centres])
+    vanishing = []
+
+    def estimate(what, points, w, fields):
+        # a fluctuation that is round-off (the uniform field is exact, as on a Bravais
+        # network) has no correlation function
+        size = np.sqrt(np.mean((fields.values["exact"] - fields.values["uniform"]) ** 2))
+        if not size > VANISHING * np.sqrt(np.mean(fields.values["uniform"] ** 2)):
+            vanishing.append(what)
+            return None
+        return pair_correlation(points, w, box, **kw)
+
+    pu = estimate("u", pruned.x / R_avg, u, prim)
+    pp = estimate("phi", faces.centres / R_avg, phi, dual)
+    edges = np.linspace(0.0, r_max, int(n_bins) + 1)
+    r = np.concatenate([[0.0], 0.5 * (edges[1:] + edges[:-1])])
 
     def with_zero(p):
+        if p is None:
+            nan = np.full(len(r), np.nan)
+            return nan, np.stack([nan, nan]), nan, np.zeros(len(r), np.int64)
         rho = np.concatenate([[1.0], p.rho])
         comps = np.concatenate([np.ones((p.rho_components.shape[0], 1)), p.rho_components], 1)
         rr = np.concatenate([[0.0], p.r])
@@ -898,6 +919,7 @@ def correlations(
             "residual_particles": prim.residual,
             "residual_polygons": dual.residual,
             "removed": removal.to_dict(),
+            "vanishing": vanishing,
         },
     )
 
