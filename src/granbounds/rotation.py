@@ -83,7 +83,7 @@ from .moduli import (
     strain_modulus,
 )
 from .network import UNIT_LOADINGS
-from .solve import Factor, available_methods, count_zero_modes
+from .solve import Factor, count_zero_modes
 
 #: Relative size of the regularisation of the rotation unknowns at zero-energy modes.
 REGULARISATION = 1e-10
@@ -304,18 +304,6 @@ def _backward_error(K, x, b):
     return float((np.abs(r).max(axis=1) / np.where(denom > 0, denom, 1.0)).max())
 
 
-def _method(solver):
-    """The back end for the 3-unknowns-per-particle operator.
-
-    ``auto`` skips ``cvxopt``: its node ordering assumes 2x2 blocks (one node per two
-    unknowns) and falls back to the natural order otherwise, 10-40x slower here.
-    """
-    if solver != "auto":
-        return solver
-    preferred = [m for m in available_methods() if m != "cvxopt"]
-    return preferred[0]
-
-
 def _count_zero_modes(K, factor, max_modes=256):
     """Zero eigenvalues of the SPSD ``K`` (to 1e-9 of its largest row sum), using the factor
     of the regularised ``K + eps P`` (``0 <= eps P <= 1e-10 scale``).
@@ -342,9 +330,9 @@ def _count_zero_modes(K, factor, max_modes=256):
 
 def _factor(A, solver, what, three_per_node=True):
     try:
-        return Factor(A, method=_method(solver) if three_per_node else solver)
+        return Factor(A, method=solver, block=3 if three_per_node else 2)
     except SolverError:
-        n_zero, at_least = count_zero_modes(A)
+        n_zero, at_least = count_zero_modes(A, block=3 if three_per_node else 2)
         more = "at least " if at_least else ""
         raise FloppyNetworkError(
             f"the {what} has {more}{n_zero} zero-energy mode(s) besides the rigid translations "

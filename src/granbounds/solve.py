@@ -52,6 +52,8 @@ def node_ordering(A, block=2):
     import cvxopt
     import cvxopt.amd
 
+    if A.shape[0] % block:
+        block = 1  # not a whole number of nodes: order the unknowns themselves
     n_nodes = A.shape[0] // block
     pattern = abs(A[0::block, 0::block])
     for i in range(block):
@@ -112,7 +114,7 @@ class Factor:
         Time spent factorising (or setting up the preconditioner).
     """
 
-    def __init__(self, A, method="auto", rtol=1e-12):
+    def __init__(self, A, method="auto", rtol=1e-12, block=2):
         A = sp.csr_matrix(A)
         if method not in METHODS:
             raise ValueError(f"unknown solver {method!r}; choose from {', '.join(METHODS)}")
@@ -135,7 +137,7 @@ class Factor:
                 import cvxopt
                 import cvxopt.cholmod as cholmod
 
-                p = node_ordering(A) if self.n % 2 == 0 else np.arange(self.n)
+                p = node_ordering(A, block)
                 low = sp.tril(A, format="coo")
                 M = cvxopt.spmatrix(
                     low.data, low.row.astype(int), low.col.astype(int), (self.n, self.n)
@@ -228,7 +230,7 @@ class Factor:
         return X[:, 0] if single else X
 
 
-def count_zero_modes(A, max_modes=256):
+def count_zero_modes(A, max_modes=256, block=2):
     """Number of eigenvalues of the SPSD matrix ``A`` that are zero to round-off.
 
     Shift-invert Lanczos about a small negative shift finds the smallest eigenvalues; the
@@ -247,7 +249,7 @@ def count_zero_modes(A, max_modes=256):
         w = np.linalg.eigvalsh(A.toarray())
         return int((w < 1e-9 * scale).sum()), False
     shift = 1e-8 * scale
-    shifted = Factor(A + shift * sp.identity(n, format="csr"), method="auto")
+    shifted = Factor(A + shift * sp.identity(n, format="csr"), method="auto", block=block)
     op = spla.LinearOperator((n, n), matvec=shifted.solve, dtype=np.float64)
     k = 8
     while True:
