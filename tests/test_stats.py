@@ -432,6 +432,8 @@ def test_finite_size_study_rows():
 # figures
 # --------------------------------------------------------------------------------------------
 def test_figures(network, corr, tmp_path):
+    import matplotlib.pyplot as plt
+
     from granbounds.plot import stats as plots
 
     ga = stats.group_averages(network, "G_simple")
@@ -453,3 +455,9 @@ def test_figures(network, corr, tmp_path):
     assert len(axes) == 2
     axes[0].figure.savefig(tmp_path / "fig7.png")
     assert (tmp_path / "fig7.png").stat().st_size > 1000
+    # a vanishing phi (honeycomb) draws u only
+    honey = stats.correlations(gb.honeycomb_lattice(6, 4), "G_simple", n_bins=10)
+    axes = plots.plot_correlations(honey)
+    assert len(axes[0].lines) == 2  # rho_u and the zero line
+    axes = plots.plot_group_averages(ga, ax=list(plt.subplots(1, 4)[1]))
+    assert len(axes) == 4 and all(len(a.lines) == 6 for a in axes)

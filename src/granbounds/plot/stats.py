@@ -173,7 +173,10 @@ def plot_correlations(corr, axes=None):
     ]
     for name, r, rho, length, color, marker in data:
         ok = np.isfinite(r) & np.isfinite(rho)
+        if not ok.any():  # the fluctuation vanishes (uniform field exact): nothing to draw
+            continue
         L = length["L"]
+        value = "?" if L is None else f"{L:.1f}"
         ax_rho.plot(
             r[ok],
             rho[ok],
@@ -182,7 +185,7 @@ def plot_correlations(corr, axes=None):
             ms=3.5,
             ls="-",
             lw=0.8,
-            label=rf"$\rho_{{{name}}}$, $L_{{{name}}}={L:.1f}\,R_{{avg}}$",
+            label=rf"$\rho_{{{name}}}$, $L_{{{name}}}={value}\,R_{{avg}}$",
         )
         pos = ok & (rho > 0)
         ax_log.plot(
