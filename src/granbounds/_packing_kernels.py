@@ -151,7 +151,7 @@ def cell_order(x, box, cell_size):
 
 
 @nb.njit(cache=True)
-def _forces(x, rad, start, nbr, off, force):
+def _forces(x, rad, start, nbr, off, force, n_touch):
     """Harmonic repulsion ``f = delta`` (unit stiffness) of overlapping disks (half list).
 
     Returns the energy, the virial ``sum f |l|``, the number of touching pairs and the sum
@@ -159,6 +159,7 @@ def _forces(x, rad, start, nbr, off, force):
     """
     n = x.shape[0]
     force[:] = 0.0
+    n_touch[:] = 0
     e = 0.0
     w = 0.0
     touch = 0
@@ -184,6 +185,8 @@ def _forces(x, rad, start, nbr, off, force):
                 fy -= gy
                 force[j, 0] += gx
                 force[j, 1] += gy
+                n_touch[i] += 1
+                n_touch[j] += 1
                 e += 0.5 * delta * delta
                 w += delta * d
                 touch += 1
@@ -207,12 +210,14 @@ def fire(x, v, rad, start, nbr, off, x_ref, skin, ftol, max_steps, fabs, state, 
 
     Returns
     -------
-    status : CONVERGED (max |F| <= max(ftol * mean contact force, fabs), or no overlap
+    status : CONVERGED (max |F| over the particles with >= 3 contacts <= max(ftol * mean
+        contact force, fabs), or no overlap
         left), REBUILD
         (a particle moved more than skin / 2 since the list was built) or MAX_STEPS.
     """
     n = x.shape[0]
     force = np.empty((n, 2))
+    n_touch = np.empty(n, np.int64)
     dt, alpha, n_pos, n_neg, dt_max = state[0], state[1], state[2], state[3], state[4]
     dt_min = 0.02 * dt_max / 10.0
     alpha0 = 0.25
@@ -220,7 +225,7 @@ def fire(x, v, rad, start, nbr, off, x_ref, skin, ftol, max_steps, fabs, state, 
     limit2 = (0.5 * skin) ** 2
     status = MAX_STEPS
     for step in range(max_steps + 1):
-        e_tot, w_tot, touch, f_tot = _forces(x, rad, start, nbr, off, force)
+        e_tot, w_tot, touch, f_tot = _forces(x, rad, start, nbr, off, force, n_touch)
         fmax2 = 0.0
         disp2 = 0.0
         power = 0.0
@@ -228,7 +233,9 @@ def fire(x, v, rad, start, nbr, off, x_ref, skin, ftol, max_steps, fabs, state, 
         for i in range(n):
             f2 = force[i, 0] ** 2 + force[i, 1] ** 2
             fnorm2 += f2
-            if f2 > fmax2:
+            # balance is asked of the load-bearing particles (>= 3 contacts), not of the
+            # rattlers, which are removed afterwards
+            if f2 > fmax2 and n_touch[i] >= 3:
                 fmax2 = f2
             dx = x[i, 0] - x_ref[i, 0]
             dy = x[i, 1] - x_ref[i, 1]
