@@ -51,6 +51,7 @@ from __future__ import annotations
 import json
 import time
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 import scipy.sparse as sp
@@ -121,15 +122,14 @@ class BlockOperator:
         """``K @ X`` for (2n, k) X."""
         return self.K @ X
 
+    @cached_property
+    def _jacobi_matrix(self):
+        n = self.n_nodes
+        return sp.bsr_matrix((self.jacobi, np.arange(n), np.arange(n + 1)), shape=(2 * n, 2 * n))
+
     def local_adjustment(self, R):
         """Block-Jacobi step ``w_p = (sum M_c)^-1 r_p`` for (2n, k) ``R`` (eqs. 21, 24)."""
-        n, k = self.n_nodes, R.shape[1]
-        J, Rn = self.jacobi, R.reshape(n, 2, k)
-        out = np.empty_like(Rn)
-        for a in range(2):
-            np.multiply(J[:, a, 0, None], Rn[:, 0], out=out[:, a])
-            out[:, a] += J[:, a, 1, None] * Rn[:, 1]
-        return out.reshape(2 * n, k)
+        return self._jacobi_matrix @ R
 
 
 def block_operator(network):
