@@ -22,6 +22,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import subprocess
 import sys
 import threading
@@ -62,7 +63,7 @@ def child(n, gap, rings, direct, seed):
     t = time.perf_counter()
     a = gb.random_network(n, 4.5, seed=seed)
     gen = time.perf_counter() - t
-    gen_peak = _rss()
+    gen_peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024  # Linux: kB
     base = _rss()
     sampler = _PeakSampler()
     sampler.start()
@@ -73,7 +74,7 @@ def child(n, gap, rings, direct, seed):
     out = {
         "n": n,
         "generation_seconds": gen,
-        "rss_after_generation": gen_peak,
+        "peak_rss_generation": gen_peak,
         "certify_seconds": wall,
         "certify_cpu_seconds": cpu,
         "peak_rss": peak,
@@ -126,7 +127,8 @@ def main():
         results.append(r)
         s = r["seconds"]
         print(
-            f"n = {n:>9,d}: generation {r['generation_seconds']:7.1f} s | certify "
+            f"n = {n:>9,d}: generation {r['generation_seconds']:7.1f} s, peak "
+            f"{r['peak_rss_generation'] / 2**30:.2f} GB | certify "
             f"{r['certify_seconds']:7.1f} s wall, {r['certify_cpu_seconds']:7.1f} s CPU "
             f"(topology {s['topology']:.1f}, rings "
             f"{s['upper_rings'] + s['lower_rings']:.1f}, CG {s['cg']:.1f} s, "
