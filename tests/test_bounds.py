@@ -493,3 +493,13 @@ def test_infinite_gap_stops_at_the_local_fields(net300):
     d = cb.to_json()
     assert d["gap_target"] is None
     json.dumps(d, allow_nan=False)
+
+
+def test_iteration_zero_is_the_paper_local_field(cert300):
+    h0 = cert300.history[0]
+    for name in NAMES:
+        m = cert300.moduli[name]
+        assert h0[name]["upper"] == pytest.approx(m["local_upper_k1"], rel=1e-12)
+        # strain-controlled lower bound from the same dual field: e.inv(D).e/4 >= 1/(e.D.e)
+        # (Cauchy-Schwarz with e.e = 2), the paper's stress-controlled local_lower
+        assert h0[name]["lower"] >= m["local_lower_k1"] * (1 - 1e-12)
