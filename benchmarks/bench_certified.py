@@ -56,7 +56,7 @@ class _PeakSampler(threading.Thread):
         return self.peak
 
 
-def child(n, gap, rings, direct, seed):
+def child(n, gap, rings, direct, seed, precondition):
     import granbounds as gb
     from granbounds.bounds import certified_bounds
 
@@ -68,7 +68,7 @@ def child(n, gap, rings, direct, seed):
     sampler = _PeakSampler()
     sampler.start()
     t, cpu = time.perf_counter(), time.process_time()
-    cb = certified_bounds(a, gap=gap, rings=rings)
+    cb = certified_bounds(a, gap=gap, rings=rings, precondition=precondition)
     wall, cpu = time.perf_counter() - t, time.process_time() - cpu
     peak = sampler.stop()
     out = {
@@ -107,17 +107,20 @@ def main():
     p.add_argument("--rings", nargs="*", type=int, default=None, help="default: 2 3")
     p.add_argument("--direct", nargs="*", type=float, default=[1e5], help="sizes to also solve")
     p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--precondition", default="local", choices=("local", "amg", "none"))
     p.add_argument("--child", type=int, help=argparse.SUPPRESS)
     args = p.parse_args()
     rings = (2, 3) if args.rings is None else tuple(args.rings)
     if args.child:
-        child(args.child, args.gap, rings, args.child in {int(d) for d in args.direct}, args.seed)
+        direct = args.child in {int(d) for d in args.direct}
+        child(args.child, args.gap, rings, direct, args.seed, args.precondition)
         return 0
     env = dict(os.environ, OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1")
     results = []
     for n in (int(s) for s in args.sizes):
         cmd = [sys.executable, __file__, "--child", str(n), "--gap", str(args.gap)]
         cmd += ["--seed", str(args.seed), "--rings", *map(str, rings)]
+        cmd += ["--precondition", args.precondition]
         cmd += ["--direct", *map(str, args.direct)] if args.direct else []
         proc = subprocess.run(cmd, env=env, capture_output=True, text=True)
         if proc.returncode:
