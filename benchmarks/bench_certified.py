@@ -68,7 +68,19 @@ def child(n, gap, rings, direct, seed, precondition):
     sampler = _PeakSampler()
     sampler.start()
     t, cpu = time.perf_counter(), time.process_time()
-    cb = certified_bounds(a, gap=gap, rings=rings, precondition=precondition)
+
+    def progress(i, rec):
+        # progress on stderr, so that a run stopped early still tells its rate and memory
+        print(
+            f"iteration {i}: gap K {rec['K']['gap']:.3e} G {rec['G']['gap']:.3e}, "
+            f"{time.perf_counter() - t:.1f} s wall, {time.process_time() - cpu:.1f} s CPU, "
+            f"RSS {_rss() / 2**30:.2f} GB (peak {sampler.peak / 2**30:.2f})",
+            file=sys.stderr,
+            flush=True,
+        )
+
+    print(f"n = {n}: generated in {gen:.1f} s", file=sys.stderr, flush=True)
+    cb = certified_bounds(a, gap=gap, rings=rings, precondition=precondition, callback=progress)
     wall, cpu = time.perf_counter() - t, time.process_time() - cpu
     peak = sampler.stop()
     out = {
