@@ -429,6 +429,12 @@ def render_report(ctx):
         "",
     ]
     for name in ("fig5_K", "fig5_G", "local_gap"):
+        if name == "local_gap" and name in fig:
+            L += [
+                "Relative width of the bracket against Gamma, one colour per lambda: local "
+                "adjustment bounds (markers) and uniform bounds (dotted).",
+                "",
+            ]
         if name in fig:
             L += [f"![{name}]({fig[name]})", ""]
     for m in ("K", "G"):
@@ -580,8 +586,10 @@ def reproduce(
         axes = pst.plot_bounds(points, m)
         pst.save_figure(axes.ravel()[0].figure, figdir / f"fig5_{m}")
         figures[f"fig5_{m}"] = f"figures/fig5_{m}.png"
-    ax = pst.plot_local_gap(points, uniform=True)
-    pst.save_figure(ax.figure, figdir / "local_gap")
+    fig, axes = pst.plt.subplots(1, 2, figsize=(9.0, 3.6), sharey=True)
+    for ax, m in zip(axes, ("K", "G"), strict=True):
+        pst.plot_local_gap(points, ax=ax, moduli=(m,), uniform=True)
+    pst.save_figure(fig, figdir / "local_gap")
     figures["local_gap"] = "figures/local_gap.png"
 
     g5 = _nearest(grid.gammas, FIG_GAMMA)

@@ -120,19 +120,16 @@ def plot_local_gap(points, ax=None, moduli=("K", "G"), uniform=False):
                     lams, gap = gaps[g]
                     hit = np.flatnonzero(np.isclose(lams, lam))
                     ys.append(gap[hit[0]] if len(hit) else np.nan)
-                first = lo == "local_lower" and lam in (lams_all[0], lams_all[-1])
-                ax.plot(
-                    gammas,
-                    ys,
-                    style,
-                    color=colour[lam],
-                    lw=lw,
-                    ms=3,
-                    label=f"{m}, $\\lambda$={lam:g}" if first else None,
-                )
+                ends = lam in (lams_all[0], lams_all[-1])
+                if lo == "local_lower":
+                    label = f"{m} local, $\\lambda$={lam:g}" if ends else None
+                else:
+                    label = f"{m} uniform, $\\lambda$={lam:g}" if ends else None
+                ax.plot(gammas, ys, style, color=colour[lam], lw=lw, ms=3, label=label)
     ax.set_yscale("log")
     ax.set_xlabel("coordination number $\\Gamma$")
-    ax.set_ylabel("(local upper - local lower) / exact")
+    ax.set_ylabel("(upper - lower bound) / exact")
+    ax.set_title(", ".join(moduli), fontsize=9)
     ax.legend(fontsize=6)
     ax.figure.tight_layout()
     return ax
