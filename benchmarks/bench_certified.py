@@ -56,7 +56,7 @@ class _PeakSampler(threading.Thread):
         return self.peak
 
 
-def child(n, gap, rings, direct, seed, precondition):
+def child(n, gap, rings, direct, seed, precondition, check_planar=True):
     import granbounds as gb
     from granbounds.bounds import certified_bounds
 
@@ -120,12 +120,18 @@ def main():
     p.add_argument("--direct", nargs="*", type=float, default=[1e5], help="sizes to also solve")
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--precondition", default="local", choices=("local", "amg", "none"))
+    p.add_argument(
+        "--no-check-planar",
+        action="store_true",
+        help="skip the geometric crossing test (a Delaunay-derived network is planar)",
+    )
     p.add_argument("--child", type=int, help=argparse.SUPPRESS)
     args = p.parse_args()
     rings = (2, 3) if args.rings is None else tuple(args.rings)
     if args.child:
         direct = args.child in {int(d) for d in args.direct}
-        child(args.child, args.gap, rings, direct, args.seed, args.precondition)
+        check = not args.no_check_planar
+        child(args.child, args.gap, rings, direct, args.seed, args.precondition, check)
         return 0
     env = dict(os.environ, OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1")
     results = []
@@ -133,6 +139,7 @@ def main():
         cmd = [sys.executable, __file__, "--child", str(n), "--gap", str(args.gap)]
         cmd += ["--seed", str(args.seed), "--rings", *map(str, rings)]
         cmd += ["--precondition", args.precondition]
+        cmd += ["--no-check-planar"] if args.no_check_planar else []
         cmd += ["--direct", *map(str, args.direct)] if args.direct else []
         proc = subprocess.run(cmd, env=env, capture_output=True, text=True)
         if proc.returncode:
