@@ -101,7 +101,11 @@ class Network:
 
     def uniform_values(self, loadings):
         """(k, M, 2) edge values ``A v_c`` of the uniform field (eqs. 9, 10)."""
-        return np.matmul(self.vectors[None], np.swapaxes(loadings, 1, 2))
+        v = self.vectors
+        # two broadcast products: numpy's matmul over many 2x2 blocks is far slower
+        return loadings[:, None, :, 0] * v[None, :, 0, None] + loadings[:, None, :, 1] * v[
+            None, :, 1, None
+        ]
 
     def rhs(self, loadings):
         """(2 n_nodes, k) right-hand sides ``b = -D^T M (A v)``, one column per loading."""
