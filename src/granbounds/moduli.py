@@ -237,6 +237,7 @@ def analyze(assembly, kn=None, kt=None, solver="auto", check_planar=True, dual_e
     exact = exact_fluctuations(
         primal, b, method=solver, check_floppy=not rigid_tangent, what="particle network"
     )
+    times["primal_assembly"] += exact.operator_seconds
     times["primal_factor"] = exact.factor_seconds
     times["primal_solve"] = exact.solve_seconds
     t = time.perf_counter()
@@ -276,6 +277,7 @@ def analyze(assembly, kn=None, kt=None, solver="auto", check_planar=True, dual_e
                 # from compliances 1/kt >> 1/kn, so fall back to duality and say so
                 diagnostics["dual_exact_failed"] = " ".join(str(exc).split())
         if dex is not None:
+            times["dual_assembly"] += dex.operator_seconds
             times["dual_factor"] = dex.factor_seconds
             times["dual_solve"] = dex.solve_seconds
             dvals = dual.edge_values(UNIT_LOADINGS, dex.w)

@@ -85,17 +85,33 @@ class Network:
 
         Its null space holds the two constant modes (rigid translations).
         """
-        M = self.matrices
-        t2 = 2 * self.tail[:, None] + np.arange(2)
-        h2 = 2 * self.head[:, None] + np.arange(2)
-        rows, cols, vals = [], [], []
-        for a, b, sign in ((t2, t2, 1.0), (h2, h2, 1.0), (t2, h2, -1.0), (h2, t2, -1.0)):
-            rows.append(np.broadcast_to(a[:, :, None], M.shape).ravel())
-            cols.append(np.broadcast_to(b[:, None, :], M.shape).ravel())
-            vals.append((sign * M).ravel())
+        # off-diagonal blocks -M_c at (tail, head) and (head, tail); diagonal blocks summed
+        # per node first, so the COO holds 8 entries an edge and 4 a node, not 16 an edge
+        loop = self.tail == self.head  # a bond to its own image: no net contribution
+        t, h, M = self.tail[~loop], self.head[~loop], self.matrices[~loop]
+        comp = np.arange(2)
+        nodes = np.arange(self.n_nodes)
+
+        def block_entries(r, c, vals):
+            rows = np.broadcast_to((2 * r[:, None] + comp)[:, :, None], vals.shape)
+            cols = np.broadcast_to((2 * c[:, None] + comp)[:, None, :], vals.shape)
+            return rows.ravel(), cols.ravel(), vals.ravel()
+
+        parts = [
+            block_entries(t, h, -M),
+            block_entries(h, t, -M),
+            block_entries(nodes, nodes, self.diagonal_blocks),
+        ]
         n = 2 * self.n_nodes
         K = sp.coo_matrix(
-            (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n)
+            (
+                np.concatenate([v for _, _, v in parts]),
+                (
+                    np.concatenate([r for r, _, _ in parts]),
+                    np.concatenate([c for _, c, _ in parts]),
+                ),
+            ),
+            shape=(n, n),
         )
         return K.tocsr()
 
@@ -103,9 +119,10 @@ class Network:
         """(k, M, 2) edge values ``A v_c`` of the uniform field (eqs. 9, 10)."""
         v = self.vectors
         # two broadcast products: numpy's matmul over many 2x2 blocks is far slower
-        return loadings[:, None, :, 0] * v[None, :, 0, None] + loadings[:, None, :, 1] * v[
-            None, :, 1, None
-        ]
+        return (
+            loadings[:, None, :, 0] * v[None, :, 0, None]
+            + loadings[:, None, :, 1] * v[None, :, 1, None]
+        )
 
     def rhs(self, loadings):
         """(2 n_nodes, k) right-hand sides ``b = -D^T M (A v)``, one column per loading."""
@@ -198,6 +215,7 @@ class ExactSolution:
     method: str
     factor_seconds: float
     solve_seconds: float
+    operator_seconds: float = 0.0  # building K and pinning it
 
 
 def exact_fluctuations(network, rhs, method="auto", check_floppy=False, what="network"):
@@ -222,6 +240,7 @@ def exact_fluctuations(network, rhs, method="auto", check_floppy=False, what="ne
     """
     import time
 
+    t_start = time.perf_counter()
     K = network.operator
     n2 = K.shape[0]
     # pin node 0: removes the two translations, the pinned operator is positive definite
@@ -238,6 +257,7 @@ def exact_fluctuations(network, rhs, method="auto", check_floppy=False, what="ne
             )
     method = resolve_method(method)  # a missing back end is not a floppy network
     t0 = time.perf_counter()
+    t_operator = t0 - t_start
     try:
         factor = Factor(Kp, method=method)
     except SolverError:
@@ -267,4 +287,5 @@ def exact_fluctuations(network, rhs, method="auto", check_floppy=False, what="ne
         method=factor.method,
         factor_seconds=t1 - t0,
         solve_seconds=t2 - t1,
+        operator_seconds=t_operator,
     )

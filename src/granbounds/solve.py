@@ -55,12 +55,16 @@ def node_ordering(A, block=2):
     if A.shape[0] % block:
         block = 1  # not a whole number of nodes: order the unknowns themselves
     n_nodes = A.shape[0] // block
-    pattern = abs(A[0::block, 0::block])
-    for i in range(block):
-        for j in range(block):
-            if i or j:
-                pattern = pattern + abs(A[i::block, j::block])
-    low = sp.tril(pattern, format="coo")
+    coo = A.tocoo()
+    keep = coo.row // block >= coo.col // block
+    low = (
+        sp.coo_matrix(
+            (np.ones(int(keep.sum())), (coo.row[keep] // block, coo.col[keep] // block)),
+            shape=(n_nodes, n_nodes),
+        )
+        .tocsr()
+        .tocoo()
+    )  # duplicates summed: one entry per node pair
     g = cvxopt.spmatrix(1.0, low.row.astype(int), low.col.astype(int), (n_nodes, n_nodes))
     nodes = np.asarray(cvxopt.amd.order(g, uplo="L"), dtype=np.int64).ravel()
     return (block * nodes[:, None] + np.arange(block)).ravel()
