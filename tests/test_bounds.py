@@ -319,6 +319,11 @@ def test_loewner_bounds_on_compressed_assembly():
     e = np.stack([c * c, c * s, c * s, s * s], axis=-1)
     exact = np.einsum("ti,ij,tj->t", e, C, e)
     assert (lo <= exact * (1 + 1e-12)).all() and (exact <= up * (1 + 1e-12)).all()
+    # uniaxial stress: 1 / (e . Dfull . e) from the exact compliance
+    lo_s, up_s = tb.directional(theta, kind="stress")
+    exact_s = 1.0 / np.einsum("ti,ij,tj->t", e, an.compliance_tensor, e)
+    assert (lo_s <= exact_s * (1 + 1e-12)).all() and (exact_s <= up_s * (1 + 1e-12)).all()
+    assert (exact_s < exact).all()  # the uniaxial-stress modulus is the softer one
     # scaling x by 0.8 turns the branch vectors (and normals) towards y at unchanged kn:
     # the y direction gets stiffer, and the bounds certify the anisotropy
     lo_x, up_x = tb.directional(0.0)
@@ -503,3 +508,8 @@ def test_iteration_zero_is_the_paper_local_field(cert300):
         # strain-controlled lower bound from the same dual field: e.inv(D).e/4 >= 1/(e.D.e)
         # (Cauchy-Schwarz with e.e = 2), the paper's stress-controlled local_lower
         assert h0[name]["lower"] >= m["local_lower_k1"] * (1 - 1e-12)
+
+
+def test_directional_kind_is_checked(cert300):
+    with pytest.raises(ValueError, match="kind"):
+        cert300.tensor_bounds.directional(0.0, kind="shear")

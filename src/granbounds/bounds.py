@@ -489,11 +489,17 @@ class TensorBounds:
     D_trial: np.ndarray
     C_trial: np.ndarray
 
-    def directional(self, theta):
-        """Bounds on the uniaxial-strain modulus ``e . Cfull . e`` along directions ``theta``.
+    def directional(self, theta, kind="strain"):
+        """Bounds on the directional moduli along ``theta`` (radians).
 
-        ``e`` is the flattened ``n n^T`` with ``n = (cos theta, sin theta)`` (a unit uniaxial
-        strain), so the modulus is the normal stress along ``n`` per unit strain.
+        With ``n = (cos theta, sin theta)`` and ``e`` the flattened ``n n^T``:
+
+        - ``kind="strain"``: the uniaxial-strain modulus ``e . Cfull . e`` (normal stress
+          along n per unit strain along n, all other strains zero), bounded by
+          ``[e . C_lower . e, e . C_upper . e]``;
+        - ``kind="stress"``: the uniaxial-stress (Young-type) modulus ``1 / (e . Dfull . e)``
+          (strain along n per unit stress along n, all other stresses zero), bounded by
+          ``[1 / (e . D_trial . e), 1 / (e . inv(C_trial) . e)]``.
 
         Returns
         -------
@@ -502,9 +508,15 @@ class TensorBounds:
         theta = np.asarray(theta, float)
         c, s = np.cos(theta), np.sin(theta)
         e = np.stack([c * c, c * s, c * s, s * s], axis=-1)
-        lower = np.einsum("...i,ij,...j->...", e, self.C_lower, e)
-        upper = np.einsum("...i,ij,...j->...", e, self.C_upper, e)
-        return lower, upper
+
+        def form(T):
+            return np.einsum("...i,ij,...j->...", e, T, e)
+
+        if kind == "strain":
+            return form(self.C_lower), form(self.C_upper)
+        if kind == "stress":
+            return 1.0 / form(self.D_trial), 1.0 / form(np.linalg.inv(self.C_trial))
+        raise ValueError(f"kind must be 'strain' or 'stress', got {kind!r}")
 
     def to_json(self):
         return {
