@@ -13,6 +13,8 @@ import numpy as np
 CONVERGED = 0
 REBUILD = 1
 MAX_STEPS = 2
+#: FIRE also stops when the rms residual is this fraction of the max-residual threshold.
+RMS_FRACTION = 0.1
 
 
 @nb.njit(cache=True)
@@ -210,8 +212,8 @@ def fire(x, v, rad, start, nbr, off, x_ref, skin, ftol, max_steps, fabs, state, 
 
     Returns
     -------
-    status : CONVERGED (max |F| over the particles with >= 3 contacts <= max(ftol * mean
-        contact force, fabs), or no overlap
+    status : CONVERGED (with ``t = max(ftol * mean contact force, fabs)``: max |F| over the
+        particles with >= 3 contacts <= t, or rms |F| <= RMS_FRACTION * t, or no overlap
         left), REBUILD
         (a particle moved more than skin / 2 since the list was built) or MAX_STEPS.
     """
@@ -249,7 +251,10 @@ def fire(x, v, rad, start, nbr, off, x_ref, skin, ftol, max_steps, fabs, state, 
         out[3] = f_tot / touch if touch > 0 else 0.0
         out[4] = touch
         out[5] = np.sqrt(fnorm2 / n)
-        if touch == 0 or out[2] <= max(ftol * out[3], fabs):
+        threshold = max(ftol * out[3], fabs)
+        # the largest residual grows with N (an extreme value), the rms does not: either
+        # test passes, so large packings are held to the rms one
+        if touch == 0 or out[2] <= threshold or out[5] <= RMS_FRACTION * threshold:
             status = CONVERGED
             break
         if step == max_steps:
