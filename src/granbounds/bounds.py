@@ -364,15 +364,6 @@ def optimal_scaling(T0, B, X, KX):
 # ----------------------------------------------------------------------- block CG
 
 
-def _mul(X, T):
-    """Tall-skinny ``X @ T`` (T small).
-
-    BLAS; on a machine loaded by other processes a threaded BLAS can make this shape 100x
-    slower (set ``OPENBLAS_NUM_THREADS=1``; the benchmark does).
-    """
-    return X @ T
-
-
 class _BlockCG:
     """Breakdown-free block preconditioned CG on ``K X = B`` (Ji & Li 2017, O'Leary 1980).
 
@@ -392,6 +383,7 @@ class _BlockCG:
         self.P = self._preconditioned(self.R)
         self.exhausted = False
         self.rank_history = []
+        self._buffer = None
 
     def _preconditioned(self, R):
         Z = self.precondition(R)
@@ -419,20 +411,27 @@ class _BlockCG:
         good = lam > 1e-10 * lam.max()
         Tmat = np.zeros((len(d2), int(good.sum())))
         Tmat[keep] = (V[:, good] / np.sqrt(lam[good])) / d[:, None]
-        P = _mul(P, Tmat)
-        Q = _mul(Q, Tmat)
         self.rank_history.append(int(good.sum()))
-        alpha = P.T @ self.R
-        self.X += _mul(P, alpha)
-        self.R -= _mul(Q, alpha)
+        # the K-orthonormal block is P @ Tmat (Q @ Tmat its image); it is never formed,
+        # its coefficients are folded into the small matrices instead
+        alpha = Tmat.T @ (P.T @ self.R)
+        step = Tmat @ alpha
+        self.X += self._mul(P, step)
+        self.R -= self._mul(Q, step)
         self.energy -= alpha.T @ alpha
         Z = self._preconditioned(self.R)
-        Z -= _mul(P, Q.T @ Z)
+        Z -= self._mul(P, Tmat @ (Tmat.T @ (Q.T @ Z)))
         self.P = Z
+
+    def _mul(self, X, T):
+        """``X @ T`` into a buffer reused between steps (no fresh pages every step)."""
+        if self._buffer is None or self._buffer.shape != (X.shape[0], T.shape[1]):
+            self._buffer = np.empty((X.shape[0], T.shape[1]))
+        return np.matmul(X, T, out=self._buffer)
 
     def release(self):
         """Drop the search state (residual, search block), keep the field and its energy."""
-        self.R = self.P = None
+        self.R = self.P = self._buffer = None
         self.exhausted = True
 
     def tensor(self):
