@@ -21,6 +21,7 @@ from granbounds.bounds import (
     neighbourhood_adjustment,
     network_rhs,
     optimal_scaling,
+    spatially_ordered,
     uniform_energy,
 )
 from granbounds.moduli import LOADINGS, particle_network, polygon_network
@@ -72,6 +73,29 @@ def test_block_operator_equals_network_operator(which):
     t = np.zeros((2 * net.n_nodes, 2))
     t[0::2, 0] = t[1::2, 1] = 1.0
     assert np.abs(op.K @ t).max() < 1e-12
+
+
+def test_spatial_order_is_a_renumbering():
+    a = gb.random_network(200, 4.5, seed=7)
+    net = _networks(a)[0]
+    ordered = spatially_ordered(net, a.x, a.box, strip=2.0)
+    # the same edges between renumbered nodes: node p becomes rank[p], a permutation
+    rank = np.full(net.n_nodes, -1)
+    rank[net.tail], rank[net.head] = ordered.tail, ordered.head
+    assert np.array_equal(np.sort(rank), np.arange(net.n_nodes))
+    assert np.array_equal(rank[net.tail], ordered.tail)
+    assert np.array_equal(rank[net.head], ordered.head)
+    # energies of the local field and the uniform field do not depend on the numbering
+    for nt in (net, ordered):
+        op = block_operator(nt)
+        X = op.local_adjustment(network_rhs(nt))
+        T = field_energy(nt, X)
+        if nt is net:
+            ref = T
+    np.testing.assert_allclose(T, ref, rtol=1e-12)
+    # nodes of one strip are numbered together: neighbours in number are close in space
+    gaps = np.linalg.norm(np.diff(a.x[np.argsort(rank)], axis=0), axis=1)
+    assert np.median(gaps) < 0.25 * np.median(np.linalg.norm(np.diff(a.x, axis=0), axis=1))
 
 
 @pytest.mark.parametrize("which", [0, 1])

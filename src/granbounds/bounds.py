@@ -48,6 +48,7 @@ the final tensors are evaluated again directly, contact by contact.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import time
 from dataclasses import dataclass, field
@@ -173,6 +174,34 @@ def block_operator(network):
     )
     diagonal = np.flatnonzero(urow == ucol)
     return BlockOperator(n_nodes=n, K=K, diagonal=diagonal, jacobi=_invert_blocks(diag))
+
+
+def spatially_ordered(network, points, box, strip=8.0):
+    """``network`` with its nodes renumbered along strips of the cell (boustrophedon).
+
+    Nodes close in space get close numbers, so the sparse products gather from nearby
+    memory (2x faster ``K @ X`` at 10^6 nodes than in the random order of a generator).
+    Energies do not depend on the numbering.
+
+    Parameters
+    ----------
+    network : Network
+    points : (n, 2) array
+        Node positions (particle centres, or polygon centres).
+    box : (2,) array
+    strip : float
+        Strip height in mean node spacings.
+    """
+    n = network.n_nodes
+    if n < 2:
+        return network
+    h = strip * np.sqrt(box[0] * box[1] / n)
+    row = np.floor(points[:, 1] / h).astype(np.int64)
+    along = np.where(row % 2 == 0, points[:, 0], -points[:, 0])
+    order = np.lexsort((along, row))
+    rank = np.empty(n, np.int64)
+    rank[order] = np.arange(n)
+    return dataclasses.replace(network, tail=rank[network.tail], head=rank[network.head])
 
 
 def network_rhs(network, chunk=2**20):
@@ -699,7 +728,10 @@ def certified_bounds(
     scaled = {}
     for side in ("upper", "lower"):
         t = time.perf_counter()
-        net = particle_network(pruned) if side == "upper" else polygon_network(pruned, faces)
+        if side == "upper":
+            net = spatially_ordered(particle_network(pruned), pruned.x, pruned.box)
+        else:
+            net = spatially_ordered(polygon_network(pruned, faces), faces.centres, pruned.box)
         op = block_operator(net)
         B = network_rhs(net)
         T0 = uniform_energy(net)
@@ -759,7 +791,9 @@ def certified_bounds(
         cg.release()
     D_trial = field_energy(sides["lower"][0], cg_lo.X)
     del sides
-    C_trial = field_energy(particle_network(pruned), cg_up.X)
+    C_trial = field_energy(
+        spatially_ordered(particle_network(pruned), pruned.x, pruned.box), cg_up.X
+    )
     times["final_evaluation"] = time.perf_counter() - t
     recurrence_error = max(
         float(np.abs(C_trial - cg_up.tensor()).max() / np.abs(C_trial).max()),
