@@ -1,8 +1,12 @@
 """granbounds: effective elastic moduli and micromechanical bounds of granular assemblies.
 
 The pipeline, one module a step: :mod:`cell` (periodic geometry) -> :mod:`assembly` (the data
-object and its file) -> :mod:`faces` (polygons on the torus) -> :mod:`network` (the one
-primal/dual network form) -> :mod:`moduli` (exact moduli and bounds).
+object and its file) -> :mod:`packing` (generation) and :mod:`exchange` (other formats) ->
+:mod:`faces` (polygons on the torus) -> :mod:`network` (the one primal/dual network form) ->
+:mod:`moduli` (exact moduli and the paper's bounds), :mod:`bounds` (certified bounds),
+:mod:`rotation` and :mod:`dem` (rotating particles, explicit dynamics) -> :mod:`stats`
+(group averages, correlations) -> :mod:`sweep` (many runs, local or distributed) ->
+:mod:`plot`, :mod:`cli`.  The heavier modules load on first use.
 """
 
 __version__ = "0.1.0"
@@ -23,7 +27,32 @@ from .moduli import ESTIMATES, LOADINGS, Analysis, Estimates, Fields, analyze, s
 from .network import Network, contact_matrices
 from .triangulation import periodic_triangulation, random_network
 
+#: public names that load their module on first use (numba kernels, matplotlib, dask)
+_LAZY = {
+    "generate_packing": "packing",
+    "read_assembly": "exchange",
+    "write_assembly": "exchange",
+    "certified_bounds": "bounds",
+    "analyze_rotating": "rotation",
+    "run_dem": "dem",
+    "dem_moduli": "dem",
+    "group_averages": "stats",
+    "correlations": "stats",
+    "finite_size_study": "stats",
+    "run_sweep": "sweep",
+}
+
+
+def __getattr__(name):
+    if name in _LAZY:
+        import importlib
+
+        return getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
+    raise AttributeError(f"module 'granbounds' has no attribute {name!r}")
+
+
 __all__ = [
+    *_LAZY,
     "Analysis",
     "Assembly",
     "AssemblyError",
