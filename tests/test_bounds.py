@@ -537,3 +537,11 @@ def test_iteration_zero_is_the_paper_local_field(cert300):
 def test_directional_kind_is_checked(cert300):
     with pytest.raises(ValueError, match="kind"):
         cert300.tensor_bounds.directional(0.0, kind="shear")
+
+
+def test_exhausted_only_when_the_search_space_is_spent(cert300):
+    assert cert300.diagnostics["exhausted"] == {"upper": False, "lower": False}
+    # triangular lattice: b = 0 on the particle side (nothing to search), not on the dual
+    cb = certified_bounds(gb.triangular_lattice(4, 4), gap=1e-9, rings=())
+    assert cb.iterations >= 1
+    assert cb.diagnostics["exhausted"]["upper"]

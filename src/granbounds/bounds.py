@@ -787,6 +787,7 @@ def certified_bounds(
 
     # final fields: direct evaluation, contact by contact
     t = time.perf_counter()
+    exhausted = {"upper": cg_up.exhausted, "lower": cg_lo.exhausted}
     for cg in (cg_up, cg_lo):
         cg.release()
     D_trial = field_energy(sides["lower"][0], cg_lo.X)
@@ -839,7 +840,7 @@ def certified_bounds(
             side: {m: v[1] for m, v in scaled[side].items()} for side in ("upper", "lower")
         },
         "block_rank": {"upper": cg_up.rank_history[-1:], "lower": cg_lo.rank_history[-1:]},
-        "exhausted": {"upper": cg_up.exhausted, "lower": cg_lo.exhausted},
+        "exhausted": exhausted,
         "seconds": times,
     }
     return CertifiedBounds(
