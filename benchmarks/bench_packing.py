@@ -7,6 +7,10 @@ Budget: 50,000 disks in at most 30 s; 1,000,000 disks in at most 20 minutes with
 
 The numba kernels are compiled (or loaded from the cache) by a small warm-up run first, timed
 separately.  CPU time is printed beside wall time because the machine may be shared.
+
+Measured (2-core machine shared with other jobs, 2026-12-12): 50,000 disks Gamma = 5 in
+25.6 s wall / 20.9 s CPU (10,011 FIRE steps), Gamma = 4 seed 1 in 22.5 s CPU; 10^6 disks
+Gamma = 5 in 851 s wall / 801 s CPU (16,752 FIRE steps), peak RSS 1.74 GB.
 """
 
 from __future__ import annotations
