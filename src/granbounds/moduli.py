@@ -176,7 +176,7 @@ def polygon_network(assembly, faces):
 
 
 #: Up to this many particles the polygon network is solved exactly by default.
-DUAL_EXACT_MAX_PARTICLES = 20_000
+DUAL_EXACT_MAX_PARTICLES = 250_000
 
 
 def analyze(assembly, kn=None, kt=None, solver="auto", check_planar=True, dual_exact=None):

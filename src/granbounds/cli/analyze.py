@@ -42,7 +42,7 @@ def add_parser(sub):
         action="store_true",
         default=None,
         help="also solve the polygon network exactly and report the duality error "
-        "(default up to 20,000 particles)",
+        "(default up to 250,000 particles)",
     )
     d.add_argument(
         "--no-dual-exact",
