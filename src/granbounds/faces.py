@@ -95,6 +95,84 @@ def _suffix_sums(succ, values, sentinel):
     return s[:-1], count[:-1]
 
 
+@dataclass(frozen=True, eq=False)
+class _Walk:
+    origin: np.ndarray  # (2M,) particle each half-edge leaves (2c: p -> q, 2c + 1: q -> p)
+    vectors: np.ndarray  # (2M, 2) half-edge vectors (l, -l)
+    face: np.ndarray  # (2M,) face on the left of each half-edge
+    root: np.ndarray  # (F,) smallest half-edge of each face, where its walk starts
+    prefix: np.ndarray  # (2M, 2) unwrapped origin relative to the origin of the root
+    position: np.ndarray  # (2M,) place along the walk, 0 at the root
+    total: np.ndarray  # (F, 2) sum of the face's half-edge vectors (0 unless it winds)
+    sizes: np.ndarray  # (F,) half-edges of each face
+
+
+def _face_walk(assembly):
+    """The faces as cycles of the next-half-edge permutation, unwrapped by pointer jumping."""
+    n, m = assembly.n_particles, assembly.n_contacts
+    l = assembly.branch_vectors
+    origin = np.empty(2 * m, np.int64)
+    origin[0::2] = assembly.contacts[:, 0]
+    origin[1::2] = assembly.contacts[:, 1]
+    vec = np.empty((2 * m, 2))
+    vec[0::2] = l
+    vec[1::2] = -l
+    nxt = _next_half_edge(origin, vec, n)
+    graph = sp.coo_matrix((np.ones(2 * m), (np.arange(2 * m), nxt)), shape=(2 * m, 2 * m))
+    n_faces, face = connected_components(graph, directed=True, connection="weak")
+    # root of each face: its smallest half-edge; cut the cycle just before it
+    root = np.full(n_faces, 2 * m, np.int64)
+    np.minimum.at(root, face, np.arange(2 * m))
+    prev = np.empty(2 * m, np.int64)
+    prev[nxt] = np.arange(2 * m)
+    succ = nxt.copy()
+    succ[prev[root]] = 2 * m
+    suffix, steps = _suffix_sums(succ, vec, 2 * m)
+    sizes = np.bincount(face, minlength=n_faces)
+    total = suffix[root]
+    return _Walk(
+        origin=origin,
+        vectors=vec,
+        face=face,
+        root=root,
+        prefix=total[face] - suffix,
+        position=sizes[face] - steps,
+        total=total,
+        sizes=sizes,
+    )
+
+
+def face_walks(assembly):
+    """Ordered, unwrapped vertices of every polygon, labelled as by :func:`polygons`.
+
+    Returns
+    -------
+    order : (2M,) int array
+        Half-edges sorted by face, then by position along the walk.
+    face : (2M,) int array
+        Face of each entry of ``order``.
+    vertices : (2M, 2) array
+        Unwrapped origin of each entry of ``order``, every face shifted by whole cells so
+        that its centre (vertex mean) lies in the cell.
+    particle : (2M,) int array
+        Particle at each vertex.
+    sizes : (F,) int array
+    """
+    w = _face_walk(assembly)
+    n_faces = len(w.sizes)
+    order = np.lexsort((w.position, w.face))
+    vertices = assembly.x[w.origin[w.root]][w.face] + w.prefix
+    centre = (
+        np.stack(
+            [np.bincount(w.face, weights=vertices[:, k], minlength=n_faces) for k in range(2)],
+            axis=1,
+        )
+        / w.sizes[:, None]
+    )
+    vertices -= (np.floor(centre / assembly.box) * assembly.box)[w.face]
+    return order, w.face[order], vertices[order], w.origin[order], w.sizes
+
+
 def polygons(assembly, check_planar=True):
     """Faces of the contact network on the torus, with polygon vectors and centres.
 
@@ -122,29 +200,10 @@ def polygons(assembly, check_planar=True):
     l = assembly.branch_vectors
     if check_planar:
         check_no_crossings(assembly)
-    origin = np.empty(2 * m, np.int64)
-    origin[0::2] = assembly.contacts[:, 0]
-    origin[1::2] = assembly.contacts[:, 1]
-    vec = np.empty((2 * m, 2))
-    vec[0::2] = l
-    vec[1::2] = -l
-    nxt = _next_half_edge(origin, vec, n)
-
-    graph = sp.coo_matrix((np.ones(2 * m), (np.arange(2 * m), nxt)), shape=(2 * m, 2 * m))
-    n_faces, face = connected_components(graph, directed=True, connection="weak")
-    # root of each face: its smallest half-edge; cut the cycle just before it
-    root = np.full(n_faces, 2 * m, np.int64)
-    np.minimum.at(root, face, np.arange(2 * m))
-    prev = np.empty(2 * m, np.int64)
-    prev[nxt] = np.arange(2 * m)
-    succ = nxt.copy()
-    succ[prev[root]] = 2 * m
-    suffix, _ = _suffix_sums(succ, vec, 2 * m)
-    sizes = np.bincount(face, minlength=n_faces)
-    # P[h]: unwrapped origin of h relative to the origin of the root half-edge
-    total = suffix[root]
-    prefix = total[face] - suffix
-
+    walk = _face_walk(assembly)
+    origin, vec, face, root, sizes = walk.origin, walk.vectors, walk.face, walk.root, walk.sizes
+    n_faces, prefix = len(sizes), walk.prefix
+    total = walk.total
     winding = np.round(total / assembly.box).astype(np.int64)
     wraps = (winding != 0).any(axis=1)
     if wraps.any():

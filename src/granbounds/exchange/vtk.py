@@ -20,11 +20,9 @@ import os
 import tempfile
 
 import numpy as np
-import scipy.sparse as sp
-from scipy.sparse.csgraph import connected_components
 
 from ..errors import TopologyError
-from ..faces import _next_half_edge, _suffix_sums, polygons
+from ..faces import face_walks, polygons
 from ._common import contact_forces
 
 
@@ -98,68 +96,13 @@ def contact_mesh(assembly, fields=None):
     return meshio.Mesh(points, blocks, point_data=point_data, cell_data=cell_data)
 
 
-def face_walks(assembly, faces=None):
-    """Ordered, unwrapped vertices of every polygon of the network (DESIGN.md section 3).
-
-    The face walk is that of :func:`granbounds.faces.polygons` (next half-edge = the one
-    just clockwise of the twin around its origin), so faces carry the same labels; vertex
-    positions along a walk are unwrapped by summing half-edge vectors (pointer jumping, no
-    loop over faces).
-
-    Returns
-    -------
-    order : (2M,) int array
-        Half-edges sorted by face, then by position along the walk.
-    face : (2M,) int array
-        Face of each entry of ``order``.
-    vertices : (2M, 2) array
-        Unwrapped origin of each entry of ``order``, every face shifted by whole cells so
-        that its centre (vertex mean) lies in the cell.
-    particle : (2M,) int array
-        Particle at each vertex.
-    sizes : (F,) int array
-    """
-    a = assembly
-    if faces is None:
-        faces = polygons(a)
-    n, m = a.n_particles, a.n_contacts
-    l = a.branch_vectors
-    origin = np.empty(2 * m, np.int64)
-    origin[0::2], origin[1::2] = a.contacts[:, 0], a.contacts[:, 1]
-    vec = np.empty((2 * m, 2))
-    vec[0::2], vec[1::2] = l, -l
-    nxt = _next_half_edge(origin, vec, n)
-    graph = sp.coo_matrix((np.ones(2 * m), (np.arange(2 * m), nxt)), shape=(2 * m, 2 * m))
-    n_faces, face = connected_components(graph, directed=True, connection="weak")
-    root = np.full(n_faces, 2 * m, np.int64)
-    np.minimum.at(root, face, np.arange(2 * m))
-    prev = np.empty(2 * m, np.int64)
-    prev[nxt] = np.arange(2 * m)
-    succ = nxt.copy()
-    succ[prev[root]] = 2 * m
-    suffix, steps = _suffix_sums(succ, vec, 2 * m)
-    sizes = np.bincount(face, minlength=n_faces)
-    prefix = suffix[root][face] - suffix  # origin of h relative to the root's origin
-    position = sizes[face] - steps  # 0 at the root
-    order = np.lexsort((position, face))
-    start = a.x[origin[root]]
-    vertices = start[face] + prefix
-    centre = (
-        np.stack(
-            [np.bincount(face, weights=vertices[:, k], minlength=n_faces) for k in range(2)],
-            axis=1,
-        )
-        / sizes[:, None]
-    )
-    vertices -= (np.floor(centre / a.box) * a.box)[face]
-    return order, face[order], vertices[order], origin[order], sizes
-
-
 def polygon_mesh(assembly, faces=None):
     """The meshio mesh of the polygons, one ``polygon`` block per number of vertices."""
     import meshio
 
-    order, face, vertices, particle, sizes = face_walks(assembly, faces)
+    if faces is None:
+        polygons(assembly)  # refuses a network that is not planar or does not span
+    order, face, vertices, particle, sizes = face_walks(assembly)
     n_faces = len(sizes)
     first = np.concatenate([[0], np.cumsum(sizes)[:-1]])
     # shoelace area of each walk (counter-clockwise: face on the left of its half-edges)
