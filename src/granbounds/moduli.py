@@ -99,6 +99,15 @@ class Estimates:
         return worst
 
 
+def shear_mean(pure, simple):
+    """``G = (G_pure + G_simple)/2`` estimate by estimate (a mean of bounds is a bound)."""
+    a, b = pure.as_dict(), simple.as_dict()
+    return Estimates(
+        loading="G",
+        **{est: None if a[est] is None else 0.5 * (a[est] + b[est]) for est in ESTIMATES},
+    )
+
+
 @dataclass(frozen=True, eq=False)
 class Analysis:
     """Moduli, bounds, tensors and diagnostics of one assembly at one (kn, kt)."""
@@ -314,15 +323,7 @@ def analyze(assembly, kn=None, kt=None, solver="auto", check_planar=True, dual_e
         for est in LOWER:
             values[est] = stress_modulus(D[est], e) if est in D else None
         moduli[name] = Estimates(loading=name, **values)
-    moduli["G"] = Estimates(
-        loading="G",
-        **{
-            est: None
-            if moduli["G_pure"].as_dict()[est] is None
-            else 0.5 * (moduli["G_pure"].as_dict()[est] + moduli["G_simple"].as_dict()[est])
-            for est in ESTIMATES
-        },
-    )
+    moduli["G"] = shear_mean(moduli["G_pure"], moduli["G_simple"])
     for m in moduli.values():
         for est, v in m.as_dict().items():
             if v is not None and not np.isfinite(v):

@@ -80,6 +80,7 @@ from .moduli import (
     Analysis,
     Estimates,
     _stiffness_summary,
+    shear_mean,
     strain_modulus,
 )
 from .network import UNIT_LOADINGS
@@ -520,15 +521,7 @@ def _estimates(C):
         for est, T in C.items():
             values[est] = strain_modulus(T, e)
         moduli[name] = Estimates(loading=name, **values)
-    moduli["G"] = Estimates(
-        loading="G",
-        **{
-            est: None
-            if moduli["G_pure"].as_dict()[est] is None
-            else 0.5 * (moduli["G_pure"].as_dict()[est] + moduli["G_simple"].as_dict()[est])
-            for est in ESTIMATES
-        },
-    )
+    moduli["G"] = shear_mean(moduli["G_pure"], moduli["G_simple"])
     return moduli
 
 
