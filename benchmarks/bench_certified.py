@@ -13,6 +13,15 @@ Usage::
     OPENBLAS_NUM_THREADS=1 python benchmarks/bench_certified.py --sizes 1e5 1e6 --direct 1e5
     python benchmarks/bench_certified.py --sizes 1e7 --rings    # only with > 16 GB free
 
+Measured (2 cores, 2026-12-12, random_network gamma 4.5, gap 1e-3, rings=(), local
+preconditioner; CPU seconds of the certification, memory growth over the assembly):
+
+    n = 1e5:  3.5 s,  34 iterations, +0.17 GB   (direct analyze: 1.9 s, +0.33 GB)
+    n = 1e6:  54 s,   36 iterations, +1.46 GB   (direct analyze: 34 s, +2.68 GB)
+    n = 1e7:  626 s,  35 iterations, +13.8 GB, peak RSS 15.3 GB (generation 253 s, 8.6 GB)
+              topology 162 s, operators 117 s, CG 291 s, final evaluation 30 s;
+              K in [0.5276419, 0.5281594], G in [0.4369333, 0.4372734]
+
 (the script sets ``OPENBLAS_NUM_THREADS=1`` itself for its subprocesses: on a shared machine a
 threaded BLAS makes the tall-skinny products of block CG erratic.)
 """
