@@ -11,6 +11,8 @@ from ..solve import METHODS
 from . import CommandError
 
 DEFAULT_KN = 1.0
+#: --gap also reports the 2- and 3-ring neighbourhood bounds up to this many particles
+RINGS_MAX_PARTICLES = 200_000
 DEFAULT_LAMBDA = 0.5
 
 
@@ -125,7 +127,10 @@ def run(args):
         if args.gap is not None:
             from ..bounds import certified_bounds
 
-            certified = certified_bounds(assembly, gap=args.gap, kn=kn, kt=kt)
+            # the neighbourhood (ring) bounds cost more than the whole CG run on large
+            # networks; report them where they are cheap
+            rings = (2, 3) if assembly.n_particles <= RINGS_MAX_PARTICLES else ()
+            certified = certified_bounds(assembly, gap=args.gap, kn=kn, kt=kt, rings=rings)
     doc = result.to_json()
     doc["file"] = str(args.file)
     if args.k_omega is not None:
