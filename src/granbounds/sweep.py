@@ -163,6 +163,7 @@ class Grid:
     n: int = PAPER_N
     realisations: int = 1
     seed: int = 0
+    gap: float | None = None  # also certify every point to this relative gap (bounds.py)
 
     def __post_init__(self):
         set_ = object.__setattr__
@@ -186,6 +187,10 @@ class Grid:
         set_(self, "n", int(self.n))
         set_(self, "realisations", int(self.realisations))
         set_(self, "seed", int(self.seed))
+        if self.gap is not None:
+            if not 0 < float(self.gap) < 1:
+                raise SweepError(f"gap must lie in (0, 1), got {self.gap}")
+            set_(self, "gap", float(self.gap))
 
     @property
     def packings(self):
@@ -203,6 +208,7 @@ class Grid:
             "n": self.n,
             "realisations": self.realisations,
             "seed": self.seed,
+            "gap": self.gap,
         }
 
 
@@ -211,9 +217,10 @@ def packing_path(out, generator, n, gamma, seed):
     return Path(out) / "assemblies" / f"{generator}_N{n}_G{gamma:g}_s{seed}.npz"
 
 
-def point_path(out, generator, n, gamma, seed, lam):
-    """File of one finished point in ``out/points/``."""
-    return Path(out) / "points" / f"{generator}_N{n}_G{gamma:g}_s{seed}_L{lam:g}.json"
+def point_path(out, generator, n, gamma, seed, lam, gap=None):
+    """File of one finished point in ``out/points/`` (certified points are kept apart)."""
+    tail = "" if gap is None else f"_gap{gap:g}"
+    return Path(out) / "points" / f"{generator}_N{n}_G{gamma:g}_s{seed}_L{lam:g}{tail}.json"
 
 
 def prepare_directory(out):
@@ -248,17 +255,26 @@ def cached_assembly(out, n, gamma, seed, generator="auto"):
 # --- one point -----------------------------------------------------------------------------
 
 
-def analyze_point(assembly, lam, solver="auto"):
+def analyze_point(assembly, lam, solver="auto", gap=None):
     """Exact moduli and bounds of ``assembly`` at ``kn = 1``, ``kt = lam`` as a flat dict.
 
     The record holds the achieved Gamma and solid fraction eta of the analysed (pruned)
-    network, the ``moduli`` block of :meth:`Analysis.to_json`, and the stage times.
+    network, the ``moduli`` block of :meth:`Analysis.to_json`, and the stage times.  With
+    ``gap`` the certified bounds of :func:`granbounds.bounds.certified_bounds` are added to
+    each loading (``certified_upper``, ``certified_lower``, ...), as ``analyze --gap`` does.
     """
     from .moduli import analyze
 
     t0 = time.perf_counter()
     result = analyze(assembly, kn=1.0, kt=float(lam), solver=solver)
     doc = result.to_json()
+    if gap is not None:
+        from .bounds import certified_bounds
+
+        cert = certified_bounds(assembly, gap=gap, kn=1.0, kt=float(lam), rings=()).to_json()
+        for name, values in cert["moduli"].items():
+            if name in doc["moduli"]:
+                doc["moduli"][name].update(values)
     return {
         "lambda": float(lam),
         "gamma": float(result.coordination_number),
@@ -276,8 +292,10 @@ def analyze_point(assembly, lam, solver="auto"):
     }
 
 
-def _point_task(assembly, lam, solver):
-    return analyze_point(assembly, lam, solver)
+def _point_task(assembly, lam, solver, gap=None):
+    if gap is None:
+        return analyze_point(assembly, lam, solver)
+    return analyze_point(assembly, lam, solver, gap=gap)
 
 
 def _packing_task(n, gamma, seed, generator):
@@ -423,7 +441,7 @@ def run_sweep(
         missing = [
             lam
             for lam in grid.lambdas
-            if not point_path(out, generator, grid.n, g, s, lam).exists()
+            if not point_path(out, generator, grid.n, g, s, lam, grid.gap).exists()
         ]
         if missing:
             todo[(g, k, s)] = missing
@@ -486,7 +504,8 @@ def _execute(grid, out, generator, todo, workers, scheduler, progress, solver):
     def submit_points(key, assembly):
         shared = backend.share(assembly)
         for lam in todo[key]:
-            submit(("point", key, lam, assembly), _point_task, shared, lam, solver)
+            extra = () if grid.gap is None else (grid.gap,)
+            submit(("point", key, lam, assembly), _point_task, shared, lam, solver, *extra)
 
     def finish(fut, tag):
         what, key, *rest = tag
@@ -509,7 +528,7 @@ def _execute(grid, out, generator, todo, workers, scheduler, progress, solver):
                 seconds_generation=assembly.meta.get("sweep", {}).get("seconds"),
             )
             atomic_write_text(
-                point_path(out, generator, grid.n, g, s, lam),
+                point_path(out, generator, grid.n, g, s, lam, grid.gap),
                 json.dumps(record, indent=1, sort_keys=True) + "\n",
             )
             counts["point"] += 1
@@ -562,6 +581,10 @@ COLUMNS = (
 )
 
 
+#: certified estimates added to each loading by ``gap`` (see :func:`analyze_point`)
+CERTIFIED = ("certified_lower", "certified_upper", "gap")
+
+
 def estimate_columns():
     """``<modulus>_<estimate>`` for every modulus and estimate of the JSON contract."""
     return [f"{m}_{e}" for m in MODULI for e in ESTIMATES]
@@ -573,7 +596,7 @@ def collect(grid, out, generator="auto"):
     rows = []
     for g, k, s in grid.packings:
         for lam in grid.lambdas:
-            path = point_path(out, generator, grid.n, g, s, lam)
+            path = point_path(out, generator, grid.n, g, s, lam, grid.gap)
             if not path.exists():
                 continue
             try:
@@ -591,6 +614,9 @@ def flat_row(record):
     for m in MODULI:
         for e in ESTIMATES:
             row[f"{m}_{e}"] = record["moduli"].get(m, {}).get(e)
+        for e in CERTIFIED:  # present when the sweep certified its points (--gap)
+            if e in record["moduli"].get(m, {}):
+                row[f"{m}_{e}"] = record["moduli"][m][e]
     for st in STAGES:
         row[f"seconds_{st}"] = record.get("stage_seconds", {}).get(st)
     return row
@@ -599,7 +625,14 @@ def flat_row(record):
 def table_csv(rows):
     """The tidy table (one row per point) as CSV text."""
     buf = io.StringIO()
-    names = list(COLUMNS) + estimate_columns() + [f"seconds_{s}" for s in STAGES]
+    names = list(COLUMNS) + estimate_columns()
+    certified = [
+        f"{m}_{e}"
+        for m in MODULI
+        for e in CERTIFIED
+        if any(e in r["moduli"].get(m, {}) for r in rows)
+    ]
+    names += certified + [f"seconds_{s}" for s in STAGES]
     w = csv.DictWriter(buf, fieldnames=names, lineterminator="\n")
     w.writeheader()
     for r in rows:

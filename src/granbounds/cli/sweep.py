@@ -8,6 +8,7 @@ Defaults are the paper's grid (:data:`granbounds.sweep.PAPER_GAMMAS` x
 from __future__ import annotations
 
 from .. import sweep
+from ..solve import METHODS
 from . import CommandError
 
 
@@ -72,6 +73,18 @@ def add_parser(sub):
     )
     add_grid_arguments(p, sweep.PAPER_GAMMAS, sweep.PAPER_LAMBDAS, sweep.PAPER_N)
     p.add_argument("--out", default="sweep", metavar="DIR", help="output directory")
+    p.add_argument(
+        "--gap",
+        type=float,
+        metavar="G",
+        help="also certify every point to this relative gap (certified_upper/_lower columns)",
+    )
+    p.add_argument(
+        "--solver",
+        choices=METHODS,
+        default="auto",
+        help="sparse solver back end of the exact solves ('amg': no factorisation)",
+    )
     add_execution_arguments(p)
     p.set_defaults(run=run)
 
@@ -87,6 +100,7 @@ def grid_from_args(args):
             n=args.n,
             realisations=args.realisations,
             seed=args.seed,
+            gap=getattr(args, "gap", None),
         )
     except sweep.SweepError as exc:
         raise CommandError(str(exc)) from None
@@ -109,6 +123,7 @@ def run(args):
         scheduler=args.scheduler,
         progress=not args.no_progress,
         generator=args.generator,
+        solver=args.solver,
     )
     print(
         f"sweep: {len(result.rows)} point(s) ({result.n_computed} computed, {result.n_reused} "
