@@ -10,10 +10,10 @@ import sys
 
 from ..assembly import atomic_write_bytes, atomic_write_text
 from ..moduli import analyze, solve_fields
-from ..packing import GAMMA_RANGE, generate_packing
+from ..packing import generate_packing
 from . import CommandError
 from .analyze import format_table
-from .generate import summary
+from .generate import check_packing_arguments, summary
 
 DEFAULT_DIR = "granbounds-demo"
 
@@ -39,15 +39,9 @@ def add_parser(sub):
 
 
 def _check(args):
-    if args.n < 10:
-        raise CommandError(f"--n must be >= 10, got {args.n}")
-    lo, hi = GAMMA_RANGE
-    if not (math.isfinite(args.gamma) and lo <= args.gamma <= hi):
-        raise CommandError(f"--gamma must be in [{lo:g}, {hi:g}], got {args.gamma}")
+    check_packing_arguments(args)
     if not (math.isfinite(args.lam) and args.lam >= 0):
         raise CommandError(f"--lambda must be >= 0, got {args.lam}")
-    if args.seed < 0:
-        raise CommandError(f"--seed must be >= 0, got {args.seed}")
     if os.path.exists(args.out) and not os.path.isdir(args.out):
         raise CommandError(f"--out {args.out} exists and is not a directory")
 

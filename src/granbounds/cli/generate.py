@@ -51,19 +51,24 @@ def check_output(path):
         raise CommandError(f"output {path} is not writable")
 
 
-def check_arguments(args):
-    """The one-line complaints about bad generator arguments."""
+def check_packing_arguments(args):
+    """The one-line complaints about --n, --gamma and --seed (generate and demo)."""
     if args.n < 10:
         raise CommandError(f"--n must be >= 10, got {args.n}")
     lo, hi = GAMMA_RANGE
     if not (math.isfinite(args.gamma) and lo <= args.gamma <= hi):
         raise CommandError(f"--gamma must be in [{lo:g}, {hi:g}], got {args.gamma}")
+    if args.seed < 0:
+        raise CommandError(f"--seed must be >= 0, got {args.seed}")
+
+
+def check_arguments(args):
+    """The one-line complaints about bad generator arguments."""
+    check_packing_arguments(args)
     if not (math.isfinite(args.cv) and args.cv >= 0):
         raise CommandError(f"--cv must be >= 0, got {args.cv}")
     if not (math.isfinite(args.aspect) and args.aspect > 0):
         raise CommandError(f"--aspect must be > 0, got {args.aspect}")
-    if args.seed < 0:
-        raise CommandError(f"--seed must be >= 0, got {args.seed}")
 
 
 def summary(assembly, seconds=None):
