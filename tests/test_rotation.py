@@ -80,7 +80,9 @@ def loop_quadratic_form(assembly, k_omega, E):
         nrm = l / np.linalg.norm(l) if assembly.normal is None else assembly.normal[c]
         tng = np.array([-nrm[1], nrm[0]])
         S = kn[c] * np.outer(nrm, nrm) + kt[c] * np.outer(tng, tng)
-        r_pq, r_qp = assembly.r[p] * nrm, -assembly.r[q] * nrm
+        # the one contact point shared by both particles, x_c = x_p + a l
+        a = assembly.r[p] / (assembly.r[p] + assembly.r[q])
+        r_pq, r_qp = a * l, -(1.0 - a) * l
         # delta_i = U^q_i + e_ji r^qp_j w^q - U^p_i - e_ji r^pq_j w^p, as B x + E l
         B = np.zeros((2, 3 * n))
         B[:, 3 * q : 3 * q + 2] += np.eye(2)
@@ -151,9 +153,9 @@ def test_exact_field_balances_forces_and_moments(network):
     f = np.einsum("cab,kcb->kca", net.stiffness, d)
     kappa = k_omega * net.rotation_jumps(x)
     p, q = pruned.contacts.T
-    n = pruned.normals
-    r_pq = pruned.r[p, None] * n
-    r_qp = -pruned.r[q, None] * n
+    a = pruned.r[p, None] / (pruned.r[p, None] + pruned.r[q, None])
+    r_pq = a * pruned.branch_vectors  # arms to the shared contact point x_p + a l
+    r_qp = -(1.0 - a) * pruned.branch_vectors
     for k in range(3):
         force = np.zeros((pruned.n_particles, 2))
         moment = np.zeros(pruned.n_particles)
@@ -299,9 +301,19 @@ def test_infinite_limit_is_nonrotating_with_global_rotation_relaxed(network):
         assert big.moduli[name].local_upper == pytest.approx(
             inf.moduli[name].local_upper, rel=1e-6
         )
-        # the local bound tends to analyze's local adjustment (up to the same relaxation)
+    # the local bound is analyze's local adjustment of the loading E - Omega J, Omega the
+    # common rotation of the uniform field (a rigid rotation with the shared contact point)
+    assert inf.diagnostics["local_upper_field"] == "adjusted"
+    net = gb.moduli.particle_network(network.without_rattlers()[0])
+    omega = np.array(inf.diagnostics["common_rotation"])  # one per unit loading
+    J = np.array([[0.0, -1.0], [1.0, 0.0]])
+    loads = np.eye(4).reshape(4, 2, 2) - omega[:, None, None] * J
+    local = net.edge_values(loads, net.local_adjustment(net.rhs(loads)))
+    T = net.energy_tensor(local)
+    for name, e in gb.LOADINGS.items():
+        assert inf.moduli[name].local_upper == pytest.approx(e @ T @ e / 4, rel=1e-10)
         assert inf.moduli[name].local_upper == pytest.approx(
-            ref.moduli[name].local_upper, rel=1e-3
+            ref.moduli[name].local_upper, rel=3e-3
         )
 
 
@@ -371,9 +383,12 @@ def test_json_contract_matches_analyze(network):
     assert set(res["moduli"]) == {"K", "G_pure", "G_simple", "G"}
     for m in res["moduli"].values():
         assert set(m) == set(ESTIMATES)
-        for est in ("exact_stress", "local_lower", "uniform_stress"):
-            assert m[est] is None
-            assert est in res["refused"]
+        assert all(m[est] is not None for est in ESTIMATES)  # nothing refused at k_omega > 0
+    assert res["refused"] == {}
+    assert res["compliance_tensor"] is not None
+    zero = analyze_rotating(network, 0.0).to_json()
+    assert set(zero["refused"]) == {"local_lower", "uniform_stress"}
+    assert zero["moduli"]["K"]["exact_stress"] is not None
     text = json.dumps(analyze_rotating(network, np.inf).to_json(), allow_nan=False)
     assert json.loads(text)["diagnostics"]["k_omega"] == "inf"
 

@@ -40,6 +40,11 @@ class Polygons:
         Polygon centres ``X_R`` (mean of the unwrapped vertices of the face walk), in the cell.
     sizes : (F,) int array
         Number of half-edges of each face walk.
+    left_offsets : (M, 2) array or None
+        ``X_R - x_p``: from particle p of each contact ``p -> q`` to the centre of the
+        polygon R on its left, unwrapped (the image of R that contains the contact); the
+        centre of S is then ``x_p + left_offsets + g_c``.  Used by the moment potentials of
+        rotating particles (:mod:`granbounds.rotation_statics`).
     """
 
     n_polygons: int
@@ -49,6 +54,7 @@ class Polygons:
     polygon_vectors: np.ndarray
     centres: np.ndarray
     sizes: np.ndarray
+    left_offsets: np.ndarray | None = None
 
 
 def _next_half_edge(origin, vectors, n_nodes):
@@ -257,6 +263,7 @@ def polygons(assembly, check_planar=True):
         polygon_vectors=rot90(g),
         centres=centres,
         sizes=sizes,
+        left_offsets=a[0::2],
     )
 
 

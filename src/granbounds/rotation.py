@@ -82,8 +82,10 @@ from .moduli import (
     _stiffness_summary,
     shear_mean,
     strain_modulus,
+    stress_modulus,
 )
-from .network import UNIT_LOADINGS
+from .cell import rot90
+from .network import UNIT_LOADINGS, contact_matrices
 from .solve import Factor, count_zero_modes
 
 #: Relative size of the regularisation of the rotation unknowns at zero-energy modes.
@@ -105,55 +107,137 @@ def _check_k_omega(k_omega):
     return k
 
 
+def contact_fraction(assembly):
+    """(M,) ``a = R_p / (R_p + R_q)``: the shared contact point is ``x_c = x_p + a l_c``.
+
+    Both particles of a bond act on each other at this one point (arms ``r_pq = a l`` and
+    ``r_qp = -(1 - a) l``), so a bond is in moment balance by itself; for touching disks
+    (``|l| = R_p + R_q``, ``n = l/|l|``) it is the usual ``x_p + R_p n``.
+    """
+    p, q = assembly.contacts.T
+    return assembly.r[p] / (assembly.r[p] + assembly.r[q])
+
+
+def _block_matrix(n, tail, head, elements):
+    """CSR of ``sum_c`` (6x6) ``elements[c]`` on the unknowns ``[x_tail; x_head]``, 3 per node.
+
+    Off-diagonal 3x3 blocks go to (tail, head) and (head, tail), diagonal blocks are summed
+    per node first (a bond to its own image adds all four blocks to its node), so the
+    triplets number 18 an edge and 9 a node rather than 36 an edge.
+    """
+    loop = tail == head
+    diag = np.zeros((n, 3, 3))
+    for a in range(3):
+        for b in range(3):
+            diag[:, a, b] = np.bincount(tail, elements[:, a, b], n) + np.bincount(
+                head, elements[:, 3 + a, 3 + b], n
+            )
+            if loop.any():
+                both = elements[loop, a, 3 + b] + elements[loop, 3 + a, b]
+                diag[:, a, b] += np.bincount(tail[loop], both, n)
+    t, h, E = tail[~loop], head[~loop], elements[~loop]
+    k = np.arange(3)
+    rows = np.concatenate(
+        [
+            np.broadcast_to((3 * t[:, None] + k)[:, :, None], (len(t), 3, 3)).ravel(),
+            np.broadcast_to((3 * h[:, None] + k)[:, :, None], (len(t), 3, 3)).ravel(),
+            np.broadcast_to((3 * np.arange(n)[:, None] + k)[:, :, None], (n, 3, 3)).ravel(),
+        ]
+    )
+    cols = np.concatenate(
+        [
+            np.broadcast_to((3 * h[:, None] + k)[:, None, :], (len(t), 3, 3)).ravel(),
+            np.broadcast_to((3 * t[:, None] + k)[:, None, :], (len(t), 3, 3)).ravel(),
+            np.broadcast_to((3 * np.arange(n)[:, None] + k)[:, None, :], (n, 3, 3)).ravel(),
+        ]
+    )
+    vals = np.concatenate([E[:, :3, 3:].ravel(), E[:, 3:, :3].ravel(), diag.ravel()])
+    return sp.csr_matrix((vals, (rows, cols)), shape=(3 * n, 3 * n))
+
+
 @dataclass(frozen=True, eq=False)
 class RotatingNetwork:
-    """Kinematics of the particle network with rotations: 3 unknowns per particle.
+    """A network with three unknowns per node and a 2-vector plus a scalar on every edge.
 
-    Unknowns are ordered ``x[3p:3p+3] = (u_x, u_y, omega)`` of particle p.
+    The one network form behind both variational principles with rotation: edge ``c`` from
+    node ``tail[c]`` to node ``head[c]`` carries
+
+        d_c = (A v_c, s_c . A v_c) + G_c [x_tail; x_head]          (3,)
+        W   = 1/2 sum_c d_c[:2] . M_c . d_c[:2] + (weight / 2) sum_c d_c[2]^2
+
+    Particle network (:meth:`from_assembly`, upper bounds, eq. 7): nodes are particles,
+    ``x = (u, omega)``, ``d = (delta, omega_q - omega_p)`` (eq. 6), ``v = l``, ``M = S_c``,
+    ``s = 0``, ``weight = k_omega``.  Polygon network
+    (:func:`granbounds.rotation_statics.rotating_polygon_network`, lower bounds, eq. 8):
+    nodes are polygons, ``x = (phi, psi)`` (force and moment potentials), ``d = (f, kappa)``,
+    ``v = h``, ``M = C_c``, ``weight = 1 / k_omega``.
+
+    Unknowns are ordered ``x[3i:3i+3]`` for node i.
 
     Parameters
     ----------
-    n_particles : int
+    n_nodes : int
     tail, head : (M,) int arrays
-        Contact ``c`` joins ``p = tail[c]`` to ``q = head[c]``.
-    branch : (M, 2) array
-        Branch vectors ``l_c``.
-    normal : (M, 2) array
-        Unit normals ``n_c``.
-    kn, kt : (M,) arrays
-        Contact stiffnesses (eq. 4).
-    arm_tail, arm_head : (M,) arrays
-        Arm lengths ``R_p``, ``R_q`` (``r_pq = R_p n``, ``r_qp = -R_q n``).
+    vectors : (M, 2) array
+        ``v_c``: branch vectors (particles) or polygon vectors (polygons).
+    matrices : (M, 2, 2) array
+        ``M_c``: contact stiffnesses ``S_c`` or compliances ``C_c`` (eq. 5).
+    gradient : (M, 3, 6) array
+        ``G_c``.
+    moment_vectors : (M, 2) array
+        ``s_c`` of the scalar part of the uniform field (zero for particles).
     area : float
+    kn, kt : (M,) arrays
+        Contact stiffnesses (eq. 4), for diagnostics and the zero-mode checks.
     """
 
-    n_particles: int
+    n_nodes: int
     tail: np.ndarray
     head: np.ndarray
-    branch: np.ndarray
-    normal: np.ndarray
+    vectors: np.ndarray
+    matrices: np.ndarray
+    gradient: np.ndarray
+    moment_vectors: np.ndarray
+    area: float
     kn: np.ndarray
     kt: np.ndarray
-    arm_tail: np.ndarray
-    arm_head: np.ndarray
-    area: float
 
     @classmethod
     def from_assembly(cls, assembly):
+        """The particle network with rotation (eq. 6), arms to the shared contact point.
+
+        ``delta_c = E l_c + u_q - u_p + omega_q rot90(r_qp) - omega_p rot90(r_pq)`` with
+        ``r_pq = a l``, ``r_qp = -(1 - a) l`` (:func:`contact_fraction`), i.e.
+        ``delta_c = E l_c + u_q - u_p - (a omega_p + (1 - a) omega_q) rot90(l_c)``.
+        """
         kn, kt = assembly.contact_stiffness()
         p, q = assembly.contacts.T
+        l = assembly.branch_vectors
+        a = contact_fraction(assembly)
+        jl = rot90(l)
+        m = len(p)
+        G = np.zeros((m, 3, 6))
+        G[:, 0, 0] = G[:, 1, 1] = -1.0
+        G[:, 0, 3] = G[:, 1, 4] = 1.0
+        G[:, :2, 2] = -a[:, None] * jl
+        G[:, :2, 5] = -(1.0 - a)[:, None] * jl
+        G[:, 2, 2], G[:, 2, 5] = -1.0, 1.0
         return cls(
-            n_particles=assembly.n_particles,
+            n_nodes=assembly.n_particles,
             tail=p,
             head=q,
-            branch=assembly.branch_vectors,
-            normal=assembly.normals,
+            vectors=l,
+            matrices=contact_matrices(assembly.normals, kn, kt),
+            gradient=G,
+            moment_vectors=np.zeros((m, 2)),
+            area=assembly.area,
             kn=kn,
             kt=kt,
-            arm_tail=assembly.r[p],
-            arm_head=assembly.r[q],
-            area=assembly.area,
         )
+
+    @property
+    def n_particles(self):
+        return self.n_nodes
 
     @property
     def n_contacts(self):
@@ -161,128 +245,130 @@ class RotatingNetwork:
 
     @property
     def n_dofs(self):
-        return 3 * self.n_particles
+        return 3 * self.n_nodes
 
-    @cached_property
-    def tangent(self):
-        return np.stack([-self.normal[:, 1], self.normal[:, 0]], axis=1)
-
-    @cached_property
+    @property
     def stiffness(self):
-        """(M, 2, 2) contact stiffnesses ``S_c = kn nn + kt tt`` (eq. 5)."""
-        n, t = self.normal, self.tangent
-        return (
-            self.kn[:, None, None] * n[:, :, None] * n[:, None, :]
-            + self.kt[:, None, None] * t[:, :, None] * t[:, None, :]
-        )
-
-    @cached_property
-    def gradient(self):
-        """(M, 2, 6) ``G_c`` with ``delta_c = E l_c + G_c [x_p; x_q]`` (eq. 6)."""
-        m = self.n_contacts
-        G = np.zeros((m, 2, 6))
-        G[:, 0, 0] = G[:, 1, 1] = -1.0
-        G[:, 0, 3] = G[:, 1, 4] = 1.0
-        G[:, :, 2] = -self.arm_tail[:, None] * self.tangent
-        G[:, :, 5] = -self.arm_head[:, None] * self.tangent
-        return G
+        """(M, 2, 2) edge matrices (``S_c`` on the particle network)."""
+        return self.matrices
 
     @cached_property
     def dofs(self):
-        """(M, 6) global unknown indices of ``[x_p; x_q]``."""
+        """(M, 6) global unknown indices of ``[x_tail; x_head]``."""
         k = np.arange(3)
         return np.concatenate([3 * self.tail[:, None] + k, 3 * self.head[:, None] + k], axis=1)
 
-    def _coo(self, blocks):
-        d = self.dofs
-        rows = np.broadcast_to(d[:, :, None], blocks.shape).ravel()
-        cols = np.broadcast_to(d[:, None, :], blocks.shape).ravel()
-        n = self.n_dofs
-        return sp.coo_matrix((blocks.ravel(), (rows, cols)), shape=(n, n)).tocsr()
+    @cached_property
+    def _vector_elements(self):
+        """(M, 6, 6) ``G_v^T M G_v`` (vector rows of ``G``)."""
+        Gv = self.gradient[:, :2]
+        return np.matmul(Gv.transpose(0, 2, 1), np.matmul(self.matrices, Gv))
 
     @cached_property
-    def element_matrices(self):
-        """(M, 6, 6) ``G_c^T S_c G_c``: the contact-force energy of ``[x_p; x_q]``."""
-        G = self.gradient
-        return np.matmul(G.transpose(0, 2, 1), np.matmul(self.stiffness, G))
+    def _scalar_elements(self):
+        """(M, 6, 6) ``g_s g_s^T`` (scalar row of ``G``)."""
+        g = self.gradient[:, 2]
+        return g[:, :, None] * g[:, None, :]
 
     @cached_property
     def force_operator(self):
-        """CSR ``sum_c G_c^T S_c G_c`` scattered (3N square): the contact-force energy."""
-        return self._coo(self.element_matrices)
+        """CSR ``sum_c G_v^T M_c G_v`` (3n square): the energy of the vector parts."""
+        return _block_matrix(self.n_nodes, self.tail, self.head, self._vector_elements)
 
     @cached_property
     def couple_operator(self):
-        """CSR graph Laplacian on the rotation unknowns (times k_omega: the couple energy)."""
-        g = np.zeros((self.n_contacts, 6))
-        g[:, 2], g[:, 5] = -1.0, 1.0
-        return self._coo(g[:, :, None] * g[:, None, :])
+        """CSR ``sum_c g_s g_s^T``: the energy of the scalar parts (times ``weight``)."""
+        return _block_matrix(self.n_nodes, self.tail, self.head, self._scalar_elements)
 
-    def operator(self, k_omega):
-        """``K = sum_c G^T S G + k_omega L`` for a finite ``k_omega``."""
-        if k_omega == 0:
+    def operator(self, weight):
+        """``K = force_operator + weight couple_operator`` for a finite ``weight``."""
+        if weight == 0:
             return self.force_operator
-        return (self.force_operator + k_omega * self.couple_operator).tocsr()
+        return (self.force_operator + weight * self.couple_operator).tocsr()
 
     def uniform_values(self, loadings):
-        """(k, M, 2) ``E l_c`` for displacement gradients ``loadings`` (k, 2, 2)."""
-        return np.einsum("kab,cb->kca", loadings, self.branch)
+        """(k, M, 3) ``(A v_c, s_c . A v_c)`` for loadings ``A`` (k, 2, 2)."""
+        av = np.einsum("kab,cb->kca", loadings, self.vectors)
+        s = np.einsum("kca,ca->kc", av, self.moment_vectors)
+        return np.concatenate([av, s[..., None]], axis=2)
 
-    def scatter(self, per_contact):
-        """(k, 3N) sum over contacts of ``(k, M, 6)`` contributions to ``[x_p; x_q]``."""
-        k = len(per_contact)
+    def scatter(self, per_edge):
+        """(k, 3n) sum over edges of ``(k, M, 6)`` contributions to ``[x_tail; x_head]``."""
+        k = len(per_edge)
         out = np.zeros((k, self.n_dofs))
-        idx = np.broadcast_to(self.dofs, per_contact.shape[1:]).ravel()
+        idx = np.broadcast_to(self.dofs, per_edge.shape[1:]).ravel()
         for kk in range(k):
-            out[kk] = np.bincount(idx, weights=per_contact[kk].ravel(), minlength=self.n_dofs)
+            out[kk] = np.bincount(idx, weights=per_edge[kk].ravel(), minlength=self.n_dofs)
         return out
 
-    def rhs(self, loadings):
-        """(k, 3N) ``b = -sum_c G_c^T S_c E l_c`` (minus the energy gradient at x = 0)."""
-        y = np.einsum("cab,kcb->kca", self.stiffness, self.uniform_values(loadings))
+    def edge_duals(self, values, weight):
+        """(k, M, 3) ``(M_c d[:2], weight d[2])``: forces and couples (particles), or relative
+        displacements and rotation jumps (polygons)."""
+        v = np.einsum("cab,kcb->kca", self.matrices, values[..., :2])
+        w = 0.0 if not math.isfinite(weight) else weight
+        return np.concatenate([v, w * values[..., 2:]], axis=2)
+
+    def rhs(self, loadings, weight=0.0):
+        """(k, 3n) ``b = -sum_c G_c^T diag(M_c, weight) (A v_c, s_c . A v_c)``."""
+        y = self.edge_duals(self.uniform_values(loadings), weight)
         gt = self.gradient.transpose(0, 2, 1)
         return -self.scatter(np.matmul(gt[None], y[..., None])[..., 0])
 
-    def relative_displacements(self, x, loadings=None):
-        """(k, M, 2) ``delta_c`` of fields ``x`` (k, 3N), with ``E l`` if loadings given."""
+    def edge_values(self, x, loadings=None):
+        """(k, M, 3) ``d_c`` of fields ``x`` (k, 3n), with the uniform part if loadings given."""
         local = x[:, self.dofs]
         d = np.matmul(self.gradient[None], local[..., None])[..., 0]
         if loadings is not None:
             d = d + self.uniform_values(loadings)
         return d
 
+    def relative_displacements(self, x, loadings=None):
+        """(k, M, 2) vector parts of :meth:`edge_values` (``delta_c`` on particles)."""
+        return self.edge_values(x, loadings)[..., :2]
+
     def rotation_jumps(self, x):
-        """(k, M) ``omega_q - omega_p`` of fields ``x`` (k, 3N)."""
-        return x[:, 3 * self.head + 2] - x[:, 3 * self.tail + 2]
+        """(k, M) scalar parts of :meth:`edge_values` without loading (``omega_q - omega_p``
+        on the particle network)."""
+        return self.edge_values(x)[..., 2]
 
-    def energy_form(self, d1, w1, d2, w2, k_omega):
-        """``(1/A) [sum_c d1_i . S_c . d2_j + k_omega sum_c w1_i w2_j]`` (k1, k2).
+    def energy_form(self, d1, d2, weight):
+        """``(1/A) [sum_c d1_i[:2] . M_c . d2_j[:2] + weight sum_c d1_i[2] d2_j[2]]`` (k1, k2).
 
-        ``d`` are relative displacements (k, M, 2), ``w`` rotation jumps (k, M).  With
-        ``k_omega = inf`` the fields must have equal rotations (``w = 0``), and the couple
-        term is zero.
+        ``d`` are edge values (k, M, 3).  With ``weight = inf`` the fields must have zero
+        scalar parts (equal rotations), and the scalar term is left out.
         """
-        f2 = np.matmul(self.stiffness[None], d2[..., None])[..., 0]
-        T = d1.reshape(len(d1), -1) @ f2.reshape(len(f2), -1).T
-        if k_omega > 0 and math.isfinite(k_omega):
-            T = T + k_omega * (w1 @ w2.T)
+        f2 = np.einsum("cab,kcb->kca", self.matrices, d2[..., :2])
+        T = d1[..., :2].reshape(len(d1), -1) @ f2.reshape(len(f2), -1).T
+        if weight > 0 and math.isfinite(weight):
+            T = T + weight * (d1[..., 2] @ d2[..., 2].T)
         return T / self.area
 
-    def stress(self, d):
-        """(k, 4) ``sigma = (1/A) sum_c f_c l_c^T`` flattened, ``f_c = S_c delta_c``."""
-        f = np.einsum("cab,kcb->kca", self.stiffness, d)
-        return np.einsum("kca,cb->kab", f, self.branch).reshape(len(d), 4) / self.area
+    def flux(self, d, weight):
+        """(k, 4) ``(1/A) sum_c (M_c d[:2] + weight d[2] s_c) v_c^T`` flattened.
 
-    def diagonal_blocks(self, k_omega):
-        """(N, 3, 3) per-particle blocks of ``K`` (self-contacts excluded)."""
-        Ke = self.element_matrices.copy()
-        if k_omega > 0 and math.isfinite(k_omega):
-            Ke[:, 2, 2] += k_omega
-            Ke[:, 5, 5] += k_omega
+        The average stress of a particle-network field (``s = 0``), the average strain of a
+        polygon-network field (the derivative of its complementary energy with respect to
+        the stress, :mod:`granbounds.rotation_statics`).
+        """
+        y = self.edge_duals(d, weight)
+        t = y[..., :2] + y[..., 2:] * self.moment_vectors[None]
+        return np.einsum("kca,cb->kab", t, self.vectors).reshape(len(d), 4) / self.area
+
+    def stress(self, d):
+        """(k, 4) ``sigma = (1/A) sum_c f_c l_c^T`` of particle-network values ``d``."""
+        return self.flux(d, 0.0)
+
+    def diagonal_blocks(self, weight):
+        """(n, 3, 3) per-node diagonal blocks of ``K`` (a bond to its own image included)."""
+        Ke = self._vector_elements
+        if weight > 0 and math.isfinite(weight):
+            Ke = Ke + weight * self._scalar_elements
         loop = self.tail == self.head
-        blocks = np.zeros((self.n_particles, 3, 3))
-        np.add.at(blocks, self.tail[~loop], Ke[~loop, :3, :3])
-        np.add.at(blocks, self.head[~loop], Ke[~loop, 3:, 3:])
+        blocks = np.zeros((self.n_nodes, 3, 3))
+        np.add.at(blocks, self.tail, Ke[:, :3, :3])
+        np.add.at(blocks, self.head, Ke[:, 3:, 3:])
+        if loop.any():
+            np.add.at(blocks, self.tail[loop], Ke[loop, :3, 3:] + Ke[loop, 3:, :3])
         return blocks
 
 
@@ -344,33 +430,37 @@ def _factor(A, solver, what, three_per_node=True):
 
 
 def _solve_finite(net, k_omega, b, solver, count_modes=True):
-    """Exact fields at a finite ``k_omega``: pin particle 0, condense the free modes."""
+    """Exact fields at a finite ``k_omega``: pin particle 0, condense the free modes.
+
+    Pins and free spins are fixed by adding to the diagonal (the right-hand side is zero on
+    those modes), so the operator keeps its 3x3 node blocks for the fill-reducing ordering.
+    """
     K = net.operator(k_omega)
     n = net.n_dofs
     diag = K.diagonal()
     scale = float(diag.max()) if n else 1.0
     is_rot = np.zeros(n, bool)
     is_rot[2::3] = True
-    # a rotation unknown no spring or couple touches: exactly decoupled, drop it
+    # a rotation unknown no spring or couple touches: exactly decoupled, fix it at zero
     free_spin = is_rot & (diag <= 1e-14 * scale)
-    keep = np.ones(n, bool)
-    keep[:2] = False  # rigid translations
-    keep &= ~free_spin
-    idx = np.flatnonzero(keep)
-    Kk = K[idx][:, idx].tocsr()
+    pin = np.zeros(n)
+    pin[:2] = scale  # rigid translations
+    pin[free_spin] = scale
+    Kk = (K + sp.diags(pin)).tocsr()
     zero_modes = {"free_spins": int(free_spin.sum()), "rolling_and_gear": 0}
     # zero modes beyond the free spins exist only with free rotations or kt = 0
     singular = k_omega == 0 or bool((net.kt == 0).any())
     t0 = time.perf_counter()
     if singular:
-        rot = is_rot[idx]
-        eps = REGULARISATION * float(np.median(Kk.diagonal()[rot])) if rot.any() else 0.0
+        rot = is_rot & ~free_spin
+        eps = REGULARISATION * float(np.median(diag[rot])) if rot.any() else 0.0
         reg = sp.diags(np.where(rot, eps, 0.0))
         factor = _factor((Kk + reg).tocsr(), solver, "rotating particle network")
     else:
         factor = _factor(Kk, solver, "rotating particle network")
     t1 = time.perf_counter()
-    bk = b[:, idx]
+    bk = b.copy()
+    bk[:, free_spin] = 0.0
     xk = factor.solve(np.ascontiguousarray(bk.T)).T
     if singular:
         # iterative refinement against the unregularised operator: the right-hand side is
@@ -388,10 +478,8 @@ def _solve_finite(net, k_omega, b, solver, count_modes=True):
         else:
             zero_modes["rolling_and_gear"] = None  # not counted
     t2 = time.perf_counter()
-    x = np.zeros((len(b), n))
-    x[:, idx] = xk
     return _Exact(
-        x=x,
+        x=xk,
         residual=_backward_error(Kk, xk, bk),
         method=factor.method,
         factor_seconds=t1 - t0,
@@ -428,7 +516,12 @@ def _solve_infinite(net, b, solver):
     y, z = sol[:-1], sol[-1]  # K^-1 b_u (k, n), K^-1 k (n,)
     schur = kappa - float(k_col @ z)
     zero_modes = {"free_spins": 0, "rolling_and_gear": 0}
-    if schur <= 1e-12 * max(kappa, 1e-300):
+    # compare with the stiffness a common rotation would meet if every spring resisted it
+    # (the round-off of kn n n^T rot90(l) is not exactly zero when kt = 0)
+    reference = float(
+        np.sum(np.maximum(net.kn, net.kt) * np.einsum("ca,ca->c", net.vectors, net.vectors))
+    )
+    if schur <= 1e-12 * max(reference, 1e-300):
         omega = np.zeros(len(b))  # no spring resists a common rotation (kt = 0)
         zero_modes["free_spins"] = 1
     else:
@@ -461,20 +554,18 @@ def _solve_infinite(net, b, solver):
     )
 
 
-def _ritz(net, k_omega, base, directions):
+def _ritz(net, weight, base, directions, loadings):
     """Best fields ``base_i + sum_k a_ki dir_k`` (energy minimised over ``a`` for each i).
 
-    ``base`` (4, 3N) are fluctuation fields of the unit loadings, ``directions`` (m, 3N).
-    Returns the improved fields (4, 3N) and the coefficients (m, 4).  Any coefficients give
+    ``base`` (4, 3n) are fluctuation fields of the four ``loadings``, ``directions`` (m, 3n).
+    Returns the improved fields (4, 3n) and the coefficients (m, 4).  Any coefficients give
     an admissible field; the pseudo-inverse only chooses good ones.
     """
-    d_b = net.relative_displacements(base, UNIT_LOADINGS)
-    w_b = net.rotation_jumps(base)
-    d_d = net.relative_displacements(directions)
-    w_d = net.rotation_jumps(directions)
-    H_dd = net.energy_form(d_d, w_d, d_d, w_d, k_omega)
-    H_db = net.energy_form(d_d, w_d, d_b, w_b, k_omega)
-    H_bb = net.energy_form(d_b, w_b, d_b, w_b, k_omega)
+    d_b = net.edge_values(base, loadings)
+    d_d = net.edge_values(directions)
+    H_dd = net.energy_form(d_d, d_d, weight)
+    H_db = net.energy_form(d_d, d_b, weight)
+    H_bb = net.energy_form(d_b, d_b, weight)
     # directions of (round-off) zero energy are dropped: their coefficient is arbitrary
     lam, V = np.linalg.eigh(H_dd)
     scale = max(float(np.abs(lam).max(initial=0.0)), float(np.abs(np.diag(H_bb)).max()), 1e-300)
@@ -483,10 +574,9 @@ def _ritz(net, k_omega, base, directions):
     return base + coef.T @ directions, coef
 
 
-def _tensor(net, k_omega, x):
-    d = net.relative_displacements(x, UNIT_LOADINGS)
-    w = net.rotation_jumps(x)
-    return net.energy_form(d, w, d, w, k_omega), d
+def _tensor(net, weight, x, loadings=UNIT_LOADINGS):
+    d = net.edge_values(x, loadings)
+    return net.energy_form(d, d, weight), d
 
 
 def _upper_bounds(net, k_omega, b):
@@ -494,7 +584,7 @@ def _upper_bounds(net, k_omega, b):
     n = net.n_dofs
     common = np.zeros((1, n))
     common[0, 2::3] = 1.0
-    uniform, omega = _ritz(net, k_omega, np.zeros((4, n)), common)
+    uniform, omega = _ritz(net, k_omega, np.zeros((4, n)), common, UNIT_LOADINGS)
     # local adjustment: one block-Jacobi step from the uniform field, 3x3 per particle
     # (2x2 at k_omega = inf, where the rotations stay at the common value)
     K = net.force_operator if not math.isfinite(k_omega) else net.operator(k_omega)
@@ -502,11 +592,9 @@ def _upper_bounds(net, k_omega, b):
     blocks = net.diagonal_blocks(k_omega)
     if not math.isfinite(k_omega):
         blocks[:, 2, :] = blocks[:, :, 2] = 0.0
-    inv = np.linalg.pinv(blocks, rcond=1e-12, hermitian=True)
-    r = residual.reshape(4, net.n_particles, 3)
-    step = np.einsum("nab,knb->kna", inv, r).reshape(4, n)
+    step = _local_step(blocks, residual)
     adjusted = uniform + step
-    local, coef = _ritz(net, k_omega, uniform, np.concatenate([common, step]))
+    local, coef = _ritz(net, k_omega, uniform, np.concatenate([common, step]), UNIT_LOADINGS)
     return {
         "uniform_strain": uniform,
         "local_adjusted": adjusted,
@@ -514,133 +602,219 @@ def _upper_bounds(net, k_omega, b):
     }, {"common_rotation": omega[0].tolist(), "ritz_coefficients": coef.tolist()}
 
 
-def _estimates(C):
+def _local_step(blocks, residual):
+    from .rotation_statics import local_step
+
+    return local_step(blocks, residual)
+
+
+def _estimates(C, D):
     moduli = {}
     for name, e in LOADINGS.items():
         values = {est: None for est in ESTIMATES}
         for est, T in C.items():
             values[est] = strain_modulus(T, e)
+        for est, T in D.items():
+            values[est] = stress_modulus(T, e)
         moduli[name] = Estimates(loading=name, **values)
     moduli["G"] = shear_mean(moduli["G_pure"], moduli["G_simple"])
     return moduli
 
 
-def _prepare(assembly, kn, kt, check_planar):
-    if kn is not None or kt is not None:
-        assembly = assembly.with_stiffness(kn=kn, kt=kt)
-    pruned, removal = assembly.without_rattlers()
-    faces = polygons(pruned, check_planar=check_planar)
-    return pruned, removal, faces
+class _Problem:
+    """One pruned assembly with both rotating networks, shared between couple stiffnesses."""
 
-
-def _analyze_network(pruned, removal, n_polygons, net, k_omega, solver, b=None):
-    t0 = time.perf_counter()
-    if b is None:
-        b = net.rhs(UNIT_LOADINGS)
-    if math.isfinite(k_omega):
-        exact = _solve_finite(net, k_omega, b, solver)
-    else:
-        exact = _solve_infinite(net, b, solver)
-    C_exact, d_exact = _tensor(net, k_omega, exact.x)
-    fields, upper_diag = _upper_bounds(net, k_omega, b)
-    C_ritz = _tensor(net, k_omega, fields["local_upper"])[0]
-    C = {
-        "uniform_strain": _tensor(net, k_omega, fields["uniform_strain"])[0],
-        "local_upper": _tensor(net, k_omega, fields["local_adjusted"])[0],
-        "exact_strain": C_exact,
-    }
-    local_field = "adjusted"
-    if any(
-        strain_modulus(C["local_upper"], e) > strain_modulus(C["uniform_strain"], e)
-        for e in LOADINGS.values()
-    ):
-        C["local_upper"] = C_ritz
-        local_field = "ritz"
-    stress = net.stress(d_exact).T  # column j: stress of unit gradient j
-    refused = {name: REFUSED_REASON for name in ("exact_stress", "local_lower", "uniform_stress")}
-    moduli = _estimates(C)
-    worst = max(m.chain_violation() for m in moduli.values())
-    if worst > CHAIN_RTOL:
-        bad = max(moduli.values(), key=lambda m: m.chain_violation())
-        raise BoundChainError(
-            f"the bound chain with rotation fails for {bad.loading} by {worst:.3g} "
-            f"(relative) at k_omega = {k_omega}: {bad.as_dict()}"
+    def __init__(self, assembly, kn, kt, check_planar, solver):
+        from .rotation_statics import (
+            SYMMETRIC_LOADINGS,
+            rotating_polygon_network,
+            uniform_moment_potentials,
         )
-    diagnostics = {
-        "k_omega": k_omega if math.isfinite(k_omega) else "inf",
-        "k_omega_scaled": (
-            k_omega / (float(np.mean(net.kn)) * float(np.mean(pruned.r)) ** 2)
-            if math.isfinite(k_omega)
-            else "inf"
-        ),
-        "R_avg": float(np.mean(pruned.r)),
-        "degree_one_particles": int((pruned.degree == 1).sum()),
-        "zero_modes": exact.zero_modes,
-        "rotating": {
-            "solver": exact.method,
-            "residual": exact.residual,
-            "n_unknowns": int(net.n_dofs if math.isfinite(k_omega) else 2 * net.n_particles + 1),
-            "energy_vs_stress_tensor": float(
-                np.abs(C_exact - stress).max() / max(np.abs(stress).max(), 1e-300)
-            ),
-        },
-        "local_upper_field": local_field,
-        "local_ritz": {name: strain_modulus(C_ritz, e) for name, e in LOADINGS.items()},
-        "bound_chain": {"holds": True, "max_violation": worst},
-        "seconds": {
-            "factor": exact.factor_seconds,
-            "solve": exact.solve_seconds,
-            "total": time.perf_counter() - t0,
-        },
-        **upper_diag,
-    }
-    if exact.non_rotating is not None:
-        C0, _ = _tensor(net, k_omega, exact.non_rotating)
-        diagnostics["non_rotating_exact_strain"] = {
-            name: strain_modulus(C0, e) for name, e in LOADINGS.items()
+
+        t0 = time.perf_counter()
+        if kn is not None or kt is not None:
+            assembly = assembly.with_stiffness(kn=kn, kt=kt)
+        self.pruned, self.removal = assembly.without_rattlers()
+        self.faces = polygons(self.pruned, check_planar=check_planar)
+        self.net = RotatingNetwork.from_assembly(self.pruned)
+        self.b = self.net.rhs(UNIT_LOADINGS)
+        self.solver = solver
+        self.dual = None
+        self.rigid_tangent = bool((self.net.kt > 0).all())
+        if self.rigid_tangent:
+            self.dual = rotating_polygon_network(self.pruned, self.faces)
+            b0 = self.dual.rhs(SYMMETRIC_LOADINGS, 0.0)
+            self.dual_rhs = (b0, self.dual.rhs(SYMMETRIC_LOADINGS, 1.0) - b0)
+            self.dual_uniform = uniform_moment_potentials(self.dual, SYMMETRIC_LOADINGS, solver)
+        self.setup_seconds = time.perf_counter() - t0
+
+    def analyze(self, k_omega, dual_exact=True):
+        from .rotation_statics import SYMMETRIC_PROJECTOR, lower_bounds
+
+        pruned, net = self.pruned, self.net
+        t0 = time.perf_counter()
+        if math.isfinite(k_omega):
+            exact = _solve_finite(net, k_omega, self.b, self.solver)
+        else:
+            exact = _solve_infinite(net, self.b, self.solver)
+        C_exact, d_exact = _tensor(net, k_omega, exact.x)
+        fields, upper_diag = _upper_bounds(net, k_omega, self.b)
+        C_ritz = _tensor(net, k_omega, fields["local_upper"])[0]
+        C = {
+            "uniform_strain": _tensor(net, k_omega, fields["uniform_strain"])[0],
+            "local_upper": _tensor(net, k_omega, fields["local_adjusted"])[0],
+            "exact_strain": C_exact,
         }
-    Cfull = 0.5 * (stress + stress.T)
-    return Analysis(
-        n_particles=pruned.n_particles,
-        n_contacts=pruned.n_contacts,
-        n_polygons=n_polygons,
-        coordination_number=pruned.coordination_number,
-        solid_fraction=pruned.solid_fraction,
-        kn=_stiffness_summary(pruned.kn),
-        kt=_stiffness_summary(pruned.kt),
-        moduli=moduli,
-        stiffness_tensor=Cfull,
-        compliance_tensor=None,
-        trial_tensors={k: C[k] for k in ("uniform_strain", "local_upper")},
-        removed=removal,
-        refused=refused,
-        diagnostics=diagnostics,
-    )
+        local_field = "adjusted"
+        if any(
+            strain_modulus(C["local_upper"], e) > strain_modulus(C["uniform_strain"], e)
+            for e in LOADINGS.values()
+        ):
+            C["local_upper"] = C_ritz
+            local_field = "ritz"
+        stress = net.stress(d_exact).T  # column j: stress of unit gradient j
+        Cfull = 0.5 * (stress + stress.T)
+        t1 = time.perf_counter()
+        diagnostics = {}
+        refused = {}
+        Dfull = None
+        if self.dual is not None and k_omega > 0:
+            D, Dfull, dual_diag = lower_bounds(
+                self.dual, k_omega, self.dual_rhs, self.dual_uniform, self.solver, dual_exact
+            )
+            diagnostics.update(dual_diag)
+            if Dfull is not None:
+                diagnostics["duality_error"] = float(
+                    np.abs(Cfull @ Dfull - SYMMETRIC_PROJECTOR).max()
+                )
+            else:
+                D["exact_stress"] = np.linalg.pinv(
+                    SYMMETRIC_PROJECTOR @ Cfull @ SYMMETRIC_PROJECTOR
+                )
+                diagnostics["exact_stress_from"] = "pseudo-inverse of the stiffness tensor"
+        else:
+            D = {
+                "exact_stress": np.linalg.pinv(
+                    SYMMETRIC_PROJECTOR @ Cfull @ SYMMETRIC_PROJECTOR, hermitian=True, rcond=1e-10
+                )
+            }
+            diagnostics["exact_stress_from"] = "pseudo-inverse of the stiffness tensor (duality)"
+            reason = (
+                "kt = 0 on some contacts: the contact compliance 1/kt is infinite, so no "
+                "equilibrated force field has finite complementary energy (eq. 8)"
+                if self.dual is None
+                else "k_omega = 0: a contact couple has infinite compliance 1/k_omega, so an "
+                "admissible field needs forces alone in moment balance, which uniform force "
+                "potentials do not give; any k_omega > 0 has both lower bounds"
+            )
+            refused = {"local_lower": reason, "uniform_stress": reason}
+        t2 = time.perf_counter()
+        moduli = _estimates(C, D)
+        # the exact solves lose about cond digits of round-off: compliances span 1/kn to
+        # 1/kt, couples 1/k_omega against them
+        unit = float(np.mean(net.kn)) * float(np.mean(pruned.r)) ** 2
+        cond = float(np.max(net.kn) / np.min(net.kt)) if self.rigid_tangent else 1.0
+        if 0 < k_omega < math.inf:
+            cond *= max(k_omega / unit, unit / k_omega, 1.0)
+        tolerance = CHAIN_RTOL + 64 * np.finfo(float).eps * cond
+        worst = max(m.chain_violation() for m in moduli.values())
+        if worst > tolerance:
+            bad = max(moduli.values(), key=lambda m: m.chain_violation())
+            raise BoundChainError(
+                f"the bound chain with rotation fails for {bad.loading} by {worst:.3g} "
+                f"(relative) at k_omega = {k_omega}: {bad.as_dict()}"
+            )
+        diagnostics.update(
+            {
+                "k_omega": k_omega if math.isfinite(k_omega) else "inf",
+                "k_omega_scaled": k_omega / unit if math.isfinite(k_omega) else "inf",
+                "R_avg": float(np.mean(pruned.r)),
+                "contact_point": "x_p + a l, a = R_p / (R_p + R_q)",
+                "degree_one_particles": int((pruned.degree == 1).sum()),
+                "zero_modes": exact.zero_modes,
+                "rotating": {
+                    "solver": exact.method,
+                    "residual": exact.residual,
+                    "n_unknowns": int(
+                        net.n_dofs if math.isfinite(k_omega) else 2 * net.n_particles + 1
+                    ),
+                    "energy_vs_stress_tensor": float(
+                        np.abs(C_exact - stress).max() / max(np.abs(stress).max(), 1e-300)
+                    ),
+                },
+                "local_upper_field": local_field,
+                "local_ritz": {name: strain_modulus(C_ritz, e) for name, e in LOADINGS.items()},
+                "bound_chain": {
+                    "holds": True,
+                    "max_violation": worst,
+                    "tolerance": float(tolerance),
+                },
+                "seconds": {
+                    "setup": self.setup_seconds,
+                    "factor": exact.factor_seconds,
+                    "solve": exact.solve_seconds,
+                    "particles": t1 - t0,
+                    "polygons": t2 - t1,
+                    "total": time.perf_counter() - t0,
+                },
+                **upper_diag,
+            }
+        )
+        if exact.non_rotating is not None:
+            C0, _ = _tensor(net, k_omega, exact.non_rotating)
+            diagnostics["non_rotating_exact_strain"] = {
+                name: strain_modulus(C0, e) for name, e in LOADINGS.items()
+            }
+        trial = {k: C[k] for k in ("uniform_strain", "local_upper")}
+        trial.update({k: D[k] for k in ("local_lower", "uniform_stress") if k in D})
+        return Analysis(
+            n_particles=pruned.n_particles,
+            n_contacts=pruned.n_contacts,
+            n_polygons=self.faces.n_polygons,
+            coordination_number=pruned.coordination_number,
+            solid_fraction=pruned.solid_fraction,
+            kn=_stiffness_summary(pruned.kn),
+            kt=_stiffness_summary(pruned.kt),
+            moduli=moduli,
+            stiffness_tensor=Cfull,
+            compliance_tensor=Dfull,
+            trial_tensors=trial,
+            removed=self.removal,
+            refused=refused,
+            diagnostics=diagnostics,
+        )
 
 
-def analyze_rotating(assembly, k_omega, kn=None, kt=None, solver="auto", check_planar=True):
-    """Exact moduli and upper bounds of an assembly of rotating particles (eq. 6).
+def analyze_rotating(
+    assembly, k_omega, kn=None, kt=None, solver="auto", check_planar=True, dual_exact=True
+):
+    """Exact moduli and the four bounds of an assembly of rotating particles (eq. 6).
 
     Parameters
     ----------
     assembly : Assembly
     k_omega : float
         Couple stiffness ``k_omega >= 0`` (eq. 6); ``np.inf`` gives the non-rotating network
-        with the one global rotation relaxed (DESIGN.md section 8).
+        with the one global rotation relaxed.
     kn, kt : float or (M,) array, optional
         Override the contact stiffnesses of the assembly.
     solver : str
         Sparse solver back end (:mod:`granbounds.solve`).
     check_planar : bool
         Run the crossing test when counting polygons.
+    dual_exact : bool
+        Solve the rotating polygon network exactly (``exact_stress`` and the duality
+        check); if False ``exact_stress`` is the pseudo-inverse of the stiffness tensor.
 
     Returns
     -------
     Analysis
-        Same JSON contract as :func:`granbounds.moduli.analyze`; ``exact_strain``,
-        ``local_upper`` and ``uniform_strain`` are given, the polygon-network estimates are
-        None with the reason in ``refused``.  ``diagnostics`` holds ``k_omega``, the counted
-        zero-energy modes and, at ``k_omega = inf``, the non-rotating exact moduli.
+        Same JSON contract as :func:`granbounds.moduli.analyze`: all six estimates for
+        ``k_omega > 0`` and ``kt > 0`` (the lower bounds from the rotating polygon network,
+        :mod:`granbounds.rotation_statics`), ``compliance_tensor`` from its exact solution
+        and ``diagnostics["duality_error"] = |Cfull Dfull - P_sym|`` (symmetric loadings).
+        At ``k_omega = 0`` or with ``kt = 0`` the two lower bounds are refused (reason in
+        ``refused``) and ``exact_stress`` comes from the stiffness tensor.
 
     Raises
     ------
@@ -649,25 +823,22 @@ def analyze_rotating(assembly, k_omega, kn=None, kt=None, solver="auto", check_p
     FloppyNetworkError, TopologyError, BoundChainError
     """
     k_omega = _check_k_omega(k_omega)
-    pruned, removal, faces = _prepare(assembly, kn, kt, check_planar)
-    net = RotatingNetwork.from_assembly(pruned)
-    return _analyze_network(pruned, removal, faces.n_polygons, net, k_omega, solver)
+    return _Problem(assembly, kn, kt, check_planar, solver).analyze(k_omega, dual_exact)
 
 
 def sweep_k_omega(assembly, k_omegas, kn=None, kt=None, solver="auto", check_planar=True):
     """:func:`analyze_rotating` at several couple stiffnesses, sharing the geometry.
 
-    The operator is refactored for every ``k_omega`` (Fig. 3 of the paper).
+    Both networks, their right-hand sides and the uniform moment potentials are built once;
+    the operators are refactored for every ``k_omega`` (Fig. 3 of the paper).
 
     Returns
     -------
     list of Analysis
     """
     ks = [_check_k_omega(k) for k in k_omegas]
-    pruned, removal, faces = _prepare(assembly, kn, kt, check_planar)
-    net = RotatingNetwork.from_assembly(pruned)
-    b = net.rhs(UNIT_LOADINGS)
-    return [_analyze_network(pruned, removal, faces.n_polygons, net, k, solver, b=b) for k in ks]
+    problem = _Problem(assembly, kn, kt, check_planar, solver)
+    return [problem.analyze(k) for k in ks]
 
 
 def couple_stiffness_scale(assembly):
