@@ -71,6 +71,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from .cell import rot90
 from .errors import BoundChainError, FloppyNetworkError, GranboundsError, SolverError
 from .faces import polygons
 from .moduli import (
@@ -84,8 +85,7 @@ from .moduli import (
     strain_modulus,
     stress_modulus,
 )
-from .cell import rot90
-from .network import UNIT_LOADINGS, contact_matrices
+from .network import UNIT_LOADINGS, _apply_blocks, contact_matrices
 from .solve import Factor, count_zero_modes
 
 #: Relative size of the regularisation of the rotation unknowns at zero-energy modes.
@@ -118,41 +118,64 @@ def contact_fraction(assembly):
     return assembly.r[p] / (assembly.r[p] + assembly.r[q])
 
 
-def _block_matrix(n, tail, head, elements):
-    """CSR of ``sum_c`` (6x6) ``elements[c]`` on the unknowns ``[x_tail; x_head]``, 3 per node.
+@dataclass(frozen=True, eq=False)
+class _BlockPattern:
+    """Sparsity of a node-block operator: 3x3 blocks at (tail, head), (head, tail), (i, i).
 
-    Off-diagonal 3x3 blocks go to (tail, head) and (head, tail), diagonal blocks are summed
-    per node first (a bond to its own image adds all four blocks to its node), so the
-    triplets number 18 an edge and 9 a node rather than 36 an edge.
+    ``slot[j]`` is the block of ``data`` that entry ``j`` of ``[off (tail, head); off (head,
+    tail); diagonal]`` adds to (two bonds between the same two nodes share a block).
     """
-    loop = tail == head
-    diag = np.zeros((n, 3, 3))
-    for a in range(3):
-        for b in range(3):
-            diag[:, a, b] = np.bincount(tail, elements[:, a, b], n) + np.bincount(
-                head, elements[:, 3 + a, 3 + b], n
-            )
-            if loop.any():
-                both = elements[loop, a, 3 + b] + elements[loop, 3 + a, b]
-                diag[:, a, b] += np.bincount(tail[loop], both, n)
-    t, h, E = tail[~loop], head[~loop], elements[~loop]
-    k = np.arange(3)
-    rows = np.concatenate(
-        [
-            np.broadcast_to((3 * t[:, None] + k)[:, :, None], (len(t), 3, 3)).ravel(),
-            np.broadcast_to((3 * h[:, None] + k)[:, :, None], (len(t), 3, 3)).ravel(),
-            np.broadcast_to((3 * np.arange(n)[:, None] + k)[:, :, None], (n, 3, 3)).ravel(),
-        ]
-    )
-    cols = np.concatenate(
-        [
-            np.broadcast_to((3 * h[:, None] + k)[:, None, :], (len(t), 3, 3)).ravel(),
-            np.broadcast_to((3 * t[:, None] + k)[:, None, :], (len(t), 3, 3)).ravel(),
-            np.broadcast_to((3 * np.arange(n)[:, None] + k)[:, None, :], (n, 3, 3)).ravel(),
-        ]
-    )
-    vals = np.concatenate([E[:, :3, 3:].ravel(), E[:, 3:, :3].ravel(), diag.ravel()])
-    return sp.csr_matrix((vals, (rows, cols)), shape=(3 * n, 3 * n))
+
+    n_nodes: int
+    order: np.ndarray  # entries sorted by (row, column)
+    starts: np.ndarray  # first sorted entry of every block
+    indices: np.ndarray  # block column of every block
+    indptr: np.ndarray
+    diagonal: np.ndarray  # block of every node's diagonal
+
+    @classmethod
+    def of(cls, n, tail, head):
+        t, h = tail.astype(np.int64), head.astype(np.int64)
+        loop = t == h
+        t, h = t[~loop], h[~loop]
+        key = np.concatenate([t * n + h, h * n + t, np.arange(n, dtype=np.int64) * (n + 1)])
+        order = np.argsort(key, kind="stable")
+        key = key[order]
+        first = np.r_[True, key[1:] != key[:-1]]
+        row, col = np.divmod(key[first], n)
+        indptr = np.r_[0, np.cumsum(np.bincount(row, minlength=n))]
+        return cls(
+            n_nodes=n,
+            order=order,
+            starts=np.flatnonzero(first),
+            indices=col.astype(np.int32 if n < 2**31 else np.int64),
+            indptr=indptr,
+            diagonal=np.flatnonzero(row == col),
+        )
+
+    def data(self, tail, head, elements):
+        """(n_blocks, 3, 3) block values of ``sum_c`` (6x6) ``elements[c]`` on
+        ``[x_tail; x_head]`` (a bond to its own image adds all four blocks to its node)."""
+        n = self.n_nodes
+        loop = tail == head
+        diag = np.zeros((n, 3, 3))
+        for a in range(3):
+            for b in range(3):
+                d = np.bincount(tail, elements[:, a, b], n) + np.bincount(
+                    head, elements[:, 3 + a, 3 + b], n
+                )
+                if loop.any():
+                    both = elements[loop, a, 3 + b] + elements[loop, 3 + a, b]
+                    d += np.bincount(tail[loop], both, n)
+                diag[:, a, b] = d
+        off = elements[~loop]
+        entries = np.concatenate([off[:, :3, 3:], off[:, 3:, :3], diag])[self.order]
+        return np.add.reduceat(entries, self.starts, axis=0)
+
+    def matrix(self, data):
+        """CSR of block values ``data`` (n_blocks, 3, 3)."""
+        n = 3 * self.n_nodes
+        return sp.bsr_matrix((data, self.indices, self.indptr), shape=(n, n)).tocsr()
 
 
 @dataclass(frozen=True, eq=False)
@@ -259,44 +282,59 @@ class RotatingNetwork:
         return np.concatenate([3 * self.tail[:, None] + k, 3 * self.head[:, None] + k], axis=1)
 
     @cached_property
-    def _vector_elements(self):
-        """(M, 6, 6) ``G_v^T M G_v`` (vector rows of ``G``)."""
-        Gv = self.gradient[:, :2]
-        return np.matmul(Gv.transpose(0, 2, 1), np.matmul(self.matrices, Gv))
+    def _pattern(self):
+        return _BlockPattern.of(self.n_nodes, self.tail, self.head)
 
     @cached_property
-    def _scalar_elements(self):
-        """(M, 6, 6) ``g_s g_s^T`` (scalar row of ``G``)."""
+    def _vector_data(self):
+        """Blocks of ``sum_c G_v^T M_c G_v`` (vector rows of ``G``)."""
+        G, M = self.gradient, self.matrices
+        MG = M[:, :, 0, None] * G[:, None, 0, :] + M[:, :, 1, None] * G[:, None, 1, :]
+        Ke = G[:, 0, :, None] * MG[:, 0, None, :] + G[:, 1, :, None] * MG[:, 1, None, :]
+        return self._pattern.data(self.tail, self.head, Ke)
+
+    @cached_property
+    def _scalar_data(self):
+        """Blocks of ``sum_c g_s g_s^T`` (scalar row of ``G``)."""
         g = self.gradient[:, 2]
-        return g[:, :, None] * g[:, None, :]
+        return self._pattern.data(self.tail, self.head, g[:, :, None] * g[:, None, :])
+
+    def operator(self, weight, diagonal=None):
+        """CSR ``K = sum_c G^T diag(M_c, weight) G`` (3n square) for a finite ``weight``,
+        plus ``diagonal`` (3n,) if given (pins, regularisation)."""
+        data = self._vector_data if weight == 0 else self._vector_data + weight * self._scalar_data
+        if diagonal is not None:
+            data = data.copy()
+            idx = np.arange(3)
+            data[self._pattern.diagonal[:, None], idx, idx] += diagonal.reshape(-1, 3)
+        return self._pattern.matrix(data)
 
     @cached_property
     def force_operator(self):
-        """CSR ``sum_c G_v^T M_c G_v`` (3n square): the energy of the vector parts."""
-        return _block_matrix(self.n_nodes, self.tail, self.head, self._vector_elements)
+        """CSR ``sum_c G_v^T M_c G_v``: the energy of the vector parts."""
+        return self.operator(0.0)
 
     @cached_property
     def couple_operator(self):
         """CSR ``sum_c g_s g_s^T``: the energy of the scalar parts (times ``weight``)."""
-        return _block_matrix(self.n_nodes, self.tail, self.head, self._scalar_elements)
-
-    def operator(self, weight):
-        """``K = force_operator + weight couple_operator`` for a finite ``weight``."""
-        if weight == 0:
-            return self.force_operator
-        return (self.force_operator + weight * self.couple_operator).tocsr()
+        return self._pattern.matrix(self._scalar_data)
 
     def uniform_values(self, loadings):
         """(k, M, 3) ``(A v_c, s_c . A v_c)`` for loadings ``A`` (k, 2, 2)."""
-        av = np.einsum("kab,cb->kca", loadings, self.vectors)
-        s = np.einsum("kca,ca->kc", av, self.moment_vectors)
-        return np.concatenate([av, s[..., None]], axis=2)
+        v, s = self.vectors, self.moment_vectors
+        out = np.empty((len(loadings), len(v), 3))
+        for i in range(2):
+            out[..., i] = (
+                loadings[:, None, i, 0] * v[None, :, 0] + loadings[:, None, i, 1] * v[None, :, 1]
+            )
+        out[..., 2] = out[..., 0] * s[:, 0] + out[..., 1] * s[:, 1]
+        return out
 
     def scatter(self, per_edge):
         """(k, 3n) sum over edges of ``(k, M, 6)`` contributions to ``[x_tail; x_head]``."""
         k = len(per_edge)
         out = np.zeros((k, self.n_dofs))
-        idx = np.broadcast_to(self.dofs, per_edge.shape[1:]).ravel()
+        idx = self.dofs.ravel()
         for kk in range(k):
             out[kk] = np.bincount(idx, weights=per_edge[kk].ravel(), minlength=self.n_dofs)
         return out
@@ -304,22 +342,24 @@ class RotatingNetwork:
     def edge_duals(self, values, weight):
         """(k, M, 3) ``(M_c d[:2], weight d[2])``: forces and couples (particles), or relative
         displacements and rotation jumps (polygons)."""
-        v = np.einsum("cab,kcb->kca", self.matrices, values[..., :2])
-        w = 0.0 if not math.isfinite(weight) else weight
-        return np.concatenate([v, w * values[..., 2:]], axis=2)
+        out = np.empty_like(values)
+        out[..., :2] = _apply_blocks(self.matrices, values[..., :2])
+        out[..., 2] = (weight if math.isfinite(weight) else 0.0) * values[..., 2]
+        return out
 
     def rhs(self, loadings, weight=0.0):
         """(k, 3n) ``b = -sum_c G_c^T diag(M_c, weight) (A v_c, s_c . A v_c)``."""
         y = self.edge_duals(self.uniform_values(loadings), weight)
         gt = self.gradient.transpose(0, 2, 1)
-        return -self.scatter(np.matmul(gt[None], y[..., None])[..., 0])
+        per_edge = np.matmul(gt[None], y[..., None])[..., 0]
+        return -self.scatter(per_edge)
 
     def edge_values(self, x, loadings=None):
         """(k, M, 3) ``d_c`` of fields ``x`` (k, 3n), with the uniform part if loadings given."""
-        local = x[:, self.dofs]
+        local = x[:, self.dofs]  # (k, M, 6)
         d = np.matmul(self.gradient[None], local[..., None])[..., 0]
         if loadings is not None:
-            d = d + self.uniform_values(loadings)
+            d += self.uniform_values(loadings)
         return d
 
     def relative_displacements(self, x, loadings=None):
@@ -337,7 +377,7 @@ class RotatingNetwork:
         ``d`` are edge values (k, M, 3).  With ``weight = inf`` the fields must have zero
         scalar parts (equal rotations), and the scalar term is left out.
         """
-        f2 = np.einsum("cab,kcb->kca", self.matrices, d2[..., :2])
+        f2 = _apply_blocks(self.matrices, d2[..., :2])
         T = d1[..., :2].reshape(len(d1), -1) @ f2.reshape(len(f2), -1).T
         if weight > 0 and math.isfinite(weight):
             T = T + weight * (d1[..., 2] @ d2[..., 2].T)
@@ -352,7 +392,7 @@ class RotatingNetwork:
         """
         y = self.edge_duals(d, weight)
         t = y[..., :2] + y[..., 2:] * self.moment_vectors[None]
-        return np.einsum("kca,cb->kab", t, self.vectors).reshape(len(d), 4) / self.area
+        return (t.transpose(0, 2, 1) @ self.vectors).reshape(len(d), 4) / self.area
 
     def stress(self, d):
         """(k, 4) ``sigma = (1/A) sum_c f_c l_c^T`` of particle-network values ``d``."""
@@ -360,15 +400,10 @@ class RotatingNetwork:
 
     def diagonal_blocks(self, weight):
         """(n, 3, 3) per-node diagonal blocks of ``K`` (a bond to its own image included)."""
-        Ke = self._vector_elements
+        pos = self._pattern.diagonal
+        blocks = self._vector_data[pos]
         if weight > 0 and math.isfinite(weight):
-            Ke = Ke + weight * self._scalar_elements
-        loop = self.tail == self.head
-        blocks = np.zeros((self.n_nodes, 3, 3))
-        np.add.at(blocks, self.tail, Ke[:, :3, :3])
-        np.add.at(blocks, self.head, Ke[:, 3:, 3:])
-        if loop.any():
-            np.add.at(blocks, self.tail[loop], Ke[loop, :3, 3:] + Ke[loop, 3:, :3])
+            blocks = blocks + weight * self._scalar_data[pos]
         return blocks
 
 
@@ -435,9 +470,8 @@ def _solve_finite(net, k_omega, b, solver, count_modes=True):
     Pins and free spins are fixed by adding to the diagonal (the right-hand side is zero on
     those modes), so the operator keeps its 3x3 node blocks for the fill-reducing ordering.
     """
-    K = net.operator(k_omega)
     n = net.n_dofs
-    diag = K.diagonal()
+    diag = np.diagonal(net.diagonal_blocks(k_omega), axis1=1, axis2=2).ravel()
     scale = float(diag.max()) if n else 1.0
     is_rot = np.zeros(n, bool)
     is_rot[2::3] = True
@@ -446,7 +480,7 @@ def _solve_finite(net, k_omega, b, solver, count_modes=True):
     pin = np.zeros(n)
     pin[:2] = scale  # rigid translations
     pin[free_spin] = scale
-    Kk = (K + sp.diags(pin)).tocsr()
+    Kk = net.operator(k_omega, diagonal=pin)
     zero_modes = {"free_spins": int(free_spin.sum()), "rolling_and_gear": 0}
     # zero modes beyond the free spins exist only with free rotations or kt = 0
     singular = k_omega == 0 or bool((net.kt == 0).any())
@@ -454,8 +488,8 @@ def _solve_finite(net, k_omega, b, solver, count_modes=True):
     if singular:
         rot = is_rot & ~free_spin
         eps = REGULARISATION * float(np.median(diag[rot])) if rot.any() else 0.0
-        reg = sp.diags(np.where(rot, eps, 0.0))
-        factor = _factor((Kk + reg).tocsr(), solver, "rotating particle network")
+        reg = net.operator(k_omega, diagonal=pin + np.where(rot, eps, 0.0))
+        factor = _factor(reg, solver, "rotating particle network")
     else:
         factor = _factor(Kk, solver, "rotating particle network")
     t1 = time.perf_counter()
@@ -554,23 +588,43 @@ def _solve_infinite(net, b, solver):
     )
 
 
+class _Span:
+    """Energies of the fields ``base_i + sum_k a_ki dir_k`` from their edge values.
+
+    ``d_base`` (4, M, 3) are the edge values of the fields of the four unit loadings,
+    ``d_dirs`` (m, M, 3) those of the directions (no loading).  Every such field is
+    admissible; its 4x4 tensor is ``H_bb + a^T H_db + H_db^T a + a^T H_dd a``.
+    """
+
+    def __init__(self, net, weight, d_base, d_dirs):
+        self.H_dd = net.energy_form(d_dirs, d_dirs, weight)
+        self.H_db = net.energy_form(d_dirs, d_base, weight)
+        self.H_bb = net.energy_form(d_base, d_base, weight)
+
+    def tensor(self, coef):
+        """(4, 4) energy tensor of the fields with coefficients ``coef`` (m, 4)."""
+        T = self.H_bb + coef.T @ self.H_db + self.H_db.T @ coef + coef.T @ self.H_dd @ coef
+        return 0.5 * (T + T.T)
+
+    def ritz(self):
+        """(m, 4) coefficients of the least-energy fields (pseudo-inverse: directions of
+        round-off zero energy are dropped, their coefficient is arbitrary)."""
+        lam, V = np.linalg.eigh(self.H_dd)
+        scale = max(
+            float(np.abs(lam).max(initial=0.0)), float(np.abs(np.diag(self.H_bb)).max()), 1e-300
+        )
+        keep = lam > 1e-12 * scale
+        return -(V[:, keep] / lam[keep]) @ (V[:, keep].T @ self.H_db)
+
+
 def _ritz(net, weight, base, directions, loadings):
     """Best fields ``base_i + sum_k a_ki dir_k`` (energy minimised over ``a`` for each i).
 
     ``base`` (4, 3n) are fluctuation fields of the four ``loadings``, ``directions`` (m, 3n).
-    Returns the improved fields (4, 3n) and the coefficients (m, 4).  Any coefficients give
-    an admissible field; the pseudo-inverse only chooses good ones.
+    Returns the improved fields (4, 3n) and the coefficients (m, 4).
     """
-    d_b = net.edge_values(base, loadings)
-    d_d = net.edge_values(directions)
-    H_dd = net.energy_form(d_d, d_d, weight)
-    H_db = net.energy_form(d_d, d_b, weight)
-    H_bb = net.energy_form(d_b, d_b, weight)
-    # directions of (round-off) zero energy are dropped: their coefficient is arbitrary
-    lam, V = np.linalg.eigh(H_dd)
-    scale = max(float(np.abs(lam).max(initial=0.0)), float(np.abs(np.diag(H_bb)).max()), 1e-300)
-    keep = lam > 1e-12 * scale
-    coef = -(V[:, keep] / lam[keep]) @ (V[:, keep].T @ H_db)
+    span = _Span(net, weight, net.edge_values(base, loadings), net.edge_values(directions))
+    coef = span.ritz()
     return base + coef.T @ directions, coef
 
 
@@ -580,26 +634,40 @@ def _tensor(net, weight, x, loadings=UNIT_LOADINGS):
 
 
 def _upper_bounds(net, k_omega, b):
-    """Trial fields of the uniform-strain and local-adjustment bounds (module docstring)."""
+    """Trial tensors of the uniform-strain and local-adjustment bounds (module docstring).
+
+    Returns
+    -------
+    C : dict
+        ``uniform_strain``, ``local_adjusted`` and ``local_ritz`` -> (4, 4).
+    diagnostics : dict
+    """
     n = net.n_dofs
     common = np.zeros((1, n))
     common[0, 2::3] = 1.0
-    uniform, omega = _ritz(net, k_omega, np.zeros((4, n)), common, UNIT_LOADINGS)
+    d_load = net.uniform_values(UNIT_LOADINGS)
+    d_common = net.edge_values(common)
+    omega = _Span(net, k_omega, d_load, d_common).ritz()  # (1, 4) best common rotation
+    uniform = omega.T @ common
     # local adjustment: one block-Jacobi step from the uniform field, 3x3 per particle
     # (2x2 at k_omega = inf, where the rotations stay at the common value)
     K = net.force_operator if not math.isfinite(k_omega) else net.operator(k_omega)
     residual = b - uniform @ K.T
     blocks = net.diagonal_blocks(k_omega)
     if not math.isfinite(k_omega):
+        blocks = blocks.copy()
         blocks[:, 2, :] = blocks[:, :, 2] = 0.0
     step = _local_step(blocks, residual)
-    adjusted = uniform + step
-    local, coef = _ritz(net, k_omega, uniform, np.concatenate([common, step]), UNIT_LOADINGS)
-    return {
-        "uniform_strain": uniform,
-        "local_adjusted": adjusted,
-        "local_upper": local,  # the Ritz field
-    }, {"common_rotation": omega[0].tolist(), "ritz_coefficients": coef.tolist()}
+    # the span of the common rotation and the four steps holds all three fields
+    span = _Span(net, k_omega, d_load, np.concatenate([d_common, net.edge_values(step)]))
+    unif_coef = np.vstack([omega, np.zeros((4, 4))])
+    coef = span.ritz()
+    C = {
+        "uniform_strain": span.tensor(unif_coef),
+        "local_adjusted": span.tensor(unif_coef + np.vstack([np.zeros((1, 4)), np.eye(4)])),
+        "local_ritz": span.tensor(coef),
+    }
+    return C, {"common_rotation": omega[0].tolist(), "ritz_coefficients": coef.tolist()}
 
 
 def _local_step(blocks, residual):
@@ -658,11 +726,11 @@ class _Problem:
         else:
             exact = _solve_infinite(net, self.b, self.solver)
         C_exact, d_exact = _tensor(net, k_omega, exact.x)
-        fields, upper_diag = _upper_bounds(net, k_omega, self.b)
-        C_ritz = _tensor(net, k_omega, fields["local_upper"])[0]
+        Cu, upper_diag = _upper_bounds(net, k_omega, self.b)
+        C_ritz = Cu["local_ritz"]
         C = {
-            "uniform_strain": _tensor(net, k_omega, fields["uniform_strain"])[0],
-            "local_upper": _tensor(net, k_omega, fields["local_adjusted"])[0],
+            "uniform_strain": Cu["uniform_strain"],
+            "local_upper": Cu["local_adjusted"],
             "exact_strain": C_exact,
         }
         local_field = "adjusted"

@@ -209,9 +209,10 @@ def solve_exact(net, k_omega, b, solver="auto"):
     n = net.n_dofs
     t0 = time.perf_counter()
     if math.isfinite(k_omega):
-        K = net.operator(1.0 / k_omega)
-        scale = float(K.diagonal().max())
-        A = _pin(K, [2], scale)
+        weight = 1.0 / k_omega
+        pin = np.zeros(n)
+        pin[2] = float(np.diagonal(net.diagonal_blocks(weight), axis1=1, axis2=2).max())
+        A = net.operator(weight, diagonal=pin)
         keep = np.arange(n)
         block = 3
     else:
@@ -302,34 +303,32 @@ def lower_bounds(net, k_omega, rhs_parts, uniform, solver="auto", exact=True):
     b = rhs_parts[0] + weight * rhs_parts[1]
     loads = SYMMETRIC_LOADINGS
 
-    def tensor(x):
-        d = net.edge_values(x, loads)
-        return net.energy_form(d, d, weight), d
+    from .rotation import _Span
 
-    D = {"uniform_stress": tensor(uniform)[0]}
+    d_uniform = net.edge_values(uniform, loads)
     K = net.operator(weight)
     step = local_step(net.diagonal_blocks(weight), b - uniform @ K.T)
-    D["local_lower"] = tensor(uniform + step)[0]
+    span = _Span(net, weight, d_uniform, net.edge_values(step))
+    D = {"uniform_stress": span.tensor(np.zeros((4, 4))), "local_lower": span.tensor(np.eye(4))}
     field = "adjusted"
     if any(
         float(e @ D["local_lower"] @ e) > float(e @ D["uniform_stress"] @ e)
         for e in _MODULUS_LOADINGS
     ):
-        from .rotation import _ritz
-
-        D["local_lower"] = tensor(_ritz(net, weight, uniform, step, loads)[0])[0]
+        D["local_lower"] = span.tensor(span.ritz())
         field = "ritz"
     diagnostics = {"local_lower_field": field}
     Dfull = None
     if exact:
         x, info = solve_exact(net, k_omega, b, solver)
-        D["exact_stress"], d = tensor(x)
+        d = net.edge_values(x, loads)
+        D["exact_stress"] = net.energy_form(d, d, weight)
         strain = SYMMETRIC_PROJECTOR @ net.flux(d, weight).T  # column j: strain of sym(B_j)
         Dfull = 0.5 * (strain + strain.T)
         info["energy_vs_strain_tensor"] = float(
             np.abs(D["exact_stress"] - strain).max() / max(np.abs(strain).max(), 1e-300)
         )
-        forces, couples = forces_and_couples(net, x, loads)
+        forces, couples = d[..., :2], d[..., 2]
         info["max_couple_over_force_moment"] = float(
             np.abs(couples).max() / max(float(np.abs(forces).max()), 1e-300)
         )
