@@ -152,13 +152,13 @@ def test_chain_at_every_k_omega(network):
     results = sweep_k_omega(network, ks)
     previous = None
     for k, r in zip(ks, results, strict=True):
-        for name, m in r.moduli.items():
+        for m in r.moduli.values():
             values = [m.uniform_stress, m.local_lower, m.exact_stress, m.exact_strain]
             values += [m.local_upper, m.uniform_strain]
             if k == 0:
                 assert m.uniform_stress is None and m.local_lower is None
                 values = values[2:]
-            assert all(lo <= hi * (1 + 1e-9) for lo, hi in zip(values[:-1], values[1:]))
+            assert all(lo <= hi * (1 + 1e-9) for lo, hi in zip(values[:-1], values[1:], strict=True))
         if previous is not None and k > 0:
             # more couple stiffness, stiffer: every lower bound grows with k_omega too
             for name in ("K", "G"):
@@ -254,7 +254,7 @@ def test_checkerboard_lattice_closed_form(k_omega):
     eDe = float(net.energy_form(d, d, 1.0 / k_omega)[0, 0])  # 2 w* per unit area
     assert eDe == pytest.approx(2 / kt + 2 * (0.5 - a) ** 2 * L**2 / k_omega, rel=1e-12)
     kappa0 = np.abs(d[0, :, 2])
-    np.testing.assert_allclose(kappa0, (0.5 - a) * L**2, rtol=1e-12)
+    np.testing.assert_allclose(kappa0, abs(0.5 - a) * L**2, rtol=1e-12)
     best = uniform_moment_potentials(net, sigma)
     assert np.abs(net.edge_values(best, sigma)[0, :, 2]).max() < 1e-12
 
