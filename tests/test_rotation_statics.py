@@ -158,7 +158,9 @@ def test_chain_at_every_k_omega(network):
             if k == 0:
                 assert m.uniform_stress is None and m.local_lower is None
                 values = values[2:]
-            assert all(lo <= hi * (1 + 1e-9) for lo, hi in zip(values[:-1], values[1:], strict=True))
+            assert all(
+                lo <= hi * (1 + 1e-9) for lo, hi in zip(values[:-1], values[1:], strict=True)
+            )
         if previous is not None and k > 0:
             # more couple stiffness, stiffer: every lower bound grows with k_omega too
             for name in ("K", "G"):
