@@ -269,3 +269,41 @@ def test_touching_disks_unchanged_gapped_moved():
     res = analyze_rotating(pair, 0.3)
     L = 0.5 * math.hypot(2.0, 1.0)
     assert res.moduli["K"].exact_strain == pytest.approx(L**2 / 2.0, rel=1e-12)
+
+
+# --- certified bounds with rotation -----------------------------------------------------------
+@pytest.mark.parametrize("k_omega", [0.05, 2.0])
+def test_certified_bounds_bracket_the_exact_rotating_moduli(network, k_omega):
+    from granbounds.bounds import certified_bounds_rotating
+
+    res = analyze_rotating(network, k_omega)
+    cert = certified_bounds_rotating(network, k_omega, gap=1e-4)
+    assert cert.converged
+    assert cert.diagnostics["energy_recurrence_error"] < 1e-10
+    for name in ("K", "G_pure", "G_simple", "G"):
+        m, ex = cert.moduli[name], res.moduli[name]
+        assert m["certified_lower"] <= ex.exact_strain * (1 + 1e-10)
+        assert ex.exact_strain <= m["certified_upper"] * (1 + 1e-10)
+        assert m["certified_stress_lower"] <= ex.exact_stress * (1 + 1e-10)
+        assert ex.exact_stress <= m["certified_stress_upper"] * (1 + 1e-10)
+        assert m["gap"] <= 1e-4
+        # CG starts at the local adjustment about the uniform stress: analyze's local_lower
+        assert m["local_lower_k1"] == pytest.approx(ex.local_lower, rel=1e-10)
+    # every iterate is admissible: the bounds improve monotonically
+    lower = [h["K"]["lower"] for h in cert.history]
+    upper = [h["K"]["upper"] for h in cert.history]
+    assert all(b >= a * (1 - 1e-12) for a, b in zip(lower[:-1], lower[1:], strict=True))
+    assert all(b <= a * (1 + 1e-12) for a, b in zip(upper[:-1], upper[1:], strict=True))
+
+
+def test_cli_gap_with_k_omega(tmp_path, network, capsys):
+    from granbounds.cli import main
+
+    path = tmp_path / "net.npz"
+    network.save(path)
+    assert main(["analyze", str(path), "--k-omega", "0.5", "--gap", "1e-3"]) == 0
+    out = capsys.readouterr().out
+    assert "certified gap" in out and "refused" not in out and "duality" in out
+    assert main(["analyze", str(path), "--k-omega", "0", "--gap", "1e-3"]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--gap" in err

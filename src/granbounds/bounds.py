@@ -416,6 +416,9 @@ class _BlockCG:
 
     def _preconditioned(self, R):
         Z = self.precondition(R)
+        project = getattr(self.op, "project_null", None)
+        if project is not None:  # networks with 3 unknowns a node know their null space
+            return project(Z)
         # remove the rigid translations (null space of K): they carry no energy
         n = self.op.n_nodes
         Zn = Z.reshape(n, 2, -1)
@@ -854,5 +857,248 @@ def certified_bounds(
         ),
         gap_target=float(gap),
         rings=rings,
+        diagnostics=diagnostics,
+    )
+
+
+# ------------------------------------------------------------- rotating particles
+
+
+@dataclass(frozen=True, eq=False)
+class RotatingBlockOperator:
+    """``K`` of a :class:`~granbounds.rotation.RotatingNetwork` (3 unknowns a node) for
+    :class:`_BlockCG`: the product, the 3x3 block-Jacobi step (the local adjustment with
+    rotation) and the projection off the null space (translations of the particle network,
+    a constant moment potential of the polygon network)."""
+
+    n_nodes: int
+    K: sp.csr_matrix
+    jacobi: np.ndarray  # (n, 3, 3) pseudo-inverses of the diagonal blocks
+    null_components: tuple  # which of the 3 unknowns have a constant null mode
+
+    def apply(self, X):
+        return self.K @ X
+
+    def local_adjustment(self, R):
+        k = R.shape[1]
+        r = R.reshape(self.n_nodes, 3, k)
+        return np.einsum("nab,nbk->nak", self.jacobi, r).reshape(-1, k)
+
+    def project_null(self, Z):
+        Zn = Z.reshape(self.n_nodes, 3, -1)
+        for c in self.null_components:
+            Zn[:, c] -= Zn[:, c].mean(axis=0, keepdims=True)
+        return Z
+
+
+def _rotating_side(net, weight, loadings, null_components, start):
+    """Block CG state on one rotating network, started from ``start`` (4, 3n)."""
+    from .rotation_statics import invert_blocks
+
+    op = RotatingBlockOperator(
+        n_nodes=net.n_nodes,
+        K=net.operator(weight),
+        jacobi=invert_blocks(net.diagonal_blocks(weight)),
+        null_components=null_components,
+    )
+    B = np.ascontiguousarray(net.rhs(loadings, weight).T)
+    d0 = net.uniform_values(loadings)
+    T0 = net.area * net.energy_form(d0, d0, weight)
+    T0 = 0.5 * (T0 + T0.T)
+    X0 = np.ascontiguousarray(start.T)
+    KX0 = op.apply(X0)
+    local = _tensor(T0, B, X0, B - KX0, net.area)
+    scaled = optimal_scaling(T0, B, X0, KX0)
+    return _BlockCG(op, B, X0.copy(), T0, net.area, op.local_adjustment), local, scaled
+
+
+def _sym_inverse(T):
+    """Inverse on the symmetric 2x2 matrices of a 4x4 form (components 11, 12, 21, 22)."""
+    from .rotation_statics import SYMMETRIC_PROJECTOR as P
+
+    return np.linalg.pinv(P @ T @ P, hermitian=True, rcond=1e-12)
+
+
+def certified_bounds_rotating(
+    assembly,
+    k_omega,
+    gap=1e-3,
+    kn=None,
+    kt=None,
+    max_iter=None,
+    callback=None,
+    converge_on=CONVERGE_ON,
+    check_planar=True,
+):
+    """Bounds on the moduli of rotating particles (eq. 6) certified to a relative gap.
+
+    Block preconditioned CG (block Jacobi with the 3x3 node blocks, i.e. the local
+    adjustment with rotation) on both rotating networks at once: the particle network
+    ``(u, omega)`` (upper bounds, eq. 7) and the polygon network of force and moment
+    potentials ``(phi, psi)`` (lower bounds, eq. 8 with couples,
+    :mod:`granbounds.rotation_statics`), started from the local adjustment fields.  Every
+    iterate is admissible, so every bound is rigorous; no factorisation.  The polygon side
+    carries only symmetric stresses, so its trial compliance is inverted on the symmetric
+    matrices (the strain side annihilates the antisymmetric one: a rigid rotation of the cell
+    costs nothing).  Same result object as :func:`certified_bounds` (no ring bounds).
+
+    Parameters
+    ----------
+    assembly : Assembly
+    k_omega : float
+        Couple stiffness, ``0 < k_omega < inf``.
+    gap, kn, kt, max_iter, callback, converge_on, check_planar
+        As for :func:`certified_bounds`.
+
+    Returns
+    -------
+    CertifiedBounds
+
+    Raises
+    ------
+    CertificationError
+        ``k_omega`` not in ``(0, inf)``, ``kt = 0`` on some contact, or a bad parameter.
+    """
+    from .rotation import RotatingNetwork, _check_k_omega
+    from .rotation_statics import (
+        SYMMETRIC_LOADINGS,
+        local_step,
+        rotating_polygon_network,
+        uniform_moment_potentials,
+    )
+
+    t_start = time.perf_counter()
+    k_omega = _check_k_omega(k_omega)
+    if not 0 < k_omega < np.inf:
+        raise CertificationError(
+            f"certified bounds with rotation need 0 < k_omega < inf, got {k_omega} (at "
+            "k_omega = 0 no couple-carrying field has finite complementary energy; for "
+            "k_omega = inf use the non-rotating certified bounds)"
+        )
+    if not gap > 0:
+        raise CertificationError(f"gap must be > 0, got {gap!r}")
+    unknown = [c for c in converge_on if c not in ("K", "G", *LOADINGS)]
+    if unknown:
+        raise CertificationError(f"unknown loading(s) in converge_on: {unknown}")
+    if kn is not None or kt is not None:
+        assembly = assembly.with_stiffness(kn=kn, kt=kt)
+    pruned, removal = assembly.without_rattlers()
+    kn_c, kt_c = pruned.contact_stiffness()
+    if not (kt_c > 0).all():
+        bad = int(np.argmax(~(kt_c > 0)))
+        raise CertificationError(
+            f"kt = {kt_c[bad]} on contact {bad} (of the pruned assembly): the contact compliance "
+            "1/kt is infinite, so there is no lower bound (eq. 8); certified bounds need kt > 0"
+        )
+    faces = polygons(pruned, check_planar=check_planar)
+    times = {"topology": time.perf_counter() - t_start}
+    t = time.perf_counter()
+    primal = RotatingNetwork.from_assembly(pruned)
+    dual = rotating_polygon_network(pruned, faces)
+    n = primal.n_dofs
+    # start the particle side from the paper's local adjustment with rotation (u = 0,
+    # omega = 0 neighbours), the polygon side from the local adjustment about the uniform
+    # stress with the best moment potentials
+    b_up = primal.rhs(UNIT_LOADINGS, k_omega)
+    start_up = local_step(primal.diagonal_blocks(k_omega), b_up)
+    del b_up
+    w = 1.0 / k_omega
+    uniform = uniform_moment_potentials(dual, SYMMETRIC_LOADINGS)
+    b_lo = dual.rhs(SYMMETRIC_LOADINGS, w)
+    start_lo = uniform + local_step(dual.diagonal_blocks(w), b_lo - uniform @ dual.operator(w).T)
+    del b_lo
+    cg_up, local_up, scaled_up = _rotating_side(primal, k_omega, UNIT_LOADINGS, (0, 1), start_up)
+    cg_lo, local_lo, scaled_lo = _rotating_side(dual, w, SYMMETRIC_LOADINGS, (2,), start_lo)
+    times["assembly"] = time.perf_counter() - t
+
+    def record(C, D):
+        up = _with_G(_strain_moduli(C))
+        lo = _with_G(_strain_moduli(_sym_inverse(D)))
+        return {
+            name: {"upper": up[name], "lower": lo[name], "gap": _rel_gap(up[name], lo[name])}
+            for name in up
+        }
+
+    def done(rec):
+        return all(rec[name]["gap"] <= gap for name in converge_on)
+
+    if max_iter is None:
+        max_iter = int(20 * np.sqrt(pruned.n_particles)) + 200
+    history = [record(cg_up.tensor(), cg_lo.tensor())]
+    iterations = 0
+    converged = done(history[-1])
+    stop = callback is not None and bool(callback(0, history[-1]))
+    t = time.perf_counter()
+    while not (converged or stop) and iterations < max_iter:
+        if cg_up.exhausted and cg_lo.exhausted:
+            break
+        cg_up.step()
+        cg_lo.step()
+        iterations += 1
+        rec = record(cg_up.tensor(), cg_lo.tensor())
+        history.append(rec)
+        converged = done(rec)
+        stop = callback is not None and bool(callback(iterations, rec))
+    times["cg"] = time.perf_counter() - t
+    exhausted = {"upper": cg_up.exhausted, "lower": cg_lo.exhausted}
+    for cg in (cg_up, cg_lo):
+        cg.release()
+    # final fields: direct evaluation, contact by contact
+    d = primal.edge_values(np.ascontiguousarray(cg_up.X.T), UNIT_LOADINGS)
+    C_trial = primal.energy_form(d, d, k_omega)
+    d = dual.edge_values(np.ascontiguousarray(cg_lo.X.T), SYMMETRIC_LOADINGS)
+    D_trial = dual.energy_form(d, d, w)
+    del d
+    C_trial, D_trial = 0.5 * (C_trial + C_trial.T), 0.5 * (D_trial + D_trial.T)
+    recurrence_error = max(
+        float(np.abs(C_trial - cg_up.tensor()).max() / np.abs(C_trial).max()),
+        float(np.abs(D_trial - cg_lo.tensor()).max() / np.abs(D_trial).max()),
+    )
+    final = record(C_trial, D_trial)
+    converged = done(final)
+    stress_lo = _with_G(_stress_moduli(D_trial))
+    stress_up = _with_G(_stress_moduli(_sym_inverse(C_trial)))
+    moduli = {}
+    up1, lo1 = _with_G(_strain_moduli(local_up)), _with_G(_stress_moduli(local_lo))
+    area = pruned.area
+    up_s = _with_G({m: v[0] / (4.0 * area) for m, v in scaled_up.items()})
+    lo_s = _with_G({m: area / v[0] for m, v in scaled_lo.items()})
+    for name in ("K", "G_pure", "G_simple", "G"):
+        moduli[name] = {
+            "certified_lower": final[name]["lower"],
+            "certified_upper": final[name]["upper"],
+            "gap": final[name]["gap"],
+            "certified_stress_lower": stress_lo[name],
+            "certified_stress_upper": stress_up[name],
+            "local_upper_k1": up1[name],
+            "local_lower_k1": lo1[name],
+            "local_upper_scaled": up_s[name],
+            "local_lower_scaled": lo_s[name],
+        }
+    times["total"] = time.perf_counter() - t_start
+    diagnostics = {
+        "k_omega": k_omega,
+        "n_particles": pruned.n_particles,
+        "n_contacts": pruned.n_contacts,
+        "n_polygons": faces.n_polygons,
+        "n_unknowns": {"upper": n, "lower": dual.n_dofs},
+        "removed": removal.to_dict(),
+        "precondition": "local",
+        "converge_on": list(converge_on),
+        "energy_recurrence_error": recurrence_error,
+        "exhausted": exhausted,
+        "seconds": times,
+    }
+    return CertifiedBounds(
+        moduli=moduli,
+        history=history,
+        iterations=iterations,
+        converged=converged,
+        seconds=times["total"],
+        tensor_bounds=TensorBounds(
+            C_lower=_sym_inverse(D_trial), C_upper=C_trial, D_trial=D_trial, C_trial=C_trial
+        ),
+        gap_target=float(gap),
+        rings=(),
         diagnostics=diagnostics,
     )

@@ -823,7 +823,7 @@ class _Problem:
                     "solve": exact.solve_seconds,
                     "particles": t1 - t0,
                     "polygons": t2 - t1,
-                    "total": time.perf_counter() - t0,
+                    "total": self.setup_seconds + time.perf_counter() - t0,
                 },
                 **upper_diag,
             }

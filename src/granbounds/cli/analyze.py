@@ -112,16 +112,29 @@ def run(args):
         raise CommandError(f"--k-omega must be >= 0 (or inf), got {args.k_omega}")
     if args.gap is not None and not 0 < args.gap < 1:
         raise CommandError(f"--gap must lie in (0, 1), got {args.gap}")
-    if args.k_omega is not None and args.gap is not None:
+    if args.k_omega is not None and args.gap is not None and not 0 < args.k_omega < float("inf"):
         raise CommandError(
-            "--gap cannot be combined with --k-omega: the polygon-network lower bounds are "
-            "not rigorous for rotating particles"
+            f"--gap with --k-omega needs 0 < KW < inf, got {args.k_omega} (k_omega = 0: no "
+            "finite lower bound; k_omega = inf: use --gap without --k-omega)"
         )
     certified = None
     if args.k_omega is not None:
         from ..rotation import analyze_rotating
 
-        result = analyze_rotating(assembly, args.k_omega, kn=kn, kt=kt, solver=args.solver)
+        result = analyze_rotating(
+            assembly,
+            args.k_omega,
+            kn=kn,
+            kt=kt,
+            solver=args.solver,
+            dual_exact=args.dual_exact is not False,
+        )
+        if args.gap is not None:
+            from ..bounds import certified_bounds_rotating
+
+            certified = certified_bounds_rotating(
+                assembly, args.k_omega, gap=args.gap, kn=kn, kt=kt
+            )
     else:
         result = analyze(assembly, kn=kn, kt=kt, solver=args.solver, dual_exact=args.dual_exact)
         if args.gap is not None:
@@ -148,7 +161,27 @@ def run(args):
     if args.json:
         atomic_write_text(args.json, text + "\n")
     print(format_table(result, args.file, certified=certified))
+    if args.k_omega is not None:
+        print(_rotating_lines(result))
     return 0
+
+
+def _rotating_lines(result):
+    """Solver and duality lines of a rotating analysis (both rotating networks)."""
+    d = result.diagnostics
+    rot = d["rotating"]
+    lines = [
+        f"  k_omega {d['k_omega']} (k_omega/(kn R_avg^2) = {d['k_omega_scaled']}), contact "
+        f"point {d['contact_point']}",
+        f"  rotating particle network: {rot['solver']}, residual {rot['residual']:.1e}",
+    ]
+    if "polygons" in d:
+        pol = d["polygons"]
+        lines.append(
+            f"  rotating polygon network: {pol['solver']}, residual {pol['residual']:.1e}, "
+            f"duality |C D - P_sym| {d['duality_error']:.1e}"
+        )
+    return "\n".join(lines)
 
 
 CERTIFIED_ROWS = (
