@@ -11,12 +11,12 @@ import os
 import numpy as np
 
 from ..assembly import Assembly, atomic_write_bytes, atomic_write_text
+from ..moduli import ESTIMATES
 from ..rotation import couple_stiffness_scale, sweep_k_omega
 from ..solve import METHODS
 from . import CommandError
 from .analyze import _file_has, resolve_stiffness
 
-ESTIMATES = ("exact_strain", "local_upper", "uniform_strain")
 MODULI = ("K", "G_pure", "G_simple", "G")
 
 
@@ -25,8 +25,9 @@ def add_parser(sub):
         "rotation",
         help="moduli of rotating particles against the couple stiffness (Fig. 3)",
         description="Sweep the couple stiffness k_omega/(kn R_avg^2) on a log scale and write "
-        "the exact moduli and the upper bounds of rotating particles (rotation.csv, "
-        "rotation.json, rotation.png), with the k_omega = 0 and non-rotating limits.",
+        "the exact moduli, the local-adjustment and the uniform bounds from both sides of "
+        "rotating particles (rotation.csv, rotation.json, rotation.png), with the k_omega = 0 "
+        "and non-rotating limits.",
     )
     p.add_argument("file", help="assembly file (.npz)")
     p.add_argument("--out", default=".", help="output directory (default: .)")
@@ -51,8 +52,12 @@ def add_parser(sub):
 def _row(k_scaled, k_omega, analysis):
     row = {"k_omega_scaled": k_scaled, "k_omega": k_omega}
     for name in MODULI:
+        m = analysis.moduli[name]
         for est in ESTIMATES:
-            row[f"{name}_{est}"] = getattr(analysis.moduli[name], est)
+            row[f"{name}_{est}"] = getattr(m, est)
+        # relative width of the two-sided local-adjustment bracket
+        row[f"{name}_bracket"] = (m.local_upper - m.local_lower) / m.exact_strain
+    row["duality_error"] = analysis.diagnostics["duality_error"]
     return row
 
 
@@ -80,6 +85,13 @@ def run(args):
         "free_rotation": {n: zero.moduli[n].exact_strain for n in MODULI},
         "infinite_couple_stiffness": {n: inf.moduli[n].exact_strain for n in MODULI},
         "non_rotating": non_rot,
+        "infinite_couple_stiffness_lower": {
+            n: {
+                e: getattr(inf.moduli[n], e)
+                for e in ("exact_stress", "local_lower", "uniform_stress")
+            }
+            for n in MODULI
+        },
     }
     doc = {
         "file": str(args.file),
@@ -92,6 +104,8 @@ def run(args):
         "table": table,
         "limits": limits,
         "zero_modes_at_k_omega_0": zero.diagnostics["zero_modes"],
+        "lower_bounds": "rotating polygon network: force and moment potentials (eq. 8 with "
+        "couples); uniform_stress with the best moment potentials",
         "refused": zero.refused,
     }
     atomic_write_text(os.path.join(args.out, "rotation.json"), json.dumps(doc, indent=2) + "\n")
@@ -112,20 +126,24 @@ def run(args):
         plt.close(ax.figure)
         atomic_write_bytes(os.path.join(args.out, "rotation.png"), png.getvalue())
     print(f"k_omega unit kn R_avg^2 = {unit:.6g}")
-    print(
-        f"{'k_omega/(kn R^2)':>18} {'K exact':>10} {'K local':>10} {'G exact':>10} {'G local':>10}"
-    )
-    print(
-        f"{'0':>18} {limits['free_rotation']['K']:>10.6f} {'':>10} "
-        f"{limits['free_rotation']['G']:>10.6f}"
-    )
-    for row in table:
+    cols = ("uniform_stress", "local_lower", "exact_stress", "exact_strain", "local_upper")
+    cols += ("uniform_strain",)
+    short = ("unif_lo", "local_lo", "ex_stress", "ex_strain", "local_up", "unif_up")
+    for name in ("K", "G"):
+        print(f"{name}: {'k_omega/(kn R^2)':>16} " + " ".join(f"{c:>9}" for c in short))
         print(
-            f"{row['k_omega_scaled']:>18.3g} {row['K_exact_strain']:>10.6f} "
-            f"{row['K_local_upper']:>10.6f} {row['G_exact_strain']:>10.6f} "
-            f"{row['G_local_upper']:>10.6f}"
+            f"   {'0':>16} {'-':>9} {'-':>9} {zero.moduli[name].exact_stress:>9.5f} "
+            f"{zero.moduli[name].exact_strain:>9.5f}"
         )
-    print(f"{'non-rotating':>18} {non_rot['K']:>10.6f} {'':>10} {non_rot['G']:>10.6f}")
+        for row in table:
+            vals = " ".join(f"{row[f'{name}_{c}']:>9.5f}" for c in cols)
+            print(f"   {row['k_omega_scaled']:>16.3g} {vals}")
+        vals = " ".join(f"{getattr(inf.moduli[name], c):>9.5f}" for c in cols)
+        print(f"   {'inf':>16} {vals}")
+    print(
+        f"non-rotating exact_strain: K {non_rot['K']:.6f}   G {non_rot['G']:.6f}; "
+        f"largest duality error {max(r['duality_error'] for r in table):.1e}"
+    )
     print(
         f"wrote {args.out}/rotation.csv, rotation.json"
         + ("" if args.no_plot else ", rotation.png")

@@ -1,4 +1,4 @@
-"""Fig. 3 of the paper: moduli against the couple stiffness k_omega."""
+"""Fig. 3 of the paper: moduli against the couple stiffness k_omega, bounded from both sides."""
 
 from __future__ import annotations
 
@@ -11,14 +11,14 @@ COLOURS = {"K": "tab:blue", "G": "tab:red"}
 
 
 def plot_rotation(table, limits, ax=None, moduli=("K", "G")):
-    """K and G (exact and upper bounds) against ``k_omega / (kn R_avg^2)``, log scale.
+    """K and G (exact, local-adjustment and uniform bounds from both sides) against
+    ``k_omega / (kn R_avg^2)``, log scale.
 
     Parameters
     ----------
     table : list of dict
-        Rows with ``k_omega_scaled`` and ``<modulus>_<estimate>`` columns
-        (``exact_strain``, ``local_upper``, ``uniform_strain``), as written by
-        ``granbounds rotation``.
+        Rows with ``k_omega_scaled`` and ``<modulus>_<estimate>`` columns (the six estimates
+        of :data:`granbounds.ESTIMATES`), as written by ``granbounds rotation``.
     limits : dict
         ``{"free_rotation": {"K": .., "G": ..}, "non_rotating": {"K": .., "G": ..}}``: the
         ``k_omega = 0`` and non-rotating values, drawn as horizontal lines.
@@ -29,32 +29,26 @@ def plot_rotation(table, limits, ax=None, moduli=("K", "G")):
     matplotlib Axes
     """
     if ax is None:
-        _, ax = plt.subplots(figsize=(6.0, 4.5))
+        _, ax = plt.subplots(figsize=(6.5, 4.8))
     k = [row["k_omega_scaled"] for row in table]
     for name in moduli:
         c = COLOURS.get(name, None)
-        ax.plot(
-            k, [row[f"{name}_exact_strain"] for row in table], "o-", color=c, label=f"{name} exact"
-        )
-        ax.plot(
-            k,
-            [row[f"{name}_local_upper"] for row in table],
-            "--",
-            color=c,
-            label=f"{name} local-adjustment upper bound",
-        )
-        ax.plot(
-            k,
-            [row[f"{name}_uniform_strain"] for row in table],
-            ":",
-            color=c,
-            label=f"{name} uniform-strain upper bound",
-        )
+
+        def col(est, name=name):
+            return [row[f"{name}_{est}"] for row in table]
+
+        ax.plot(k, col("exact_strain"), "o-", color=c, ms=3, label=f"{name} exact")
+        ax.fill_between(k, col("local_lower"), col("local_upper"), color=c, alpha=0.15, lw=0)
+        ax.plot(k, col("local_upper"), "--", color=c, label=f"{name} local-adjustment bounds")
+        ax.plot(k, col("local_lower"), "--", color=c)
+        ax.plot(k, col("uniform_strain"), ":", color=c, label=f"{name} uniform bounds")
+        ax.plot(k, col("uniform_stress"), ":", color=c)
         if name in limits.get("free_rotation", {}):
             ax.axhline(limits["free_rotation"][name], color=c, lw=0.8, ls="-.", alpha=0.7)
         if name in limits.get("non_rotating", {}):
             ax.axhline(limits["non_rotating"][name], color=c, lw=0.8, ls="-", alpha=0.7)
     ax.set_xscale("log")
+    ax.set_ylim(bottom=0)
     ax.set_xlabel(r"$k_\omega / (k_n R_{avg}^2)$")
     ax.set_ylabel("modulus / $k_n$")
     ax.set_title(
