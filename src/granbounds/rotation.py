@@ -909,6 +909,22 @@ def sweep_k_omega(assembly, k_omegas, kn=None, kt=None, solver="auto", check_pla
     return [problem.analyze(k) for k in ks]
 
 
+def fig3_row(k_scaled, k_omega, analysis):
+    """One row of the Fig. 3 table: every estimate of every modulus, the relative width of
+    the local bracket ``(local_upper - local_lower) / exact_strain`` and the duality error."""
+    row = {"k_omega_scaled": k_scaled, "k_omega": k_omega}
+    # the strain side first, as before the lower bounds existed (CSV column order)
+    order = ("exact_strain", "local_upper", "uniform_strain")
+    order += ("exact_stress", "local_lower", "uniform_stress")
+    for name, m in analysis.moduli.items():
+        for est in order:
+            row[f"{name}_{est}"] = getattr(m, est)
+        row[f"{name}_bracket"] = (m.local_upper - m.local_lower) / m.exact_strain
+        row[f"{name}_uniform_bracket"] = (m.uniform_strain - m.uniform_stress) / m.exact_strain
+    row["duality_error"] = analysis.diagnostics["duality_error"]
+    return row
+
+
 def couple_stiffness_scale(assembly):
     """``kn R_avg^2``: the unit of ``k_omega`` in Fig. 3 (mean kn, mean radius)."""
     pruned, _ = assembly.without_rattlers()

@@ -11,8 +11,7 @@ import os
 import numpy as np
 
 from ..assembly import Assembly, atomic_write_bytes, atomic_write_text
-from ..moduli import ESTIMATES
-from ..rotation import couple_stiffness_scale, sweep_k_omega
+from ..rotation import couple_stiffness_scale, fig3_row, sweep_k_omega
 from ..solve import METHODS
 from . import CommandError
 from .analyze import _file_has, resolve_stiffness
@@ -49,18 +48,6 @@ def add_parser(sub):
     p.set_defaults(run=run)
 
 
-def _row(k_scaled, k_omega, analysis):
-    row = {"k_omega_scaled": k_scaled, "k_omega": k_omega}
-    for name in MODULI:
-        m = analysis.moduli[name]
-        for est in ESTIMATES:
-            row[f"{name}_{est}"] = getattr(m, est)
-        # relative width of the two-sided local-adjustment bracket
-        row[f"{name}_bracket"] = (m.local_upper - m.local_lower) / m.exact_strain
-    row["duality_error"] = analysis.diagnostics["duality_error"]
-    return row
-
-
 def run(args):
     if args.points < 2:
         raise CommandError(f"--points must be >= 2, got {args.points}")
@@ -78,7 +65,9 @@ def run(args):
     ks = [0.0, *(unit * scaled), math.inf]
     results = sweep_k_omega(assembly, ks, solver=args.solver)
     zero, *middle, inf = results
-    table = [_row(float(s), float(k), r) for s, k, r in zip(scaled, ks[1:-1], middle, strict=True)]
+    table = [
+        fig3_row(float(s), float(k), r) for s, k, r in zip(scaled, ks[1:-1], middle, strict=True)
+    ]
     non_rot = inf.diagnostics["non_rotating_exact_strain"]
     non_rot = {**non_rot, "G": 0.5 * (non_rot["G_pure"] + non_rot["G_simple"])}
     limits = {
