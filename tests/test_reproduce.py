@@ -226,3 +226,24 @@ def test_study_figures_use_the_agg_backend():
     assert ys == [4.0, 4.5, 5.0, 5.5, 6.0]
     gap = study.relative_gaps(pts, "K")
     assert gap[4.0][1] == pytest.approx([0.2, 0.2])
+
+
+def test_report_has_fig3_with_both_sides(tiny):
+    """Fig. 3 (rotation): exact, both local and both uniform bounds against k_omega, with the
+    bracket widths; the chain holds in every row and the bracket narrows as k_omega grows."""
+    out, _, _ = tiny
+    text = (out / "report.md").read_text()
+    assert "## Fig. 3: rotating particles" in text
+    for name in ("fig3", "fig3_bracket"):
+        assert (out / "figures" / f"{name}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+        assert f"figures/{name}.png" in text
+    rot = json.loads((out / "results.json").read_text())["rotation"]
+    table = rot["table"]
+    assert len(table) == 5
+    for row in table:
+        for m in ("K", "G"):
+            chain = [row[f"{m}_{e}"] for e in ("uniform_stress", "local_lower", "exact_stress")]
+            chain += [row[f"{m}_{e}"] for e in ("exact_strain", "local_upper", "uniform_strain")]
+            assert all(a <= b * (1 + 1e-9) for a, b in zip(chain[:-1], chain[1:], strict=True))
+        assert row["duality_error"] < 1e-8
+    assert table[-1]["G_bracket"] < table[0]["G_bracket"]

@@ -480,6 +480,8 @@ def render_report(ctx):
         ]
         if "finite_size" in fig:
             L += [f"![finite size]({fig['finite_size']})", ""]
+    if ctx.get("rotation"):
+        L += rotation_section(ctx["rotation"], fig)
     L += [
         "## Files",
         "",
@@ -490,6 +492,92 @@ def render_report(ctx):
         "",
     ]
     return "\n".join(L)
+
+
+#: Fig. 3 of the paper is at Gamma = 4, lambda = 1.
+ROTATION_GAMMA = 4.0
+ROTATION_LAMBDA = 1.0
+
+
+def rotation_study(assembly, n_points, kmin=1e-4, kmax=1e4):
+    """Fig. 3 with both sides: every estimate at ``n_points`` values of
+    ``k_omega / (kn R_avg^2)`` from ``kmin`` to ``kmax`` (log scale), plus both limits.
+
+    Returns
+    -------
+    dict
+        ``table`` (rows of :func:`granbounds.rotation.fig3_row`), ``limits`` (exact moduli at
+        ``k_omega = 0``, ``inf`` and non-rotating), ``unit`` (``kn R_avg^2``), ``n_particles``.
+    """
+    from .rotation import couple_stiffness_scale, fig3_row, sweep_k_omega
+
+    unit = couple_stiffness_scale(assembly)
+    scaled = np.logspace(math.log10(kmin), math.log10(kmax), n_points)
+    ks = [0.0, *(unit * scaled), math.inf]
+    zero, *middle, inf = sweep_k_omega(assembly, ks)
+    non_rot = dict(inf.diagnostics["non_rotating_exact_strain"])
+    non_rot["G"] = 0.5 * (non_rot["G_pure"] + non_rot["G_simple"])
+    return {
+        "table": [
+            fig3_row(float(x), float(k), r)
+            for x, k, r in zip(scaled, ks[1:-1], middle, strict=True)
+        ],
+        "limits": {
+            "free_rotation": {n: m.exact_strain for n, m in zero.moduli.items()},
+            "infinite_couple_stiffness": {n: m.exact_strain for n, m in inf.moduli.items()},
+            "non_rotating": non_rot,
+        },
+        "unit": unit,
+        "n_particles": zero.n_particles,
+    }
+
+
+def rotation_section(rot, fig):
+    """Markdown lines of the Fig. 3 section (rotating particles, both sides)."""
+    L = [
+        f"## Fig. 3: rotating particles, Gamma = {rot['gamma']:g}, lambda = {rot['lambda']:g}",
+        "",
+        "Exact moduli, local-adjustment and uniform bounds from both sides against the couple "
+        "stiffness k_omega / (kn R_avg^2) (eq. 6; R_avg = mean radius, "
+        f"kn R_avg^2 = {rot['unit']:.4g}; {rot['n_particles']:,} particles). Lower bounds from "
+        "the rotating polygon network (force and moment potentials, eq. 8 with couples); "
+        "uniform_stress with the best moment potentials. Thin lines: k_omega = 0 (free "
+        "rotation) and non-rotating. Bracket = (upper - lower) / exact_strain.",
+        "",
+    ]
+    if "fig3" in fig:
+        L += [f"![fig3]({fig['fig3']})", ""]
+    if "fig3_bracket" in fig:
+        L += [f"![fig3 bracket]({fig['fig3_bracket']})", ""]
+    cols = ("uniform_stress", "local_lower", "exact_stress", "exact_strain", "local_upper")
+    cols += ("uniform_strain",)
+    for m in ("K", "G"):
+        rows = [
+            [f"{r['k_omega_scaled']:.3g}"]
+            + [f"{r[f'{m}_{c}']:.5f}" for c in cols]
+            + [f"{r[f'{m}_bracket']:.3f}", f"{r[f'{m}_uniform_bracket']:.3f}"]
+            for r in rot["table"]
+        ]
+        L += [
+            f"### {m}",
+            "",
+            _md_table(
+                ["k_omega/(kn R^2)", *cols, "local bracket", "uniform bracket"],
+                rows,
+            ),
+            "",
+        ]
+    lim = rot["limits"]
+    L += [
+        f"Limits (exact_strain): k_omega = 0: K {lim['free_rotation']['K']:.5f}, G "
+        f"{lim['free_rotation']['G']:.5f}; k_omega = inf: K "
+        f"{lim['infinite_couple_stiffness']['K']:.5f}, G "
+        f"{lim['infinite_couple_stiffness']['G']:.5f}; non-rotating: K "
+        f"{lim['non_rotating']['K']:.5f}, G {lim['non_rotating']['G']:.5f}. Largest duality "
+        f"error |C D - P_sym| {max(r['duality_error'] for r in rot['table']):.1e}.",
+        "",
+    ]
+    return L
 
 
 def write_report(path, ctx):
@@ -507,6 +595,7 @@ QUICK = {
     "lambdas": (0.05, 0.5, 1.0),
     "n": 2000,
     "finite_size": (1000, 2000),
+    "rotation_points": 5,
 }
 #: ``reproduce``: the paper's grid at N = 50,000, finite-size study up to N = 50,000.
 FULL = {
@@ -514,6 +603,7 @@ FULL = {
     "lambdas": None,  # granbounds.sweep.PAPER_LAMBDAS
     "n": 50_000,
     "finite_size": (5_000, 12_500, 25_000, 50_000),
+    "rotation_points": 9,
 }
 #: Fig. 6 is at Gamma = 5 in shear, Fig. 7 at Gamma = 5, lambda = 0.5 in compression.
 FIG_GAMMA = 5.0
@@ -535,6 +625,7 @@ def reproduce(
     progress=False,
     generator="auto",
     title=None,
+    rotation_points=9,
 ):
     """The whole study of sec. 6 into ``out``: sweep, figures, statistics and ``report.md``.
 
@@ -551,6 +642,9 @@ def reproduce(
     4. ``results.json`` (every point, ``L_u``, ``L_phi``, ``L_box``, ``R_avg``, the
        correlation, group-average and finite-size results and the findings) and
        ``report.md`` with :func:`findings`.
+    5. Fig. 3 (``figures/fig3``, ``fig3_bracket``): :func:`rotation_study` of the packing
+       at the grid's Gamma nearest 4 with lambda nearest 1, ``rotation_points`` couple
+       stiffnesses (0: skipped).
 
     Returns
     -------
@@ -657,6 +751,27 @@ def reproduce(
         pst.save_figure(ax.figure, figdir / "finite_size")
         figures["finite_size"] = "figures/finite_size.png"
 
+    if rotation_points and lams:
+        t = time.perf_counter()
+        g4 = _nearest(grid.gammas, ROTATION_GAMMA)
+        lam1 = _nearest(lams, ROTATION_LAMBDA)
+        rot_asm = Assembly.load(sw.packing_path(out, gen, grid.n, g4, grid.seed))
+        try:
+            rot = rotation_study(rot_asm.with_stiffness(kn=1.0, kt=lam1), rotation_points)
+            rot.update(gamma=g4, **{"lambda": lam1})
+            ctx_stats["rotation"] = rot
+            from .plot.rotation import plot_bracket, plot_rotation
+
+            ax = plot_rotation(rot["table"], rot["limits"])
+            pst.save_figure(ax.figure, figdir / "fig3")
+            figures["fig3"] = "figures/fig3.png"
+            ax = plot_bracket(rot["table"])
+            pst.save_figure(ax.figure, figdir / "fig3_bracket")
+            figures["fig3_bracket"] = "figures/fig3_bracket.png"
+        except GranboundsError as exc:
+            notes.append(f"Fig. 3 (rotation) failed: {exc}")
+        timings["rotation (Fig. 3)"] = time.perf_counter() - t
+
     corr_d = ctx_stats.get("correlation")
     rows = findings(points, corr_d, fs, grid.n)
     extra = {
@@ -670,6 +785,7 @@ def reproduce(
         if corr_d
         else None,
         "finite_size": fs,
+        "rotation": ctx_stats.get("rotation"),
     }
     for key in ("L_u", "L_phi", "L_box", "R_avg"):
         extra[key] = None if corr_d is None else corr_d.get(key)

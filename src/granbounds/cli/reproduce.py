@@ -75,6 +75,7 @@ def run(args):
         scheduler=args.scheduler,
         progress=not args.no_progress,
         generator=args.generator,
+        rotation_points=preset["rotation_points"],
     )
     n_yes = sum(r["agrees"] == "yes" for r in ctx["findings"])
     print(

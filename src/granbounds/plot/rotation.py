@@ -56,3 +56,43 @@ def plot_rotation(table, limits, ax=None, moduli=("K", "G")):
     )
     ax.legend(fontsize=7, loc="best")
     return ax
+
+
+def plot_bracket(table, ax=None, moduli=("K", "G")):
+    """Relative widths of the two-sided brackets against ``k_omega / (kn R_avg^2)``:
+    ``(local_upper - local_lower) / exact`` (solid) and the uniform one (dotted), log-log.
+
+    Parameters
+    ----------
+    table : list of dict
+        Rows with ``<modulus>_bracket`` and ``<modulus>_uniform_bracket`` columns
+        (:func:`granbounds.rotation.fig3_row`).
+    ax : matplotlib Axes, optional
+
+    Returns
+    -------
+    matplotlib Axes
+    """
+    if ax is None:
+        _, ax = plt.subplots(figsize=(5.5, 3.8))
+    k = [row["k_omega_scaled"] for row in table]
+    for name in moduli:
+        c = COLOURS.get(name, None)
+        ax.plot(
+            k,
+            [r[f"{name}_bracket"] for r in table],
+            "o-",
+            ms=3,
+            color=c,
+            label=f"{name} local adjustment",
+        )
+        ax.plot(
+            k, [r[f"{name}_uniform_bracket"] for r in table], ":", color=c, label=f"{name} uniform"
+        )
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel(r"$k_\omega / (k_n R_{avg}^2)$")
+    ax.set_ylabel("(upper - lower) / exact")
+    ax.set_title("Width of the two-sided bracket with rotation", fontsize=9)
+    ax.legend(fontsize=7, loc="best")
+    return ax
