@@ -1,39 +1,48 @@
-"""Rotating particles with contact couples (sec. 2.2 of the paper, Fig. 3; DESIGN.md section 8).
+"""Rotating particles with contact couples (sec. 2.2 of the paper, Fig. 3; docs/theory).
 
 Every particle carries three unknowns, its displacement fluctuation ``u_p`` and its rotation
-``omega_p``.  At contact ``c = (p, q)`` with normal ``n``, tangent ``t = rot90(n)`` and arms
-``r_pq = R_p n``, ``r_qp = -R_q n``, the relative displacement is (eq. 6, reading the paper's
-first ``omega^p`` as ``omega^q``)
+``omega_p``.  Both particles of contact ``c = (p, q)`` act on each other at one shared contact
+point ``x_c = x_p + a l_c``, ``a = R_p / (R_p + R_q)`` (arms ``r_pq = a l``, ``r_qp = -(1 - a)
+l``; for touching disks ``a l = R_p n``), and the relative displacement there is (eq. 6,
+reading the paper's first ``omega^p`` as ``omega^q``)
 
     delta_c = E l_c + u_q - u_p + omega_q rot90(r_qp) - omega_p rot90(r_pq)
-            = E l_c + u_q - u_p - (R_p omega_p + R_q omega_q) t_c
+            = E l_c + u_q - u_p - (a omega_p + (1 - a) omega_q) rot90(l_c)
 
-and the contact carries the force ``f_c = S_c delta_c`` and the couple
-``kappa_c = k_omega (omega_q - omega_p)`` (eq. 6), so that
+with the force ``f_c = S_c delta_c`` and the couple ``kappa_c = k_omega (omega_q - omega_p)``
+(eq. 6), so that
 
     W = 1/2 sum_c delta_c . S_c . delta_c + 1/2 sum_c k_omega (omega_q - omega_p)^2.
 
-The macroscopic displacement gradient ``E`` acts on the particle centres only; rotations are
-pure fluctuations (no macroscopic couple acts).  Its antisymmetric part ``theta J`` is then a
-rigid rotation: with ``omega_p = theta`` on every particle the relative displacement is
-``theta (|l_c| - R_p - R_q) t_c``, zero when the bonded disks touch, so for touching disks the
-stiffness tensor annihilates the antisymmetric loading ``(0, -1, 1, 0)`` at every ``k_omega``
-(for bonds across a gap, ``|l| != R_p + R_q``, a rigid rotation stretches the tangential
-springs and the antisymmetric response is small but not zero).
+A shared point makes every bond in moment balance by itself, which the statics of rotating
+particles (force and moment potentials on the polygons, :mod:`granbounds.rotation_statics`)
+need; arms ``R_p n`` and ``-R_q n`` would act at two points across a gap.  The macroscopic
+displacement gradient ``E`` acts on the particle centres only; rotations are pure
+fluctuations (no macroscopic couple acts).  Its antisymmetric part ``theta J`` is then a rigid
+rotation: with ``omega_p = theta`` everywhere ``delta_c = theta J l - theta J l = 0``, so the
+stiffness tensor annihilates the antisymmetric loading ``(0, -1, 1, 0)`` at every
+``k_omega``, gapped bonds included.
 
-Limits (DESIGN.md section 8):
+Both variational principles use one network form with three unknowns a node,
+:class:`RotatingNetwork`: the particle network here (upper bounds, eq. 7) and the polygon
+network of force and moment potentials (lower bounds, eq. 8 with couples).
+
+Limits:
 
 ``k_omega = inf``
     All rotations are equal to one global rotation ``Omega`` that no couple resists; the
     network is the non-rotating network of :mod:`granbounds.moduli` with that one unknown
-    relaxed (a Schur complement).  For touching disks this equals the non-rotating
-    stiffness tensor with its antisymmetric strain component relaxed.
+    relaxed (a Schur complement), i.e. the non-rotating stiffness tensor with its
+    antisymmetric strain component relaxed.  On the polygon side couples are free and the
+    lower bounds are the non-rotating ones (on symmetric stresses).
 ``k_omega = 0``
     Free rotations.  A particle with one contact rolls about it, a bipartite loop of disks
     turns as a gear train, and with ``kt = 0`` a particle's rotation enters no spring at all.
-    These zero-energy modes are counted and condensed out (free spins: dropped exactly;
+    These zero-energy modes are counted and condensed out (free spins: fixed exactly;
     the others: the rotation unknowns are regularised by a relative 1e-10 and the solution
-    refined against the unregularised operator, whose residual is reported).
+    refined against the unregularised operator, whose residual is reported).  The lower
+    bounds are refused (a couple has infinite compliance); ``exact_stress`` comes from the
+    stiffness tensor.
 
 Upper bounds (eq. 7, minimum potential energy): every field ``(u, omega)`` is compatible, so
 its energy bounds the stiffness from above.
@@ -47,17 +56,18 @@ its energy bounds the stiffness from above.
     ``(u_p, omega_p)`` with its neighbours held at the uniform field (one block-Jacobi step,
     the paper's eq. 21 with rotation; at ``k_omega = inf`` the 2x2 problem of eq. 21 with the
     rotations at the common value); the bound is the energy of the field with all particles
-    adjusted at once.  As ``k_omega -> inf`` it tends to ``analyze``'s ``local_upper``.
+    adjusted at once.  At ``k_omega = inf`` it is ``analyze``'s local adjustment of the
+    loading ``E - Omega J``.
 ``local_ritz`` (diagnostics)
-    A better rigorous bound: the best field in the span of the uniform field, the common
-    rotation and the four local corrections (one per unit loading), a Ritz step that contains
-    both the adjusted and the uniform field, so ``uniform_strain >= local_ritz >=
-    exact_strain`` is a theorem; it stays linear in the loading (a 4x4 tensor).  Should the
-    plain adjusted field ever exceed the uniform one, ``local_upper`` reports the Ritz field
-    instead and ``diagnostics["local_upper_field"]`` says so.
+    A better rigorous bound: the best field in the span of the common rotation and the four
+    local corrections (one per unit loading), a Ritz step that contains both the adjusted
+    and the uniform field, so ``uniform_strain >= local_ritz >= exact_strain`` is a theorem;
+    it stays linear in the loading (a 4x4 tensor).  Should the plain adjusted field ever
+    exceed the uniform one, ``local_upper`` reports the Ritz field instead and
+    ``diagnostics["local_upper_field"]`` says so.
 
-The polygon-network lower bounds (eq. 8) are refused: with rotations, equilibrated contact
-forces must also balance moments, which the force potentials of sec. 4.2 do not enforce.
+Lower bounds (``exact_stress``, ``local_lower``, ``uniform_stress``): see
+:mod:`granbounds.rotation_statics`.
 """
 
 from __future__ import annotations
@@ -90,11 +100,6 @@ from .solve import Factor, count_zero_modes
 
 #: Relative size of the regularisation of the rotation unknowns at zero-energy modes.
 REGULARISATION = 1e-10
-
-REFUSED_REASON = (
-    "not rigorous with particle rotation: the force potentials of the polygon network "
-    "(sec. 4.2) give forces in force balance but not in moment balance"
-)
 
 
 def _check_k_omega(k_omega):
