@@ -49,7 +49,7 @@ def main():
     ap.add_argument("--seed", type=int, default=3)
     ap.add_argument("--k-omega", type=float, default=1.0, help="couple stiffness, units of kn R^2")
     ap.add_argument("--source", choices=("random_network", "packing"), default="random_network")
-    ap.add_argument("--repeat", type=int, default=2)
+    ap.add_argument("--repeat", type=int, default=3)
     args = ap.parse_args()
 
     from granbounds import analyze, random_network
@@ -60,8 +60,13 @@ def main():
     analyze_rotating(warm, 1.0)
     assembly = make_assembly(args.n, args.gamma, args.seed, args.source)
     k_omega = args.k_omega * couple_stiffness_scale(assembly)
-    t_plain, plain = best_of(args.repeat, lambda: analyze(assembly, dual_exact=True))
-    t_rot, rot = best_of(args.repeat, lambda: analyze_rotating(assembly, k_omega))
+    # interleaved, best of each: a load that comes and goes hits both alike
+    t_plain = t_rot = float("inf")
+    for _ in range(args.repeat):
+        t, plain = best_of(1, lambda: analyze(assembly, dual_exact=True))
+        t_plain = min(t_plain, t)
+        t, rot = best_of(1, lambda: analyze_rotating(assembly, k_omega))
+        t_rot = min(t_rot, t)
     out = {
         "n_particles": rot.n_particles,
         "n_polygons": rot.n_polygons,
