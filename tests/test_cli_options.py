@@ -47,9 +47,21 @@ def test_k_omega_infinite_matches_non_rotating_closely(network_file, capsys):
         # only the one global rotation is relaxed (DESIGN.md section 8): never stiffer,
         # and close on an almost isotropic sample
         assert b <= a * (1 + 1e-12)
-        assert b > a * (1 - 1e-3)
-        assert rot["moduli"][name]["local_lower"] is None
-        assert "local_lower" in rot["refused"]
+        assert b > a * (1 - 3e-3)
+        # with the shared contact point the common rotation is exactly a rigid rotation:
+        # the relaxation is the Schur complement of the antisymmetric strain
+        C = np.array(fixed["stiffness_tensor"])
+        w = np.array([0.0, -1.0, 1.0, 0.0])
+        relaxed = C - np.outer(C @ w, C @ w) / (w @ C @ w)
+        parts = ("K",) if name == "K" else ("G_pure", "G_simple")
+        expect = np.mean([gb.LOADINGS[m] @ relaxed @ gb.LOADINGS[m] / 4 for m in parts])
+        assert b == pytest.approx(expect, rel=1e-10)
+        # the polygon side: couples are free at k_omega = inf, psi drops out, and the lower
+        # bounds are the non-rotating ones (symmetric stresses)
+        for est in ("exact_stress", "local_lower", "uniform_stress"):
+            expect = fixed["moduli"][name][est]
+            assert rot["moduli"][name][est] == pytest.approx(expect, rel=1e-10)
+    assert rot["refused"] == {}
 
 
 def test_free_rotation_is_softer(network_file, capsys):
@@ -64,7 +76,8 @@ def test_free_rotation_is_softer(network_file, capsys):
         (["--gap", "0"], "--gap"),
         (["--gap", "2"], "--gap"),
         (["--k-omega", "-1"], "--k-omega"),
-        (["--k-omega", "1", "--gap", "1e-3"], "cannot be combined"),
+        (["--k-omega", "0", "--gap", "1e-3"], "0 < KW < inf"),
+        (["--k-omega", "inf", "--gap", "1e-3"], "0 < KW < inf"),
     ],
 )
 def test_bad_options_one_line(network_file, capsys, argv, words):
