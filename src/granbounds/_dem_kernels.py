@@ -12,8 +12,11 @@ import numpy as np
 def contact_forces(u, w, El, p, q, n, t, kn, kt, Rp, Rq, kw, F, T, fc):
     """Forces ``F`` (N, 2), moments ``T`` (N,) and contact forces ``fc`` (M, 2).
 
-    ``delta_c = E l_c + u_q - u_p - (R_p w_p + R_q w_q) t_c`` (eq. 6), ``f_c = S_c delta_c``,
-    couple ``k_w (w_q - w_p)``.  ``kw < 0`` means non-rotating particles (``w`` unused).
+    ``delta_c = E l_c + u_q - u_p - (w_p Rp_c + w_q Rq_c)`` (eq. 6), ``f_c = S_c delta_c``,
+    couple ``k_w (w_q - w_p)``, with ``Rp_c = rot90(r_pq) = a rot90(l_c)`` and ``Rq_c =
+    -rot90(r_qp) = (1 - a) rot90(l_c)`` (M, 2) for the contact point ``x_p + a l`` shared by
+    both particles; the moments of ``f`` about the centres are ``Rp . f`` and ``Rq . f``.
+    ``kw < 0`` means non-rotating particles (``w`` unused).
     Returns ``sum_c |f_c|``.
     """
     F[:] = 0.0
@@ -26,9 +29,8 @@ def contact_forces(u, w, El, p, q, n, t, kn, kt, Rp, Rq, kw, F, T, fc):
         dx = El[c, 0] + u[b, 0] - u[a, 0]
         dy = El[c, 1] + u[b, 1] - u[a, 1]
         if rotating:
-            s = Rp[c] * w[a] + Rq[c] * w[b]
-            dx -= s * t[c, 0]
-            dy -= s * t[c, 1]
+            dx -= Rp[c, 0] * w[a] + Rq[c, 0] * w[b]
+            dy -= Rp[c, 1] * w[a] + Rq[c, 1] * w[b]
         dn = dx * n[c, 0] + dy * n[c, 1]
         dt = dx * t[c, 0] + dy * t[c, 1]
         fn = kn[c] * dn
@@ -44,8 +46,8 @@ def contact_forces(u, w, El, p, q, n, t, kn, kt, Rp, Rq, kw, F, T, fc):
         F[b, 1] -= fy
         if rotating:
             couple = kw * (w[b] - w[a])
-            T[a] += Rp[c] * ft + couple
-            T[b] += Rq[c] * ft - couple
+            T[a] += Rp[c, 0] * fx + Rp[c, 1] * fy + couple
+            T[b] += Rq[c, 0] * fx + Rq[c, 1] * fy - couple
     return total
 
 

@@ -220,7 +220,10 @@ def run_dem(
     tng = np.ascontiguousarray(pruned.tangents)
     kn, kt = pruned.contact_stiffness()
     El = np.ascontiguousarray(strain * pruned.branch_vectors @ E.T)
-    Rp, Rq = pruned.r[p].copy(), pruned.r[q].copy()
+    # rotations act about the contact point x_p + a l shared by both particles
+    frac = (pruned.r[p] / (pruned.r[p] + pruned.r[q]))[:, None]
+    jl = np.stack([-pruned.branch_vectors[:, 1], pruned.branch_vectors[:, 0]], axis=1)
+    Rp, Rq = np.ascontiguousarray(frac * jl), np.ascontiguousarray((1.0 - frac) * jl)
     m = density * np.pi * pruned.r**2
     inertia = 0.5 * m * pruned.r**2
     dt = safety * critical_time_step(pruned, k_omega, density)
