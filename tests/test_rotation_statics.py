@@ -262,13 +262,22 @@ def test_checkerboard_lattice_closed_form(k_omega):
 
 
 def test_touching_disks_unchanged_gapped_moved():
-    """The shared contact point is x_p + R_p n for touching disks: rhombic pair moduli are
-    the closed forms of test_rotation; on a packing with gapped bonds the rotating moduli
-    move by a little (measured, README)."""
-    pair = rhombic_pair()
-    res = analyze_rotating(pair, 0.3)
-    L = 0.5 * math.hypot(2.0, 1.0)
-    assert res.moduli["K"].exact_strain == pytest.approx(L**2 / 2.0, rel=1e-12)
+    """The shared contact point x_p + a l is x_p + R_p n for touching disks: the rotation
+    columns of the kinematics are the old ``-R_p t`` and ``-R_q t`` to round-off (so every
+    result is unchanged), while across a gap they differ."""
+    from granbounds.rotation import RotatingNetwork
+
+    for asm in (rhombic_pair(), gb.triangular_lattice(3, 2), gb.square_lattice(3, 4)):
+        net = RotatingNetwork.from_assembly(asm)
+        p, q = asm.contacts.T
+        t = asm.tangents
+        np.testing.assert_allclose(net.gradient[:, :2, 2], -asm.r[p, None] * t, atol=1e-15)
+        np.testing.assert_allclose(net.gradient[:, :2, 5], -asm.r[q, None] * t, atol=1e-15)
+    gapped = checkerboard(4, 1.0, 0.45, 0.3)  # gap 0.25
+    net = RotatingNetwork.from_assembly(gapped)
+    p = gapped.contacts[:, 0]
+    old = -gapped.r[p, None] * gapped.tangents
+    assert np.abs(net.gradient[:, :2, 2] - old).max() > 0.05
 
 
 # --- certified bounds with rotation -----------------------------------------------------------
