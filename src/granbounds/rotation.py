@@ -173,8 +173,10 @@ class _BlockPattern:
                     both = elements[loop, a, 3 + b] + elements[loop, 3 + a, b]
                     d += np.bincount(tail[loop], both, n)
                 diag[:, a, b] = d
-        off = elements[~loop]
+        off = elements[~loop] if loop.any() else elements
         entries = np.concatenate([off[:, :3, 3:], off[:, 3:, :3], diag])[self.order]
+        if len(self.starts) == len(entries):  # no two bonds between the same two nodes
+            return entries
         return np.add.reduceat(entries, self.starts, axis=0)
 
     def matrix(self, data):
