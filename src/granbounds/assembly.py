@@ -1,8 +1,10 @@
 """The assembly: particles and bonded contacts in a periodic cell, and its ``.npz`` file.
 
-The file format (DESIGN.md section 1) holds the arrays ``box`` (2,), ``x`` (N, 2), ``r`` (N,),
-``contacts`` (M, 2) int, ``shift`` (M, 2) int and, optionally, ``normal`` (M, 2), ``kn`` and
-``kt`` (scalar or (M,)) and ``meta`` (a JSON string).  Every command reads and writes it.
+The file format (DESIGN.md section 1) holds the arrays ``box`` (d,), ``x`` (N, d), ``r`` (N,),
+``contacts`` (M, 2) int, ``shift`` (M, d) int and, optionally, ``normal`` (M, d), ``kn`` and
+``kt`` (scalar or (M,)) and ``meta`` (a JSON string).  The dimension ``d`` (2: disks in a
+rectangular cell, 3: spheres in a rectangular box) is the length of ``box``.  Every command
+reads and writes it.
 """
 
 from __future__ import annotations
@@ -22,6 +24,8 @@ from .cell import branch_vectors, cluster_windings, rot90
 from .errors import AssemblyError, AssemblyFileError
 
 REQUIRED_ARRAYS = ("box", "x", "r", "contacts", "shift")
+#: Dimensions an assembly may have (length of ``box``).
+DIMENSIONS = (2, 3)
 OPTIONAL_ARRAYS = ("normal", "kn", "kt", "meta")
 
 
@@ -38,7 +42,7 @@ def _shape_text(shape, free):
     return "(" + ", ".join(dims) + ("," if len(dims) == 1 else "") + ")"
 
 
-def _float_array(name, value, shape):
+def _float_array(name, value, shape, free="N", why=""):
     """``value`` as a finite float64 array of ``shape`` (None matches any length)."""
     a = np.asarray(value)
     if a.dtype == object or a.dtype.kind not in "iuf":
@@ -46,8 +50,8 @@ def _float_array(name, value, shape):
     if a.ndim != len(shape) or any(
         s is not None and s != t for s, t in zip(shape, a.shape, strict=True)
     ):
-        want = _shape_text(shape, "N")
-        raise AssemblyError(f"array '{name}' must have shape {want}, got shape {a.shape}")
+        want = _shape_text(shape, free)
+        raise AssemblyError(f"array '{name}' must have shape {want}{why}, got shape {a.shape}")
     a = np.array(a, dtype=np.float64, order="C")
     bad = ~np.isfinite(a)
     if bad.any():
@@ -56,7 +60,7 @@ def _float_array(name, value, shape):
     return a
 
 
-def _int_array(name, value, shape):
+def _int_array(name, value, shape, why=""):
     a = np.asarray(value)
     if a.dtype.kind not in "iu":
         raise AssemblyError(f"array '{name}' must be integers, got {_describe(a)}")
@@ -64,7 +68,7 @@ def _int_array(name, value, shape):
         s is not None and s != t for s, t in zip(shape, a.shape, strict=True)
     ):
         want = _shape_text(shape, "M")
-        raise AssemblyError(f"array '{name}' must have shape {want}, got shape {a.shape}")
+        raise AssemblyError(f"array '{name}' must have shape {want}{why}, got shape {a.shape}")
     return np.array(a, dtype=np.int64, order="C")
 
 
@@ -129,19 +133,22 @@ class Removal:
 class Assembly:
     """Particles and bonded contacts in a periodic rectangular cell (DESIGN.md section 1).
 
+    Disks in a rectangle (``d = 2``) or spheres in a rectangular box (``d = 3``); the
+    dimension is the length of ``box``.
+
     Parameters
     ----------
-    box : (2,) array
-        Cell side lengths ``(Lx, Ly)``, both > 0.
-    x : (N, 2) array
+    box : (d,) array
+        Cell side lengths ``(Lx, Ly)`` or ``(Lx, Ly, Lz)``, all > 0.
+    x : (N, d) array
         Particle centres.
     r : (N,) array
         Particle radii, > 0.
     contacts : (M, 2) int array
         Particle pairs ``(p, q)``.
-    shift : (M, 2) int array
+    shift : (M, d) int array
         Periodic image of ``q`` seen from ``p``: ``l = x[q] + shift * box - x[p]``.
-    normal : (M, 2) array, optional
+    normal : (M, d) array, optional
         Unit contact normals (for non-disk shapes); default ``l / |l|``.
     kn, kt : float or (M,) array
         Normal and tangential contact stiffness (eq. 4), ``kn > 0``, ``kt >= 0``.
@@ -161,10 +168,14 @@ class Assembly:
 
     def __post_init__(self):
         set_ = object.__setattr__
-        box = _float_array("box", self.box, (2,))
+        box = np.asarray(self.box)
+        dim = box.shape[0] if box.ndim == 1 and box.shape[0] in DIMENSIONS else 2
+        box = _float_array("box", box, (dim,), why=" (2D) or (3,) (3D)" if dim == 2 else "")
         if (box <= 0).any():
             raise AssemblyError(f"array 'box' must be > 0, got {box.tolist()}")
-        x = _float_array("x", self.x, (None, 2))
+        # the dimension is the length of box: name it when another array disagrees
+        why = f" to match 'box' of shape ({dim},)"
+        x = _float_array("x", self.x, (None, dim), why=why)
         n = len(x)
         if n == 0:
             raise AssemblyError("the assembly has no particles (array 'x' is empty)")
@@ -174,7 +185,7 @@ class Assembly:
             raise AssemblyError(f"array 'r' must be > 0, got {r[i]} at particle {i}")
         contacts = _int_array("contacts", self.contacts, (None, 2))
         m = len(contacts)
-        shift = _int_array("shift", self.shift, (m, 2))
+        shift = _int_array("shift", self.shift, (m, dim), why=why)
         out = (contacts < 0) | (contacts >= n)
         if out.any():
             c, k = (int(v) for v in np.argwhere(out)[0])
@@ -195,8 +206,8 @@ class Assembly:
         set_(self, "contacts", contacts)
         set_(self, "shift", shift)
         if self.normal is not None:
-            normal = _float_array("normal", self.normal, (m, 2))
-            length = np.hypot(normal[:, 0], normal[:, 1])
+            normal = _float_array("normal", self.normal, (m, dim), "M", why)
+            length = _lengths(normal)
             bad = np.abs(length - 1.0) > 1e-6
             if bad.any():
                 c = int(np.argmax(bad))
@@ -205,7 +216,7 @@ class Assembly:
                     f"at contact {c}"
                 )
             set_(self, "normal", normal / length[:, None])
-        length = np.hypot(*self.branch_vectors.T) if m else np.zeros(0)
+        length = _lengths(self.branch_vectors) if m else np.zeros(0)
         if self.normal is None and (length == 0).any():
             c = int(np.argmax(length == 0))
             raise AssemblyError(f"contact {c} has a zero branch vector (coincident centres)")
@@ -231,25 +242,39 @@ class Assembly:
         return len(self.contacts)
 
     @property
+    def dim(self):
+        """Dimension ``d`` of the cell: 2 (disks) or 3 (spheres)."""
+        return len(self.box)
+
+    @property
     def area(self):
-        return float(self.box[0] * self.box[1])
+        """Measure of the cell: its area in 2D, its volume in 3D (what tensors are per)."""
+        return float(np.prod(self.box))
+
+    @property
+    def volume(self):
+        """Measure of the cell (the same number as :attr:`area`, named for 3D)."""
+        return self.area
 
     @cached_property
     def branch_vectors(self):
-        """(M, 2) branch vectors ``l_c`` from p to the bonded image of q (sec. 2)."""
+        """(M, d) branch vectors ``l_c`` from p to the bonded image of q (sec. 2)."""
         return branch_vectors(self.x, self.box, self.contacts, self.shift)
 
     @cached_property
     def normals(self):
-        """(M, 2) unit contact normals ``n_c`` (given, or ``l_c / |l_c|`` for disks)."""
+        """(M, d) unit contact normals ``n_c`` (given, or ``l_c / |l_c|`` for disks)."""
         if self.normal is not None:
             return self.normal
         l = self.branch_vectors
-        return l / np.hypot(l[:, 0], l[:, 1])[:, None]
+        return l / _lengths(l)[:, None]
 
     @property
     def tangents(self):
-        """(M, 2) unit tangents ``t_c = rot90(n_c)``."""
+        """(M, 2) unit tangents ``t_c = rot90(n_c)`` (2D only: in 3D the tangent plane has
+        no preferred direction)."""
+        if self.dim != 2:
+            raise AssemblyError("contact tangents are defined in 2D only (use the normals)")
         return rot90(self.normals)
 
     def contact_stiffness(self):
@@ -270,7 +295,9 @@ class Assembly:
 
     @property
     def solid_fraction(self):
-        """``eta = sum(pi r^2) / A``."""
+        """``eta = sum(pi r^2) / A`` (2D) or ``sum(4/3 pi r^3) / V`` (3D)."""
+        if self.dim == 3:
+            return float(4.0 / 3.0 * np.pi * np.sum(self.r**3) / self.area)
         return float(np.pi * np.sum(self.r**2) / self.area)
 
     @property
@@ -320,7 +347,7 @@ class Assembly:
         """Remove particles without contacts and clusters not joined to the main network.
 
         The load-bearing network is the cluster of bonded particles that spans the cell in
-        both directions (the largest one if none does);
+        every direction (the largest such cluster; the largest one if none does);
         particles with no contact (rattlers) and every other cluster are removed and
         reported, never silently.
 
@@ -331,9 +358,10 @@ class Assembly:
         labels, spans = cluster_windings(self.n_particles, self.contacts, self.shift)
         rattler = self.degree == 0
         sizes = np.bincount(labels, weights=~rattler, minlength=len(spans))
-        # the cluster that spans the cell (at most one can, in a planar network); if none
-        # does, the largest, which the polygon construction then refuses with the reason
-        main = int(np.argmax(spans)) if spans.any() else int(np.argmax(sizes))
+        # the cluster that spans the cell (at most one can, in a planar network; in 3D the
+        # largest of those that do); if none does, the largest, which the analysis then
+        # refuses with the reason
+        main = int(np.argmax(np.where(spans, sizes, -1))) if spans.any() else int(np.argmax(sizes))
         keep = labels == main
         others = ~keep & ~rattler
         if keep.all():
@@ -426,6 +454,13 @@ class Assembly:
             raise type(exc)(f"{path}: {exc}") from None
 
 
+def _lengths(v):
+    """(M,) Euclidean lengths of the rows of ``v`` (M, d)."""
+    if v.shape[1] == 2:
+        return np.hypot(v[:, 0], v[:, 1])
+    return np.sqrt(np.einsum("ij,ij->i", v, v))
+
+
 def _check_duplicates(contacts, shift):
     """Raise if a contact appears twice, also as ``(q, p, -shift)``."""
     if len(contacts) < 2:
@@ -433,10 +468,13 @@ def _check_duplicates(contacts, shift):
     p, q = contacts[:, 0].copy(), contacts[:, 1].copy()
     s = shift.copy()
     # canonical orientation: p < q, or p == q with the shift lexicographically positive
-    flip = (p > q) | ((p == q) & ((s[:, 0] < 0) | ((s[:, 0] == 0) & (s[:, 1] < 0))))
+    nonzero = s != 0
+    first = np.argmax(nonzero, axis=1)
+    lead = np.where(nonzero.any(axis=1), s[np.arange(len(s)), first], 0)
+    flip = (p > q) | ((p == q) & (lead < 0))
     p[flip], q[flip] = q[flip], p[flip]
     s[flip] = -s[flip]
-    keys = np.stack([p, q, s[:, 0], s[:, 1]], axis=1)
+    keys = np.column_stack([p, q, s])
     order = np.lexsort(keys.T[::-1])
     sk = keys[order]
     same = (sk[1:] == sk[:-1]).all(axis=1)

@@ -82,3 +82,85 @@ def honeycomb_lattice(nx=3, ny=2, spacing=1.0, kn=1.0, kt=0.5):
     return _from_unit_cell(
         basis, np.array([w, 3 * a]), bonds, nx, ny, 0.5 * a, kn, kt, "honeycomb_lattice"
     )
+
+
+def _from_unit_cell_3d(basis, cell, bonds, n, radius, kn, kt, name):
+    """Tile a 3D unit cell ``n = (nx, ny, nz)`` times.
+
+    ``bonds`` lists ``(a, b, di, dj, dk)``: site ``a`` of cell ``(i, j, k)`` to site ``b`` of
+    cell ``(i + di, j + dj, k + dk)``.
+    """
+    basis = np.asarray(basis, float)
+    nb = len(basis)
+    n = np.asarray(n, np.int64)
+    cells = np.stack(np.meshgrid(*(np.arange(m) for m in n), indexing="ij"), -1).reshape(-1, 3)
+    x = (cells[:, None, :] * cell + basis[None]).reshape(-1, 3)
+    box = n * cell
+
+    def index(c):
+        return ((c[:, 0] * n[1] + c[:, 1]) * n[2] + c[:, 2]) * nb
+
+    contacts, shifts = [], []
+    for a, b, *di in bonds:
+        target = cells + np.asarray(di)
+        contacts.append(np.stack([index(cells) + a, index(target % n) + b], axis=1))
+        shifts.append(target // n)
+    return Assembly(
+        box=box,
+        x=x,
+        r=np.full(len(x), radius),
+        contacts=np.concatenate(contacts),
+        shift=np.concatenate(shifts),
+        kn=kn,
+        kt=kt,
+        meta={"generator": name, "nx": int(n[0]), "ny": int(n[1]), "nz": int(n[2])},
+    )
+
+
+def cubic_lattice(n=3, spacing=1.0, kn=1.0, kt=0.5):
+    """Simple cubic lattice of touching spheres (Gamma = 6), ``n`` cells a side (n >= 3).
+
+    Radius ``spacing/2``; bonds along the three axes.
+    """
+    return _from_unit_cell_3d(
+        [[0.0, 0.0, 0.0]],
+        np.full(3, float(spacing)),
+        [(0, 0, 1, 0, 0), (0, 0, 0, 1, 0), (0, 0, 0, 0, 1)],
+        (n, n, n),
+        0.5 * spacing,
+        kn,
+        kt,
+        "cubic_lattice",
+    )
+
+
+def fcc_lattice(n=2, radius=0.5, kn=1.0, kt=0.5):
+    """Face-centred cubic lattice of touching spheres (Gamma = 12), ``n`` cubic cells a side.
+
+    Cube side ``a = 2 sqrt(2) radius``, four sites a cube; each sphere is bonded to its
+    twelve nearest neighbours at distance ``2 radius`` (six bonds listed per site).
+    """
+    a = 2.0 * np.sqrt(2.0) * radius
+    basis = np.array([[0, 0, 0], [0, 0.5, 0.5], [0.5, 0, 0.5], [0.5, 0.5, 0]]) * a
+    # every site's 12 neighbours at (+-1/2, +-1/2, 0) a and permutations; list each bond once
+    # as (site, its neighbour) over the neighbour vectors with a positive leading component
+    vectors = np.array(
+        [
+            v
+            for v in {(s1 * 0.5, s2 * 0.5, 0.0) for s1 in (-1, 1) for s2 in (-1, 1)}
+            | {(s1 * 0.5, 0.0, s2 * 0.5) for s1 in (-1, 1) for s2 in (-1, 1)}
+            | {(0.0, s1 * 0.5, s2 * 0.5) for s1 in (-1, 1) for s2 in (-1, 1)}
+            if next(c for c in v if c != 0) > 0
+        ]
+    )
+    frac = basis / a
+    bonds = []
+    for i, site in enumerate(frac):
+        for v in sorted(map(tuple, vectors)):
+            target = site + np.asarray(v)
+            cell = np.floor(target + 1e-9).astype(int)
+            j = int(np.flatnonzero(np.abs(frac - (target - cell)).sum(axis=1) < 1e-9)[0])
+            bonds.append((i, j, *cell.tolist()))
+    return _from_unit_cell_3d(
+        basis, np.full(3, a), bonds, (n, n, n), radius, kn, kt, "fcc_lattice"
+    )
