@@ -178,13 +178,15 @@ class Factor:
             else:
                 import pyamg
 
-                nodes = self.n // 2
-                B = np.zeros((self.n, 2))
-                B[0::2, 0] = 1.0
-                B[1::2, 1] = 1.0
+                # the rigid translations (one per component of a node) as near-null space;
+                # two if the unknowns are not whole nodes (condensed rotating networks)
+                modes = block if self.n % block == 0 else 2
+                B = np.zeros((self.n, modes))
+                for comp in range(modes):
+                    B[comp::modes, comp] = 1.0
                 self._f = pyamg.smoothed_aggregation_solver(
                     A,
-                    B=B[: 2 * nodes],
+                    B=B,
                     symmetry="symmetric",
                     strength="symmetric",
                     max_coarse=500,
