@@ -164,3 +164,44 @@ def fcc_lattice(n=2, radius=0.5, kn=1.0, kt=0.5):
     return _from_unit_cell_3d(
         basis, np.full(3, a), bonds, (n, n, n), radius, kn, kt, "fcc_lattice"
     )
+
+
+def random_network_3d(n=1000, gamma=8.0, seed=0, jitter=0.3, kn=1.0, kt=0.5):
+    """A random periodic network of spheres: a jittered cubic lattice with random bonds.
+
+    ``m^3`` particles (``m = round(n^(1/3))``, unit lattice spacing) displaced uniformly by up
+    to ``jitter`` in each coordinate, bonded to near neighbours (within 1.8 spacings): the
+    candidate pairs are ranked by distance times a random factor in [1, 1.5] and the first
+    ``gamma N / 2`` kept, so short bonds are preferred and the contact directions are
+    isotropic on average.  Radii are half the shortest bond of each particle.  Meant for
+    tests and benchmarks, not as a packing.
+    """
+    from scipy.spatial import cKDTree
+
+    rng = np.random.default_rng(seed)
+    m = max(3, int(round(n ** (1.0 / 3.0))))
+    g = np.stack(np.meshgrid(*(np.arange(m),) * 3, indexing="ij"), -1).reshape(-1, 3)
+    box = np.full(3, float(m))
+    x = (g + 0.5 + rng.uniform(-jitter, jitter, g.shape)) % box
+    pairs = cKDTree(x, boxsize=box).query_pairs(1.8, output_type="ndarray")
+    p, q = pairs[:, 0], pairs[:, 1]
+    shift = -np.round((x[q] - x[p]) / box).astype(np.int64)
+    length = np.linalg.norm(x[q] + shift * box - x[p], axis=1)
+    score = length * rng.uniform(1.0, 1.5, len(p))
+    target = int(round(gamma * len(x) / 2))
+    keep = np.sort(np.argsort(score, kind="stable")[:target])
+    p, q, shift, length = p[keep], q[keep], shift[keep], length[keep]
+    shortest = np.full(len(x), np.inf)
+    np.minimum.at(shortest, p, length)
+    np.minimum.at(shortest, q, length)
+    r = 0.5 * np.where(np.isfinite(shortest), shortest, 1.0)
+    return Assembly(
+        box=box,
+        x=x,
+        r=r,
+        contacts=np.stack([p, q], 1),
+        shift=shift,
+        kn=kn,
+        kt=kt,
+        meta={"generator": "random_network_3d", "n": int(n), "gamma": gamma, "seed": seed},
+    )
