@@ -191,6 +191,10 @@ DUAL_EXACT_MAX_PARTICLES = 250_000
 def analyze(assembly, kn=None, kt=None, solver="auto", check_planar=True, dual_exact=None):
     """Exact moduli and the four bounds of an assembly.
 
+    A 3D assembly (``assembly.dim == 3``) is analysed by
+    :func:`granbounds.moduli3d.analyze_3d` (same result object; ``check_planar`` and
+    ``dual_exact`` do not apply).
+
     Parameters
     ----------
     assembly : Assembly
@@ -215,6 +219,11 @@ def analyze(assembly, kn=None, kt=None, solver="auto", check_planar=True, dual_e
     ------
     TopologyError, FloppyNetworkError, BoundChainError
     """
+    if assembly.dim == 3:
+        # spheres: no polygons; lower bounds from equilibrated forces by projection
+        from .moduli3d import analyze_3d
+
+        return analyze_3d(assembly, kn=kn, kt=kt, solver=solver)
     times = {}
     t0 = time.perf_counter()
     if kn is not None or kt is not None:

@@ -170,11 +170,15 @@ def format_table(result, name="", certified=None):
     d = result.diagnostics
     kn = result.kn if isinstance(result.kn, float) else result.kn["mean"]
     kt = result.kt if isinstance(result.kt, float) else result.kt["mean"]
+    cells = (
+        f"polygons {result.n_polygons}"
+        if result.n_polygons is not None
+        else f"dim {d.get('dim', 3)} (no polygons)"
+    )
     lines = [
         f"assembly {name}".rstrip(),
-        f"  particles {result.n_particles}   contacts {result.n_contacts}   polygons "
-        f"{result.n_polygons}   Gamma {result.coordination_number:.4f}   eta "
-        f"{result.solid_fraction:.4f}",
+        f"  particles {result.n_particles}   contacts {result.n_contacts}   {cells}   Gamma "
+        f"{result.coordination_number:.4f}   eta {result.solid_fraction:.4f}",
         f"  kn {kn:g}   kt {kt:g}   lambda {kt / kn:g}",
     ]
     rem = result.removed
@@ -217,6 +221,12 @@ def format_table(result, name="", certified=None):
     pr = d.get("primal")
     if pr:
         lines.append(f"  particle network: {pr['solver']}, residual {pr['residual']:.1e}")
+    st = d.get("statics")
+    if st:
+        lines.append(
+            f"  equilibrated forces (projection, {st['solver']}): equilibrium residual "
+            f"{st['equilibrium_residual']:.1e}"
+        )
     if "dual" in d:
         du = d["dual"]
         lines.append(
