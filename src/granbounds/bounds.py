@@ -60,7 +60,7 @@ import scipy.sparse as sp
 from .errors import GranboundsError
 from .faces import polygons
 from .moduli import LOADINGS, particle_network, polygon_network
-from .network import UNIT_LOADINGS
+from .network import _invert_spd_blocks, unit_loadings
 
 #: Estimates of one modulus, in :attr:`CertifiedBounds.moduli`.
 CERTIFIED = (
@@ -93,11 +93,12 @@ class BlockOperator:
     Attributes
     ----------
     K : scipy.sparse.bsr_matrix
-        (2n, 2n) with 2x2 blocks, duplicate edges between the same two nodes summed and
-        self-loops (dangling contacts of the polygon network) dropped: they carry no energy.
+        (dn, dn) with d x d blocks (d = 2, 3), duplicate edges between the same two nodes
+        summed and self-loops (dangling contacts of the polygon network) dropped: they carry
+        no energy.
     diagonal : (n,) int array
         Position of the diagonal block of every node in ``K.data``.
-    jacobi : (n, 2, 2) array
+    jacobi : (n, d, d) array
         Inverses of the diagonal blocks ``(sum of M_c over the edges of the node)^-1`` (the
         local adjustment of eqs. 21, 24); pseudo-inverse where a block is singular.
     """
@@ -106,6 +107,10 @@ class BlockOperator:
     K: sp.bsr_matrix
     diagonal: np.ndarray
     jacobi: np.ndarray
+
+    @property
+    def dim(self):
+        return self.K.blocksize[0]
 
     @property
     def indptr(self):
@@ -120,16 +125,16 @@ class BlockOperator:
         return self.K.data
 
     def apply(self, X):
-        """``K @ X`` for (2n, k) X."""
+        """``K @ X`` for (dn, k) X."""
         return self.K @ X
 
     @cached_property
     def _jacobi_matrix(self):
-        n = self.n_nodes
-        return sp.bsr_matrix((self.jacobi, np.arange(n), np.arange(n + 1)), shape=(2 * n, 2 * n))
+        n, d = self.n_nodes, self.dim
+        return sp.bsr_matrix((self.jacobi, np.arange(n), np.arange(n + 1)), shape=(d * n, d * n))
 
     def local_adjustment(self, R):
-        """Block-Jacobi step ``w_p = (sum M_c)^-1 r_p`` for (2n, k) ``R`` (eqs. 21, 24)."""
+        """Block-Jacobi step ``w_p = (sum M_c)^-1 r_p`` for (dn, k) ``R`` (eqs. 21, 24)."""
         return self._jacobi_matrix @ R
 
 
@@ -140,15 +145,16 @@ def block_operator(network):
     order (``32 (2M + n)`` bytes), duplicates summed only if there are any.
     """
     n = network.n_nodes
+    d = network.vectors.shape[1]
     loop = network.tail == network.head
     has_loops = bool(loop.any())
     tail = (network.tail[~loop] if has_loops else network.tail).astype(np.int64)
     head = (network.head[~loop] if has_loops else network.head).astype(np.int64)
     Mc = network.matrices[~loop] if has_loops else network.matrices
     m = len(tail)
-    diag = np.zeros((n, 2, 2))
-    for a in range(2):
-        for b in range(2):
+    diag = np.zeros((n, d, d))
+    for a in range(d):
+        for b in range(d):
             diag[:, a, b] = np.bincount(tail, Mc[:, a, b], n) + np.bincount(head, Mc[:, a, b], n)
     # every off-diagonal block twice (both orientations), then the diagonal
     key = np.concatenate([tail * n + head, head * n + tail, np.arange(n) * (n + 1)])
@@ -159,7 +165,7 @@ def block_operator(network):
     urow, ucol = np.divmod(key[first], n)
     del key
     # gather -M (edges) or the diagonal block in sorted order
-    data = np.empty((len(order), 2, 2))
+    data = np.empty((len(order), d, d))
     edge = order < 2 * m
     data[edge] = Mc[order[edge] % max(m, 1)]
     np.negative(data, out=data)
@@ -170,7 +176,7 @@ def block_operator(network):
     del first
     indptr = np.r_[0, np.cumsum(np.bincount(urow, minlength=n))]
     K = sp.bsr_matrix(
-        (data, ucol.astype(np.int32 if n < 2**31 else np.int64), indptr), shape=(2 * n, 2 * n)
+        (data, ucol.astype(np.int32 if n < 2**31 else np.int64), indptr), shape=(d * n, d * n)
     )
     diagonal = np.flatnonzero(urow == ucol)
     return BlockOperator(n_nodes=n, K=K, diagonal=diagonal, jacobi=_invert_blocks(diag))
@@ -186,44 +192,59 @@ def spatially_ordered(network, points, box, strip=8.0):
     Parameters
     ----------
     network : Network
-    points : (n, 2) array
+    points : (n, d) array
         Node positions (particle centres, or polygon centres).
-    box : (2,) array
+    box : (d,) array
     strip : float
-        Strip height in mean node spacings.
+        Strip height in mean node spacings (in 3D: strips of square cross-section, ordered
+        row by row within layers, both boustrophedon).
     """
     n = network.n_nodes
     if n < 2:
         return network
-    h = strip * np.sqrt(box[0] * box[1] / n)
-    row = np.floor(points[:, 1] / h).astype(np.int64)
-    along = np.where(row % 2 == 0, points[:, 0], -points[:, 0])
-    order = np.lexsort((along, row))
+    d = len(box)
+    if d == 2:
+        h = strip * np.sqrt(box[0] * box[1] / n)
+        row = np.floor(points[:, 1] / h).astype(np.int64)
+        along = np.where(row % 2 == 0, points[:, 0], -points[:, 0])
+        order = np.lexsort((along, row))
+    else:
+        h = strip * np.cbrt(np.prod(box) / n)
+        layer = np.floor(points[:, 2] / h).astype(np.int64)
+        row = np.floor(points[:, 1] / h).astype(np.int64)
+        row = np.where(layer % 2 == 0, row, -row)
+        along = np.where((row + layer) % 2 == 0, points[:, 0], -points[:, 0])
+        order = np.lexsort((along, row, layer))
     rank = np.empty(n, np.int64)
     rank[order] = np.arange(n)
     return dataclasses.replace(network, tail=rank[network.tail], head=rank[network.head])
 
 
 def network_rhs(network, chunk=2**20):
-    """(2n, 4) right-hand sides ``b = -D^T M (B_i v)`` of the unit loadings, C-ordered.
+    """(dn, d^2) right-hand sides ``b = -D^T M (B_i v)`` of the unit loadings, C-ordered.
 
     Same as :meth:`Network.rhs` but summed in chunks of contacts (bounded memory).
     """
     n = network.n_nodes
-    b = np.zeros((n, 2, 4))
+    d = network.vectors.shape[1]
+    b = np.zeros((n, d, d * d))
     for s in range(0, network.n_edges, chunk):
         sl = slice(s, s + chunk)
         # y_c = M_c (B_(ab) v_c): column (a, b) is M_c[:, a] v_b
-        y = np.einsum("cxa,cb->cxab", network.matrices[sl], network.vectors[sl]).reshape(-1, 2, 4)
-        for x in range(2):
-            for i in range(4):
+        y = np.einsum("cxa,cb->cxab", network.matrices[sl], network.vectors[sl]).reshape(
+            -1, d, d * d
+        )
+        for x in range(d):
+            for i in range(d * d):
                 b[:, x, i] += np.bincount(network.tail[sl], y[:, x, i], n)
                 b[:, x, i] -= np.bincount(network.head[sl], y[:, x, i], n)
-    return b.reshape(2 * n, 4)
+    return b.reshape(d * n, d * d)
 
 
 def _invert_blocks(blocks):
-    """Inverse of (n, 2, 2) symmetric blocks; pseudo-inverse for the singular ones."""
+    """Inverse of (n, d, d) symmetric blocks; pseudo-inverse for the singular ones."""
+    if blocks.shape[1] != 2:
+        return _invert_spd_blocks(blocks)
     det = blocks[:, 0, 0] * blocks[:, 1, 1] - blocks[:, 0, 1] * blocks[:, 1, 0]
     trace = blocks[:, 0, 0] + blocks[:, 1, 1]
     regular = det > 1e-12 * np.maximum(trace, 1e-300) ** 2
@@ -239,24 +260,28 @@ def _invert_blocks(blocks):
 
 
 def uniform_energy(network):
-    """``T0 = sum_c (B_i v_c) . M_c . (B_j v_c)`` (4x4, not divided by the area; eqs. 9, 10)."""
+    """``T0 = sum_c (B_i v_c) . M_c . (B_j v_c)`` (d^2 x d^2, not divided by the area; eqs. 9,
+    10)."""
     # (B_(ab) v)_x = delta_xa v_b  ->  T0[(ab),(cd)] = sum_c M_c[a, c] v_b v_d
     v, Mc = network.vectors, network.matrices
-    T0 = np.einsum("mac,mb,md->abcd", Mc, v, v).reshape(4, 4)
+    d = v.shape[1]
+    T0 = np.einsum("mac,mb,md->abcd", Mc, v, v).reshape(d * d, d * d)
     return 0.5 * (T0 + T0.T)
 
 
 def field_energy(network, X, chunk=2**20):
-    """4x4 energy tensor of fluctuations ``X`` (2n, 4) evaluated contact by contact.
+    """d^2 x d^2 energy tensor of fluctuations ``X`` (dn, d^2) evaluated contact by contact.
 
     ``T_ij = (1/A) sum_c d_c(B_i) . M_c . d_c(B_j)`` with ``d_c = B_i v_c + w[head] - w[tail]``
     (DESIGN.md section 5), summed in chunks of contacts to bound the memory.
     """
-    W = X.reshape(network.n_nodes, 2, 4)
-    T = np.zeros((4, 4))
+    dim = network.vectors.shape[1]
+    W = X.reshape(network.n_nodes, dim, dim * dim)
+    T = np.zeros((dim * dim, dim * dim))
+    U = unit_loadings(dim)
     for s in range(0, network.n_edges, chunk):
         sl = slice(s, s + chunk)
-        d = np.einsum("kab,cb->cak", UNIT_LOADINGS, network.vectors[sl])
+        d = np.einsum("kab,cb->cak", U, network.vectors[sl])
         d += W[network.head[sl]] - W[network.tail[sl]]
         T += np.einsum("cai,cab,cbj->ij", d, network.matrices[sl], d)
     return 0.5 * (T + T.T) / network.area
@@ -283,7 +308,7 @@ def neighbourhood_adjustment(op, B, rings):
     Parameters
     ----------
     op : BlockOperator
-    B : (2n, k) array
+    B : (dn, k) array
         Right-hand sides ``b = -D^T M (A v)``.
     rings : int
         ``k >= 1``.
@@ -292,7 +317,7 @@ def neighbourhood_adjustment(op, B, rings):
         raise ValueError(f"rings must be >= 1, got {rings}")
     if rings == 1:
         return op.local_adjustment(B)
-    n, k = op.n_nodes, B.shape[1]
+    n, k, d = op.n_nodes, B.shape[1], op.dim
     nnzb = len(op.indices)
     pattern = sp.csr_matrix((np.ones(nnzb, np.float32), op.indices, op.indptr), shape=(n, n))
     hood = pattern
@@ -304,43 +329,43 @@ def neighbourhood_adjustment(op, B, rings):
     del hood
     sizes = np.diff(h_ptr)
     order = np.argsort(sizes, kind="stable")
-    Bn = B.reshape(n, 2, k)
-    W = np.zeros((n, 2, k))
+    Bn = B.reshape(n, d, k)
+    W = np.zeros((n, d, k))
     i = 0
     while i < n:
         S = int(sizes[order[min(n - 1, i)]])
-        count = max(1, int(_BATCH_BYTES // (8 * (2 * S) ** 2 * 3)))
+        count = max(1, int(_BATCH_BYTES // (8 * (d * S) ** 2 * 3)))
         # the batch ends where its own largest size would exceed the budget
         j = min(n, i + count)
         S = int(sizes[order[j - 1]])
-        count = max(1, int(_BATCH_BYTES // (8 * (2 * S) ** 2 * 3)))
+        count = max(1, int(_BATCH_BYTES // (8 * (d * S) ** 2 * 3)))
         j = min(j, i + count)
         S = int(sizes[order[j - 1]])
         W[order[i:j]] = _solve_neighbourhoods(op, Bn, order[i:j], h_ptr, h_idx, sizes, S)
         i = j
-    return W.reshape(2 * n, k)
+    return W.reshape(d * n, k)
 
 
 def _solve_neighbourhoods(op, Bn, centres, h_ptr, h_idx, sizes, S):
-    n, k = op.n_nodes, Bn.shape[2]
+    n, k, d = op.n_nodes, Bn.shape[2], op.dim
     c = len(centres)
     s = sizes[centres]
     slot = np.arange(S)
     valid = slot[None, :] < s[:, None]
     pos = h_ptr[centres][:, None] + np.minimum(slot[None, :], s[:, None] - 1)
     members = h_idx[pos]  # (c, S), padded by repeating the last member
-    Kl = np.zeros(c * S * 2 * S * 2)
+    Kl = np.zeros(c * S * d * S * d)
 
     def put(ci, la, lb, blocks):
-        # flat positions of the 2x2 block (la, lb) of local matrix ci, shaped (c, S, 2, S, 2)
-        base = ((ci * S + la) * 2 * S + lb) * 2
-        for x in range(2):
-            for y in range(2):
-                Kl[base + (x * 2 * S + y)] = blocks[..., x, y]
+        # flat positions of the d x d block (la, lb) of local matrix ci, shaped (c, S, d, S, d)
+        base = ((ci * S + la) * d * S + lb) * d
+        for x in range(d):
+            for y in range(d):
+                Kl[base + (x * d * S + y)] = blocks[..., x, y]
 
     # padded slots: identity, zero right-hand side
     pad_c, pad_l = np.nonzero(~valid)
-    put(pad_c, pad_l, pad_l, np.eye(2))
+    put(pad_c, pad_l, pad_l, np.eye(d))
     # blocks K[a, b] for a, b both in the neighbourhood (diagonal blocks included)
     inc_c, inc_l = np.nonzero(valid)
     a = members[inc_c, inc_l]
@@ -357,8 +382,8 @@ def _solve_neighbourhoods(op, Bn, centres, h_ptr, h_idx, sizes, S):
     row_start = np.r_[0, np.cumsum(s)[:-1]]
     sel = np.flatnonzero(found)
     put(rc[sel], inc_l[rep][sel], at[sel] - row_start[rc[sel]], op.blocks[j[sel]])
-    rhs = np.where(valid[:, :, None, None], Bn[members], 0.0).reshape(c, 2 * S, k)
-    Kl = Kl.reshape(c, 2 * S, 2 * S)
+    rhs = np.where(valid[:, :, None, None], Bn[members], 0.0).reshape(c, d * S, k)
+    Kl = Kl.reshape(c, d * S, d * S)
     # a neighbourhood covering the whole network is singular (translations): least squares
     whole = s >= n
     sol = np.empty_like(rhs)
@@ -367,7 +392,7 @@ def _solve_neighbourhoods(op, Bn, centres, h_ptr, h_idx, sizes, S):
     if whole.any():
         sol[whole] = np.linalg.pinv(Kl[whole], hermitian=True) @ rhs[whole]
     centre_slot = np.searchsorted(keys, np.arange(c, dtype=np.int64) * n + centres) - row_start
-    return sol.reshape(c, S, 2, k)[np.arange(c), centre_slot]
+    return sol.reshape(c, S, d, k)[np.arange(c), centre_slot]
 
 
 def optimal_scaling(T0, B, X, KX):
@@ -418,7 +443,7 @@ class _BlockCG:
         Z = self.precondition(R)
         # remove the rigid translations (null space of K): they carry no energy
         n = self.op.n_nodes
-        Zn = Z.reshape(n, 2, -1)
+        Zn = Z.reshape(n, self.op.dim, -1)
         Zn -= Zn.mean(axis=0, keepdims=True)
         return Z
 
@@ -471,10 +496,10 @@ def _amg_preconditioner(op):
     import pyamg
 
     A = op.K.tocsr()
-    n = op.n_nodes
-    null = np.zeros((2 * n, 2))
-    null[0::2, 0] = 1.0
-    null[1::2, 1] = 1.0
+    n, d = op.n_nodes, op.dim
+    null = np.zeros((d * n, d))
+    for comp in range(d):
+        null[comp::d, comp] = 1.0
     ml = pyamg.smoothed_aggregation_solver(A, B=null, symmetry="hermitian")
     M = ml.aspreconditioner(cycle="V")
 
@@ -695,6 +720,14 @@ def certified_bounds(
     TopologyError
         The contact network is not planar or does not span the cell.
     """
+    if assembly.dim == 3:
+        from .bounds3d import certified_bounds_3d
+
+        return certified_bounds_3d(
+            assembly, gap=gap, kn=kn, kt=kt, rings=rings, max_iter=max_iter,
+            callback=callback, precondition=precondition,
+            converge_on=("K", "G") if converge_on == CONVERGE_ON else converge_on,
+        )  # fmt: skip
     t_start = time.perf_counter()
     if not gap > 0:
         raise CertificationError(f"gap must be > 0, got {gap!r}")

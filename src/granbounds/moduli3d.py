@@ -152,6 +152,24 @@ def shear_stress_modulus(D, dim):
     return float(np.trace(P)) / (2.0 * energy)
 
 
+def strain_moduli(C, dim):
+    """name -> strain-controlled modulus of the d^2 x d^2 stiffness ``C`` (with ``G``)."""
+    out = {name: strain_modulus(C, kind, e) for name, (kind, e) in loadings(dim).items()}
+    out["G"] = (
+        shear_strain_modulus(C, dim) if dim == 3 else 0.5 * (out["G_pure"] + out["G_simple"])
+    )
+    return out
+
+
+def stress_moduli(D, dim):
+    """name -> stress-controlled modulus of the d^2 x d^2 compliance ``D`` (with ``G``)."""
+    out = {name: stress_modulus(D, kind, e) for name, (kind, e) in loadings(dim).items()}
+    out["G"] = (
+        shear_stress_modulus(D, dim) if dim == 3 else 0.5 * (out["G_pure"] + out["G_simple"])
+    )
+    return out
+
+
 def moduli_from_tensors(C, D, dim):
     """Estimates of every modulus from trial stiffnesses ``C`` and compliances ``D``.
 

@@ -300,7 +300,8 @@ def exact_fluctuations(network, rhs, method="auto", check_floppy=False, what="ne
     t0 = time.perf_counter()
     t_operator = t0 - t_start
     try:
-        factor = Factor(Kp, method=method, block=d)
+        # nested dissection in 3D: AMD's fill there costs 10-50x the factorisation time
+        factor = Factor(Kp, method=method, block=d, ordering="metis" if d == 3 else "amd")
     except SolverError:
         n_zero, at_least = count_zero_modes(Kp, block=d)
         more = "at least " if at_least else ""

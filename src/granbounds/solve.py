@@ -43,11 +43,18 @@ def _have(module):
     return True
 
 
-def node_ordering(A, block=2):
+#: Fill-reducing orderings of :func:`node_ordering`.
+ORDERINGS = ("amd", "metis")
+
+
+def node_ordering(A, block=2, ordering="amd"):
     """Fill-reducing ordering of a matrix with ``block x block`` node blocks.
 
-    AMD (cvxopt's) on the graph of the nodes, expanded so that each node's unknowns stay
-    consecutive.  Returns an int array ``p`` with ``A[p][:, p]`` the reordered matrix.
+    AMD (cvxopt's) or METIS nested dissection (pymetis; far less fill on 3D networks, whose
+    graphs have no small separators for AMD to find) on the graph of the nodes, expanded so
+    that each node's unknowns stay consecutive.  Returns an int array ``p`` with
+    ``A[p][:, p]`` the reordered matrix.  ``"metis"`` falls back to AMD if pymetis is not
+    installed.
     """
     import cvxopt
     import cvxopt.amd
@@ -65,6 +72,18 @@ def node_ordering(A, block=2):
         .tocsr()
         .tocoo()
     )  # duplicates summed: one entry per node pair
+    if ordering == "metis" and n_nodes > 1 and _have("pymetis"):
+        import pymetis
+
+        # the full symmetric node graph without its diagonal
+        off = low.row != low.col
+        r, c = low.row[off], low.col[off]
+        graph = sp.coo_matrix(
+            (np.ones(2 * len(r)), (np.r_[r, c], np.r_[c, r])), shape=(n_nodes, n_nodes)
+        ).tocsr()
+        perm, _ = pymetis.nested_dissection(pymetis.CSRAdjacency(graph.indptr, graph.indices))
+        nodes = np.asarray(perm, dtype=np.int64)
+        return (block * nodes[:, None] + np.arange(block)).ravel()
     g = cvxopt.spmatrix(1.0, low.row.astype(int), low.col.astype(int), (n_nodes, n_nodes))
     nodes = np.asarray(cvxopt.amd.order(g, uplo="L"), dtype=np.int64).ravel()
     return (block * nodes[:, None] + np.arange(block)).ravel()
@@ -114,11 +133,13 @@ class Factor:
     ----------
     method : str
         The back end used.
+    ordering : str
+        Fill-reducing ordering of the ``cvxopt`` back end (:func:`node_ordering`).
     seconds : float
         Time spent factorising (or setting up the preconditioner).
     """
 
-    def __init__(self, A, method="auto", rtol=1e-12, block=2):
+    def __init__(self, A, method="auto", rtol=1e-12, block=2, ordering="amd"):
         A = sp.csr_matrix(A)
         if method not in METHODS:
             raise ValueError(f"unknown solver {method!r}; choose from {', '.join(METHODS)}")
@@ -141,7 +162,7 @@ class Factor:
                 import cvxopt
                 import cvxopt.cholmod as cholmod
 
-                p = node_ordering(A, block)
+                p = node_ordering(A, block, ordering)
                 low = sp.tril(A, format="coo")
                 M = cvxopt.spmatrix(
                     low.data, low.row.astype(int), low.col.astype(int), (self.n, self.n)

@@ -244,7 +244,12 @@ class EquilibriumProjector:
         self._pinned = self._operator[b:, b:].tocsc()
         if n > 1:
             try:
-                self._factor = Factor(self._pinned, method=solver, block=b)
+                self._factor = Factor(
+                    self._pinned,
+                    method=solver,
+                    block=b,
+                    ordering="metis" if self.dim == 3 else "amd",
+                )
             except SolverError as exc:
                 raise SolverError(
                     f"the weighted contact network of the equilibrium projection: {exc}"
