@@ -13,6 +13,7 @@ from . import CommandError
 DEFAULT_KN = 1.0
 #: --gap also reports the 2- and 3-ring neighbourhood bounds up to this many particles
 RINGS_MAX_PARTICLES = 200_000
+RINGS_MAX_PARTICLES_3D = 50_000
 DEFAULT_LAMBDA = 0.5
 
 
@@ -118,7 +119,11 @@ def run(args):
             "not rigorous for rotating particles"
         )
     certified = None
-    if args.k_omega is not None:
+    if args.k_omega is not None and assembly.dim == 3:
+        from ..rotation3d import analyze_rotating_3d
+
+        result = analyze_rotating_3d(assembly, args.k_omega, kn=kn, kt=kt, solver=args.solver)
+    elif args.k_omega is not None:
         from ..rotation import analyze_rotating
 
         result = analyze_rotating(assembly, args.k_omega, kn=kn, kt=kt, solver=args.solver)
@@ -130,6 +135,8 @@ def run(args):
             # the neighbourhood (ring) bounds cost more than the whole CG run on large
             # networks; report them where they are cheap
             rings = (2, 3) if assembly.n_particles <= RINGS_MAX_PARTICLES else ()
+            if assembly.dim == 3:  # 3D rings hold ~10x more particles: the 2-ring only
+                rings = (2,) if assembly.n_particles <= RINGS_MAX_PARTICLES_3D else ()
             certified = certified_bounds(assembly, gap=args.gap, kn=kn, kt=kt, rings=rings)
     doc = result.to_json()
     doc["file"] = str(args.file)

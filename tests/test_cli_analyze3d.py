@@ -1,0 +1,46 @@
+"""``granbounds analyze`` on 3D files: the dimension comes from the file."""
+
+import json
+
+import numpy as np
+
+from granbounds.lattice import cubic_lattice, random_network_3d
+
+
+def test_analyze_3d_table_and_json(tmp_path, run_cli):
+    path = tmp_path / "a.npz"
+    random_network_3d(343, 7.0, seed=2).save(path)
+    code, out, err = run_cli("analyze", path, "--lambda", "0.3", "--json", tmp_path / "r.json")
+    assert code == 0, err
+    assert "dim 3 (no polygons)" in out and "G_simple_23" in out
+    assert "holds" in out and "equilibrium residual" in out
+    doc = json.loads((tmp_path / "r.json").read_text())
+    assert np.asarray(doc["stiffness_tensor"]).shape == (9, 9)
+    assert doc["kt"] == 0.3
+    g = doc["moduli"]["G"]
+    assert g["uniform_stress"] <= g["exact_stress"] <= g["exact_strain"] <= g["uniform_strain"]
+
+
+def test_analyze_3d_gap_and_rotation(tmp_path, run_cli):
+    path = tmp_path / "a.npz"
+    cubic_lattice(3, kt=0.5).save(path)
+    code, out, err = run_cli("analyze", path, "--gap", "1e-3", "--json", "-")
+    assert code == 0, err
+    doc = json.loads(out)
+    # simple cubic, R = 1/2: C44 = kt/(4R) = 0.25 on every certified side
+    m = doc["moduli"]["G_simple_12"]
+    assert abs(m["certified_lower"] - 0.25) < 1e-12 and abs(m["certified_upper"] - 0.25) < 1e-12
+    code, out, err = run_cli("analyze", path, "--k-omega", "2", "--json", "-")
+    assert code == 0, err
+    assert abs(json.loads(out)["moduli"]["K"]["exact_strain"] - 1 / 3) < 1e-12
+
+
+def test_analyze_3d_bad_file_one_line(tmp_path, run_cli):
+    a = cubic_lattice(3)
+    arrays = a.to_arrays()
+    arrays["shift"] = arrays["shift"][:, :2]
+    np.savez(tmp_path / "bad.npz", **arrays)
+    code, out, err = run_cli("analyze", tmp_path / "bad.npz")
+    assert code != 0
+    assert len(err.strip().splitlines()) == 1
+    assert "'shift'" in err and "(81, 3)" in err and "Traceback" not in err
