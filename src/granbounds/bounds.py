@@ -992,6 +992,7 @@ def certified_bounds_rotating(
     CertificationError
         ``k_omega`` not in ``(0, inf)``, ``kt = 0`` on some contact, or a bad parameter.
     """
+    from .network import UNIT_LOADINGS
     from .rotation import RotatingNetwork, _check_k_omega
     from .rotation_statics import (
         SYMMETRIC_LOADINGS,

@@ -118,6 +118,11 @@ def run(args):
             f"--gap with --k-omega needs 0 < KW < inf, got {args.k_omega} (k_omega = 0: no "
             "finite lower bound; k_omega = inf: use --gap without --k-omega)"
         )
+    if args.k_omega is not None and args.gap is not None and assembly.dim == 3:
+        raise CommandError(
+            "--gap cannot be combined with --k-omega for 3D assemblies: certified bounds "
+            "with rotation are 2D only"
+        )
     certified = None
     if args.k_omega is not None and assembly.dim == 3:
         from ..rotation3d import analyze_rotating_3d
@@ -168,7 +173,7 @@ def run(args):
     if args.json:
         atomic_write_text(args.json, text + "\n")
     print(format_table(result, args.file, certified=certified))
-    if args.k_omega is not None:
+    if args.k_omega is not None and assembly.dim == 2:
         print(_rotating_lines(result))
     return 0
 
