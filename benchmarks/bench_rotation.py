@@ -12,8 +12,9 @@ uniform moment potentials, local lower bound, exact solve, duality check).
     python benchmarks/bench_rotation.py                     # 50,000 particles, k_omega = 1
     python benchmarks/bench_rotation.py --n 20000 --k-omega 0.01 --source packing
 
-Measured (2 cores shared with 7 other jobs, load average ~8, so both times are inflated;
-rerun idle): see the README's rotation section.
+Measured at 50,000 particles, random_network, k_omega = kn R^2, on 2 cores shared with 7 other
+jobs (load average ~9, both times inflated; rerun idle): rotating 12.48 s, non-rotating
+5.37 s, ratio 2.33 (best of 3, interleaved); duality error 1.2e-14.
 """
 
 from __future__ import annotations
