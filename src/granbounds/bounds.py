@@ -973,7 +973,11 @@ def certified_bounds_rotating(
     iterate is admissible, so every bound is rigorous; no factorisation.  The polygon side
     carries only symmetric stresses, so its trial compliance is inverted on the symmetric
     matrices (the strain side annihilates the antisymmetric one: a rigid rotation of the cell
-    costs nothing).  Same result object as :func:`certified_bounds` (no ring bounds).
+    costs nothing).  Same result object as :func:`certified_bounds` (no ring bounds):
+    ``local_lower_k1`` is :func:`granbounds.rotation.analyze_rotating`'s ``local_lower``;
+    ``local_upper_k1`` is the block-Jacobi step from ``u = 0, omega = 0`` (eq. 21 with
+    rotation, without the common rotation of ``analyze_rotating``'s uniform field, so it can
+    lie slightly above its ``local_upper``).
 
     Parameters
     ----------
