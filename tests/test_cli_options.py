@@ -76,8 +76,7 @@ def test_free_rotation_is_softer(network_file, capsys):
         (["--gap", "0"], "--gap"),
         (["--gap", "2"], "--gap"),
         (["--k-omega", "-1"], "--k-omega"),
-        (["--k-omega", "0", "--gap", "1e-3"], "0 < KW < inf"),
-        (["--k-omega", "inf", "--gap", "1e-3"], "0 < KW < inf"),
+        (["--k-omega", "0", "--gap", "1e-3"], "KW > 0"),
     ],
 )
 def test_bad_options_one_line(network_file, capsys, argv, words):

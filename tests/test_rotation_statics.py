@@ -316,3 +316,19 @@ def test_cli_gap_with_k_omega(tmp_path, network, capsys):
     assert main(["analyze", str(path), "--k-omega", "0", "--gap", "1e-3"]) == 1
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "--gap" in err
+
+
+def test_certified_bounds_at_infinite_couple_stiffness(network):
+    """k_omega = inf: the non-rotating run with the common rotation relaxed brackets the
+    rotating limit (exact_strain is below the non-rotating one)."""
+    from granbounds.bounds import certified_bounds_rotating
+
+    res = analyze_rotating(network, np.inf)
+    cert = certified_bounds_rotating(network, np.inf, gap=1e-4)
+    assert cert.converged
+    for name in ("K", "G_pure", "G_simple", "G"):
+        m, ex = cert.moduli[name], res.moduli[name]
+        assert m["certified_lower"] <= ex.exact_strain * (1 + 1e-10)
+        assert ex.exact_strain <= m["certified_upper"] * (1 + 1e-10)
+        assert m["certified_stress_lower"] <= ex.exact_stress * (1 + 1e-10)
+        assert ex.exact_stress <= m["certified_stress_upper"] * (1 + 1e-10)

@@ -983,7 +983,11 @@ def certified_bounds_rotating(
     ----------
     assembly : Assembly
     k_omega : float
-        Couple stiffness, ``0 < k_omega < inf``.
+        Couple stiffness, ``0 < k_omega <= inf``.  At ``inf`` the non-rotating certified
+        bounds are run and their trial tensors turned into those of the rotating limit: the
+        one common rotation relaxes the antisymmetric strain (a Schur complement of
+        ``C_trial``, still an upper bound), the stress side keeps only symmetric stresses
+        (``D_trial`` on them, still a lower bound); both only tighten the bracket.
     gap, kn, kt, max_iter, callback, converge_on, check_planar
         As for :func:`certified_bounds`.
 
@@ -994,7 +998,7 @@ def certified_bounds_rotating(
     Raises
     ------
     CertificationError
-        ``k_omega`` not in ``(0, inf)``, ``kt = 0`` on some contact, or a bad parameter.
+        ``k_omega <= 0``, ``kt = 0`` on some contact, or a bad parameter.
     """
     from .network import UNIT_LOADINGS
     from .rotation import RotatingNetwork, _check_k_omega
@@ -1007,11 +1011,14 @@ def certified_bounds_rotating(
 
     t_start = time.perf_counter()
     k_omega = _check_k_omega(k_omega)
-    if not 0 < k_omega < np.inf:
+    if k_omega == np.inf:
+        return _certified_infinite_couple_stiffness(
+            assembly, gap, kn, kt, max_iter, callback, converge_on, check_planar
+        )
+    if not k_omega > 0:
         raise CertificationError(
-            f"certified bounds with rotation need 0 < k_omega < inf, got {k_omega} (at "
-            "k_omega = 0 no couple-carrying field has finite complementary energy; for "
-            "k_omega = inf use the non-rotating certified bounds)"
+            "certified bounds with rotation need k_omega > 0: at k_omega = 0 no "
+            "couple-carrying field has finite complementary energy (eq. 8)"
         )
     if not gap > 0:
         raise CertificationError(f"gap must be > 0, got {gap!r}")
@@ -1138,5 +1145,50 @@ def certified_bounds_rotating(
         ),
         gap_target=float(gap),
         rings=(),
+        diagnostics=diagnostics,
+    )
+
+
+def _certified_infinite_couple_stiffness(
+    assembly, gap, kn, kt, max_iter, callback, converge_on, check_planar
+):
+    """:func:`certified_bounds_rotating` at ``k_omega = inf`` from the non-rotating run."""
+    cert = certified_bounds(
+        assembly,
+        gap=gap,
+        kn=kn,
+        kt=kt,
+        rings=(),
+        max_iter=max_iter,
+        callback=callback,
+        converge_on=converge_on,
+        check_planar=check_planar,
+    )
+    C, D = cert.tensor_bounds.C_trial, cert.tensor_bounds.D_trial
+    w = np.array([0.0, -1.0, 1.0, 0.0])  # a rigid rotation: the common rotation relaxes it
+    Cw = C @ w
+    C_rot = C - np.outer(Cw, Cw) / float(w @ Cw)
+    C_rot = 0.5 * (C_rot + C_rot.T)
+    C_low = _sym_inverse(D)
+    up, lo = _with_G(_strain_moduli(C_rot)), _with_G(_strain_moduli(C_low))
+    stress_lo = _with_G(_stress_moduli(D))
+    stress_up = _with_G(_stress_moduli(_sym_inverse(C_rot)))
+    moduli = {}
+    for name, m in cert.moduli.items():
+        moduli[name] = {
+            **m,
+            "certified_lower": lo[name],
+            "certified_upper": up[name],
+            "gap": _rel_gap(up[name], lo[name]),
+            "certified_stress_lower": stress_lo[name],
+            "certified_stress_upper": stress_up[name],
+        }
+    converged = all(moduli[name]["gap"] <= gap for name in converge_on)
+    diagnostics = {**cert.diagnostics, "k_omega": "inf", "from": "non-rotating certified bounds"}
+    return dataclasses.replace(
+        cert,
+        moduli=moduli,
+        converged=converged,
+        tensor_bounds=TensorBounds(C_lower=C_low, C_upper=C_rot, D_trial=D, C_trial=C_rot),
         diagnostics=diagnostics,
     )

@@ -113,10 +113,10 @@ def run(args):
         raise CommandError(f"--k-omega must be >= 0 (or inf), got {args.k_omega}")
     if args.gap is not None and not 0 < args.gap < 1:
         raise CommandError(f"--gap must lie in (0, 1), got {args.gap}")
-    if args.k_omega is not None and args.gap is not None and not 0 < args.k_omega < float("inf"):
+    if args.k_omega is not None and args.gap is not None and not args.k_omega > 0:
         raise CommandError(
-            f"--gap with --k-omega needs 0 < KW < inf, got {args.k_omega} (k_omega = 0: no "
-            "finite lower bound; k_omega = inf: use --gap without --k-omega)"
+            f"--gap with --k-omega needs KW > 0, got {args.k_omega} (at k_omega = 0 no "
+            "couple-carrying field has a finite complementary energy: no lower bound)"
         )
     if args.k_omega is not None and args.gap is not None and assembly.dim == 3:
         raise CommandError(
