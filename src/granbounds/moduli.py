@@ -33,6 +33,14 @@ from .errors import (
 )
 from .faces import polygons
 from .network import UNIT_LOADINGS, Network, contact_matrices, exact_fluctuations
+from .weak import (
+    SPLIT_RATIO,
+    accurate_duals,
+    energy_and_flux,
+    exact_tensors,
+    spring_ratio,
+    stiff_part_floppy,
+)
 
 ESTIMATES = (
     "uniform_strain",
@@ -54,6 +62,15 @@ LOADINGS = {
 
 #: Relative slack allowed in the bound chain (round-off of sums over ~1e6 contacts).
 CHAIN_RTOL = 1e-9
+
+#: Largest spring ratio that widens the bound chain's tolerance.
+CHAIN_COND_CAP = 1e10
+
+#: An exact solve whose energy and flux tensors disagree by more than this is refused.
+ACCURACY_LIMIT = 1e-6
+
+#: Above this spring ratio, say whether the network is rigid only through the weak springs.
+WEAK_NOTE_RATIO = 1e3
 
 
 def strain_modulus(tensor, e):
@@ -243,20 +260,27 @@ def analyze(assembly, kn=None, kt=None, solver="auto", check_planar=True, dual_e
     uniform = primal.uniform_values(UNIT_LOADINGS)
     local = primal.edge_values(UNIT_LOADINGS, primal.local_adjustment(b))
     times["primal_assembly"] = time.perf_counter() - t
-    exact = exact_fluctuations(
-        primal, b, method=solver, check_floppy=not rigid_tangent, what="particle network"
+    exact = exact_tensors(
+        primal,
+        b,
+        UNIT_LOADINGS,
+        pruned.normals,
+        kn_c,
+        kt_c,
+        method=solver,
+        check_floppy=not rigid_tangent,
+        what="particle network",
     )
     times["primal_assembly"] += exact.operator_seconds
     times["primal_factor"] = exact.factor_seconds
     times["primal_solve"] = exact.solve_seconds
     t = time.perf_counter()
-    exact_values = primal.edge_values(UNIT_LOADINGS, exact.w)
     C = {
-        "uniform_strain": primal.energy_tensor(uniform),
-        "local_upper": primal.energy_tensor(local),
-        "exact_strain": primal.energy_tensor(exact_values),
+        "uniform_strain": _trial_energy(primal, uniform, pruned.normals, kn_c, kt_c),
+        "local_upper": _trial_energy(primal, local, pruned.normals, kn_c, kt_c),
+        "exact_strain": exact.energy,
     }
-    stress = primal.flux_tensor(exact_values).T  # column j: stress of unit strain j
+    stress = exact.flux.T  # column j: stress of unit strain j
     diagnostics["primal"] = {
         "solver": exact.method,
         "residual": exact.residual,
@@ -264,6 +288,16 @@ def analyze(assembly, kn=None, kt=None, solver="auto", check_planar=True, dual_e
         "energy_vs_stress_tensor": _rel(C["exact_strain"], stress),
     }
     Cfull = 0.5 * (stress + stress.T)
+    consistency = diagnostics["primal"]["energy_vs_stress_tensor"]
+    if consistency > ACCURACY_LIMIT:
+        raise SolverError(
+            f"the exact solve of the particle network is accurate only to {consistency:.1e} "
+            f"(energy against stress) at kt/kn = {float(np.min(kt_c / kn_c)):.3g}: this "
+            "stiffness ratio is beyond what double precision resolves on this network"
+        )
+    weak = _weak_spring_note(pruned, primal, kn_c, kt_c, exact.stiff_floppy)
+    if weak:
+        diagnostics["weak_springs"] = weak
 
     # --- polygon network: lower bounds and the exact stress-controlled solution ----------
     D = {}
@@ -271,15 +305,31 @@ def analyze(assembly, kn=None, kt=None, solver="auto", check_planar=True, dual_e
     if rigid_tangent:
         dual = polygon_network(pruned, faces)
         bd = dual.rhs(UNIT_LOADINGS)
-        D["uniform_stress"] = dual.energy_tensor(dual.uniform_values(UNIT_LOADINGS))
-        D["local_lower"] = dual.energy_tensor(
-            dual.edge_values(UNIT_LOADINGS, dual.local_adjustment(bd))
+        D["uniform_stress"] = _trial_energy(
+            dual, dual.uniform_values(UNIT_LOADINGS), pruned.normals, 1 / kn_c, 1 / kt_c
+        )
+        D["local_lower"] = _trial_energy(
+            dual,
+            dual.edge_values(UNIT_LOADINGS, dual.local_adjustment(bd)),
+            pruned.normals,
+            1 / kn_c,
+            1 / kt_c,
         )
         times["dual_assembly"] = time.perf_counter() - t
         dex = None
         if dual_exact:
             try:
-                dex = exact_fluctuations(dual, bd, method=solver, what="polygon network")
+                dex = exact_tensors(
+                    dual,
+                    bd,
+                    UNIT_LOADINGS,
+                    pruned.normals,
+                    1.0 / kn_c,
+                    1.0 / kt_c,
+                    method=solver,
+                    check_floppy=False,
+                    what="polygon network",
+                )
             except (SolverError, FloppyNetworkError) as exc:
                 # with kt > 0 the polygon network has no zero modes (its compliances are
                 # positive definite and it is connected): a failed factor is round-off
@@ -289,9 +339,8 @@ def analyze(assembly, kn=None, kt=None, solver="auto", check_planar=True, dual_e
             times["dual_assembly"] += dex.operator_seconds
             times["dual_factor"] = dex.factor_seconds
             times["dual_solve"] = dex.solve_seconds
-            dvals = dual.edge_values(UNIT_LOADINGS, dex.w)
-            strain = dual.flux_tensor(dvals).T
-            D["exact_stress"] = dual.energy_tensor(dvals)
+            strain = dex.flux.T
+            D["exact_stress"] = dex.energy
             Dfull = 0.5 * (strain + strain.T)
             diagnostics["dual"] = {
                 "solver": dex.method,
@@ -299,7 +348,21 @@ def analyze(assembly, kn=None, kt=None, solver="auto", check_planar=True, dual_e
                 "n_unknowns": 2 * dual.n_nodes,
                 "energy_vs_strain_tensor": _rel(D["exact_stress"], strain),
             }
-            diagnostics["duality_error"] = float(np.abs(Cfull @ Dfull - np.eye(4)).max())
+            duality = float(np.abs(Cfull @ Dfull - np.eye(4)).max())
+            diagnostics["duality_error"] = duality
+            worst = max(duality, diagnostics["dual"]["energy_vs_strain_tensor"])
+            if worst > ACCURACY_LIMIT:
+                # the primal passed its own check: an inaccurate dual solve (both springs
+                # matter at once on this network) is replaced by duality, and said so
+                diagnostics["dual_exact_failed"] = (
+                    f"the polygon-network solve is accurate only to {worst:.1e} at "
+                    f"kt/kn = {float(np.min(kt_c / kn_c)):.3g}; exact_stress from duality"
+                )
+                dex = None
+        if dex is None:
+            Dfull = _spd_inverse(Cfull)
+            D["exact_stress"] = Dfull
+            diagnostics["exact_stress_from"] = "inverse of the stiffness tensor (duality)"
         else:
             Dfull = np.linalg.inv(Cfull)
             D["exact_stress"] = Dfull
@@ -315,6 +378,12 @@ def analyze(assembly, kn=None, kt=None, solver="auto", check_planar=True, dual_e
         D["exact_stress"] = np.linalg.pinv(Cfull, hermitian=True, rcond=1e-10)
         diagnostics["exact_stress_from"] = "pseudo-inverse of the stiffness tensor"
 
+    # what the exact moduli can be trusted to: the primal's own consistency, and the
+    # duality check where the polygon network was solved too
+    checks = [consistency]
+    if "duality_error" in diagnostics and "dual_exact_failed" not in diagnostics:
+        checks.append(diagnostics["duality_error"])
+    diagnostics["accuracy"] = float(max(checks))
     moduli = {}
     for name, e in LOADINGS.items():
         values = {}
@@ -328,9 +397,10 @@ def analyze(assembly, kn=None, kt=None, solver="auto", check_planar=True, dual_e
         for est, v in m.as_dict().items():
             if v is not None and not np.isfinite(v):
                 raise BoundChainError(f"{m.loading} {est} is {v}: not a meaningful modulus")
-    # the exact solves lose about cond = kn/kt digits of round-off (the polygon network's
-    # compliances span 1/kn to 1/kt), so the slack of the chain grows with it
-    cond = float(np.max(kn_c) / np.min(kt_c)) if rigid_tangent else 1.0
+    # the local adjustments' 2x2 solves lose about log10(kn/kt) digits (the exact solves
+    # lose none beyond SPLIT_RATIO: split solve, accuracy gate above); the slack is capped
+    # at CHAIN_COND_CAP, so the chain can fail at every ratio (tolerance <= 1.5e-6)
+    cond = min(spring_ratio(kn_c, kt_c), CHAIN_COND_CAP) if rigid_tangent else 1.0
     tolerance = CHAIN_RTOL + 64 * np.finfo(float).eps * cond
     worst = max(m.chain_violation() for m in moduli.values())
     diagnostics["bound_chain"] = {
@@ -363,6 +433,56 @@ def analyze(assembly, kn=None, kt=None, solver="auto", check_planar=True, dual_e
         refused=refused,
         diagnostics=diagnostics,
     )
+
+
+def _spd_inverse(C, rtol=1e-12):
+    """Inverse of the symmetric stiffness tensor through its eigenvalues.
+
+    ``e . inv(C) . e = sum (v_i . e)^2 / c_i`` is a sum of positive terms, with no
+    cancellation where ``C`` spans many decades.  An eigenvalue lost to round-off
+    (``c_i < rtol max c``) is dropped only if its mode is the macroscopic rotation: that mode
+    is carried by ``kt`` alone and couples to symmetric loadings through ``kt`` alone, so at
+    such ratios its share of ``e . D . e`` is of order ``kt``, below the round-off of the rest.
+    """
+    w, V = np.linalg.eigh(C)
+    lost = w <= rtol * w.max()
+    rotation = np.array([0.0, 1.0, -1.0, 0.0]) / np.sqrt(2.0)
+    if lost.any():
+        overlap = np.abs(rotation @ V[:, lost])
+        if (overlap < 1 - 1e-6).any():
+            raise SolverError(
+                "the exact stiffness tensor is singular to round-off in a symmetric "
+                "loading: no stress-controlled modulus"
+            )
+    keep = ~lost
+    return (V[:, keep] / w[keep]) @ V[:, keep].T
+
+
+def _trial_energy(network, values, normals, c_normal, c_tangential):
+    """Energy tensor of a trial field, the two springs of each contact kept apart."""
+    duals = accurate_duals(values, normals, c_normal, c_tangential)
+    return energy_and_flux(values, duals, network.vectors, network.area)[0]
+
+
+def _weak_spring_note(pruned, primal, kn_c, kt_c, stiff_floppy):
+    """Say when the network is rigid only through its weaker springs (or None)."""
+    ratio = spring_ratio(kn_c, kt_c)
+    if not (np.isfinite(ratio) and ratio > WEAK_NOTE_RATIO):
+        return None
+    n = stiff_floppy or stiff_part_floppy(
+        primal.n_nodes, primal.tail, primal.head, pruned.normals, kn_c, kt_c
+    )
+    if not n:
+        return None
+    weak = "kt" if np.median(kt_c) < np.median(kn_c) else "kn"
+    return {
+        "rigid_only_through": weak,
+        "floppy_modes_without": int(n),
+        "note": (
+            f"the network is rigid only through {weak}: without it, it has at least {n} "
+            f"floppy modes, and the moduli it carries scale with {weak}"
+        ),
+    }
 
 
 def _rel(a, b):

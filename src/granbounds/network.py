@@ -206,6 +206,19 @@ class Network:
         return _apply_blocks(inv, b)
 
 
+#: Largest pinned operator whose zero modes are counted by eigenvalues after a failed factor.
+COUNT_MODES_MAX_UNKNOWNS = 20_000
+
+
+def _count_floppy(Kp):
+    """Zero modes of a singular operator: counted where cheap, else at least one."""
+    if Kp.shape[0] <= COUNT_MODES_MAX_UNKNOWNS:
+        n_zero, at_least = count_zero_modes(Kp)
+        if n_zero:
+            return n_zero, at_least
+    return 1, True
+
+
 @dataclass(frozen=True)
 class ExactSolution:
     """Exact fluctuations of a network for the unit loadings, with diagnostics."""
@@ -246,22 +259,27 @@ def exact_fluctuations(network, rhs, method="auto", check_floppy=False, what="ne
     # pin node 0: removes the two translations, the pinned operator is positive definite
     Kp = K[2:, 2:]
     if check_floppy and n2 > 2:
-        n_zero, at_least = count_zero_modes(Kp)
+        # the pebble game certifies floppy modes in near-linear time (granbounds.rigidity);
+        # a zero count is not proof of rigidity (non-generic geometry), the factor checks
+        from .rigidity import network_floppy_lower_bound
+
+        n_zero = network_floppy_lower_bound(network)
         if n_zero:
-            more = "at least " if at_least else ""
             raise FloppyNetworkError(
-                f"the {what} has {more}{n_zero} zero-energy (floppy) mode(s) besides the "
-                "rigid translations; its moduli are not determined",
+                f"the {what} has at least {n_zero} zero-energy (floppy) mode(s) besides the "
+                "rigid translations (pebble-game count); its moduli are not determined",
                 n_zero,
-                at_least,
+                True,
             )
     method = resolve_method(method)  # a missing back end is not a floppy network
     t0 = time.perf_counter()
     t_operator = t0 - t_start
     try:
         factor = Factor(Kp, method=method)
+        if check_floppy and factor.near_singular():
+            raise SolverError("a pivot of the factor vanishes to round-off")
     except SolverError:
-        n_zero, at_least = count_zero_modes(Kp)
+        n_zero, at_least = _count_floppy(Kp)
         more = "at least " if at_least else ""
         raise FloppyNetworkError(
             f"the {what} has {more}{n_zero} zero-energy (floppy) mode(s) besides the rigid "

@@ -194,6 +194,23 @@ class Factor:
             raise
         self.seconds = time.perf_counter() - t0
 
+    def near_singular(self, rtol=1e-11):
+        """True if a pivot of the factor is zero to round-off (relative to its matrix row).
+
+        A Cholesky factor of a singular PSD matrix often completes with pivots of order
+        ``eps``; this tells such a factor from a regular one.  Only cvxopt's CHOLMOD exposes
+        its pivots here; other back ends report False (their factorisation fails instead).
+        """
+        if self.method == "cvxopt":
+            import cvxopt.cholmod as cholmod
+
+            piv = np.array(cholmod.diag(self._f)).ravel() ** 2
+        else:
+            return False
+        diag = np.abs(self.A.diagonal())
+        scale = float(diag.max()) if diag.size else 1.0
+        return bool((piv <= rtol * scale).any())
+
     def solve(self, b):
         b = np.asarray(b, dtype=np.float64)
         single = b.ndim == 1
