@@ -104,7 +104,9 @@ def pebble_game(n, tail, head, k):
                 break
             stamp += 1
             start = u if fu < k else v
-            found = _search(start, u, v, slot_to, slot_edge, stamp, mark, parent, parent_slot, stack)
+            found = _search(
+                start, u, v, slot_to, slot_edge, stamp, mark, parent, parent_slot, stack
+            )
             if found < 0:
                 other = v if start == u else u
                 f_other = fv if start == u else fu

@@ -34,7 +34,6 @@ from .errors import (
 from .faces import polygons
 from .network import UNIT_LOADINGS, Network, contact_matrices, exact_fluctuations
 from .weak import (
-    SPLIT_RATIO,
     accurate_duals,
     energy_and_flux,
     exact_tensors,
@@ -64,7 +63,7 @@ LOADINGS = {
 CHAIN_RTOL = 1e-9
 
 #: Largest spring ratio that widens the bound chain's tolerance.
-CHAIN_COND_CAP = 1e10
+CHAIN_COND_CAP = 1e8
 
 #: An exact solve whose energy and flux tensors disagree by more than this is refused.
 ACCURACY_LIMIT = 1e-6

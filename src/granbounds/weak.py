@@ -102,7 +102,7 @@ def split_springs(normals, c_normal, c_tangential):
     return row_edge, row_dir, row_coef, soft, mu
 
 
-def _refine(A, lu, rhs, max_steps=30, tol=4 * np.finfo(np.float64).eps):
+def _refine(A, lu, rhs, max_steps=30, tol=4 * 2.0**-52):
     """Solve ``A x = rhs`` by iterative refinement with extended-precision residuals.
 
     Where the split system itself is ill-conditioned (stiff springs closing rigid pockets
@@ -172,7 +172,6 @@ class SplitSolution:
     operator_seconds: float
 
 
-
 def exact_fluctuations_split(network, loadings, normals, c_normal, c_tangential, what="network"):
     """Minimise the energy of ``network`` (matrices ``cn nn + ct (I - nn)``) in split form.
 
@@ -195,7 +194,7 @@ def exact_fluctuations_split(network, loadings, normals, c_normal, c_tangential,
     from .network import Network
 
     t_start = time.perf_counter()
-    n, m = network.n_nodes, network.n_edges
+    n = network.n_nodes
     d = network.vectors.shape[1]
     k = len(loadings)
     row_edge, row_dir, row_coef, soft, mu = split_springs(normals, c_normal, c_tangential)
