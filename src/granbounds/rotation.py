@@ -318,7 +318,8 @@ def _count_zero_modes(K, factor, max_modes=256):
     if n <= 400:
         w = np.linalg.eigvalsh(K.toarray())
         return int((w < 1e-9 * scale).sum()), False
-    op = spla.LinearOperator((n, n), matvec=factor.solve, dtype=np.float64)
+    # Lanczos needs many exact solves: never through an iterative solver
+    op = spla.LinearOperator((n, n), matvec=factor.direct().solve, dtype=np.float64)
     k = 8
     while True:
         k = min(k, n - 2)

@@ -118,8 +118,13 @@ class Factor:
         Time spent factorising (or setting up the preconditioner).
     """
 
+    #: CG iterations per right-hand side before the AMG back end gives up on a matrix.
+    AMG_MAX_ITERATIONS = 300
+
     def __init__(self, A, method="auto", rtol=1e-12, block=2):
         A = sp.csr_matrix(A)
+        self.block = block
+        self.fallback = None
         if method not in METHODS:
             raise ValueError(f"unknown solver {method!r}; choose from {', '.join(METHODS)}")
         method = resolve_method(method)
@@ -178,21 +183,40 @@ class Factor:
             else:
                 import pyamg
 
-                nodes = self.n // 2
-                B = np.zeros((self.n, 2))
-                B[0::2, 0] = 1.0
-                B[1::2, 1] = 1.0
+                # near-null space: a constant in each unknown of a node (translations,
+                # and the common rotation of a rotating network)
+                B = np.zeros((self.n, block))
+                for c in range(block):
+                    B[c::block, c] = 1.0
                 self._f = pyamg.smoothed_aggregation_solver(
                     A,
-                    B=B[: 2 * nodes],
+                    B=B,
                     symmetry="symmetric",
                     strength="symmetric",
                     max_coarse=500,
+                    # not pinv: its dense SVD takes minutes where aggregation stalls
+                    coarse_solver="splu",
                 )
                 self._M = self._f.aspreconditioner(cycle="V")
         except SolverError:
             raise
         self.seconds = time.perf_counter() - t0
+
+    def _fall_back_to_direct(self):
+        direct = [m for m in available_methods() if m != "amg"][0]
+        self._direct = Factor(self.A, method=direct, block=self.block)
+        self.fallback = (
+            f"AMG-preconditioned CG did not converge in {self.AMG_MAX_ITERATIONS} "
+            f"iterations (near-singular matrix): solved by {direct} instead"
+        )
+
+    def direct(self):
+        """A direct factor of the same matrix (self if already direct)."""
+        if self.method != "amg":
+            return self
+        if self.fallback is None:
+            self._fall_back_to_direct()
+        return self._direct
 
     def near_singular(self, rtol=1e-11):
         """True if a pivot of the factor is zero to round-off (relative to its matrix row).
@@ -230,6 +254,8 @@ class Factor:
             self._f.solve(B, X)
         elif self.method == "superlu":
             X = self._f.solve(B)
+        elif self.fallback is not None:
+            X = self._direct.solve(B)
         else:
             X = np.empty_like(B)
             for k in range(B.shape[1]):
@@ -240,12 +266,15 @@ class Factor:
                     rtol=self.rtol,
                     atol=0.0,
                     M=self._M,
-                    maxiter=5000,
+                    maxiter=self.AMG_MAX_ITERATIONS,
                     callback=counter,
                 )
-                if info != 0:
-                    raise SolverError(f"AMG-preconditioned CG did not converge ({info})")
                 self.iterations.append(counter.n)
+                if info != 0:
+                    # a near-singular matrix (free rotations at k_omega = 0, a weak mode):
+                    # CG would crawl for ever, so factorise once and say so
+                    self._fall_back_to_direct()
+                    return self.solve(b)
                 X[:, k] = x
         X = np.asarray(X)
         return X[:, 0] if single else X
