@@ -171,3 +171,28 @@ def test_bound_chain_check_can_fail_at_extreme_ratios(monkeypatch, hypostatic):
     monkeypatch.setattr(moduli, "stress_modulus", lambda t, e: real(t, e) * factor)
     with pytest.raises(BoundChainError):
         analyze(hypostatic, kt=1e-30)
+
+
+def test_cli_says_rigid_only_through_kt_and_the_accuracy(tmp_path, hypostatic, run_cli):
+    path = tmp_path / "h.npz"
+    hypostatic.save(path)
+    code, out, err = run_cli("analyze", str(path), "--kt", "1e-15")
+    assert code == 0, err
+    assert "rigid only through kt" in out
+    assert "exact moduli accurate to" in out
+    assert "split-superlu" in out
+
+
+def test_certified_gap_is_met_by_every_loading(rigid45):
+    from granbounds.bounds import certified_bounds
+
+    cert = certified_bounds(rigid45, gap=1e-4)
+    assert cert.converged
+    for name, m in cert.moduli.items():
+        assert cert.diagnostics["target_met"][name] and m["gap"] <= 1e-4, name
+    short = certified_bounds(rigid45, gap=1e-6, max_iter=2)
+    assert not short.converged
+    met = short.diagnostics["target_met"]
+    assert not all(met.values())
+    for name, m in short.moduli.items():
+        assert met[name] == (m["gap"] <= 1e-6)

@@ -71,7 +71,8 @@ CERTIFIED = (
 )
 
 #: Loadings whose gap decides convergence (the brief: K and G).
-CONVERGE_ON = ("K", "G")
+#: Loadings whose gap must reach the target: every modulus the results report.
+CONVERGE_ON = ("K", "G_pure", "G_simple", "G")
 
 PRECONDITIONERS = ("local", "amg", "none")
 
@@ -571,7 +572,8 @@ class CertifiedBounds:
         ``gap`` of the strain-controlled modulus.
     iterations : int
     converged : bool
-        The gap of every loading in ``converge_on`` is below ``gap``.
+        The gap of every loading in ``converge_on`` is below ``gap``
+        (``diagnostics["target_met"]`` says it per loading).
     seconds : float
     tensor_bounds : TensorBounds
     gap_target : float
@@ -835,6 +837,7 @@ def certified_bounds(
         "removed": removal.to_dict(),
         "precondition": precondition,
         "converge_on": list(converge_on),
+        "target_met": {name: bool(final[name]["gap"] <= gap) for name in moduli},
         "energy_recurrence_error": recurrence_error,
         "scaling_alpha": {
             side: {m: v[1] for m, v in scaled[side].items()} for side in ("upper", "lower")

@@ -362,10 +362,6 @@ def analyze(assembly, kn=None, kt=None, solver="auto", check_planar=True, dual_e
             Dfull = _spd_inverse(Cfull)
             D["exact_stress"] = Dfull
             diagnostics["exact_stress_from"] = "inverse of the stiffness tensor (duality)"
-        else:
-            Dfull = np.linalg.inv(Cfull)
-            D["exact_stress"] = Dfull
-            diagnostics["exact_stress_from"] = "inverse of the stiffness tensor (duality)"
     else:
         reason = (
             "kt = 0 on some contacts: the contact compliance 1/kt is infinite, so no "

@@ -201,7 +201,10 @@ def format_table(result, name="", certified=None):
                 row += f"{'-':>12}" if v is None else f"{v:>12.6f}"
             lines.append(row)
         gaps = "   ".join(
-            f"{k} {certified.moduli[k]['gap']:.1e}" for k in result.moduli if k in certified.moduli
+            f"{k} {certified.moduli[k]['gap']:.3g}"
+            + ("" if certified.diagnostics["target_met"][k] else " (target NOT met)")
+            for k in result.moduli
+            if k in certified.moduli
         )
         state = "reached" if certified.converged else "NOT reached"
         lines.append(
@@ -225,6 +228,16 @@ def format_table(result, name="", certified=None):
         )
     if "exact_stress_from" in d:
         lines.append(f"  exact_stress from the {d['exact_stress_from']}")
+    if "dual_exact_failed" in d:
+        lines.append(f"  note: {d['dual_exact_failed']}")
+    if "accuracy" in d:
+        lines.append(
+            f"  exact moduli accurate to {d['accuracy']:.1e} (relative; energy against "
+            f"stress{', and duality' if 'duality_error' in d else ''}), bound chain "
+            f"checked to {chain['tolerance']:.1e}"
+        )
+    if "weak_springs" in d:
+        lines.append(f"  note: {d['weak_springs']['note']}")
     for est, why in result.refused.items():
         lines.append(f"  {est} refused: {why}")
     lines.append(f"  time {d['seconds']['total']:.2f} s")
