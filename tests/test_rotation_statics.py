@@ -332,3 +332,12 @@ def test_certified_bounds_at_infinite_couple_stiffness(network):
         assert ex.exact_strain <= m["certified_upper"] * (1 + 1e-10)
         assert m["certified_stress_lower"] <= ex.exact_stress * (1 + 1e-10)
         assert ex.exact_stress <= m["certified_stress_upper"] * (1 + 1e-10)
+
+
+def test_cli_gap_with_infinite_k_omega(tmp_path, network, capsys):
+    from granbounds.cli import main
+
+    path = tmp_path / "net.npz"
+    network.save(path)
+    assert main(["analyze", str(path), "--k-omega", "inf", "--gap", "1e-3"]) == 0
+    assert "certified gap" in capsys.readouterr().out

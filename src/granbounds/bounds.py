@@ -1130,6 +1130,7 @@ def certified_bounds_rotating(
         "n_contacts": pruned.n_contacts,
         "n_polygons": faces.n_polygons,
         "n_unknowns": {"upper": n, "lower": dual.n_dofs},
+        "target_met": {name: bool(final[name]["gap"] <= gap) for name in moduli},
         "removed": removal.to_dict(),
         "precondition": "local",
         "converge_on": list(converge_on),
@@ -1187,7 +1188,12 @@ def _certified_infinite_couple_stiffness(
             "certified_stress_upper": stress_up[name],
         }
     converged = all(moduli[name]["gap"] <= gap for name in converge_on)
-    diagnostics = {**cert.diagnostics, "k_omega": "inf", "from": "non-rotating certified bounds"}
+    diagnostics = {
+        **cert.diagnostics,
+        "k_omega": "inf",
+        "from": "non-rotating certified bounds",
+        "target_met": {name: bool(m["gap"] <= gap) for name, m in moduli.items()},
+    }
     return dataclasses.replace(
         cert,
         moduli=moduli,
