@@ -6,12 +6,18 @@ object and its file) -> :mod:`packing` (generation) and :mod:`exchange` (other f
 :mod:`moduli` (exact moduli and the paper's bounds), :mod:`bounds` (certified bounds),
 :mod:`rotation` and :mod:`dem` (rotating particles, explicit dynamics) -> :mod:`stats`
 (group averages, correlations) -> :mod:`sweep` (many runs, local or distributed) ->
-:mod:`plot`, :mod:`cli`.  The heavier modules load on first use.
+:mod:`plot`, :mod:`cli`.
+
+``import granbounds`` loads only the exceptions: every other public name (and every
+sub-module) loads its module on first use, so that the command line and scripts that need
+one function do not pay for NumPy, SciPy and numba up front.  ``dir(granbounds)`` lists them
+all.
 """
 
 __version__ = "0.1.0"
 
-from .assembly import Assembly, Removal
+import importlib as _importlib
+
 from .errors import (
     AssemblyError,
     AssemblyFileError,
@@ -21,18 +27,32 @@ from .errors import (
     SolverError,
     TopologyError,
 )
-from .faces import Polygons, polygons
-from .lattice import honeycomb_lattice, square_lattice, triangular_lattice
-from .moduli import ESTIMATES, LOADINGS, Analysis, Estimates, Fields, analyze, solve_fields
-from .network import Network, contact_matrices
-from .triangulation import periodic_triangulation, random_network
 
-#: public names that load their module on first use (numba kernels, matplotlib, dask)
+#: public name -> the module that defines it, loaded on first use
 _LAZY = {
+    "Assembly": "assembly",
+    "Removal": "assembly",
+    "Polygons": "faces",
+    "polygons": "faces",
+    "honeycomb_lattice": "lattice",
+    "square_lattice": "lattice",
+    "triangular_lattice": "lattice",
+    "ESTIMATES": "moduli",
+    "LOADINGS": "moduli",
+    "Analysis": "moduli",
+    "Estimates": "moduli",
+    "Fields": "moduli",
+    "analyze": "moduli",
+    "solve_fields": "moduli",
+    "Network": "network",
+    "contact_matrices": "network",
+    "periodic_triangulation": "triangulation",
+    "random_network": "triangulation",
     "generate_packing": "packing",
     "read_assembly": "exchange",
     "write_assembly": "exchange",
     "certified_bounds": "bounds",
+    "CertifiedBounds": "bounds",
     "analyze_rotating": "rotation",
     "run_dem": "dem",
     "dem_moduli": "dem",
@@ -42,40 +62,51 @@ _LAZY = {
     "run_sweep": "sweep",
 }
 
+#: sub-modules reachable as attributes (``granbounds.moduli``) without an explicit import
+_SUBMODULES = (
+    "assembly",
+    "bounds",
+    "cell",
+    "cli",
+    "dem",
+    "errors",
+    "exchange",
+    "faces",
+    "lattice",
+    "moduli",
+    "network",
+    "packing",
+    "plot",
+    "report",
+    "rotation",
+    "solve",
+    "stats",
+    "sweep",
+    "triangulation",
+)
+
 
 def __getattr__(name):
     if name in _LAZY:
-        import importlib
-
-        return getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
+        value = getattr(_importlib.import_module(f".{_LAZY[name]}", __name__), name)
+        globals()[name] = value  # later look-ups skip this hook
+        return value
+    if name in _SUBMODULES:
+        return _importlib.import_module(f".{name}", __name__)
     raise AttributeError(f"module 'granbounds' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted({*globals(), *_LAZY, *_SUBMODULES} - {"_importlib"})
 
 
 __all__ = [
     *_LAZY,
-    "Analysis",
-    "Assembly",
     "AssemblyError",
     "AssemblyFileError",
     "BoundChainError",
-    "ESTIMATES",
-    "Estimates",
-    "Fields",
     "FloppyNetworkError",
     "GranboundsError",
-    "LOADINGS",
-    "Network",
-    "Polygons",
-    "Removal",
     "SolverError",
     "TopologyError",
-    "analyze",
-    "contact_matrices",
-    "honeycomb_lattice",
-    "periodic_triangulation",
-    "polygons",
-    "random_network",
-    "solve_fields",
-    "square_lattice",
-    "triangular_lattice",
 ]

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numba
 import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
@@ -260,66 +259,127 @@ def polygons(assembly, check_planar=True):
     )
 
 
-@numba.njit(cache=True)
-def _first_crossing(mid, half, length, box, cell_start, cell_items, ncx, ncy, csx, csy):
-    """First pair of crossing segments, or (-1, -1).
-
-    Segment ``i`` is compared with every segment ``j`` no longer than itself whose midpoint
-    lies within ``length[i]`` of its own (periodic): any crossing pair is closer than half
-    the sum of its lengths, so every such pair is seen from its longer segment.
-    """
-    m = mid.shape[0]
-    for i in range(m):
-        li = length[i]
-        rx = min(int(np.ceil(li / csx)), (ncx - 1) // 2)
-        ry = min(int(np.ceil(li / csy)), (ncy - 1) // 2)
-        cx = min(int(mid[i, 0] / csx), ncx - 1)
-        cy = min(int(mid[i, 1] / csy), ncy - 1)
-        ax, ay = -half[i, 0], -half[i, 1]
-        bx, by = half[i, 0], half[i, 1]
-        for dx in range(-rx, rx + 1):
-            for dy in range(-ry, ry + 1):
-                cell = ((cx + dx) % ncx) * ncy + (cy + dy) % ncy
-                for k in range(cell_start[cell], cell_start[cell + 1]):
-                    j = cell_items[k]
-                    lj = length[j]
-                    if lj > li or (lj == li and j <= i):
-                        continue
-                    ox = mid[j, 0] - mid[i, 0]
-                    oy = mid[j, 1] - mid[i, 1]
-                    ox -= box[0] * np.round(ox / box[0])
-                    oy -= box[1] * np.round(oy / box[1])
-                    if ox * ox + oy * oy > (0.5 * (li + lj)) ** 2:
-                        continue
-                    px, py = ox - half[j, 0], oy - half[j, 1]
-                    qx, qy = ox + half[j, 0], oy + half[j, 1]
-                    tol = 1e-9 * li * lj
-                    o1 = (bx - ax) * (py - ay) - (by - ay) * (px - ax)
-                    o2 = (bx - ax) * (qy - ay) - (by - ay) * (qx - ax)
-                    o3 = (qx - px) * (ay - py) - (qy - py) * (ax - px)
-                    o4 = (qx - px) * (by - py) - (qy - py) * (bx - px)
-                    if ((o1 > tol and o2 < -tol) or (o1 < -tol and o2 > tol)) and (
-                        (o3 > tol and o4 < -tol) or (o3 < -tol and o4 > tol)
-                    ):
-                        return i, j
-    return -1, -1
+#: Up to this many contacts the crossing test runs in NumPy (memory ~0.5 kB a contact);
+#: above, in a compiled kernel, whose one-off cost (importing numba, about 0.4 s) is small
+#: beside the analysis of such a network.
+NUMPY_CROSSING_MAX_CONTACTS = 300_000
 
 
 def check_no_crossings(assembly):
     """Raise :class:`TopologyError` if two contact segments cross.
 
-    Segments are bucketed in a periodic cell list by midpoint; a compiled kernel tests each
-    pair of segments that could meet (midpoints closer than the sum of half-lengths).
-    Segments touching at a shared particle are not crossings.  A cell less than four
-    contact lengths across is tiled first, so that minimum image pairs the segments right.
+    Segments touching at a shared particle are not crossings.  Each segment is entered in
+    every cell of a periodic grid (spacing about the median contact length) that its
+    bounding box covers, shifted to that cell's image, so any two segments that cross share
+    the cell holding their crossing point, in the same image: only pairs within a cell are
+    tested.  The two contacts named are the crossing pair with the smallest indices.
     """
     l = assembly.branch_vectors
-    m = len(l)
-    if m < 2:
+    if len(l) < 2:
         return
-    box = assembly.box
+    start = assembly.x[assembly.contacts[:, 0]]
+    if len(l) <= NUMPY_CROSSING_MAX_CONTACTS:
+        pair = first_crossing(start, l, assembly.box)
+    else:
+        pair = _first_crossing_compiled(start, l, assembly.box)
+    if pair is not None:
+        a, b = pair
+        raise TopologyError(
+            f"contacts {a} {assembly.contacts[a].tolist()} and {b} "
+            f"{assembly.contacts[b].tolist()} cross: the network is not planar"
+        )
+
+
+def _crossing(ax, ay, bx, by, dx, dy, tol):
+    """Whether segments ``0 -> a`` and ``d -> d + b`` cross at a point inside both.
+
+    Strict orientation tests with tolerance ``tol``: segments that only touch (a shared
+    particle) or are collinear do not cross.
+    """
+    o1 = ax * dy - ay * dx
+    o2 = ax * (dy + by) - ay * (dx + bx)
+    o3 = by * dx - bx * dy
+    o4 = bx * (ay - dy) - by * (ax - dx)
+    return (((o1 > tol) & (o2 < -tol)) | ((o1 < -tol) & (o2 > tol))) & (
+        ((o3 > tol) & (o4 < -tol)) | ((o3 < -tol) & (o4 > tol))
+    )
+
+
+def first_crossing(start, l, box):
+    """The crossing pair of segments ``start -> start + l`` with the smallest indices.
+
+    Parameters
+    ----------
+    start : (M, 2) array
+        First end of each segment (any image).
+    l : (M, 2) array
+        Segment vectors (branch vectors).
+    box : (2,) array
+        Periodic cell.
+
+    Returns
+    -------
+    (int, int) or None
+        ``(i, j)``, ``i < j``, or None if no two segments cross in any images.
+    """
+    m = len(l)
     length = np.hypot(l[:, 0], l[:, 1])
-    mid, _ = wrap(assembly.x[assembly.contacts[:, 0]] + 0.5 * l, box)
+    end = start + l
+    lo = np.minimum(start, end)
+    hi = np.maximum(start, end)
+    n_cells = np.maximum(1, (box / max(float(np.median(length)), 1e-300)).astype(np.int64))
+    size = box / n_cells
+    first = np.floor(lo / size).astype(np.int64)
+    span = np.floor(hi / size).astype(np.int64) - first + 1
+    count = span[:, 0] * span[:, 1]
+    # one entry per (segment, covered grid cell), cells unwrapped, then sorted by cell
+    seg = np.repeat(np.arange(m), count)
+    k = np.arange(len(seg)) - np.repeat(np.cumsum(count) - count, count)
+    ny = span[seg, 1]
+    image_x, cell_x = np.divmod(first[seg, 0] + k // ny, n_cells[0])
+    image_y, cell_y = np.divmod(first[seg, 1] + k % ny, n_cells[1])
+    cell = cell_x * n_cells[1] + cell_y
+    del k, ny, cell_x, cell_y
+    order = np.argsort(cell, kind="stable")
+    cell, seg = cell[order], seg[order]
+    # the segment moved to the image of its cell, as contiguous columns
+    sx = start[seg, 0] - image_x[order] * box[0]
+    sy = start[seg, 1] - image_y[order] * box[1]
+    del image_x, image_y, order
+    vx, vy, ln = l[seg, 0], l[seg, 1], length[seg]
+    x0, x1 = np.minimum(sx, sx + vx), np.maximum(sx, sx + vx)
+    y0, y1 = np.minimum(sy, sy + vy), np.maximum(sy, sy + vy)
+    best = None
+    # entries t and t + d of one cell, for d = 1, 2, ... up to the fullest cell
+    for d in range(1, len(cell)):
+        t = np.flatnonzero(cell[d:] == cell[:-d])
+        if not len(t):
+            break
+        u = t + d
+        t = t[(x0[t] <= x1[u]) & (x0[u] <= x1[t]) & (y0[t] <= y1[u]) & (y0[u] <= y1[t])]
+        u = t + d
+        hit = _crossing(
+            vx[t], vy[t], vx[u], vy[u], sx[u] - sx[t], sy[u] - sy[t], 1e-9 * ln[t] * ln[u]
+        )
+        if hit.any():
+            i, j = seg[t[hit]], seg[u[hit]]
+            a, b = np.minimum(i, j), np.maximum(i, j)
+            w = np.lexsort((b, a))[0]
+            pair = (int(a[w]), int(b[w]))
+            best = pair if best is None else min(best, pair)
+    return best
+
+
+def _first_crossing_compiled(start, l, box):
+    """:func:`first_crossing` for large networks: a periodic cell list and a numba kernel.
+
+    Returns some crossing pair (not necessarily the smallest), or None.
+    """
+    from ._faces_kernels import first_crossing as kernel  # numba loads here, not on import
+
+    m = len(l)
+    length = np.hypot(l[:, 0], l[:, 1])
+    mid, _ = wrap(start + 0.5 * l, box)
     half = 0.5 * l
     index = np.arange(m)
     # minimum image pairs segments correctly only if they are short against the cell: tile
@@ -341,11 +401,9 @@ def check_no_crossings(assembly):
         (mid[:, 1] / csy).astype(np.int64), ncy - 1
     )
     items = np.argsort(cell, kind="stable")
-    start = np.searchsorted(cell[items], np.arange(ncx * ncy + 1))
-    i, j = _first_crossing(mid, half, length, box, start, items, ncx, ncy, csx, csy)
-    if i >= 0:
-        a, b = sorted((int(index[i]), int(index[j])))
-        raise TopologyError(
-            f"contacts {a} {assembly.contacts[a].tolist()} and {b} "
-            f"{assembly.contacts[b].tolist()} cross: the network is not planar"
-        )
+    starts = np.searchsorted(cell[items], np.arange(ncx * ncy + 1))
+    i, j = kernel(mid, half, length, box, starts, items, ncx, ncy, csx, csy)
+    if i < 0:
+        return None
+    a, b = sorted((int(index[i]), int(index[j])))
+    return a, b

@@ -70,17 +70,17 @@ def node_ordering(A, block=2):
     return (block * nodes[:, None] + np.arange(block)).ravel()
 
 
+#: factorising back ends -> the module each needs, in the order ``auto`` prefers them
+_FACTOR_MODULES = {
+    "cholmod": "sksparse.cholmod",
+    "cvxopt": "cvxopt.cholmod",
+    "cholespy": "cholespy",
+}
+
+
 def available_methods():
     """Back ends importable here, in the order ``auto`` prefers them."""
-    out = []
-    if _have("sksparse.cholmod"):
-        out.append("cholmod")
-    if _have("cvxopt.cholmod"):
-        out.append("cvxopt")
-    if _have("cholespy"):
-        out.append("cholespy")
-    out += ["superlu", "amg"]
-    return out
+    return [m for m, module in _FACTOR_MODULES.items() if _have(module)] + ["superlu", "amg"]
 
 
 def resolve_method(method):
@@ -88,8 +88,9 @@ def resolve_method(method):
     if method not in METHODS:
         raise SolverError(f"unknown solver {method!r}; choose from {', '.join(METHODS)}")
     if method == "auto":
-        return available_methods()[0]
-    if method not in available_methods():
+        # the first importable one; importing the others would only slow the start
+        return next((m for m, module in _FACTOR_MODULES.items() if _have(module)), "superlu")
+    if method in _FACTOR_MODULES and not _have(_FACTOR_MODULES[method]):
         hint = {
             "cholmod": "apt-get install libsuitesparse-dev; pip install 'granbounds[cholmod]'",
             "cvxopt": "pip install cvxopt",

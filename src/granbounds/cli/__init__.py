@@ -3,76 +3,213 @@
 Each sub-command lives in its own module of this package with ``add_parser(subparsers)``
 and ``run(args) -> int``; this module only dispatches and turns every expected error into
 one readable line on standard error and a non-zero exit code.
+
+Start-up is kept short: ``granbounds --help`` and ``--version`` import no sub-command (the
+one-line summaries below stand in for them), and ``granbounds COMMAND`` imports only that
+command's module, inside the handler that turns Ctrl-C into a quiet exit with status 130.
 """
 
 from __future__ import annotations
 
-import argparse
-import importlib
+import os
 import sys
 
 from ..errors import GranboundsError
 
-#: sub-command name -> module in this package
+#: sub-command name -> (module in this package, one-line summary for ``granbounds --help``)
 COMMANDS = {
-    "analyze": "analyze",
-    "generate": "generate",
-    "demo": "demo",
-    "convert": "convert",
-    "rotation": "rotation",
-    "dem": "dem",
-    "sweep": "sweep",
-    "reproduce": "reproduce",
+    "analyze": (
+        "analyze",
+        "exact moduli and the uniform and local-adjustment bounds of an assembly",
+    ),
+    "generate": ("generate", "generate an isotropic jammed packing of lognormal disks (.npz)"),
+    "demo": ("demo", "generate a 5,000-disk packing, analyse it and draw its force chains"),
+    "convert": (
+        "convert",
+        "convert an assembly between .npz, LAMMPS, YADE, CSV and VTK (.vtu) files",
+    ),
+    "rotation": (
+        "rotation",
+        "moduli of rotating particles against the couple stiffness (Fig. 3)",
+    ),
+    "dem": (
+        "dem",
+        "moduli from an explicit DEM simulation (Cundall & Strack), vs the exact solve",
+    ),
+    "sweep": (
+        "sweep",
+        "moduli and bounds over a grid of coordination numbers and stiffness ratios",
+    ),
+    "reproduce": ("reproduce", "the paper's whole study (Figs. 5-7, findings) to DIR/report.md"),
+}
+
+#: optional dependency (top-level import name) -> the extra of granbounds that installs it
+EXTRAS = {
+    "dask": "distributed",
+    "distributed": "distributed",
+    "meshio": "vtk",
+    "sksparse": "cholmod",
 }
 
 EXIT_USAGE = 2
 EXIT_INPUT = 1
+EXIT_INTERRUPTED = 130  # 128 + SIGINT, what a shell reports for Ctrl-C
 
 
 class CommandError(GranboundsError):
     """A sub-command's own complaint about its arguments or files (one line)."""
 
 
-def build_parser():
+def display_path(path):
+    """A file name that prints on any terminal: undecodable bytes as ``\\xNN`` escapes.
+
+    Command-line arguments that are not valid in the file-system encoding reach Python as
+    lone surrogates (PEP 383); they are shown as the bytes they stand for.
+    """
+    name = os.fspath(path)
+    if isinstance(name, bytes):
+        return name.decode("utf-8", "backslashreplace")
+    try:
+        name.encode("utf-8")
+        return name
+    except UnicodeEncodeError:
+        return os.fsencode(name).decode("utf-8", "backslashreplace")
+
+
+def _help_formatter():
+    import argparse
+
+    class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+        """Every option's default in its help, unless the help states it already.
+
+        Options without a value (``None``: "absent" has its meaning in the help) and flags
+        are left as written.
+        """
+
+        def _get_help_string(self, action):
+            text = action.help or ""
+            default = action.default
+            if (
+                "default" in text
+                or default is None
+                or default is False
+                or default is argparse.SUPPRESS
+                or not action.option_strings
+                or action.nargs == 0  # a flag: its help says what it switches
+            ):
+                return text
+            return f"{text} (default: %(default)s)"
+
+    return HelpFormatter
+
+
+def build_parser(load=None):
+    """The argument parser.
+
+    Parameters
+    ----------
+    load : iterable of str, optional
+        Sub-commands whose module is imported and whose full parser is built; the others
+        appear with their one-line summary only (enough for ``--help``).  Default: all.
+    """
+    import argparse
+    import importlib
+
+    formatter = _help_formatter()
     parser = argparse.ArgumentParser(
         prog="granbounds",
         description="Effective elastic moduli and micromechanical bounds of bonded granular "
         "assemblies (Kruyt & Rothenburg, IJSS 39, 2002).",
+        epilog="'granbounds COMMAND --help' describes a command and its options.",
+        formatter_class=formatter,
     )
     from .. import __version__
 
     parser.add_argument("--version", action="version", version=f"granbounds {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for module in COMMANDS.values():
-        try:
-            mod = importlib.import_module(f".{module}", __name__)
-        except ModuleNotFoundError as exc:
-            if exc.name and exc.name.endswith(f"cli.{module}"):
-                continue  # sub-command not installed in this build
-            raise
-        mod.add_parser(sub)
+    add = sub.add_parser
+
+    def add_parser(name, **kwargs):
+        kwargs.setdefault("formatter_class", formatter)
+        return add(name, **kwargs)
+
+    sub.add_parser = add_parser
+    load = set(COMMANDS) if load is None else set(load)
+    for name, (module, summary) in COMMANDS.items():
+        if name in load:
+            try:
+                mod = importlib.import_module(f".{module}", __name__)
+            except ModuleNotFoundError as exc:
+                if exc.name and exc.name.endswith(f"cli.{module}"):
+                    continue  # sub-command not installed in this build
+                raise
+            mod.add_parser(sub)
+        else:
+            add_parser(name, help=summary, add_help=False)
     return parser
 
 
+def _command_of(argv):
+    """The sub-command named in ``argv`` (the first word that is not an option), or None."""
+    for word in argv:
+        if not word.startswith("-"):
+            return word
+        if word == "--":
+            break
+    return None
+
+
+def _safe_streams():
+    """Standard output and error escape what their encoding cannot hold, never fail on it."""
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.reconfigure(errors="backslashreplace")
+        except (AttributeError, ValueError, OSError):  # not a text file, or detached
+            pass
+
+
+def _missing_dependency(exc):
+    """The extra that provides the module of a ModuleNotFoundError, or None."""
+    root = (exc.name or "").split(".")[0]
+    return EXTRAS.get(root)
+
+
 def main(argv=None):
-    """Run the command line; returns the exit code."""
-    parser = build_parser()
+    """Run the command line; returns the exit code (130 after Ctrl-C, silently)."""
+    try:
+        _safe_streams()
+        return _main(sys.argv[1:] if argv is None else list(argv))
+    except KeyboardInterrupt:
+        return EXIT_INTERRUPTED
+
+
+def _main(argv):
+    command = _command_of(argv)
+    parser = build_parser(load=[command] if command in COMMANDS else ())
     args = parser.parse_args(argv)
     if not getattr(args, "command", None):
         parser.print_help(sys.stderr)
         return EXIT_USAGE
+    prefix = f"granbounds {args.command}: error:"
     try:
         return int(args.run(args) or 0)
     except GranboundsError as exc:
-        print(f"granbounds {args.command}: error: {_one_line(exc)}", file=sys.stderr)
+        print(f"{prefix} {_one_line(exc)}", file=sys.stderr)
+        return EXIT_INPUT
+    except ModuleNotFoundError as exc:
+        extra = _missing_dependency(exc)
+        if extra is None:
+            raise
+        print(
+            f"{prefix} this needs the optional package '{exc.name}', which is not installed: "
+            f"pip install 'granbounds[{extra}]'",
+            file=sys.stderr,
+        )
         return EXIT_INPUT
     except OSError as exc:
-        where = f" {exc.filename}" if getattr(exc, "filename", None) else ""
-        print(f"granbounds {args.command}: error:{where} {exc.strerror or exc}", file=sys.stderr)
+        where = f" {display_path(exc.filename)}:" if getattr(exc, "filename", None) else ""
+        print(f"{prefix}{where} {exc.strerror or exc}", file=sys.stderr)
         return EXIT_INPUT
-    except KeyboardInterrupt:
-        print(f"granbounds {args.command}: interrupted", file=sys.stderr)
-        return 130
 
 
 def _one_line(exc):
