@@ -61,7 +61,7 @@ class CommandError(GranboundsError):
 
 
 def display_path(path):
-    """A file name that prints on any terminal: undecodable bytes as ``\\xNN`` escapes.
+    """A file name (or any text) that prints on any terminal: bad bytes as ``\\xNN``.
 
     Command-line arguments that are not valid in the file-system encoding reach Python as
     lone surrogates (PEP 383); they are shown as the bytes they stand for.
@@ -73,7 +73,12 @@ def display_path(path):
         name.encode("utf-8")
         return name
     except UnicodeEncodeError:
-        return os.fsencode(name).decode("utf-8", "backslashreplace")
+        pass
+    try:
+        raw = name.encode("utf-8", "surrogateescape")
+    except UnicodeEncodeError:  # surrogates that stand for no byte
+        return name.encode("utf-8", "backslashreplace").decode("ascii")
+    return raw.decode("utf-8", "backslashreplace")
 
 
 def _help_formatter():
@@ -213,7 +218,7 @@ def _main(argv):
 
 
 def _one_line(exc):
-    return " ".join(str(exc).split())
+    return display_path(" ".join(str(exc).split()))
 
 
 if __name__ == "__main__":  # pragma: no cover

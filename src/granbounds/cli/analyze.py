@@ -8,7 +8,7 @@ import sys
 from ..assembly import Assembly, atomic_write_text
 from ..moduli import ESTIMATES, analyze
 from ..solve import METHODS
-from . import CommandError
+from . import CommandError, display_path
 
 DEFAULT_KN = 1.0
 #: --gap also reports the 2- and 3-ring neighbourhood bounds up to this many particles
@@ -132,7 +132,7 @@ def run(args):
             rings = (2, 3) if assembly.n_particles <= RINGS_MAX_PARTICLES else ()
             certified = certified_bounds(assembly, gap=args.gap, kn=kn, kt=kt, rings=rings)
     doc = result.to_json()
-    doc["file"] = str(args.file)
+    doc["file"] = display_path(args.file)
     if args.k_omega is not None:
         doc["k_omega"] = args.k_omega
     if certified is not None:
@@ -161,6 +161,35 @@ CERTIFIED_ROWS = (
 )
 
 
+#: width of a number column: seven significant digits of any magnitude and a space before
+COLUMN = 13
+
+#: what the numbers of the table are, printed under it
+UNITS_NOTE = (
+    "  moduli in the units of kn: force per length, as every 2D stress (sigma = (1/A) sum f l);",
+    "  a 3D code's moduli are force per area: divide these by its out-of-plane thickness (for a",
+    "  one-layer slab, the cell's size in z) to compare.",
+)
+
+
+def number_format(values):
+    """Fixed point (``0.618626``) where every value allows it, else scientific for all.
+
+    Fixed point with six decimals keeps at least four significant digits from 0.01 up to
+    10^5; outside, every number of the table is written as ``6.186260e+07`` so that the
+    columns line up and never run together.
+    """
+    finite = [abs(v) for v in values if v is not None]
+    if all(0.01 <= v < 1e5 for v in finite):
+        return ".6f"
+    return ".6e"
+
+
+def _cell(value, missing, fmt):
+    """One number of the table, right-aligned in its column."""
+    return f"{missing:>{COLUMN}}" if value is None else f"{value:>{COLUMN}{fmt}}"
+
+
 def format_table(result, name="", certified=None):
     """A readable report of one :class:`~granbounds.moduli.Analysis`.
 
@@ -171,7 +200,7 @@ def format_table(result, name="", certified=None):
     kn = result.kn if isinstance(result.kn, float) else result.kn["mean"]
     kt = result.kt if isinstance(result.kt, float) else result.kt["mean"]
     lines = [
-        f"assembly {name}".rstrip(),
+        f"assembly {display_path(name)}".rstrip(),
         f"  particles {result.n_particles}   contacts {result.n_contacts}   polygons "
         f"{result.n_polygons}   Gamma {result.coordination_number:.4f}   eta "
         f"{result.solid_fraction:.4f}",
@@ -184,21 +213,24 @@ def format_table(result, name="", certified=None):
             f"particle(s) in {rem.n_clusters} detached cluster(s)"
         )
     lines.append("")
-    head = f"  {'estimate':<16}" + "".join(f"{k:>12}" for k in result.moduli)
-    lines.append(head + "     (units of kn)")
+    values = [getattr(m, est) for m in result.moduli.values() for est in ESTIMATES]
+    if certified is not None:
+        values += [
+            certified.moduli.get(k, {}).get(e) for k in result.moduli for e in CERTIFIED_ROWS
+        ]
+    fmt = number_format(values)
+    lines.append(f"  {'estimate':<16}" + "".join(f"{k:>{COLUMN}}" for k in result.moduli))
     for est in ESTIMATES:
         row = f"  {est:<16}"
         for m in result.moduli.values():
-            v = getattr(m, est)
-            row += f"{'refused':>12}" if v is None else f"{v:>12.6f}"
+            row += _cell(getattr(m, est), "refused", fmt)
         lines.append(row)
     if certified is not None:
         lines.append("")
         for est in CERTIFIED_ROWS:
             row = f"  {est:<16}"
             for key in result.moduli:
-                v = certified.moduli.get(key, {}).get(est)
-                row += f"{'-':>12}" if v is None else f"{v:>12.6f}"
+                row += _cell(certified.moduli.get(key, {}).get(est), "-", fmt)
             lines.append(row)
         gaps = "   ".join(
             f"{k} {certified.moduli[k]['gap']:.1e}" for k in result.moduli if k in certified.moduli
@@ -209,6 +241,7 @@ def format_table(result, name="", certified=None):
             f"{certified.iterations} CG iterations): {gaps}"
         )
     lines.append("")
+    lines.extend(UNITS_NOTE)
     chain = d["bound_chain"]
     lines.append(
         "  bound chain uniform_stress <= local_lower <= exact_stress <= exact_strain <= "

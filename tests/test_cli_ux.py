@@ -1,0 +1,252 @@
+"""The command line as users meet it: start-up, tables, help texts, Ctrl-C, file names.
+
+Start-up *times* are measured in ``benchmarks/bench_startup.py``; here the causes are checked:
+which modules a command imports.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import granbounds as gb
+from granbounds.cli import COMMANDS, build_parser, display_path, main
+
+SRC = str(Path(gb.__file__).resolve().parents[1])
+CONSOLE = "import sys; from granbounds.cli import main; sys.exit(main())"
+MODULI = ("K", "G_pure", "G_simple", "G")
+
+
+def child_env(**extra):
+    env = dict(os.environ, PYTHONPATH=SRC + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    env.update(extra)
+    return env
+
+
+def modules_after(code):
+    """Top-level packages loaded by running ``code`` in a fresh interpreter."""
+    probe = (
+        f"{code}\nimport sys\n"
+        "print(' '.join(sorted({m.split('.')[0] for m in sys.modules})), file=sys.__stdout__)"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", probe], capture_output=True, text=True, env=child_env()
+    )
+    assert out.returncode == 0, out.stderr
+    return set(out.stdout.split())
+
+
+# -- fast start (issue 11 item 4) ---------------------------------------------------------
+def test_import_granbounds_loads_no_numerical_library():
+    loaded = modules_after("import granbounds")
+    assert not loaded & {"numpy", "scipy", "numba", "matplotlib", "dask", "cvxopt"}
+
+
+@pytest.mark.parametrize("argv", [["--version"], ["--help"]])
+def test_version_and_help_load_no_numerical_library(argv):
+    code = f"from granbounds.cli import main\ntry:\n    main({argv!r})\nexcept SystemExit:\n    pass"
+    loaded = modules_after(code)
+    assert not loaded & {"numpy", "scipy", "numba", "matplotlib", "dask", "cvxopt"}
+
+
+def test_analyze_does_not_load_numba_plotting_or_distributed(tmp_path):
+    path = tmp_path / "a.npz"
+    gb.random_network(300, 4.5, seed=1).save(path)
+    loaded = modules_after(f"from granbounds.cli import main\nmain(['analyze', {str(path)!r}])")
+    assert "numpy" in loaded and "scipy" in loaded
+    assert not loaded & {"numba", "llvmlite", "matplotlib", "dask", "distributed", "meshio"}
+
+
+def test_lazy_names_are_listed_and_resolve():
+    names = dir(gb)
+    for name in ("certified_bounds", "read_assembly", "generate_packing", "Assembly", "analyze"):
+        assert name in names
+    assert set(gb.__all__) <= set(names)
+    for name in gb.__all__:
+        assert getattr(gb, name) is not None
+    assert gb.moduli.analyze is gb.analyze  # sub-modules are attributes too
+    with pytest.raises(AttributeError, match="no attribute 'nonsense'"):
+        gb.nonsense  # noqa: B018
+
+
+# -- tables that hold real numbers (issue 11 item 3) --------------------------------------
+def table_values(out):
+    """estimate -> four numbers, parsed from the table by whitespace."""
+    rows = {}
+    for line in out.splitlines():
+        words = line.split()
+        if words and words[0] in gb.ESTIMATES:
+            rows[words[0]] = [float(w) for w in words[1:]]
+    return rows
+
+
+@pytest.mark.parametrize("kn", [1e8, 3.0e11, 2e-7])
+def test_table_columns_stay_apart_at_any_stiffness(tmp_path, capsys, kn):
+    path = tmp_path / "a.npz"
+    gb.random_network(400, 4.5, seed=3).save(path)
+    assert main(["analyze", str(path), "--kn", "1", "--lambda", "0.5"]) == 0
+    unit = table_values(capsys.readouterr().out)
+    assert main(["analyze", str(path), "--kn", repr(kn), "--lambda", "0.5"]) == 0
+    out = capsys.readouterr().out
+    scaled = table_values(out)
+    assert set(scaled) == set(gb.ESTIMATES)
+    for est, values in scaled.items():
+        assert len(values) == 4, (est, out)
+        # linear springs: at a fixed ratio kt/kn every modulus is proportional to kn
+        np.testing.assert_allclose(np.array(values) / kn, unit[est], rtol=1e-5)
+
+
+def test_table_says_what_the_units_are(tmp_path, capsys):
+    path = tmp_path / "a.npz"
+    gb.square_lattice(4, 4).save(path)
+    assert main(["analyze", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert "(units of kn)" not in out
+    assert "force per length" in out and "force per area" in out
+    assert "divide these by its out-of-plane thickness" in out
+
+
+# -- help texts give every default (issue 11 item 6) --------------------------------------
+def _subparsers():
+    import argparse
+
+    parser = build_parser()
+    (action,) = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+    return action.choices
+
+
+@pytest.mark.parametrize("command", list(COMMANDS))
+def test_every_default_is_in_the_help(command):
+    import argparse
+
+    sub = _subparsers()[command]
+    formatter = sub._get_formatter()
+    for action in sub._actions:
+        if (
+            action.default in (None, False, argparse.SUPPRESS)
+            or not action.option_strings
+            or action.nargs == 0
+        ):
+            continue
+        text = formatter._expand_help(action)
+        default = action.default
+        shown = {str(default), f"{default:g}" if isinstance(default, float) else str(default)}
+        if isinstance(default, (list, tuple)):
+            shown |= {",".join(f"{v:g}" if isinstance(v, float) else str(v) for v in default)}
+        assert any(s in text for s in shown), (command, action.option_strings, default, text)
+
+
+@pytest.mark.parametrize("command", list(COMMANDS))
+def test_summary_in_top_level_help_is_the_commands_own(command):
+    # ``granbounds --help`` shows the summaries of COMMANDS without importing the commands
+    import argparse
+
+    parser = build_parser()
+    (action,) = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+    helps = {c.dest: c.help for c in action._choices_actions}
+    assert helps[command] == COMMANDS[command][1]
+
+
+def test_help_output_lists_every_command(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["--help"])
+    assert exc.value.code == 0
+    out = capsys.readouterr().out
+    for command, (_, summary) in COMMANDS.items():
+        assert command in out
+        assert summary.split()[0] in out
+
+
+def test_unknown_command_is_a_usage_error(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["analyse"])
+    assert exc.value.code == 2
+    assert "invalid choice" in capsys.readouterr().err
+
+
+# -- Ctrl-C and file names (issue 13 item 7) ----------------------------------------------
+def test_ctrl_c_while_a_command_imports_exits_130_quietly(monkeypatch, capsys):
+    import importlib
+
+    real = importlib.import_module
+
+    def interrupted(name, package=None):
+        if name.endswith("analyze"):
+            raise KeyboardInterrupt
+        return real(name, package)
+
+    monkeypatch.setattr(importlib, "import_module", interrupted)
+    assert main(["analyze", "whatever.npz"]) == 130
+    out, err = capsys.readouterr()
+    assert out == "" and "Traceback" not in err
+
+
+@pytest.mark.parametrize("delay", [0.0, 0.3, 1.0])
+def test_sigint_during_imports_and_analysis_exits_130_without_traceback(tmp_path, delay):
+    path = tmp_path / "big.npz"
+    gb.random_network(20000, 4.5, seed=4).save(path)
+    # -X importtime reports each finished import on stderr: the signal is sent once NumPy
+    # has loaded, i.e. while the command's own modules are still importing (delay 0)
+    proc = subprocess.Popen(
+        [sys.executable, "-X", "importtime", "-c", CONSOLE, "analyze", str(path)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        env=child_env(),
+    )
+    seen = []
+    for raw in proc.stderr:
+        line = raw.decode(errors="replace")
+        seen.append(line)
+        if re.search(r"\|\s+numpy\s*$", line):
+            break
+    time.sleep(delay)
+    proc.send_signal(signal.SIGINT)
+    out, rest = proc.communicate(timeout=120)
+    err = "".join(line for line in rest.decode(errors="replace").splitlines(True))
+    err = "\n".join(w for w in err.splitlines() if not w.startswith("import time:"))
+    assert proc.returncode == 130, (proc.returncode, err)
+    assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
+
+
+def test_file_name_that_is_not_utf8_prints_safely(tmp_path):
+    raw = os.fsencode(tmp_path) + b"/nonutf8_\xff\xfe.npz"
+    gb.square_lattice(4, 4).save(os.fsdecode(raw))
+    out = subprocess.run(
+        [sys.executable.encode(), b"-c", CONSOLE.encode(), b"analyze", raw],
+        capture_output=True,
+        env=child_env(PYTHONIOENCODING="utf-8:strict", LC_ALL="C.UTF-8"),
+    )
+    err = out.stderr.decode()
+    assert out.returncode == 0, err
+    assert "Traceback" not in err
+    text = out.stdout.decode("utf-8")  # valid UTF-8 throughout
+    assert "nonutf8_\\xff\\xfe.npz" in text
+    assert "uniform_strain" in text
+
+
+def test_missing_non_utf8_file_is_one_line(tmp_path):
+    raw = os.fsencode(tmp_path) + b"/missing_\xff.npz"
+    out = subprocess.run(
+        [sys.executable.encode(), b"-c", CONSOLE.encode(), b"analyze", raw],
+        capture_output=True,
+        env=child_env(PYTHONIOENCODING="utf-8:strict", LC_ALL="C.UTF-8"),
+    )
+    err = out.stderr.decode("utf-8")
+    assert out.returncode == 1
+    assert err.count("\n") == 1 and "Traceback" not in err, err
+    assert "missing_\\xff.npz" in err
+
+
+def test_display_path():
+    assert display_path("plain.npz") == "plain.npz"
+    assert display_path(os.fsdecode(b"a\xffb.npz")) == "a\\xffb.npz"
+    assert display_path(b"c\xfe.npz") == "c\\xfe.npz"
+    assert display_path(Path("dir") / "é.npz") == os.path.join("dir", "é.npz")
