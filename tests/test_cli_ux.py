@@ -52,7 +52,9 @@ def test_import_granbounds_loads_no_numerical_library():
 
 @pytest.mark.parametrize("argv", [["--version"], ["--help"]])
 def test_version_and_help_load_no_numerical_library(argv):
-    code = f"from granbounds.cli import main\ntry:\n    main({argv!r})\nexcept SystemExit:\n    pass"
+    code = (
+        f"from granbounds.cli import main\ntry:\n    main({argv!r})\nexcept SystemExit:\n    pass"
+    )
     loaded = modules_after(code)
     assert not loaded & {"numpy", "scipy", "numba", "matplotlib", "dask", "cvxopt"}
 

@@ -221,6 +221,86 @@ class Assembly:
             raise AssemblyError(f"'meta' must be a JSON object, got {type(meta).__name__}")
         set_(self, "meta", dict(meta))
 
+    @classmethod
+    def from_pairs(cls, x, r, pairs, box, *, kn=1.0, kt=0.5, normal=None, meta=None):
+        """An assembly from positions, radii and bonded pairs, images by minimum image.
+
+        Each pair ``(p, q)`` bonds ``p`` to the image of ``q`` nearest to it: the integer
+        shift is ``s = -round((x_q - x_p) / L)``, so ``l = x_q + s L - x_p`` is the
+        shortest branch vector.  For a contact that is not the shortest connection of its
+        particles (cells a few particles wide), build :class:`Assembly` with explicit
+        ``shift`` instead.
+
+        Parameters
+        ----------
+        x : (N, 2) array
+            Particle centres (any image).
+        r : (N,) array
+            Radii, > 0.
+        pairs : (M, 2) int array
+            Bonded particle pairs.
+        box : (2,) array
+            Cell side lengths ``(Lx, Ly)``.
+        kn, kt : float or (M,) array
+            Contact stiffnesses (eq. 4).
+        normal : (M, 2) array, optional
+            Unit contact normals (non-disk shapes).
+        meta : dict, optional
+
+        Raises
+        ------
+        AssemblyError
+            Bad arrays (as :class:`Assembly`), or a pair whose nearest image is ambiguous:
+            its shortest branch vector is not shorter than half the cell along an axis.
+        """
+        x = _float_array("x", x, (None, 2))
+        box = _float_array("box", box, (2,))
+        if (box <= 0).any():
+            raise AssemblyError(f"array 'box' must be > 0, got {box.tolist()}")
+        pairs = _int_array("pairs", pairs, (None, 2))
+        out = (pairs < 0) | (pairs >= len(x))
+        if out.any():
+            c, k = (int(v) for v in np.argwhere(out)[0])
+            raise AssemblyError(
+                f"array 'pairs' index {pairs[c, k]} at pair {c} is out of range for "
+                f"{len(x)} particles"
+            )
+        d = x[pairs[:, 1]] - x[pairs[:, 0]]
+        shift = -np.round(d / box).astype(np.int64)
+        reach = np.abs(d + shift * box) / box  # per axis, at most 1/2
+        ambiguous = (reach >= 0.5 - 1e-9).any(axis=1)
+        if ambiguous.any():
+            c = int(np.argmax(ambiguous))
+            raise AssemblyError(
+                f"pair {c} {pairs[c].tolist()}: its nearest image is ambiguous (the particles "
+                "are half a cell apart); give the image shifts explicitly: Assembly(..., "
+                "shift=...)"
+            )
+        return cls(
+            box=box,
+            x=x,
+            r=r,
+            contacts=pairs,
+            shift=shift,
+            normal=normal,
+            kn=kn,
+            kt=kt,
+            meta={} if meta is None else meta,
+        )
+
+    def __repr__(self):
+        stiffness = []
+        for name in ("kn", "kt"):
+            v = getattr(self, name)
+            stiffness.append(
+                f"{name}={float(v):g}" if np.ndim(v) == 0 else f"{name}=[{v.min():g}..{v.max():g}]"
+            )
+        return (
+            f"Assembly({self.n_particles} particles, {self.n_contacts} contacts, box "
+            f"{self.box[0]:g} x {self.box[1]:g}, Gamma {self.coordination_number:.4g}, "
+            f"{', '.join(stiffness)})"
+        )
+
     # -- sizes and derived geometry ---------------------------------------------------------
     @property
     def n_particles(self):

@@ -59,7 +59,7 @@ import scipy.sparse as sp
 
 from .errors import GranboundsError
 from .faces import polygons
-from .moduli import LOADINGS, particle_network, polygon_network
+from .moduli import LOADINGS, Estimates, particle_network, polygon_network
 from .network import UNIT_LOADINGS
 
 #: Estimates of one modulus, in :attr:`CertifiedBounds.moduli`.
@@ -560,7 +560,9 @@ class CertifiedBounds:
     Attributes
     ----------
     moduli : dict
-        Loading (``K``, ``G_pure``, ``G_simple``, ``G``) -> dict of estimates:
+        Loading (``K``, ``G_pure``, ``G_simple``, ``G``) ->
+        :class:`~granbounds.moduli.Estimates` (the type :func:`~granbounds.moduli.analyze`
+        returns; attribute or key access):
         ``certified_lower``/``certified_upper`` (strain-controlled modulus),
         ``certified_stress_lower``/``certified_stress_upper`` (stress-controlled modulus),
         ``gap`` (relative, strain-controlled), ``local_upper_k{k}``/``local_lower_k{k}``
@@ -587,6 +589,14 @@ class CertifiedBounds:
     gap_target: float
     rings: tuple
     diagnostics: dict = field(default_factory=dict)
+
+    def __repr__(self):
+        gaps = " ".join(f"{k} {v['gap']:.2g}" for k, v in self.moduli.items())
+        return (
+            f"CertifiedBounds(gap target {self.gap_target:g}, "
+            f"{'converged' if self.converged else 'NOT converged'} after {self.iterations} "
+            f"iterations: {gaps})"
+        )
 
     def summary(self):
         """A text table: certified interval, gap and the hierarchy of local bounds."""
@@ -844,7 +854,7 @@ def certified_bounds(
         "seconds": times,
     }
     return CertifiedBounds(
-        moduli=moduli,
+        moduli={name: Estimates(name, **values) for name, values in moduli.items()},
         history=history,
         iterations=iterations,
         converged=converged,

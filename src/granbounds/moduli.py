@@ -20,6 +20,7 @@ quadratic form); every modulus is a contraction of one of those tensors.
 from __future__ import annotations
 
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -72,24 +73,70 @@ def stress_modulus(tensor, e):
     return 1.0 / energy
 
 
-@dataclass(frozen=True)
-class Estimates:
-    """The six estimates of one modulus, in the units of kn; None where refused."""
+class Estimates(Mapping):
+    """Named estimates of one modulus, in the units of kn; None where refused.
 
-    loading: str
-    uniform_strain: float | None
-    local_upper: float | None
-    exact_strain: float | None
-    exact_stress: float | None
-    local_lower: float | None
-    uniform_stress: float | None
+    The one result type for a modulus: :func:`analyze` gives the paper's six estimates
+    (:data:`ESTIMATES`), :func:`~granbounds.bounds.certified_bounds` the certified and
+    neighbourhood ones.  Read a value as an attribute (``m.exact_strain``) or a key
+    (``m["exact_strain"]``); ``dict(m)`` and :meth:`as_dict` give all of them.
+
+    Parameters
+    ----------
+    loading : str
+        ``K``, ``G_pure``, ``G_simple`` or ``G``.
+    **values : float or None
+        Estimate name -> value.
+    """
+
+    __slots__ = ("loading", "_values")
+
+    def __init__(self, loading, **values):
+        object.__setattr__(self, "loading", loading)
+        object.__setattr__(self, "_values", dict(values))
+
+    def __getattr__(self, name):
+        if name.startswith("_"):
+            raise AttributeError(name)
+        try:
+            return self._values[name]
+        except KeyError:
+            raise AttributeError(
+                f"no estimate {name!r} of {self.loading}; it has {', '.join(self._values)}"
+            ) from None
+
+    def __setattr__(self, name, value):
+        raise AttributeError("Estimates are read-only")
+
+    def __getitem__(self, name):
+        return self._values[name]
+
+    def __iter__(self):
+        return iter(self._values)
+
+    def __len__(self):
+        return len(self._values)
+
+    def __reduce__(self):
+        return (_estimates, (self.loading, self._values))
+
+    def __repr__(self):
+        body = ", ".join(
+            f"{k}={'None' if v is None else format(v, '.6g')}" for k, v in self._values.items()
+        )
+        return f"Estimates({self.loading}: {body})"
 
     def as_dict(self):
-        return {name: getattr(self, name) for name in ESTIMATES}
+        """Every estimate, name -> value, in order."""
+        return dict(self._values)
 
     def chain_violation(self):
-        """Largest relative violation of the chain of DESIGN.md section 5 (0 if it holds)."""
-        values = [getattr(self, n) for n in ESTIMATES[::-1]]
+        """Largest relative violation of the chain of the paper's six estimates (0 if it holds).
+
+        ``uniform_stress <= local_lower <= exact_stress <= exact_strain <= local_upper <=
+        uniform_strain``, over the estimates present and not refused.
+        """
+        values = [self._values.get(n) for n in ESTIMATES[::-1]]
         values = [v for v in values if v is not None]
         if not all(np.isfinite(values)):
             return np.inf
@@ -99,12 +146,15 @@ class Estimates:
         return worst
 
 
+def _estimates(loading, values):
+    return Estimates(loading, **values)
+
+
 def shear_mean(pure, simple):
     """``G = (G_pure + G_simple)/2`` estimate by estimate (a mean of bounds is a bound)."""
     a, b = pure.as_dict(), simple.as_dict()
     return Estimates(
-        loading="G",
-        **{est: None if a[est] is None else 0.5 * (a[est] + b[est]) for est in ESTIMATES},
+        "G", **{est: None if a[est] is None else 0.5 * (a[est] + b[est]) for est in ESTIMATES}
     )
 
 
@@ -126,6 +176,19 @@ class Analysis:
     removed: object  # Removal
     refused: dict = field(default_factory=dict)  # estimate -> reason
     diagnostics: dict = field(default_factory=dict)
+
+    def __repr__(self):
+        m = self.moduli
+        exact = " ".join(
+            f"{k} {m[k].exact_strain:.6g}"
+            for k in ("K", "G")
+            if k in m and m[k].exact_strain is not None
+        )
+        return (
+            f"Analysis({self.n_particles} particles, {self.n_contacts} contacts, Gamma "
+            f"{self.coordination_number:.4g}, exact_strain {exact}; moduli[...] holds all "
+            "estimates)"
+        )
 
     def to_json(self):
         """The public JSON contract (see README): plain numbers and lists."""
@@ -322,7 +385,7 @@ def analyze(assembly, kn=None, kt=None, solver="auto", check_planar=True, dual_e
             values[est] = strain_modulus(C[est], e)
         for est in LOWER:
             values[est] = stress_modulus(D[est], e) if est in D else None
-        moduli[name] = Estimates(loading=name, **values)
+        moduli[name] = Estimates(name, **values)
     moduli["G"] = shear_mean(moduli["G_pure"], moduli["G_simple"])
     for m in moduli.values():
         for est, v in m.as_dict().items():

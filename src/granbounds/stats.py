@@ -147,6 +147,13 @@ def amplitude(count, observed, predicted, scale):
     return float(np.sum(n * o * p)) / den
 
 
+def _short(value):
+    """A number for a one-line summary (``None`` and NaN as ``-``)."""
+    if value is None or not np.isfinite(value):
+        return "-"
+    return f"{value:.4g}"
+
+
 @dataclass(frozen=True, eq=False)
 class GroupAverages:
     """Group averages of the contact fields of one loading, and the amplitudes of eq. (26).
@@ -198,6 +205,14 @@ class GroupAverages:
     xi: dict
     n_contacts: int
     diagnostics: dict = field(default_factory=dict)
+
+    def __repr__(self):
+        z, x = self.zeta.get("exact", {}), self.xi.get("exact", {})
+        return (
+            f"GroupAverages({self.loading}: {self.n_contacts} contacts in {len(self.theta)} "
+            f"orientation groups, exact zeta_n {_short(z.get('n'))} zeta_t "
+            f"{_short(z.get('t'))} xi_n {_short(x.get('n'))} xi_t {_short(x.get('t'))})"
+        )
 
     def to_dict(self):
         """Plain numbers and lists (NaN as None), ready for :func:`json.dumps`."""
@@ -741,6 +756,13 @@ class Correlations:
     pair_u: PairCorrelation
     pair_phi: PairCorrelation
     diagnostics: dict = field(default_factory=dict)
+
+    def __repr__(self):
+        return (
+            f"Correlations({self.loading}: {self.n_particles} particles, {self.n_polygons} "
+            f"polygons, L_u {_short(self.L_u)} L_phi {_short(self.L_phi)} R_avg, L_box "
+            f"{_short(self.L_box)} R_avg, {len(self.r) - 1} bins)"
+        )
 
     def to_dict(self):
         """Plain numbers and lists (NaN as None), ready for :func:`json.dumps`."""
