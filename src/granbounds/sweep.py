@@ -331,8 +331,11 @@ class _Backend:
         if scheduler is not None:
             try:
                 from distributed import Client
-            except ImportError:  # pragma: no cover - dask[distributed] is a dependency
-                raise SweepError("scheduler given but dask.distributed is not installed") from None
+            except ImportError:  # the optional extra granbounds[distributed]
+                raise SweepError(
+                    "a scheduler needs dask.distributed, which is not installed: "
+                    "pip install 'granbounds[distributed]'"
+                ) from None
             if isinstance(scheduler, str):
                 try:
                     self.client = Client(scheduler, timeout=CONNECT_TIMEOUT)
