@@ -128,28 +128,19 @@ def neighbour_list(x, box, rad, skin):
     return start, nbr, off
 
 
-@nb.njit(cache=True)
 def cell_order(x, box, cell_size):
-    """Particle order sorted by cell (stable counting sort), for memory locality."""
-    n = x.shape[0]
+    """Particle order sorted by cell (stable), for memory locality.
+
+    In NumPy (a stable sort by cell is the counting sort's order): one kernel fewer for
+    numba to compile on the first run.
+    """
     ncx = max(int(box[0] // cell_size), 1)
     ncy = max(int(box[1] // cell_size), 1)
-    cell = np.empty(n, np.int64)
-    for i in range(n):
-        cx = min(int(x[i, 0] / box[0] * ncx), ncx - 1)
-        cy = min(int(x[i, 1] / box[1] * ncy), ncy - 1)
-        # boustrophedon columns keep consecutive cells adjacent
-        cell[i] = cx * ncy + (cy if cx % 2 == 0 else ncy - 1 - cy)
-    head = np.zeros(ncx * ncy + 1, np.int64)
-    for i in range(n):
-        head[cell[i] + 1] += 1
-    for c in range(ncx * ncy):
-        head[c + 1] += head[c]
-    order = np.empty(n, np.int64)
-    for i in range(n):
-        order[head[cell[i]]] = i
-        head[cell[i]] += 1
-    return order
+    cx = np.minimum((x[:, 0] / box[0] * ncx).astype(np.int64), ncx - 1)
+    cy = np.minimum((x[:, 1] / box[1] * ncy).astype(np.int64), ncy - 1)
+    # boustrophedon columns keep consecutive cells adjacent
+    cell = cx * ncy + np.where(cx % 2 == 0, cy, ncy - 1 - cy)
+    return np.argsort(cell, kind="stable")
 
 
 @nb.njit(cache=True)

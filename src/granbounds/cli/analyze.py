@@ -242,6 +242,7 @@ def format_table(result, name="", certified=None):
         )
     lines.append("")
     lines.extend(UNITS_NOTE)
+    lines.append("")
     chain = d["bound_chain"]
     lines.append(
         "  bound chain uniform_stress <= local_lower <= exact_stress <= exact_strain <= "
