@@ -26,7 +26,9 @@ def add_parser(sub):
     p.add_argument("file", help="assembly file (.npz, see README)")
     p.add_argument("--kn", type=float, help="normal contact stiffness (default: file, else 1)")
     g = p.add_mutually_exclusive_group()
-    g.add_argument("--kt", type=float, help="tangential contact stiffness")
+    g.add_argument(
+        "--kt", type=float, help="tangential contact stiffness (default: file, else lambda kn)"
+    )
     g.add_argument(
         "--lambda",
         dest="lam",
@@ -65,7 +67,8 @@ def add_parser(sub):
         type=float,
         metavar="G",
         help="also certify the moduli by conjugate gradients on both networks until the "
-        "relative gap between rigorous upper and lower bounds is below G (e.g. 1e-3)",
+        "relative gap between rigorous upper and lower bounds is below G (e.g. 1e-3; "
+        "default: the paper's estimates only)",
     )
     p.set_defaults(run=run)
 

@@ -39,7 +39,9 @@ def add_parser(sub):
     )
     p.add_argument("--kn", type=float, help="normal contact stiffness (default: file, else 1)")
     g = p.add_mutually_exclusive_group()
-    g.add_argument("--kt", type=float, help="tangential contact stiffness")
+    g.add_argument(
+        "--kt", type=float, help="tangential contact stiffness (default: file, else lambda kn)"
+    )
     g.add_argument(
         "--lambda", dest="lam", type=float, help="stiffness ratio kt/kn (default: file, else 0.5)"
     )

@@ -77,7 +77,8 @@ def add_parser(sub):
         "--gap",
         type=float,
         metavar="G",
-        help="also certify every point to this relative gap (certified_upper/_lower columns)",
+        help="also certify every point to this relative gap (certified_upper/_lower columns; "
+        "default: the paper's estimates only)",
     )
     p.add_argument(
         "--solver",
