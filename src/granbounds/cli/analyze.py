@@ -164,7 +164,7 @@ CERTIFIED_ROWS = (
 )
 
 
-#: width of a number column: seven significant digits of any magnitude and a space before
+#: width of a number column, the space before it included
 COLUMN = 13
 
 #: what the numbers of the table are, printed under it
@@ -189,8 +189,8 @@ def number_format(values):
 
 
 def _cell(value, missing, fmt):
-    """One number of the table, right-aligned in its column."""
-    return f"{missing:>{COLUMN}}" if value is None else f"{value:>{COLUMN}{fmt}}"
+    """One number of the table, right-aligned in its column, always after a space."""
+    return f" {missing:>{COLUMN - 1}}" if value is None else f" {value:>{COLUMN - 1}{fmt}}"
 
 
 def format_table(result, name="", certified=None):
