@@ -1,6 +1,7 @@
 """Start-up cost of the command line and of ``import granbounds``, and numba's first run.
 
-Measures, each in fresh processes (median of ``--repeat`` runs, all in this one run):
+Measures, each in fresh processes (median of ``--repeat`` rounds, all in this one run; with
+``--baseline-src`` the two checkouts alternate run by run):
 
 * ``granbounds --version`` and ``granbounds --help`` (targets: under 0.3 s),
 * ``import granbounds`` (target: under 0.5 s), beside the bare interpreter (``python -c pass``),
@@ -30,32 +31,26 @@ CONSOLE = "import sys; from granbounds.cli import main; sys.exit(main())"
 SRC = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "src")
 
 
-def wall(cmd, env, repeat=1):
-    """Median wall time in seconds of running ``cmd`` (a list) ``repeat`` times."""
-    times = []
-    for _ in range(repeat):
-        t = time.perf_counter()
-        subprocess.run(cmd, check=True, env=env, stdout=subprocess.DEVNULL)
-        times.append(time.perf_counter() - t)
-    return statistics.median(times)
+def wall(cmd, env):
+    """Wall time in seconds of running ``cmd`` (a list) once."""
+    t = time.perf_counter()
+    subprocess.run(cmd, check=True, env=env, stdout=subprocess.DEVNULL)
+    return time.perf_counter() - t
 
 
 def cli(*args):
     return [sys.executable, "-c", CONSOLE, *args]
 
 
-def in_process_analyze(path, env, repeat):
-    """Median time of ``analyze(Assembly.load(path))`` in a warm process (after one run)."""
+def in_process_analyze(path, env):
+    """Time of ``analyze(Assembly.load(path))`` in a warm process (after one run)."""
     code = (
-        "import statistics, sys, time\n"
+        "import sys, time\n"
         "import granbounds as gb\n"
         "gb.analyze(gb.Assembly.load(sys.argv[1]))\n"
-        "ts = []\n"
-        f"for _ in range({repeat}):\n"
-        "    t = time.perf_counter()\n"
-        "    gb.analyze(gb.Assembly.load(sys.argv[1]))\n"
-        "    ts.append(time.perf_counter() - t)\n"
-        "print(statistics.median(ts))\n"
+        "t = time.perf_counter()\n"
+        "gb.analyze(gb.Assembly.load(sys.argv[1]))\n"
+        "print(time.perf_counter() - t)\n"
     )
     out = subprocess.run(
         [sys.executable, "-c", code, path], check=True, capture_output=True, text=True, env=env
@@ -63,24 +58,40 @@ def in_process_analyze(path, env, repeat):
     return float(out.stdout.split()[-1])
 
 
-def measure(src, path, tmp, args):
-    """Every measurement with ``src`` first on the path; returns name -> seconds."""
-    env = dict(os.environ, PYTHONPATH=src)
-    r = args.repeat
-    out = {
-        "python -c pass": wall([sys.executable, "-c", "pass"], env, r),
-        "granbounds --version": wall(cli("--version"), env, r),
-        "granbounds --help": wall(cli("--help"), env, r),
-        "import granbounds": wall([sys.executable, "-c", "import granbounds"], env, r),
+def measurements(path, tmp, args):
+    """name -> function(env) -> seconds, each run once per round."""
+    gen = cli("generate", "--n", str(args.first_run_n), "--gamma", "4.5", "--seed", "3", "-q")
+    return {
+        "python -c pass": lambda env: wall([sys.executable, "-c", "pass"], env),
+        "granbounds --version": lambda env: wall(cli("--version"), env),
+        "granbounds --help": lambda env: wall(cli("--help"), env),
+        "import granbounds": lambda env: wall([sys.executable, "-c", "import granbounds"], env),
+        "generate, cache filled": lambda env: wall([*gen, "-o", os.path.join(tmp, "w.npz")], env),
+        "analyze in a warm process": lambda env: in_process_analyze(path, env),
+        "granbounds analyze (new process)": lambda env: wall(cli("analyze", path), env),
     }
-    # numba's first run: an empty cache directory forces every kernel to compile
-    cold = dict(env, NUMBA_CACHE_DIR=tempfile.mkdtemp(dir=tmp, prefix="numba-cache-"))
-    gen = cli("generate", "--n", str(args.first_run_n), "--seed", "3", "-q", "-o")
-    out["generate, empty numba cache"] = wall([*gen, os.path.join(tmp, "cold.npz")], cold)
-    out["generate, cache filled"] = wall([*gen, os.path.join(tmp, "warm.npz")], cold, r)
-    out["analyze in a warm process"] = in_process_analyze(path, env, r)
-    out["granbounds analyze (new process)"] = wall(cli("analyze", path), env, r)
-    return out
+
+
+def measure_all(sources, path, tmp, args):
+    """label -> name -> median seconds; the checkouts alternate run by run, so that a change
+    of load on the machine affects them alike."""
+    envs = {}
+    times = {label: {} for label in sources}
+    for label, src in sources.items():
+        cache = tempfile.mkdtemp(dir=tmp, prefix="numba-cache-")
+        envs[label] = dict(os.environ, PYTHONPATH=src, NUMBA_CACHE_DIR=cache)
+    # numba's first run: each checkout's empty cache directory forces every kernel to compile
+    gen = cli("generate", "--n", str(args.first_run_n), "--gamma", "4.5", "--seed", "3", "-q")
+    for label, env in envs.items():
+        cold = wall([*gen, "-o", os.path.join(tmp, "cold.npz")], env)
+        times[label]["generate, empty numba cache"] = [cold]
+    for _ in range(args.repeat):
+        for name, run in measurements(path, tmp, args).items():
+            for label, env in envs.items():
+                times[label].setdefault(name, []).append(run(env))
+    return {
+        label: {name: statistics.median(v) for name, v in t.items()} for label, t in times.items()
+    }
 
 
 TARGETS = {"granbounds --version": 0.3, "granbounds --help": 0.3, "import granbounds": 0.5}
@@ -129,11 +140,11 @@ def main():
             stdout=subprocess.DEVNULL,
             env=dict(os.environ, PYTHONPATH=SRC),
         )
-    runs = [("this checkout", SRC)]
+    sources = {"this checkout": SRC}
     if args.baseline_src:
-        runs.insert(0, ("baseline", os.path.abspath(args.baseline_src)))
-    results = {label: measure(src, path, tmp, args) for label, src in runs}
-    for label, src in runs:
+        sources = {"baseline": os.path.abspath(args.baseline_src), **sources}
+    results = measure_all(sources, path, tmp, args)
+    for label, src in sources.items():
         report(f"{label} ({src})", results[label])
     if args.baseline_src:
         print("\nspeed-up baseline / this checkout")
