@@ -179,6 +179,13 @@ def _missing_dependency(exc):
     return EXTRAS.get(root)
 
 
+def _missing_line(prefix, exc):
+    return (
+        f"{prefix} this needs the optional package '{exc.name}', which is not installed: "
+        f"pip install 'granbounds[{_missing_dependency(exc)}]'"
+    )
+
+
 def main(argv=None):
     """Run the command line; returns the exit code (130 after Ctrl-C, silently)."""
     try:
@@ -186,6 +193,11 @@ def main(argv=None):
         return _main(sys.argv[1:] if argv is None else list(argv))
     except KeyboardInterrupt:
         return EXIT_INTERRUPTED
+    except ModuleNotFoundError as exc:  # an optional package a command's module imports
+        if _missing_dependency(exc) is None:
+            raise
+        print(_missing_line("granbounds: error:", exc), file=sys.stderr)
+        return EXIT_INPUT
 
 
 def _main(argv):
@@ -202,14 +214,9 @@ def _main(argv):
         print(f"{prefix} {_one_line(exc)}", file=sys.stderr)
         return EXIT_INPUT
     except ModuleNotFoundError as exc:
-        extra = _missing_dependency(exc)
-        if extra is None:
+        if _missing_dependency(exc) is None:
             raise
-        print(
-            f"{prefix} this needs the optional package '{exc.name}', which is not installed: "
-            f"pip install 'granbounds[{extra}]'",
-            file=sys.stderr,
-        )
+        print(_missing_line(prefix, exc), file=sys.stderr)
         return EXIT_INPUT
     except OSError as exc:
         where = f" {display_path(exc.filename)}:" if getattr(exc, "filename", None) else ""
