@@ -68,7 +68,7 @@ def test_reprs_are_one_line():
         text = repr(obj)
         assert "\n" not in text and len(text) < 400, text
         assert text.startswith(type(obj).__name__ + "(")
-    assert "3000 particles" in repr(a) and f"{a.n_contacts} contacts" in repr(a)
+    assert "2D, 3000 particles" in repr(a) and f"{a.n_contacts} contacts" in repr(a)
     per_contact = a.with_stiffness(kn=np.linspace(1.0, 2.0, a.n_contacts))
     assert "kn=[1..2]" in repr(per_contact)
 
@@ -87,3 +87,11 @@ def test_analyze_and_certified_bounds_give_one_result_type():
     with pytest.raises(AttributeError):
         m.exact_strain = 1.0
     assert pickle.loads(pickle.dumps(m)) == m  # results cross process boundaries (sweeps)
+
+
+def test_from_pairs_in_3d():
+    a = gb.random_network_3d(300, 8.0, seed=1)
+    moved = a.x + np.array([1, -2, 3]) * a.box
+    b = gb.Assembly.from_pairs(moved, a.r, a.contacts, a.box)
+    assert b.dim == 3 and "3D" in repr(b)
+    np.testing.assert_allclose(b.branch_vectors, a.branch_vectors, atol=1e-9)

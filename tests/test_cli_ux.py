@@ -252,3 +252,11 @@ def test_display_path():
     assert display_path(os.fsdecode(b"a\xffb.npz")) == "a\\xffb.npz"
     assert display_path(b"c\xfe.npz") == "c\\xfe.npz"
     assert display_path(Path("dir") / "é.npz") == os.path.join("dir", "é.npz")
+
+
+def test_3d_table_says_force_per_area(tmp_path, capsys):
+    path = tmp_path / "c.npz"
+    gb.cubic_lattice(3).save(path)
+    assert main(["analyze", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert "force per area, as every 3D" in out and "out-of-plane" not in out

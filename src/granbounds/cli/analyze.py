@@ -13,6 +13,7 @@ from . import CommandError, display_path
 DEFAULT_KN = 1.0
 #: --gap also reports the 2- and 3-ring neighbourhood bounds up to this many particles
 RINGS_MAX_PARTICLES = 200_000
+RINGS_MAX_PARTICLES_3D = 50_000
 DEFAULT_LAMBDA = 0.5
 
 
@@ -121,7 +122,11 @@ def run(args):
             "not rigorous for rotating particles"
         )
     certified = None
-    if args.k_omega is not None:
+    if args.k_omega is not None and assembly.dim == 3:
+        from ..rotation3d import analyze_rotating_3d
+
+        result = analyze_rotating_3d(assembly, args.k_omega, kn=kn, kt=kt, solver=args.solver)
+    elif args.k_omega is not None:
         from ..rotation import analyze_rotating
 
         result = analyze_rotating(assembly, args.k_omega, kn=kn, kt=kt, solver=args.solver)
@@ -133,6 +138,8 @@ def run(args):
             # the neighbourhood (ring) bounds cost more than the whole CG run on large
             # networks; report them where they are cheap
             rings = (2, 3) if assembly.n_particles <= RINGS_MAX_PARTICLES else ()
+            if assembly.dim == 3:  # 3D rings hold ~10x more particles: the 2-ring only
+                rings = (2,) if assembly.n_particles <= RINGS_MAX_PARTICLES_3D else ()
             certified = certified_bounds(assembly, gap=args.gap, kn=kn, kt=kt, rings=rings)
     doc = result.to_json()
     doc["file"] = display_path(args.file)
@@ -167,12 +174,21 @@ CERTIFIED_ROWS = (
 #: width of a number column, the space before it included
 COLUMN = 13
 
-#: what the numbers of the table are, printed under it
-UNITS_NOTE = (
-    "  moduli in the units of kn: force per length, as every 2D stress (sigma = (1/A) sum f l);",
-    "  a 3D code's moduli are force per area: divide these by its out-of-plane thickness (for a",
-    "  one-layer slab, the cell's size in z) to compare.",
-)
+#: what the numbers of the table are, printed under it, by dimension of the assembly
+UNITS_NOTE = {
+    2: (
+        "  moduli in the units of kn: force per length, as every 2D stress "
+        "(sigma = (1/A) sum f l);",
+        "  a 3D code's moduli are force per area: divide these by its out-of-plane thickness "
+        "(for a",
+        "  one-layer slab, the cell's size in z) to compare.",
+    ),
+    3: (
+        "  moduli in the units of kn per unit length of the positions: force per area, as "
+        "every 3D",
+        "  stress (sigma = (1/V) sum f l).",
+    ),
+}
 
 
 def number_format(values):
@@ -202,11 +218,15 @@ def format_table(result, name="", certified=None):
     d = result.diagnostics
     kn = result.kn if isinstance(result.kn, float) else result.kn["mean"]
     kt = result.kt if isinstance(result.kt, float) else result.kt["mean"]
+    cells = (
+        f"polygons {result.n_polygons}"
+        if result.n_polygons is not None
+        else f"dim {d.get('dim', 3)} (no polygons)"
+    )
     lines = [
         f"assembly {display_path(name)}".rstrip(),
-        f"  particles {result.n_particles}   contacts {result.n_contacts}   polygons "
-        f"{result.n_polygons}   Gamma {result.coordination_number:.4f}   eta "
-        f"{result.solid_fraction:.4f}",
+        f"  particles {result.n_particles}   contacts {result.n_contacts}   {cells}   Gamma "
+        f"{result.coordination_number:.4f}   eta {result.solid_fraction:.4f}",
         f"  kn {kn:g}   kt {kt:g}   lambda {kt / kn:g}",
     ]
     rem = result.removed
@@ -244,7 +264,7 @@ def format_table(result, name="", certified=None):
             f"{certified.iterations} CG iterations): {gaps}"
         )
     lines.append("")
-    lines.extend(UNITS_NOTE)
+    lines.extend(UNITS_NOTE[3 if result.n_polygons is None else d.get("dim", 2)])
     lines.append("")
     chain = d["bound_chain"]
     lines.append(
@@ -254,6 +274,12 @@ def format_table(result, name="", certified=None):
     pr = d.get("primal")
     if pr:
         lines.append(f"  particle network: {pr['solver']}, residual {pr['residual']:.1e}")
+    st = d.get("statics")
+    if st:
+        lines.append(
+            f"  equilibrated forces (projection, {st['solver']}): equilibrium residual "
+            f"{st['equilibrium_residual']:.1e}"
+        )
     if "dual" in d:
         du = d["dual"]
         lines.append(
