@@ -260,3 +260,19 @@ def test_3d_table_says_force_per_area(tmp_path, capsys):
     assert main(["analyze", str(path)]) == 0
     out = capsys.readouterr().out
     assert "force per area, as every 3D" in out and "out-of-plane" not in out
+
+
+def test_closed_pipe_stops_quietly(tmp_path):
+    path = tmp_path / "a.npz"
+    gb.random_network(300, 4.5, seed=1).save(path)
+    read, write = os.pipe()
+    os.close(read)  # the reader is gone before the first byte: every write fails with EPIPE
+    proc = subprocess.run(
+        [sys.executable, "-c", CONSOLE, "analyze", str(path), "--json", "-"],
+        stdout=write,
+        stderr=subprocess.PIPE,
+        env=child_env(),
+    )
+    os.close(write)
+    assert proc.returncode == 141
+    assert proc.stderr == b""

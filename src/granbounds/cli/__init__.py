@@ -54,6 +54,7 @@ EXTRAS = {
 EXIT_USAGE = 2
 EXIT_INPUT = 1
 EXIT_INTERRUPTED = 130  # 128 + SIGINT, what a shell reports for Ctrl-C
+EXIT_BROKEN_PIPE = 141  # 128 + SIGPIPE
 
 
 class CommandError(GranboundsError):
@@ -193,6 +194,12 @@ def main(argv=None):
         return _main(sys.argv[1:] if argv is None else list(argv))
     except KeyboardInterrupt:
         return EXIT_INTERRUPTED
+    except BrokenPipeError:  # the reader went away (``| head``): stop quietly, as cat does
+        try:
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        except (OSError, ValueError):
+            pass
+        return EXIT_BROKEN_PIPE
     except ModuleNotFoundError as exc:  # an optional package a command's module imports
         if _missing_dependency(exc) is None:
             raise
@@ -218,6 +225,8 @@ def _main(argv):
             raise
         print(_missing_line(prefix, exc), file=sys.stderr)
         return EXIT_INPUT
+    except BrokenPipeError:
+        raise
     except OSError as exc:
         where = f" {display_path(exc.filename)}:" if getattr(exc, "filename", None) else ""
         print(f"{prefix}{where} {exc.strerror or exc}", file=sys.stderr)
