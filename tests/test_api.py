@@ -95,3 +95,11 @@ def test_from_pairs_in_3d():
     b = gb.Assembly.from_pairs(moved, a.r, a.contacts, a.box)
     assert b.dim == 3 and "3D" in repr(b)
     np.testing.assert_allclose(b.branch_vectors, a.branch_vectors, atol=1e-9)
+
+
+def test_3d_results_are_the_same_type():
+    a = gb.random_network_3d(300, 8.0, seed=2)
+    m = gb.analyze(a).moduli["K"]
+    c = gb.certified_bounds(a, gap=5e-2, rings=()).moduli["G"]
+    assert type(m) is type(c) is gb.Estimates
+    assert c.certified_lower == c["certified_lower"] <= c.certified_upper

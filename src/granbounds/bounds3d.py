@@ -39,7 +39,7 @@ from .bounds import (
     spatially_ordered,
     uniform_energy,
 )
-from .moduli import particle_network
+from .moduli import Estimates, particle_network
 from .moduli3d import _check_spanning, prune_floppy, strain_moduli, stress_moduli
 from .network import contact_matrices, unit_loadings
 from .statics import EquilibriumProjector, ritz_lower
@@ -277,7 +277,7 @@ def certified_bounds_3d(
         "seconds": times,
     }
     return CertifiedBounds(
-        moduli=moduli,
+        moduli={name: Estimates(name, **values) for name, values in moduli.items()},
         history=history,
         iterations=iterations,
         converged=converged,
