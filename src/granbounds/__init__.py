@@ -83,6 +83,7 @@ _SUBMODULES = (
     "packing",
     "plot",
     "report",
+    "rigidity",
     "rotation",
     "rotation3d",
     "solve",
@@ -90,6 +91,7 @@ _SUBMODULES = (
     "stats",
     "sweep",
     "triangulation",
+    "weak",
 )
 
 
