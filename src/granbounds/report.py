@@ -600,7 +600,7 @@ def reproduce(
             f"Figs. 6 and 7 use the grid's nearest Gamma = {g5:g} and lambda = {lam5} "
             f"(the paper: Gamma = {FIG_GAMMA:g}, lambda = {FIG_LAMBDA:g})."
         )
-    packing = Assembly.load(sw.packing_path(out, gen, grid.n, g5, grid.seed))
+    packing = Assembly.load(sw.find_packing(out, gen, grid.n, g5, grid.seed))
     ctx_stats = {}
     try:
         stats = importlib.import_module(f"{__package__}.stats")

@@ -34,6 +34,8 @@ import math
 import multiprocessing
 import os
 import signal
+import sys
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -43,6 +45,7 @@ import numpy as np
 from .assembly import Assembly, atomic_write_text
 from .errors import GranboundsError
 from .moduli import ESTIMATES
+from .progress import as_reporter
 
 PAPER_GAMMAS = (4.0, 4.25, 4.5, 4.75, 5.0, 5.25, 5.5, 5.75, 6.0)
 PAPER_LAMBDAS = (0.05, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.8, 1.0)
@@ -148,7 +151,14 @@ def _values(name, values):
     for v in out:
         if not math.isfinite(v):
             raise SweepError(f"{name} must be finite, got {v}")
-    return tuple(dict.fromkeys(out))  # drop repeats, keep order
+    unique = tuple(dict.fromkeys(out))
+    if len(unique) < len(out):
+        twice = sorted({v for v in out if out.count(v) > 1})
+        raise SweepError(
+            f"{name} {', '.join(repr(v) for v in twice)} given more than once: give each "
+            "value once"
+        )
+    return unique
 
 
 @dataclass(frozen=True)
@@ -212,15 +222,93 @@ class Grid:
         }
 
 
+def exact_label(value):
+    """The shortest text that reads back as exactly ``value`` (``repr`` of the float).
+
+    ``0.3`` and ``0.3000001`` give ``"0.3"`` and ``"0.3000001"``: distinct parameters never
+    share a file name.
+    """
+    return repr(float(value))
+
+
 def packing_path(out, generator, n, gamma, seed):
-    """Cache file of one packing in ``out/assemblies/``."""
-    return Path(out) / "assemblies" / f"{generator}_N{n}_G{gamma:g}_s{seed}.npz"
+    """Cache file of one packing in ``out/assemblies/`` (named by the exact Gamma)."""
+    return Path(out) / "assemblies" / f"{generator}_N{n}_G{exact_label(gamma)}_s{seed}.npz"
 
 
 def point_path(out, generator, n, gamma, seed, lam, gap=None):
-    """File of one finished point in ``out/points/`` (certified points are kept apart)."""
+    """File of one finished point in ``out/points/`` (certified points are kept apart).
+
+    The name holds the exact Gamma, lambda and gap (:func:`exact_label`); the record inside
+    repeats them and is checked against them on reading (:func:`load_point`).
+    """
+    tail = "" if gap is None else f"_gap{exact_label(gap)}"
+    name = f"{generator}_N{n}_G{exact_label(gamma)}_s{seed}_L{exact_label(lam)}{tail}.json"
+    return Path(out) / "points" / name
+
+
+def _legacy_packing_path(out, generator, n, gamma, seed):
+    """Name of a packing cache file written before names held exact parameters."""
+    return Path(out) / "assemblies" / f"{generator}_N{n}_G{gamma:g}_s{seed}.npz"
+
+
+def _legacy_point_path(out, generator, n, gamma, seed, lam, gap=None):
     tail = "" if gap is None else f"_gap{gap:g}"
     return Path(out) / "points" / f"{generator}_N{n}_G{gamma:g}_s{seed}_L{lam:g}{tail}.json"
+
+
+def point_problem(record, generator, n, gamma, seed, lam, gap=None):
+    """Why ``record`` is not a valid finished point of these exact parameters (None: it is)."""
+    if not isinstance(record, dict):
+        return "not a JSON object"
+    want = {"lambda": lam, "gamma_target": gamma, "n": n, "seed": seed, "generator": generator}
+    for key, value in want.items():
+        if key not in record:
+            return f"no {key!r}"
+        if record[key] != value:
+            return f"{key} is {record[key]!r}, not {value!r}"
+    if record.get("gap") != gap and not (gap is None and "gap" not in record):
+        return f"gap is {record.get('gap')!r}, not {gap!r}"
+    moduli = record.get("moduli")
+    if not isinstance(moduli, dict):
+        return "no 'moduli' block"
+    for m in MODULI:
+        block = moduli.get(m)
+        if not isinstance(block, dict):
+            return f"no modulus {m!r}"
+        for e in ESTIMATES:
+            if e not in block or not (block[e] is None or isinstance(block[e], int | float)):
+                return f"{m} {e} is missing or not a number"
+    return None
+
+
+def load_point(out, generator, n, gamma, seed, lam, gap=None):
+    """The record of a finished point, or ``(None, reason)`` if it must be (re)computed.
+
+    Returns ``(record, None)`` for a valid point file.  A file that cannot be parsed or
+    whose record does not match the exact parameters gives ``(None, "PATH: reason")``; a
+    missing file gives ``(None, None)``.  A point file of an older granbounds (rounded
+    parameters in its name) is used when its record matches exactly.
+    """
+    path = point_path(out, generator, n, gamma, seed, lam, gap)
+    candidates = [path]
+    legacy = _legacy_point_path(out, generator, n, gamma, seed, lam, gap)
+    if legacy != path:
+        candidates.append(legacy)
+    for i, p in enumerate(candidates):
+        if not p.exists():
+            continue
+        try:
+            record = json.loads(p.read_text())
+        except (OSError, ValueError) as exc:
+            problem = f"unreadable ({type(exc).__name__}: {exc})"
+        else:
+            problem = point_problem(record, generator, n, gamma, seed, lam, gap)
+        if problem is None:
+            return record, None
+        if i == 0:  # a legacy file that does not match is another point's: not an error
+            return None, f"{p}: {problem}"
+    return None, None
 
 
 def prepare_directory(out):
@@ -244,12 +332,33 @@ def cached_assembly(out, n, gamma, seed, generator="auto"):
     """
     generator = packing_generator(generator)
     path = packing_path(out, generator, n, gamma, seed)
-    if path.exists():
-        return Assembly.load(path), False
+    cached = find_packing(out, generator, n, gamma, seed)
+    if cached is not None:
+        return Assembly.load(cached), False
     assembly = make_assembly(n, gamma, seed=seed, generator=generator)
     path.parent.mkdir(parents=True, exist_ok=True)
     assembly.save(path)
     return assembly, True
+
+
+def find_packing(out, generator, n, gamma, seed):
+    """The cached packing file of these exact parameters, or None.
+
+    A file of an older granbounds (Gamma rounded in its name) is used when the parameters
+    recorded in it are exactly these.
+    """
+    path = packing_path(out, generator, n, gamma, seed)
+    if path.exists():
+        return path
+    legacy = _legacy_packing_path(out, generator, n, gamma, seed)
+    if legacy == path or not legacy.exists():
+        return None
+    try:
+        meta = Assembly.load(legacy).meta.get("sweep", {})
+    except (GranboundsError, OSError, ValueError):
+        return None
+    ok = meta.get("gamma_target") == gamma and meta.get("seed") == seed and meta.get("n") == n
+    return legacy if ok else None
 
 
 # --- one point -----------------------------------------------------------------------------
@@ -305,9 +414,42 @@ def _packing_task(n, gamma, seed, generator):
 # --- execution -----------------------------------------------------------------------------
 
 
-def _ignore_interrupts():
-    """Worker initialiser: Ctrl-C is the parent's to handle (it stops the workers)."""
+#: seconds between two checks of a worker that its parent process is still alive
+PARENT_POLL = 0.5
+_PR_SET_PDEATHSIG = 1
+
+
+def _exit_with_parent(parent_pid, poll=PARENT_POLL):
+    """End this process (exit code 1) as soon as ``parent_pid`` is no longer its parent.
+
+    On Linux the kernel sends SIGKILL when the parent dies (``prctl(PR_SET_PDEATHSIG)``); on
+    every system a daemon thread also polls ``os.getppid()`` (a child whose parent died is
+    adopted by another process), which also covers a parent that died before the ``prctl``.
+    """
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+        except (OSError, AttributeError):  # pragma: no cover - no prctl: the thread remains
+            pass
+
+    def watch():
+        while os.getppid() == parent_pid:
+            time.sleep(poll)
+        os._exit(1)
+
+    if os.getppid() != parent_pid:
+        os._exit(1)
+    threading.Thread(target=watch, daemon=True, name="parent-watchdog").start()
+
+
+def _worker_init(parent_pid):
+    """Worker initialiser: Ctrl-C is the parent's to handle (it stops the workers), and the
+    worker exits when the parent dies (even by SIGKILL), leaving no orphan behind."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _exit_with_parent(parent_pid)
 
 
 class _Serial(cf.Executor):
@@ -353,7 +495,8 @@ class _Backend:
             self.executor = cf.ProcessPoolExecutor(
                 max_workers=n,
                 mp_context=multiprocessing.get_context("spawn"),
-                initializer=_ignore_interrupts,
+                initializer=_worker_init,
+                initargs=(os.getpid(),),
             )
             self.kind = f"{n} local process(es)"
 
@@ -387,6 +530,7 @@ class SweepResult:
     seconds: float
     backend: str
     errors: list = field(default_factory=list)
+    damaged: list = field(default_factory=list)
 
     def to_dict(self):
         return {
@@ -402,7 +546,7 @@ class SweepResult:
 
 
 def run_sweep(
-    grid, out, workers=None, scheduler=None, progress=False, solver="auto", generator="auto"
+    grid, out, workers=None, scheduler=None, progress=None, solver="auto", generator="auto"
 ):
     """Run (or resume) a sweep and rebuild ``out/results.csv`` and ``out/results.json``.
 
@@ -414,11 +558,13 @@ def run_sweep(
         ``out/points/``.
     workers : int, optional
         Local worker processes (default: the number of cores); 0 runs every task in this
-        process.
+        process.  Workers exit when this process dies.
     scheduler : str or distributed.Client, optional
         Run on a Dask cluster instead of local processes.
-    progress : bool
-        Show a tqdm progress bar (with the estimated time left) on standard error.
+    progress : Reporter or callable, optional
+        Receives the stage "packings + points" and a note for every point file that is
+        damaged or does not match its parameters (it is recomputed); see
+        :mod:`granbounds.progress`.
     solver : str
         Sparse solver back end (:mod:`granbounds.solve`).
     generator : {"auto", "packing", "random_network"}
@@ -427,6 +573,7 @@ def run_sweep(
     Returns
     -------
     SweepResult
+        ``damaged`` lists the point files that were recomputed, with the reason.
 
     Raises
     ------
@@ -434,23 +581,18 @@ def run_sweep(
         The directory is not writable, or points failed (the others are kept; rerun to retry).
     """
     t0 = time.perf_counter()
+    reporter = as_reporter(progress)
     out = prepare_directory(out)
     generator = packing_generator(generator)
-    todo = {}  # packing -> missing lambdas
-    for g, k, s in grid.packings:
-        missing = [
-            lam
-            for lam in grid.lambdas
-            if not point_path(out, generator, grid.n, g, s, lam, grid.gap).exists()
-        ]
-        if missing:
-            todo[(g, k, s)] = missing
+    todo, damaged = missing_points(grid, out, generator)
+    for problem in damaged:
+        reporter.note(f"point file {problem}: recomputing it")
     n_generated = n_computed = 0
     errors = []
     backend = "none (every point already computed)"
     if todo:
         n_generated, n_computed, errors, backend = _execute(
-            grid, out, generator, todo, workers, scheduler, progress, solver
+            grid, out, generator, todo, workers, scheduler, reporter, solver
         )
     rows = collect(grid, out, generator)
     write_tables(rows, out, grid, generator)
@@ -465,6 +607,7 @@ def run_sweep(
         seconds=time.perf_counter() - t0,
         backend=backend,
         errors=errors,
+        damaged=damaged,
     )
     if errors:
         what, key, exc = errors[0]
@@ -476,19 +619,36 @@ def run_sweep(
     return result
 
 
-def _execute(grid, out, generator, todo, workers, scheduler, progress, solver):
-    """Generate missing packings and compute missing points; write each as it finishes."""
-    bar = None
-    if progress:
-        from tqdm import tqdm
+def missing_points(grid, out, generator):
+    """The points of ``grid`` without a valid point file in ``out``.
 
-        n_gen = sum(not packing_path(out, generator, grid.n, g, s).exists() for g, _, s in todo)
-        bar = tqdm(
-            total=n_gen + sum(len(v) for v in todo.values()),
-            desc="sweep (packings + points)",
-            unit="task",
-            dynamic_ncols=True,
-        )
+    Returns
+    -------
+    todo : dict
+        ``(gamma, realisation, seed)`` -> list of the lambdas to compute.
+    damaged : list of str
+        ``"PATH: reason"`` of every point file that exists but does not validate.
+    """
+    todo, damaged = {}, []
+    for g, k, s in grid.packings:
+        missing = []
+        for lam in grid.lambdas:
+            record, problem = load_point(out, generator, grid.n, g, s, lam, grid.gap)
+            if record is None:
+                missing.append(lam)
+                if problem:
+                    damaged.append(problem)
+        if missing:
+            todo[(g, k, s)] = missing
+    return todo, damaged
+
+
+def _execute(grid, out, generator, todo, workers, scheduler, reporter, solver):
+    """Generate missing packings and compute missing points; write each as it finishes."""
+    cached = {key: find_packing(out, generator, grid.n, key[0], key[2]) for key in todo}
+    n_gen = sum(path is None for path in cached.values())
+    total = n_gen + sum(len(v) for v in todo.values())
+    task = reporter.task("sweep: packings + points", total=total, unit="tasks")
     backend = _Backend(workers, scheduler)
     pending = {}  # future -> ("packing", key) or ("point", key, lam, assembly)
     errors = []
@@ -513,10 +673,12 @@ def _execute(grid, out, generator, todo, workers, scheduler, progress, solver):
         exc = fut.exception()
         if exc is not None:
             errors.append((what, key, exc))
+            task.set_status(f"{len(errors)} failed")
         elif what == "packing":
             assembly = fut.result()
             assembly.save(packing_path(out, generator, grid.n, g, s))
             counts["packing"] += 1
+            task.set_status(f"packing Gamma {g:g} seed {s} made")
         else:
             lam, assembly = rest
             record = fut.result()
@@ -525,6 +687,7 @@ def _execute(grid, out, generator, todo, workers, scheduler, progress, solver):
                 n=grid.n,
                 seed=s,
                 generator=generator,
+                gap=grid.gap,
                 seconds_generation=assembly.meta.get("sweep", {}).get("seconds"),
             )
             atomic_write_text(
@@ -532,17 +695,16 @@ def _execute(grid, out, generator, todo, workers, scheduler, progress, solver):
                 json.dumps(record, indent=1, sort_keys=True) + "\n",
             )
             counts["point"] += 1
-        if bar is not None:
-            bar.update(1)
+            task.set_status(f"point Gamma {g:g} lambda {lam:g} done")
+        task.update(1)
         if exc is None and what == "packing":
             submit_points(key, assembly)
 
     try:
         for key in todo:
             g, _, s = key
-            path = packing_path(out, generator, grid.n, g, s)
-            if path.exists():
-                submit_points(key, Assembly.load(path))
+            if cached[key] is not None:
+                submit_points(key, Assembly.load(cached[key]))
             else:
                 submit(("packing", key), _packing_task, grid.n, g, s, generator)
         while pending:
@@ -553,10 +715,110 @@ def _execute(grid, out, generator, todo, workers, scheduler, progress, solver):
         backend.close(cancel=True)
         raise
     finally:
-        if bar is not None:
-            bar.close()
+        task.close()
     backend.close()
     return counts["packing"], counts["point"], errors, backend.kind
+
+
+# --- what a sweep is about to do ------------------------------------------------------------
+
+#: particles of the packing timed by :func:`estimate` when no point of the grid's N exists
+CALIBRATION_N = 4000
+#: cost of a packing and of a point grows about as ``N ** SCALING_EXPONENT`` (measured from
+#: N = 4,000 to 16,000: packing N^1.03, point N^0.82; an estimate, not a bound)
+SCALING_EXPONENT = 1.1
+
+
+@dataclass
+class Plan:
+    """What :func:`run_sweep` would do, and roughly how long it would take.
+
+    Attributes
+    ----------
+    n_points, n_todo, n_packings : int
+        Points of the grid, points to compute, packings to generate.
+    workers : int
+        Tasks that run at once.
+    seconds_packing, seconds_point : float
+        Estimated time of one packing and of one point at the grid's N.
+    seconds : float
+        Estimated wall time of the whole sweep.
+    basis : str
+        Where the estimate comes from (the point files of ``out``, or a calibration run).
+    """
+
+    n_points: int
+    n_todo: int
+    n_packings: int
+    workers: int
+    seconds_packing: float
+    seconds_point: float
+    seconds: float
+    basis: str
+
+
+def estimate(grid, out, workers=None, generator="auto", calibrate=True, solver="auto"):
+    """A :class:`Plan` of ``run_sweep(grid, out, workers)`` from measured rates.
+
+    The time of a packing and of a point comes from the point files already in ``out`` at
+    the grid's N (their recorded times), else from generating and analysing one packing of
+    ``min(N, CALIBRATION_N)`` particles here (after a warm-up on a tiny one) and scaling by
+    ``N ** SCALING_EXPONENT``
+    (``calibrate=False``: no estimate, times are NaN).  Nothing is written.
+    """
+    generator = packing_generator(generator)
+    out = Path(out)
+    todo, _ = missing_points(grid, out, generator)
+    n_todo = sum(len(v) for v in todo.values())
+    n_pack = sum(find_packing(out, generator, grid.n, g, s) is None for g, _, s in todo)
+    if workers == 0:
+        n_workers = 1
+    else:
+        n_workers = max(1, min(workers or os.cpu_count() or 1, os.cpu_count() or 1))
+    t_pack = t_point = math.nan
+    basis = "no estimate"
+    done = []
+    for path in sorted(out.glob(f"points/{generator}_N{grid.n}_*.json"))[:50]:
+        try:
+            record = json.loads(path.read_text())
+        except (OSError, ValueError):
+            continue
+        if isinstance(record, dict) and isinstance(record.get("seconds"), float):
+            done.append(record)
+    if done:
+        t_point = float(np.median([r["seconds"] for r in done]))
+        gens = [r.get("seconds_generation") for r in done]
+        gens = [v for v in gens if isinstance(v, float)]
+        t_pack = float(np.median(gens)) if gens else t_point
+        basis = f"{len(done)} point(s) already computed in {out}"
+    elif calibrate and n_todo:
+        n_cal = min(grid.n, CALIBRATION_N)
+        g = grid.gammas[len(grid.gammas) // 2]
+        lam = grid.lambdas[len(grid.lambdas) // 2]
+        # warm up first (compiled kernels load, imports): not part of the rate
+        analyze_point(make_assembly(MIN_PARTICLES * 8, g, generator=generator), lam, solver)
+        t = time.perf_counter()
+        assembly = make_assembly(n_cal, g, seed=grid.seed, generator=generator)
+        t_pack = time.perf_counter() - t
+        t = time.perf_counter()
+        analyze_point(assembly, lam, solver, gap=grid.gap)
+        t_point = time.perf_counter() - t
+        scale = (grid.n / n_cal) ** SCALING_EXPONENT
+        t_pack, t_point = t_pack * scale, t_point * scale
+        basis = f"a packing of {n_cal} particles made and analysed here"
+        if n_cal < grid.n:
+            basis += f", scaled as N^{SCALING_EXPONENT:g}"
+    seconds = (n_pack * t_pack + n_todo * t_point) / n_workers if n_todo else 0.0
+    return Plan(
+        n_points=grid.n_points,
+        n_todo=n_todo,
+        n_packings=n_pack,
+        workers=n_workers,
+        seconds_packing=t_pack,
+        seconds_point=t_point,
+        seconds=seconds,
+        basis=basis,
+    )
 
 
 # --- tables --------------------------------------------------------------------------------
@@ -591,18 +853,14 @@ def estimate_columns():
 
 
 def collect(grid, out, generator="auto"):
-    """The records of every finished point of ``grid`` in ``out/points/`` (grid order)."""
+    """The records of every valid finished point of ``grid`` in ``out/points/`` (grid order)."""
     generator = packing_generator(generator)
     rows = []
     for g, k, s in grid.packings:
         for lam in grid.lambdas:
-            path = point_path(out, generator, grid.n, g, s, lam, grid.gap)
-            if not path.exists():
+            record, _ = load_point(out, generator, grid.n, g, s, lam, grid.gap)
+            if record is None:  # missing or damaged (run_sweep recomputes those)
                 continue
-            try:
-                record = json.loads(path.read_text())
-            except (OSError, ValueError) as exc:
-                raise SweepError(f"{path}: unreadable point file ({exc})") from None
             record["realisation"] = k
             rows.append(record)
     return rows

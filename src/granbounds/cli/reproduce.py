@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from .. import report, sweep
 from . import CommandError
+from ._progress import reporter_from_args
 from .sweep import add_execution_arguments, grid_from_args, parse_list, prepare
 
 
@@ -73,7 +74,7 @@ def run(args):
         finite_size=finite,
         workers=args.workers,
         scheduler=args.scheduler,
-        progress=not args.no_progress,
+        progress=reporter_from_args(args),
         generator=args.generator,
     )
     n_yes = sum(r["agrees"] == "yes" for r in ctx["findings"])

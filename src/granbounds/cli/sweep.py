@@ -7,9 +7,17 @@ Defaults are the paper's grid (:data:`granbounds.sweep.PAPER_GAMMAS` x
 
 from __future__ import annotations
 
+import os
+import sys
+from pathlib import Path
+
 from .. import sweep
 from ..solve import METHODS
 from . import CommandError
+from ._progress import add_quiet_argument, duration, reporter_from_args
+
+#: below this many particles x points a sweep takes seconds: no calibration run for the plan
+CALIBRATE_ABOVE = 50_000
 
 
 def parse_list(text, name):
@@ -55,7 +63,7 @@ def add_execution_arguments(p):
         metavar="ADDRESS",
         help="run on a Dask distributed cluster (e.g. tcp://host:8786) instead",
     )
-    p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    add_quiet_argument(p)
     p.add_argument(
         "--generator",
         choices=sweep.GENERATORS,
@@ -86,7 +94,59 @@ def add_parser(sub):
         help="sparse solver back end of the exact solves ('amg': no factorisation)",
     )
     add_execution_arguments(p)
+    p.add_argument(
+        "--dry-run",
+        action="store_true",
+        help="print what the sweep would do and how long it would take, then stop",
+    )
     p.set_defaults(run=run)
+
+
+def _values(values):
+    return ",".join(f"{v!r}" for v in values)
+
+
+def plan_text(grid, out, plan, generator, backend):
+    """What the sweep is about to do, in one paragraph."""
+    if plan.n_todo == 0:
+        when = "nothing to compute"
+    elif plan.seconds != plan.seconds:  # NaN: not measured
+        when = "time not estimated"
+    elif plan.basis.startswith("no estimate"):
+        when = "a few seconds"
+    else:
+        when = f"estimated {duration(plan.seconds)} (from {plan.basis})"
+    return (
+        f"sweep: {plan.n_points} point(s) = Gamma {_values(grid.gammas)} x lambda "
+        f"{_values(grid.lambdas)} x {grid.realisations} realisation(s), N = {grid.n}, "
+        f"generator {generator}"
+        + ("" if grid.gap is None else f", certified to gap {grid.gap:g}")
+        + f"; {plan.n_todo} to compute ({plan.n_packings} packing(s) to make) on {backend}; "
+        f"{when}; writing {out}/results.csv, results.json, points/, assemblies/ "
+        "(rerun with the same --out to resume)"
+    )
+
+
+def announce(args, grid, out, report):
+    """Print the plan (stderr, or stdout with --dry-run); returns True to go on."""
+    generator = sweep.packing_generator(args.generator)
+    if args.scheduler:
+        backend = f"the Dask cluster {args.scheduler}"
+    elif args.workers == 0:
+        backend = "this process"
+    else:
+        backend = f"{args.workers or os.cpu_count() or 1} local process(es)"
+    plan = sweep.estimate(grid, out, args.workers, generator, calibrate=False)
+    if plan.n_todo and plan.basis == "no estimate" and grid.n * plan.n_todo >= CALIBRATE_ABOVE:
+        report.note("measuring the rate of this machine (one small packing)...")
+        plan = sweep.estimate(grid, out, args.workers, generator, solver=args.solver)
+    text = plan_text(grid, out, plan, generator, backend)
+    if getattr(args, "dry_run", False):
+        print(text)
+        return False
+    if not args.quiet:
+        print(text, file=sys.stderr, flush=True)
+    return True
 
 
 def grid_from_args(args):
@@ -115,20 +175,26 @@ def prepare(out):
 
 def run(args):
     grid = grid_from_args(args)
-    out = prepare(args.out)
+    out = Path(args.out) if args.dry_run else prepare(args.out)
+    report = reporter_from_args(args)
+    if not announce(args, grid, out, report):
+        return 0
     result = sweep.run_sweep(
         grid,
         out,
         workers=args.workers,
         scheduler=args.scheduler,
-        progress=not args.no_progress,
+        progress=report,
         generator=args.generator,
         solver=args.solver,
+    )
+    damaged = (
+        f" ({len(result.damaged)} damaged point file(s) recomputed)" if result.damaged else ""
     )
     print(
         f"sweep: {len(result.rows)} point(s) ({result.n_computed} computed, {result.n_reused} "
         f"reused, {result.n_generated} packing(s) generated with {result.generator}) in "
         f"{result.seconds:.1f} s on {result.backend}; tables {out / 'results.csv'} and "
-        f"{out / 'results.json'}"
+        f"{out / 'results.json'}{damaged}"
     )
     return 0
