@@ -38,7 +38,6 @@ Stress: ``sigma = (1/A) sum_c f_c l_c^T`` (DESIGN.md section 4).
 from __future__ import annotations
 
 import math
-import sys
 import time
 from dataclasses import dataclass
 
@@ -46,6 +45,7 @@ import numpy as np
 
 from .errors import GranboundsError, SolverError
 from .moduli import LOADINGS
+from .progress import as_reporter
 
 #: Safety factor on the critical time step.
 SAFETY = 0.9
@@ -160,7 +160,7 @@ def run_dem(
     k_omega=None,
     tol=1e-4,
     max_steps=1_000_000,
-    progress=False,
+    progress=None,
     strain=1e-4,
     density=1.0,
     safety=SAFETY,
@@ -179,8 +179,9 @@ def run_dem(
     tol : float
         Stop when the unbalanced force over the mean contact force is below ``tol``.
     max_steps : int
-    progress : bool
-        Show a tqdm progress bar on standard error.
+    progress : Reporter or callable, optional
+        Receives the stage "dem LOADING" (steps, unbalanced force); see
+        :mod:`granbounds.progress`.
     strain : float
         Size of the imposed strain (the response is linear; only round-off depends on it).
     density : float
@@ -240,12 +241,8 @@ def run_dem(
     # start FIRE below the critical step and let it grow up to it
     state = np.array([0.1 * dt, 0.1, 0.0, np.inf])
     steps = 0
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        name = loading if isinstance(loading, str) else "strain"
-        bar = tqdm(file=sys.stderr, unit="step", desc=f"dem {name}", leave=False)
+    name = loading if isinstance(loading, str) else "strain"
+    bar = as_reporter(progress).task(f"dem {name}", unit="steps")
     try:
         while steps < max_steps:
             chunk = min(CHUNK, max_steps - steps)
@@ -278,14 +275,12 @@ def run_dem(
                 f_floor,
             )
             steps += done
-            if bar is not None:
-                bar.update(done)
-                bar.set_postfix(unbalanced=f"{state[3]:.1e}")
+            bar.set_status(f"unbalanced force {state[3]:.1e} (stop at {tol:g})")
+            bar.update(done)
             if done < chunk:
                 break
     finally:
-        if bar is not None:
-            bar.close()
+        bar.close()
     unbalanced = float(state[3])
     converged = unbalanced < tol
     if not converged:
@@ -311,7 +306,7 @@ def run_dem(
     )
 
 
-def dem_moduli(assembly, k_omega=None, tol=1e-4, max_steps=1_000_000, progress=False):
+def dem_moduli(assembly, k_omega=None, tol=1e-4, max_steps=1_000_000, progress=None):
     """K, G_pure, G_simple and G = (G_pure + G_simple)/2 from three DEM runs.
 
     Returns

@@ -36,6 +36,7 @@ from .assembly import Assembly
 from .cell import wrap
 from .errors import GranboundsError, TopologyError
 from .faces import polygons
+from .progress import as_reporter
 from .triangulation import periodic_triangulation
 
 #: Coefficient of variation of the lognormal radii.  The cell of N jammed disks of mean radius
@@ -189,11 +190,10 @@ class _Jammer:
             self.steps += done
             budget -= done
             if self.progress is not None:
-                self.progress.update(done)
-                self.progress.set_postfix_str(
-                    f"phi {self.phi:.4f} p {self.pressure:.2e} |F|max/f {self._frel():.1e}",
-                    refresh=False,
+                self.progress.set_status(
+                    f"phi {self.phi:.4f} p {self.pressure:.2e} |F|max/f {self._frel():.1e}"
                 )
+                self.progress.update(done)
             if status == kern.REBUILD:
                 self.rebuilds += 1
                 # a wider skin when lists expire quickly (early, large motions), and back
@@ -328,8 +328,9 @@ def generate_packing(n, gamma, cv=DEFAULT_CV, aspect=1.0, seed=0, progress=False
         Cell aspect ratio ``Lx / Ly``.
     seed : int
         Seed of the random generator; the same seed gives the same assembly bit for bit.
-    progress : bool
-        Show a tqdm progress bar of the FIRE steps on standard error.
+    progress : Reporter or callable, optional
+        Receives the stages "jamming" (FIRE steps, with phi and the pressure) and "bonding"
+        (:mod:`granbounds.progress`); the function itself prints nothing.
 
     Returns
     -------
@@ -342,16 +343,10 @@ def generate_packing(n, gamma, cv=DEFAULT_CV, aspect=1.0, seed=0, progress=False
     n, gamma, cv, aspect, seed = int(n), float(gamma), float(cv), float(aspect), int(seed)
     rng = np.random.default_rng(seed)
     r0 = lognormal_radii(n, cv, rng)
-    bar = None
-    if progress:
-        from tqdm.auto import tqdm
-
-        bar = tqdm(desc=f"jamming {n} disks", unit=" FIRE steps", leave=False)
-    try:
-        jam = _jam(r0, aspect, rng, DEFAULT_PRESSURE, bar)
-    finally:
-        if bar is not None:
-            bar.close()
+    reporter = as_reporter(progress)
+    with reporter.task(f"jamming {n} disks", unit="FIRE steps") as task:
+        jam = _jam(r0, aspect, rng, DEFAULT_PRESSURE, task)
+    bonding = reporter.task(f"bonding to Gamma {gamma:g}")
     p, q, shift, overlap, length = jam.contacts()
     r0 = jam.r0  # the particles are now in cell order
     x = jam.x / jam.a
@@ -434,6 +429,7 @@ def generate_packing(n, gamma, cv=DEFAULT_CV, aspect=1.0, seed=0, progress=False
         faces = polygons(assembly)
     except TopologyError as exc:  # pragma: no cover - a bug, never bad input
         raise TopologyError(f"generated network is not a spanning planar network: {exc}") from None
+    bonding.close()  # (on an error the reporter's task is simply left unfinished)
     achieved = assembly.coordination_number
     anisotropy, fabric = fabric_anisotropy(assembly.normals)
     rel_overlap = overlap / (r[p] + r[q])

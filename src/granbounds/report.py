@@ -532,7 +532,7 @@ def reproduce(
     finite_size=(),
     workers=None,
     scheduler=None,
-    progress=False,
+    progress=None,
     generator="auto",
     title=None,
 ):
@@ -552,6 +552,9 @@ def reproduce(
        correlation, group-average and finite-size results and the findings) and
        ``report.md`` with :func:`findings`.
 
+    ``progress`` (:mod:`granbounds.progress`) receives the sweep's stage, then one stage
+    for each of steps 2-4.
+
     Returns
     -------
     dict
@@ -565,7 +568,9 @@ def reproduce(
     from .assembly import Assembly
     from .errors import GranboundsError
     from .plot import study as pst
+    from .progress import as_reporter
 
+    reporter = as_reporter(progress)
     out = Path(out)
     t0 = time.perf_counter()
     res = sw.run_sweep(
@@ -582,6 +587,7 @@ def reproduce(
     figdir.mkdir(exist_ok=True)
     figures = {}
     t = time.perf_counter()
+    stage = reporter.task("figures: Fig. 5 and the local bracket")
     for m in ("K", "G"):
         axes = pst.plot_bounds(points, m)
         pst.save_figure(axes.ravel()[0].figure, figdir / f"fig5_{m}")
@@ -591,6 +597,7 @@ def reproduce(
         pst.plot_local_gap(points, ax=ax, moduli=(m,), uniform=True)
     pst.save_figure(fig, figdir / "local_gap")
     figures["local_gap"] = "figures/local_gap.png"
+    stage.close()
 
     g5 = _nearest(grid.gammas, FIG_GAMMA)
     lams = [v for v in grid.lambdas if v > 0]
@@ -614,33 +621,44 @@ def reproduce(
     gas, corr, fs = [], None, None
     if stats is not None and lams:
         try:
-            gas = [
-                stats.group_averages(packing.with_stiffness(kn=1.0, kt=lam), SHEAR) for lam in lams
-            ]
+            with reporter.task("group averages (Fig. 6)", total=len(lams), unit="lambdas") as st:
+                gas = []
+                for lam in lams:
+                    gas.append(stats.group_averages(packing.with_stiffness(kn=1.0, kt=lam), SHEAR))
+                    st.update()
             ctx_stats["amplitudes"] = (lams, gas, g5)
         except GranboundsError as exc:
+            gas = []
             notes.append(f"group averages failed: {exc}")
         try:
-            corr = stats.correlations(packing.with_stiffness(kn=1.0, kt=lam5), COMPRESSION)
+            with reporter.task("correlations (Fig. 7)"):
+                corr = stats.correlations(packing.with_stiffness(kn=1.0, kt=lam5), COMPRESSION)
             ctx_stats["correlation"] = corr.to_dict()
             ctx_stats["correlation_at"] = (g5, lam5)
         except GranboundsError as exc:
             notes.append(f"correlations failed: {exc}")
         fs_assemblies = []
+        fs_task = reporter.task("finite-size study: packings", total=len(finite_size), unit="N")
         for n in finite_size:
+            fs_task.set_status(f"N = {n}")
             try:
                 a, _ = sw.cached_assembly(out, n, g5, grid.seed, gen)
             except GranboundsError as exc:
                 notes.append(f"finite-size study: no packing of N = {n}: {exc}")
                 continue
+            finally:
+                fs_task.update()
             fs_assemblies.append(a.with_stiffness(kn=1.0, kt=lam5))
+        fs_task.close()
         if fs_assemblies:
             try:
-                fs = stats.finite_size_study(fs_assemblies, COMPRESSION)
+                with reporter.task(f"finite-size study: {len(fs_assemblies)} correlation runs"):
+                    fs = stats.finite_size_study(fs_assemblies, COMPRESSION)
                 ctx_stats["finite_size"] = fs
             except GranboundsError as exc:
                 notes.append(f"finite-size study failed: {exc}")
     timings["statistics (group averages, correlations, finite size)"] = time.perf_counter() - t
+    stage = reporter.task("figures: Figs. 6, 7, finite size; report.md")
     if plot_stats is not None:
         if gas:
             ax = plot_stats.plot_amplitudes(lams, gas)
@@ -689,5 +707,6 @@ def reproduce(
         **ctx_stats,
     }
     write_report(out / "report.md", ctx)
+    stage.close()
     ctx["results"] = sw.results_document(points, grid, gen, extra)
     return ctx

@@ -84,6 +84,7 @@ from .moduli import (
     strain_modulus,
 )
 from .network import UNIT_LOADINGS
+from .progress import as_reporter
 from .solve import Factor, count_zero_modes
 
 #: Relative size of the regularisation of the rotation unknowns at zero-energy modes.
@@ -654,10 +655,13 @@ def analyze_rotating(assembly, k_omega, kn=None, kt=None, solver="auto", check_p
     return _analyze_network(pruned, removal, faces.n_polygons, net, k_omega, solver)
 
 
-def sweep_k_omega(assembly, k_omegas, kn=None, kt=None, solver="auto", check_planar=True):
+def sweep_k_omega(
+    assembly, k_omegas, kn=None, kt=None, solver="auto", check_planar=True, progress=None
+):
     """:func:`analyze_rotating` at several couple stiffnesses, sharing the geometry.
 
-    The operator is refactored for every ``k_omega`` (Fig. 3 of the paper).
+    The operator is refactored for every ``k_omega`` (Fig. 3 of the paper).  ``progress``
+    (:mod:`granbounds.progress`) receives one unit per ``k_omega``.
 
     Returns
     -------
@@ -667,7 +671,15 @@ def sweep_k_omega(assembly, k_omegas, kn=None, kt=None, solver="auto", check_pla
     pruned, removal, faces = _prepare(assembly, kn, kt, check_planar)
     net = RotatingNetwork.from_assembly(pruned)
     b = net.rhs(UNIT_LOADINGS)
-    return [_analyze_network(pruned, removal, faces.n_polygons, net, k, solver, b=b) for k in ks]
+    results = []
+    with as_reporter(progress).task("k_omega values", total=len(ks), unit="solves") as task:
+        for k in ks:  # one factorisation each
+            results.append(
+                _analyze_network(pruned, removal, faces.n_polygons, net, k, solver, b=b)
+            )
+            task.set_status(f"k_omega {k:.3g} done")
+            task.update()
+    return results
 
 
 def couple_stiffness_scale(assembly):

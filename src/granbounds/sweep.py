@@ -796,7 +796,10 @@ def estimate(grid, out, workers=None, generator="auto", calibrate=True, solver="
         g = grid.gammas[len(grid.gammas) // 2]
         lam = grid.lambdas[len(grid.lambdas) // 2]
         # warm up first (compiled kernels load, imports): not part of the rate
-        analyze_point(make_assembly(MIN_PARTICLES * 8, g, generator=generator), lam, solver)
+        try:
+            analyze_point(make_assembly(300, g, generator=generator), lam, solver)
+        except GranboundsError:  # only a warm-up
+            pass
         t = time.perf_counter()
         assembly = make_assembly(n_cal, g, seed=grid.seed, generator=generator)
         t_pack = time.perf_counter() - t

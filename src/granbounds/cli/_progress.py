@@ -1,10 +1,11 @@
 """How the command line shows progress: one ``--quiet`` switch, a bar or timestamped lines.
 
 Every command takes ``-q``/``--quiet`` (the older ``--no-progress`` is kept, hidden).  On a
-terminal each stage of a command is a tqdm bar on standard error; when standard error is not
-a terminal (a batch log) every stage prints one timestamped line when it starts, one when it
-ends, and one every ``GRANBOUNDS_PROGRESS_INTERVAL`` seconds (default 10) while it runs, with
-no carriage returns.
+terminal the running stage of a command is one status line on standard error, redrawn in
+place (a bar when its size is known), and each finished stage leaves one line.  When
+standard error is not a terminal (a batch log) every stage prints one timestamped line when
+it starts, one when it ends, and one every ``GRANBOUNDS_PROGRESS_INTERVAL`` seconds
+(default 10) while it runs, with no carriage returns.
 """
 
 from __future__ import annotations
@@ -39,7 +40,7 @@ def interval():
         value = float(os.environ.get(INTERVAL_VARIABLE, DEFAULT_INTERVAL))
     except ValueError:
         return DEFAULT_INTERVAL
-    return value if value > 0 else DEFAULT_INTERVAL
+    return value if value >= 0 else DEFAULT_INTERVAL
 
 
 def stderr_reporter(prefix="granbounds", stream=None):
@@ -88,8 +89,16 @@ def describe(task):
     return text
 
 
+def bar_text(task, width=24):
+    """``"[#######.....]  3/12 points (25%), 0:41 elapsed, about 2:03 left; status"``."""
+    if task.total:
+        filled = int(width * min(task.done, task.total) / task.total)
+        return f"[{'#' * filled}{'.' * (width - filled)}] {describe(task)}"
+    return describe(task)
+
+
 class StreamReporter(Reporter):
-    """Progress on a text stream: tqdm bars on a terminal, timestamped lines otherwise.
+    """Progress on a text stream: a status line on a terminal, timestamped lines otherwise.
 
     Parameters
     ----------
@@ -97,9 +106,13 @@ class StreamReporter(Reporter):
     prefix : str
         Start of every log line (the command).
     tty : bool, optional
-        Bars (True) or lines (False); default ``stream.isatty()``.
+        A status line redrawn in place (True) or log lines (False); default
+        ``stream.isatty()``.
     every : float, optional
-        Seconds between two lines of a running stage (default :func:`interval`).
+        Seconds between two lines of a running stage (default :func:`interval`).  In a log,
+        a stage shorter than ``min(every, 1 s)`` leaves no line at all (quick commands stay
+        quiet); a longer one has a start line, a line every ``every`` seconds and an end
+        line.
     """
 
     def __init__(self, stream, prefix="granbounds", tty=None, every=None):
@@ -110,24 +123,33 @@ class StreamReporter(Reporter):
             tty = bool(isatty()) if isatty is not None else False
         self.tty = tty
         self.every = interval() if every is None else float(every)
+        self.quiet_below = min(self.every, 1.0)
         self._lock = threading.RLock()
-        self._open = {}  # task -> tqdm bar (tty) or time of its last line (log)
+        self._open = {}  # task -> None (tty) or time of its last line (log), in start order
         self._thread = None
         self._wake = threading.Event()
+        self._drawn = False
+        self._last_draw = 0.0
 
     # --- output ---------------------------------------------------------------------------
 
+    def _write(self, text):
+        try:
+            self.stream.write(text)
+            self.stream.flush()
+        except (OSError, ValueError):  # the stream is closed: nothing more to show
+            self._open.clear()
+
     def _line(self, text):
         stamp = time.strftime("%Y-%m-%d %H:%M:%S")
-        self.stream.write(f"{stamp} {self.prefix}: {text}\n")
-        self.stream.flush()
+        self._write(f"{stamp} {self.prefix}: {text}\n")
 
     def note(self, text):
         with self._lock:
             if self.tty:
-                from tqdm import tqdm
-
-                tqdm.write(str(text), file=self.stream)
+                self._clear()
+                self._write(f"{text}\n")
+                self._draw(force=True)
             else:
                 self._line(str(text))
 
@@ -138,50 +160,70 @@ class StreamReporter(Reporter):
             else:
                 self._log(task, kind)
 
+    # --- a terminal: one status line, redrawn in place; a finished stage leaves one line ---
+
+    def _clear(self):
+        if self._drawn:
+            self._write("\r\x1b[K")
+            self._drawn = False
+
+    def _draw(self, force=False):
+        now = time.monotonic()
+        if not self._open or (not force and now - self._last_draw < 0.2):
+            return
+        self._last_draw = now
+        task = next(reversed(self._open))  # the innermost stage
+        text = f"{task.name}: {bar_text(task)}"
+        width = max(self._columns() or 100, 20) - 1
+        self._drawn = True
+        self._write("\r" + text[:width] + "\x1b[K")
+
     def _bar(self, task, kind):
         if kind == "start":
-            from tqdm import tqdm
-
-            self._open[task] = tqdm(
-                total=task.total,
-                desc=task.name,
-                unit=f" {task.unit}" if task.unit else "it",
-                file=self.stream,
-                dynamic_ncols=True,
-                leave=True,
-                mininterval=0.5,
-            )
+            self._open[task] = None
             self._start_ticker()
-            return
-        bar = self._open.get(task)
-        if bar is None:
-            return
-        if kind == "update":
-            bar.update(task.done - bar.n)
-        elif kind == "status":
-            bar.set_postfix_str(task.status, refresh=False)
-        elif kind == "end":
-            if task.status:
-                bar.set_postfix_str(task.status, refresh=False)
-            bar.close()
-            del self._open[task]
+            self._draw(force=True)
+        elif task in self._open:
+            if kind == "end":
+                del self._open[task]
+                self._clear()
+                if task.elapsed >= self.quiet_below:
+                    done = f"{task.done} {task.unit} ".lstrip() if task.done else ""
+                    status = f"; {task.status}" if task.status else ""
+                    elapsed = _clock(task.elapsed)
+                    self._write(f"{task.name}: done, {done}in {elapsed}{status}\n")
+                self._draw(force=True)
+            else:
+                self._draw()
+
+    def _columns(self):
+        try:
+            return os.get_terminal_size(self.stream.fileno()).columns
+        except (AttributeError, OSError, ValueError):
+            return 0
 
     def _log(self, task, kind):
         now = time.monotonic()
         if kind == "start":
-            what = f" ({task.total} {task.unit})".rstrip() if task.total else ""
-            self._line(f"{task.name}: started{what}")
-            self._open[task] = now
+            self._open[task] = None  # no line yet: a stage shorter than `quiet_below` has none
             self._start_ticker()
-        elif task in self._open:
-            if kind == "end":
-                del self._open[task]
+        if task not in self._open:
+            return
+        last = self._open[task]
+        if kind == "end":
+            del self._open[task]
+            if last is not None:
                 done = f"{task.done} {task.unit} ".lstrip() if task.done else ""
                 status = f"; {task.status}" if task.status else ""
                 self._line(f"{task.name}: done, {done}in {_clock(task.elapsed)}{status}")
-            elif now - self._open[task] >= self.every:
+        elif last is None:
+            if task.elapsed >= self.quiet_below:
+                what = f" ({task.total} {task.unit})".rstrip() if task.total else ""
+                self._line(f"{task.name}: started{what}")
                 self._open[task] = now
-                self._line(f"{task.name}: {describe(task)}")
+        elif now - last >= self.every:
+            self._open[task] = now
+            self._line(f"{task.name}: {describe(task)}")
 
     # --- a stage that does not update for a long time still shows it is alive -------------
 
@@ -198,10 +240,8 @@ class StreamReporter(Reporter):
                 if not self._open:
                     self._thread = None
                     return
-                now = time.monotonic()
-                for task, value in list(self._open.items()):
+                for task in list(self._open):
                     if self.tty:
-                        value.refresh()  # the elapsed time moves on
-                    elif now - value >= self.every:
-                        self._open[task] = now
-                        self._line(f"{task.name}: {describe(task)}")
+                        self._draw(force=True)  # the elapsed time moves on
+                        break
+                    self._log(task, "tick")

@@ -9,6 +9,7 @@ from ..assembly import Assembly, atomic_write_text
 from ..moduli import ESTIMATES, analyze
 from ..solve import METHODS
 from . import CommandError
+from ._progress import add_quiet_argument, reporter_from_args
 
 DEFAULT_KN = 1.0
 #: --gap also reports the 2- and 3-ring neighbourhood bounds up to this many particles
@@ -67,6 +68,7 @@ def add_parser(sub):
         help="also certify the moduli by conjugate gradients on both networks until the "
         "relative gap between rigorous upper and lower bounds is below G (e.g. 1e-3)",
     )
+    add_quiet_argument(p)
     p.set_defaults(run=run)
 
 
@@ -118,19 +120,26 @@ def run(args):
             "not rigorous for rotating particles"
         )
     certified = None
+    report = reporter_from_args(args)
+    task = report.task(f"analysing {assembly.n_particles} particles")
     if args.k_omega is not None:
         from ..rotation import analyze_rotating
 
         result = analyze_rotating(assembly, args.k_omega, kn=kn, kt=kt, solver=args.solver)
     else:
         result = analyze(assembly, kn=kn, kt=kt, solver=args.solver, dual_exact=args.dual_exact)
+        task.close()
         if args.gap is not None:
             from ..bounds import certified_bounds
 
             # the neighbourhood (ring) bounds cost more than the whole CG run on large
             # networks; report them where they are cheap
             rings = (2, 3) if assembly.n_particles <= RINGS_MAX_PARTICLES else ()
-            certified = certified_bounds(assembly, gap=args.gap, kn=kn, kt=kt, rings=rings)
+            with report.task(f"certifying to gap {args.gap:g}", unit="CG iterations") as cg:
+                certified = certified_bounds(
+                    assembly, gap=args.gap, kn=kn, kt=kt, rings=rings, callback=cg_progress(cg)
+                )
+    task.close()
     doc = result.to_json()
     doc["file"] = str(args.file)
     if args.k_omega is not None:
@@ -149,6 +158,17 @@ def run(args):
         atomic_write_text(args.json, text + "\n")
     print(format_table(result, args.file, certified=certified))
     return 0
+
+
+def cg_progress(task):
+    """``certified_bounds`` callback: one unit of ``task`` per CG iteration, gaps as status."""
+
+    def callback(iteration, record):
+        gaps = " ".join(f"{k} {v['gap']:.1e}" for k, v in record.items() if "gap" in v)
+        task.set_status(f"gap {gaps}")
+        task.update(iteration - task.done)
+
+    return callback
 
 
 CERTIFIED_ROWS = (

@@ -10,6 +10,7 @@ from ..errors import AssemblyError
 from ..exchange import EXTENSIONS, companion_path, format_of, read_assembly, write_assembly
 from ..moduli import LOADINGS, solve_fields
 from . import CommandError
+from ._progress import add_quiet_argument, reporter_from_args
 
 
 def add_parser(sub):
@@ -55,6 +56,7 @@ def add_parser(sub):
     p.add_argument(
         "--no-polygons", action="store_true", help=".vtu output: do not write <stem>_polygons.vtu"
     )
+    add_quiet_argument(p)
     p.set_defaults(run=run)
 
 
@@ -111,7 +113,10 @@ def run(args):
             assembly = assembly.with_stiffness(kn=kn, kt=kt)
         except AssemblyError as exc:
             raise CommandError(str(exc)) from None
-    forces = full_forces(assembly, args.forces) if args.forces else None
+    forces = None
+    if args.forces:
+        with reporter_from_args(args).task(f"exact forces of {args.forces}"):
+            forces = full_forces(assembly, args.forces)
     written = write_assembly(
         assembly, args.output, fields=forces, polygons=not args.no_polygons and "auto"
     )

@@ -10,6 +10,7 @@ from ..assembly import Assembly, atomic_write_text
 from ..dem import dem_moduli
 from ..rotation import exact_moduli
 from . import CommandError
+from ._progress import add_quiet_argument, reporter_from_args
 from .analyze import _file_has, resolve_stiffness
 
 
@@ -42,7 +43,7 @@ def add_parser(sub):
         "--lambda", dest="lam", type=float, help="stiffness ratio kt/kn (default: file, else 0.5)"
     )
     p.add_argument("--json", metavar="PATH", help="write JSON to PATH ('-': standard output)")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_quiet_argument(p)
     p.set_defaults(run=run)
 
 
@@ -57,10 +58,10 @@ def run(args):
     has_kn, has_kt = _file_has(args.file, ("kn", "kt"))
     kn, kt = resolve_stiffness(args, assembly, has_kn, has_kt)
     assembly = assembly.with_stiffness(kn=kn, kt=kt)
-    dem = dem_moduli(
-        assembly, args.k_omega, args.tol, args.max_steps, progress=not args.no_progress
-    )
-    exact = exact_moduli(assembly, args.k_omega)
+    report = reporter_from_args(args)
+    dem = dem_moduli(assembly, args.k_omega, args.tol, args.max_steps, progress=report)
+    with report.task("exact solve"):
+        exact = exact_moduli(assembly, args.k_omega)
     names = ("K", "G", "G_pure", "G_simple")
     doc = {
         "file": str(args.file),

@@ -6,12 +6,12 @@ import io
 import json
 import math
 import os
-import sys
 
 from ..assembly import atomic_write_bytes, atomic_write_text
 from ..moduli import analyze, solve_fields
 from ..packing import generate_packing
 from . import CommandError
+from ._progress import add_quiet_argument, reporter_from_args
 from .analyze import format_table
 from .generate import check_packing_arguments, summary
 
@@ -34,7 +34,7 @@ def add_parser(sub):
         "--lambda", dest="lam", type=float, default=0.5, help="stiffness ratio kt/kn (0.5)"
     )
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
-    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    add_quiet_argument(p)
     p.set_defaults(run=run)
 
 
@@ -51,19 +51,21 @@ def run(args):
     os.makedirs(args.out, exist_ok=True)
     if not os.access(args.out, os.W_OK):
         raise CommandError(f"--out {args.out} is not writable")
-    show = not args.quiet and sys.stderr.isatty()
-    assembly = generate_packing(args.n, args.gamma, seed=args.seed, progress=show)
+    report = reporter_from_args(args)
+    assembly = generate_packing(args.n, args.gamma, seed=args.seed, progress=report)
     assembly = assembly.with_stiffness(kn=1.0, kt=args.lam)
     npz = os.path.join(args.out, "assembly.npz")
     assembly.save(npz)
     print(f"generated {summary(assembly)}")
-    result = analyze(assembly)
+    with report.task(f"analysing {assembly.n_particles} disks"):
+        result = analyze(assembly)
     print(format_table(result, npz))
     doc = result.to_json()
     doc["file"] = npz
     atomic_write_text(os.path.join(args.out, "analysis.json"), json.dumps(doc, indent=2) + "\n")
     png = os.path.join(args.out, "assembly.png")
-    atomic_write_bytes(png, picture(assembly, args.lam))
+    with report.task("force-chain figure (exact forces of two loadings)"):
+        atomic_write_bytes(png, picture(assembly, args.lam))
     print(f"wrote {npz}, {os.path.join(args.out, 'analysis.json')}, {png}")
     return 0
 

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import math
 import os
-import sys
 import time
 
 from ..packing import DEFAULT_CV, GAMMA_RANGE, generate_packing
 from . import CommandError
+from ._progress import add_quiet_argument, reporter_from_args
 
 
 def add_parser(sub):
@@ -33,7 +33,7 @@ def add_parser(sub):
     p.add_argument("--aspect", type=float, default=1.0, help="cell aspect ratio Lx/Ly")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     p.add_argument("-o", "--output", required=True, metavar="OUT.npz", help="output file")
-    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    add_quiet_argument(p)
     p.set_defaults(run=run)
 
 
@@ -91,9 +91,13 @@ def run(args):
     check_arguments(args)
     check_output(args.output)
     t0 = time.perf_counter()
-    show = not args.quiet and sys.stderr.isatty()
     assembly = generate_packing(
-        args.n, args.gamma, cv=args.cv, aspect=args.aspect, seed=args.seed, progress=show
+        args.n,
+        args.gamma,
+        cv=args.cv,
+        aspect=args.aspect,
+        seed=args.seed,
+        progress=reporter_from_args(args),
     )
     assembly.save(args.output)
     print(f"wrote {args.output}: {summary(assembly, time.perf_counter() - t0)}")

@@ -10,7 +10,7 @@ from __future__ import annotations
 from .. import report, sweep
 from . import CommandError
 from ._progress import reporter_from_args
-from .sweep import add_execution_arguments, grid_from_args, parse_list, prepare
+from .sweep import add_execution_arguments, announce, grid_from_args, parse_list, prepare
 
 
 def add_parser(sub):
@@ -68,6 +68,7 @@ def run(args):
         raise CommandError("--lambda needs at least one value > 0 (lower bounds, Figs. 6, 7)")
     finite = _finite_sizes(args.finite_size, preset["finite_size"])
     out = prepare(args.out)
+    announce(args, grid, out, reporter_from_args(args))
     ctx = report.reproduce(
         out,
         grid,

@@ -14,6 +14,7 @@ from ..assembly import Assembly, atomic_write_bytes, atomic_write_text
 from ..rotation import couple_stiffness_scale, sweep_k_omega
 from ..solve import METHODS
 from . import CommandError
+from ._progress import add_quiet_argument, reporter_from_args
 from .analyze import _file_has, resolve_stiffness
 
 ESTIMATES = ("exact_strain", "local_upper", "uniform_strain")
@@ -45,6 +46,7 @@ def add_parser(sub):
     )
     p.add_argument("--solver", choices=METHODS, default="auto", help="sparse solver back end")
     p.add_argument("--no-plot", action="store_true", help="skip rotation.png")
+    add_quiet_argument(p)
     p.set_defaults(run=run)
 
 
@@ -71,7 +73,7 @@ def run(args):
     unit = couple_stiffness_scale(assembly)
     scaled = np.logspace(math.log10(args.kmin), math.log10(args.kmax), args.points)
     ks = [0.0, *(unit * scaled), math.inf]
-    results = sweep_k_omega(assembly, ks, solver=args.solver)
+    results = sweep_k_omega(assembly, ks, solver=args.solver, progress=reporter_from_args(args))
     zero, *middle, inf = results
     table = [_row(float(s), float(k), r) for s, k, r in zip(scaled, ks[1:-1], middle, strict=True)]
     non_rot = inf.diagnostics["non_rotating_exact_strain"]

@@ -139,7 +139,9 @@ def announce(args, grid, out, report):
     plan = sweep.estimate(grid, out, args.workers, generator, calibrate=False)
     if plan.n_todo and plan.basis == "no estimate" and grid.n * plan.n_todo >= CALIBRATE_ABOVE:
         report.note("measuring the rate of this machine (one small packing)...")
-        plan = sweep.estimate(grid, out, args.workers, generator, solver=args.solver)
+        plan = sweep.estimate(
+            grid, out, args.workers, generator, solver=getattr(args, "solver", "auto")
+        )
     text = plan_text(grid, out, plan, generator, backend)
     if getattr(args, "dry_run", False):
         print(text)
