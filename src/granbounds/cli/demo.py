@@ -8,7 +8,7 @@ import math
 import os
 
 from ..assembly import atomic_write_bytes, atomic_write_text
-from ..moduli import analyze, solve_fields
+from ..moduli import analyze
 from ..packing import generate_packing
 from . import CommandError
 from ._progress import add_quiet_argument, reporter_from_args
@@ -24,8 +24,8 @@ def add_parser(sub):
         help="generate a 5,000-disk packing, analyse it and draw its force chains",
         description="Generate the default assembly (5,000 lognormal disks, Gamma = 5), "
         "compute its exact moduli and bounds at stiffness ratio lambda, and write "
-        "DIR/assembly.npz, DIR/analysis.json and DIR/assembly.png (contact forces of the "
-        "exact solution under isotropic compression K, and the polygons).",
+        "DIR/assembly.npz, DIR/analysis.json and DIR/assembly.png (exact contact forces "
+        "under isotropic compression K and pure shear G_pure, width and colour by |f|).",
     )
     p.add_argument("--out", default=DEFAULT_DIR, metavar="DIR", help="output directory")
     p.add_argument("--n", type=int, default=5000, help="number of disks (default 5000)")
@@ -34,6 +34,11 @@ def add_parser(sub):
         "--lambda", dest="lam", type=float, default=0.5, help="stiffness ratio kt/kn (0.5)"
     )
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument(
+        "--polygons",
+        action="store_true",
+        help="fill the polygons of the figure by number of sides (default: forces only)",
+    )
     add_quiet_argument(p)
     p.set_defaults(run=run)
 
@@ -65,31 +70,27 @@ def run(args):
     atomic_write_text(os.path.join(args.out, "analysis.json"), json.dumps(doc, indent=2) + "\n")
     png = os.path.join(args.out, "assembly.png")
     with report.task("force-chain figure (exact forces of two loadings)"):
-        atomic_write_bytes(png, picture(assembly, args.lam))
+        atomic_write_bytes(png, picture(assembly, args.lam, polygons=args.polygons))
     print(f"wrote {npz}, {os.path.join(args.out, 'analysis.json')}, {png}")
     return 0
 
 
-def picture(assembly, lam):
-    """PNG bytes: polygons and the exact contact forces under isotropic compression."""
-    import matplotlib
-
-    matplotlib.use("Agg")
+def picture(assembly, lam, polygons=False):
+    """PNG bytes: the exact contact forces under isotropic compression and pure shear."""
     import matplotlib.pyplot as plt
 
-    from ..plot.assembly import plot_assembly
+    from ..plot.assembly import plot_force_chains
 
-    fields = solve_fields(assembly, "K")
-    fig, ax = plt.subplots(figsize=(10, 10))
-    plot_assembly(fields.assembly, forces=fields.duals["exact"], faces=fields.faces, ax=ax)
     m = assembly.meta
-    ax.set_title(
-        f"{assembly.n_particles} disks, Gamma = {m['coordination_number']:.2f}, "
-        f"lambda = {lam:g}: contact forces (line width ~ |f|) under isotropic compression, "
-        "polygons coloured by number of sides",
-        fontsize=9,
+    gamma = m.get("coordination_number", assembly.coordination_number)
+    fig = plot_force_chains(
+        assembly,
+        ("K", "G_pure"),
+        polygons=polygons,
+        title=f"Exact contact forces of {assembly.n_particles} bonded disks, Gamma = "
+        f"{gamma:.2f}, lambda = kt/kn = {lam:g} (unit strain of each loading, eq. 25)",
     )
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=150, bbox_inches="tight")
+    fig.savefig(buf, format="png", dpi=150)
     plt.close(fig)
     return buf.getvalue()
