@@ -149,3 +149,16 @@ def test_ticks_are_in_units_of_the_mean_radius(packing):
     labels = [float(t.get_text()) for t in ax.get_xticklabels()]
     assert np.allclose(ticks, labels, rtol=1e-3)
     plt.close(fig)
+
+
+def test_demo_draws_polygons_on_request(tmp_path, capsys):
+    from granbounds.cli import main
+
+    out = tmp_path / "d"
+    args = ["demo", "--out", str(out), "--n", "300", "--gamma", "4.5", "--polygons", "-q"]
+    assert main(args) == 0
+    assert capsys.readouterr().err == ""
+    png = (out / "assembly.png").read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n"
+    width, height = int.from_bytes(png[16:20], "big"), int.from_bytes(png[20:24], "big")
+    assert width > 1.5 * height  # two panels side by side
