@@ -43,11 +43,18 @@ def _have(module):
     return True
 
 
-def node_ordering(A, block=2):
+#: Fill-reducing orderings of :func:`node_ordering`.
+ORDERINGS = ("amd", "metis")
+
+
+def node_ordering(A, block=2, ordering="amd"):
     """Fill-reducing ordering of a matrix with ``block x block`` node blocks.
 
-    AMD (cvxopt's) on the graph of the nodes, expanded so that each node's unknowns stay
-    consecutive.  Returns an int array ``p`` with ``A[p][:, p]`` the reordered matrix.
+    AMD (cvxopt's) or METIS nested dissection (pymetis; far less fill on 3D networks, whose
+    graphs have no small separators for AMD to find) on the graph of the nodes, expanded so
+    that each node's unknowns stay consecutive.  Returns an int array ``p`` with
+    ``A[p][:, p]`` the reordered matrix.  ``"metis"`` falls back to AMD if pymetis is not
+    installed.
     """
     import cvxopt
     import cvxopt.amd
@@ -65,6 +72,18 @@ def node_ordering(A, block=2):
         .tocsr()
         .tocoo()
     )  # duplicates summed: one entry per node pair
+    if ordering == "metis" and n_nodes > 1 and _have("pymetis"):
+        import pymetis
+
+        # the full symmetric node graph without its diagonal
+        off = low.row != low.col
+        r, c = low.row[off], low.col[off]
+        graph = sp.coo_matrix(
+            (np.ones(2 * len(r)), (np.r_[r, c], np.r_[c, r])), shape=(n_nodes, n_nodes)
+        ).tocsr()
+        perm, _ = pymetis.nested_dissection(pymetis.CSRAdjacency(graph.indptr, graph.indices))
+        nodes = np.asarray(perm, dtype=np.int64)
+        return (block * nodes[:, None] + np.arange(block)).ravel()
     g = cvxopt.spmatrix(1.0, low.row.astype(int), low.col.astype(int), (n_nodes, n_nodes))
     nodes = np.asarray(cvxopt.amd.order(g, uplo="L"), dtype=np.int64).ravel()
     return (block * nodes[:, None] + np.arange(block)).ravel()
@@ -114,12 +133,19 @@ class Factor:
     ----------
     method : str
         The back end used.
+    ordering : str
+        Fill-reducing ordering of the ``cvxopt`` back end (:func:`node_ordering`).
     seconds : float
         Time spent factorising (or setting up the preconditioner).
     """
 
-    def __init__(self, A, method="auto", rtol=1e-12, block=2):
+    #: CG iterations per right-hand side before the AMG back end gives up on a matrix.
+    AMG_MAX_ITERATIONS = 300
+
+    def __init__(self, A, method="auto", rtol=1e-12, block=2, ordering="amd"):
         A = sp.csr_matrix(A)
+        self.block = block
+        self.fallback = None
         if method not in METHODS:
             raise ValueError(f"unknown solver {method!r}; choose from {', '.join(METHODS)}")
         method = resolve_method(method)
@@ -141,7 +167,7 @@ class Factor:
                 import cvxopt
                 import cvxopt.cholmod as cholmod
 
-                p = node_ordering(A, block)
+                p = node_ordering(A, block, ordering)
                 low = sp.tril(A, format="coo")
                 M = cvxopt.spmatrix(
                     low.data, low.row.astype(int), low.col.astype(int), (self.n, self.n)
@@ -178,21 +204,58 @@ class Factor:
             else:
                 import pyamg
 
-                nodes = self.n // 2
-                B = np.zeros((self.n, 2))
-                B[0::2, 0] = 1.0
-                B[1::2, 1] = 1.0
+                # the rigid translations (one per component of a node) as near-null space;
+                # two if the unknowns are not whole nodes (condensed rotating networks)
+                modes = block if self.n % block == 0 else 2
+                B = np.zeros((self.n, modes))
+                for comp in range(modes):
+                    B[comp::modes, comp] = 1.0
                 self._f = pyamg.smoothed_aggregation_solver(
                     A,
-                    B=B[: 2 * nodes],
+                    B=B,
                     symmetry="symmetric",
                     strength="symmetric",
                     max_coarse=500,
+                    # not pinv: its dense SVD takes minutes where aggregation stalls
+                    coarse_solver="splu",
                 )
                 self._M = self._f.aspreconditioner(cycle="V")
         except SolverError:
             raise
         self.seconds = time.perf_counter() - t0
+
+    def _fall_back_to_direct(self):
+        direct = [m for m in available_methods() if m != "amg"][0]
+        self._direct = Factor(self.A, method=direct, block=self.block)
+        self.fallback = (
+            f"AMG-preconditioned CG did not converge in {self.AMG_MAX_ITERATIONS} "
+            f"iterations (near-singular matrix): solved by {direct} instead"
+        )
+
+    def direct(self):
+        """A direct factor of the same matrix (self if already direct)."""
+        if self.method != "amg":
+            return self
+        if self.fallback is None:
+            self._fall_back_to_direct()
+        return self._direct
+
+    def near_singular(self, rtol=1e-11):
+        """True if a pivot of the factor is zero to round-off (relative to its matrix row).
+
+        A Cholesky factor of a singular PSD matrix often completes with pivots of order
+        ``eps``; this tells such a factor from a regular one.  Only cvxopt's CHOLMOD exposes
+        its pivots here; other back ends report False (their factorisation fails instead).
+        """
+        if self.method == "cvxopt":
+            import cvxopt.cholmod as cholmod
+
+            piv = np.array(cholmod.diag(self._f)).ravel() ** 2
+        else:
+            return False
+        diag = np.abs(self.A.diagonal())
+        scale = float(diag.max()) if diag.size else 1.0
+        return bool((piv <= rtol * scale).any())
 
     def solve(self, b):
         b = np.asarray(b, dtype=np.float64)
@@ -213,6 +276,8 @@ class Factor:
             self._f.solve(B, X)
         elif self.method == "superlu":
             X = self._f.solve(B)
+        elif self.fallback is not None:
+            X = self._direct.solve(B)
         else:
             X = np.empty_like(B)
             for k in range(B.shape[1]):
@@ -223,12 +288,15 @@ class Factor:
                     rtol=self.rtol,
                     atol=0.0,
                     M=self._M,
-                    maxiter=5000,
+                    maxiter=self.AMG_MAX_ITERATIONS,
                     callback=counter,
                 )
-                if info != 0:
-                    raise SolverError(f"AMG-preconditioned CG did not converge ({info})")
                 self.iterations.append(counter.n)
+                if info != 0:
+                    # a near-singular matrix (free rotations at k_omega = 0, a weak mode):
+                    # CG would crawl for ever, so factorise once and say so
+                    self._fall_back_to_direct()
+                    return self.solve(b)
                 X[:, k] = x
         X = np.asarray(X)
         return X[:, 0] if single else X

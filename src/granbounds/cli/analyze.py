@@ -14,6 +14,7 @@ from ._progress import add_quiet_argument, reporter_from_args
 DEFAULT_KN = 1.0
 #: --gap also reports the 2- and 3-ring neighbourhood bounds up to this many particles
 RINGS_MAX_PARTICLES = 200_000
+RINGS_MAX_PARTICLES_3D = 50_000
 DEFAULT_LAMBDA = 0.5
 
 
@@ -122,7 +123,11 @@ def run(args):
     certified = None
     report = reporter_from_args(args)
     task = report.task(f"analysing {assembly.n_particles} particles")
-    if args.k_omega is not None:
+    if args.k_omega is not None and assembly.dim == 3:
+        from ..rotation3d import analyze_rotating_3d
+
+        result = analyze_rotating_3d(assembly, args.k_omega, kn=kn, kt=kt, solver=args.solver)
+    elif args.k_omega is not None:
         from ..rotation import analyze_rotating
 
         result = analyze_rotating(assembly, args.k_omega, kn=kn, kt=kt, solver=args.solver)
@@ -135,6 +140,8 @@ def run(args):
             # the neighbourhood (ring) bounds cost more than the whole CG run on large
             # networks; report them where they are cheap
             rings = (2, 3) if assembly.n_particles <= RINGS_MAX_PARTICLES else ()
+            if assembly.dim == 3:  # 3D rings hold ~10x more particles: the 2-ring only
+                rings = (2,) if assembly.n_particles <= RINGS_MAX_PARTICLES_3D else ()
             with report.task(f"certifying to gap {args.gap:g}", unit="CG iterations") as cg:
                 certified = certified_bounds(
                     assembly, gap=args.gap, kn=kn, kt=kt, rings=rings, callback=cg_progress(cg)
@@ -164,7 +171,9 @@ def cg_progress(task):
     """``certified_bounds`` callback: one unit of ``task`` per CG iteration, gaps as status."""
 
     def callback(iteration, record):
-        gaps = " ".join(f"{k} {v['gap']:.1e}" for k, v in record.items() if "gap" in v)
+        gaps = " ".join(
+            f"{k} {v['gap']:.1e}" for k, v in record.items() if isinstance(v, dict) and "gap" in v
+        )
         task.set_status(f"gap {gaps}")
         task.update(iteration - task.done)
 
@@ -190,11 +199,15 @@ def format_table(result, name="", certified=None):
     d = result.diagnostics
     kn = result.kn if isinstance(result.kn, float) else result.kn["mean"]
     kt = result.kt if isinstance(result.kt, float) else result.kt["mean"]
+    cells = (
+        f"polygons {result.n_polygons}"
+        if result.n_polygons is not None
+        else f"dim {d.get('dim', 3)} (no polygons)"
+    )
     lines = [
         f"assembly {name}".rstrip(),
-        f"  particles {result.n_particles}   contacts {result.n_contacts}   polygons "
-        f"{result.n_polygons}   Gamma {result.coordination_number:.4f}   eta "
-        f"{result.solid_fraction:.4f}",
+        f"  particles {result.n_particles}   contacts {result.n_contacts}   {cells}   Gamma "
+        f"{result.coordination_number:.4f}   eta {result.solid_fraction:.4f}",
         f"  kn {kn:g}   kt {kt:g}   lambda {kt / kn:g}",
     ]
     rem = result.removed
@@ -221,7 +234,10 @@ def format_table(result, name="", certified=None):
                 row += f"{'-':>12}" if v is None else f"{v:>12.6f}"
             lines.append(row)
         gaps = "   ".join(
-            f"{k} {certified.moduli[k]['gap']:.1e}" for k in result.moduli if k in certified.moduli
+            f"{k} {certified.moduli[k]['gap']:.3g}"
+            + ("" if certified.diagnostics["target_met"][k] else " (target NOT met)")
+            for k in result.moduli
+            if k in certified.moduli
         )
         state = "reached" if certified.converged else "NOT reached"
         lines.append(
@@ -237,6 +253,12 @@ def format_table(result, name="", certified=None):
     pr = d.get("primal")
     if pr:
         lines.append(f"  particle network: {pr['solver']}, residual {pr['residual']:.1e}")
+    st = d.get("statics")
+    if st:
+        lines.append(
+            f"  equilibrated forces (projection, {st['solver']}): equilibrium residual "
+            f"{st['equilibrium_residual']:.1e}"
+        )
     if "dual" in d:
         du = d["dual"]
         lines.append(
@@ -245,6 +267,16 @@ def format_table(result, name="", certified=None):
         )
     if "exact_stress_from" in d:
         lines.append(f"  exact_stress from the {d['exact_stress_from']}")
+    if "dual_exact_failed" in d:
+        lines.append(f"  note: {d['dual_exact_failed']}")
+    if "accuracy" in d:
+        lines.append(
+            f"  exact moduli accurate to {d['accuracy']:.1e} (relative; energy against "
+            f"stress{', and duality' if 'duality_error' in d else ''}), bound chain "
+            f"checked to {chain['tolerance']:.1e}"
+        )
+    if "weak_springs" in d:
+        lines.append(f"  note: {d['weak_springs']['note']}")
     for est, why in result.refused.items():
         lines.append(f"  {est} refused: {why}")
     lines.append(f"  time {d['seconds']['total']:.2f} s")
