@@ -96,6 +96,7 @@ from .moduli import (
     stress_modulus,
 )
 from .network import UNIT_LOADINGS, _apply_blocks, contact_matrices
+from .progress import as_reporter
 from .solve import Factor, count_zero_modes
 
 #: Relative size of the regularisation of the rotation unknowns at zero-energy modes.
@@ -902,11 +903,14 @@ def analyze_rotating(
     return _Problem(assembly, kn, kt, check_planar, solver).analyze(k_omega, dual_exact)
 
 
-def sweep_k_omega(assembly, k_omegas, kn=None, kt=None, solver="auto", check_planar=True):
+def sweep_k_omega(
+    assembly, k_omegas, kn=None, kt=None, solver="auto", check_planar=True, progress=None
+):
     """:func:`analyze_rotating` at several couple stiffnesses, sharing the geometry.
 
     Both networks, their right-hand sides and the uniform moment potentials are built once;
-    the operators are refactored for every ``k_omega`` (Fig. 3 of the paper).
+    the operators are refactored for every ``k_omega`` (Fig. 3 of the paper).  ``progress``
+    (:mod:`granbounds.progress`) receives one unit per ``k_omega``.
 
     Returns
     -------
@@ -914,7 +918,13 @@ def sweep_k_omega(assembly, k_omegas, kn=None, kt=None, solver="auto", check_pla
     """
     ks = [_check_k_omega(k) for k in k_omegas]
     problem = _Problem(assembly, kn, kt, check_planar, solver)
-    return [problem.analyze(k) for k in ks]
+    results = []
+    with as_reporter(progress).task("k_omega values", total=len(ks), unit="solves") as task:
+        for k in ks:  # one factorisation of each network each
+            results.append(problem.analyze(k))
+            task.set_status(f"k_omega {k:.3g} done")
+            task.update()
+    return results
 
 
 def fig3_row(k_scaled, k_omega, analysis):

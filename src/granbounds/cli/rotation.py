@@ -14,6 +14,7 @@ from ..assembly import Assembly, atomic_write_bytes, atomic_write_text
 from ..rotation import couple_stiffness_scale, fig3_row, sweep_k_omega
 from ..solve import METHODS
 from . import CommandError
+from ._progress import add_quiet_argument, reporter_from_args
 from .analyze import _file_has, resolve_stiffness
 
 MODULI = ("K", "G_pure", "G_simple", "G")
@@ -39,12 +40,15 @@ def add_parser(sub):
     )
     p.add_argument("--kn", type=float, help="normal contact stiffness (default: file, else 1)")
     g = p.add_mutually_exclusive_group()
-    g.add_argument("--kt", type=float, help="tangential contact stiffness")
+    g.add_argument(
+        "--kt", type=float, help="tangential contact stiffness (default: file, else lambda kn)"
+    )
     g.add_argument(
         "--lambda", dest="lam", type=float, help="stiffness ratio kt/kn (default: file, else 0.5)"
     )
     p.add_argument("--solver", choices=METHODS, default="auto", help="sparse solver back end")
     p.add_argument("--no-plot", action="store_true", help="skip rotation.png")
+    add_quiet_argument(p)
     p.set_defaults(run=run)
 
 
@@ -63,7 +67,7 @@ def run(args):
     unit = couple_stiffness_scale(assembly)
     scaled = np.logspace(math.log10(args.kmin), math.log10(args.kmax), args.points)
     ks = [0.0, *(unit * scaled), math.inf]
-    results = sweep_k_omega(assembly, ks, solver=args.solver)
+    results = sweep_k_omega(assembly, ks, solver=args.solver, progress=reporter_from_args(args))
     zero, *middle, inf = results
     table = [
         fig3_row(float(s), float(k), r) for s, k, r in zip(scaled, ks[1:-1], middle, strict=True)
