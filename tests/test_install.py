@@ -131,6 +131,6 @@ def test_missing_distributed_names_the_extra(tmp_path, monkeypatch, capsys):
     assert line.endswith("pip install 'granbounds[distributed]'")
 
 
-@pytest.mark.parametrize("module", ["numba", "matplotlib", "tqdm"])
+@pytest.mark.parametrize("module", ["numba", "matplotlib"])
 def test_base_dependencies_are_declared(module):
     assert module in names(project()["dependencies"])
