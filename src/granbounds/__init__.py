@@ -18,6 +18,7 @@ from .errors import (
     BoundChainError,
     FloppyNetworkError,
     GranboundsError,
+    MemoryLimitError,
     SolverError,
     TopologyError,
 )
@@ -64,6 +65,7 @@ __all__ = [
     "FloppyNetworkError",
     "GranboundsError",
     "LOADINGS",
+    "MemoryLimitError",
     "Network",
     "Polygons",
     "Removal",

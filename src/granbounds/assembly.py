@@ -10,16 +10,27 @@ from __future__ import annotations
 import dataclasses
 import io
 import json
+import lzma
+import math
 import os
 import tempfile
 import zipfile
+import zlib
 from dataclasses import dataclass, field
 from functools import cached_property
 
 import numpy as np
 
-from .cell import branch_vectors, cluster_windings, rot90
-from .errors import AssemblyError, AssemblyFileError
+from .cell import branch_vectors, cluster_windings, rot90, wrap
+from .errors import AssemblyError, AssemblyFileError, MemoryLimitError
+from .limits import (
+    JSONLimitError,
+    NotRegularFileError,
+    check_memory,
+    check_regular_file,
+    format_bytes,
+    load_json,
+)
 
 REQUIRED_ARRAYS = ("box", "x", "r", "contacts", "shift")
 OPTIONAL_ARRAYS = ("normal", "kn", "kt", "meta")
@@ -65,6 +76,14 @@ def _int_array(name, value, shape):
     ):
         want = _shape_text(shape, "M")
         raise AssemblyError(f"array '{name}' must have shape {want}, got shape {a.shape}")
+    if a.dtype.kind == "u" and a.dtype.itemsize >= 8 and a.size:
+        big = a > np.iinfo(np.int64).max
+        if big.any():
+            idx = tuple(int(i) for i in np.argwhere(big)[0])
+            raise AssemblyError(
+                f"array '{name}' has {a[idx]} at index {idx}, out of the range of a signed "
+                "64-bit integer (a negative number stored as unsigned?)"
+            )
     return np.array(a, dtype=np.int64, order="C")
 
 
@@ -91,6 +110,66 @@ def _stiffness(name, value, n_contacts, allow_zero):
         i = int(np.argmax(bad))
         raise AssemblyError(f"'{name}' must be {rule}, got {a[i]} at contact {i}")
     return a
+
+
+#: a centre further than this many cell lengths from the origin has lost its place in the
+#: cell to round-off (to worse than 2^30 * 2^-52 = 2.4e-7 of the cell) and is refused
+MAX_CELLS_AWAY = 2**30
+#: relative round-off allowed on the bond rule ``|l_k| <= L_k``
+BOND_TOLERANCE = 1e-9
+_AXES = "xyz"
+
+
+def _into_cell(x, box, contacts, shift):
+    """Positions wrapped into the cell, shifts corrected, every bond at most one cell long.
+
+    Wrapping first makes every later geometric test work on coordinates of the size of the
+    cell (a network translated by whole cells is the same assembly).  A bond joins
+    neighbouring particles, so its branch vector spans at most one cell length along each
+    axis, ``|l_k| <= L_k``: the rule is scale-free, accepts a particle bonded to its own
+    nearest image, and refuses a shift that sends a contact across many cells (which would
+    otherwise cost memory and time in proportion to the cells it crosses).
+
+    Parameters
+    ----------
+    x : (N, d) array
+    box : (d,) array
+    contacts, shift : (M, 2), (M, d) int arrays
+
+    Returns
+    -------
+    x : (N, d) array in ``[0, L)``
+    shift : (M, d) int array, the same branch vectors
+    """
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        cells = np.abs(x / box)
+    far = ~(cells <= MAX_CELLS_AWAY)
+    if far.any():
+        i, k = (int(v) for v in np.argwhere(far)[0])
+        raise AssemblyError(
+            f"particle {i} at {x[i].tolist()} lies {cells[i, k]:.3g} cell lengths from the "
+            f"origin along {_AXES[k]}: its place in the cell is lost to round-off (more than "
+            f"2^30 cells away)"
+        )
+    x, image = wrap(x, box)
+    p, q = contacts[:, 0], contacts[:, 1]
+    # a clipped shift is still far longer than a cell: the rule below refuses it either way,
+    # and the correction for the wrapping cannot overflow
+    limit = 4 * MAX_CELLS_AWAY
+    clipped = np.clip(shift, -limit, limit)
+    moved = clipped + image[q] - image[p]
+    with np.errstate(over="ignore", invalid="ignore"):
+        l = branch_vectors(x, box, contacts, moved)
+        span = np.abs(l) / box
+    long = ~(span <= 1.0 + BOND_TOLERANCE)
+    if long.any():
+        c, k = (int(v) for v in np.argwhere(long)[0])
+        raise AssemblyError(
+            f"contact {c} {contacts[c].tolist()} with shift {shift[c].tolist()} spans "
+            f"{span[c, k]:.3g} cell lengths along {_AXES[k]}: a bond joins neighbouring "
+            "particles, at most one cell length apart (|l_k| <= L_k)"
+        )
+    return x, moved
 
 
 @dataclass(frozen=True)
@@ -182,6 +261,7 @@ class Assembly:
                 f"array 'contacts' index {contacts[c, k]} at contact {c} is out of range "
                 f"for {n} particles"
             )
+        x, shift = _into_cell(x, box, contacts, shift)
         self_bond = (contacts[:, 0] == contacts[:, 1]) & (shift == 0).all(axis=1)
         if self_bond.any():
             c = int(np.argmax(self_bond))
@@ -214,7 +294,9 @@ class Assembly:
         meta = self.meta
         if isinstance(meta, str | bytes):
             try:
-                meta = json.loads(meta)
+                meta = load_json(meta)
+            except JSONLimitError as exc:
+                raise AssemblyError(f"'meta' is refused: {exc}") from None
             except ValueError as exc:
                 raise AssemblyError(f"'meta' is not valid JSON: {exc}") from None
         if not isinstance(meta, dict):
@@ -303,7 +385,7 @@ class Assembly:
         def per_contact(v):
             return v if np.ndim(v) == 0 else v[keep_c]
 
-        sub = Assembly(
+        sub = type(self)(
             box=self.box,
             x=self.x[keep],
             r=self.r[keep],
@@ -314,9 +396,24 @@ class Assembly:
             kt=per_contact(self.kt),
             meta=self.meta,
         )
+        if self.__dict__.get("_planar", False):
+            sub.__dict__["_planar"] = True  # part of a planar drawing is planar
         return sub, keep_c
 
-    def without_rattlers(self):
+    def check_planar(self):
+        """Raise :class:`~granbounds.errors.TopologyError` if two contacts cross.
+
+        Every contact is tested, also those of clusters :meth:`without_rattlers` would drop
+        (a crossing anywhere means the assembly is broken).  The test runs once per
+        assembly; copies made by :meth:`subset` inherit its result.
+        """
+        if not self.__dict__.get("_planar", False):
+            from .faces import check_no_crossings
+
+            check_no_crossings(self)
+            self.__dict__["_planar"] = True
+
+    def without_rattlers(self, check_planar=True):
         """Remove particles without contacts and clusters not joined to the main network.
 
         The load-bearing network is the cluster of bonded particles that spans the cell in
@@ -324,10 +421,24 @@ class Assembly:
         particles with no contact (rattlers) and every other cluster are removed and
         reported, never silently.
 
+        Parameters
+        ----------
+        check_planar : bool
+            First refuse crossing contacts anywhere in the assembly (:meth:`check_planar`):
+            a second network overlaid on the first, or a cluster laid across it, is a
+            broken assembly, not a detached cluster to drop.
+
         Returns
         -------
         Assembly, Removal
+
+        Raises
+        ------
+        TopologyError
+            Two contacts cross (with ``check_planar``).
         """
+        if check_planar:
+            self.check_planar()
         labels, spans = cluster_windings(self.n_particles, self.contacts, self.shift)
         rattler = self.degree == 0
         sizes = np.bincount(labels, weights=~rattler, minlength=len(spans))
@@ -384,30 +495,23 @@ class Assembly:
     def load(cls, path):
         """Read an assembly from a ``.npz`` file.
 
+        Only the members the format defines are read; each one's zip flags, compression
+        method, ``.npy`` header and declared sizes are checked, and the memory the arrays
+        need is compared with the memory available, before anything is inflated.
+
         Raises
         ------
         AssemblyFileError
-            The file is missing, unreadable, not a ``.npz`` archive or lacks an array.
+            The file is missing, unreadable, not a regular file, not a ``.npz`` archive,
+            lacks an array, or a member is encrypted, compressed by an unsupported method,
+            corrupt or declares more data than it holds.
         AssemblyError
             An array has the wrong shape, dtype or value.
+        MemoryLimitError
+            The arrays need more memory than is available.
         """
         path = os.fspath(path)
-        try:
-            data = np.load(path, allow_pickle=False)
-            if not isinstance(data, np.lib.npyio.NpzFile):
-                raise AssemblyFileError(f"{path}: not a .npz archive (a single .npy array)")
-            with data:
-                arrays = {k: data[k] for k in data.files}
-        except AssemblyFileError:
-            raise
-        except FileNotFoundError:
-            raise AssemblyFileError(f"{path}: no such file") from None
-        except IsADirectoryError:
-            raise AssemblyFileError(f"{path}: is a directory, not a .npz file") from None
-        except PermissionError:
-            raise AssemblyFileError(f"{path}: permission denied") from None
-        except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
-            raise AssemblyFileError(f"{path}: not a readable .npz file ({exc})") from None
+        arrays = _read_npz(path)
         missing = [k for k in REQUIRED_ARRAYS if k not in arrays]
         if missing:
             raise AssemblyFileError(f"{path}: missing array '{missing[0]}'")
@@ -419,11 +523,146 @@ class Assembly:
             meta = arrays["meta"]
             if meta.dtype.kind not in "US" or meta.ndim != 0:
                 raise AssemblyFileError(f"{path}: array 'meta' must be a JSON string")
-            kwargs["meta"] = str(meta)
+            meta = meta.item()
+            kwargs["meta"] = meta.decode("utf-8", "replace") if isinstance(meta, bytes) else meta
         try:
             return cls(**kwargs)
         except AssemblyError as exc:
             raise type(exc)(f"{path}: {exc}") from None
+
+
+#: zip compression methods a ``.npz`` member may use (numpy writes stored or deflate)
+_METHODS = {
+    zipfile.ZIP_STORED: "stored",
+    zipfile.ZIP_DEFLATED: "deflate",
+    zipfile.ZIP_BZIP2: "bzip2",
+    zipfile.ZIP_LZMA: "lzma",
+}
+_NPY_MAGIC = b"\x93NUMPY"
+#: what may go wrong inflating or parsing a member that passed the checks
+_READ_ERRORS = (
+    zipfile.BadZipFile,
+    zlib.error,
+    lzma.LZMAError,
+    EOFError,
+    ValueError,
+    OSError,
+    RuntimeError,
+    NotImplementedError,
+)
+
+
+def _read_npz(path):
+    """The arrays of the members :data:`REQUIRED_ARRAYS` and :data:`OPTIONAL_ARRAYS`.
+
+    Other members are never opened.  Raises :class:`AssemblyFileError` naming ``path``.
+    """
+    try:
+        check_regular_file(path, ".npz file")
+        with open(path, "rb") as fh:
+            if fh.read(len(_NPY_MAGIC)) == _NPY_MAGIC:
+                raise AssemblyFileError(f"{path}: not a .npz archive (a single .npy array)")
+            fh.seek(0)
+            with zipfile.ZipFile(fh) as zf:
+                infos = {}
+                for name in REQUIRED_ARRAYS + OPTIONAL_ARRAYS:
+                    for member in (name + ".npy", name):
+                        try:
+                            infos[name] = zf.getinfo(member)
+                            break
+                        except KeyError:
+                            continue
+                headers = {name: _npy_header(zf, info, path) for name, info in infos.items()}
+                _check_declared_shapes(headers, path)
+                raw = sum(h[3] for h in headers.values())
+                count = sum(math.prod(h[0]) for h in headers.values())
+                # the raw bytes, plus float64 copies and the validation's temporaries
+                check_memory(raw + 4 * 8 * count, f"{path}: reading the arrays")
+                return {name: _npy_data(zf, infos[name], headers[name], path) for name in headers}
+    except (AssemblyError, MemoryLimitError):
+        raise
+    except FileNotFoundError:
+        raise AssemblyFileError(f"{path}: no such file") from None
+    except IsADirectoryError:
+        raise AssemblyFileError(f"{path}: is a directory, not a .npz file") from None
+    except PermissionError:
+        raise AssemblyFileError(f"{path}: permission denied") from None
+    except NotRegularFileError as exc:
+        raise AssemblyFileError(str(exc)) from None
+    except _READ_ERRORS as exc:
+        raise AssemblyFileError(f"{path}: not a readable .npz file ({exc})") from None
+
+
+def _npy_header(zf, info, path):
+    """``(shape, fortran_order, dtype, nbytes, header_length)`` of a member, checked.
+
+    The zip entry's flags and method are checked before it is opened; the ``.npy`` header
+    (a few hundred bytes) is the only part inflated.
+    """
+    where = f"{path}: member {info.filename}"
+    if info.flag_bits & 0x1:
+        raise AssemblyFileError(f"{where} is encrypted (a .npz archive holds plain members)")
+    if info.compress_type not in _METHODS:
+        raise AssemblyFileError(
+            f"{where} uses zip compression method {info.compress_type}, which is not "
+            f"supported ({', '.join(_METHODS.values())})"
+        )
+    try:
+        with zf.open(info) as fp:
+            version = np.lib.format.read_magic(fp)
+            if version == (1, 0):
+                shape, fortran, dtype = np.lib.format.read_array_header_1_0(fp)
+            elif version == (2, 0):
+                shape, fortran, dtype = np.lib.format.read_array_header_2_0(fp)
+            else:
+                raise AssemblyFileError(f"{where}: unsupported .npy format version {version}")
+            header_length = fp.tell()
+    except AssemblyFileError:
+        raise
+    except _READ_ERRORS as exc:
+        raise AssemblyFileError(f"{where} is not a readable .npy array ({exc})") from None
+    if dtype.hasobject:
+        raise AssemblyFileError(f"{where} holds Python objects (pickled data is never loaded)")
+    nbytes = math.prod(shape) * dtype.itemsize
+    held = info.file_size - header_length
+    if nbytes > held:
+        raise AssemblyFileError(
+            f"{where} declares shape {shape} of {dtype} ({format_bytes(nbytes)}) but holds "
+            f"{format_bytes(max(held, 0))} of data"
+        )
+    return shape, fortran, dtype, nbytes, header_length
+
+
+def _check_declared_shapes(headers, path):
+    """Row counts of the members agree (checked on the headers, before any data is read)."""
+    shapes = {name: h[0] for name, h in headers.items()}
+    for group, names in (
+        ("particle", ("x", "r")),
+        ("contact", ("contacts", "shift", "normal", "kn", "kt")),
+    ):
+        given = [n for n in names if len(shapes.get(n, ())) > 0]
+        for name in given[1:]:
+            first = given[0]
+            if shapes[name][0] != shapes[first][0]:
+                raise AssemblyError(
+                    f"{path}: array '{name}' must have one row per {group}, "
+                    f"{shapes[first][0]} as '{first}', got shape {shapes[name]}"
+                )
+
+
+def _npy_data(zf, info, header, path):
+    """The array of a member whose header :func:`_npy_header` has checked."""
+    shape, fortran, dtype, nbytes, header_length = header
+    try:
+        with zf.open(info) as fp:
+            fp.read(header_length)
+            data = fp.read(nbytes)
+    except _READ_ERRORS as exc:
+        raise AssemblyFileError(f"{path}: member {info.filename} is corrupt ({exc})") from None
+    if len(data) != nbytes:
+        raise AssemblyFileError(f"{path}: member {info.filename} is truncated")
+    a = np.frombuffer(data, dtype=dtype, count=math.prod(shape))
+    return a.reshape(shape, order="F" if fortran else "C")
 
 
 def _check_duplicates(contacts, shift):

@@ -41,5 +41,9 @@ class SolverError(GranboundsError, RuntimeError):
     """A linear solve failed or did not reach its tolerance."""
 
 
+class MemoryLimitError(GranboundsError, MemoryError):
+    """An input asks for more memory than is available (the message gives both)."""
+
+
 class BoundChainError(GranboundsError, RuntimeError):
     """The chain of bounds of DESIGN.md section 5 was violated (a bug, never bad input)."""

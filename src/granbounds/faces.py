@@ -199,7 +199,7 @@ def polygons(assembly, check_planar=True):
         raise TopologyError("the network has no contacts")
     l = assembly.branch_vectors
     if check_planar:
-        check_no_crossings(assembly)
+        assembly.check_planar()  # check_no_crossings, once per assembly
     walk = _face_walk(assembly)
     origin, vec, face, root, sizes = walk.origin, walk.vectors, walk.face, walk.root, walk.sizes
     n_faces, prefix = len(sizes), walk.prefix
@@ -221,17 +221,19 @@ def polygons(assembly, check_planar=True):
     # the faces must tile the cell once: signed areas (shoelace on the unwrapped walks) add
     # up to the cell area, none negative.  This also refuses non-planar drawings whose
     # angular order happens to have N - M + F = 0 but cover the torus zero or many times.
+    # in units of the cell (scale-free: a cell of size 1e-160 has areas below the normal
+    # floating-point range, one of size 1e155 overflows)
+    pu, vu = prefix / assembly.box, vec / assembly.box
     twice_area = np.bincount(
-        face, weights=prefix[:, 0] * vec[:, 1] - prefix[:, 1] * vec[:, 0], minlength=n_faces
+        face, weights=pu[:, 0] * vu[:, 1] - pu[:, 1] * vu[:, 0], minlength=n_faces
     )
-    cell = assembly.area
-    scale = np.abs(twice_area).sum() + 2 * cell
-    if abs(twice_area.sum() - 2 * cell) > 1e-9 * scale or twice_area.min() < -1e-9 * scale:
+    scale = np.abs(twice_area).sum() + 2.0
+    if abs(twice_area.sum() - 2.0) > 1e-9 * scale or twice_area.min() < -1e-9 * scale:
         raise TopologyError(
             "the polygons do not tile the cell: their areas add up to "
-            f"{0.5 * twice_area.sum():.6g} for a cell of area {cell:.6g}, smallest "
-            f"{0.5 * twice_area.min():.6g} (contacts cross, or the network does not span "
-            "the cell in both directions)"
+            f"{0.5 * twice_area.sum():.6g} times the cell area, the smallest is "
+            f"{0.5 * twice_area.min():.6g} times it (contacts cross, or the network does not "
+            "span the cell in both directions)"
         )
     mean_prefix = (
         np.stack(
@@ -261,34 +263,39 @@ def polygons(assembly, check_planar=True):
 
 
 @numba.njit(cache=True)
-def _first_crossing(mid, half, length, box, cell_start, cell_items, ncx, ncy, csx, csy):
-    """First pair of crossing segments, or (-1, -1).
+def _first_crossing(mid, half, length, cell_start, cell_items, ncx, ncy):
+    """First pair of crossing segments, or (-1, -1); coordinates in units of the cell.
 
     Segment ``i`` is compared with every segment ``j`` no longer than itself whose midpoint
-    lies within ``length[i]`` of its own (periodic): any crossing pair is closer than half
-    the sum of its lengths, so every such pair is seen from its longer segment.
+    lies within ``length[i]`` of its own: any crossing pair is closer than half the sum of
+    its lengths, so every such pair is seen from its longer segment.  The buckets around
+    ``i`` are walked unwrapped, each visit carrying its whole-cell image offset, so every
+    image of ``j`` in reach is tested once and a segment longer than the cell needs no
+    tiling.
     """
     m = mid.shape[0]
     for i in range(m):
         li = length[i]
-        rx = min(int(np.ceil(li / csx)), (ncx - 1) // 2)
-        ry = min(int(np.ceil(li / csy)), (ncy - 1) // 2)
-        cx = min(int(mid[i, 0] / csx), ncx - 1)
-        cy = min(int(mid[i, 1] / csy), ncy - 1)
+        rx = int(np.ceil(li * ncx))
+        ry = int(np.ceil(li * ncy))
+        cx = min(int(mid[i, 0] * ncx), ncx - 1)
+        cy = min(int(mid[i, 1] * ncy), ncy - 1)
         ax, ay = -half[i, 0], -half[i, 1]
         bx, by = half[i, 0], half[i, 1]
-        for dx in range(-rx, rx + 1):
-            for dy in range(-ry, ry + 1):
-                cell = ((cx + dx) % ncx) * ncy + (cy + dy) % ncy
+        for ux in range(cx - rx, cx + rx + 1):
+            wx = ux % ncx
+            imx = (ux - wx) // ncx
+            for uy in range(cy - ry, cy + ry + 1):
+                wy = uy % ncy
+                imy = (uy - wy) // ncy
+                cell = wx * ncy + wy
                 for k in range(cell_start[cell], cell_start[cell + 1]):
                     j = cell_items[k]
                     lj = length[j]
                     if lj > li or (lj == li and j <= i):
                         continue
-                    ox = mid[j, 0] - mid[i, 0]
-                    oy = mid[j, 1] - mid[i, 1]
-                    ox -= box[0] * np.round(ox / box[0])
-                    oy -= box[1] * np.round(oy / box[1])
+                    ox = mid[j, 0] + imx - mid[i, 0]
+                    oy = mid[j, 1] + imy - mid[i, 1]
                     if ox * ox + oy * oy > (0.5 * (li + lj)) ** 2:
                         continue
                     px, py = ox - half[j, 0], oy - half[j, 1]
@@ -309,42 +316,31 @@ def check_no_crossings(assembly):
     """Raise :class:`TopologyError` if two contact segments cross.
 
     Segments are bucketed in a periodic cell list by midpoint; a compiled kernel tests each
-    pair of segments that could meet (midpoints closer than the sum of half-lengths).
-    Segments touching at a shared particle are not crossings.  A cell less than four
-    contact lengths across is tiled first, so that minimum image pairs the segments right.
+    pair of segments that could meet (midpoints closer than the sum of half-lengths), every
+    periodic image of the pair in reach.  Segments touching at a shared particle are not
+    crossings.  The test works in units of the cell (a positive scaling of the axes keeps
+    every crossing), so it means the same for a cell of size 1e-160 or 1e155.
     """
     l = assembly.branch_vectors
     m = len(l)
     if m < 2:
         return
     box = assembly.box
-    length = np.hypot(l[:, 0], l[:, 1])
-    mid, _ = wrap(assembly.x[assembly.contacts[:, 0]] + 0.5 * l, box)
-    half = 0.5 * l
-    index = np.arange(m)
-    # minimum image pairs segments correctly only if they are short against the cell: tile
-    # the cell (a strip cell only across) until it is 4 times the longest contact
-    reps = np.maximum(1, np.ceil(4.0 * length.max() / box).astype(np.int64))
-    if (reps > 1).any():
-        ix, iy = np.meshgrid(np.arange(reps[0]), np.arange(reps[1]), indexing="ij")
-        offsets = np.stack([ix.ravel(), iy.ravel()], axis=1) * box
-        mid = (mid[None] + offsets[:, None]).reshape(-1, 2)
-        half = np.tile(half, (len(offsets), 1))
-        length = np.tile(length, len(offsets))
-        index = np.tile(index, len(offsets))
-        box = box * reps
-    target = max(float(np.median(length)), 1e-300)
-    ncx = max(1, int(box[0] / target))
-    ncy = max(1, int(box[1] / target))
-    csx, csy = box[0] / ncx, box[1] / ncy
-    cell = np.minimum((mid[:, 0] / csx).astype(np.int64), ncx - 1) * ncy + np.minimum(
-        (mid[:, 1] / csy).astype(np.int64), ncy - 1
+    half = 0.5 * l / box
+    length = np.hypot(half[:, 0], half[:, 1]) * 2.0
+    mid, _ = wrap(assembly.x[assembly.contacts[:, 0]] / box + half, np.ones(2))
+    # buckets about the median contact long, at most ~4 per contact
+    target = max(float(np.median(length)), 1.0 / (4 * m + 16))
+    ncx = max(1, int(1.0 / target))
+    ncy = max(1, int(1.0 / target))
+    cell = np.minimum((mid[:, 0] * ncx).astype(np.int64), ncx - 1) * ncy + np.minimum(
+        (mid[:, 1] * ncy).astype(np.int64), ncy - 1
     )
     items = np.argsort(cell, kind="stable")
     start = np.searchsorted(cell[items], np.arange(ncx * ncy + 1))
-    i, j = _first_crossing(mid, half, length, box, start, items, ncx, ncy, csx, csy)
+    i, j = _first_crossing(mid, half, length, start, items, ncx, ncy)
     if i >= 0:
-        a, b = sorted((int(index[i]), int(index[j])))
+        a, b = sorted((int(i), int(j)))
         raise TopologyError(
             f"contacts {a} {assembly.contacts[a].tolist()} and {b} "
             f"{assembly.contacts[b].tolist()} cross: the network is not planar"

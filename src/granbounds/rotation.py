@@ -528,7 +528,7 @@ def _estimates(C):
 def _prepare(assembly, kn, kt, check_planar):
     if kn is not None or kt is not None:
         assembly = assembly.with_stiffness(kn=kn, kt=kt)
-    pruned, removal = assembly.without_rattlers()
+    pruned, removal = assembly.without_rattlers(check_planar=check_planar)
     faces = polygons(pruned, check_planar=check_planar)
     return pruned, removal, faces
 
