@@ -148,8 +148,8 @@ def write_vtu(assembly, path, fields=None, polygons_file="auto"):
     contacts = contact_mesh(assembly, fields)
     mesh = None
     if polygons_file:
-        pruned, removal = assembly.without_rattlers()
         try:
+            pruned, removal = assembly.without_rattlers()
             mesh = polygon_mesh(pruned)
         except TopologyError:
             if polygons_file != "auto":
