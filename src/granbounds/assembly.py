@@ -152,24 +152,53 @@ def _into_cell(x, box, contacts, shift):
             f"2^30 cells away)"
         )
     x, image = wrap(x, box)
-    p, q = contacts[:, 0], contacts[:, 1]
-    # a clipped shift is still far longer than a cell: the rule below refuses it either way,
-    # and the correction for the wrapping cannot overflow
-    limit = 4 * MAX_CELLS_AWAY
-    clipped = np.clip(shift, -limit, limit)
-    moved = clipped + image[q] - image[p]
-    with np.errstate(over="ignore", invalid="ignore"):
-        l = branch_vectors(x, box, contacts, moved)
-        span = np.abs(l) / box
+    moved, span = bond_spans(x, image, box, contacts, shift)
     long = ~(span <= 1.0 + BOND_TOLERANCE)
     if long.any():
         c, k = (int(v) for v in np.argwhere(long)[0])
         raise AssemblyError(
-            f"contact {c} {contacts[c].tolist()} with shift {shift[c].tolist()} spans "
-            f"{span[c, k]:.3g} cell lengths along {_AXES[k]}: a bond joins neighbouring "
-            "particles, at most one cell length apart (|l_k| <= L_k)"
+            f"contact {c} {contacts[c].tolist()} {long_bond_text(shift[c], span[c, k], k)}"
         )
     return x, moved
+
+
+def bond_spans(x, image, box, contacts, shift):
+    """Shifts corrected for wrapped positions, and how many cell lengths each bond spans.
+
+    Parameters
+    ----------
+    x : (N, d) array
+        Positions in the cell.
+    image : (N, d) int array
+        Whole cells removed from each position by :func:`~granbounds.cell.wrap`.
+    box : (d,) array
+    contacts, shift : (M, 2), (M, d) int arrays
+        Shifts as given (for the unwrapped positions).
+
+    Returns
+    -------
+    shift : (M, d) int array
+        ``shift + image[q] - image[p]`` (the same branch vectors).
+    span : (M, d) array
+        ``|l_k| / L_k``; a bond spans at most one cell length (``<= 1``).
+    """
+    p, q = contacts[:, 0], contacts[:, 1]
+    # a clipped shift is still far longer than a cell, so it is refused all the same, and
+    # the correction for the wrapping cannot overflow
+    limit = 4 * MAX_CELLS_AWAY
+    moved = np.clip(shift, -limit, limit) + image[q] - image[p]
+    with np.errstate(over="ignore", invalid="ignore"):
+        span = np.abs(branch_vectors(x, box, contacts, moved)) / box
+    return moved, span
+
+
+def long_bond_text(shift, span, k):
+    """Why a bond of ``shift`` spanning ``span`` cell lengths along axis ``k`` is refused."""
+    return (
+        f"with shift {np.asarray(shift).tolist()} spans {span:.3g} cell lengths along "
+        f"{_AXES[k]}: a bond joins neighbouring particles, at most one cell length apart "
+        "(|l_k| <= L_k)"
+    )
 
 
 @dataclass(frozen=True)

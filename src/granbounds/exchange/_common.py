@@ -10,35 +10,90 @@ gets the minimum image of ``q`` seen from ``p``.
 
 from __future__ import annotations
 
+import csv
 import os
 import warnings
 
 import numpy as np
 
-from ..assembly import Assembly
+from ..assembly import BOND_TOLERANCE, MAX_CELLS_AWAY, Assembly, bond_spans, long_bond_text
 from ..cell import wrap
 from ..errors import AssemblyError, AssemblyFileError
+from ..limits import (
+    JSONLimitError,
+    NotRegularFileError,
+    check_memory,
+    check_regular_file,
+    load_json,
+)
 
 #: a contact whose minimum-image branch vector is longer than this times r_p + r_q is rejected
 MAX_LENGTH_RATIO = 3.0
 
 
+#: bytes of memory needed per byte of a text file read into tables (the text, its lines,
+#: the parsed numbers), for the estimate checked before reading
+TEXT_MEMORY_FACTOR = 8
+#: the largest magnitude an integer field (id, index, shift) may have: every integer up to
+#: 2^53 is exact in the float64 the parser reads
+MAX_INTEGER = 2**53
+
+
 def read_text(path):
-    """The text of ``path``; a missing or unreadable file is an :class:`AssemblyFileError`."""
+    """The text of ``path``; a missing or unreadable file is an :class:`AssemblyFileError`.
+
+    Only a regular file is opened (a named pipe would block); its size is checked against
+    the memory available first, and a UTF-8 byte order mark (as spreadsheet programs write)
+    is dropped.
+    """
     path = os.fspath(path)
     try:
-        with open(path, encoding="utf-8") as fh:
+        st = check_regular_file(path)
+        check_memory(TEXT_MEMORY_FACTOR * st.st_size, f"{path}: reading the file")
+        with open(path, encoding="utf-8-sig") as fh:
             return fh.read()
     except FileNotFoundError:
         raise AssemblyFileError(f"{path}: no such file") from None
     except IsADirectoryError:
         raise AssemblyFileError(f"{path}: is a directory, not a file") from None
+    except NotRegularFileError as exc:
+        raise AssemblyFileError(str(exc)) from None
     except PermissionError:
         raise AssemblyFileError(f"{path}: permission denied") from None
     except UnicodeDecodeError:
         raise AssemblyFileError(f"{path}: not a text file") from None
     except OSError as exc:
         raise AssemblyFileError(f"{path}: cannot read ({exc.strerror or exc})") from None
+
+
+def parse_meta(text, path, line, what):
+    """The ``meta`` JSON object of a file's comment or title, its size and depth checked.
+
+    Returns None when ``text`` is not valid JSON (the caller decides); a text nested too
+    deep or too long is refused with an :class:`AssemblyFileError` naming the line.
+    """
+    try:
+        return load_json(text)
+    except JSONLimitError as exc:
+        raise AssemblyFileError(f"{path}: line {line}: {what} is refused: {exc}") from None
+    except ValueError:
+        return None
+
+
+def csv_fields(line):
+    """The fields of one CSV line, with standard quoting (``"x","y"``), each stripped."""
+    return [t.strip() for t in next(csv.reader([line]), [])]
+
+
+def unique_names(names, path, line, what):
+    """Refuse a column name given twice (the file would be read with one of them)."""
+    seen = set()
+    for name in names:
+        if name in seen:
+            raise AssemblyFileError(
+                f"{path}: line {line}: column '{name}' appears twice in {what}"
+            )
+        seen.add(name)
 
 
 def _strip(line, comments):
@@ -83,7 +138,12 @@ class Table:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")  # an empty block warns; it is checked below
                 data = np.loadtxt(
-                    lines, ndmin=2, delimiter=delimiter, comments=self.comments, dtype=float
+                    lines,
+                    ndmin=2,
+                    delimiter=delimiter,
+                    comments=self.comments,
+                    dtype=float,
+                    quotechar='"' if delimiter == "," else None,
                 )
         except ValueError:
             self._diagnose(allowed)
@@ -121,7 +181,7 @@ class Table:
     def _diagnose(self, allowed):
         first = None
         for number, s in self._data_lines():
-            tokens = s.split(self.delimiter)
+            tokens = csv_fields(s) if self.delimiter == "," else s.split(self.delimiter)
             n = len(tokens)
             if allowed is not None and n not in allowed:
                 raise AssemblyFileError(
@@ -161,6 +221,10 @@ class Table:
         if frac.any():
             k = int(np.argmax(frac))
             raise self.error(k, f"{name} must be a whole number, got {v[k]}")
+        big = np.abs(v) > MAX_INTEGER
+        if big.any():
+            k = int(np.argmax(big))
+            raise self.error(k, f"{name} {v[k]:.17g} is out of range (|{name}| <= 2^53)")
         return v.astype(np.int64)
 
 
@@ -299,14 +363,35 @@ def build_assembly(
     (:func:`minimum_image_shifts`).  Any remaining inconsistency is reported as an
     :class:`AssemblyFileError` naming ``path``.
     """
-    x, image = wrap(np.asarray(x, float), box)
+    x = np.asarray(x, float)
+    with np.errstate(over="ignore", invalid="ignore"):
+        far = ~(np.abs(x / box) <= MAX_CELLS_AWAY)
+    if far.any():
+        i, k = (int(v) for v in np.argwhere(far)[0])
+        raise AssemblyFileError(
+            f"{os.fspath(path)}: particle {i} at {x[i].tolist()} lies more than 2^30 cell "
+            f"lengths from the origin along {'xyz'[k]}: its place in the cell is lost to "
+            "round-off"
+        )
+    x, image = wrap(x, box)
     contacts = np.asarray(contacts, np.int64).reshape(-1, 2)
     if shift is None:
         shift = minimum_image_shifts(x, box, r, contacts, contacts_table)
     else:
         # l = x_q + s L - x_p is unchanged by wrapping when s absorbs the images removed
-        shift = np.asarray(shift, np.int64) + image[contacts[:, 1]] - image[contacts[:, 0]]
+        given = np.asarray(shift, np.int64)
+        shift, span = bond_spans(x, image, box, contacts, given)
+        long = ~(span <= 1.0 + BOND_TOLERANCE)
+        if long.any():
+            k, axis = (int(v) for v in np.argwhere(long)[0])
+            raise contacts_table.error(
+                k, f"{contacts_table.what} {long_bond_text(given[k], span[k, axis], axis)}"
+            )
     _check_repeated(contacts, shift, contacts_table)
+    return _assembly(path, box, x, r, contacts, shift, normal, kn, kt, meta)
+
+
+def _assembly(path, box, x, r, contacts, shift, normal, kn, kt, meta):
     kwargs = {}
     if kn is not None:
         kwargs["kn"] = kn

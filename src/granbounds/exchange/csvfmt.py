@@ -31,8 +31,10 @@ from ._common import (
     check_box,
     check_radii,
     contact_forces,
+    csv_fields,
     float_text,
     index_of_ids,
+    parse_meta,
     read_text,
 )
 
@@ -50,7 +52,7 @@ def _split_header(path, text, required, what):
         h += 1
     if h == len(lines):
         raise AssemblyFileError(f"{path}: missing header line (expected {','.join(required)})")
-    names = [t.strip().lower() for t in lines[h].split(",")]
+    names = [t.lower() for t in csv_fields(lines[h])]
     try:
         [float(t) for t in names]
         numeric = True
@@ -144,12 +146,10 @@ def read_csv(path, contacts=None, box=None):
     lookup = index_of_ids(ids, table, "id")
     meta = {"source": os.path.basename(path), "format": "csv"}
     if "meta" in values:
-        try:
-            meta = json.loads(values["meta"][0])
-        except ValueError:
-            raise AssemblyFileError(
-                f"{path}: line {values['meta'][1]}: '# meta:' is not valid JSON"
-            ) from None
+        text, number = values["meta"]
+        meta = parse_meta(text, path, number, "'# meta:'")
+        if meta is None:
+            raise AssemblyFileError(f"{path}: line {number}: '# meta:' is not valid JSON")
 
     ccomments, ccol, ctable = _split_header(contacts, read_text(contacts), ("p", "q"), "contact")
     _, cvalues = _comment_values(ccomments, contacts)

@@ -55,8 +55,10 @@ from ._common import (
     check_radii,
     float_text,
     index_of_ids,
+    parse_meta,
     read_text,
     rows_text,
+    unique_names,
 )
 
 #: extra Atoms columns of each sub-style of ``atom_style hybrid`` (after id type x y z)
@@ -303,10 +305,8 @@ def _assemble(path, cell, x, r, ids, pairs, tables, title, fmt):
     meta = {"source": os.path.basename(path), "format": fmt}
     found = re.search(r"granbounds meta: (\{.*\})\s*$", title)
     if found:
-        try:
-            meta = json.loads(found.group(1))
-        except ValueError:
-            pass
+        parsed = parse_meta(found.group(1), path, 1, "the granbounds meta of the title")
+        meta = meta if parsed is None else parsed
     return build_assembly(path, cell, x, r, contacts, table, meta=meta)
 
 
@@ -411,6 +411,7 @@ def read_dump(path, contacts=None, box=None):
     if box is not None:
         cell = check_box(box, path, "given with --box")
     names, i, end = found["ATOMS"]
+    unique_names(names, path, i + 1, "'ITEM: ATOMS'")
     col = {n: k for k, n in enumerate(names)}
     table = Table(path, lines[i + 1 : end], i + 2, "atom", n_columns=len(names), names=names)
     if table.n_rows != n_atoms:
@@ -479,6 +480,7 @@ def read_pairs(path):
         found = _last_snapshot(items, path, ("NUMBER OF ENTRIES", "ENTRIES"))
         n, _ = _dump_count(found, "NUMBER OF ENTRIES", lines, path)
         names, i, end = found["ENTRIES"]
+        unique_names(names, path, i + 1, "'ITEM: ENTRIES'")
         if len(names) < 2:
             raise AssemblyFileError(
                 f"{path}: line {i + 1}: 'ITEM: ENTRIES' needs at least two columns (atom ids)"

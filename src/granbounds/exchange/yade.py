@@ -31,8 +31,10 @@ from ._common import (
     check_radii,
     float_text,
     index_of_ids,
+    parse_meta,
     read_text,
     rows_text,
+    unique_names,
 )
 
 _FORMAT = re.compile(r"^[ \t]*#[ \t]*format[ \t]+(\S+)", re.M | re.I)
@@ -81,6 +83,7 @@ def read_yade(path, contacts, box=None):
     fm = _FORMAT.search(text)
     if fm:
         names = [n.lower() for n in fm.group(1).split("_")]
+        unique_names(names, path, text.count("\n", 0, fm.start()) + 1, "'#format'")
         missing = [n for n in ("x", "y", "r") if n not in names]
         if missing:
             number = text.count("\n", 0, fm.start()) + 1
@@ -128,10 +131,9 @@ def read_yade(path, contacts, box=None):
     meta = {"source": os.path.basename(path), "format": "yade"}
     mm = _META.search(text)
     if mm:
-        try:
-            meta = json.loads(mm.group(1))
-        except ValueError:
-            pass
+        number = text.count("\n", 0, mm.start()) + 1
+        parsed = parse_meta(mm.group(1), path, number, "'# meta:'")
+        meta = meta if parsed is None else parsed
     return build_assembly(path, box, x, r, idx, ctable, meta=meta)
 
 
