@@ -7,6 +7,7 @@ The file format (DESIGN.md section 1) holds the arrays ``box`` (2,), ``x`` (N, 2
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import io
 import json
@@ -183,13 +184,13 @@ def bond_spans(x, image, box, contacts, shift):
         ``|l_k| / L_k``; a bond spans at most one cell length (``<= 1``).
     """
     p, q = contacts[:, 0], contacts[:, 1]
-    # a clipped shift is still far longer than a cell, so it is refused all the same, and
-    # the correction for the wrapping cannot overflow
-    limit = 4 * MAX_CELLS_AWAY
-    moved = np.clip(shift, -limit, limit) + image[q] - image[p]
+    images = image[q] - image[p]
     with np.errstate(over="ignore", invalid="ignore"):
-        span = np.abs(branch_vectors(x, box, contacts, moved)) / box
-    return moved, span
+        span = np.abs(branch_vectors(x, box, contacts, shift.astype(float) + images)) / box
+    # a clipped shift is still far longer than a cell (refused all the same): the integer
+    # correction for the wrapping cannot overflow
+    limit = 4 * MAX_CELLS_AWAY
+    return np.clip(shift, -limit, limit) + images, span
 
 
 def long_bond_text(shift, span, k):
@@ -392,6 +393,29 @@ class Assembly:
         return None
 
     # -- changed copies ---------------------------------------------------------------------
+    def in_cell_units(self):
+        """The same assembly scaled by a power of two so the longer cell side is in [1, 2).
+
+        The scaling is exact in floating point (only exponents change).  In 2D the moduli
+        are force per length, like ``kn``, so they do not depend on the scale: analyses run
+        on this copy, where a cell of size 1e-160 (areas below the normal floating-point
+        range) or 1e155 (products of branch vectors overflow) is an ordinary one.
+
+        Returns
+        -------
+        Assembly
+            ``self`` when no scaling is needed; else a copy (not validated again: scaling
+            keeps every property checked) with ``box``, ``x`` and ``r`` scaled.
+        """
+        k = 1 - int(np.frexp(self.box.max())[1])
+        if k == 0:
+            return self
+        scaled = copy.copy(self)
+        for name in ("box", "x", "r"):
+            object.__setattr__(scaled, name, np.ldexp(getattr(self, name), k))
+        scaled.__dict__.pop("branch_vectors", None)
+        return scaled
+
     def with_stiffness(self, kn=None, kt=None):
         """A copy with ``kn`` and/or ``kt`` replaced (scalars or (M,) arrays)."""
         return dataclasses.replace(

@@ -711,6 +711,7 @@ def certified_bounds(
     times = {}
     if kn is not None or kt is not None:
         assembly = assembly.with_stiffness(kn=kn, kt=kt)
+    assembly = assembly.in_cell_units()  # scale-free: the moduli do not change
     pruned, removal = assembly.without_rattlers(check_planar=check_planar)
     kn_c, kt_c = pruned.contact_stiffness()
     if not (kt_c > 0).all():

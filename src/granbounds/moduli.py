@@ -219,6 +219,7 @@ def analyze(assembly, kn=None, kt=None, solver="auto", check_planar=True, dual_e
     t0 = time.perf_counter()
     if kn is not None or kt is not None:
         assembly = assembly.with_stiffness(kn=kn, kt=kt)
+    assembly = assembly.in_cell_units()  # scale-free: the moduli do not change
     pruned, removal = assembly.without_rattlers(check_planar=check_planar)
     faces = polygons(pruned, check_planar=check_planar)
     times["topology"] = time.perf_counter() - t0

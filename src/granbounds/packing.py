@@ -36,6 +36,7 @@ from .assembly import Assembly
 from .cell import wrap
 from .errors import GranboundsError, TopologyError
 from .faces import polygons
+from .limits import check_memory
 from .triangulation import periodic_triangulation
 
 #: Coefficient of variation of the lognormal radii.  The cell of N jammed disks of mean radius
@@ -106,9 +107,15 @@ def fabric_anisotropy(normals):
     return float(2.0 * (lam[1] - lam[0]) / np.trace(fabric)), fabric
 
 
+#: peak memory of the generator per disk placed (measured: 1.74 GB at 10^6 disks, see
+#: benchmarks/bench_packing.py), for the estimate checked before anything is allocated
+BYTES_PER_DISK = 1800
+
+
 def _check(n, gamma, cv, aspect, seed):
     if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 10:
         raise PackingError(f"n must be an integer >= 10, got {n!r}")
+    check_memory(BYTES_PER_DISK * int(n), f"generating {int(n):,} disks")
     if not (np.isfinite(gamma) and GAMMA_RANGE[0] <= gamma <= GAMMA_RANGE[1]):
         raise PackingError(f"gamma must be in [{GAMMA_RANGE[0]}, {GAMMA_RANGE[1]}], got {gamma}")
     if not (np.isfinite(cv) and cv >= 0):

@@ -82,7 +82,7 @@ def parse_meta(text, path, line, what):
 
 def csv_fields(line):
     """The fields of one CSV line, with standard quoting (``"x","y"``), each stripped."""
-    return [t.strip() for t in next(csv.reader([line]), [])]
+    return [t.strip() for t in next(csv.reader([line], skipinitialspace=True), [])]
 
 
 def unique_names(names, path, line, what):
