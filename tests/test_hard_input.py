@@ -604,3 +604,18 @@ def test_cli_generate_beyond_memory_is_one_line(tmp_path, run_cli, n):
     assert code != 0 and "Traceback" not in err
     assert len(err.strip().splitlines()) == 1 and "memory" in err and "available" in err
     assert not (tmp_path / "g.npz").exists()
+
+
+def test_oversized_meta_member_refused_before_inflating(tmp_path):
+    text = '{"s": "' + "x" * (limits.MAX_META_BYTES + 1) + '"}'  # 4 MiB of text, as U4: 16 MiB
+    path = _write_zip(tmp_path / "meta.npz", _lattice_members(meta=np.asarray(text)))
+    del text
+    assert os.path.getsize(path) < 2**20
+    tracemalloc.start()
+    try:
+        with pytest.raises(AssemblyFileError, match="'meta' holds 16 MiB"):
+            gb.Assembly.load(path)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak < 2**22

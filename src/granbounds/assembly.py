@@ -25,6 +25,7 @@ import numpy as np
 from .cell import branch_vectors, cluster_windings, rot90, wrap
 from .errors import AssemblyError, AssemblyFileError, MemoryLimitError
 from .limits import (
+    MAX_META_BYTES,
     JSONLimitError,
     NotRegularFileError,
     check_memory,
@@ -627,6 +628,11 @@ def _read_npz(path):
                             continue
                 headers = {name: _npy_header(zf, info, path) for name, info in infos.items()}
                 _check_declared_shapes(headers, path)
+                if "meta" in headers and headers["meta"][3] > 4 * MAX_META_BYTES:
+                    raise AssemblyFileError(
+                        f"{path}: array 'meta' holds {format_bytes(headers['meta'][3])}, more "
+                        f"than the {format_bytes(MAX_META_BYTES)} a meta text may have"
+                    )
                 raw = sum(h[3] for h in headers.values())
                 count = sum(math.prod(h[0]) for h in headers.values())
                 # the raw bytes, plus float64 copies and the validation's temporaries
