@@ -338,9 +338,10 @@ def check_no_crossings(assembly):
     )
     items = np.argsort(cell, kind="stable")
     start = np.searchsorted(cell[items], np.arange(ncx * ncy + 1))
-    i, j = _first_crossing(mid, half, length, start, items, ncx, ncy)
+    # segments in bucket order: neighbours in space are neighbours in memory
+    i, j = _first_crossing(mid[items], half[items], length[items], start, np.arange(m), ncx, ncy)
     if i >= 0:
-        a, b = sorted((int(i), int(j)))
+        a, b = sorted((int(items[i]), int(items[j])))
         raise TopologyError(
             f"contacts {a} {assembly.contacts[a].tolist()} and {b} "
             f"{assembly.contacts[b].tolist()} cross: the network is not planar"
