@@ -619,3 +619,24 @@ def test_oversized_meta_member_refused_before_inflating(tmp_path):
     finally:
         tracemalloc.stop()
     assert peak < 2**22
+
+
+def test_npy_members_of_every_format_version_and_layout_are_read(tmp_path):
+    a = gb.square_lattice(4, 4)
+    for k, (version, x) in enumerate(
+        [((3, 0), a.x), ((2, 0), a.x), (None, a.x.astype(">f8")), (None, np.asfortranarray(a.x))]
+    ):
+        buf = io.BytesIO()
+        np.lib.format.write_array(buf, x, version=version, allow_pickle=False)
+        members = _lattice_members(x=None)
+        members["x.npy"] = buf.getvalue()
+        b = gb.Assembly.load(_write_zip(tmp_path / f"v{k}.npz", members))
+        np.testing.assert_array_equal(b.x, a.x)
+
+
+def test_negative_declared_dimension_is_refused(tmp_path):
+    members = _lattice_members(x=None)
+    members["x.npy"] = _npy_declaring((-5, 2))
+    path = _write_zip(tmp_path / "neg.npz", members)
+    with pytest.raises(AssemblyFileError, match=r"x.npy declares a negative dimension"):
+        gb.Assembly.load(path)

@@ -673,6 +673,14 @@ def _npy_header(zf, info, path):
                 shape, fortran, dtype = np.lib.format.read_array_header_1_0(fp)
             elif version == (2, 0):
                 shape, fortran, dtype = np.lib.format.read_array_header_2_0(fp)
+            elif version == (3, 0):
+                # 2.0 with a UTF-8 header (numpy has no public reader): the header of a
+                # numeric array is ASCII, read as 2.0
+                size = fp.read(4)
+                raw = fp.read(int.from_bytes(size, "little") if len(size) == 4 else 0)
+                shape, fortran, dtype = np.lib.format.read_array_header_2_0(
+                    io.BytesIO(size + raw)
+                )
             else:
                 raise AssemblyFileError(f"{where}: unsupported .npy format version {version}")
             header_length = fp.tell()
@@ -680,6 +688,8 @@ def _npy_header(zf, info, path):
         raise
     except _READ_ERRORS as exc:
         raise AssemblyFileError(f"{where} is not a readable .npy array ({exc})") from None
+    if any(n < 0 for n in shape):
+        raise AssemblyFileError(f"{where} declares a negative dimension, shape {shape}")
     if dtype.hasobject:
         raise AssemblyFileError(f"{where} holds Python objects (pickled data is never loaded)")
     nbytes = math.prod(shape) * dtype.itemsize
