@@ -212,9 +212,14 @@ def test_hostile_npz_is_one_clean_error(tmp_path, name):
 @pytest.mark.parametrize("build", [overlaid_copy, triangle_across])
 def test_crossing_clusters_are_refused_before_they_are_dropped(tmp_path, build):
     a = gb.Assembly.load(build(tmp_path))  # the arrays are fine
-    # the crossing cluster is a detached cluster: without the check it would be dropped
-    pruned, removal = a.without_rattlers(check_planar=False)
-    assert removal.n_clusters == 1 and pruned.n_particles == 16
+    if build is triangle_across:
+        # a detached cluster: without the crossing test it would be dropped
+        pruned, removal = a.without_rattlers(check_planar=False)
+        assert removal.n_clusters == 1 and pruned.n_particles == 16
+    else:
+        # a second spanning network: refused by topology even without the crossing test
+        with pytest.raises(TopologyError, match="both wind around the cell"):
+            a.without_rattlers(check_planar=False)
     for run in (gb.analyze, a.without_rattlers, gb.solve_fields, gb.certified_bounds):
         with pytest.raises(TopologyError) as info:
             run(a) if run is not gb.solve_fields else run(a, "K")
@@ -640,3 +645,40 @@ def test_negative_declared_dimension_is_refused(tmp_path):
     path = _write_zip(tmp_path / "neg.npz", members)
     with pytest.raises(AssemblyFileError, match=r"x.npy declares a negative dimension"):
         gb.Assembly.load(path)
+
+
+@pytest.mark.parametrize("offset", [0.0, 1e-12])
+def test_second_network_on_top_of_the_first_is_refused(offset):
+    # an exact (or nearly exact) second copy: no contact crosses another by the geometric
+    # test (they lie on each other), but two clusters winding around one torus cannot be
+    # disjoint in a planar drawing
+    a = gb.square_lattice(4, 4)
+    n = a.n_particles
+    two = gb.Assembly(
+        box=a.box,
+        x=np.vstack([a.x, a.x + offset]),
+        r=np.concatenate([a.r, a.r]),
+        contacts=np.vstack([a.contacts, a.contacts + n]),
+        shift=np.vstack([a.shift, a.shift]),
+    )
+    with pytest.raises(TopologyError, match=r"particles 0 and 16 both wind around the cell"):
+        gb.analyze(two)
+
+
+def test_detached_cluster_that_winds_in_a_spanning_network_is_refused():
+    # a chain along x of the 4 x 4 square lattice's images laid at y = 0.5 between rows:
+    # it crosses every vertical bond, and it also winds, so both checks see it
+    a = gb.square_lattice(4, 4)
+    n = a.n_particles
+    ring = np.arange(4)
+    b = gb.Assembly(
+        box=a.box,
+        x=np.vstack([a.x, np.stack([ring + 0.5, np.full(4, 0.5)], 1)]),
+        r=np.concatenate([a.r, np.full(4, 0.2)]),
+        contacts=np.vstack([a.contacts, np.stack([n + ring, n + (ring + 1) % 4], 1)]),
+        shift=np.vstack([a.shift, np.stack([ring == 3, 0 * ring], 1).astype(np.int64)]),
+    )
+    with pytest.raises(TopologyError, match="wind around the cell|cross"):
+        gb.analyze(b)
+    with pytest.raises(TopologyError, match="wind around the cell"):
+        b.without_rattlers(check_planar=False)

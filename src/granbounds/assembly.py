@@ -23,7 +23,7 @@ from functools import cached_property
 import numpy as np
 
 from .cell import branch_vectors, cluster_windings, rot90, wrap
-from .errors import AssemblyError, AssemblyFileError, MemoryLimitError
+from .errors import AssemblyError, AssemblyFileError, MemoryLimitError, TopologyError
 from .limits import (
     MAX_META_BYTES,
     JSONLimitError,
@@ -493,12 +493,24 @@ class Assembly:
         """
         if check_planar:
             self.check_planar()
-        labels, spans = cluster_windings(self.n_particles, self.contacts, self.shift)
+        labels, spans, winds = cluster_windings(
+            self.n_particles, self.contacts, self.shift, return_winds=True
+        )
         rattler = self.degree == 0
         sizes = np.bincount(labels, weights=~rattler, minlength=len(spans))
-        # the cluster that spans the cell (at most one can, in a planar network); if none
-        # does, the largest, which the polygon construction then refuses with the reason
+        # the cluster that spans the cell; if none does, the largest, which the polygon
+        # construction then refuses with the reason
         main = int(np.argmax(spans)) if spans.any() else int(np.argmax(sizes))
+        if spans.any() and winds.sum() > 1:
+            # the faces of a spanning planar network are discs: no other cluster can wind
+            # around the cell without crossing (or lying on) its contacts
+            other = int(np.flatnonzero(winds & (np.arange(len(winds)) != main))[0])
+            a, b = (int(np.argmax(labels == c)) for c in (main, other))
+            raise TopologyError(
+                f"the clusters of particles {a} and {b} both wind around the cell: in a "
+                "planar network only one can, so their contacts cross or overlap (a second "
+                "network laid over the first?)"
+            )
         keep = labels == main
         others = ~keep & ~rattler
         if keep.all():
@@ -678,9 +690,7 @@ def _npy_header(zf, info, path):
                 # numeric array is ASCII, read as 2.0
                 size = fp.read(4)
                 raw = fp.read(int.from_bytes(size, "little") if len(size) == 4 else 0)
-                shape, fortran, dtype = np.lib.format.read_array_header_2_0(
-                    io.BytesIO(size + raw)
-                )
+                shape, fortran, dtype = np.lib.format.read_array_header_2_0(io.BytesIO(size + raw))
             else:
                 raise AssemblyFileError(f"{where}: unsupported .npy format version {version}")
             header_length = fp.tell()

@@ -57,7 +57,7 @@ def rot90(v):
     return np.stack([-v[..., 1], v[..., 0]], axis=-1)
 
 
-def cluster_windings(n, contacts, shift):
+def cluster_windings(n, contacts, shift, return_winds=False):
     """Connected clusters of a periodic network and whether each spans the cell.
 
     A cluster spans the cell in both directions when the image windings of its cycles have
@@ -73,11 +73,16 @@ def cluster_windings(n, contacts, shift):
     contacts : (M, 2) int array
     shift : (M, 2) int array
 
+    return_winds : bool
+        Also return which clusters have any cycle that winds around the cell.
+
     Returns
     -------
     labels : (N,) int array
         Cluster of every particle.
     spans : (n_clusters,) bool array
+    winds : (n_clusters,) bool array
+        Only with ``return_winds``.
     """
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import breadth_first_order, connected_components
@@ -122,4 +127,8 @@ def cluster_windings(n, contacts, shift):
         ref[firsts] = w_nz[at]
         cross = ref[c_nz, 0] * w_nz[:, 1] - ref[c_nz, 1] * w_nz[:, 0]
         spans[np.unique(c_nz[cross != 0])] = True
+    if return_winds:
+        winds = np.zeros(n_clusters, bool)
+        winds[comp[nonzero]] = True
+        return labels, spans, winds
     return labels, spans
