@@ -682,3 +682,16 @@ def test_detached_cluster_that_winds_in_a_spanning_network_is_refused():
         gb.analyze(b)
     with pytest.raises(TopologyError, match="wind around the cell"):
         b.without_rattlers(check_planar=False)
+
+
+def test_cli_unforeseen_out_of_memory_is_one_line(tmp_path, run_cli, monkeypatch):
+    path = tmp_path / "a.npz"
+    gb.square_lattice(4, 4).save(path)
+
+    def exhausted(*args, **kwargs):
+        raise MemoryError("Unable to allocate 7.28 TiB for an array")
+
+    monkeypatch.setattr("granbounds.moduli.particle_network", exhausted)
+    code, _, err = run_cli("analyze", path)
+    assert code == 1 and "Traceback" not in err and len(err.strip().splitlines()) == 1
+    assert "out of memory (Unable to allocate 7.28 TiB" in err

@@ -70,6 +70,10 @@ def main(argv=None):
         where = f" {exc.filename}" if getattr(exc, "filename", None) else ""
         print(f"granbounds {args.command}: error:{where} {exc.strerror or exc}", file=sys.stderr)
         return EXIT_INPUT
+    except MemoryError as exc:  # an allocation no estimate foresaw
+        detail = f" ({_one_line(exc)})" if str(exc) else ""
+        print(f"granbounds {args.command}: error: out of memory{detail}", file=sys.stderr)
+        return EXIT_INPUT
     except KeyboardInterrupt:
         print(f"granbounds {args.command}: interrupted", file=sys.stderr)
         return 130
