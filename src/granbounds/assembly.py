@@ -405,11 +405,12 @@ class Assembly:
         Returns
         -------
         Assembly
-            ``self`` when no scaling is needed; else a copy (not validated again: scaling
-            keeps every property checked) with ``box``, ``x`` and ``r`` scaled.
+            ``self`` when no scaling is needed (or the cell is not 2D, where moduli would
+            scale); else a copy (not validated again: scaling keeps every property
+            checked) with ``box``, ``x`` and ``r`` scaled.
         """
         k = 1 - int(np.frexp(self.box.max())[1])
-        if k == 0:
+        if k == 0 or len(self.box) != 2:
             return self
         scaled = copy.copy(self)
         for name in ("box", "x", "r"):
@@ -461,6 +462,8 @@ class Assembly:
         (a crossing anywhere means the assembly is broken).  The test runs once per
         assembly; copies made by :meth:`subset` inherit its result.
         """
+        if len(self.box) != 2:
+            return  # contacts of a 3D network do not cross: planarity is a 2D notion
         if not self.__dict__.get("_planar", False):
             from .faces import check_no_crossings
 
@@ -501,9 +504,10 @@ class Assembly:
         # the cluster that spans the cell; if none does, the largest, which the polygon
         # construction then refuses with the reason
         main = int(np.argmax(spans)) if spans.any() else int(np.argmax(sizes))
-        if spans.any() and winds.sum() > 1:
+        if len(self.box) == 2 and spans.any() and winds.sum() > 1:
             # the faces of a spanning planar network are discs: no other cluster can wind
-            # around the cell without crossing (or lying on) its contacts
+            # around the cell without crossing (or lying on) its contacts (in 3D two
+            # interpenetrating networks can)
             other = int(np.flatnonzero(winds & (np.arange(len(winds)) != main))[0])
             a, b = (int(np.argmax(labels == c)) for c in (main, other))
             raise TopologyError(
