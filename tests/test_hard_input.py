@@ -695,3 +695,36 @@ def test_cli_unforeseen_out_of_memory_is_one_line(tmp_path, run_cli, monkeypatch
     code, _, err = run_cli("analyze", path)
     assert code == 1 and "Traceback" not in err and len(err.strip().splitlines()) == 1
     assert "out of memory (Unable to allocate 7.28 TiB" in err
+
+
+# -- the same rules in 3D
+def test_3d_long_shift_refused_and_translation_wrapped():
+    from granbounds.lattice import cubic_lattice
+
+    a = cubic_lattice(3)
+    s = a.shift.copy()
+    s[0] = [0, 0, 10**9]
+    with pytest.raises(AssemblyError, match=r"contact 0 .*spans 1e\+09 cell lengths along z"):
+        dataclasses.replace(a, shift=s)
+    t = dataclasses.replace(a, x=a.x + 1e8)
+    assert (t.x >= 0).all() and (t.x < t.box).all()
+    np.testing.assert_allclose(t.branch_vectors, a.branch_vectors, atol=1e-7)
+    np.testing.assert_allclose(gb.analyze(t).stiffness_tensor, gb.analyze(a).stiffness_tensor)
+
+
+def test_3d_interpenetrating_networks_are_not_called_crossing():
+    # two simple cubic networks, one at the body centres of the other (as in CsCl): in 3D
+    # they need not meet, so neither the crossing nor the winding rule applies
+    from granbounds.lattice import cubic_lattice
+
+    a = cubic_lattice(3)
+    n = a.n_particles
+    two = gb.Assembly(
+        box=a.box,
+        x=np.vstack([a.x, a.x + 0.5]),
+        r=np.concatenate([a.r, a.r]) * 0.5,
+        contacts=np.vstack([a.contacts, a.contacts + n]),
+        shift=np.vstack([a.shift, a.shift]),
+    )
+    pruned, removal = two.without_rattlers()
+    assert pruned.n_particles == n and removal.n_clusters == 1
