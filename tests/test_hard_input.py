@@ -728,3 +728,14 @@ def test_3d_interpenetrating_networks_are_not_called_crossing():
     )
     pruned, removal = two.without_rattlers()
     assert pruned.n_particles == n and removal.n_clusters == 1
+
+
+def test_available_memory_respects_a_container_limit(tmp_path, monkeypatch):
+    (tmp_path / "max").write_text(f"{2**30}\n")
+    (tmp_path / "current").write_text(f"{2**28}\n")
+    monkeypatch.setattr(limits, "_CGROUP", ((str(tmp_path / "max"), str(tmp_path / "current")),))
+    assert limits.available_memory() <= 3 * 2**28
+    (tmp_path / "max").write_text("max\n")  # cgroup v2 without a limit
+    assert limits.available_memory() > 0
+    monkeypatch.setattr(limits, "memory_limit", 12345)
+    assert limits.available_memory() == 12345

@@ -26,22 +26,55 @@ MAX_META_BYTES = 4 * 2**20
 memory_limit = None
 
 
+#: cgroup files of a container's memory limit and use (v2, then v1)
+_CGROUP = (
+    ("/sys/fs/cgroup/memory.max", "/sys/fs/cgroup/memory.current"),
+    (
+        "/sys/fs/cgroup/memory/memory.limit_in_bytes",
+        "/sys/fs/cgroup/memory/memory.usage_in_bytes",
+    ),
+)
+
+
+def _read_int(path):
+    try:
+        with open(path, encoding="ascii") as fh:
+            return int(fh.read().split()[0])
+    except (OSError, ValueError, IndexError):
+        return None  # absent, or "max": no limit
+
+
 def available_memory():
-    """Bytes of memory available to this process (None when it cannot be told)."""
+    """Bytes of memory available to this process (None when it cannot be told).
+
+    The machine's ``MemAvailable`` (else psutil's), and no more than what is left below the
+    memory limit of the container (cgroup), if it has one.
+    """
     if memory_limit is not None:
         return int(memory_limit)
+    machine = None
     try:
         with open("/proc/meminfo", encoding="ascii") as fh:
             for line in fh:
                 if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
+                    machine = int(line.split()[1]) * 1024
+                    break
     except (OSError, ValueError, IndexError):
         pass
-    try:
-        import psutil
-    except ImportError:  # pragma: no cover - every supported platform has one of the two
-        return None
-    return int(psutil.virtual_memory().available)
+    if machine is None:
+        try:
+            import psutil
+
+            machine = int(psutil.virtual_memory().available)
+        except ImportError:  # pragma: no cover - every supported platform has one of them
+            pass
+    for limit_file, usage_file in _CGROUP:
+        limit, usage = _read_int(limit_file), _read_int(usage_file)
+        if limit is not None and usage is not None and limit < 2**60:
+            left = max(limit - usage, 0)
+            machine = left if machine is None else min(machine, left)
+            break
+    return machine
 
 
 def format_bytes(n):
