@@ -517,6 +517,22 @@ def test_translated_by_1e8_is_the_same_assembly(network):
     np.testing.assert_allclose(_moduli(gb.analyze(t)), base, rtol=1e-7)
 
 
+@pytest.mark.parametrize("numpy_max", [10**9, 0])
+@pytest.mark.parametrize("scale", [1e-160, 1e155])
+def test_scaled_crossing_is_found(monkeypatch, scale, numpy_max):
+    monkeypatch.setattr("granbounds.faces.NUMPY_CROSSING_MAX_CONTACTS", numpy_max)
+    a = gb.square_lattice(4, 4)
+    bad = gb.Assembly(
+        box=a.box * scale,
+        x=np.vstack([a.x, [[0.5, 0.5], [1.5, 0.5]]]) * scale,
+        r=np.concatenate([a.r, [0.3, 0.3]]) * scale,
+        contacts=np.vstack([a.contacts, [[16, 17]]]),
+        shift=np.vstack([a.shift, [[0, 0]]]),
+    )
+    with pytest.raises(TopologyError, match=r"contacts \d+ \[4, 5\] and 32 \[16, 17\] cross"):
+        gb.faces.check_no_crossings(bad)
+
+
 @pytest.mark.parametrize("scale", [1e-160, 1e155])
 def test_scaled_assembly_gives_the_same_moduli(network, scale):
     # 2D moduli are force per length, like kn: with kn fixed they do not change with scale
@@ -545,7 +561,9 @@ def test_bond_longer_than_the_cell_is_refused():
                     shift=[[1, 0], [2, 1]])  # fmt: skip
 
 
-def test_long_contact_crossing_found_without_tiling():
+@pytest.mark.parametrize("numpy_max", [10**9, 0])  # the NumPy grid, the compiled walk
+def test_long_contact_crossing_found_without_tiling(monkeypatch, numpy_max):
+    monkeypatch.setattr("granbounds.faces.NUMPY_CROSSING_MAX_CONTACTS", numpy_max)
     # a contact spanning the whole cell of a 12 x 12 lattice crosses 11 bonds across it
     a = gb.square_lattice(12, 12)
     n = a.n_particles
