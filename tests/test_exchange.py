@@ -374,32 +374,57 @@ def test_vtu_particles_contacts_forces(tmp_path):
     forces = solve_fields(a, "K").duals["exact"]
     assert forces.shape == (a.n_contacts, 2)  # no rattlers in a random network
     written = write_assembly(a, tmp_path / "a.vtu", fields=forces)
-    assert written == [str(tmp_path / "a.vtu"), str(tmp_path / "a_polygons.vtu")]
-    m = meshio.read(tmp_path / "a.vtu")
-    kinds = {c.type: c.data for c in m.cells}
-    assert kinds["vertex"].shape == (a.n_particles, 1)
-    assert kinds["line"].shape == (a.n_contacts, 2)
+    assert written == [
+        str(tmp_path / "a.vtu"),
+        str(tmp_path / "a_contacts.vtu"),
+        str(tmp_path / "a_polygons.vtu"),
+    ]
+    particles = meshio.read(tmp_path / "a.vtu")
+    assert [c.type for c in particles.cells] == ["vertex"]
+    assert particles.cells[0].data.shape == (a.n_particles, 1)
+    np.testing.assert_array_equal(particles.point_data["radius"], a.r)
+    np.testing.assert_array_equal(particles.cell_data["n_contacts"][0], a.degree)
+    m = meshio.read(tmp_path / "a_contacts.vtu")
+    assert [c.type for c in m.cells] == ["line"]
+    line = m.cells[0].data
+    assert line.shape == (a.n_contacts, 2)
     across = int((a.shift != 0).any(axis=1).sum())
     assert len(m.points) == a.n_particles + across > a.n_particles
     np.testing.assert_array_equal(m.point_data["radius"][: a.n_particles], a.r)
     # every line is the branch vector itself: no line crosses the cell
-    line = kinds["line"]
     np.testing.assert_allclose(
         m.points[line[:, 1], :2] - m.points[line[:, 0], :2], a.branch_vectors, atol=1e-12
     )
-    block = [c.type for c in m.cells].index("line")
     l = a.branch_vectors
     n = l / np.linalg.norm(l, axis=1)[:, None]
     fn = forces[:, 0] * n[:, 0] + forces[:, 1] * n[:, 1]
     ft = -forces[:, 0] * n[:, 1] + forces[:, 1] * n[:, 0]
-    np.testing.assert_allclose(m.cell_data["normal_force"][block], fn, rtol=1e-12, atol=1e-14)
-    np.testing.assert_allclose(m.cell_data["tangential_force"][block], ft, rtol=1e-12, atol=1e-14)
-    assert np.isnan(m.cell_data["normal_force"][1 - block]).all()
+    np.testing.assert_allclose(m.cell_data["normal_force"][0], fn, rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(m.cell_data["tangential_force"][0], ft, rtol=1e-12, atol=1e-14)
+    # each file colours cleanly: no NaN in any array of either file
+    for mesh in (particles, m):
+        for values in [*mesh.point_data.values(), *(v[0] for v in mesh.cell_data.values())]:
+            assert np.isfinite(values).all()
     # the forces are those of the loading E = I: the mean stress (1/A) sum f l^T has trace
     # 4 K (strain-controlled exact K of granbounds.analyze, eq. 25)
-    sigma = np.einsum("ci,cj->ij", m.cell_data["force"][block][:, :2], l) / a.area
+    sigma = np.einsum("ci,cj->ij", m.cell_data["force"][0][:, :2], l) / a.area
     k_exact = analyze(a).moduli["K"].exact_strain
     np.testing.assert_allclose(np.trace(sigma) / 4, k_exact, rtol=1e-8)
+
+
+def test_vtu_files_have_the_mode_of_other_outputs(tmp_path):
+    import os
+    import stat
+
+    a = square_lattice(3, 3)
+    old = os.umask(0o022)
+    try:
+        write_assembly(a, tmp_path / "a.vtu")
+        write_assembly(a, tmp_path / "a.csv")
+    finally:
+        os.umask(old)
+    for name in ("a.vtu", "a_contacts.vtu", "a_polygons.vtu", "a.csv", "a_contacts.csv"):
+        assert stat.S_IMODE((tmp_path / name).stat().st_mode) == 0o644, name
 
 
 def test_vtu_polygons_tile_the_cell(tmp_path):
@@ -435,11 +460,14 @@ def test_vtu_square_lattice_polygons_are_unit_squares(tmp_path):
 
 def test_vtu_without_polygons_and_wrong_fields(tmp_path):
     a = square_lattice(3, 3)
-    assert write_assembly(a, tmp_path / "a.vtu", polygons=False) == [str(tmp_path / "a.vtu")]
+    assert write_assembly(a, tmp_path / "a.vtu", polygons=False) == [
+        str(tmp_path / "a.vtu"),
+        str(tmp_path / "a_contacts.vtu"),
+    ]
     assert not (tmp_path / "a_polygons.vtu").exists()
     with pytest.raises(ValueError, match=r"'fields' must have shape \(18, 2\)"):
         write_assembly(a, tmp_path / "b.vtu", fields=np.zeros((17, 2)))
-    assert not (tmp_path / "b.vtu").exists()
+    assert not (tmp_path / "b.vtu").exists() and not (tmp_path / "b_contacts.vtu").exists()
 
 
 # -- the convert command -----------------------------------------------------------------------
@@ -462,11 +490,10 @@ def test_cli_convert_chain(tmp_path, capsys, monkeypatch):
     capsys.readouterr()
     assert main(["convert", "f.npz", "g.vtu", "--forces", "G_pure"]) == 0
     out = capsys.readouterr().out
-    assert "g.vtu, g_polygons.vtu" in out and "G_pure forces" in out
-    m = meshio.read("g.vtu")
-    block = [c.type for c in m.cells].index("line")
+    assert "g.vtu, g_contacts.vtu, g_polygons.vtu" in out and "G_pure forces" in out
+    m = meshio.read("g_contacts.vtu")
     expected = solve_fields(f, "G_pure").duals["exact"]
-    np.testing.assert_allclose(m.cell_data["force"][block][:, :2], expected, atol=1e-12)
+    np.testing.assert_allclose(m.cell_data["force"][0][:, :2], expected, atol=1e-12)
 
 
 def test_cli_convert_lammps_dump_with_contacts_option(tmp_path, capsys):
@@ -527,10 +554,9 @@ def test_cli_forces_of_square_lattice_with_detached_dimer(tmp_path, capsys):
     assert (
         main(["convert", str(tmp_path / "a.npz"), str(tmp_path / "a.vtu"), "--forces", "K"]) == 0
     )
-    m = meshio.read(tmp_path / "a.vtu")
-    block = [c.type for c in m.cells].index("line")
-    fn = m.cell_data["normal_force"][block]
-    ft = m.cell_data["tangential_force"][block]
+    m = meshio.read(tmp_path / "a_contacts.vtu")
+    fn = m.cell_data["normal_force"][0]
+    ft = m.cell_data["tangential_force"][0]
     np.testing.assert_allclose(fn[:-1], 2.0, rtol=1e-10)
     np.testing.assert_allclose(ft[:-1], 0.0, atol=1e-10)
     assert fn[-1] == 0.0 and ft[-1] == 0.0
@@ -648,7 +674,7 @@ def test_writes_leave_no_temporary_files(tmp_path):
     names = sorted(p.name for p in tmp_path.iterdir())
     assert names == sorted(
         ["a.npz", "a.data", "a.dump", "a_contacts.dump", "a.txt", "a_contacts.txt", "a.csv"]
-        + ["a_contacts.csv", "a.vtu", "a_polygons.vtu"]
+        + ["a_contacts.csv", "a.vtu", "a_contacts.vtu", "a_polygons.vtu"]
     )
 
 
@@ -711,8 +737,8 @@ def test_cli_vtu_of_non_planar_network_skips_polygons(tmp_path, capsys):
     assert main(["convert", str(tmp_path / "c.npz"), str(tmp_path / "c.vtu")]) == 0
     assert "no polygons file" in capsys.readouterr().out
     assert not (tmp_path / "c_polygons.vtu").exists()
-    m = meshio.read(tmp_path / "c.vtu")
-    assert [len(c.data) for c in m.cells] == [16, 34]
+    assert [len(c.data) for c in meshio.read(tmp_path / "c.vtu").cells] == [16]
+    assert [len(c.data) for c in meshio.read(tmp_path / "c_contacts.vtu").cells] == [34]
     with pytest.raises(TopologyError, match="cross"):
         write_assembly(crossing, tmp_path / "d.vtu", polygons=True)
     assert not (tmp_path / "d.vtu").exists()

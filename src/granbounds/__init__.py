@@ -31,6 +31,7 @@ from .triangulation import periodic_triangulation, random_network
 _LAZY = {
     "generate_packing": "packing",
     "read_assembly": "exchange",
+    "read_any": "exchange",
     "write_assembly": "exchange",
     "certified_bounds": "bounds",
     "analyze_rotating": "rotation",

@@ -392,6 +392,7 @@ class Assembly:
             An array has the wrong shape, dtype or value.
         """
         path = os.fspath(path)
+        _check_zip(path)
         try:
             data = np.load(path, allow_pickle=False)
             if not isinstance(data, np.lib.npyio.NpzFile):
@@ -407,7 +408,10 @@ class Assembly:
         except PermissionError:
             raise AssemblyFileError(f"{path}: permission denied") from None
         except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
-            raise AssemblyFileError(f"{path}: not a readable .npz file ({exc})") from None
+            why = str(exc)
+            if "pickle" in why:  # never suggest loading pickles: that runs code from the file
+                why = "not an archive of plain arrays"
+            raise AssemblyFileError(f"{path}: not a readable .npz file ({why})") from None
         missing = [k for k in REQUIRED_ARRAYS if k not in arrays]
         if missing:
             raise AssemblyFileError(f"{path}: missing array '{missing[0]}'")
@@ -424,6 +428,27 @@ class Assembly:
             return cls(**kwargs)
         except AssemblyError as exc:
             raise type(exc)(f"{path}: {exc}") from None
+
+
+def _check_zip(path):
+    """Refuse a file that is not a zip archive before NumPy guesses what else it may be.
+
+    (``numpy.load`` takes anything else for a pickle and says so, suggesting
+    ``allow_pickle``, which would run code from the file.)
+    """
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(4)
+    except OSError:
+        return  # reported by the load itself, with its reason
+    if head[:2] != b"PK":
+        ext = os.path.splitext(path)[1]
+        hint = (
+            "; other formats are read by extension (.data, .dump, .txt, .csv)"
+            if ext.lower() == ".npz"
+            else ""
+        )
+        raise AssemblyFileError(f"{path}: not a readable .npz file (not a zip archive){hint}")
 
 
 def _check_duplicates(contacts, shift):
@@ -449,25 +474,118 @@ def _check_duplicates(contacts, shift):
         )
 
 
-def atomic_write_bytes(path, data):
-    """Write ``data`` to ``path`` through a temporary file and an atomic rename."""
+def temporary_path(path, suffix=".part"):
+    """A new empty file beside ``path`` (same directory, so a rename is atomic).
+
+    Its mode is what a plain ``open()`` would give (``0666`` less the umask), not the
+    ``0600`` of :func:`tempfile.mkstemp`.
+    """
     path = os.fspath(path)
     directory = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(dir=directory, prefix=".tmp-", suffix=".part")
+    fd, tmp = tempfile.mkstemp(dir=directory, prefix=".tmp-", suffix=suffix)
+    os.close(fd)
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o666 & ~umask)
+    return tmp
+
+
+def _write_temporary(path, data):
+    tmp = temporary_path(path)
     try:
-        with os.fdopen(fd, "wb") as fh:
+        with open(tmp, "wb") as fh:
             fh.write(data)
             fh.flush()
             os.fsync(fh.fileno())
-        # mkstemp makes the file private (0600); give it the mode a plain open() would
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
+    except BaseException:
+        _unlink_quietly(tmp)
+        raise
+    return tmp
+
+
+def _unlink_quietly(path):
+    try:
+        os.unlink(path)
+    except OSError:
+        pass
+
+
+def atomic_write_bytes(path, data):
+    """Write ``data`` to ``path`` through a temporary file and an atomic rename."""
+    path = os.fspath(path)
+    tmp = _write_temporary(path, data)
+    try:
         os.replace(tmp, path)
     except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+        _unlink_quietly(tmp)
         raise
+
+
+def replace_together(moves):
+    """Rename the complete temporary files ``moves`` ([(tmp, final), ...]) onto their names.
+
+    The files of one output (a particles file and its contacts file, say) must change
+    together: the renames run in the order given, and when one fails the files already
+    renamed are put back (from hard-link backups of the old files, or removed when there
+    was none), so a failure leaves the old set, not a mix.  Only if that roll-back fails
+    too can a mix remain; the two-file formats write a pair id in every file of a set so
+    that their readers refuse it.
+
+    Raises
+    ------
+    OSError
+        The first failing rename, after the roll-back.
+    """
+    done, backups = [], []
+    try:
+        for k, (tmp, final) in enumerate(moves):
+            backup = None
+            if k < len(moves) - 1 and os.path.lexists(final):
+                backup = temporary_path(final, suffix=".old")
+                os.unlink(backup)
+                try:
+                    os.link(final, backup)
+                    backups.append(backup)
+                except OSError:
+                    backup = None  # no hard links here: the pair id still guards
+            os.replace(tmp, final)
+            done.append((final, backup))
+    except BaseException:
+        for final, backup in reversed(done):
+            try:
+                if backup is not None:
+                    os.replace(backup, final)
+                else:
+                    os.unlink(final)
+            except OSError:
+                pass
+        for tmp, _ in moves:
+            _unlink_quietly(tmp)
+        raise
+    finally:
+        for backup in backups:
+            if os.path.lexists(backup):
+                _unlink_quietly(backup)
+
+
+def atomic_write_files(items):
+    """Write several files so that they change together (see :func:`replace_together`).
+
+    Parameters
+    ----------
+    items : list of (path, bytes)
+        Written in this order; the last one is the file that names the set (the particles
+        file), renamed last.
+    """
+    moves = []
+    try:
+        for path, data in items:
+            moves.append((_write_temporary(path, data), os.fspath(path)))
+    except BaseException:
+        for tmp, _ in moves:
+            _unlink_quietly(tmp)
+        raise
+    replace_together(moves)
 
 
 def atomic_write_text(path, text):

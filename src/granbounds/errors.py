@@ -43,3 +43,11 @@ class SolverError(GranboundsError, RuntimeError):
 
 class BoundChainError(GranboundsError, RuntimeError):
     """The chain of bounds of DESIGN.md section 5 was violated (a bug, never bad input)."""
+
+
+class AssemblyWarning(UserWarning):
+    """Something in an input file was dropped or reinterpreted while reading it.
+
+    For example the z coordinates of a 3D file read as a 2D assembly, or a contacts file
+    without entries; the CLI prints each one as a ``warning:`` line.
+    """

@@ -5,10 +5,11 @@ from __future__ import annotations
 import json
 import sys
 
-from ..assembly import Assembly, atomic_write_text
+from ..assembly import atomic_write_text
 from ..moduli import ESTIMATES, analyze
 from ..solve import METHODS
 from . import CommandError
+from ._inputs import add_input_arguments, check_outputs, load_input, stiffness_sources
 
 DEFAULT_KN = 1.0
 #: --gap also reports the 2- and 3-ring neighbourhood bounds up to this many particles
@@ -21,9 +22,10 @@ def add_parser(sub):
         "analyze",
         help="exact moduli and the uniform and local-adjustment bounds of an assembly",
         description="Exact effective moduli K, G_pure, G_simple, G of a bonded assembly "
-        "(.npz) and the uniform-strain, uniform-stress and local-adjustment bounds.",
+        "(any format: .npz, LAMMPS, YADE, CSV) and the uniform-strain, uniform-stress and "
+        "local-adjustment bounds.",
     )
-    p.add_argument("file", help="assembly file (.npz, see README)")
+    add_input_arguments(p)
     p.add_argument("--kn", type=float, help="normal contact stiffness (default: file, else 1)")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--kt", type=float, help="tangential contact stiffness")
@@ -94,20 +96,22 @@ def resolve_stiffness(args, assembly, file_has_kn, file_has_kt):
     return kn, kt
 
 
-def _file_has(path, names):
-    import numpy as np
-
-    try:
-        with np.load(path, allow_pickle=False) as data:
-            return [n in data.files for n in names]
-    except Exception:  # noqa: BLE001 - Assembly.load has already reported unreadable files
-        return [False for _ in names]
+def input_report(loaded, sources):
+    """The ``diagnostics.input`` entry of the JSON: files read, stiffness origins, warnings."""
+    return {
+        "format": loaded.fmt,
+        "files": [str(f) for f in loaded.files],
+        "stiffness_from": sources,
+        "warnings": list(loaded.warnings),
+    }
 
 
 def run(args):
-    assembly = Assembly.load(args.file)
-    has_kn, has_kt = _file_has(args.file, ("kn", "kt"))
-    kn, kt = resolve_stiffness(args, assembly, has_kn, has_kt)
+    check_outputs(args, [args.json])
+    loaded = load_input(args)
+    assembly = loaded.assembly
+    kn, kt = resolve_stiffness(args, assembly, loaded.has_kn, loaded.has_kt)
+    sources = stiffness_sources(args, loaded)
     if args.k_omega is not None and not args.k_omega >= 0:
         raise CommandError(f"--k-omega must be >= 0 (or inf), got {args.k_omega}")
     if args.gap is not None and not 0 < args.gap < 1:
@@ -133,6 +137,7 @@ def run(args):
             certified = certified_bounds(assembly, gap=args.gap, kn=kn, kt=kt, rings=rings)
     doc = result.to_json()
     doc["file"] = str(args.file)
+    doc["diagnostics"] = {**doc["diagnostics"], "input": input_report(loaded, sources)}
     if args.k_omega is not None:
         doc["k_omega"] = args.k_omega
     if certified is not None:
@@ -147,7 +152,7 @@ def run(args):
         return 0
     if args.json:
         atomic_write_text(args.json, text + "\n")
-    print(format_table(result, args.file, certified=certified))
+    print(format_table(result, args.file, certified=certified, stiffness_from=sources))
     return 0
 
 
@@ -161,11 +166,12 @@ CERTIFIED_ROWS = (
 )
 
 
-def format_table(result, name="", certified=None):
+def format_table(result, name="", certified=None, stiffness_from=None):
     """A readable report of one :class:`~granbounds.moduli.Analysis`.
 
     With ``certified`` (a :class:`~granbounds.bounds.CertifiedBounds`) the neighbourhood and
-    certified bounds follow the paper's six estimates.
+    certified bounds follow the paper's six estimates; with ``stiffness_from`` (``{"kn":
+    where, "kt": where}``) a line says where the stiffnesses came from.
     """
     d = result.diagnostics
     kn = result.kn if isinstance(result.kn, float) else result.kn["mean"]
@@ -177,6 +183,8 @@ def format_table(result, name="", certified=None):
         f"{result.solid_fraction:.4f}",
         f"  kn {kn:g}   kt {kt:g}   lambda {kt / kn:g}",
     ]
+    if stiffness_from:
+        lines.append(f"  kn from {stiffness_from['kn']}; kt from {stiffness_from['kt']}")
     rem = result.removed
     if rem.n_removed:
         lines.append(

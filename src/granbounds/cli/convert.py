@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import os
-
 import numpy as np
 
 from ..errors import AssemblyError
-from ..exchange import EXTENSIONS, companion_path, format_of, read_assembly, write_assembly
+from ..exchange import EXTENSIONS, format_of, output_files, write_assembly
 from ..moduli import LOADINGS, solve_fields
 from . import CommandError
+from ._inputs import add_input_arguments, check_outputs, load_input, stiffness_sources
 
 
 def add_parser(sub):
@@ -20,25 +19,11 @@ def add_parser(sub):
         "(LAMMPS data, Bonds section), .dump (LAMMPS dump, contacts in a local dump or pair "
         "list), .txt (YADE yade.export.text spheres + interaction list), .csv (particles, "
         "contacts in <stem>_contacts.csv), .vtu (ParaView, write only; also "
-        "<stem>_polygons.vtu). Contact image shifts missing from a file are the minimum "
-        "image.",
+        "<stem>_contacts.vtu and <stem>_polygons.vtu). Contact image shifts missing from a "
+        "file are the minimum image. No output may be one of the inputs.",
     )
-    p.add_argument("input", metavar="IN", help="assembly file to read")
+    add_input_arguments(p, name="input", metavar="IN")
     p.add_argument("output", metavar="OUT", help="file to write")
-    p.add_argument(
-        "--box",
-        nargs=2,
-        type=float,
-        metavar=("LX", "LY"),
-        help="periodic cell side lengths (YADE/CSV files without a '# box:' line; "
-        "overrides the cell of LAMMPS files)",
-    )
-    p.add_argument(
-        "--contacts",
-        metavar="FILE",
-        help="contacts file of IN (default <stem>_contacts.<ext>; a pair list or local "
-        "dump for LAMMPS files)",
-    )
     p.add_argument(
         "--forces",
         choices=tuple(LOADINGS),
@@ -48,9 +33,6 @@ def add_parser(sub):
     p.add_argument("--kn", type=float, help="normal contact stiffness (default: file, else 1)")
     p.add_argument(
         "--kt", type=float, help="tangential contact stiffness (default: file, else 0.5)"
-    )
-    p.add_argument(
-        "--atom-style", help="LAMMPS atom style when the data file's Atoms line does not say"
     )
     p.add_argument(
         "--no-polygons", action="store_true", help=".vtu output: do not write <stem>_polygons.vtu"
@@ -70,7 +52,7 @@ def _check_stiffness(args):
 
 
 def full_forces(assembly, loading):
-    """Exact contact forces of ``loading`` on every contact of ``assembly`` (M, 2).
+    """Exact contact forces of ``loading`` on every contact of ``assembly`` (M, d).
 
     Contacts outside the load-bearing network (detached clusters) carry no force.
     """
@@ -78,32 +60,21 @@ def full_forces(assembly, loading):
     _, removal = assembly.without_rattlers()
     keep = np.ones(assembly.n_contacts, bool)
     keep[removal.cluster_contacts] = False
-    forces = np.zeros((assembly.n_contacts, 2))
+    forces = np.zeros((assembly.n_contacts, len(assembly.box)))
     forces[keep] = fields.duals["exact"]
     return forces
 
 
 def run(args):
     _check_stiffness(args)
-    if args.box is not None:
-        box = np.asarray(args.box, float)
-        if not np.isfinite(box).all() or (box <= 0).any():
-            raise CommandError(f"--box needs two lengths > 0, got {args.box[0]} {args.box[1]}")
-    fmt_in = format_of(args.input)
     fmt_out = format_of(args.output, writing=True)
-    if fmt_in == "npz" and (args.box is not None or args.contacts is not None):
-        raise CommandError("--box and --contacts do not apply to a .npz input")
+    format_of(args.input)
     if args.forces and fmt_out not in ("vtk", "csv"):
         ext = ", ".join(e for e, f in EXTENSIONS.items() if f in ("vtk", "csv"))
         raise CommandError(f"--forces needs an output that holds forces ({ext})")
-    if os.path.abspath(args.input) == os.path.abspath(args.output):
-        raise CommandError("IN and OUT are the same file")
-    companion = companion_path(args.output)
-    if companion and os.path.abspath(companion) == os.path.abspath(args.input):
-        raise CommandError(f"writing {args.output} would overwrite IN ({companion})")
-    assembly = read_assembly(
-        args.input, contacts=args.contacts, box=args.box, atom_style=args.atom_style
-    )
+    check_outputs(args, output_files(args.output), name="input")
+    loaded = load_input(args, name="input")
+    assembly = loaded.assembly
     if args.kn is not None or args.kt is not None:
         kn = args.kn if args.kn is not None else assembly.kn
         kt = args.kt if args.kt is not None else assembly.kt
@@ -116,12 +87,18 @@ def run(args):
         assembly, args.output, fields=forces, polygons=not args.no_polygons and "auto"
     )
     note = ""
-    if fmt_out == "vtk" and not args.no_polygons and len(written) == 1:
+    if (
+        fmt_out == "vtk"
+        and not args.no_polygons
+        and not any(w.endswith("_polygons.vtu") for w in written)
+    ):
         note = "; no polygons file: the network is not planar or does not span the cell"
+    sources = stiffness_sources(args, loaded) if loaded.fmt != "npz" else None
+    stiffness = f"; kn from {sources['kn']}, kt from {sources['kt']}" if sources else ""
     print(
         f"wrote {', '.join(written)} ({assembly.n_particles} particles, "
         f"{assembly.n_contacts} contacts"
         + (f", {args.forces} forces" if args.forces else "")
-        + f"){note}"
+        + f"){note}{stiffness}"
     )
     return 0

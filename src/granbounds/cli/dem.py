@@ -6,11 +6,12 @@ import json
 import math
 import sys
 
-from ..assembly import Assembly, atomic_write_text
+from ..assembly import atomic_write_text
 from ..dem import dem_moduli
 from ..rotation import exact_moduli
 from . import CommandError
-from .analyze import _file_has, resolve_stiffness
+from ._inputs import add_input_arguments, check_outputs, load_input, stiffness_sources
+from .analyze import resolve_stiffness
 
 
 def add_parser(sub):
@@ -21,7 +22,7 @@ def add_parser(sub):
         "assembly to its quasi-static state (FIRE), and report K and G = (G_pure + "
         "G_simple)/2 from sigma = (1/A) sum f l^T next to the exact solve.",
     )
-    p.add_argument("file", help="assembly file (.npz)")
+    add_input_arguments(p)
     p.add_argument(
         "--k-omega",
         dest="k_omega",
@@ -53,9 +54,10 @@ def run(args):
         raise CommandError(f"--tol must be > 0, got {args.tol}")
     if args.max_steps < 1:
         raise CommandError(f"--max-steps must be >= 1, got {args.max_steps}")
-    assembly = Assembly.load(args.file)
-    has_kn, has_kt = _file_has(args.file, ("kn", "kt"))
-    kn, kt = resolve_stiffness(args, assembly, has_kn, has_kt)
+    check_outputs(args, [args.json])
+    loaded = load_input(args)
+    assembly = loaded.assembly
+    kn, kt = resolve_stiffness(args, assembly, loaded.has_kn, loaded.has_kt)
     assembly = assembly.with_stiffness(kn=kn, kt=kt)
     dem = dem_moduli(
         assembly, args.k_omega, args.tol, args.max_steps, progress=not args.no_progress
@@ -79,6 +81,8 @@ def run(args):
         "seconds": dem["seconds"],
         "exact_seconds": exact["seconds"],
         "tol": args.tol,
+        "stiffness_from": stiffness_sources(args, loaded),
+        "input_warnings": list(loaded.warnings),
         "runs": {k: r.to_dict() for k, r in dem["runs"].items()},
     }
     text = json.dumps(doc, indent=2)

@@ -10,11 +10,12 @@ import os
 
 import numpy as np
 
-from ..assembly import Assembly, atomic_write_bytes, atomic_write_text
+from ..assembly import atomic_write_bytes, atomic_write_text
 from ..rotation import couple_stiffness_scale, sweep_k_omega
 from ..solve import METHODS
 from . import CommandError
-from .analyze import _file_has, resolve_stiffness
+from ._inputs import add_input_arguments, check_outputs, load_input, stiffness_sources
+from .analyze import resolve_stiffness
 
 ESTIMATES = ("exact_strain", "local_upper", "uniform_strain")
 MODULI = ("K", "G_pure", "G_simple", "G")
@@ -28,7 +29,7 @@ def add_parser(sub):
         "the exact moduli and the upper bounds of rotating particles (rotation.csv, "
         "rotation.json, rotation.png), with the k_omega = 0 and non-rotating limits.",
     )
-    p.add_argument("file", help="assembly file (.npz)")
+    add_input_arguments(p)
     p.add_argument("--out", default=".", help="output directory (default: .)")
     p.add_argument("--points", type=int, default=17, help="number of k_omega values (17)")
     p.add_argument(
@@ -61,12 +62,15 @@ def run(args):
         raise CommandError(f"--points must be >= 2, got {args.points}")
     if not (args.kmin > 0 and args.kmax > args.kmin and math.isfinite(args.kmax)):
         raise CommandError(f"need 0 < --min < --max, got {args.kmin} and {args.kmax}")
-    assembly = Assembly.load(args.file)
-    has_kn, has_kt = _file_has(args.file, ("kn", "kt"))
-    kn, kt = resolve_stiffness(args, assembly, has_kn, has_kt)
-    assembly = assembly.with_stiffness(kn=kn, kt=kt)
     if os.path.exists(args.out) and not os.path.isdir(args.out):
         raise CommandError(f"--out {args.out}: exists and is not a directory")
+    check_outputs(
+        args, [os.path.join(args.out, f"rotation.{ext}") for ext in ("json", "csv", "png")]
+    )
+    loaded = load_input(args)
+    assembly = loaded.assembly
+    kn, kt = resolve_stiffness(args, assembly, loaded.has_kn, loaded.has_kt)
+    assembly = assembly.with_stiffness(kn=kn, kt=kt)
     os.makedirs(args.out, exist_ok=True)
     unit = couple_stiffness_scale(assembly)
     scaled = np.logspace(math.log10(args.kmin), math.log10(args.kmax), args.points)
@@ -87,6 +91,8 @@ def run(args):
         "k_omega_unit_is": "kn * R_avg^2 (mean kn, mean radius)",
         "kn": zero.kn,
         "kt": zero.kt,
+        "stiffness_from": stiffness_sources(args, loaded),
+        "input_warnings": list(loaded.warnings),
         "n_particles": zero.n_particles,
         "n_contacts": zero.n_contacts,
         "table": table,

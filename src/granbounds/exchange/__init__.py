@@ -15,11 +15,25 @@ extension  ``fmt``        what                                            read  
 =========  =============  ==============================================  =====  =====
 
 Formats with their contacts in a second file use the companion ``<stem>_contacts.<ext>``
-next to the particles file unless ``contacts`` names another.  Only the CSV format stores
-the periodic image shift of each contact; for the others it is recovered on reading as the
-image of ``q`` nearest to ``p`` (minimum image), and a contact whose nearest image is
-ambiguous (branch vector not shorter than half the cell) or longer than 3 (r_p + r_q) is
-refused with a message naming the file and line.  Positions outside the cell are wrapped.
+next to the particles file unless ``contacts`` names another; the two files of an output
+are replaced together (a failed write leaves the old pair), and the CSV and YADE files carry
+a pair id that their readers check.  Only the CSV format stores the periodic image shift of
+each contact; for the others it is recovered on reading as the image of ``q`` nearest to
+``p`` (minimum image), and a contact whose nearest image is ambiguous (branch vector not
+shorter than half the cell) or longer than 3 (r_p + r_q) is refused with a message naming
+the file and line.  Positions outside the cell are wrapped.
+
+Dimension.  Files with a z coordinate (LAMMPS, YADE, CSV with a ``z`` column) give a 3D
+assembly (``box`` of 3 lengths) when ``dim=3`` or a ``box`` of three lengths is given, or
+when the particles clearly fill a 3D region (z spreads over more than two of the largest
+diameters) and the file gives the cell's z length; otherwise a 2D one, and a z that varies
+is reported with an :class:`~granbounds.errors.AssemblyWarning` (the 2D analysis uses the
+x-y projection of the centres).
+
+Stiffness.  Per-contact stiffnesses stored by the client program are kept: CSV ``kn, kt``
+columns or ``# kn:`` lines, YADE interaction-list columns ``kn ks``, LAMMPS ``Bond Coeffs``
+(see :mod:`.lammps` for the styles read).  :func:`read_any` says where each came from.
+
 The details of each format are in its module: :mod:`.lammps`, :mod:`.yade`,
 :mod:`.csvfmt`, :mod:`.vtk`.
 """
@@ -27,9 +41,12 @@ The details of each format are in its module: :mod:`.lammps`, :mod:`.yade`,
 from __future__ import annotations
 
 import os
+import warnings
+import zipfile
+from dataclasses import dataclass, field
 
 from ..assembly import Assembly
-from ..errors import AssemblyFileError
+from ..errors import AssemblyFileError, AssemblyWarning
 from . import csvfmt, lammps, vtk, yade
 
 #: extension -> format name
@@ -75,7 +92,9 @@ def companion_path(path, fmt=None):
     return stem + "_contacts" + COMPANION_EXT[fmt]
 
 
-def read_assembly(path, fmt=None, contacts=None, box=None, atom_style=None):
+def read_assembly(
+    path, fmt=None, contacts=None, box=None, atom_style=None, dim=None, sources=None
+):
     """Read an assembly from any supported file.
 
     Parameters
@@ -87,10 +106,15 @@ def read_assembly(path, fmt=None, contacts=None, box=None, atom_style=None):
     contacts : str, optional
         Contacts file; default the companion ``<stem>_contacts.<ext>`` for CSV, dump and
         YADE files (LAMMPS data files use their ``Bonds`` section, and add these).
-    box : (2,) array, optional
-        Periodic cell ``(LX, LY)``; overrides the cell the file gives.
+    box : array of 2 or 3 lengths, optional
+        Periodic cell ``(LX, LY)`` or ``(LX, LY, LZ)`` (3D); overrides the cell the file
+        gives.
     atom_style : str, optional
         LAMMPS atom style when the data file does not name it.
+    dim : {None, 2, 3}, optional
+        Dimension of the assembly for files with z (default: see "Dimension" above).
+    sources : dict, optional
+        Filled with ``{"kn": where, "kt": where}`` for the stiffnesses the file gives.
 
     Returns
     -------
@@ -101,15 +125,31 @@ def read_assembly(path, fmt=None, contacts=None, box=None, atom_style=None):
     AssemblyFileError
         The file is missing, unreadable, or inconsistent; the message names the file and
         the line.
+
+    Warns
+    -----
+    AssemblyWarning
+        Something was dropped or is suspicious (z of a 2D read, no contacts, ...).
     """
     path = os.fspath(path)
+    if os.path.isdir(path):
+        raise AssemblyFileError(f"{path}: is a directory, not an assembly file")
     fmt = format_of(path, fmt)
     if fmt == "npz":
-        if contacts is not None or box is not None:
+        if contacts is not None or box is not None or atom_style is not None:
             raise AssemblyFileError(f"{path}: a .npz file holds its own contacts and cell")
-        return Assembly.load(path)
+        a = Assembly.load(path)
+        if dim is not None and len(a.box) != dim:
+            raise AssemblyFileError(f"{path}: a {len(a.box)}D assembly, not {dim}D (--dim)")
+        if sources is not None:
+            sources.update(_npz_sources(path))
+        return a
+    if atom_style is not None and fmt != "lammps":
+        raise AssemblyFileError(f"{path}: an atom style applies to LAMMPS data files only")
     if fmt == "lammps":
-        return lammps.read_data(path, contacts=contacts, box=box, atom_style=atom_style)
+        return lammps.read_data(
+            path, contacts=contacts, box=box, atom_style=atom_style, dim=dim, sources=sources
+        )
     if contacts is None:
         contacts = companion_path(path, fmt)
         if not os.path.exists(path):
@@ -118,11 +158,146 @@ def read_assembly(path, fmt=None, contacts=None, box=None, atom_style=None):
             raise AssemblyFileError(
                 f"{path}: no contacts file given and {contacts} does not exist"
             )
+    kwargs = {"contacts": contacts, "box": box, "dim": dim, "sources": sources}
     if fmt == "dump":
-        return lammps.read_dump(path, contacts=contacts, box=box)
+        return lammps.read_dump(path, **kwargs)
     if fmt == "yade":
-        return yade.read_yade(path, contacts=contacts, box=box)
-    return csvfmt.read_csv(path, contacts=contacts, box=box)
+        return yade.read_yade(path, **kwargs)
+    return csvfmt.read_csv(path, **kwargs)
+
+
+def _npz_sources(path):
+    try:
+        with zipfile.ZipFile(path) as zf:
+            names = set(zf.namelist())
+    except (OSError, zipfile.BadZipFile):
+        return {}
+    return {k: f"file (array '{k}')" for k in ("kn", "kt") if f"{k}.npy" in names}
+
+
+@dataclass
+class Loaded:
+    """An assembly read by :func:`read_any`, with what the reading found out.
+
+    Attributes
+    ----------
+    assembly : Assembly
+    path : str
+    fmt : str
+        Format name.
+    files : list of str
+        The files read (the particles file first).
+    stiffness_from : dict
+        ``{"kn": where, "kt": where}`` for the stiffnesses the file gives (absent key: the
+        file gives none, the caller's default applies).
+    warnings : list of str
+        Messages of the :class:`~granbounds.errors.AssemblyWarning` raised while reading.
+    """
+
+    assembly: Assembly
+    path: str
+    fmt: str
+    files: list = field(default_factory=list)
+    stiffness_from: dict = field(default_factory=dict)
+    warnings: list = field(default_factory=list)
+
+    @property
+    def has_kn(self):
+        return "kn" in self.stiffness_from
+
+    @property
+    def has_kt(self):
+        """The file gives kt itself (not the reader's default 0.5 kn of a file's kn)."""
+        return not self.stiffness_from.get("kt", "default").startswith("default")
+
+
+def input_files(path, fmt=None, contacts=None):
+    """The files that reading ``path`` (with ``contacts``) may open, before opening any."""
+    path = os.fspath(path)
+    if os.path.isdir(path):
+        raise AssemblyFileError(f"{path}: is a directory, not an assembly file")
+    fmt = format_of(path, fmt)
+    files = [path]
+    if contacts is not None:
+        files.append(os.fspath(contacts))
+    elif fmt in COMPANION_EXT:
+        files.append(companion_path(path, fmt))
+    return files
+
+
+def output_files(path, fmt=None, contacts=None):
+    """Every file that writing ``path`` may create or replace (companions included)."""
+    path = os.fspath(path)
+    fmt = format_of(path, fmt, writing=True)
+    if fmt == "vtk":
+        return [path, vtk.contacts_path(path), vtk.polygon_path(path)]
+    files = [path]
+    if fmt in COMPANION_EXT:
+        files.append(os.fspath(contacts) if contacts is not None else companion_path(path, fmt))
+    return files
+
+
+def _same_file(a, b):
+    try:
+        return os.path.samefile(a, b)
+    except OSError:
+        return os.path.realpath(a) == os.path.realpath(b)
+
+
+def refuse_overwrite(inputs, outputs):
+    """Raise if an output path is one of the inputs (same file, also through a link).
+
+    Parameters
+    ----------
+    inputs, outputs : list of str
+
+    Raises
+    ------
+    AssemblyFileError
+        Naming the output and the input it would overwrite.
+    """
+    for out in outputs:
+        for inp in inputs:
+            if _same_file(out, inp):
+                raise AssemblyFileError(
+                    f"{out}: is the same file as the input {inp}; writing it would destroy "
+                    "the input: choose another output name"
+                )
+
+
+def read_any(path, fmt=None, contacts=None, box=None, atom_style=None, dim=None):
+    """Read an assembly from any supported file and report what the reading found.
+
+    The one reader of every command that takes an assembly; the arguments are those of
+    :func:`read_assembly`.
+
+    Returns
+    -------
+    Loaded
+        The assembly, the files read, where its stiffnesses came from and the warnings
+        (:class:`~granbounds.errors.AssemblyWarning`, collected, not re-emitted).
+    """
+    path = os.fspath(path)
+    if os.path.isdir(path):
+        raise AssemblyFileError(f"{path}: is a directory, not an assembly file")
+    fmt = format_of(path, fmt)
+    sources = {}
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", AssemblyWarning)
+        a = read_assembly(
+            path,
+            fmt=fmt,
+            contacts=contacts,
+            box=box,
+            atom_style=atom_style,
+            dim=dim,
+            sources=sources,
+        )
+    found = [str(w.message) for w in caught if issubclass(w.category, AssemblyWarning)]
+    for w in caught:  # anything else goes on as it came
+        if not issubclass(w.category, AssemblyWarning):
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+    return Loaded(a, path, fmt, input_files(path, fmt, contacts), sources, found)
 
 
 def write_assembly(assembly, path, fmt=None, fields=None, contacts=None, polygons="auto"):
@@ -169,4 +344,15 @@ def write_assembly(assembly, path, fmt=None, fields=None, contacts=None, polygon
     return csvfmt.write_csv(assembly, path, contacts, fields=fields)
 
 
-__all__ = ["EXTENSIONS", "companion_path", "format_of", "read_assembly", "write_assembly"]
+__all__ = [
+    "EXTENSIONS",
+    "Loaded",
+    "companion_path",
+    "format_of",
+    "input_files",
+    "output_files",
+    "read_any",
+    "read_assembly",
+    "refuse_overwrite",
+    "write_assembly",
+]

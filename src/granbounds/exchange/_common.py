@@ -15,9 +15,10 @@ import warnings
 
 import numpy as np
 
+from .. import assembly as _assembly
 from ..assembly import Assembly
 from ..cell import wrap
-from ..errors import AssemblyError, AssemblyFileError
+from ..errors import AssemblyError, AssemblyFileError, AssemblyWarning
 
 #: a contact whose minimum-image branch vector is longer than this times r_p + r_q is rejected
 MAX_LENGTH_RATIO = 3.0
@@ -196,13 +197,110 @@ def check_radii(r, table, name="radius"):
         raise table.error(k, f"{name} must be > 0, got {r[k]}")
 
 
-def check_box(box, path, source):
+def check_box(box, path, source, lengths=(2, 3)):
+    """``box`` as a float array of 2 (2D) or 3 (3D) lengths > 0 (``lengths``: allowed sizes)."""
     box = np.asarray(box, float)
-    if box.shape != (2,) or not np.isfinite(box).all() or (box <= 0).any():
+    if box.ndim != 1 or len(box) not in lengths or not np.isfinite(box).all() or (box <= 0).any():
+        want = " or ".join({2: "two", 3: "three"}[k] for k in lengths)
         raise AssemblyFileError(
-            f"{path}: the cell {source} must be two lengths > 0, got {np.asarray(box).tolist()}"
+            f"{path}: the cell {source} must be {want} lengths > 0, got {np.asarray(box).tolist()}"
         )
     return box
+
+
+def supports_3d():
+    """Whether this granbounds builds 3D assemblies (``box`` of 3 lengths)."""
+    return 3 in getattr(_assembly, "DIMENSIONS", (2,))
+
+
+def warn(message):
+    """Report something kept or dropped while reading (:class:`AssemblyWarning`)."""
+    warnings.warn(message, AssemblyWarning, stacklevel=3)
+
+
+def choose_dimension(path, xy, z, r, cell, z_cell, box=None, dim=None):
+    """2D or 3D, the cell and the positions of an assembly read from a file with z.
+
+    The rule (documented in :mod:`granbounds.exchange`): 3D when ``dim == 3`` or ``box``
+    has three lengths; else 2D when ``dim == 2``; else (``dim`` None) 3D when the file is
+    clearly 3D, its z coordinates spreading over more than two of the largest diameters
+    (more than one layer of spheres), and 2D otherwise.  A 2D assembly drops z (the
+    centres projected on the x-y plane), with an :class:`AssemblyWarning` when z varies.
+
+    Parameters
+    ----------
+    path : str
+        The file, for messages.
+    xy : (N, 2) array
+        x and y relative to the cell origin.
+    z : (N,) array or None
+        z relative to the cell origin (None: the file has no z).
+    r : (N,) array
+    cell : (2,) or (3,) array or None
+        The cell the file gives (None: it gives none).
+    z_cell : float or None
+        The cell's z length when the file gives one (also when ``cell`` is 2D).
+    box : array of 2 or 3 lengths, optional
+        The cell given by the caller (``--box``), overriding the file's.
+    dim : {None, 2, 3}
+
+    Returns
+    -------
+    box : (d,) array
+    x : (N, d) array
+    """
+    if box is not None:
+        box = check_box(box, path, "given with --box")
+        if len(box) == 3 and dim == 2:
+            raise AssemblyFileError(
+                f"{path}: --box gives three lengths (a 3D cell) but the analysis is 2D "
+                "(--dim 2): give --box LX LY"
+            )
+        if len(box) == 2 and dim == 3:
+            raise AssemblyFileError(
+                f"{path}: --dim 3 needs three cell lengths: give --box LX LY LZ"
+            )
+    spread = float(np.ptp(z)) if z is not None and len(z) else 0.0
+    if dim is None:
+        if box is not None and len(box) == 3:
+            dim = 3
+        elif box is not None:
+            dim = 2
+        else:
+            dim = 3 if z is not None and spread > 4.0 * float(r.max(initial=0.0)) else 2
+            if dim == 3 and z_cell is None and (cell is None or len(cell) < 3):
+                raise AssemblyFileError(
+                    f"{path}: the spheres fill a 3D region (z spreads over {spread:.6g}) but "
+                    "the cell's z length is unknown: give --box LX LY LZ, or --dim 2 for a "
+                    "2D analysis of the x-y projection"
+                )
+    if dim == 3:
+        if z is None:
+            raise AssemblyFileError(f"{path}: a 3D assembly needs a z coordinate per particle")
+        if not supports_3d():
+            raise AssemblyFileError(f"{path}: this granbounds reads 2D assemblies only")
+        if box is None:
+            if cell is not None and len(cell) == 3:
+                box = cell
+            elif cell is not None and z_cell is not None:
+                box = np.array([cell[0], cell[1], z_cell])
+            else:
+                raise AssemblyFileError(
+                    f"{path}: the cell's z length is unknown: give --box LX LY LZ"
+                )
+            box = check_box(box, path, "of the file")
+        return box, np.column_stack([xy, z])
+    if box is None:
+        if cell is None:
+            raise AssemblyFileError(f"{path}: the periodic cell is unknown: give --box LX LY")
+        box = check_box(np.asarray(cell)[:2], path, "of the file")
+    if spread > 0.0:
+        warn(
+            f"{path}: z varies over {spread:.6g} (from {float(z.min()):.6g} to "
+            f"{float(z.max()):.6g}); the 2D analysis uses the x-y projection of the centres "
+            "(give --dim 3 for a 3D assembly)"
+        )
+    return box, np.asarray(xy, float)
 
 
 def minimum_image_shifts(x, box, r, contacts, table):
@@ -210,9 +308,9 @@ def minimum_image_shifts(x, box, r, contacts, table):
 
     Parameters
     ----------
-    x : (N, 2) array
+    x : (N, d) array
         Positions in the cell.
-    box : (2,) array
+    box : (d,) array
     r : (N,) array
     contacts : (M, 2) int array
     table : Table
@@ -220,7 +318,7 @@ def minimum_image_shifts(x, box, r, contacts, table):
 
     Returns
     -------
-    (M, 2) int array
+    (M, d) int array
         ``s`` with ``l = x[q] + s * box - x[p]`` the shortest branch vector.
 
     Raises
@@ -234,7 +332,7 @@ def minimum_image_shifts(x, box, r, contacts, table):
     d = x[q] - x[p]
     shift = -np.round(d / box).astype(np.int64)
     l = d + shift * box
-    length = np.hypot(l[:, 0], l[:, 1])
+    length = np.sqrt(np.einsum("ij,ij->i", l, l))
     half = 0.5 * float(box.min())
     self_bond = p == q
     if self_bond.any():
@@ -266,7 +364,10 @@ def _check_repeated(contacts, shift, table):
     if len(contacts) < 2:
         return
     p, q, s = contacts[:, 0], contacts[:, 1], shift
-    flip = (p > q) | ((p == q) & ((s[:, 0] < 0) | ((s[:, 0] == 0) & (s[:, 1] < 0))))
+    # canonical orientation: p < q, or p == q with the first non-zero shift component > 0
+    nonzero = s != 0
+    lead = np.where(nonzero.any(axis=1), s[np.arange(len(s)), np.argmax(nonzero, axis=1)], 0)
+    flip = (p > q) | ((p == q) & (lead < 0))
     keys = np.column_stack(
         [np.where(flip, q, p), np.where(flip, p, q), np.where(flip[:, None], -s, s)]
     )
@@ -294,7 +395,7 @@ def build_assembly(
 ):
     """An :class:`Assembly` from positions and contacts read from a file.
 
-    Positions (already relative to the cell origin) are wrapped into ``[0, Lx) x [0, Ly)``;
+    Positions (already relative to the cell origin) are wrapped into the cell;
     given shifts are corrected for the wrapping, missing ones are the minimum image
     (:func:`minimum_image_shifts`).  Any remaining inconsistency is reported as an
     :class:`AssemblyFileError` naming ``path``.
@@ -328,11 +429,12 @@ def build_assembly(
 
 
 def contact_forces(assembly, fields):
-    """``fields`` checked as finite (M, 2) contact forces of ``assembly`` (cell axes)."""
+    """``fields`` checked as finite (M, d) contact forces of ``assembly`` (cell axes)."""
     f = np.asarray(fields, dtype=float)
-    if f.shape != (assembly.n_contacts, 2):
+    d = len(assembly.box)
+    if f.shape != (assembly.n_contacts, d):
         raise AssemblyError(
-            f"array 'fields' must have shape ({assembly.n_contacts}, 2), one force per "
+            f"array 'fields' must have shape ({assembly.n_contacts}, {d}), one force per "
             f"contact, got shape {f.shape}"
         )
     bad = ~np.isfinite(f)
@@ -355,3 +457,56 @@ def rows_text(columns):
     for c in columns[1:]:
         out = out + " " + c.astype(object)
     return "\n".join(out.tolist()) + "\n"
+
+
+def collapse(values):
+    """A per-contact stiffness (M,) as one float when every contact has the same value."""
+    v = np.asarray(values, float)
+    if v.ndim == 1 and len(v) and (v == v[0]).all():
+        return float(v[0])
+    return v
+
+
+# -- files written as a pair ---------------------------------------------------------------------
+
+
+def pair_id(*texts):
+    """The id that ties the files of one output together: a hash of their contents.
+
+    The same assembly gives the same id (files stay reproducible); two outputs of different
+    assemblies almost surely differ.
+    """
+    import hashlib
+
+    h = hashlib.sha256()
+    for t in texts:
+        h.update(t.encode("utf-8"))
+        h.update(b"\0")
+    return h.hexdigest()[:16]
+
+
+def check_pair(path, pid, companion, companion_pid):
+    """Refuse a particles file and a contacts file written as parts of different outputs."""
+    if pid is not None and companion_pid is not None and pid != companion_pid:
+        raise AssemblyFileError(
+            f"{path}: its contacts file {companion} belongs to another output (pair id "
+            f"{companion_pid}, this file {pid}): one of the two was replaced without the "
+            "other, e.g. by a write that failed half-way; write both again"
+        )
+
+
+def write_pair(path, text, companion, companion_text):
+    """Write a particles file and its contacts file so that they change together.
+
+    The contacts file is renamed first, the particles file last; a failure in between puts
+    the old contacts file back (:func:`granbounds.assembly.replace_together`).
+
+    Returns
+    -------
+    list of str
+        ``[path, companion]``.
+    """
+    _assembly.atomic_write_files(
+        [(companion, companion_text.encode("utf-8")), (path, text.encode("utf-8"))]
+    )
+    return [os.fspath(path), os.fspath(companion)]

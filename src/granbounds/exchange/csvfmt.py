@@ -2,17 +2,25 @@
 
 Particles file
     Optional leading comment lines, among them ``# box: LX LY`` (the periodic cell
-    ``[0, LX) x [0, LY)``; or give the box to the reader) and ``# meta: {json}``; then a
-    header line naming the columns, ``x,y,r`` or ``id,x,y,r`` (any order, other columns
-    ignored), then one particle per line.
+    ``[0, LX) x [0, LY)``; ``# box: LX LY LZ`` in 3D; or give the box to the reader) and
+    ``# meta: {json}``; then a header line naming the columns, ``x,y,r`` or ``id,x,y,r``
+    (any order, other columns ignored; ``z`` too in 3D), then one particle per line.  A
+    ``z`` column makes a 3D assembly under the rule of
+    :func:`granbounds.exchange._common.choose_dimension` (three box lengths, ``dim=3`` or
+    clearly 3D positions).
 Contacts file
     Optional comment lines (``# kn: VALUE`` and ``# kt: VALUE`` give scalar stiffnesses), a
-    header with ``p,q`` and optionally ``sx,sy`` (integer image shift of q seen from p),
-    ``nx,ny`` (unit normal), ``kn``, ``kt`` (per-contact stiffness); other columns (such as
-    the forces ``fx,fy,fn,ft`` that :func:`write_csv` adds) are ignored.  ``p`` and ``q``
-    are particle ids when the particles file has an ``id`` column, else 0-based row
-    numbers; particles keep the order of their rows.  Without ``sx,sy`` the shift is the
-    minimum image.
+    header with ``p,q`` and optionally ``sx,sy`` (integer image shift of q seen from p;
+    ``sx,sy,sz`` in 3D), ``nx,ny`` (unit normal; ``nx,ny,nz``), ``kn``, ``kt`` (per-contact
+    stiffness); other columns (such as the forces ``fx,fy,fn,ft`` that :func:`write_csv`
+    adds) are ignored.  ``p`` and ``q`` are particle ids when the particles file has an
+    ``id`` column, else 0-based row numbers; particles keep the order of their rows.
+    Without ``sx,sy`` the shift is the minimum image.
+The pair
+    :func:`write_csv` writes ``# pair: ID`` in both files and ``# particles: N`` in the
+    contacts file, and replaces the two files together (a failure leaves the old pair).
+    The reader refuses a particles file and a contacts file whose pair ids differ, or a
+    contacts file written for another number of particles.
 """
 
 from __future__ import annotations
@@ -23,21 +31,25 @@ import re
 
 import numpy as np
 
-from ..assembly import atomic_write_text
 from ..errors import AssemblyFileError
 from ._common import (
     Table,
     build_assembly,
     check_box,
+    check_pair,
     check_radii,
+    choose_dimension,
     contact_forces,
     float_text,
     index_of_ids,
+    pair_id,
     read_text,
+    warn,
+    write_pair,
 )
 
 _BOX = re.compile(r"^#\s*(?:box|cell)\s*[:=]?\s*(.*)$", re.I)
-_VALUE = re.compile(r"^#\s*(kn|kt|meta)\s*[:=]\s*(.*)$", re.I)
+_VALUE = re.compile(r"^#\s*(kn|kt|meta|pair|particles)\s*[:=]\s*(.*)$", re.I)
 
 
 def _split_header(path, text, required, what):
@@ -82,12 +94,13 @@ def _comment_values(comments, path):
         m = _BOX.match(c)
         if m and box is None:
             try:
-                box = [float(t) for t in m.group(1).replace(",", " ").split()[:2]]
+                box = [float(t) for t in m.group(1).replace(",", " ").split()]
             except ValueError:
                 box = []
-            if len(box) != 2:
+            if len(box) not in (2, 3):
                 raise AssemblyFileError(
-                    f"{path}: line {number}: '# box:' needs two lengths LX LY, got {m.group(1)!r}"
+                    f"{path}: line {number}: '# box:' needs two lengths LX LY (three in 3D), "
+                    f"got {m.group(1)!r}"
                 )
             continue
         m = _VALUE.match(c)
@@ -106,7 +119,7 @@ def _scalar(values, key, path):
         raise AssemblyFileError(f"{path}: line {number}: '# {key}:' needs a number") from None
 
 
-def read_csv(path, contacts=None, box=None):
+def read_csv(path, contacts=None, box=None, dim=None, sources=None):
     """Read an assembly from a CSV particles file and a CSV contacts file.
 
     Parameters
@@ -115,8 +128,12 @@ def read_csv(path, contacts=None, box=None):
         Particles file.
     contacts : str
         Contacts file (default ``<stem>_contacts.csv`` next to ``path``).
-    box : (2,) array, optional
+    box : array of 2 or 3 lengths, optional
         Cell side lengths, overriding a ``# box:`` comment.
+    dim : {None, 2, 3}, optional
+        Dimension (default: see the module docstring).
+    sources : dict, optional
+        Filled with ``{"kn": where, "kt": where}`` for the stiffnesses the file gives.
 
     Returns
     -------
@@ -128,18 +145,18 @@ def read_csv(path, contacts=None, box=None):
     contacts = os.fspath(contacts)
     comments, col, table = _split_header(path, read_text(path), ("x", "y", "r"), "particle")
     file_box, values = _comment_values(comments, path)
-    if box is not None:
-        box = check_box(box, path, "given with --box")
-    elif file_box is not None:
-        box = check_box(file_box, path, "of the '# box:' comment")
-    else:
+    if file_box is not None and box is None:
+        file_box = check_box(file_box, path, "of the '# box:' comment")
+    if box is None and file_box is None:
         raise AssemblyFileError(
             f"{path}: the periodic cell is unknown: add a '# box: LX LY' line or give --box"
         )
     d = table.data
-    x = d[:, [col["x"], col["y"]]]
     r = d[:, col["r"]].copy()
     check_radii(r, table, "r")
+    z = d[:, col["z"]].copy() if "z" in col else None
+    box, x = choose_dimension(path, d[:, [col["x"], col["y"]]], z, r, file_box, None, box, dim)
+    dim = len(box)
     ids = table.integers(col["id"], "id") if "id" in col else np.arange(len(d))
     lookup = index_of_ids(ids, table, "id")
     meta = {"source": os.path.basename(path), "format": "csv"}
@@ -153,22 +170,34 @@ def read_csv(path, contacts=None, box=None):
 
     ccomments, ccol, ctable = _split_header(contacts, read_text(contacts), ("p", "q"), "contact")
     _, cvalues = _comment_values(ccomments, contacts)
+    pid = values.get("pair", (None,))[0]
+    check_pair(path, pid, contacts, cvalues.get("pair", (None,))[0])
+    if "particles" in cvalues:
+        text, number = cvalues["particles"]
+        if text.strip() != str(len(d)):
+            raise AssemblyFileError(
+                f"{contacts}: line {number}: written for {text.strip()} particles, but "
+                f"{path} has {len(d)}: the two files do not belong together"
+            )
     c = ctable.data
+    if len(c) == 0:
+        warn(f"{contacts}: no contacts: the assembly has 0 contacts")
     pq = np.stack([ctable.integers(ccol["p"], "p"), ctable.integers(ccol["q"], "q")], axis=1)
     idx = lookup(pq, ctable, "particle id")
-    shift = _pair(ccol, ctable, "sx", "sy", contacts)
+    axes = "xyz"[:dim]
+    shift = _columns(ccol, ctable, ["s" + a for a in axes], contacts)
     if shift is not None:
-        shift = np.stack(
-            [ctable.integers(ccol["sx"], "sx"), ctable.integers(ccol["sy"], "sy")], axis=1
-        )
-    normal = _pair(ccol, ctable, "nx", "ny", contacts)
+        shift = np.stack([ctable.integers(ccol["s" + a], "s" + a) for a in axes], axis=1)
+    normal = _columns(ccol, ctable, ["n" + a for a in axes], contacts)
     if normal is not None:
-        length = np.hypot(normal[:, 0], normal[:, 1])
+        length = np.sqrt(np.einsum("ij,ij->i", normal, normal))
         bad = np.abs(length - 1.0) > 1e-6
         if bad.any():
             k = int(np.argmax(bad))
             raise ctable.error(
-                k, f"normal (nx, ny) must be a unit vector, got length {length[k]:.6g}"
+                k,
+                f"normal ({', '.join('n' + a for a in axes)}) must be a unit vector, got "
+                f"length {length[k]:.6g}",
             )
     stiffness = {}
     for key, allow_zero in (("kn", False), ("kt", True)):
@@ -181,22 +210,28 @@ def read_csv(path, contacts=None, box=None):
                     k, f"{key} must be {'>= 0' if allow_zero else '> 0'}, got {v[k]}"
                 )
             stiffness[key] = v
+            where = f"file ({os.path.basename(contacts)}, column '{key}')"
         else:
             stiffness[key] = _scalar(cvalues, key, contacts)
+            where = f"file ({os.path.basename(contacts)}, '# {key}:' line)"
+        if stiffness[key] is not None and sources is not None:
+            sources[key] = where
     return build_assembly(
         path, box, x, r, idx, ctable, shift=shift, normal=normal, meta=meta, **stiffness
     )
 
 
-def _pair(col, table, a, b, path):
-    if (a in col) != (b in col):
-        have, lack = (a, b) if a in col else (b, a)
-        raise AssemblyFileError(
-            f"{path}: line {table.first_line - 1}: column '{have}' without '{lack}'"
-        )
-    if a not in col:
+def _columns(col, table, names, path):
+    """The columns ``names`` (all or none of them present) as an (M, k) array, or None."""
+    have = [n for n in names if n in col]
+    if not have:
         return None
-    return table.data[:, [col[a], col[b]]].copy()
+    if len(have) < len(names):
+        lack = next(n for n in names if n not in col)
+        raise AssemblyFileError(
+            f"{path}: line {table.first_line - 1}: column '{have[0]}' without '{lack}'"
+        )
+    return table.data[:, [col[n] for n in names]].copy()
 
 
 def companion(path):
@@ -215,11 +250,12 @@ def _join(columns):
 
 
 def write_csv(assembly, path, contacts_path=None, fields=None):
-    """Write the particles (``x,y,r``) and contacts (``p,q,sx,sy[,nx,ny][,kn,kt]``) files.
+    """Write the particles (``x,y[,z],r``) and contacts (``p,q,sx,sy[,sz][,nx,...][,kn,kt]``).
 
     Scalar stiffnesses go in ``# kn:`` / ``# kt:`` comments of the contacts file, per-contact
-    ones in columns.  ``fields``, contact forces (M, 2) in cell axes, add columns
-    ``fx,fy,fn,ft`` (``fn = f . n``, ``ft = f . t``), which the reader ignores.
+    ones in columns.  ``fields``, contact forces (M, d) in cell axes, add columns
+    ``fx,fy[,fz],fn`` and in 2D ``ft`` (``fn = f . n``, ``ft = f . t``), which the reader
+    ignores.  The two files carry the same ``# pair:`` id and are replaced together.
 
     Returns
     -------
@@ -228,19 +264,15 @@ def write_csv(assembly, path, contacts_path=None, fields=None):
     """
     contacts_path = companion(path) if contacts_path is None else os.fspath(contacts_path)
     a = assembly
-    head = (
-        f"# box: {float(a.box[0])!r} {float(a.box[1])!r}\n"
-        f"# meta: {json.dumps(a.meta, sort_keys=True)}\n"
-    )
-    particles = (
-        head + "x,y,r\n" + _join([float_text(a.x[:, 0]), float_text(a.x[:, 1]), float_text(a.r)])
-    )
-    names = ["p", "q", "sx", "sy"]
+    dim = len(a.box)
+    axes = "xyz"[:dim]
+    particles = _join([float_text(a.x[:, k]) for k in range(dim)] + [float_text(a.r)])
+    names = ["p", "q"] + ["s" + c for c in axes]
     cols = [a.contacts[:, 0].astype(str), a.contacts[:, 1].astype(str)]
-    cols += [a.shift[:, 0].astype(str), a.shift[:, 1].astype(str)]
+    cols += [a.shift[:, k].astype(str) for k in range(dim)]
     if a.normal is not None:
-        names += ["nx", "ny"]
-        cols += [float_text(a.normal[:, 0]), float_text(a.normal[:, 1])]
+        names += ["n" + c for c in axes]
+        cols += [float_text(a.normal[:, k]) for k in range(dim)]
     chead = ""
     for key in ("kn", "kt"):
         v = getattr(a, key)
@@ -251,11 +283,18 @@ def write_csv(assembly, path, contacts_path=None, fields=None):
             cols.append(float_text(v))
     if fields is not None:
         f = contact_forces(a, fields)
-        fn = np.einsum("ij,ij->i", f, a.normals)
-        ft = np.einsum("ij,ij->i", f, a.tangents)
-        names += ["fx", "fy", "fn", "ft"]
-        cols += [float_text(f[:, 0]), float_text(f[:, 1]), float_text(fn), float_text(ft)]
-    text = chead + ",".join(names) + "\n" + (_join(cols) if a.n_contacts else "")
-    atomic_write_text(path, particles)
-    atomic_write_text(contacts_path, text)
-    return [os.fspath(path), contacts_path]
+        names += ["f" + c for c in axes] + ["fn"]
+        cols += [float_text(f[:, k]) for k in range(dim)]
+        cols.append(float_text(np.einsum("ij,ij->i", f, a.normals)))
+        if dim == 2:
+            names.append("ft")
+            cols.append(float_text(np.einsum("ij,ij->i", f, a.tangents)))
+    body = ",".join(names) + "\n" + (_join(cols) if a.n_contacts else "")
+    pid = pair_id(particles, chead + body)
+    head = (
+        f"# box: {' '.join(repr(float(v)) for v in a.box)}\n"
+        f"# meta: {json.dumps(a.meta, sort_keys=True)}\n"
+        f"# pair: {pid}\n"
+    )
+    text = f"# pair: {pid}\n# particles: {a.n_particles}\n" + chead + body
+    return write_pair(path, head + ",".join(axes) + ",r\n" + particles, contacts_path, text)

@@ -1,28 +1,39 @@
 """VTK unstructured grids (``.vtu``, through meshio) for ParaView.
 
-``<name>.vtu`` holds the particles as ``vertex`` cells (point data ``radius``,
-``particle_id``, ``image``) and the contacts as ``line`` cells from ``p`` to the bonded image
-of ``q`` (so a contact across the cell boundary ends on an extra point outside the cell
-instead of crossing the box).  Cell data: ``contact_id`` (-1 on vertices), ``kn``, ``kt`` and,
-when contact forces are given, ``normal_force`` ``f . n``, ``tangential_force`` ``f . t`` and
-``force`` (3 components); vertex cells carry NaN in the contact fields.
+Particles and contacts go to two files, so that every array colours cleanly: a file holds
+only cells that the array describes (VTK cell data covers every cell of a file, and the
+contact arrays would otherwise be NaN on the particle cells, which ParaView paints in its
+NaN colour).  Open both (and the polygons) together in ParaView.
 
-``<name>_polygons.vtu`` holds the polygons (faces) of the network on the torus
-(DESIGN.md section 3) as ``polygon`` cells, each drawn from the unwrapped vertices of its
-face walk and shifted so its centre lies in the cell.  Cell data ``polygon_id`` (the labels
-of :func:`granbounds.faces.polygons`), ``n_vertices`` and ``area``; point data
-``particle_id``.
+``<name>.vtu``: the particles
+    ``vertex`` cells at the centres.  Point data ``radius`` (for a Glyph filter: scale by
+    ``radius``, sphere or disk source of radius 1), ``particle_id``, ``n_contacts``;
+    the same as cell data, so the vertices colour by them in the Surface representation.
+``<name>_contacts.vtu``: the contacts
+    ``line`` cells from ``p`` to the bonded image of ``q`` (a contact across the cell
+    boundary ends on an extra point outside the cell instead of crossing the box).  Cell
+    data ``contact_id``, ``p``, ``q``, ``kn``, ``kt`` and, when contact forces are given,
+    ``normal_force`` ``f . n``, ``force`` (3 components) and in 2D ``tangential_force``
+    ``f . t``.  Point data ``particle_id``, ``radius`` and ``image`` (1 on the extra
+    points).
+``<name>_polygons.vtu`` (2D only)
+    The polygons (faces) of the network on the torus as ``polygon`` cells, each drawn from
+    the unwrapped vertices of its face walk and shifted so its centre lies in the cell.
+    Cell data ``polygon_id`` (the labels of :func:`granbounds.faces.polygons`),
+    ``n_vertices`` and ``area``; point data ``particle_id``.
+
+Every file is written with the mode of any other output (``0666`` less the umask) and the
+set is replaced together (:func:`granbounds.assembly.replace_together`).
 """
 
 from __future__ import annotations
 
 import os
-import tempfile
 
 import numpy as np
 
+from ..assembly import _unlink_quietly, replace_together, temporary_path
 from ..errors import TopologyError
-from ..faces import face_walks, polygons
 from ._common import contact_forces
 
 
@@ -32,28 +43,60 @@ def polygon_path(path):
     return stem + "_polygons.vtu"
 
 
-def _write_mesh(mesh, path):
-    """meshio write through a temporary name and an atomic rename."""
-    path = os.fspath(path)
-    directory = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(dir=directory, prefix=".tmp-", suffix=".vtu")
-    os.close(fd)
+def contacts_path(path):
+    """``<stem>_contacts.vtu`` next to ``<stem>.vtu``."""
+    stem, _ = os.path.splitext(os.fspath(path))
+    return stem + "_contacts.vtu"
+
+
+def _write_meshes(items):
+    """meshio writes to temporary names, then one :func:`replace_together`."""
+    moves = []
     try:
-        mesh.write(tmp, file_format="vtu")
-        os.replace(tmp, path)
+        for mesh, path in items:
+            tmp = temporary_path(path, suffix=".vtu")
+            moves.append((tmp, os.fspath(path)))
+            mesh.write(tmp, file_format="vtu")
     except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+        for tmp, _ in moves:
+            _unlink_quietly(tmp)
         raise
+    replace_together(moves)
+
+
+def _points(x):
+    """(N, 3) points of (N, d) positions (z = 0 in 2D)."""
+    points = np.zeros((len(x), 3))
+    points[:, : x.shape[1]] = x
+    return points
+
+
+def particle_mesh(assembly):
+    """The meshio mesh of the particles: one ``vertex`` cell per particle."""
+    import meshio
+
+    a = assembly
+    n = a.n_particles
+    data = {
+        "radius": a.r,
+        "particle_id": np.arange(n, dtype=np.int64),
+        "n_contacts": a.degree.astype(np.int64),
+    }
+    return meshio.Mesh(
+        _points(a.x),
+        [("vertex", np.arange(n, dtype=np.int64)[:, None])],
+        point_data=data,
+        cell_data={k: [v] for k, v in data.items()},
+    )
 
 
 def contact_mesh(assembly, fields=None):
-    """The meshio mesh of particles (vertices) and contacts (lines).
+    """The meshio mesh of the contacts: one ``line`` cell per contact.
 
     Parameters
     ----------
     assembly : Assembly
-    fields : (M, 2) array, optional
+    fields : (M, d) array, optional
         Contact forces ``f_c`` in cell axes, e.g.
         ``solve_fields(a, "K").duals["exact"]`` (on the assembly those fields live on).
     """
@@ -65,9 +108,7 @@ def contact_mesh(assembly, fields=None):
     across = (a.shift != 0).any(axis=1)
     k = int(across.sum())
     images = a.x[q[across]] + a.shift[across] * a.box  # the bonded image of q, outside the cell
-    points = np.zeros((n + k, 3))
-    points[:n, :2] = a.x
-    points[n:, :2] = images
+    points = _points(np.vstack([a.x, images]))
     end = q.copy()
     end[across] = n + np.arange(k)
     point_data = {
@@ -75,30 +116,31 @@ def contact_mesh(assembly, fields=None):
         "particle_id": np.concatenate([np.arange(n), q[across]]).astype(np.int64),
         "image": np.concatenate([np.zeros(n, np.int64), np.ones(k, np.int64)]),
     }
-    blocks = [("vertex", np.arange(n, dtype=np.int64)[:, None])]
     kn, kt = a.contact_stiffness()
-    per_contact = {
-        "contact_id": (np.arange(m, dtype=np.int64), -1),
-        "kn": (kn, np.nan),
-        "kt": (kt, np.nan),
+    cell_data = {
+        "contact_id": np.arange(m, dtype=np.int64),
+        "p": p.astype(np.int64),
+        "q": q.astype(np.int64),
+        "kn": kn,
+        "kt": kt,
     }
     if fields is not None:
         f = contact_forces(a, fields)
-        per_contact["normal_force"] = (np.einsum("ij,ij->i", f, a.normals), np.nan)
-        per_contact["tangential_force"] = (np.einsum("ij,ij->i", f, a.tangents), np.nan)
-        per_contact["force"] = (np.column_stack([f, np.zeros(m)]), np.nan)
-    cell_data = {}
-    if m:
-        blocks.append(("line", np.column_stack([p, end])))
-    for name, (values, filler) in per_contact.items():
-        on_vertices = np.full((n,) + values.shape[1:], filler, dtype=values.dtype)
-        cell_data[name] = [on_vertices] + ([values] if m else [])
-    return meshio.Mesh(points, blocks, point_data=point_data, cell_data=cell_data)
+        cell_data["normal_force"] = np.einsum("ij,ij->i", f, a.normals)
+        if len(a.box) == 2:
+            cell_data["tangential_force"] = np.einsum("ij,ij->i", f, a.tangents)
+        cell_data["force"] = _points(f)
+    cells = [("line", np.column_stack([p, end]).astype(np.int64))]
+    return meshio.Mesh(
+        points, cells, point_data=point_data, cell_data={k: [v] for k, v in cell_data.items()}
+    )
 
 
 def polygon_mesh(assembly, faces=None):
     """The meshio mesh of the polygons, one ``polygon`` block per number of vertices."""
     import meshio
+
+    from ..faces import face_walks, polygons
 
     if faces is None:
         polygons(assembly)  # refuses a network that is not planar or does not span
@@ -127,44 +169,50 @@ def polygon_mesh(assembly, faces=None):
 
 
 def write_vtu(assembly, path, fields=None, polygons_file="auto"):
-    """Write ``<name>.vtu`` (particles and contacts) and ``<name>_polygons.vtu``.
+    """Write ``<name>.vtu`` (particles), ``<name>_contacts.vtu`` and ``<name>_polygons.vtu``.
 
     Parameters
     ----------
     assembly : Assembly
     path : str
-    fields : (M, 2) array, optional
+    fields : (M, d) array, optional
         Contact forces, see :func:`contact_mesh`.
     polygons_file : {"auto", True, False}
         Write the polygons of the load-bearing network (rattlers and detached clusters
-        removed).  ``"auto"`` skips them when the network is not a planar network spanning
-        the cell; ``True`` raises :class:`TopologyError` then.
+        removed; 2D only).  ``"auto"`` skips them when the network is not a planar network
+        spanning the cell (or is 3D); ``True`` raises :class:`TopologyError` then.
 
     Returns
     -------
     list of str
         Files written.
     """
-    contacts = contact_mesh(assembly, fields)
+    items = [
+        (particle_mesh(assembly), path),
+        (contact_mesh(assembly, fields), contacts_path(path)),
+    ]
     mesh = None
     if polygons_file:
-        pruned, removal = assembly.without_rattlers()
-        try:
-            mesh = polygon_mesh(pruned)
-        except TopologyError:
+        if len(assembly.box) != 2:
             if polygons_file != "auto":
-                raise
-        if mesh is not None and removal.n_removed:
-            kept = np.setdiff1d(
-                np.arange(assembly.n_particles),
-                np.concatenate([removal.rattlers, removal.cluster_particles]),
-            )
-            mesh.point_data["particle_id"] = kept[mesh.point_data["particle_id"]]
-    # both meshes are built before anything is written: an error leaves no file behind
-    _write_mesh(contacts, path)
-    written = [os.fspath(path)]
+                raise TopologyError("polygons exist in 2D only")
+        else:
+            pruned, removal = assembly.without_rattlers()
+            try:
+                mesh = polygon_mesh(pruned)
+            except TopologyError:
+                if polygons_file != "auto":
+                    raise
+            if mesh is not None and removal.n_removed:
+                kept = np.setdiff1d(
+                    np.arange(assembly.n_particles),
+                    np.concatenate([removal.rattlers, removal.cluster_particles]),
+                )
+                mesh.point_data["particle_id"] = kept[mesh.point_data["particle_id"]]
     if mesh is not None:
-        target = polygon_path(path)
-        _write_mesh(mesh, target)
-        written.append(target)
-    return written
+        items.append((mesh, polygon_path(path)))
+    # every mesh is built before anything is written: an error leaves no file behind; the
+    # particles file, which names the set, is replaced last
+    items = items[1:] + items[:1]
+    _write_meshes(items)
+    return [os.fspath(items[-1][1])] + [os.fspath(p) for _, p in items[:-1]]

@@ -4,14 +4,23 @@ Sphere file (``.txt``)
     One sphere per line, white-space separated, ``#`` starts a comment.  The columns are
     named by a ``#format`` comment, as ``yade.export.text`` / ``textExt`` write it
     (``#format x_y_z_r``, ``#format x_y_z_r_matId``, ``#format id_x_y_z_r``); without one
-    they are ``x y z r`` followed by ignored extra columns.  z is ignored (2D).  The periodic
-    cell ``[0, LX) x [0, LY)`` is given by the caller (``--box LX LY``) or by a comment
-    ``# box: LX LY`` (also ``# cell: LX LY [LZ]``, as from ``O.cell.hSize`` diagonal).
+    they are ``x y z r`` followed by ignored extra columns.  The periodic cell is given by
+    the caller (``--box LX LY`` or ``--box LX LY LZ``, e.g. YADE's ``O.cell.size``) or by
+    a comment ``# box: LX LY [LZ]`` (also ``# cell: ...``).  z makes a 3D assembly when
+    asked for (``dim=3``, three box lengths) or when the spheres clearly fill a 3D region;
+    otherwise the assembly is 2D and a varying z is reported with an
+    :class:`~granbounds.errors.AssemblyWarning` (see
+    :func:`granbounds.exchange._common.choose_dimension`).
 Interaction list
-    One contact per line, ``id1 id2`` optionally followed by more columns (ignored), ``#``
-    comments.  Ids are the sphere's ``id`` column when the format has one, else the 0-based
-    line order of the spheres (the body ids of a scene of spheres only, as exported by
-    ``yade.export.text``).  The image shift is the minimum image.
+    One contact per line, ``id1 id2`` optionally followed by more columns, ``#`` comments.
+    A comment line naming the columns (``# id1 id2 kn ks``) gives per-contact stiffnesses:
+    ``kn`` (YADE's ``phys.kn``) and ``ks`` (``phys.ks``, also spelt ``kt``); other
+    columns are ignored.  Ids are the sphere's ``id`` column when the format has one, else
+    the 0-based line order of the spheres (the body ids of a scene of spheres only, as
+    exported by ``yade.export.text``; a scene whose first bodies are walls needs the ``id``
+    column: ``textExt(..., format="id_x_y_z_r")``).  The image shift is the minimum image.
+Both files written here carry a ``# pair:`` comment with the same id; a sphere file and an
+interaction list with different pair ids are refused (one was replaced without the other).
 """
 
 from __future__ import annotations
@@ -22,17 +31,20 @@ import re
 
 import numpy as np
 
-from ..assembly import atomic_write_text
 from ..errors import AssemblyFileError
 from ._common import (
     Table,
     build_assembly,
-    check_box,
-    check_radii,
+    check_pair,
+    choose_dimension,
+    collapse,
     float_text,
     index_of_ids,
+    pair_id,
     read_text,
     rows_text,
+    warn,
+    write_pair,
 )
 
 _FORMAT = re.compile(r"^[ \t]*#[ \t]*format[ \t]+(\S+)", re.M | re.I)
@@ -40,6 +52,10 @@ _BOX = re.compile(
     r"^[ \t]*#[ \t]*(?:periodic[ \t]+)?(?:box|cell)[ \t]*[:=]?[ \t]*(.*)$", re.M | re.I
 )
 _META = re.compile(r"^[ \t]*#[ \t]*meta[ \t]*:[ \t]*(\{.*\})[ \t]*$", re.M)
+_PAIR = re.compile(r"^[ \t]*#[ \t]*pair[ \t]*:[ \t]*(\S+)", re.M)
+_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_.\[\]]*$")
+#: names of an interaction column holding kn, kt
+STIFFNESS_NAMES = {"kn": ("kn",), "kt": ("ks", "kt")}
 
 
 def _file_box(text, path):
@@ -53,13 +69,68 @@ def _file_box(text, path):
     number = text.count("\n", 0, m.start()) + 1
     if len(values) not in (2, 3):
         raise AssemblyFileError(
-            f"{path}: line {number}: '# box:' needs the cell lengths LX LY, got "
+            f"{path}: line {number}: '# box:' needs the cell lengths LX LY [LZ], got "
             f"{m.group(1).strip()!r}"
         )
-    return check_box(values[:2], path, f"on line {number}")
+    return check_box_line(values, path, number)
 
 
-def read_yade(path, contacts, box=None):
+def check_box_line(values, path, number):
+    from ._common import check_box
+
+    return check_box(values, path, f"on line {number}")
+
+
+def _column_names(lines):
+    """Names from the first comment line naming ``id1 id2 ...`` (None if there is none)."""
+    for line in lines:
+        s = line.strip()
+        if s and not s.startswith("#"):
+            return None
+        words = s.lstrip("#").replace(",", " ").split()
+        names = []
+        for w in words:
+            if not _NAME.match(w):
+                break
+            names.append(w.lower())
+        if names[:2] == ["id1", "id2"]:
+            return names
+    return None
+
+
+def _interaction_stiffness(ctable, names, sources):
+    """Per-contact kn, kt from the named columns of the interaction list."""
+    out = {}
+    if not names:
+        return out
+    for key, spellings in STIFFNESS_NAMES.items():
+        found = [n for n in spellings if n in names]
+        if not found:
+            continue
+        c = names.index(found[0])
+        if c >= ctable.data.shape[1]:
+            raise ctable.error(
+                0,
+                f"the header names a column '{found[0]}' (column {c + 1}) but the line has "
+                f"{ctable.data.shape[1]} columns",
+            )
+        v = ctable.data[:, c].copy()
+        bad = v < 0 if key == "kt" else ~(v > 0)
+        if bad.any():
+            k = int(np.argmax(bad))
+            rule = ">= 0" if key == "kt" else "> 0"
+            raise ctable.error(k, f"{found[0]} must be {rule}, got {v[k]}")
+        out[key] = collapse(v)
+        if sources is not None:
+            sources[key] = f"file ({os.path.basename(ctable.path)}, column '{found[0]}')"
+    if "kn" in out and "kt" not in out:
+        out["kt"] = 0.5 * out["kn"]
+        if sources is not None:
+            sources["kt"] = "default (lambda = 0.5 of the file's kn)"
+    return out
+
+
+def read_yade(path, contacts, box=None, dim=None, sources=None):
     """Read an assembly from a YADE sphere file and an interaction list.
 
     Parameters
@@ -68,8 +139,12 @@ def read_yade(path, contacts, box=None):
         Sphere file of ``yade.export.text``.
     contacts : str
         Interaction list (``id1 id2 ...`` per line).
-    box : (2,) array, optional
+    box : array of 2 or 3 lengths, optional
         Cell side lengths (required unless the sphere file has a ``# box:`` comment).
+    dim : {None, 2, 3}, optional
+        Dimension of the assembly (default: see the module docstring).
+    sources : dict, optional
+        Filled with ``{"kn": where, "kt": where}`` for the stiffnesses the files give.
 
     Returns
     -------
@@ -97,34 +172,49 @@ def read_yade(path, contacts, box=None):
         names = ["x", "y", "z", "r"] + [f"extra{k}" for k in range(table.data.shape[1] - 4)]
         table.names = names
     col = {n: k for k, n in enumerate(names)}
-    if box is not None:
-        box = check_box(box, path, "given with --box")
-    else:
-        box = _file_box(text, path)
-        if box is None:
-            raise AssemblyFileError(
-                f"{path}: the periodic cell is unknown: give --box LX LY or add a "
-                "'# box: LX LY' comment"
-            )
+    file_box = _file_box(text, path) if box is None else None
+    if box is None and file_box is None:
+        raise AssemblyFileError(
+            f"{path}: the periodic cell is unknown: give --box LX LY (LX LY LZ in 3D) or add "
+            "a '# box: LX LY' comment"
+        )
     d = table.data
-    x = d[:, [col["x"], col["y"]]]
     r = d[:, col["r"]].copy()
+    from ._common import check_radii
+
     check_radii(r, table, "r")
-    ids = table.integers(col["id"], "id") if "id" in col else np.arange(len(d))
+    z = d[:, col["z"]].copy() if "z" in col else None
+    box, x = choose_dimension(path, d[:, [col["x"], col["y"]]], z, r, file_box, None, box, dim)
+    has_id = "id" in col
+    ids = table.integers(col["id"], "id") if has_id else np.arange(len(d))
     lookup = index_of_ids(ids, table, "id")
     if contacts is None:
         raise AssemblyFileError(
             f"{path}: a sphere file holds no contacts; give the interaction list"
         )
     contacts = os.fspath(contacts)
-    ctable = Table(contacts, read_text(contacts).splitlines(), 1, "interaction")
+    ctext = read_text(contacts)
+    check_pair(path, _pair_of(text), contacts, _pair_of(ctext))
+    clines = ctext.splitlines()
+    ctable = Table(contacts, clines, 1, "interaction")
     if ctable.n_rows and ctable.data.shape[1] < 2:
         raise ctable.error(0, "an interaction line needs two body ids")
     if ctable.n_rows:
         pairs = np.stack([ctable.integers(0, "id1"), ctable.integers(1, "id2")], axis=1)
     else:
         pairs = np.zeros((0, 2), np.int64)
+        warn(f"{contacts}: no interactions: the assembly has 0 contacts")
+    if not has_id and len(pairs) and (pairs.min() < 0 or pairs.max() >= len(d)):
+        k = int(np.argmax((pairs < 0).any(axis=1) | (pairs >= len(d)).any(axis=1)))
+        bad = pairs[k][(pairs[k] < 0) | (pairs[k] >= len(d))][0]
+        raise ctable.error(
+            k,
+            f"unknown body id {bad}: without an id column the spheres are bodies 0..."
+            f"{len(d) - 1} in file order; if the scene has other bodies (walls) export the "
+            "ids too, yade.export.textExt(FILE, format='id_x_y_z_r')",
+        )
     idx = lookup(pairs, ctable, "body id")
+    stiffness = _interaction_stiffness(ctable, _column_names(clines), sources)
     meta = {"source": os.path.basename(path), "format": "yade"}
     mm = _META.search(text)
     if mm:
@@ -132,25 +222,42 @@ def read_yade(path, contacts, box=None):
             meta = json.loads(mm.group(1))
         except ValueError:
             pass
-    return build_assembly(path, box, x, r, idx, ctable, meta=meta)
+    return build_assembly(path, box, x, r, idx, ctable, meta=meta, **stiffness)
+
+
+def _pair_of(text):
+    m = _PAIR.search(text)
+    return m.group(1) if m else None
 
 
 def write_yade(assembly, path, contacts_path):
     """Write the sphere file (``#format x_y_z_r``, with ``# box:``) and the interaction list.
 
-    The image shifts are not stored: reading back recovers them by minimum image.
+    The image shifts are not stored: reading back recovers them by minimum image.  Per-contact
+    stiffnesses go to ``kn ks`` columns of the interaction list (scalars too, so that YADE
+    users see them).  Both files carry the same ``# pair:`` id and change together
+    (:func:`granbounds.assembly.atomic_write_files`).
     """
     a = assembly
     n = a.n_particles
+    dim = len(a.box)
+    z = float_text(a.x[:, 2]) if dim == 3 else np.full(n, "0")
+    spheres = rows_text([float_text(a.x[:, 0]), float_text(a.x[:, 1]), z, float_text(a.r)])
+    kn, kt = a.contact_stiffness()
+    body = rows_text(
+        [
+            a.contacts[:, 0].astype(str),
+            a.contacts[:, 1].astype(str),
+            float_text(kn),
+            float_text(kt),
+        ]
+    )
+    pid = pair_id(spheres, body)
     head = (
         "#format x_y_z_r\n"
-        f"# box: {float(a.box[0])!r} {float(a.box[1])!r}\n"
+        f"# box: {' '.join(repr(float(v)) for v in a.box)}\n"
         f"# meta: {json.dumps(a.meta, sort_keys=True)}\n"
+        f"# pair: {pid}\n"
     )
-    spheres = rows_text(
-        [float_text(a.x[:, 0]), float_text(a.x[:, 1]), np.full(n, "0"), float_text(a.r)]
-    )
-    pairs = "# id1 id2\n" + rows_text([a.contacts[:, 0].astype(str), a.contacts[:, 1].astype(str)])
-    atomic_write_text(path, head + spheres)
-    atomic_write_text(contacts_path, pairs)
-    return [os.fspath(path), os.fspath(contacts_path)]
+    pairs = f"# id1 id2 kn ks\n# pair: {pid}\n" + body
+    return write_pair(path, head + spheres, contacts_path, pairs)

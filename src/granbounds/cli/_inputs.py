@@ -1,0 +1,132 @@
+"""What every command that takes an assembly shares: its arguments and how it reads them.
+
+:func:`add_input_arguments` adds the assembly file and ``--box``, ``--contacts``,
+``--atom-style``, ``--dim``; :func:`check_outputs` refuses an output that is one of the
+inputs before anything is read; :func:`load_input` reads the file of any format through
+:func:`granbounds.exchange.read_any` and prints the reader's warnings, one line each.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+
+from . import CommandError
+
+#: --box: two lengths (2D) or three (3D, e.g. YADE's O.cell.size)
+BOX_HELP = (
+    "periodic cell lengths LX LY (2D) or LX LY LZ (3D, e.g. YADE's O.cell.size), for files "
+    "without a cell (YADE, CSV); overrides the cell of the others"
+)
+
+
+def add_input_arguments(p, name="file", metavar=None):
+    """The assembly file and the options that say how to read it."""
+    p.add_argument(
+        name,
+        metavar=metavar,
+        help="assembly file, any format by extension: .npz, .data/.lmp (LAMMPS data), "
+        ".dump (LAMMPS dump), .txt (YADE), .csv",
+    )
+    p.add_argument("--box", nargs="+", metavar="L", help=BOX_HELP)
+    p.add_argument(
+        "--contacts",
+        metavar="FILE",
+        help="contacts file (default <stem>_contacts.<ext> for .csv, .dump, .txt; a pair "
+        "list or local dump adds contacts to a LAMMPS data file)",
+    )
+    p.add_argument(
+        "--atom-style",
+        metavar="STYLE",
+        help="LAMMPS atom style when the data file does not name it, e.g. 'hybrid sphere bond'",
+    )
+    p.add_argument(
+        "--dim",
+        type=int,
+        choices=(2, 3),
+        help="dimension of files with z (default: 3 when the particles clearly fill a 3D "
+        "region or --box has three lengths, else 2)",
+    )
+
+
+def parse_box(values):
+    """``--box`` values as 2 or 3 lengths > 0; CommandError (one line) otherwise."""
+    if values is None:
+        return None
+    out = []
+    for v in values:
+        try:
+            out.append(float(v))
+        except ValueError:
+            raise CommandError(
+                f"--box takes two lengths LX LY (three in 3D), got {v!r} (put the file name "
+                "before --box)"
+            ) from None
+    if len(out) not in (2, 3):
+        raise CommandError(
+            f"--box takes two lengths LX LY (2D) or three LX LY LZ (3D), got {len(out)}"
+        )
+    if not all(math.isfinite(v) and v > 0 for v in out):
+        raise CommandError(f"--box needs two lengths > 0 (three in 3D), got {' '.join(values)}")
+    return out
+
+
+def input_path(args, name="file"):
+    return getattr(args, name)
+
+
+def inputs_of(args, name="file"):
+    """The files reading the command's assembly may open (for :func:`check_outputs`)."""
+    from ..exchange import input_files
+
+    return input_files(input_path(args, name), contacts=args.contacts)
+
+
+def check_outputs(args, outputs, name="file"):
+    """Refuse any output (``None`` entries skipped) that is one of the inputs, before reading."""
+    from ..exchange import refuse_overwrite
+
+    outputs = [os.fspath(o) for o in outputs if o is not None and o != "-"]
+    refuse_overwrite(inputs_of(args, name), outputs)
+
+
+def load_input(args, name="file"):
+    """Read the command's assembly (any format); print the reader's warnings.
+
+    Returns
+    -------
+    granbounds.exchange.Loaded
+    """
+    from ..exchange import format_of, read_any
+
+    path = input_path(args, name)
+    box = parse_box(args.box)
+    if format_of(path) == "npz" and (box is not None or args.contacts is not None):
+        raise CommandError("--box and --contacts do not apply to a .npz input")
+    loaded = read_any(
+        path, contacts=args.contacts, box=box, atom_style=args.atom_style, dim=args.dim
+    )
+    for message in loaded.warnings:
+        print(f"granbounds {args.command}: warning: {' '.join(message.split())}", file=sys.stderr)
+    return loaded
+
+
+def stiffness_sources(args, loaded):
+    """Where kn and kt came from, as the command resolves them (see ``resolve_stiffness``).
+
+    Returns
+    -------
+    dict
+        ``{"kn": text, "kt": text}``.
+    """
+    kn = "--kn" if args.kn is not None else loaded.stiffness_from.get("kn", "default (kn = 1)")
+    if getattr(args, "kt", None) is not None:
+        kt = "--kt"
+    elif getattr(args, "lam", None) is not None:
+        kt = f"--lambda {args.lam:g} (kt = lambda kn)"
+    elif loaded.has_kt:
+        kt = loaded.stiffness_from["kt"]
+    else:
+        kt = "default (kt = 0.5 kn)"
+    return {"kn": kn, "kt": kt}
