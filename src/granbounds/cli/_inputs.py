@@ -46,7 +46,7 @@ def add_input_arguments(p, name="file", metavar=None):
         type=int,
         choices=(2, 3),
         help="dimension of files with z (default: 3 when the particles clearly fill a 3D "
-        "region or --box has three lengths, else 2)",
+        "region, more than one layer, else 2)",
     )
 
 

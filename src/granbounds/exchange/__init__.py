@@ -24,11 +24,12 @@ shorter than half the cell) or longer than 3 (r_p + r_q) is refused with a messa
 the file and line.  Positions outside the cell are wrapped.
 
 Dimension.  Files with a z coordinate (LAMMPS, YADE, CSV with a ``z`` column) give a 3D
-assembly (``box`` of 3 lengths) when ``dim=3`` or a ``box`` of three lengths is given, or
-when the particles clearly fill a 3D region (z spreads over more than two of the largest
-diameters) and the file gives the cell's z length; otherwise a 2D one, and a z that varies
-is reported with an :class:`~granbounds.errors.AssemblyWarning` (the 2D analysis uses the
-x-y projection of the centres).
+assembly (``box`` of 3 lengths) when ``dim=3``, or when the particles clearly fill a 3D
+region (z spreads over more than two of the largest diameters, i.e. more than one layer);
+the cell's z length then comes from ``box`` (three lengths, e.g. YADE's ``O.cell.size``) or
+the file.  Otherwise the assembly is 2D: a z that varies is reported with an
+:class:`~granbounds.errors.AssemblyWarning` (the 2D analysis uses the x-y projection of the
+centres), and a ``box`` of three lengths gives LX LY (its LZ ignored, with a warning).
 
 Stiffness.  Per-contact stiffnesses stored by the client program are kept: CSV ``kn, kt``
 columns or ``# kn:`` lines, YADE interaction-list columns ``kn ks``, LAMMPS ``Bond Coeffs``

@@ -221,11 +221,12 @@ def warn(message):
 def choose_dimension(path, xy, z, r, cell, z_cell, box=None, dim=None):
     """2D or 3D, the cell and the positions of an assembly read from a file with z.
 
-    The rule (documented in :mod:`granbounds.exchange`): 3D when ``dim == 3`` or ``box``
-    has three lengths; else 2D when ``dim == 2``; else (``dim`` None) 3D when the file is
-    clearly 3D, its z coordinates spreading over more than two of the largest diameters
-    (more than one layer of spheres), and 2D otherwise.  A 2D assembly drops z (the
-    centres projected on the x-y plane), with an :class:`AssemblyWarning` when z varies.
+    The rule (documented in :mod:`granbounds.exchange`): ``dim`` when given; else 3D when
+    the file is clearly 3D, its z coordinates spreading over more than two of the largest
+    diameters (more than one layer of spheres), and 2D otherwise.  A 3D assembly needs the
+    cell's z length (from ``box`` or the file).  A 2D assembly drops z (the centres
+    projected on the x-y plane), with an :class:`AssemblyWarning` when z varies, and uses
+    the first two lengths of a ``box`` of three (YADE's ``O.cell.size``), with a warning.
 
     Parameters
     ----------
@@ -239,7 +240,7 @@ def choose_dimension(path, xy, z, r, cell, z_cell, box=None, dim=None):
     cell : (2,) or (3,) array or None
         The cell the file gives (None: it gives none).
     z_cell : float or None
-        The cell's z length when the file gives one (also when ``cell`` is 2D).
+        The cell's z length when the file gives one apart from ``cell``.
     box : array of 2 or 3 lengths, optional
         The cell given by the caller (``--box``), overriding the file's.
     dim : {None, 2, 3}
@@ -251,24 +252,12 @@ def choose_dimension(path, xy, z, r, cell, z_cell, box=None, dim=None):
     """
     if box is not None:
         box = check_box(box, path, "given with --box")
-        if len(box) == 3 and dim == 2:
-            raise AssemblyFileError(
-                f"{path}: --box gives three lengths (a 3D cell) but the analysis is 2D "
-                "(--dim 2): give --box LX LY"
-            )
-        if len(box) == 2 and dim == 3:
-            raise AssemblyFileError(
-                f"{path}: --dim 3 needs three cell lengths: give --box LX LY LZ"
-            )
     spread = float(np.ptp(z)) if z is not None and len(z) else 0.0
     if dim is None:
-        if box is not None and len(box) == 3:
-            dim = 3
-        elif box is not None:
-            dim = 2
-        else:
-            dim = 3 if z is not None and spread > 4.0 * float(r.max(initial=0.0)) else 2
-            if dim == 3 and z_cell is None and (cell is None or len(cell) < 3):
+        dim = 3 if z is not None and spread > 4.0 * float(r.max(initial=0.0)) else 2
+        if dim == 3 and (box is None or len(box) < 3):
+            known = box is None and (z_cell is not None or (cell is not None and len(cell) == 3))
+            if not known:
                 raise AssemblyFileError(
                     f"{path}: the spheres fill a 3D region (z spreads over {spread:.6g}) but "
                     "the cell's z length is unknown: give --box LX LY LZ, or --dim 2 for a "
@@ -279,6 +268,8 @@ def choose_dimension(path, xy, z, r, cell, z_cell, box=None, dim=None):
             raise AssemblyFileError(f"{path}: a 3D assembly needs a z coordinate per particle")
         if not supports_3d():
             raise AssemblyFileError(f"{path}: this granbounds reads 2D assemblies only")
+        if box is not None and len(box) != 3:
+            raise AssemblyFileError(f"{path}: a 3D cell needs three lengths: --box LX LY LZ")
         if box is None:
             if cell is not None and len(cell) == 3:
                 box = cell
@@ -290,6 +281,12 @@ def choose_dimension(path, xy, z, r, cell, z_cell, box=None, dim=None):
                 )
             box = check_box(box, path, "of the file")
         return box, np.column_stack([xy, z])
+    if box is not None and len(box) == 3:
+        warn(
+            f"{path}: the 2D analysis uses LX LY of --box and ignores LZ = {box[2]:g} (the "
+            "particles lie in one layer; give --dim 3 for a 3D assembly)"
+        )
+        box = box[:2]
     if box is None:
         if cell is None:
             raise AssemblyFileError(f"{path}: the periodic cell is unknown: give --box LX LY")

@@ -6,8 +6,8 @@ Particles file
     ``# meta: {json}``; then a header line naming the columns, ``x,y,r`` or ``id,x,y,r``
     (any order, other columns ignored; ``z`` too in 3D), then one particle per line.  A
     ``z`` column makes a 3D assembly under the rule of
-    :func:`granbounds.exchange._common.choose_dimension` (three box lengths, ``dim=3`` or
-    clearly 3D positions).
+    :func:`granbounds.exchange._common.choose_dimension` (``dim=3`` or clearly 3D
+    positions).
 Contacts file
     Optional comment lines (``# kn: VALUE`` and ``# kt: VALUE`` give scalar stiffnesses), a
     header with ``p,q`` and optionally ``sx,sy`` (integer image shift of q seen from p;

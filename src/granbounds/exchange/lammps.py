@@ -25,7 +25,7 @@ Data file (``.data``, ``.lmp``)
     ``--atom-style``).  Radius is half the diameter.  ``Bonds`` lines are ``bond-ID
     bond-type atom1 atom2``.  The cell is ``[xlo, xhi) x [ylo, yhi) [x [zlo, zhi)]``,
     periodic (the ``boundary`` command is not part of a data file); a tilted cell is
-    refused.  The assembly is 3D when asked for (``dim=3``, three box lengths) or when the
+    refused.  The assembly is 3D when asked for (``dim=3``) or when the
     atoms clearly fill a 3D region, else 2D (z dropped, with a warning when it varies):
     see :func:`granbounds.exchange._common.choose_dimension`.
 

@@ -7,8 +7,8 @@ Sphere file (``.txt``)
     they are ``x y z r`` followed by ignored extra columns.  The periodic cell is given by
     the caller (``--box LX LY`` or ``--box LX LY LZ``, e.g. YADE's ``O.cell.size``) or by
     a comment ``# box: LX LY [LZ]`` (also ``# cell: ...``).  z makes a 3D assembly when
-    asked for (``dim=3``, three box lengths) or when the spheres clearly fill a 3D region;
-    otherwise the assembly is 2D and a varying z is reported with an
+    asked for (``dim=3``) or when the spheres clearly fill a 3D region; otherwise the
+    assembly is 2D and a varying z is reported with an
     :class:`~granbounds.errors.AssemblyWarning` (see
     :func:`granbounds.exchange._common.choose_dimension`).
 Interaction list

@@ -1,0 +1,430 @@
+"""Client files as YADE and LAMMPS users have them, read by every command.
+
+Every command that takes an assembly reads every format; client stiffnesses are kept and
+their origin reported; z is warned about (2D) or kept (3D); outputs never overwrite inputs;
+two-file outputs change together.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from granbounds import Assembly, AssemblyFileError, analyze, square_lattice
+from granbounds.cli import main
+from granbounds.errors import AssemblyWarning
+from granbounds.exchange import read_any, read_assembly, write_assembly
+
+DATA = Path(__file__).parent / "data" / "exchange"
+
+
+def lattice_files(tmp_path):
+    """The hand-written 3x3 lattice of tests/data/exchange in every readable format.
+
+    Returns {extension: [argv of the file and its options]}; the files are copies in
+    tmp_path (companions named as the readers expect them by default).
+    """
+    for f in DATA.iterdir():
+        shutil.copy(f, tmp_path / f.name)
+    shutil.copy(DATA / "lattice_yade_interactions.txt", tmp_path / "lattice_yade_contacts.txt")
+    shutil.copy(DATA / "lattice_pairs.dump", tmp_path / "lattice_contacts.dump")
+    a = read_assembly(DATA / "lattice_hybrid.data")
+    a.save(tmp_path / "lattice.npz")
+    return {
+        "npz": [str(tmp_path / "lattice.npz")],
+        "data": [str(tmp_path / "lattice_hybrid.data")],
+        "dump": [str(tmp_path / "lattice.dump")],
+        "txt": [str(tmp_path / "lattice_yade.txt")],
+        "csv": [str(tmp_path / "lattice.csv"), "--contacts", str(tmp_path / "lattice_pairs.csv")],
+    }
+
+
+@pytest.fixture
+def files(tmp_path):
+    out = lattice_files(tmp_path)
+    # the CSV contacts with shifts but no stiffness columns, so that every file means kn = 1
+    lines = (DATA / "lattice_contacts.csv").read_text().splitlines()
+    rows = [",".join(line.split(",")[:4]) for line in lines[1:]]
+    (tmp_path / "lattice_pairs.csv").write_text("\n".join(rows) + "\n")
+    return out
+
+
+def run(capsys, *argv):
+    code = main([str(a) for a in argv])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def one_line_error(code, err, command):
+    assert code != 0
+    assert err.count("\n") == 1 and err.startswith(f"granbounds {command}: error:"), err
+    assert "usage:" not in err and "Traceback" not in err
+    assert "pickle" not in err
+    return err
+
+
+# -- 1. every command reads every format ----------------------------------------------------------
+
+
+@pytest.mark.parametrize("ext", ["npz", "data", "dump", "txt", "csv"])
+def test_analyze_reads_every_format(files, capsys, ext):
+    # the square lattice (spacing 1, kn = 1, kt = 0.5): uniform strain is exact on a Bravais
+    # lattice, K = kn / 2 (two unit bonds per unit cell; see test_moduli) whatever the file
+    code, out, err = run(capsys, "analyze", *files[ext], "--json", "-")
+    assert code == 0, err
+    doc = json.loads(out)
+    assert doc["n_particles"] == 9 and doc["n_contacts"] == 18
+    expected = analyze(square_lattice(3, 3)).moduli["K"].exact_strain
+    assert doc["moduli"]["K"]["exact_strain"] == pytest.approx(expected, rel=1e-12)
+    assert doc["moduli"]["K"]["exact_strain"] == pytest.approx(0.5, rel=1e-12)
+    assert (
+        doc["diagnostics"]["input"]["format"]
+        == {
+            "npz": "npz",
+            "data": "lammps",
+            "dump": "dump",
+            "txt": "yade",
+            "csv": "csv",
+        }[ext]
+    )
+
+
+@pytest.mark.parametrize("ext", ["data", "txt", "csv"])
+def test_rotation_and_dem_read_every_format(files, capsys, tmp_path, ext):
+    code, out, err = run(
+        capsys,
+        "rotation",
+        *files[ext],
+        "--out",
+        tmp_path / f"rot_{ext}",
+        "--points",
+        "2",
+        "--no-plot",
+    )
+    assert code == 0, err
+    doc = json.loads((tmp_path / f"rot_{ext}" / "rotation.json").read_text())
+    assert doc["n_particles"] == 9
+    code, out, err = run(capsys, "dem", *files[ext], "--json", "-", "--no-progress")
+    assert code == 0, err
+    doc = json.loads(out)
+    assert doc["moduli"]["K"]["exact_strain"] == pytest.approx(0.5, rel=1e-12)
+
+
+def test_text_file_named_npz_never_mentions_pickle(tmp_path, capsys):
+    (tmp_path / "pack.npz").write_text("0.5 0.5 0 0.5\n")
+    err = one_line_error(*run(capsys, "analyze", tmp_path / "pack.npz")[::2], "analyze")
+    assert "not a readable .npz file" in err
+    # a YADE file reaches the YADE reader, which asks for the cell, not for pickles
+    (tmp_path / "pack.txt").write_text("0.5 0.5 0 0.5\n")
+    (tmp_path / "pack_contacts.txt").write_text("")
+    err = one_line_error(*run(capsys, "analyze", tmp_path / "pack.txt")[::2], "analyze")
+    assert "cell is unknown" in err and "--box" in err
+
+
+# -- 2. client data kept ----------------------------------------------------------------------
+
+
+def test_yade_interaction_kn_ks_columns(tmp_path, capsys):
+    shutil.copy(DATA / "lattice_yade.txt", tmp_path / "y.txt")
+    body = (DATA / "lattice_yade_interactions.txt").read_text().splitlines()[1:]
+    # rows and columns of the lattice get different stiffnesses
+    rows = [
+        f"{line.split()[0]} {line.split()[1]} {2e8 if k < 9 else 3e8} {5e7}"
+        for k, line in enumerate(body)
+    ]
+    (tmp_path / "y_contacts.txt").write_text("# id1 id2 kn ks\n" + "\n".join(rows) + "\n")
+    loaded = read_any(tmp_path / "y.txt")
+    kn, kt = loaded.assembly.contact_stiffness()
+    np.testing.assert_array_equal(kn, [2e8] * 9 + [3e8] * 9)
+    np.testing.assert_array_equal(kt, 5e7)
+    assert "column 'kn'" in loaded.stiffness_from["kn"]
+    assert "column 'ks'" in loaded.stiffness_from["kt"]
+    # the moduli are those of the lattice built with the same stiffnesses (second route)
+    lat = square_lattice(3, 3)
+    same = Assembly(
+        box=lat.box,
+        x=loaded.assembly.x,
+        r=loaded.assembly.r,
+        contacts=loaded.assembly.contacts,
+        shift=loaded.assembly.shift,
+        kn=kn,
+        kt=kt,
+    )
+    code, out, err = run(capsys, "analyze", tmp_path / "y.txt", "--json", "-")
+    assert code == 0, err
+    doc = json.loads(out)
+    want = analyze(same).moduli["K"].exact_strain
+    assert doc["moduli"]["K"]["exact_strain"] == pytest.approx(want, rel=1e-12)
+    # uniform strain E = I is exact here: K = (kn_rows + kn_columns) / 4 per unit cell
+    assert want == pytest.approx((2e8 + 3e8) / 4, rel=1e-12)
+    src = doc["diagnostics"]["input"]["stiffness_from"]
+    assert "column 'kn'" in src["kn"] and "column 'ks'" in src["kt"]
+    code, out, err = run(capsys, "analyze", tmp_path / "y.txt", "--kn", "1")
+    assert code == 0
+    assert "kn from --kn; kt from file" in out
+
+
+def _with_bond_coeffs(tmp_path, section, types=None):
+    text = (DATA / "lattice_hybrid.data").read_text()
+    if types is not None:
+        lines = text.splitlines()
+        start = lines.index("Bonds") + 2
+        for k in range(18):
+            f = lines[start + k].split()
+            f[1] = str(types[k])
+            lines[start + k] = " ".join(f)
+        text = "\n".join(lines) + "\n"
+        text = text.replace("1 bond types", f"{max(types)} bond types")
+    text = text.replace("\nAtoms # hybrid sphere bond", section + "\nAtoms # hybrid sphere bond")
+    path = tmp_path / "b.data"
+    path.write_text(text)
+    return path
+
+
+def test_lammps_harmonic_bond_coeffs_give_kn_2k(tmp_path, capsys):
+    # E = K (r - r0)^2 (LAMMPS bond_style harmonic, the 1/2 inside K): force 2 K dr
+    path = _with_bond_coeffs(
+        tmp_path, "\nBond Coeffs # harmonic\n\n1 1.5 1.0\n2 4.0 1.0\n", types=[1] * 9 + [2] * 9
+    )
+    loaded = read_any(path)
+    kn, kt = loaded.assembly.contact_stiffness()
+    np.testing.assert_array_equal(kn, [3.0] * 9 + [8.0] * 9)
+    np.testing.assert_array_equal(kt, 0.5 * kn)  # no kt in the file: lambda = 0.5
+    assert "harmonic: kn = 2K" in loaded.stiffness_from["kn"]
+    assert not loaded.has_kt
+    code, out, err = run(capsys, "analyze", path)
+    assert code == 0, err
+    assert "kn from file (Bond Coeffs, harmonic: kn = 2K); kt from default" in out
+    # --lambda applies to the file's kn
+    code, out, err = run(capsys, "analyze", path, "--lambda", "0.1", "--json", "-")
+    doc = json.loads(out)
+    assert doc["kt"]["mean"] == pytest.approx(0.1 * np.mean(kn))
+    assert doc["diagnostics"]["input"]["stiffness_from"]["kt"].startswith("--lambda 0.1")
+
+
+def test_lammps_bpm_bond_coeffs(tmp_path):
+    # bpm/spring: F = k (r - r0), coefficients k epsilon_c gamma -> kn = k
+    path = _with_bond_coeffs(tmp_path, "\nBond Coeffs # bpm/spring\n\n1 7.0 0.1 0.0\n")
+    a = read_any(path).assembly
+    assert float(a.kn) == 7.0 and float(a.kt) == 3.5
+    # bpm/rotational: k_r k_s k_t k_b ... -> kn = k_r, kt = k_s
+    path = _with_bond_coeffs(
+        tmp_path,
+        "\nBond Coeffs # bpm/rotational\n\n1 9.0 2.0 1.0 1.0 1 1 1 1 0 0 0 0\n",
+    )
+    loaded = read_any(path)
+    assert float(loaded.assembly.kn) == 9.0 and float(loaded.assembly.kt) == 2.0
+    assert loaded.has_kn and loaded.has_kt
+    # hybrid: the sub-style on every line
+    path = _with_bond_coeffs(
+        tmp_path,
+        "\nBond Coeffs # hybrid\n\n1 harmonic 1.0 1.0\n2 bpm/spring 5.0 0.1 0\n",
+        types=[1] * 9 + [2] * 9,
+    )
+    kn, _ = read_any(path).assembly.contact_stiffness()
+    np.testing.assert_array_equal(kn, [2.0] * 9 + [5.0] * 9)
+
+
+def test_lammps_bond_coeffs_errors_and_unknown_styles(tmp_path):
+    path = _with_bond_coeffs(tmp_path, "\nBond Coeffs # harmonic\n\n2 1.5 1.0\n")
+    with pytest.raises(AssemblyFileError, match=r"b.data: line \d+: bond type 1 has no line"):
+        read_any(path)
+    path = _with_bond_coeffs(tmp_path, "\nBond Coeffs # harmonic\n\n1 -1.5 1.0\n")
+    with pytest.raises(AssemblyFileError, match="kn must be > 0"):
+        read_any(path)
+    path = _with_bond_coeffs(tmp_path, "\nBond Coeffs # fene\n\n1 30 1.5 1 1\n")
+    loaded = read_any(path)
+    assert not loaded.has_kn and "bond style 'fene' is not read" in loaded.warnings[0]
+    path = _with_bond_coeffs(tmp_path, "\nBond Coeffs\n\n1 1.5 1.0\n")
+    loaded = read_any(path)
+    assert not loaded.has_kn and "without a style comment" in loaded.warnings[0]
+
+
+def test_yade_z_varies_warns_for_2d(tmp_path, capsys):
+    text = (DATA / "lattice_yade.txt").read_text().replace("2.5 2.5 0.1 0.5", "2.5 2.5 0.5 0.5")
+    (tmp_path / "z.txt").write_text(text)
+    shutil.copy(DATA / "lattice_yade_interactions.txt", tmp_path / "z_contacts.txt")
+    with pytest.warns(AssemblyWarning, match="z varies over 0.4"):
+        read_assembly(tmp_path / "z.txt")
+    code, out, err = run(capsys, "convert", tmp_path / "z.txt", tmp_path / "z.npz")
+    assert code == 0
+    assert err.startswith("granbounds convert: warning: ") and "z varies" in err
+    assert err.count("\n") == 1
+    # a flat layer (every z the same, as in the lattice file) is no news
+    with __import__("warnings").catch_warnings():
+        __import__("warnings").simplefilter("error", AssemblyWarning)
+        read_assembly(DATA / "lattice_yade.txt", contacts=DATA / "lattice_yade_interactions.txt")
+
+
+def test_box_of_three_lengths_is_never_the_usage_text(tmp_path, capsys):
+    shutil.copy(DATA / "lattice_yade.txt", tmp_path / "y.txt")
+    shutil.copy(DATA / "lattice_yade_interactions.txt", tmp_path / "y_contacts.txt")
+    # O.cell.size of a monolayer: LX LY used, LZ ignored with one warning line
+    code, out, err = run(capsys, "analyze", tmp_path / "y.txt", "--box", "3", "3", "20")
+    assert code == 0
+    assert err.count("\n") == 1 and "ignores LZ = 20" in err
+    for bad, words in [
+        (["3", "3", "x"], "got 'x'"),
+        (["3"], "got 1"),
+        (["3", "3", "3", "3"], "got 4"),
+        (["3", "-1"], "lengths > 0"),
+    ]:
+        err = one_line_error(
+            *run(capsys, "analyze", tmp_path / "y.txt", "--box", *bad)[::2], "analyze"
+        )
+        assert words in err
+
+
+def test_lammps_hybrid_without_sub_styles_points_to_atom_style(tmp_path, capsys):
+    text = (DATA / "lattice_hybrid.data").read_text()
+    bare = text.replace("Atoms # hybrid sphere bond", "Atoms # hybrid")
+    (tmp_path / "h.data").write_text(bare)
+    err = one_line_error(*run(capsys, "analyze", tmp_path / "h.data")[::2], "analyze")
+    assert "--atom-style 'hybrid sphere bond'" in err and "line 17" in err
+    code, out, err = run(
+        capsys, "analyze", tmp_path / "h.data", "--atom-style", "hybrid sphere bond"
+    )
+    assert code == 0, err
+    # the style named in a header comment is used
+    commented = bare.replace("9 atoms", "9 atoms  # atom_style hybrid sphere bond", 1)
+    (tmp_path / "c.data").write_text(commented)
+    a = read_assembly(tmp_path / "c.data")
+    assert a.n_particles == 9 and a.n_contacts == 18
+    err = one_line_error(
+        *run(capsys, "analyze", tmp_path / "y.txt", "--atom-style", "sphere")[::2], "analyze"
+    )
+
+
+def test_yade_ids_of_a_scene_with_walls_hint_the_id_column(tmp_path, capsys):
+    shutil.copy(DATA / "lattice_yade.txt", tmp_path / "w.txt")
+    body = (DATA / "lattice_yade_interactions.txt").read_text().splitlines()[1:]
+    # six walls are bodies 0..5: the spheres are bodies 6..14
+    shifted = [f"{int(l.split()[0]) + 6} {int(l.split()[1]) + 6}" for l in body]
+    (tmp_path / "w_contacts.txt").write_text("\n".join(shifted) + "\n")
+    err = one_line_error(*run(capsys, "analyze", tmp_path / "w.txt")[::2], "analyze")
+    assert "unknown body id 9" in err and "id_x_y_z_r" in err and "line 4" in err
+
+
+def test_empty_local_dump_warns(tmp_path, capsys):
+    text = (DATA / "lattice_pairs.dump").read_text()
+    last = text[: text.index("ITEM: ENTRIES")].replace(
+        "NUMBER OF ENTRIES\n18", "NUMBER OF ENTRIES\n0"
+    )
+    (tmp_path / "e.dump").write_text(last + "ITEM: ENTRIES c_1[1] c_1[2] c_2[1]\n")
+    code, out, err = run(
+        capsys,
+        "convert",
+        DATA / "lattice.dump",
+        tmp_path / "e.npz",
+        "--contacts",
+        tmp_path / "e.dump",
+    )
+    assert code == 0
+    assert "warning:" in err and "no entries: the assembly has 0 contacts" in err
+    assert Assembly.load(tmp_path / "e.npz").n_contacts == 0
+
+
+# -- 4. no output is an input -----------------------------------------------------------------
+
+
+def test_outputs_that_are_inputs_are_refused_before_reading(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    square_lattice(3, 3).save("A.npz")
+    before = Path("A.npz").read_bytes()
+    err = one_line_error(*run(capsys, "analyze", "A.npz", "--json", "A.npz")[::2], "analyze")
+    assert "A.npz" in err and "same file as the input" in err
+    assert Path("A.npz").read_bytes() == before
+    os.link("A.npz", "B.npz")  # the same file under another name
+    one_line_error(*run(capsys, "analyze", "A.npz", "--json", "B.npz")[::2], "analyze")
+    one_line_error(*run(capsys, "dem", "A.npz", "--json", "./A.npz")[::2], "dem")
+    assert Path("A.npz").read_bytes() == before
+
+    write_assembly(square_lattice(3, 3), "IN.csv")
+    saved = {p: Path(p).read_bytes() for p in ("IN.csv", "IN_contacts.csv")}
+    err = one_line_error(*run(capsys, "convert", "IN.csv", "IN_contacts.csv")[::2], "convert")
+    assert "IN_contacts.csv" in err
+    write_assembly(square_lattice(3, 3), "X.dump")
+    Path("OUT_contacts.csv").write_bytes(Path("X_contacts.dump").read_bytes())
+    saved["OUT_contacts.csv"] = Path("OUT_contacts.csv").read_bytes()
+    err = one_line_error(
+        *run(capsys, "convert", "X.dump", "OUT.csv", "--contacts", "OUT_contacts.csv")[::2],
+        "convert",
+    )
+    assert "OUT_contacts.csv" in err
+    assert not Path("OUT.csv").exists()
+    for p, data in saved.items():
+        assert Path(p).read_bytes() == data, p
+    # rotation's outputs in the input's directory
+    Path("rot").mkdir()
+    write_assembly(square_lattice(3, 3), "rot/rotation.csv")
+    one_line_error(*run(capsys, "rotation", "rot/rotation.csv", "--out", "rot")[::2], "rotation")
+
+
+# -- 5. two-file outputs change together ---------------------------------------------------------
+
+
+def _failing_replace(fail_from, fail_to=None):
+    real = os.replace
+    calls = {"n": 0}
+
+    def replace(src, dst):
+        calls["n"] += 1
+        if calls["n"] >= fail_from and (fail_to is None or calls["n"] <= fail_to):
+            raise OSError(28, "No space left on device")
+        return real(src, dst)
+
+    return replace
+
+
+def test_failure_between_the_two_renames_leaves_the_old_pair(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    old, new = square_lattice(3, 3), square_lattice(4, 4)
+    write_assembly(old, "p.csv")
+    saved = {p: Path(p).read_bytes() for p in ("p.csv", "p_contacts.csv")}
+    new.save("new.npz")
+    with monkeypatch.context() as m:
+        m.setattr(os, "replace", _failing_replace(2, 2))  # the second rename fails
+        code, out, err = run(capsys, "convert", "new.npz", "p.csv")
+    assert code == 1 and "No space left on device" in err and err.count("\n") == 1
+    for p, data in saved.items():
+        assert Path(p).read_bytes() == data, p
+    assert sorted(os.listdir()) == ["new.npz", "p.csv", "p_contacts.csv"]  # no temporaries
+    assert read_assembly("p.csv").n_particles == 9
+
+
+def test_mixed_pair_is_refused(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    write_assembly(square_lattice(3, 3), "p.csv")
+    write_assembly(square_lattice(3, 3), "p.txt")
+    square_lattice(4, 4).save("new.npz")
+    # the second rename fails and so does the roll-back: the new contacts beside the old
+    # particles, as after a full disk with no way back
+    for out in ("p.csv", "p.txt"):
+        with monkeypatch.context() as m:
+            m.setattr(os, "replace", _failing_replace(2))
+            assert run(capsys, "convert", "new.npz", out)[0] == 1
+        err = one_line_error(*run(capsys, "convert", out, "x.npz")[::2], "convert")
+        assert "belongs to another output" in err
+        assert not Path("x.npz").exists()
+    # a contacts file written for another number of particles
+    write_assembly(square_lattice(3, 3), "q.csv")
+    text = Path("q_contacts.csv").read_text().replace("# pair:", "# was:")
+    Path("q_contacts.csv").write_text(text.replace("# particles: 9", "# particles: 16"))
+    with pytest.raises(AssemblyFileError, match="written for 16 particles, but .* has 9"):
+        read_assembly("q.csv")
+
+
+def test_pair_ids_are_reproducible_and_distinct(tmp_path):
+    write_assembly(square_lattice(3, 3), tmp_path / "a.csv")
+    write_assembly(square_lattice(3, 3), tmp_path / "b.csv")
+    write_assembly(square_lattice(4, 3), tmp_path / "c.csv")
+    a, b, c = ((tmp_path / f"{k}.csv").read_text() for k in "abc")
+    assert a == b and a != c
+    pid = [t.split("# pair: ")[1].split()[0] for t in (a, c)]
+    assert pid[0] != pid[1]
+    assert f"# pair: {pid[0]}" in (tmp_path / "a_contacts.csv").read_text()
