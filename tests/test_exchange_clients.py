@@ -428,3 +428,43 @@ def test_pair_ids_are_reproducible_and_distinct(tmp_path):
     pid = [t.split("# pair: ")[1].split()[0] for t in (a, c)]
     assert pid[0] != pid[1]
     assert f"# pair: {pid[0]}" in (tmp_path / "a_contacts.csv").read_text()
+
+
+# -- real LAMMPS 22 Jul 2025 files (tests/data/exchange/make_lammps.py) ------------------------
+
+
+def test_real_lammps_write_data_of_hybrid_sphere_bond(capsys):
+    # write_data writes a bare 'Atoms # hybrid': the reader asks for the sub-styles
+    path = DATA / "lammps_lattice_hybrid.data"
+    err = one_line_error(*run(capsys, "analyze", path)[::2], "analyze")
+    assert "--atom-style 'hybrid sphere bond'" in err
+    loaded = read_any(path, atom_style="hybrid sphere bond")
+    a = loaded.assembly
+    assert a.n_particles == 9 and a.n_contacts == 18
+    np.testing.assert_allclose(a.r[4], 0.6)
+    # bond type 1 (K = 1.5) along x, type 2 (K = 4) along y: kn = 2 K
+    kn, kt = a.contact_stiffness()
+    along_x = np.abs(a.branch_vectors[:, 0]) > 0.5
+    np.testing.assert_array_equal(kn[along_x], 3.0)
+    np.testing.assert_array_equal(kn[~along_x], 8.0)
+    np.testing.assert_array_equal(kt, 0.5 * kn)
+    assert loaded.warnings == []  # z = 0 everywhere
+    # uniform strain is exact on the square lattice: K = (kn_x + kn_y) / 4
+    code, out, err = run(
+        capsys, "analyze", path, "--atom-style", "hybrid sphere bond", "--json", "-"
+    )
+    assert code == 0, err
+    assert json.loads(out)["moduli"]["K"]["exact_strain"] == pytest.approx(11 / 4, rel=1e-12)
+
+
+def test_real_lammps_dump_and_local_dump(capsys):
+    a = read_assembly(DATA / "lammps_lattice.dump")  # contacts: lammps_lattice_contacts.dump
+    b = read_assembly(DATA / "lammps_lattice_hybrid.data", atom_style="hybrid sphere bond")
+    np.testing.assert_array_equal(a.x, b.x)
+    np.testing.assert_array_equal(a.r, b.r)
+    np.testing.assert_array_equal(a.contacts, b.contacts)
+    np.testing.assert_array_equal(a.shift, b.shift)
+    # a local dump of a system without bonds: read, with a warning
+    with pytest.warns(AssemblyWarning, match="no entries: the assembly has 0 contacts"):
+        c = read_assembly(DATA / "lammps_nobonds.dump")
+    assert c.n_particles == 2 and c.n_contacts == 0
