@@ -19,6 +19,7 @@ from granbounds import Assembly, AssemblyFileError, analyze, square_lattice
 from granbounds.cli import main
 from granbounds.errors import AssemblyWarning
 from granbounds.exchange import read_any, read_assembly, write_assembly
+from granbounds.exchange._common import supports_3d
 
 DATA = Path(__file__).parent / "data" / "exchange"
 
@@ -468,3 +469,105 @@ def test_real_lammps_dump_and_local_dump(capsys):
     with pytest.warns(AssemblyWarning, match="no entries: the assembly has 0 contacts"):
         c = read_assembly(DATA / "lammps_nobonds.dump")
     assert c.n_particles == 2 and c.n_contacts == 0
+
+
+# -- 3D ----------------------------------------------------------------------------------------
+
+needs_3d = pytest.mark.skipif(not supports_3d(), reason="3D assemblies not in this build")
+
+
+def cubic_expected():
+    """The 3x3x3 simple cubic lattice of make_lammps.py: spacing 1, r = 0.5, 81 axis bonds."""
+    x = np.array(
+        [[i + 0.5, j + 0.5, k + 0.5] for k in range(3) for j in range(3) for i in range(3)]
+    )
+    return np.array([3.0, 3.0, 3.0]), x
+
+
+@needs_3d
+def test_real_lammps_3d_files_give_a_3d_assembly():
+    box, x = cubic_expected()
+    a = read_assembly(DATA / "lammps_cubic.data", atom_style="hybrid sphere bond")
+    b = read_assembly(DATA / "lammps_cubic.dump")
+    for c in (a, b):
+        np.testing.assert_array_equal(c.box, box)
+        np.testing.assert_allclose(c.x, x, atol=1e-15)
+        assert c.n_contacts == 81 and c.shift.shape == (81, 3)
+        # every bond is one unit step along one axis (the nearest image), each particle six
+        l = c.branch_vectors
+        np.testing.assert_allclose(np.sort(np.abs(l), axis=1), [[0, 0, 1]] * 81, atol=1e-12)
+        np.testing.assert_array_equal(c.degree, 6)
+        # 27 bonds along each axis, 9 of them across the cell boundary
+        for k in range(3):
+            assert int((np.abs(l[:, k]) > 0.5).sum()) == 27
+            assert int((c.shift[:, k] != 0).sum()) == 9
+    np.testing.assert_array_equal(a.contacts, b.contacts)
+    np.testing.assert_array_equal(a.shift, b.shift)
+
+
+@needs_3d
+@pytest.mark.parametrize("ext", ["npz", "data", "lmp", "dump", "txt", "csv"])
+def test_3d_round_trip(tmp_path, ext):
+    a = read_assembly(DATA / "lammps_cubic.data", atom_style="hybrid sphere bond")
+    rng = np.random.default_rng(1)
+    # displaced a little (bonds stay the nearest images) and stored some cells away
+    x = a.x + 0.05 * rng.standard_normal(a.x.shape)
+    a = Assembly(
+        box=a.box,
+        x=x,
+        r=a.r * (1 + 0.1 * rng.random(27)),
+        contacts=a.contacts,
+        shift=a.shift,
+        kn=2.0,
+        kt=0.25,
+    )
+    write_assembly(a, tmp_path / f"a.{ext}")
+    b = read_assembly(tmp_path / f"a.{ext}")
+    for k in ("box", "x", "r", "contacts", "shift"):
+        np.testing.assert_array_equal(getattr(b, k), getattr(a, k), err_msg=k)
+    if ext in ("npz", "csv", "txt"):
+        assert float(b.kn) == 2.0 and float(b.kt) == 0.25
+
+
+@needs_3d
+def test_yade_3d_with_cell_size_and_vtu(tmp_path, capsys):
+    box, x = cubic_expected()
+    rows = "\n".join(f"{u} {v} {w} 0.5" for u, v, w in x)
+    (tmp_path / "s.txt").write_text(f"#format x_y_z_r\n{rows}\n")
+    a = read_assembly(DATA / "lammps_cubic.data", atom_style="hybrid sphere bond")
+    pairs = "\n".join(f"{p} {q}" for p, q in a.contacts)
+    (tmp_path / "s_contacts.txt").write_text(pairs + "\n")
+    # three layers of spheres: clearly 3D, but '# box' is missing; O.cell.size completes it
+    err = one_line_error(
+        *run(capsys, "convert", tmp_path / "s.txt", tmp_path / "s.npz")[::2], "convert"
+    )
+    assert "LX LY LZ" in err
+    code, out, err = run(
+        capsys, "convert", tmp_path / "s.txt", tmp_path / "s.vtu", "--box", "3", "3", "3"
+    )
+    assert code == 0, err
+    import meshio
+
+    m = meshio.read(tmp_path / "s.vtu")
+    np.testing.assert_allclose(m.points, x)
+    c = meshio.read(tmp_path / "s_contacts.vtu")
+    line = c.cells[0].data
+    np.testing.assert_allclose(c.points[line[:, 1]] - c.points[line[:, 0]], a.branch_vectors)
+    assert not (tmp_path / "s_polygons.vtu").exists()  # no polygons in 3D
+    # --dim 2 of the same file: the x-y projection, with a warning
+    with pytest.warns(AssemblyWarning) as caught:
+        with pytest.raises(AssemblyFileError):  # the projected bonds along z have length 0
+            read_assembly(tmp_path / "s.txt", box=(3, 3, 3), dim=2)
+    messages = [str(w.message) for w in caught]
+    assert any("ignores LZ = 3 (--dim 2)" in m for m in messages)
+    assert any("z varies over 2" in m for m in messages)
+
+
+def test_clearly_3d_file_without_the_z_length_says_how(tmp_path, capsys):
+    box, x = cubic_expected()
+    rows = "\n".join(f"{u} {v} {w} 0.5" for u, v, w in x)
+    (tmp_path / "s.txt").write_text(f"#format x_y_z_r\n# box: 3 3\n{rows}\n")
+    (tmp_path / "s_contacts.txt").write_text("0 1\n")
+    err = one_line_error(*run(capsys, "analyze", tmp_path / "s.txt")[::2], "analyze")
+    assert "fill a 3D region (z spreads over 2)" in err
+    assert "--box LX LY LZ" in err and "--dim 2" in err

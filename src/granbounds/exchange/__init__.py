@@ -25,7 +25,7 @@ the file and line.  Positions outside the cell are wrapped.
 
 Dimension.  Files with a z coordinate (LAMMPS, YADE, CSV with a ``z`` column) give a 3D
 assembly (``box`` of 3 lengths) when ``dim=3``, or when the particles clearly fill a 3D
-region (z spreads over more than two of the largest diameters, i.e. more than one layer);
+region (z spreads over at least the largest diameter: more than one layer of spheres);
 the cell's z length then comes from ``box`` (three lengths, e.g. YADE's ``O.cell.size``) or
 the file.  Otherwise the assembly is 2D: a z that varies is reported with an
 :class:`~granbounds.errors.AssemblyWarning` (the 2D analysis uses the x-y projection of the

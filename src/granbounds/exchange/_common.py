@@ -222,8 +222,8 @@ def choose_dimension(path, xy, z, r, cell, z_cell, box=None, dim=None):
     """2D or 3D, the cell and the positions of an assembly read from a file with z.
 
     The rule (documented in :mod:`granbounds.exchange`): ``dim`` when given; else 3D when
-    the file is clearly 3D, its z coordinates spreading over more than two of the largest
-    diameters (more than one layer of spheres), and 2D otherwise.  A 3D assembly needs the
+    the file is clearly 3D, its z coordinates spreading over at least the largest diameter
+    (more than one layer of spheres), and 2D otherwise.  A 3D assembly needs the
     cell's z length (from ``box`` or the file).  A 2D assembly drops z (the centres
     projected on the x-y plane), with an :class:`AssemblyWarning` when z varies, and uses
     the first two lengths of a ``box`` of three (YADE's ``O.cell.size``), with a warning.
@@ -253,8 +253,9 @@ def choose_dimension(path, xy, z, r, cell, z_cell, box=None, dim=None):
     if box is not None:
         box = check_box(box, path, "given with --box")
     spread = float(np.ptp(z)) if z is not None and len(z) else 0.0
+    why = "--dim 2" if dim == 2 else "the particles lie in one layer; give --dim 3 for 3D"
     if dim is None:
-        dim = 3 if z is not None and spread > 4.0 * float(r.max(initial=0.0)) else 2
+        dim = 3 if z is not None and spread >= 2.0 * float(r.max(initial=0.0)) else 2
         if dim == 3 and (box is None or len(box) < 3):
             known = box is None and (z_cell is not None or (cell is not None and len(cell) == 3))
             if not known:
@@ -282,10 +283,7 @@ def choose_dimension(path, xy, z, r, cell, z_cell, box=None, dim=None):
             box = check_box(box, path, "of the file")
         return box, np.column_stack([xy, z])
     if box is not None and len(box) == 3:
-        warn(
-            f"{path}: the 2D analysis uses LX LY of --box and ignores LZ = {box[2]:g} (the "
-            "particles lie in one layer; give --dim 3 for a 3D assembly)"
-        )
+        warn(f"{path}: the 2D analysis uses LX LY of --box and ignores LZ = {box[2]:g} ({why})")
         box = box[:2]
     if box is None:
         if cell is None:
