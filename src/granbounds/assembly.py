@@ -438,9 +438,11 @@ def _check_zip(path):
     """
     try:
         with open(path, "rb") as fh:
-            head = fh.read(4)
+            head = fh.read(6)
     except OSError:
         return  # reported by the load itself, with its reason
+    if head[:6] == b"\x93NUMPY":
+        raise AssemblyFileError(f"{path}: not a .npz archive (a single .npy array)")
     if head[:2] != b"PK":
         ext = os.path.splitext(path)[1]
         hint = (
