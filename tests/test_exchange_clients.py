@@ -382,20 +382,22 @@ def _failing_replace(fail_from, fail_to=None):
     return replace
 
 
-def test_failure_between_the_two_renames_leaves_the_old_pair(tmp_path, capsys, monkeypatch):
+@pytest.mark.parametrize("ext", ["csv", "txt", "dump", "vtu"])
+def test_failure_between_the_two_renames_leaves_the_old_pair(tmp_path, capsys, monkeypatch, ext):
     monkeypatch.chdir(tmp_path)
     old, new = square_lattice(3, 3), square_lattice(4, 4)
-    write_assembly(old, "p.csv")
-    saved = {p: Path(p).read_bytes() for p in ("p.csv", "p_contacts.csv")}
+    written = write_assembly(old, f"p.{ext}")
+    saved = {p: Path(p).read_bytes() for p in written}
     new.save("new.npz")
     with monkeypatch.context() as m:
         m.setattr(os, "replace", _failing_replace(2, 2))  # the second rename fails
-        code, out, err = run(capsys, "convert", "new.npz", "p.csv")
+        code, out, err = run(capsys, "convert", "new.npz", f"p.{ext}")
     assert code == 1 and "No space left on device" in err and err.count("\n") == 1
     for p, data in saved.items():
         assert Path(p).read_bytes() == data, p
-    assert sorted(os.listdir()) == ["new.npz", "p.csv", "p_contacts.csv"]  # no temporaries
-    assert read_assembly("p.csv").n_particles == 9
+    assert sorted(os.listdir()) == sorted(["new.npz", *written])  # no temporaries
+    if ext != "vtu":
+        assert read_assembly(f"p.{ext}").n_particles == 9
 
 
 def test_mixed_pair_is_refused(tmp_path, capsys, monkeypatch):
