@@ -573,3 +573,20 @@ def test_clearly_3d_file_without_the_z_length_says_how(tmp_path, capsys):
     err = one_line_error(*run(capsys, "analyze", tmp_path / "s.txt")[::2], "analyze")
     assert "fill a 3D region (z spreads over 2)" in err
     assert "--box LX LY LZ" in err and "--dim 2" in err
+
+
+def test_file_after_box_is_read_as_the_file(tmp_path, capsys, monkeypatch):
+    # argparse hands the file to --box (nargs="+"): it is taken back, never the usage text
+    monkeypatch.chdir(tmp_path)
+    shutil.copy(DATA / "lattice_yade.txt", "y.txt")
+    shutil.copy(DATA / "lattice_yade_interactions.txt", "y_contacts.txt")
+    code, out, err = run(capsys, "analyze", "--box", "3", "3", "y.txt", "--json", "-")
+    assert code == 0, err
+    assert json.loads(out)["n_contacts"] == 18
+    code, out, err = run(capsys, "convert", "--box", "3", "3", "y.txt", "o.npz")
+    assert code == 0, err
+    assert Assembly.load("o.npz").n_contacts == 18
+    code, out, err = run(capsys, "convert", "y.txt", "--box", "3", "3", "p.npz")
+    assert code == 0, err
+    assert "no assembly file given" in one_line_error(*run(capsys, "analyze")[::2], "analyze")
+    assert "no OUT given" in one_line_error(*run(capsys, "convert", "y.txt")[::2], "convert")

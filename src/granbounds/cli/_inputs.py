@@ -21,11 +21,17 @@ BOX_HELP = (
 )
 
 
-def add_input_arguments(p, name="file", metavar=None):
-    """The assembly file and the options that say how to read it."""
+def add_input_arguments(p, name="file", metavar=None, after=()):
+    """The assembly file and the options that say how to read it.
+
+    ``after`` names positional arguments the command adds after the file (``convert``'s
+    OUT); like the file they may also follow ``--box`` (see :func:`resolve_positionals`).
+    """
+    p.set_defaults(positionals=(name, *after))
     p.add_argument(
         name,
         metavar=metavar,
+        nargs="?",
         help="assembly file, any format by extension: .npz, .data/.lmp (LAMMPS data), "
         ".dump (LAMMPS dump), .txt (YADE), .csv",
     )
@@ -48,6 +54,36 @@ def add_input_arguments(p, name="file", metavar=None):
         help="dimension of files with z (default: 3 when the particles clearly fill a 3D "
         "region, more than one layer, else 2)",
     )
+
+
+def resolve_positionals(args):
+    """Positional arguments given after ``--box`` (which takes two or three numbers).
+
+    ``granbounds analyze --box 3 3 pack.txt`` puts ``pack.txt`` among the ``--box`` values
+    (argparse cannot stop at the numbers); the trailing values that are not numbers are
+    the missing positional arguments, in order.  CommandError (one line) when one is still
+    missing.
+    """
+    names = getattr(args, "positionals", ("file",))
+    missing = [n for n in names if getattr(args, n, None) is None]
+    if missing and args.box:
+        tail = []
+        while args.box and len(tail) < len(missing) and not _is_number(args.box[-1]):
+            tail.insert(0, args.box.pop())
+        for n, v in zip(missing[len(missing) - len(tail) :], tail, strict=True):
+            setattr(args, n, v)
+    for n in names:
+        if getattr(args, n, None) is None:
+            label = {"file": "assembly file", "input": "IN", "output": "OUT"}.get(n, n)
+            raise CommandError(f"no {label} given")
+
+
+def _is_number(text):
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
 
 
 def parse_box(values):

@@ -9,7 +9,13 @@ from ..assembly import atomic_write_text
 from ..moduli import ESTIMATES, analyze
 from ..solve import METHODS
 from . import CommandError
-from ._inputs import add_input_arguments, check_outputs, load_input, stiffness_sources
+from ._inputs import (
+    add_input_arguments,
+    check_outputs,
+    load_input,
+    resolve_positionals,
+    stiffness_sources,
+)
 
 DEFAULT_KN = 1.0
 #: --gap also reports the 2- and 3-ring neighbourhood bounds up to this many particles
@@ -107,6 +113,7 @@ def input_report(loaded, sources):
 
 
 def run(args):
+    resolve_positionals(args)
     check_outputs(args, [args.json])
     loaded = load_input(args)
     assembly = loaded.assembly

@@ -8,7 +8,13 @@ from ..errors import AssemblyError
 from ..exchange import EXTENSIONS, format_of, output_files, write_assembly
 from ..moduli import LOADINGS, solve_fields
 from . import CommandError
-from ._inputs import add_input_arguments, check_outputs, load_input, stiffness_sources
+from ._inputs import (
+    add_input_arguments,
+    check_outputs,
+    load_input,
+    resolve_positionals,
+    stiffness_sources,
+)
 
 
 def add_parser(sub):
@@ -22,8 +28,8 @@ def add_parser(sub):
         "<stem>_contacts.vtu and <stem>_polygons.vtu). Contact image shifts missing from a "
         "file are the minimum image. No output may be one of the inputs.",
     )
-    add_input_arguments(p, name="input", metavar="IN")
-    p.add_argument("output", metavar="OUT", help="file to write")
+    add_input_arguments(p, name="input", metavar="IN", after=("output",))
+    p.add_argument("output", metavar="OUT", nargs="?", help="file to write")
     p.add_argument(
         "--forces",
         choices=tuple(LOADINGS),
@@ -66,6 +72,7 @@ def full_forces(assembly, loading):
 
 
 def run(args):
+    resolve_positionals(args)
     _check_stiffness(args)
     fmt_out = format_of(args.output, writing=True)
     format_of(args.input)

@@ -10,7 +10,13 @@ from ..assembly import atomic_write_text
 from ..dem import dem_moduli
 from ..rotation import exact_moduli
 from . import CommandError
-from ._inputs import add_input_arguments, check_outputs, load_input, stiffness_sources
+from ._inputs import (
+    add_input_arguments,
+    check_outputs,
+    load_input,
+    resolve_positionals,
+    stiffness_sources,
+)
 from .analyze import resolve_stiffness
 
 
@@ -54,6 +60,7 @@ def run(args):
         raise CommandError(f"--tol must be > 0, got {args.tol}")
     if args.max_steps < 1:
         raise CommandError(f"--max-steps must be >= 1, got {args.max_steps}")
+    resolve_positionals(args)
     check_outputs(args, [args.json])
     loaded = load_input(args)
     assembly = loaded.assembly

@@ -14,7 +14,13 @@ from ..assembly import atomic_write_bytes, atomic_write_text
 from ..rotation import couple_stiffness_scale, sweep_k_omega
 from ..solve import METHODS
 from . import CommandError
-from ._inputs import add_input_arguments, check_outputs, load_input, stiffness_sources
+from ._inputs import (
+    add_input_arguments,
+    check_outputs,
+    load_input,
+    resolve_positionals,
+    stiffness_sources,
+)
 from .analyze import resolve_stiffness
 
 ESTIMATES = ("exact_strain", "local_upper", "uniform_strain")
@@ -58,6 +64,7 @@ def _row(k_scaled, k_omega, analysis):
 
 
 def run(args):
+    resolve_positionals(args)
     if args.points < 2:
         raise CommandError(f"--points must be >= 2, got {args.points}")
     if not (args.kmin > 0 and args.kmax > args.kmin and math.isfinite(args.kmax)):
