@@ -590,3 +590,24 @@ def test_file_after_box_is_read_as_the_file(tmp_path, capsys, monkeypatch):
     assert code == 0, err
     assert "no assembly file given" in one_line_error(*run(capsys, "analyze")[::2], "analyze")
     assert "no OUT given" in one_line_error(*run(capsys, "convert", "y.txt")[::2], "convert")
+
+
+@needs_3d
+def test_analyze_real_lammps_3d_file(capsys):
+    # simple cubic, spacing 1, one sphere and three axis bonds per unit volume: under the
+    # strain E = e I every bond carries kn e, sigma_ii = kn e, so K = sigma_ii / (3 e) = kn / 3
+    code, out, err = run(
+        capsys,
+        "analyze",
+        DATA / "lammps_cubic.data",
+        "--atom-style",
+        "hybrid sphere bond",
+        "--kn",
+        "2",
+        "--json",
+        "-",
+    )
+    assert code == 0, err
+    doc = json.loads(out)
+    assert doc["moduli"]["K"]["exact_strain"] == pytest.approx(2 / 3, rel=1e-12)
+    assert doc["diagnostics"]["input"]["stiffness_from"]["kn"] == "--kn"
