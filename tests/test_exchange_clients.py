@@ -611,3 +611,46 @@ def test_analyze_real_lammps_3d_file(capsys):
     doc = json.loads(out)
     assert doc["moduli"]["K"]["exact_strain"] == pytest.approx(2 / 3, rel=1e-12)
     assert doc["diagnostics"]["input"]["stiffness_from"]["kn"] == "--kn"
+
+
+@needs_3d
+def test_convert_3d_forces(tmp_path, capsys):
+    # uniform strain is exact on simple cubic: under E = I every bond (length 1, along an
+    # axis) carries the normal force kn and no other
+    code, out, err = run(
+        capsys,
+        "convert",
+        DATA / "lammps_cubic.data",
+        tmp_path / "c.csv",
+        "--atom-style",
+        "hybrid sphere bond",
+        "--forces",
+        "K",
+        "--kn",
+        "2",
+    )
+    assert code == 0, err
+    assert "kt from default (kt = 0.5 kn)" in out
+    b = read_assembly(tmp_path / "c.csv")
+    assert float(b.kn) == 2.0 and float(b.kt) == 1.0
+    lines = (tmp_path / "c_contacts.csv").read_text().splitlines()
+    head = next(k for k, line in enumerate(lines) if line.startswith("p,q"))
+    names = lines[head].split(",")
+    rows = np.array([[float(v) for v in line.split(",")] for line in lines[head + 1 :]])
+    f = rows[:, [names.index(n) for n in ("fx", "fy", "fz")]]
+    np.testing.assert_allclose(rows[:, names.index("fn")], 2.0, rtol=1e-12)
+    np.testing.assert_allclose(f, 2.0 * b.branch_vectors, atol=1e-12)
+    err = one_line_error(
+        *run(
+            capsys,
+            "convert",
+            DATA / "lammps_cubic.data",
+            tmp_path / "d.csv",
+            "--atom-style",
+            "hybrid sphere bond",
+            "--forces",
+            "G_pure",
+        )[::2],
+        "convert",
+    )
+    assert "G_pure_12" in err

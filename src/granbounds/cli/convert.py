@@ -32,13 +32,13 @@ def add_parser(sub):
     p.add_argument("output", metavar="OUT", nargs="?", help="file to write")
     p.add_argument(
         "--forces",
-        choices=tuple(LOADINGS),
+        choices=tuple(dict.fromkeys([*LOADINGS, *FORCE_LOADINGS_3D])),
         help="solve the exact contact forces of this unit loading and write them (.vtu "
-        "cell data, .csv columns)",
+        "cell data, .csv columns); 3D: K, G_pure_12, ..., G_simple_23",
     )
     p.add_argument("--kn", type=float, help="normal contact stiffness (default: file, else 1)")
     p.add_argument(
-        "--kt", type=float, help="tangential contact stiffness (default: file, else 0.5)"
+        "--kt", type=float, help="tangential contact stiffness (default: file, else 0.5 kn)"
     )
     p.add_argument(
         "--no-polygons", action="store_true", help=".vtu output: do not write <stem>_polygons.vtu"
@@ -57,17 +57,42 @@ def _check_stiffness(args):
         raise CommandError(f"--kt must be >= 0, got {args.kt}")
 
 
+#: --forces names: the 2D unit loadings and the 3D ones of granbounds.moduli3d.loadings
+FORCE_LOADINGS_3D = (
+    "K",
+    *(f"G_{kind}_{ab}" for kind in ("pure", "simple") for ab in ("12", "13", "23")),
+)
+
+
 def full_forces(assembly, loading):
     """Exact contact forces of ``loading`` on every contact of ``assembly`` (M, d).
 
     Contacts outside the load-bearing network (detached clusters) carry no force.
     """
-    fields = solve_fields(assembly, loading)
     _, removal = assembly.without_rattlers()
     keep = np.ones(assembly.n_contacts, bool)
     keep[removal.cluster_contacts] = False
-    forces = np.zeros((assembly.n_contacts, len(assembly.box)))
-    forces[keep] = fields.duals["exact"]
+    forces = np.zeros((assembly.n_contacts, assembly.dim))
+    if assembly.dim == 2:
+        if loading not in LOADINGS:
+            raise CommandError(f"--forces {loading} is a 3D loading; in 2D: {', '.join(LOADINGS)}")
+        forces[keep] = solve_fields(assembly, loading).duals["exact"]
+        return forces
+    from ..moduli import particle_network
+    from ..moduli3d import loadings
+    from ..network import exact_fluctuations
+
+    named = loadings(3)
+    if loading not in named:
+        raise CommandError(
+            f"--forces {loading} is a 2D loading; in 3D: {', '.join(FORCE_LOADINGS_3D)}"
+        )
+    A = named[loading][1].reshape(1, 3, 3)
+    pruned, _ = assembly.without_rattlers()
+    net = particle_network(pruned)
+    rigid = bool((pruned.contact_stiffness()[1] > 0).all())
+    ex = exact_fluctuations(net, net.rhs(A), check_floppy=not rigid, what="particle network")
+    forces[keep] = net.edge_duals(net.edge_values(A, ex.w))[0]
     return forces
 
 
@@ -84,7 +109,12 @@ def run(args):
     assembly = loaded.assembly
     if args.kn is not None or args.kt is not None:
         kn = args.kn if args.kn is not None else assembly.kn
-        kt = args.kt if args.kt is not None else assembly.kt
+        if args.kt is not None:
+            kt = args.kt
+        elif loaded.has_kt:
+            kt = assembly.kt
+        else:  # no kt from the file: lambda = 0.5 of the kn in force, as in analyze
+            kt = 0.5 * np.asarray(kn)
         try:
             assembly = assembly.with_stiffness(kn=kn, kt=kt)
         except AssemblyError as exc:
