@@ -12,7 +12,7 @@ import math
 import os
 import sys
 
-from . import CommandError
+from . import CommandError, display_path
 
 #: --box: two lengths (2D) or three (3D, e.g. YADE's O.cell.size)
 BOX_HELP = (
@@ -144,7 +144,8 @@ def load_input(args, name="file"):
         path, contacts=args.contacts, box=box, atom_style=args.atom_style, dim=args.dim
     )
     for message in loaded.warnings:
-        print(f"granbounds {args.command}: warning: {' '.join(message.split())}", file=sys.stderr)
+        text = display_path(" ".join(message.split()))
+        print(f"granbounds {args.command}: warning: {text}", file=sys.stderr)
     return loaded
 
 

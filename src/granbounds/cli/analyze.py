@@ -8,7 +8,7 @@ import sys
 from ..assembly import atomic_write_text
 from ..moduli import ESTIMATES, analyze
 from ..solve import METHODS
-from . import CommandError
+from . import CommandError, display_path
 from ._inputs import (
     add_input_arguments,
     check_outputs,
@@ -35,7 +35,9 @@ def add_parser(sub):
     add_input_arguments(p)
     p.add_argument("--kn", type=float, help="normal contact stiffness (default: file, else 1)")
     g = p.add_mutually_exclusive_group()
-    g.add_argument("--kt", type=float, help="tangential contact stiffness")
+    g.add_argument(
+        "--kt", type=float, help="tangential contact stiffness (default: file, else lambda kn)"
+    )
     g.add_argument(
         "--lambda",
         dest="lam",
@@ -74,7 +76,8 @@ def add_parser(sub):
         type=float,
         metavar="G",
         help="also certify the moduli by conjugate gradients on both networks until the "
-        "relative gap between rigorous upper and lower bounds is below G (e.g. 1e-3)",
+        "relative gap between rigorous upper and lower bounds is below G (e.g. 1e-3; "
+        "default: the paper's estimates only)",
     )
     p.set_defaults(run=run)
 
@@ -107,7 +110,7 @@ def input_report(loaded, sources):
     """The ``diagnostics.input`` entry of the JSON: files read, stiffness origins, warnings."""
     return {
         "format": loaded.fmt,
-        "files": [str(f) for f in loaded.files],
+        "files": [display_path(f) for f in loaded.files],
         "stiffness_from": sources,
         "warnings": list(loaded.warnings),
     }
@@ -150,7 +153,7 @@ def run(args):
                 rings = (2,) if assembly.n_particles <= RINGS_MAX_PARTICLES_3D else ()
             certified = certified_bounds(assembly, gap=args.gap, kn=kn, kt=kt, rings=rings)
     doc = result.to_json()
-    doc["file"] = str(args.file)
+    doc["file"] = display_path(args.file)
     doc["diagnostics"] = {**doc["diagnostics"], "input": input_report(loaded, sources)}
     if args.k_omega is not None:
         doc["k_omega"] = args.k_omega
@@ -180,6 +183,44 @@ CERTIFIED_ROWS = (
 )
 
 
+#: width of a number column, the space before it included
+COLUMN = 13
+
+#: what the numbers of the table are, printed under it, by dimension of the assembly
+UNITS_NOTE = {
+    2: (
+        "  moduli in the units of kn: force per length, as every 2D stress "
+        "(sigma = (1/A) sum f l);",
+        "  a 3D code's moduli are force per area: divide these by its out-of-plane thickness "
+        "(for a",
+        "  one-layer slab, the cell's size in z) to compare.",
+    ),
+    3: (
+        "  moduli in the units of kn per unit length of the positions: force per area, as "
+        "every 3D",
+        "  stress (sigma = (1/V) sum f l).",
+    ),
+}
+
+
+def number_format(values):
+    """Fixed point (``0.618626``) where every value allows it, else scientific for all.
+
+    Fixed point with six decimals keeps at least four significant digits from 0.01 up to
+    10^5; outside, every number of the table is written as ``6.186260e+07`` so that the
+    columns line up and never run together.
+    """
+    finite = [abs(v) for v in values if v is not None]
+    if all(0.01 <= v < 1e5 for v in finite):
+        return ".6f"
+    return ".6e"
+
+
+def _cell(value, missing, fmt):
+    """One number of the table, right-aligned in its column, always after a space."""
+    return f" {missing:>{COLUMN - 1}}" if value is None else f" {value:>{COLUMN - 1}{fmt}}"
+
+
 def format_table(result, name="", certified=None, stiffness_from=None):
     """A readable report of one :class:`~granbounds.moduli.Analysis`.
 
@@ -196,7 +237,7 @@ def format_table(result, name="", certified=None, stiffness_from=None):
         else f"dim {d.get('dim', 3)} (no polygons)"
     )
     lines = [
-        f"assembly {name}".rstrip(),
+        f"assembly {display_path(name)}".rstrip(),
         f"  particles {result.n_particles}   contacts {result.n_contacts}   {cells}   Gamma "
         f"{result.coordination_number:.4f}   eta {result.solid_fraction:.4f}",
         f"  kn {kn:g}   kt {kt:g}   lambda {kt / kn:g}",
@@ -210,21 +251,24 @@ def format_table(result, name="", certified=None, stiffness_from=None):
             f"particle(s) in {rem.n_clusters} detached cluster(s)"
         )
     lines.append("")
-    head = f"  {'estimate':<16}" + "".join(f"{k:>12}" for k in result.moduli)
-    lines.append(head + "     (units of kn)")
+    values = [getattr(m, est) for m in result.moduli.values() for est in ESTIMATES]
+    if certified is not None:
+        values += [
+            certified.moduli.get(k, {}).get(e) for k in result.moduli for e in CERTIFIED_ROWS
+        ]
+    fmt = number_format(values)
+    lines.append(f"  {'estimate':<16}" + "".join(f"{k:>{COLUMN}}" for k in result.moduli))
     for est in ESTIMATES:
         row = f"  {est:<16}"
         for m in result.moduli.values():
-            v = getattr(m, est)
-            row += f"{'refused':>12}" if v is None else f"{v:>12.6f}"
+            row += _cell(getattr(m, est), "refused", fmt)
         lines.append(row)
     if certified is not None:
         lines.append("")
         for est in CERTIFIED_ROWS:
             row = f"  {est:<16}"
             for key in result.moduli:
-                v = certified.moduli.get(key, {}).get(est)
-                row += f"{'-':>12}" if v is None else f"{v:>12.6f}"
+                row += _cell(certified.moduli.get(key, {}).get(est), "-", fmt)
             lines.append(row)
         gaps = "   ".join(
             f"{k} {certified.moduli[k]['gap']:.3g}"
@@ -237,6 +281,8 @@ def format_table(result, name="", certified=None, stiffness_from=None):
             f"  certified gap (target {certified.gap_target:g}, {state} after "
             f"{certified.iterations} CG iterations): {gaps}"
         )
+    lines.append("")
+    lines.extend(UNITS_NOTE[3 if result.n_polygons is None else d.get("dim", 2)])
     lines.append("")
     chain = d["bound_chain"]
     lines.append(
