@@ -110,7 +110,7 @@ def test_rotation_and_dem_read_every_format(files, capsys, tmp_path, ext):
     assert code == 0, err
     doc = json.loads((tmp_path / f"rot_{ext}" / "rotation.json").read_text())
     assert doc["n_particles"] == 9
-    code, out, err = run(capsys, "dem", *files[ext], "--json", "-", "--no-progress")
+    code, out, err = run(capsys, "dem", *files[ext], "--json", "-", "--quiet")
     assert code == 0, err
     doc = json.loads(out)
     assert doc["moduli"]["K"]["exact_strain"] == pytest.approx(0.5, rel=1e-12)

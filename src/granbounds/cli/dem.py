@@ -17,6 +17,7 @@ from ._inputs import (
     resolve_positionals,
     stiffness_sources,
 )
+from ._progress import add_quiet_argument, reporter_from_args
 from .analyze import resolve_stiffness
 
 
@@ -51,7 +52,7 @@ def add_parser(sub):
         "--lambda", dest="lam", type=float, help="stiffness ratio kt/kn (default: file, else 0.5)"
     )
     p.add_argument("--json", metavar="PATH", help="write JSON to PATH ('-': standard output)")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_quiet_argument(p)
     p.set_defaults(run=run)
 
 
@@ -68,10 +69,10 @@ def run(args):
     assembly = loaded.assembly
     kn, kt = resolve_stiffness(args, assembly, loaded.has_kn, loaded.has_kt)
     assembly = assembly.with_stiffness(kn=kn, kt=kt)
-    dem = dem_moduli(
-        assembly, args.k_omega, args.tol, args.max_steps, progress=not args.no_progress
-    )
-    exact = exact_moduli(assembly, args.k_omega)
+    report = reporter_from_args(args)
+    dem = dem_moduli(assembly, args.k_omega, args.tol, args.max_steps, progress=report)
+    with report.task("exact solve"):
+        exact = exact_moduli(assembly, args.k_omega)
     names = ("K", "G", "G_pure", "G_simple")
     doc = {
         "file": str(args.file),
