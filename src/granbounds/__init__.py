@@ -54,6 +54,7 @@ _LAZY = {
     "random_network": "triangulation",
     "generate_packing": "packing",
     "read_assembly": "exchange",
+    "read_any": "exchange",
     "write_assembly": "exchange",
     "certified_bounds": "bounds",
     "CertifiedBounds": "bounds",
