@@ -24,6 +24,7 @@ from .errors import (
     BoundChainError,
     FloppyNetworkError,
     GranboundsError,
+    MemoryLimitError,
     SolverError,
     TopologyError,
 )
@@ -53,6 +54,7 @@ _LAZY = {
     "random_network": "triangulation",
     "generate_packing": "packing",
     "read_assembly": "exchange",
+    "read_any": "exchange",
     "write_assembly": "exchange",
     "certified_bounds": "bounds",
     "CertifiedBounds": "bounds",
@@ -116,6 +118,7 @@ __all__ = [
     "BoundChainError",
     "FloppyNetworkError",
     "GranboundsError",
+    "MemoryLimitError",
     "SolverError",
     "TopologyError",
 ]

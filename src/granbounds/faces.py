@@ -204,7 +204,7 @@ def polygons(assembly, check_planar=True):
         raise TopologyError("the network has no contacts")
     l = assembly.branch_vectors
     if check_planar:
-        check_no_crossings(assembly)
+        assembly.check_planar()  # check_no_crossings, once per assembly
     walk = _face_walk(assembly)
     origin, vec, face, root, sizes = walk.origin, walk.vectors, walk.face, walk.root, walk.sizes
     n_faces, prefix = len(sizes), walk.prefix
@@ -226,17 +226,19 @@ def polygons(assembly, check_planar=True):
     # the faces must tile the cell once: signed areas (shoelace on the unwrapped walks) add
     # up to the cell area, none negative.  This also refuses non-planar drawings whose
     # angular order happens to have N - M + F = 0 but cover the torus zero or many times.
+    # in units of the cell (scale-free: a cell of size 1e-160 has areas below the normal
+    # floating-point range, one of size 1e155 overflows)
+    pu, vu = prefix / assembly.box, vec / assembly.box
     twice_area = np.bincount(
-        face, weights=prefix[:, 0] * vec[:, 1] - prefix[:, 1] * vec[:, 0], minlength=n_faces
+        face, weights=pu[:, 0] * vu[:, 1] - pu[:, 1] * vu[:, 0], minlength=n_faces
     )
-    cell = assembly.area
-    scale = np.abs(twice_area).sum() + 2 * cell
-    if abs(twice_area.sum() - 2 * cell) > 1e-9 * scale or twice_area.min() < -1e-9 * scale:
+    scale = np.abs(twice_area).sum() + 2.0
+    if abs(twice_area.sum() - 2.0) > 1e-9 * scale or twice_area.min() < -1e-9 * scale:
         raise TopologyError(
             "the polygons do not tile the cell: their areas add up to "
-            f"{0.5 * twice_area.sum():.6g} for a cell of area {cell:.6g}, smallest "
-            f"{0.5 * twice_area.min():.6g} (contacts cross, or the network does not span "
-            "the cell in both directions)"
+            f"{0.5 * twice_area.sum():.6g} times the cell area, the smallest is "
+            f"{0.5 * twice_area.min():.6g} times it (contacts cross, or the network does not "
+            "span the cell in both directions)"
         )
     mean_prefix = (
         np.stack(
@@ -270,6 +272,10 @@ def polygons(assembly, check_planar=True):
 #: above, in a compiled kernel, whose one-off cost (importing numba, about 0.4 s) is small
 #: beside the analysis of such a network.
 NUMPY_CROSSING_MAX_CONTACTS = 300_000
+#: the NumPy test enters each segment in every grid cell its bounding box covers; when that
+#: would be more than this many entries a contact (long contacts among short ones), the
+#: compiled cell walk runs instead, whose memory does not grow with contact length
+NUMPY_CROSSING_MAX_ENTRIES = 16
 
 
 def check_no_crossings(assembly):
@@ -279,16 +285,25 @@ def check_no_crossings(assembly):
     every cell of a periodic grid (spacing about the median contact length) that its
     bounding box covers, shifted to that cell's image, so any two segments that cross share
     the cell holding their crossing point, in the same image: only pairs within a cell are
-    tested.  The two contacts named are the crossing pair with the smallest indices.
+    tested.  The two contacts named are the crossing pair with the smallest indices.  Large
+    networks, or ones whose long contacts would fill the grid, go to a compiled cell walk
+    instead (it names some crossing pair).  Both work in units of the cell (a positive
+    scaling of the axes keeps every crossing), so the test means the same for a cell of
+    size 1e-160 or 1e155.
     """
     l = assembly.branch_vectors
     if len(l) < 2:
         return
-    start = assembly.x[assembly.contacts[:, 0]]
-    if len(l) <= NUMPY_CROSSING_MAX_CONTACTS:
-        pair = first_crossing(start, l, assembly.box)
+    # in units of the cell: positions already wrapped into it, bonds at most one cell long
+    box = assembly.box
+    start = assembly.x[assembly.contacts[:, 0]] / box
+    l = l / box
+    unit = np.ones(2)
+    m = len(l)
+    if m <= NUMPY_CROSSING_MAX_CONTACTS and _grid_entries(l) <= NUMPY_CROSSING_MAX_ENTRIES * m:
+        pair = first_crossing(start, l, unit)
     else:
-        pair = _first_crossing_compiled(start, l, assembly.box)
+        pair = _first_crossing_compiled(start, l, unit)
     if pair is not None:
         a, b = pair
         raise TopologyError(
@@ -310,6 +325,20 @@ def _crossing(ax, ay, bx, by, dx, dy, tol):
     return (((o1 > tol) & (o2 < -tol)) | ((o1 < -tol) & (o2 > tol))) & (
         ((o3 > tol) & (o4 < -tol)) | ((o3 < -tol) & (o4 > tol))
     )
+
+
+def _grid_cells(l, box):
+    """Cells of the grid of :func:`first_crossing` along each axis (about the median)."""
+    length = np.hypot(l[:, 0], l[:, 1])
+    target = max(float(np.median(length)), float(box.max()) / (4 * len(l) + 16))
+    return np.maximum(1, (box / target).astype(np.int64))
+
+
+def _grid_entries(l):
+    """Upper bound of the entries :func:`first_crossing` makes for segments ``l`` (cell
+    units): a segment spanning ``s`` cells along an axis covers at most ``s + 2``."""
+    n_cells = _grid_cells(l, np.ones(2))
+    return float(np.prod(np.abs(l) * n_cells + 2, axis=1).sum())
 
 
 def first_crossing(start, l, box):
@@ -334,7 +363,7 @@ def first_crossing(start, l, box):
     end = start + l
     lo = np.minimum(start, end)
     hi = np.maximum(start, end)
-    n_cells = np.maximum(1, (box / max(float(np.median(length)), 1e-300)).astype(np.int64))
+    n_cells = _grid_cells(l, box)
     size = box / n_cells
     first = np.floor(lo / size).astype(np.int64)
     span = np.floor(hi / size).astype(np.int64) - first + 1
@@ -380,37 +409,27 @@ def first_crossing(start, l, box):
 def _first_crossing_compiled(start, l, box):
     """:func:`first_crossing` for large networks: a periodic cell list and a numba kernel.
 
-    Returns some crossing pair (not necessarily the smallest), or None.
+    The test runs in units of the cell.  Segments are bucketed by midpoint (buckets
+    about the median contact long) and walked in bucket order, so neighbours in space are
+    neighbours in memory; the kernel visits the buckets in reach unwrapped, with their image
+    offsets, so a contact as long as the cell needs no tiling.  Returns some crossing pair
+    (not necessarily the smallest), or None.
     """
     from ._faces_kernels import first_crossing as kernel  # numba loads here, not on import
 
     m = len(l)
-    length = np.hypot(l[:, 0], l[:, 1])
-    mid, _ = wrap(start + 0.5 * l, box)
-    half = 0.5 * l
-    index = np.arange(m)
-    # minimum image pairs segments correctly only if they are short against the cell: tile
-    # the cell (a strip cell only across) until it is 4 times the longest contact
-    reps = np.maximum(1, np.ceil(4.0 * length.max() / box).astype(np.int64))
-    if (reps > 1).any():
-        ix, iy = np.meshgrid(np.arange(reps[0]), np.arange(reps[1]), indexing="ij")
-        offsets = np.stack([ix.ravel(), iy.ravel()], axis=1) * box
-        mid = (mid[None] + offsets[:, None]).reshape(-1, 2)
-        half = np.tile(half, (len(offsets), 1))
-        length = np.tile(length, len(offsets))
-        index = np.tile(index, len(offsets))
-        box = box * reps
-    target = max(float(np.median(length)), 1e-300)
-    ncx = max(1, int(box[0] / target))
-    ncy = max(1, int(box[1] / target))
-    csx, csy = box[0] / ncx, box[1] / ncy
-    cell = np.minimum((mid[:, 0] / csx).astype(np.int64), ncx - 1) * ncy + np.minimum(
-        (mid[:, 1] / csy).astype(np.int64), ncy - 1
+    half = 0.5 * l / box
+    length = 2.0 * np.hypot(half[:, 0], half[:, 1])
+    mid, _ = wrap(start / box + half, np.ones(2))
+    target = max(float(np.median(length)), 1.0 / (4 * m + 16))
+    ncx = ncy = max(1, int(1.0 / target))
+    cell = np.minimum((mid[:, 0] * ncx).astype(np.int64), ncx - 1) * ncy + np.minimum(
+        (mid[:, 1] * ncy).astype(np.int64), ncy - 1
     )
     items = np.argsort(cell, kind="stable")
     starts = np.searchsorted(cell[items], np.arange(ncx * ncy + 1))
-    i, j = kernel(mid, half, length, box, starts, items, ncx, ncy, csx, csy)
+    i, j = kernel(mid[items], half[items], length[items], starts, np.arange(m), ncx, ncy)
     if i < 0:
         return None
-    a, b = sorted((int(index[i]), int(index[j])))
+    a, b = sorted((int(items[i]), int(items[j])))
     return a, b

@@ -711,7 +711,7 @@ class _Problem:
         t0 = time.perf_counter()
         if kn is not None or kt is not None:
             assembly = assembly.with_stiffness(kn=kn, kt=kt)
-        self.pruned, self.removal = assembly.without_rattlers()
+        self.pruned, self.removal = assembly.without_rattlers(check_planar=check_planar)
         self.faces = polygons(self.pruned, check_planar=check_planar)
         self.net = RotatingNetwork.from_assembly(self.pruned)
         self.b = self.net.rhs(UNIT_LOADINGS)
