@@ -129,10 +129,15 @@ def run(args):
         raise CommandError(f"--k-omega must be >= 0 (or inf), got {args.k_omega}")
     if args.gap is not None and not 0 < args.gap < 1:
         raise CommandError(f"--gap must lie in (0, 1), got {args.gap}")
-    if args.k_omega is not None and args.gap is not None:
+    if args.k_omega is not None and args.gap is not None and not args.k_omega > 0:
         raise CommandError(
-            "--gap cannot be combined with --k-omega: the polygon-network lower bounds are "
-            "not rigorous for rotating particles"
+            f"--gap with --k-omega needs KW > 0, got {args.k_omega} (at k_omega = 0 no "
+            "couple-carrying field has a finite complementary energy: no lower bound)"
+        )
+    if args.k_omega is not None and args.gap is not None and assembly.dim == 3:
+        raise CommandError(
+            "--gap cannot be combined with --k-omega for 3D assemblies: certified bounds "
+            "with rotation are 2D only"
         )
     certified = None
     report = reporter_from_args(args)
@@ -144,7 +149,21 @@ def run(args):
     elif args.k_omega is not None:
         from ..rotation import analyze_rotating
 
-        result = analyze_rotating(assembly, args.k_omega, kn=kn, kt=kt, solver=args.solver)
+        result = analyze_rotating(
+            assembly,
+            args.k_omega,
+            kn=kn,
+            kt=kt,
+            solver=args.solver,
+            dual_exact=args.dual_exact is not False,
+        )
+        if args.gap is not None:
+            from ..bounds import certified_bounds_rotating
+
+            with report.task(f"certifying to gap {args.gap:g}", unit="CG iterations") as cg:
+                certified = certified_bounds_rotating(
+                    assembly, args.k_omega, gap=args.gap, kn=kn, kt=kt, callback=cg_progress(cg)
+                )
     else:
         result = analyze(assembly, kn=kn, kt=kt, solver=args.solver, dual_exact=args.dual_exact)
         task.close()
@@ -179,7 +198,27 @@ def run(args):
     if args.json:
         atomic_write_text(args.json, text + "\n")
     print(format_table(result, args.file, certified=certified, stiffness_from=sources))
+    if args.k_omega is not None and assembly.dim == 2:
+        print(_rotating_lines(result))
     return 0
+
+
+def _rotating_lines(result):
+    """Solver and duality lines of a rotating analysis (both rotating networks)."""
+    d = result.diagnostics
+    rot = d["rotating"]
+    lines = [
+        f"  k_omega {d['k_omega']} (k_omega/(kn R_avg^2) = {d['k_omega_scaled']}), contact "
+        f"point {d['contact_point']}",
+        f"  rotating particle network: {rot['solver']}, residual {rot['residual']:.1e}",
+    ]
+    if "polygons" in d:
+        pol = d["polygons"]
+        lines.append(
+            f"  rotating polygon network: {pol['solver']}, residual {pol['residual']:.1e}, "
+            f"duality |C D - P_sym| {d['duality_error']:.1e}"
+        )
+    return "\n".join(lines)
 
 
 def cg_progress(task):
