@@ -8,10 +8,15 @@ unwrapped with image offsets and never tiles.  Printed: seconds of each and the 
     python benchmarks/bench_crossings.py             # 20,000 and 200,000 particles
     python benchmarks/bench_crossings.py --n 1000000
 
-Measured (2-core machine, load average ~11 from other jobs, 2026-12-16; rerun idle): random
-networks Gamma 4.5, N = 20,000 planar 0.17 s new / 0.24 s old (ratio 1.4), with one long
-bond 0.04 s / 1.15 s (28); N = 200,000 planar 1.9 s / 5.9 s (3.1), one long bond 1.1 s /
-20.1 s (18).  Most of the planar gain is from walking the segments in bucket order.
+"New" is :func:`granbounds.faces.check_no_crossings` as it is: the NumPy grid up to
+300,000 contacts (unless long contacts would fill it), the compiled untiled walk above.
+
+Measured (2-core machine, load average ~11 from other jobs, 2026-12-16; rerun idle).  The
+compiled walk alone, before the NumPy grid was merged: N = 20,000 planar 0.17 s new / 0.24 s
+old (ratio 1.4), with one long bond 0.04 s / 1.15 s (28); N = 200,000 planar 1.9 s / 5.9 s
+(3.1), one long bond 1.1 s / 20.1 s (18); most of the planar gain is from walking the
+segments in bucket order.  With the NumPy grid at N = 20,000 (test suite running beside):
+planar 0.48 s / 0.44 s (0.92), one long bond 0.56 s / 2.35 s (4.2).
 """
 
 from __future__ import annotations
