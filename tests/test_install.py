@@ -131,6 +131,28 @@ def test_missing_distributed_names_the_extra(tmp_path, monkeypatch, capsys):
     assert line.endswith("pip install 'granbounds[distributed]'")
 
 
-@pytest.mark.parametrize("module", ["numba", "matplotlib", "tqdm"])
+@pytest.mark.parametrize("module", ["numba", "matplotlib"])
 def test_base_dependencies_are_declared(module):
     assert module in names(project()["dependencies"])
+
+
+#: import name -> distribution, for the third-party modules the library imports
+SRC_DISTRIBUTION = {"distributed": "dask", "sksparse": "scikit-sparse"}
+
+
+def test_every_module_the_library_imports_is_declared():
+    imported = set()
+    for path in (ROOT / "src" / "granbounds").rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Import):
+                imported |= {a.name.split(".")[0] for a in node.names}
+            elif isinstance(node, ast.ImportFrom) and node.module and not node.level:
+                imported.add(node.module.split(".")[0])
+    third_party = imported - set(sys.stdlib_module_names) - {"granbounds"}
+    declared = names(project()["dependencies"])
+    for extra in project()["optional-dependencies"].values():
+        declared |= names(extra)
+    for module in third_party:
+        assert SRC_DISTRIBUTION.get(module, module) in declared, module
+    # progress is granbounds' own (granbounds.progress, cli/_progress): tqdm is not needed
+    assert "tqdm" not in third_party
