@@ -191,10 +191,17 @@ def test_ctrl_c_while_a_command_imports_exits_130_quietly(monkeypatch, capsys):
     assert out == "" and "Traceback" not in err
 
 
-@pytest.mark.parametrize("delay", [0.0, 0.3, 1.0])
-def test_sigint_during_imports_and_analysis_exits_130_without_traceback(tmp_path, delay):
-    path = tmp_path / "big.npz"
-    gb.random_network(20000, 4.5, seed=4).save(path)
+@pytest.fixture(scope="module")
+def big_file(tmp_path_factory):
+    """An assembly whose analysis lasts about a second (longer than the delays below)."""
+    path = tmp_path_factory.mktemp("sigint") / "big.npz"
+    gb.random_network(50000, 4.5, seed=4).save(path)
+    return path
+
+
+@pytest.mark.parametrize("delay", [0.0, 0.2, 0.5])
+def test_sigint_during_imports_and_analysis_exits_130_without_traceback(big_file, delay):
+    path = big_file
     # -X importtime reports each finished import on stderr: the signal is sent once NumPy
     # has loaded, i.e. while the command's own modules are still importing (delay 0)
     proc = subprocess.Popen(
