@@ -131,6 +131,25 @@ def test_missing_distributed_names_the_extra(tmp_path, monkeypatch, capsys):
     assert line.endswith("pip install 'granbounds[distributed]'")
 
 
-@pytest.mark.parametrize("module", ["numba", "matplotlib", "tqdm"])
+@pytest.mark.parametrize("module", ["numba", "matplotlib", "scipy"])
 def test_base_dependencies_are_declared(module):
     assert module in names(project()["dependencies"])
+
+
+def test_every_third_party_import_of_the_package_is_declared():
+    """Modules imported anywhere in granbounds come from the base install or an extra."""
+    imported = set()
+    for path in (ROOT / "src" / "granbounds").rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Import):
+                imported |= {a.name.split(".")[0] for a in node.names}
+            elif isinstance(node, ast.ImportFrom) and node.module and not node.level:
+                imported.add(node.module.split(".")[0])
+    third_party = imported - set(sys.stdlib_module_names) - {"granbounds"}
+    p = project()
+    declared = names(p["dependencies"])
+    for extra in p["optional-dependencies"].values():
+        declared |= names(extra)
+    distribution = {"sksparse": "scikit-sparse", "distributed": "dask"}
+    for module in third_party:
+        assert distribution.get(module, module) in declared, module
