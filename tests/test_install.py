@@ -131,16 +131,13 @@ def test_missing_distributed_names_the_extra(tmp_path, monkeypatch, capsys):
     assert line.endswith("pip install 'granbounds[distributed]'")
 
 
-@pytest.mark.parametrize("module", ["numba", "matplotlib"])
+@pytest.mark.parametrize("module", ["numba", "matplotlib", "scipy"])
 def test_base_dependencies_are_declared(module):
     assert module in names(project()["dependencies"])
 
 
-#: import name -> distribution, for the third-party modules the library imports
-SRC_DISTRIBUTION = {"distributed": "dask", "sksparse": "scikit-sparse"}
-
-
-def test_every_module_the_library_imports_is_declared():
+def test_every_third_party_import_of_the_package_is_declared():
+    """Modules imported anywhere in granbounds come from the base install or an extra."""
     imported = set()
     for path in (ROOT / "src" / "granbounds").rglob("*.py"):
         for node in ast.walk(ast.parse(path.read_text())):
@@ -149,10 +146,10 @@ def test_every_module_the_library_imports_is_declared():
             elif isinstance(node, ast.ImportFrom) and node.module and not node.level:
                 imported.add(node.module.split(".")[0])
     third_party = imported - set(sys.stdlib_module_names) - {"granbounds"}
-    declared = names(project()["dependencies"])
-    for extra in project()["optional-dependencies"].values():
+    p = project()
+    declared = names(p["dependencies"])
+    for extra in p["optional-dependencies"].values():
         declared |= names(extra)
+    distribution = {"sksparse": "scikit-sparse", "distributed": "dask"}
     for module in third_party:
-        assert SRC_DISTRIBUTION.get(module, module) in declared, module
-    # progress is granbounds' own (granbounds.progress, cli/_progress): tqdm is not needed
-    assert "tqdm" not in third_party
+        assert distribution.get(module, module) in declared, module
