@@ -386,3 +386,12 @@ def test_overlapping_contacts_are_refused():
     bad = extend(a, contacts=[[3 * 8 + 3, 5 * 8 + 3]], shift=[[0, 0]])
     with pytest.raises(TopologyError, match="same direction|overlap"):
         gb.polygons(bad)
+
+
+def test_small_random_network_whose_image_band_is_too_thin():
+    """Found by hypothesis: 20 points where the half-cell band of images gave 61 edges."""
+    from granbounds.triangulation import random_network
+
+    a = random_network(20, 4.0, seed=13404)
+    faces = gb.polygons(a)
+    assert a.n_particles - a.n_contacts + faces.n_polygons == 0

@@ -26,7 +26,8 @@ def periodic_triangulation(x, box, radii=None, margin=None):
     radii : (N,) array, optional
         Weights ``r^2`` of the power triangulation; Delaunay if omitted.
     margin : float, optional
-        Width of the band of images added around the cell (default: 6 mean spacings).
+        Width of the band of images added around the cell (default: 6 mean spacings, at
+        most half the cell; the whole 3x3 tiling if that band gives no triangulation).
 
     Returns
     -------
@@ -37,9 +38,11 @@ def periodic_triangulation(x, box, radii=None, margin=None):
     x = np.asarray(x, float)
     box = np.asarray(box, float)
     n = len(x)
+    full = margin is not None and margin >= box.max()
     if margin is None:
         margin = 6.0 * np.sqrt(box[0] * box[1] / n)
-    margin = min(margin, 0.5 * box.min())
+    if not full:
+        margin = min(margin, 0.5 * box.min())
     pts, idx, shifts = [x], [np.arange(n)], [np.zeros((n, 2), np.int64)]
     for sx in (-1, 0, 1):
         for sy in (-1, 0, 1):
@@ -82,6 +85,9 @@ def periodic_triangulation(x, box, radii=None, margin=None):
     s = np.where(flip[:, None], -s, s)
     key = np.unique(np.column_stack([p, q, s]), axis=0)
     contacts, shift = key[:, :2], key[:, 2:]
+    if len(contacts) != 3 * n and not full:
+        # a band too thin for a few points (small N): the whole 3x3 tiling settles it
+        return periodic_triangulation(x, box, radii, margin=float(box.max()))
     if len(contacts) != 3 * n:
         raise TopologyError(
             f"periodic triangulation has {len(contacts)} edges, expected 3N = {3 * n} "
