@@ -88,20 +88,29 @@ def eta_relation(gamma):
 
 
 def fabric_anisotropy(normals):
-    """Anisotropy of the second-order fabric tensor of contact normals.
+    """Anisotropy of the second-order fabric tensor of contact normals (2D or 3D).
 
-    ``F = (1/M) sum_c n_c n_c^T`` (trace 1); the anisotropy is
-    ``a = 2 (lambda_max - lambda_min) / trace(F)``, so that a normal density
-    ``(1 + a cos 2(theta - theta_0)) / (2 pi)`` has anisotropy ``a``.  For M independent
-    isotropic normals ``a`` is about ``sqrt(pi / M)``.
+    ``F = (1/M) sum_c n_c n_c^T`` (trace 1).
+
+    * 2D: ``a = 2 (lambda_max - lambda_min) / trace(F)``, so that a normal density
+      ``(1 + a cos 2(theta - theta_0)) / (2 pi)`` has anisotropy ``a``.  For M independent
+      isotropic normals ``a`` is about ``sqrt(pi / M)``.
+    * 3D: the normal density ``(1 + a_ij n_i n_j) / (4 pi)`` (``a_ij`` deviatoric) has
+      fabric ``F = I/3 + (2/15) a``, so ``a = (15/2) dev F``; the anisotropy is its
+      von Mises norm ``a = sqrt((3/2) a_ij a_ij)``, which is ``a`` for the axisymmetric
+      density ``1 + a (cos^2 theta - 1/3)``.  For M independent isotropic normals its root
+      mean square is ``7.5 / sqrt(M)`` (``E |dev F|^2 = 2 / (3M)``).
 
     Returns
     -------
     anisotropy : float
-    fabric : (2, 2) array
+    fabric : (d, d) array
     """
     n = np.asarray(normals, float)
     fabric = n.T @ n / len(n)
+    if n.shape[1] == 3:
+        dev = 7.5 * (fabric / np.trace(fabric) - np.eye(3) / 3.0)
+        return float(np.sqrt(1.5 * np.sum(dev * dev))), fabric
     lam = np.linalg.eigvalsh(fabric)
     return float(2.0 * (lam[1] - lam[0]) / np.trace(fabric)), fabric
 
@@ -120,7 +129,12 @@ def _check(n, gamma, cv, aspect, seed):
 
 
 class _Jammer:
-    """The soft-disk state of the jamming protocol (fixed cell, radii ``a * r0``)."""
+    """The soft-disk state of the jamming protocol (fixed cell, radii ``a * r0``).
+
+    The 3D protocol (:mod:`.packing3d`) subclasses it with the sphere kernels.
+    """
+
+    kern = kern
 
     def __init__(self, x, r0, box, progress):
         self.x = x
@@ -155,9 +169,9 @@ class _Jammer:
         """Wrap, sort the particles by cell (memory locality) and build the Verlet list."""
         self.x, _ = wrap(self.x, self.box)
         rad = self.a * self.r0
-        order = kern.cell_order(self.x, self.box, 2.0 * float(rad.max()) + skin)
+        order = self.kern.cell_order(self.x, self.box, 2.0 * float(rad.max()) + skin)
         self.x, self.v, self.r0 = self.x[order], self.v[order], self.r0[order]
-        return kern.neighbour_list(self.x, self.box, self.a * self.r0, skin)
+        return self.kern.neighbour_list(self.x, self.box, self.a * self.r0, skin)
 
     def minimise(self, ftol, max_steps, fabs):
         """FIRE until max |F| <= max(ftol * mean contact force, fabs) or ``max_steps``."""
@@ -170,7 +184,7 @@ class _Jammer:
             rad = self.a * self.r0
             before = self.state[5]
             chunk = min(budget, 2000)
-            status = kern.fire(
+            status = self.kern.fire(
                 self.x,
                 self.v,
                 rad,
@@ -210,21 +224,35 @@ class _Jammer:
     def _frel(self):
         return float(self.out[2] / self.out[3]) if self.out[3] > 0 else 0.0
 
+    @staticmethod
+    def _length(l):
+        return np.hypot(l[:, 0], l[:, 1])
+
     def contacts(self):
         """Touching pairs ``(p, q, shift)`` (each once), their overlaps and lengths."""
         start, nbr, off = self.neighbours(0.0)
         rad = self.a * self.r0  # after the sort by cell
-        owner = np.repeat(np.arange(len(self.x)), np.diff(start))
-        shift = np.rint(off / self.box).astype(np.int64)
-        keep = (owner < nbr) | (
-            (owner == nbr) & ((shift[:, 0] > 0) | ((shift[:, 0] == 0) & (shift[:, 1] > 0)))
-        )
-        p, q, shift, off = owner[keep], nbr[keep], shift[keep], off[keep]
+        p, q, shift, off = half_pairs(start, nbr, off, self.box)
         l = self.x[q] + off - self.x[p]
-        d = np.hypot(l[:, 0], l[:, 1])
+        d = self._length(l)
         overlap = rad[p] + rad[q] - d
         touch = overlap > 0
         return p[touch], q[touch], shift[touch], overlap[touch] / self.a, d[touch] / self.a
+
+
+def half_pairs(start, nbr, off, box):
+    """Each pair of a Verlet list once: ``p < q``, or ``p == q`` with a positive shift.
+
+    Returns
+    -------
+    p, q : (K,) int arrays
+    shift : (K, d) int array
+    off : (K, d) float array, ``shift * box``
+    """
+    owner = np.repeat(np.arange(len(start) - 1), np.diff(start))
+    shift = np.rint(off / box).astype(np.int64)
+    keep = (owner < nbr) | ((owner == nbr) & _positive_shift(shift))
+    return owner[keep], nbr[keep], shift[keep], off[keep]
 
 
 def _jam(r0, aspect, rng, pressure, progress):
@@ -239,6 +267,25 @@ def _jam(r0, aspect, rng, pressure, progress):
             f"{box[0]:.3g} x {box[1]:.3g}: use a larger n or a smaller cv"
         )
     jam = _Jammer(rng.random((n, 2)) * box, r0, box, progress)
+    return relax_to_pressure(jam, pressure)
+
+
+def relax_to_pressure(jam, pressure, bulk_guess=0.5):
+    """Decompress the jammer in stages, FIRE after each, until its pressure is ``pressure``.
+
+    Parameters
+    ----------
+    jam : _Jammer
+        Soft particles at a solid fraction above jamming; updated in place.
+    pressure : float
+        Target pressure in units of the contact stiffness.
+    bulk_guess : float
+        ``dp/dphi`` used until two jammed states give a secant.
+
+    Returns
+    -------
+    _Jammer, with ``stages`` (list of dicts) set.
+    """
     fabs = 1e-4 * pressure
     jammed = []  # (phi, p) of jammed states, in order
     phi_unjammed = 0.0
@@ -269,7 +316,7 @@ def _jam(r0, aspect, rng, pressure, progress):
             (f1, p1), (f2, p2) = jammed[-2], jammed[-1]
             slope = (p2 - p1) / (f2 - f1)
         if slope <= 0:
-            slope = 0.5  # about the bulk modulus of a jammed harmonic packing, units of k
+            slope = bulk_guess  # about the bulk modulus of a jammed packing, units of k
         if p > 1e-2 * pressure:
             # large decompressions cost many FIRE steps: at most a factor 8 per stage,
             # and aim slightly high so the state stays jammed
@@ -291,29 +338,47 @@ def _jam(r0, aspect, rng, pressure, progress):
     return jam
 
 
-def _remove_rattlers(n, p, q):
-    """Keep-mask of particles after iterated removal of those with < 3 contacts."""
+def remove_rattlers(n, p, q, min_contacts=3):
+    """Keep-mask of particles after iterated removal of those with < ``min_contacts``.
+
+    ``min_contacts = d + 1`` (3 for disks, 4 for spheres) is the least number of
+    frictionless (purely repulsive, normal) contacts that can hold a particle in stable
+    equilibrium: fewer normals always lie in a closed half-space.
+    """
     keep = np.ones(n, bool)
     while True:
         live = keep[p] & keep[q]
         degree = np.bincount(p[live], minlength=n) + np.bincount(q[live], minlength=n)
-        drop = keep & (degree < 3)
+        drop = keep & (degree < min_contacts)
         if not drop.any():
             return keep
         keep &= ~drop
 
 
-def _canonical(p, q, s):
-    flip = (p > q) | ((p == q) & ((s[:, 0] < 0) | ((s[:, 0] == 0) & (s[:, 1] < 0))))
+def _positive_shift(s):
+    """Whether each integer shift row is lexicographically positive (first non-zero > 0)."""
+    pos = s[:, -1] > 0
+    for k in range(s.shape[1] - 2, -1, -1):
+        pos = (s[:, k] > 0) | ((s[:, k] == 0) & pos)
+    return pos
+
+
+def canonical_edges(p, q, s):
+    """Edges ``(p, q, s)`` and ``(q, p, -s)`` brought to one form: ``p < q``, or ``p == q``
+    with a lexicographically positive shift ``s`` (any dimension)."""
+    flip = (p > q) | ((p == q) & _positive_shift(-s))
     return np.where(flip, q, p), np.where(flip, p, q), np.where(flip[:, None], -s, s)
 
 
-def _edge_keys(p, q, s, n):
-    """One int64 key per canonical edge (shifts in -1..1)."""
-    return ((p * n + q) * 3 + (s[:, 0] + 1)) * 3 + (s[:, 1] + 1)
+def edge_keys(p, q, s, n):
+    """One int64 key per canonical edge (shifts in -1..1, any dimension)."""
+    key = p * n + q
+    for k in range(s.shape[1]):
+        key = key * 3 + (s[:, k] + 1)
+    return key
 
 
-def generate_packing(n, gamma, cv=DEFAULT_CV, aspect=1.0, seed=0, progress=False):
+def generate_packing(n, gamma, cv=DEFAULT_CV, aspect=1.0, seed=0, progress=False, dim=2):
     """A jammed isotropic packing of lognormal disks bonded to coordination number ``gamma``.
 
     Parameters
@@ -321,15 +386,19 @@ def generate_packing(n, gamma, cv=DEFAULT_CV, aspect=1.0, seed=0, progress=False
     n : int
         Number of disks placed (>= 10); rattlers are removed, so the assembly has fewer.
     gamma : float
-        Target coordination number ``Gamma = 2M/N`` in [3, 6], reached within ``1/N``.
+        Target coordination number ``Gamma = 2M/N`` in [3, 6], reached within ``1/N``
+        ([4, 10] in 3D).
     cv : float
         Coefficient of variation of the lognormal radii (mean radius 1).
     aspect : float
-        Cell aspect ratio ``Lx / Ly``.
+        Cell aspect ratio ``Lx / Ly`` (2D only; the 3D cell is a cube).
     seed : int
         Seed of the random generator; the same seed gives the same assembly bit for bit.
     progress : bool
         Show a tqdm progress bar of the FIRE steps on standard error.
+    dim : {2, 3}
+        Disks in a periodic rectangle, or spheres in a periodic cube
+        (:func:`.packing3d.generate_packing3d`).
 
     Returns
     -------
@@ -338,6 +407,14 @@ def generate_packing(n, gamma, cv=DEFAULT_CV, aspect=1.0, seed=0, progress=False
         statistics (achieved Gamma, eta and ``eta_relation = (pi/Gamma)/tan(pi/Gamma)``,
         fabric anisotropy, overlaps, rattlers removed, bonds added/removed, pressure).
     """
+    if isinstance(dim, bool) or dim not in (2, 3):
+        raise PackingError(f"dim must be 2 or 3, got {dim!r}")
+    if dim == 3:
+        if aspect != 1.0:
+            raise PackingError(f"aspect must be 1 in 3D (a cubic cell), got {aspect}")
+        from .packing3d import generate_packing3d
+
+        return generate_packing3d(n, gamma, cv=cv, seed=seed, progress=progress)
     _check(n, gamma, cv, aspect, seed)
     n, gamma, cv, aspect, seed = int(n), float(gamma), float(cv), float(aspect), int(seed)
     rng = np.random.default_rng(seed)
@@ -359,7 +436,7 @@ def generate_packing(n, gamma, cv=DEFAULT_CV, aspect=1.0, seed=0, progress=False
     x, image = wrap(x, box)
     shift = shift + image[q] - image[p]
     eta_packing = float(np.pi * np.sum(r0**2) / (box[0] * box[1]))
-    keep = _remove_rattlers(n, p, q)
+    keep = remove_rattlers(n, p, q)
     n_rattlers = int(n - keep.sum())
     if keep.sum() < 4:
         raise PackingError(
@@ -370,7 +447,7 @@ def generate_packing(n, gamma, cv=DEFAULT_CV, aspect=1.0, seed=0, progress=False
     p, q, shift, overlap = new_index[p[live]], new_index[q[live]], shift[live], overlap[live]
     x, r = x[keep], r0[keep]
     n_kept = len(x)
-    p, q, shift = _canonical(p, q, shift)
+    p, q, shift = canonical_edges(p, q, shift)
     contact_normals = x[q] + shift * box - x[p]
     jammed_anisotropy, _ = fabric_anisotropy(
         contact_normals / np.hypot(*contact_normals.T)[:, None]
@@ -378,9 +455,9 @@ def generate_packing(n, gamma, cv=DEFAULT_CV, aspect=1.0, seed=0, progress=False
     n_jammed = len(p)
 
     tri_c, tri_s = periodic_triangulation(x, box, radii=r)
-    tp, tq, ts = _canonical(tri_c[:, 0], tri_c[:, 1], tri_s)
-    tri_keys = _edge_keys(tp, tq, ts, n_kept)
-    contact_keys = _edge_keys(p, q, shift, n_kept)
+    tp, tq, ts = canonical_edges(tri_c[:, 0], tri_c[:, 1], tri_s)
+    tri_keys = edge_keys(tp, tq, ts, n_kept)
+    contact_keys = edge_keys(p, q, shift, n_kept)
     in_tri = np.isin(contact_keys, tri_keys)
     n_not_in_tri = int((~in_tri).sum())
 
