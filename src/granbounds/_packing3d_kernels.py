@@ -10,7 +10,12 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from ._packing_kernels import CONVERGED, MAX_STEPS, REBUILD, RMS_FRACTION
+from ._packing_kernels import CONVERGED, MAX_STEPS, REBUILD
+
+#: FIRE also stops when the rms residual is this fraction of the max-residual threshold
+#: (0.1 in 2D: the slow modes of 3D packings near jamming make the last halving of the rms
+#: residual cost as much as the whole decompression).
+RMS_FRACTION = 0.2
 
 __all__ = [
     "CONVERGED",
@@ -45,7 +50,7 @@ def _cell_of(x, box, nc):
     return c
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def _pair(x, box, rad, skin, i, j, sx, sy, sz, fill, k, nbr, off):
     """Test the pair (i, image (s) of j); store it at ``k`` when filling.  Returns 0 or 1."""
     ox = sx * box[0]
@@ -66,24 +71,32 @@ def _pair(x, box, rad, skin, i, j, sx, sy, sz, fill, k, nbr, off):
 
 
 @nb.njit(cache=True)
-def _count_or_fill(x, box, rad, skin, cell_size, fill, start, nbr, off):
+def _fill(x, box, rad, skin, cell_size, start, nbr, off):
+    """One pass over the cell list, filling ``nbr``/``off`` up to their capacity.
+
+    Returns the number of pairs found (more than the capacity: nothing valid, call again).
+    """
     n = x.shape[0]
+    cap = nbr.shape[0]
     ncx, ncy, ncz = _n_cells(box, cell_size)
-    count = np.zeros(n, np.int64)
-    if ncx < 3 or ncy < 3 or ncz < 3:
+    r_max = 0.0
+    for i in range(n):
+        r_max = max(r_max, rad[i])
+    reach = int(np.ceil((2.0 * r_max + skin) / cell_size))
+    k = 0
+    if ncx < 2 * reach + 1 or ncy < 2 * reach + 1 or ncz < 2 * reach + 1:
         # small cells: every pair, every one of the 27 nearest images
         for i in range(n):
-            k = start[i] if fill else 0
+            start[i] = k
             for j in range(i, n):
                 for sx in range(-1, 2):
                     for sy in range(-1, 2):
                         for sz in range(-1, 2):
                             if j == i and (sx + 1) * 9 + (sy + 1) * 3 + sz + 1 <= 13:
                                 continue  # each self-image pair once (positive shift)
-                            hit = _pair(x, box, rad, skin, i, j, sx, sy, sz, fill, k, nbr, off)
-                            k += hit
-                            count[i] += hit
-        return count
+                            k += _pair(x, box, rad, skin, i, j, sx, sy, sz, k < cap, k, nbr, off)
+        start[n] = k
+        return k
     nc = np.array([ncx, ncy, ncz])
     n_cells = ncx * ncy * ncz
     cell = np.empty(n, np.int64)
@@ -101,11 +114,13 @@ def _count_or_fill(x, box, rad, skin, cell_size, fill, start, nbr, off):
         members[fillpos[cell[i]]] = i
         fillpos[cell[i]] += 1
     for i in range(n):
-        k = start[i] if fill else 0
+        start[i] = k
         cz = cell[i] % ncz
         cy = (cell[i] // ncz) % ncy
         cx = cell[i] // (ncz * ncy)
-        for ddx in range(-1, 2):
+        # cells within this particle's own reach r_i + r_max + skin
+        ri = int(np.ceil((rad[i] + r_max + skin) / cell_size))
+        for ddx in range(-ri, ri + 1):
             gx = cx + ddx
             sx = 0
             if gx < 0:
@@ -114,7 +129,7 @@ def _count_or_fill(x, box, rad, skin, cell_size, fill, start, nbr, off):
             elif gx >= ncx:
                 gx -= ncx
                 sx = 1
-            for ddy in range(-1, 2):
+            for ddy in range(-ri, ri + 1):
                 gy = cy + ddy
                 sy = 0
                 if gy < 0:
@@ -123,7 +138,7 @@ def _count_or_fill(x, box, rad, skin, cell_size, fill, start, nbr, off):
                 elif gy >= ncy:
                     gy -= ncy
                     sy = 1
-                for ddz in range(-1, 2):
+                for ddz in range(-ri, ri + 1):
                     gz = cz + ddz
                     sz = 0
                     if gz < 0:
@@ -137,20 +152,26 @@ def _count_or_fill(x, box, rad, skin, cell_size, fill, start, nbr, off):
                         j = members[t]
                         if j < i or (j == i and sx == 0 and sy == 0 and sz == 0):
                             continue
-                        hit = _pair(x, box, rad, skin, i, j, sx, sy, sz, fill, k, nbr, off)
-                        k += hit
-                        count[i] += hit
-    return count
+                        k += _pair(x, box, rad, skin, i, j, sx, sy, sz, k < cap, k, nbr, off)
+    start[n] = k
+    return k
 
 
-def neighbour_list(x, box, rad, skin):
+def neighbour_list(x, box, rad, skin, capacity=None):
     """Half Verlet list (pairs ``i <= j``, every image) of the spheres ``x`` within ``skin``.
 
     A pair is listed when ``|x_j + s box - x_i| < r_i + r_j + skin``; the cut-off
-    ``2 max(r) + skin`` must be below the smallest cell side (27 nearest images).  With three
-    cell-list cells or more along every axis (cell size ``2 max(r) + skin``) each pair is
-    found once with ``i < j``; in smaller cells every pair and image is tested, a sphere
-    near its own image listed once (``i == j``, lexicographically positive shift).
+    ``2 max(r) + skin`` must be below the smallest cell side (27 nearest images).  The
+    cell-list cells are half the cut-off wide and each sphere searches the cells within its
+    own reach ``r_i + max(r) + skin`` (about half the volume of cut-off-wide cells in a
+    polydisperse packing); each pair is found once with ``i < j``.  In cells too small for
+    that, every pair and image is tested, a sphere near its own image listed once
+    (``i == j``, lexicographically positive shift).
+
+    Parameters
+    ----------
+    capacity : int, optional
+        Expected number of pairs (one pass when enough; a second one otherwise).
 
     Returns
     -------
@@ -160,16 +181,21 @@ def neighbour_list(x, box, rad, skin):
     off : (K, 3) float array
         Image offset ``shift * box`` of each neighbour.
     """
-    cell_size = 2.0 * float(rad.max()) + skin
-    dummy_i = np.zeros(0, np.int64)
-    dummy_f = np.zeros((0, 3))
-    count = _count_or_fill(x, box, rad, skin, cell_size, False, dummy_i, dummy_i, dummy_f)
+    cell_size = 0.5 * (2.0 * float(rad.max()) + skin)
+    if capacity is None:
+        # spheres of mean radius at the solid fraction of the cell, within the mean cut-off
+        rm = float(rad.mean())
+        density = len(x) / float(np.prod(box))
+        capacity = int(0.7 * len(x) * density * 4.0 / 3.0 * np.pi * (2 * rm + skin) ** 3)
+    capacity = max(int(capacity), 16)
     start = np.zeros(len(x) + 1, np.int64)
-    np.cumsum(count, out=start[1:])
-    nbr = np.empty(start[-1], np.int64)
-    off = np.empty((start[-1], 3))
-    _count_or_fill(x, box, rad, skin, cell_size, True, start, nbr, off)
-    return start, nbr, off
+    while True:
+        nbr = np.empty(capacity, np.int64)
+        off = np.empty((capacity, 3))
+        k = _fill(x, box, rad, skin, cell_size, start, nbr, off)
+        if k <= capacity:
+            return start, nbr[:k], off[:k]
+        capacity = k
 
 
 @nb.njit(cache=True)

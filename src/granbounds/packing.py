@@ -270,7 +270,9 @@ def _jam(r0, aspect, rng, pressure, progress):
     return relax_to_pressure(jam, pressure)
 
 
-def relax_to_pressure(jam, pressure, bulk_guess=0.5):
+def relax_to_pressure(
+    jam, pressure, bulk_guess=0.5, force_tol=FORCE_TOL, stage_tol=STAGE_FORCE_TOL
+):
     """Decompress the jammer in stages, FIRE after each, until its pressure is ``pressure``.
 
     Parameters
@@ -281,6 +283,9 @@ def relax_to_pressure(jam, pressure, bulk_guess=0.5):
         Target pressure in units of the contact stiffness.
     bulk_guess : float
         ``dp/dphi`` used until two jammed states give a secant.
+    force_tol, stage_tol : float
+        FIRE tolerance (fraction of the mean contact force) of the final and the
+        intermediate stages.
 
     Returns
     -------
@@ -292,7 +297,7 @@ def relax_to_pressure(jam, pressure, bulk_guess=0.5):
     stages = []
     final = False
     for _stage in range(_MAX_STAGES):
-        tol = FORCE_TOL if final else STAGE_FORCE_TOL
+        tol = force_tol if final else stage_tol
         converged = jam.minimise(tol, _STEPS_PER_STAGE, fabs)
         p = jam.pressure
         stages.append(

@@ -8,6 +8,8 @@ import sys
 import time
 
 from ..packing import DEFAULT_CV, GAMMA_RANGE, generate_packing
+from ..packing3d import GAMMA_RANGE as GAMMA_RANGE_3D
+from ..packing3d import MIN_N as MIN_N_3D
 from . import CommandError
 
 
@@ -31,6 +33,13 @@ def add_parser(sub):
         help=f"coefficient of variation of the lognormal radii (default {DEFAULT_CV})",
     )
     p.add_argument("--aspect", type=float, default=1.0, help="cell aspect ratio Lx/Ly")
+    p.add_argument(
+        "--dim",
+        type=int,
+        default=2,
+        help="2: disks in a periodic rectangle; 3: spheres in a periodic cube, "
+        "--gamma in [4, 10] (default 2)",
+    )
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     p.add_argument("-o", "--output", required=True, metavar="OUT.npz", help="output file")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
@@ -53,11 +62,16 @@ def check_output(path):
 
 def check_packing_arguments(args):
     """The one-line complaints about --n, --gamma and --seed (generate and demo)."""
-    if args.n < 10:
-        raise CommandError(f"--n must be >= 10, got {args.n}")
-    lo, hi = GAMMA_RANGE
+    dim = getattr(args, "dim", 2)
+    if dim not in (2, 3):
+        raise CommandError(f"--dim must be 2 or 3, got {dim}")
+    n_min = 10 if dim == 2 else MIN_N_3D
+    if args.n < n_min:
+        raise CommandError(f"--n must be >= {n_min}, got {args.n}")
+    lo, hi = GAMMA_RANGE if dim == 2 else GAMMA_RANGE_3D
     if not (math.isfinite(args.gamma) and lo <= args.gamma <= hi):
-        raise CommandError(f"--gamma must be in [{lo:g}, {hi:g}], got {args.gamma}")
+        where = "" if dim == 2 else " in 3D"
+        raise CommandError(f"--gamma must be in [{lo:g}, {hi:g}]{where}, got {args.gamma}")
     if args.seed < 0:
         raise CommandError(f"--seed must be >= 0, got {args.seed}")
 
@@ -69,16 +83,20 @@ def check_arguments(args):
         raise CommandError(f"--cv must be >= 0, got {args.cv}")
     if not (math.isfinite(args.aspect) and args.aspect > 0):
         raise CommandError(f"--aspect must be > 0, got {args.aspect}")
+    if args.dim == 3 and args.aspect != 1.0:
+        raise CommandError(f"--aspect must be 1 with --dim 3 (a cubic cell), got {args.aspect}")
 
 
 def summary(assembly, seconds=None):
     """One line describing a generated assembly from its ``meta``."""
     m = assembly.meta
+    relation = f" (relation {m['eta_relation']:.4f})" if "eta_relation" in m else ""
     line = (
-        f"{m['n_particles']} disks ({m['rattlers_removed']} rattlers removed), "
+        f"{m['n_particles']} {'spheres' if m.get('dim') == 3 else 'disks'} "
+        f"({m['rattlers_removed']} rattlers removed), "
         f"{m['n_contacts']} bonds (+{m['bonds_added']} -{m['bonds_removed']}), "
         f"Gamma {m['coordination_number']:.4f} (target {m['gamma']:g}), "
-        f"eta {m['eta']:.4f} (relation {m['eta_relation']:.4f}), "
+        f"eta {m['eta']:.4f}{relation}, "
         f"fabric anisotropy {m['fabric_anisotropy']:.4f}, "
         f"p {m['pressure']:.2e}, mean overlap {m['overlap']['mean']:.1e}"
     )
@@ -93,7 +111,13 @@ def run(args):
     t0 = time.perf_counter()
     show = not args.quiet and sys.stderr.isatty()
     assembly = generate_packing(
-        args.n, args.gamma, cv=args.cv, aspect=args.aspect, seed=args.seed, progress=show
+        args.n,
+        args.gamma,
+        cv=args.cv,
+        aspect=args.aspect,
+        seed=args.seed,
+        progress=show,
+        dim=args.dim,
     )
     assembly.save(args.output)
     print(f"wrote {args.output}: {summary(assembly, time.perf_counter() - t0)}")
