@@ -14,6 +14,8 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
+from granbounds.assembly import Assembly
+from granbounds.cli import main
 from granbounds.errors import AssemblyError
 from granbounds.packing import (
     DEFAULT_PRESSURE,
@@ -287,3 +289,49 @@ def test_bad_parameters(kwargs):
 def test_too_wide_for_a_small_cell():
     with pytest.raises(PackingError, match="too large"):
         generate_packing(20, 6, cv=1.5, dim=3)
+
+
+def _assembly_is_3d():
+    try:
+        Assembly(
+            box=np.ones(3),
+            x=np.zeros((1, 3)),
+            r=np.ones(1),
+            contacts=np.zeros((0, 2)),
+            shift=np.zeros((0, 3)),
+        )
+    except AssemblyError:
+        return False
+    return True
+
+
+@pytest.mark.skipif(not _assembly_is_3d(), reason="Assembly is 2D only on this branch")
+def test_cli_generate_3d(tmp_path, capsys):
+    out = tmp_path / "s.npz"
+    assert (
+        main(["generate", "--dim", "3", "--n", "200", "--gamma", "7", "-q", "-o", str(out)]) == 0
+    )
+    lines = capsys.readouterr().out.strip().splitlines()
+    assert len(lines) == 1 and "spheres" in lines[0] and "(target 7)" in lines[0]
+    a = Assembly.load(out)
+    assert a.box.shape == (3,) and a.meta["dim"] == 3
+    assert abs(2 * a.n_contacts / a.n_particles - 7) <= 1.0 / a.n_particles + 1e-12
+    assert a.without_rattlers()[1].n_removed == 0
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--n", "10", "--gamma", "6"], "--n must be >= 20"),
+        (["--n", "100", "--gamma", "3.5"], "--gamma must be in [4, 10] in 3D"),
+        (["--n", "100", "--gamma", "11"], "--gamma must be in [4, 10] in 3D"),
+        (["--n", "100", "--gamma", "6", "--aspect", "2"], "--aspect must be 1"),
+        (["--n", "100", "--gamma", "6", "--dim", "4"], "--dim must be 2 or 3"),
+    ],
+)
+def test_cli_bad_arguments_one_line(tmp_path, capsys, args, message):
+    code = main(["generate", "--dim", "3", *args, "-o", str(tmp_path / "x.npz")])
+    assert code != 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message in err[0]
+    assert not (tmp_path / "x.npz").exists()

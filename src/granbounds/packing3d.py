@@ -236,7 +236,14 @@ def generate_packing3d(n, gamma, cv=DEFAULT_CV, seed=0, progress=False):
 def packing3d_arrays(n, gamma, cv=DEFAULT_CV, seed=0, progress=False):
     """The arrays and ``meta`` of :func:`generate_packing3d`, as a dict of Assembly fields."""
     _check(n, gamma, cv, seed)
-    n, gamma, cv, seed = int(n), float(gamma), float(cv), int(seed)
+    return jammed_network(n, cv, seed, progress, gamma=float(gamma))
+
+
+def jammed_network(n, cv=DEFAULT_CV, seed=0, progress=False, gamma=None):
+    """The jammed, rattler-free contact network (a dict for :func:`bond_to_gamma`), or, with
+    ``gamma``, its bonded assembly fields."""
+    _check(n, 6.0 if gamma is None else gamma, cv, seed)
+    n, cv, seed = int(n), float(cv), int(seed)
     rng = np.random.default_rng(seed)
     r0 = lognormal_radii(n, cv, rng)
     bar = None
@@ -273,7 +280,41 @@ def packing3d_arrays(n, gamma, cv=DEFAULT_CV, seed=0, progress=False):
     jammed_anisotropy, _ = fabric_anisotropy(l / _norm(l)[:, None])
     n_jammed = len(p)
     overlap_rel = overlap / (r[p] + r[q])
+    jammed = {
+        "n": n,
+        "cv": cv,
+        "seed": seed,
+        "jam": jam,
+        "box": box,
+        "x": x,
+        "r": r,
+        "p": p,
+        "q": q,
+        "shift": shift,
+        "overlap_rel": overlap_rel,
+        "eta_packing": eta_packing,
+        "n_rattlers": n_rattlers,
+        "jammed_anisotropy": jammed_anisotropy,
+    }
+    return jammed if gamma is None else bond_to_gamma(jammed, float(gamma))
 
+
+def bond_to_gamma(jammed, gamma):
+    """Bond a jammed network (from :func:`jammed_network`) to coordination number ``gamma``.
+
+    Returns
+    -------
+    dict of Assembly fields (``box``, ``x``, ``r``, ``contacts``, ``shift``, ``meta``)
+    """
+    n, cv, seed, jam = jammed["n"], jammed["cv"], jammed["seed"], jammed["jam"]
+    _check(n, gamma, cv, seed)
+    gamma = float(gamma)
+    box, x, r = jammed["box"], jammed["x"], jammed["r"]
+    p, q, shift, overlap_rel = jammed["p"], jammed["q"], jammed["shift"], jammed["overlap_rel"]
+    eta_packing, n_rattlers = jammed["eta_packing"], jammed["n_rattlers"]
+    jammed_anisotropy = jammed["jammed_anisotropy"]
+    n_kept, n_jammed = len(x), len(p)
+    volume = float(np.prod(box))
     target_m = int(round(gamma * n_kept / 2.0))
     if target_m >= n_jammed:
         cp, cq, cs, gap = _near_pairs(x, box, r, target_m)
