@@ -274,11 +274,9 @@ def jammed_network(n, cv=DEFAULT_CV, seed=0, progress=False, gamma=None):
     live = keep[p] & keep[q]
     p, q, shift, overlap = new_index[p[live]], new_index[q[live]], shift[live], overlap[live]
     x, r = x[keep], r0[keep]
-    n_kept = len(x)
     p, q, shift = canonical_edges(p, q, shift)
     l = x[q] + shift * box - x[p]
     jammed_anisotropy, _ = fabric_anisotropy(l / _norm(l)[:, None])
-    n_jammed = len(p)
     overlap_rel = overlap / (r[p] + r[q])
     jammed = {
         "n": n,
