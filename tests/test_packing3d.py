@@ -297,8 +297,8 @@ def _assembly_is_3d():
             box=np.ones(3),
             x=np.zeros((1, 3)),
             r=np.ones(1),
-            contacts=np.zeros((0, 2)),
-            shift=np.zeros((0, 3)),
+            contacts=np.zeros((0, 2), int),
+            shift=np.zeros((0, 3), int),
         )
     except AssemblyError:
         return False

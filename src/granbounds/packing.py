@@ -271,7 +271,12 @@ def _jam(r0, aspect, rng, pressure, progress):
 
 
 def relax_to_pressure(
-    jam, pressure, bulk_guess=0.5, force_tol=FORCE_TOL, stage_tol=STAGE_FORCE_TOL
+    jam,
+    pressure,
+    bulk_guess=0.5,
+    force_tol=FORCE_TOL,
+    stage_tol=STAGE_FORCE_TOL,
+    final_steps=None,
 ):
     """Decompress the jammer in stages, FIRE after each, until its pressure is ``pressure``.
 
@@ -286,6 +291,11 @@ def relax_to_pressure(
     force_tol, stage_tol : float
         FIRE tolerance (fraction of the mean contact force) of the final and the
         intermediate stages.
+    final_steps : int, optional
+        Step budget of the final (tight) stage.  When given, a final stage that runs out of
+        it is accepted if the pressure is on target (its state already passed
+        ``stage_tol``); the stage record says ``converged: False``.  By default the final
+        stage has the budget of any stage and must converge.
 
     Returns
     -------
@@ -298,11 +308,15 @@ def relax_to_pressure(
     final = False
     for _stage in range(_MAX_STAGES):
         tol = force_tol if final else stage_tol
-        converged = jam.minimise(tol, _STEPS_PER_STAGE, fabs)
+        budget = final_steps if final and final_steps is not None else _STEPS_PER_STAGE
+        converged = jam.minimise(tol, budget, fabs)
         p = jam.pressure
         stages.append(
             {"phi": jam.phi, "pressure": p, "steps": jam.steps, "converged": bool(converged)}
         )
+        on_target = 0.7 * pressure <= p <= 1.5 * pressure
+        if final and final_steps is not None and on_target:
+            break
         if p > 1e-2 * pressure:
             jammed.append((jam.phi, p))
         else:

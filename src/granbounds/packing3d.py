@@ -62,6 +62,10 @@ __all__ = ["GAMMA_RANGE", "PHI_START", "generate_packing3d"]
 
 #: Solid fraction of the random initial state (random close packing of these spheres ~0.65).
 PHI_START = 0.70
+#: FIRE step budget of the final, tight stage: near jamming its last few per cent of the rms
+#: residual can take tens of thousands of steps; the state then kept has passed the stage
+#: tolerance (rms residual <= 1% of the mean contact force) and is on the target pressure.
+FINAL_STEPS = 5000
 #: Coordination numbers that can be produced: 4 (Maxwell's count for bonded spheres with
 #: rotations: 3 constraints per bond, 6 freedoms per sphere) up to 10 (near-contacts up to a
 #: normalised gap of about 0.15 bonded).
@@ -136,7 +140,7 @@ def _jam(r0, rng, pressure, progress):
             f"{side:.3g}: use a larger n or a smaller cv"
         )
     jam = _Jammer3(rng.random((n, 3)) * box, r0, box, progress)
-    return relax_to_pressure(jam, pressure, bulk_guess=BULK_GUESS)
+    return relax_to_pressure(jam, pressure, bulk_guess=BULK_GUESS, final_steps=FINAL_STEPS)
 
 
 def _near_pairs(x, box, r, need):
@@ -359,6 +363,9 @@ def bond_to_gamma(jammed, gamma):
             "contact_law": "frictionless harmonic spheres, f = k delta, unit k and masses",
             "minimiser": "FIRE 2.0",
             "force_tolerance": FORCE_TOL,
+            "rms_force_tolerance": kern3.RMS_FRACTION * FORCE_TOL,
+            "final_stage_steps": FINAL_STEPS,
+            "final_stage_converged": bool(jam.stages[-1]["converged"]),
             "target_pressure": DEFAULT_PRESSURE,
             "phi_start": PHI_START,
             "stages": jam.stages,
