@@ -30,16 +30,34 @@ def budget_seconds(n):
     return 120.0 + (n - 50_000) * (3600.0 - 120.0) / (1_000_000 - 50_000)
 
 
-def _one(n, gamma, seed, queue):
-    from granbounds.packing3d import packing3d_arrays
+def _one(n, gamma, seed, others, queue):
+    from granbounds.packing3d import bond_to_gamma, jammed_network, packing3d_arrays
 
     packing3d_arrays(50, gamma, seed=1)  # numba compile or cache load
     t0, c0 = time.perf_counter(), time.process_time()
-    fields = packing3d_arrays(n, gamma, seed=seed)
+    jammed = jammed_network(n, seed=seed)
+    fields = bond_to_gamma(jammed, gamma)
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     m = fields["meta"]
+    # the same jammed packing bonded to other targets: Gamma, anisotropy, largest gap
+    table = []
+    for g in others:
+        c1 = time.process_time()
+        mg = bond_to_gamma(jammed, g)["meta"]
+        table.append(
+            (
+                g,
+                mg["coordination_number"],
+                mg["fabric_anisotropy"],
+                mg["bond_gap_range"][1],
+                mg["min_degree"],
+                time.process_time() - c1,
+            )
+        )
     queue.put(
         {
+            "table": table,
+            "final_converged": m["protocol"]["final_stage_converged"],
             "n": n,
             "wall": wall,
             "cpu": cpu,
@@ -59,10 +77,10 @@ def _one(n, gamma, seed, queue):
     )
 
 
-def run(n, gamma, seed):
+def run(n, gamma, seed, others):
     ctx = mp.get_context("spawn")
     queue = ctx.Queue()
-    proc = ctx.Process(target=_one, args=(n, gamma, seed, queue))
+    proc = ctx.Process(target=_one, args=(n, gamma, seed, others, queue))
     proc.start()
     out = queue.get()
     proc.join()
@@ -74,11 +92,18 @@ def main():
     ap.add_argument("n", nargs="*", type=int, default=[5_000, 50_000])
     ap.add_argument("--gamma", type=float, default=6.0)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument(
+        "--others",
+        type=float,
+        nargs="*",
+        default=[4.0, 5.0, 8.0, 10.0],
+        help="further targets bonded from the same jammed packing (not timed in the total)",
+    )
     args = ap.parse_args()
 
     rows = []
     for n in args.n:
-        r = run(n, args.gamma, args.seed)
+        r = run(n, args.gamma, args.seed, args.others)
         rows.append(r)
         base = rows[0]
         per = (r["cpu"] / r["n"]) / (base["cpu"] / base["n"])
@@ -92,8 +117,14 @@ def main():
             f"           {r['n_particles']} spheres after {r['rattlers']} rattlers, Gamma "
             f"{r['gamma']:.4f} (jammed {r['gamma_jammed']:.4f}), fabric anisotropy "
             f"{r['anisotropy']:.4f} (jammed {r['anisotropy_jammed']:.4f}), p "
-            f"{r['pressure']:.2e}, eta {r['eta']:.4f}, largest bonded gap {r['max_gap']:.3f}"
+            f"{r['pressure']:.2e}, eta {r['eta']:.4f}, largest bonded gap {r['max_gap']:.3f}, "
+            f"final stage converged: {r['final_converged']}"
         )
+        for g, got, aniso, gap, mindeg, sec in r["table"]:
+            print(
+                f"           same packing at Gamma {g:5.2f}: {got:.4f}, anisotropy {aniso:.4f}, "
+                f"largest bond gap {gap:+.3f}, min degree {mindeg}, {sec:.1f} s CPU"
+            )
     if len(rows) >= 2:
         a, b = sorted(rows, key=lambda r: r["n"])[-2:]
         import math
