@@ -335,3 +335,27 @@ def test_cli_bad_arguments_one_line(tmp_path, capsys, args, message):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and message in err[0]
     assert not (tmp_path / "x.npz").exists()
+
+
+def test_lowering_never_splits_the_network():
+    # two 5-cliques joined by one bond, the weakest: unbonding it first would split the
+    # network, so it must be put back and a clique bond (both ends keeping >= 3) go instead
+    from itertools import combinations
+
+    from granbounds.packing3d import _lower
+
+    pairs = [(a, b) for a, b in combinations(range(5), 2)]
+    pairs += [(a + 5, b + 5) for a, b in pairs] + [(0, 5)]
+    p, q = (np.array(v) for v in zip(*pairs, strict=True))
+    overlap = np.linspace(2e-4, 1e-3, len(p))
+    overlap[-1] = 1e-5  # the bridge is the weakest contact
+    removed = _lower(10, p, q, overlap, len(p) - 3)
+    assert removed.sum() == 3 and not removed[-1]
+    live = ~removed
+    g = sp.coo_matrix((np.ones(live.sum()), (p[live], q[live])), shape=(10, 10))
+    assert connected_components(g, directed=False)[0] == 1
+    deg = np.bincount(np.concatenate([p[live], q[live]]), minlength=10)
+    assert deg.min() >= 3
+    # a target below what degree >= 3 allows is refused with the reason
+    with pytest.raises(PackingError, match="3 bonds or more"):
+        _lower(10, p, q, overlap, 10)
