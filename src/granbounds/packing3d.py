@@ -17,8 +17,10 @@ The 3D counterpart of :mod:`.packing`, with the same protocol and conventions:
    to ``1/N``.  Above ``Gamma_J`` every contact is bonded and then the near-contact pairs
    in order of increasing normalised gap ``(|l| - r_p - r_q) / (r_p + r_q)`` (cement
    bridges; 3D needs no planarity, so any pair is a candidate).  Below it the touching
-   pairs with the smallest normalised overlap are left unbonded, first keeping every
-   sphere at 4 bonds or more, then at 3 or more, and never so as to split the network.
+   pairs with the smallest normalised overlap (relative to the normal stress along their
+   direction, with a fabric correction that keeps the remaining bonds isotropic:
+   :func:`_lower_isotropic`) are left unbonded, first keeping every sphere at 4 bonds or
+   more, then at 3 or more, and never so as to split the network.
 
 Once bonded, a contact carries normal and tangential springs, so "rattler" means something
 else than in frictionless jamming: three non-collinear bonds with ``kt > 0`` fix all six
@@ -74,6 +76,8 @@ GAMMA_RANGE = (4.0, 10.0)
 MIN_CONTACTS = 4
 #: Least number of bonds kept per sphere when lowering Gamma, in passes: first 4, then 3.
 MIN_BONDS = (4, 3)
+#: Most passes of the fabric correction when lowering Gamma (:func:`_lower_isotropic`).
+FABRIC_PASSES = 8
 #: Smallest n accepted (the cell must be wider than the neighbour cut-off).
 MIN_N = 20
 #: ``dp/dphi`` of a jammed harmonic sphere packing near jamming, units of k / mean radius
@@ -209,6 +213,47 @@ def _lower(n, p, q, overlap_rel, target_m):
     )
 
 
+def _lower_isotropic(n, box, x, r, p, q, shift, overlap_rel, target_m, jammed_anisotropy):
+    """Unbond down to ``target_m`` bonds, the weakest contacts first, keeping the fabric
+    isotropic.
+
+    A jammed packing in a fixed cell keeps a small deviatoric stress (a few per cent of ``p``
+    at 5,000 spheres, ``O(N^-1/2)``), so its weakest contacts are not isotropic and leaving
+    them unbonded would make the fabric anisotropic (0.066 at Gamma = 4, 5,000 spheres,
+    against 0.027 for the jammed contacts).  Two corrections: the overlap is measured
+    against the normal stress in the contact's own direction, ``n.sigma.n / p``
+    (``sigma = (1/V) sum f l n^T``, eq. (2) of the paper in 3D), and then, repeatedly, the
+    score is multiplied by ``exp(-4 n.dev(F).n)`` of the fabric ``F`` left by the previous
+    pass, so over-represented directions lose bonds first.  The passes stop when the
+    anisotropy is half that of the jammed contacts (or after :data:`FABRIC_PASSES`); the
+    most isotropic pass is kept.
+
+    Returns
+    -------
+    removed : (M,) bool array
+    n_passes : int
+    """
+    l = x[q] + shift * box - x[p]
+    length = _norm(l)
+    normal = l / length[:, None]
+    force = overlap_rel * (r[p] + r[q])  # f = k delta, unit k
+    sigma = np.einsum("c,ci,cj->ij", force * length, normal, normal)
+    along = np.einsum("ci,ij,cj->c", normal, sigma, normal) / (np.trace(sigma) / 3.0)
+    score = overlap_rel / along
+    weight = np.ones(len(p))
+    best = None
+    for k in range(FABRIC_PASSES):
+        removed = _lower(n, p, q, score * weight, target_m)
+        anisotropy, fabric = fabric_anisotropy(normal[~removed])
+        if best is None or anisotropy < best[0]:
+            best = (anisotropy, removed, k + 1)
+        if anisotropy <= 0.5 * jammed_anisotropy:
+            break
+        dev = fabric / np.trace(fabric) - np.eye(3) / 3.0
+        weight = weight * np.exp(-4.0 * np.einsum("ci,ij,cj->c", normal, dev, normal))
+    return best[1], best[2]
+
+
 def generate_packing3d(n, gamma, cv=DEFAULT_CV, seed=0, progress=False):
     """A jammed isotropic packing of lognormal spheres bonded to coordination number ``gamma``.
 
@@ -337,8 +382,11 @@ def bond_to_gamma(jammed, gamma):
         added = ~is_contact[order]
         gap_added = gap[order][added]
         n_added, n_removed = int(added.sum()), 0
+        n_iterations = 0
     else:
-        removed = _lower(n_kept, p, q, overlap_rel, target_m)
+        removed, n_iterations = _lower_isotropic(
+            n_kept, box, x, r, p, q, shift, overlap_rel, target_m, jammed_anisotropy
+        )
         bp, bq, bs = p[~removed], q[~removed], shift[~removed]
         gap_added = np.zeros(0)
         n_added, n_removed = 0, int(removed.sum())
@@ -374,7 +422,9 @@ def bond_to_gamma(jammed, gamma):
             "rattlers": f"fewer than {MIN_CONTACTS} contacts, removed repeatedly",
             "bonding": "contacts, then near-contacts by increasing gap/(r_p + r_q)"
             if n_added or not n_removed
-            else "smallest-overlap contacts unbonded, degree >= 4 then >= 3, connected",
+            else "smallest overlap / (n.sigma.n / p) unbonded, fabric-corrected, degree >= 4 "
+            "then >= 3, connected",
+            "fabric_passes": n_iterations,
         },
         "pressure": jam.pressure,
         "residual_force": {
