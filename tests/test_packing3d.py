@@ -6,7 +6,6 @@ closed-form normal sets.
 """
 
 import json
-from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -14,9 +13,9 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
+from granbounds import analyze
 from granbounds.assembly import Assembly
 from granbounds.cli import main
-from granbounds.errors import AssemblyError
 from granbounds.packing import (
     DEFAULT_PRESSURE,
     FORCE_TOL,
@@ -24,18 +23,14 @@ from granbounds.packing import (
     fabric_anisotropy,
     generate_packing,
 )
-from granbounds.packing3d import GAMMA_RANGE, packing3d_arrays
+from granbounds.packing3d import GAMMA_RANGE
 
 N = 1000
 TARGETS = (4.0, 5.0, 7.0, 10.0)
 
 
 def make(n, gamma, **kw):
-    """The generated assembly (or its arrays, while Assembly is 2D only)."""
-    try:
-        return generate_packing(n, gamma, dim=3, **kw)
-    except AssemblyError:
-        return SimpleNamespace(**packing3d_arrays(n, gamma, **kw))
+    return generate_packing(n, gamma, dim=3, **kw)
 
 
 @pytest.fixture(scope="module")
@@ -103,6 +98,17 @@ def test_shifts_are_the_touching_images(packings, gamma):
     s = a.r[a.contacts].sum(axis=1)
     assert np.all(np.abs(norm(l) / s - 1) < 0.3)
     assert (a.x >= 0).all() and (a.x < a.box).all()
+
+
+@pytest.mark.parametrize("gamma", (4.0, 10.0))
+def test_accepted_by_analyze(packings, gamma):
+    a = packings[gamma]
+    assert a.dim == 3 and a.kn == 1.0 and a.kt == 0.5
+    assert a.coordination_number == pytest.approx(a.meta["coordination_number"], abs=1e-14)
+    assert a.solid_fraction == pytest.approx(a.meta["eta"], rel=1e-12)
+    result = analyze(a)
+    assert result.removed.n_removed == 0
+    assert result.diagnostics["bound_chain"]["holds"]
 
 
 @pytest.mark.parametrize("gamma", TARGETS)
@@ -253,13 +259,12 @@ def test_isotropy_few_thousand():
 
 def test_same_seed_same_result(tmp_path):
     runs = [make(60, 6.5, seed=s) for s in (5, 5, 6)]
-    if hasattr(runs[0], "save"):
-        blobs = []
-        for i, a in enumerate(runs):
-            path = tmp_path / f"a{i}.npz"
-            a.save(path)
-            blobs.append(path.read_bytes())
-        assert blobs[0] == blobs[1] and blobs[0] != blobs[2]
+    blobs = []
+    for i, a in enumerate(runs):
+        path = tmp_path / f"a{i}.npz"
+        a.save(path)
+        blobs.append(path.read_bytes())
+    assert blobs[0] == blobs[1] and blobs[0] != blobs[2]
     for name in ("box", "x", "r", "contacts", "shift"):
         assert np.array_equal(getattr(runs[0], name), getattr(runs[1], name))
     assert json.dumps(runs[0].meta) == json.dumps(runs[1].meta)
@@ -291,21 +296,6 @@ def test_too_wide_for_a_small_cell():
         generate_packing(20, 6, cv=1.5, dim=3)
 
 
-def _assembly_is_3d():
-    try:
-        Assembly(
-            box=np.ones(3),
-            x=np.zeros((1, 3)),
-            r=np.ones(1),
-            contacts=np.zeros((0, 2), int),
-            shift=np.zeros((0, 3), int),
-        )
-    except AssemblyError:
-        return False
-    return True
-
-
-@pytest.mark.skipif(not _assembly_is_3d(), reason="Assembly is 2D only on this branch")
 def test_cli_generate_3d(tmp_path, capsys):
     out = tmp_path / "s.npz"
     assert (
