@@ -24,7 +24,10 @@ def add_parser(sub):
     )
     p.add_argument("--n", type=int, required=True, help="number of disks placed (>= 10)")
     p.add_argument(
-        "--gamma", type=float, required=True, help="coordination number 2M/N, in [3, 6]"
+        "--gamma",
+        type=float,
+        required=True,
+        help="coordination number 2M/N, in [3, 6] ([4, 10] with --dim 3)",
     )
     p.add_argument(
         "--cv",
