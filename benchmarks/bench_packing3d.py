@@ -11,8 +11,21 @@ baseline: later ones print their time per sphere relative to it (1.0 = linear co
 two largest give the exponent ``t ~ N^b`` used to extrapolate to 10^6.  CPU time is printed
 beside wall time because the machine may be shared; the ratios use CPU time.
 
-Measured (2-core machine shared by 8 jobs, load ~5, so wall >> CPU; 2026-12-16):
-see the README's 3D packing section for the numbers of that run.
+Measured under load (2-core machine shared by 8 jobs, load average 8-15, so wall time is
+5-7x the CPU time; 2026-12-16, Gamma = 6, seed 0):
+
+    N        CPU      wall     peak RSS  FIRE steps  Gamma_J  anisotropy (jammed)
+    5,000    5.2 s    47 s     0.18 GB    7,604      6.100    0.0325 (0.0271)
+    50,000   106 s    604 s    0.26 GB   11,391      6.077    0.0150 (0.0149)
+    200,000  378 s    711 s    0.52 GB    9,381      6.099    0.0078 (0.0087)
+
+CPU per sphere and FIRE step: 186 ns at 50,000, 201 ns at 200,000.  Not run at 10^6: the
+fitted N^0.92 gives 1,650 s CPU, but the step count fluctuates (7,600-11,400 here), so with
+15,000 steps at 210 ns: ~3,200 s CPU, within the hour; peak RSS ~2.6 GB (linear).
+
+At 50,000 the same jammed packing bonded to Gamma = 4, 4.5, 5, 5.5, 6, 8, 10 has fabric
+anisotropy 0.0052, 0.0074, 0.0074, 0.0088, 0.0142, 0.0084, 0.0027; at 200,000 Gamma = 4, 5,
+8, 10 give 0.0039, 0.0041, 0.0046, 0.0019 (largest bonded gap 0.061 at 8, 0.197 at 10).
 """
 
 from __future__ import annotations
