@@ -59,6 +59,7 @@ from .packing import (
     relax_to_pressure,
     remove_rattlers,
 )
+from .progress import as_reporter
 
 __all__ = ["GAMMA_RANGE", "PHI_START", "generate_packing3d"]
 
@@ -267,8 +268,9 @@ def generate_packing3d(n, gamma, cv=DEFAULT_CV, seed=0, progress=False):
         Coefficient of variation of the lognormal radii (mean radius 1).
     seed : int
         Seed of the random generator; the same seed gives the same assembly bit for bit.
-    progress : bool
-        Show a tqdm progress bar of the FIRE steps on standard error.
+    progress : Reporter or callable, optional
+        Receives the stage "jamming" (FIRE steps, with phi and the pressure)
+        (:mod:`granbounds.progress`); the function itself prints nothing.
 
     Returns
     -------
@@ -295,16 +297,9 @@ def jammed_network(n, cv=DEFAULT_CV, seed=0, progress=False, gamma=None):
     n, cv, seed = int(n), float(cv), int(seed)
     rng = np.random.default_rng(seed)
     r0 = lognormal_radii(n, cv, rng)
-    bar = None
-    if progress:
-        from tqdm.auto import tqdm
-
-        bar = tqdm(desc=f"jamming {n} spheres", unit=" FIRE steps", leave=False)
-    try:
-        jam = _jam(r0, rng, DEFAULT_PRESSURE, bar)
-    finally:
-        if bar is not None:
-            bar.close()
+    reporter = as_reporter(progress)
+    with reporter.task(f"jamming {n} spheres", unit="FIRE steps") as task:
+        jam = _jam(r0, rng, DEFAULT_PRESSURE, task)
     p, q, shift, overlap, _length = jam.contacts()
     r0 = jam.r0  # the particles are now in cell order
     x = jam.x / jam.a

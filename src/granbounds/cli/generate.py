@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import math
 import os
-import sys
 import time
 
 from ..packing import DEFAULT_CV, GAMMA_RANGE, generate_packing
 from ..packing3d import GAMMA_RANGE as GAMMA_RANGE_3D
 from ..packing3d import MIN_N as MIN_N_3D
 from . import CommandError
+from ._progress import add_quiet_argument, reporter_from_args
 
 
 def add_parser(sub):
@@ -45,7 +45,7 @@ def add_parser(sub):
     )
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     p.add_argument("-o", "--output", required=True, metavar="OUT.npz", help="output file")
-    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    add_quiet_argument(p)
     p.set_defaults(run=run)
 
 
@@ -112,14 +112,13 @@ def run(args):
     check_arguments(args)
     check_output(args.output)
     t0 = time.perf_counter()
-    show = not args.quiet and sys.stderr.isatty()
     assembly = generate_packing(
         args.n,
         args.gamma,
         cv=args.cv,
         aspect=args.aspect,
         seed=args.seed,
-        progress=show,
+        progress=reporter_from_args(args),
         dim=args.dim,
     )
     assembly.save(args.output)
