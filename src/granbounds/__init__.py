@@ -24,6 +24,7 @@ from .errors import (
     BoundChainError,
     FloppyNetworkError,
     GranboundsError,
+    MemoryLimitError,
     SolverError,
     TopologyError,
 )
@@ -54,6 +55,7 @@ _LAZY = {
     "generate_packing": "packing",
     "generate_packing3d": "packing3d",
     "read_assembly": "exchange",
+    "read_any": "exchange",
     "write_assembly": "exchange",
     "certified_bounds": "bounds",
     "CertifiedBounds": "bounds",
@@ -118,6 +120,7 @@ __all__ = [
     "BoundChainError",
     "FloppyNetworkError",
     "GranboundsError",
+    "MemoryLimitError",
     "SolverError",
     "TopologyError",
 ]

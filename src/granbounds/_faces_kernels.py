@@ -9,34 +9,39 @@ import numpy as np
 
 
 @numba.njit(cache=True)
-def first_crossing(mid, half, length, box, cell_start, cell_items, ncx, ncy, csx, csy):
-    """First pair of crossing segments, or (-1, -1).
+def first_crossing(mid, half, length, cell_start, cell_items, ncx, ncy):
+    """First pair of crossing segments, or (-1, -1); coordinates in units of the cell.
 
     Segment ``i`` is compared with every segment ``j`` no longer than itself whose midpoint
-    lies within ``length[i]`` of its own (periodic): any crossing pair is closer than half
-    the sum of its lengths, so every such pair is seen from its longer segment.
+    lies within ``length[i]`` of its own: any crossing pair is closer than half the sum of
+    its lengths, so every such pair is seen from its longer segment.  The buckets around
+    ``i`` are walked unwrapped, each visit carrying its whole-cell image offset, so every
+    image of ``j`` in reach is tested once and a segment longer than the cell needs no
+    tiling.
     """
     m = mid.shape[0]
     for i in range(m):
         li = length[i]
-        rx = min(int(np.ceil(li / csx)), (ncx - 1) // 2)
-        ry = min(int(np.ceil(li / csy)), (ncy - 1) // 2)
-        cx = min(int(mid[i, 0] / csx), ncx - 1)
-        cy = min(int(mid[i, 1] / csy), ncy - 1)
+        rx = int(np.ceil(li * ncx))
+        ry = int(np.ceil(li * ncy))
+        cx = min(int(mid[i, 0] * ncx), ncx - 1)
+        cy = min(int(mid[i, 1] * ncy), ncy - 1)
         ax, ay = -half[i, 0], -half[i, 1]
         bx, by = half[i, 0], half[i, 1]
-        for dx in range(-rx, rx + 1):
-            for dy in range(-ry, ry + 1):
-                cell = ((cx + dx) % ncx) * ncy + (cy + dy) % ncy
+        for ux in range(cx - rx, cx + rx + 1):
+            wx = ux % ncx
+            imx = (ux - wx) // ncx
+            for uy in range(cy - ry, cy + ry + 1):
+                wy = uy % ncy
+                imy = (uy - wy) // ncy
+                cell = wx * ncy + wy
                 for k in range(cell_start[cell], cell_start[cell + 1]):
                     j = cell_items[k]
                     lj = length[j]
                     if lj > li or (lj == li and j <= i):
                         continue
-                    ox = mid[j, 0] - mid[i, 0]
-                    oy = mid[j, 1] - mid[i, 1]
-                    ox -= box[0] * np.round(ox / box[0])
-                    oy -= box[1] * np.round(oy / box[1])
+                    ox = mid[j, 0] + imx - mid[i, 0]
+                    oy = mid[j, 1] + imy - mid[i, 1]
                     if ox * ox + oy * oy > (0.5 * (li + lj)) ** 2:
                         continue
                     px, py = ox - half[j, 0], oy - half[j, 1]
