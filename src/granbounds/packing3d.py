@@ -43,6 +43,7 @@ from . import _packing3d_kernels as kern3
 from .assembly import Assembly
 from .cell import wrap
 from .errors import TopologyError
+from .limits import check_memory
 from .packing import (
     DEFAULT_CV,
     DEFAULT_PRESSURE,
@@ -79,6 +80,10 @@ MIN_CONTACTS = 4
 MIN_BONDS = (4, 3)
 #: Most passes of the fabric correction when lowering Gamma (:func:`_lower_isotropic`).
 FABRIC_PASSES = 8
+#: Peak memory per sphere placed, for the estimate checked before anything is allocated
+#: (measured: peak RSS 0.52 GB at 200,000 spheres, 0.26 GB at 50,000, about 0.15 GB of it
+#: the interpreter and libraries; Gamma = 10 lists more near-contacts, hence the margin).
+BYTES_PER_SPHERE = 3000
 #: Smallest n accepted (the cell must be wider than the neighbour cut-off).
 MIN_N = 20
 #: ``dp/dphi`` of a jammed harmonic sphere packing near jamming, units of k / mean radius
@@ -132,6 +137,7 @@ def _check(n, gamma, cv, seed):
         raise PackingError(f"cv must be a finite number >= 0, got {cv}")
     if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
         raise PackingError(f"seed must be an integer >= 0, got {seed!r}")
+    check_memory(BYTES_PER_SPHERE * int(n), f"generating {int(n):,} spheres")
 
 
 def _jam(r0, rng, pressure, progress):
