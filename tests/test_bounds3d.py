@@ -65,3 +65,15 @@ def test_lattice_is_certified_at_once():
 def test_kt_zero_refused_3d():
     with pytest.raises(CertificationError, match="kt = 0"):
         certified_bounds(fcc_lattice(2, kt=0.0))
+
+
+def test_cg_projection_certifies_too(case):
+    from granbounds.bounds3d import certified_bounds_3d
+
+    a, exact, _ = case
+    cert = certified_bounds_3d(a, gap=1e-4, kt=0.2, rings=(), projection_solver="cg")
+    assert cert.converged and cert.diagnostics["projection_solver"] == "cg"
+    assert cert.diagnostics["equilibrium_residual"] < 1e-13
+    for name, m in cert.moduli.items():
+        e = exact.moduli[name].exact_strain
+        assert m["certified_lower"] <= e * (1 + 1e-12) and e <= m["certified_upper"] * (1 + 1e-12)

@@ -143,3 +143,21 @@ def test_minimum_norm_field_is_exact_at_lambda_one(dim):
     ex = exact_fluctuations(net, net.rhs(U))
     stress = net.flux_tensor(net.edge_values(U, ex.w)).T
     np.testing.assert_allclose(D @ (0.5 * (stress + stress.T)), np.eye(dim * dim), atol=1e-10)
+
+
+def test_inexact_cg_projection_is_still_exactly_equilibrated(network):
+    """solver="cg": a few CG steps instead of a factor; the tree correction still gives
+    force balance to round-off and the stress restoration the exact average stress."""
+    a = network
+    d = a.dim
+    proj = EquilibriumProjector(
+        a.n_particles, a.contacts[:, 0], a.contacts[:, 1], a.branch_vectors, a.volume,
+        solver="cg", cg_iterations=5,
+    )  # fmt: skip
+    assert proj.method == "cg"
+    rng = np.random.default_rng(4)
+    f = rng.standard_normal((2, a.n_contacts, d))
+    sigma = rng.standard_normal((2, d * d))
+    g = proj.project(f, sigma)
+    assert proj.residual(g) <= 1e-13
+    np.testing.assert_allclose(mean_stress(g, a.branch_vectors, a.volume), sigma, atol=1e-12)

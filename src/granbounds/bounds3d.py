@@ -47,8 +47,9 @@ from .statics import EquilibriumProjector, ritz_lower
 #: Loadings whose gap decides convergence.
 CONVERGE_ON = ("K", "G")
 
-#: Above this many particles the projection's Laplacian is solved by AMG-preconditioned CG
-#: (the tree correction still equilibrates to round-off) instead of a Cholesky factor.
+#: Above this many particles the projection's Laplacian is solved approximately by
+#: Jacobi-preconditioned CG (the tree correction still equilibrates to round-off) instead of
+#: by a Cholesky factor, whose fill grows like N^(4/3) in 3D.
 PROJECTION_DIRECT_MAX = 300_000
 
 
@@ -97,7 +98,8 @@ def certified_bounds_3d(
         Evaluate the lower bounds at least every this many CG iterations.
     projection_solver : str, optional
         Back end of the projection's Laplacian (default: direct up to
-        ``PROJECTION_DIRECT_MAX`` particles, else ``"amg"``).
+        ``PROJECTION_DIRECT_MAX`` particles, else ``"cg"``, see
+        :class:`granbounds.statics.EquilibriumProjector`).
     """
     t_start = time.perf_counter()
     if not gap > 0:
@@ -139,7 +141,7 @@ def certified_bounds_3d(
     times["upper_assembly"] = time.perf_counter() - t
     t = time.perf_counter()
     if projection_solver is None:
-        projection_solver = "auto" if pruned.n_particles <= PROJECTION_DIRECT_MAX else "amg"
+        projection_solver = "auto" if pruned.n_particles <= PROJECTION_DIRECT_MAX else "cg"
     proj = EquilibriumProjector(
         net.n_nodes, net.tail, net.head, net.vectors, volume, weights=kn_c,
         solver=projection_solver,
@@ -270,7 +272,7 @@ def certified_bounds_3d(
         "energy_recurrence_error": recurrence_error,
         "lower_side": "projected CG forces + Ritz step (granbounds.statics)",
         "lower_evaluations": n_lower,
-        "projection_solver": proj._factor.method if proj._factor is not None else None,
+        "projection_solver": proj.method,
         "equilibrium_residual": float(max(residuals)),
         "block_rank": {"upper": cg.rank_history[-1:]},
         "exhausted": {"upper": exhausted},

@@ -354,7 +354,7 @@ def analyze_3d(assembly, kn=None, kt=None, solver="auto"):
         stress_check = mean_stress(fields_ll, pruned.branch_vectors, pruned.volume)
         diagnostics["statics"] = {
             "weights": "kn (W_c = I / kn_c)",
-            "solver": proj._factor.method if proj._factor is not None else None,
+            "solver": proj.method,
             "equilibrium_residual": max(proj.residual(base), proj.residual(fields_ll)),
             "mean_stress_error": float(np.abs(stress_check - np.eye(dim * dim)).max()),
         }

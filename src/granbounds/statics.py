@@ -159,7 +159,13 @@ class EquilibriumProjector:
         or symmetric positive-definite blocks (e.g. the contact stiffnesses ``S_c``, for
         ``W_c = C_c``).
     solver : str
-        Sparse solver back end (:mod:`granbounds.solve`).
+        Sparse solver back end (:mod:`granbounds.solve`) of the weighted Laplacian, or
+        ``"cg"``: no factorisation, ``cg_iterations`` steps of Jacobi-preconditioned
+        conjugate gradients on all right-hand sides at once (scalar weights only).  The
+        projection is then not quite the closest field, but the tree correction still
+        equilibrates it to round-off, so it is as rigorous (for large 3D networks, whose
+        Cholesky factors do not fit the time).
+    cg_iterations : int
 
     Attributes
     ----------
@@ -170,7 +176,9 @@ class EquilibriumProjector:
         Their relative equilibrium residual.
     """
 
-    def __init__(self, n_nodes, tail, head, branch, volume, weights=None, solver="auto"):
+    def __init__(
+        self, n_nodes, tail, head, branch, volume, weights=None, solver="auto", cg_iterations=60
+    ):
         t0 = time.perf_counter()
         self.n = int(n_nodes)
         self.tail = np.asarray(tail, np.int64)
@@ -182,6 +190,9 @@ class EquilibriumProjector:
         w = np.ones(m) if weights is None else np.asarray(weights, float)
         self.scalar = w.ndim == 1
         self.weights = w
+        self.cg_iterations = int(cg_iterations)
+        if solver == "cg" and not self.scalar:
+            solver = "auto"
         self._tree = _spanning_tree(self.n, self.tail, self.head)
         self._build_factor(solver)
         self.seconds = {"factor": time.perf_counter() - t0}
@@ -205,6 +216,13 @@ class EquilibriumProjector:
         self.particular -= np.einsum("jcx,ij->icx", self.particular, err)
         self.residual_particular = self.residual(self.particular)
         self.seconds["particular"] = time.perf_counter() - t1
+
+    @property
+    def method(self):
+        """The solver of the weighted Laplacian (``"cg"`` or the factor's back end)."""
+        if self._method == "cg" or self._factor is None:
+            return self._method
+        return self._factor.method
 
     # -- the weighted network -----------------------------------------------------------
     def _apply_weights(self, v):
@@ -241,6 +259,11 @@ class EquilibriumProjector:
             self._block = d
         self._operator = A.tocsr()
         b = self._block
+        self._method = solver
+        if solver == "cg":
+            self._factor = None
+            self._pinned = None
+            return
         self._pinned = self._operator[b:, b:].tocsc()
         if n > 1:
             try:
@@ -261,6 +284,10 @@ class EquilibriumProjector:
         """Fluctuations ``u`` (k, n, d) with ``(D^T W^-1 D) u = R`` for (k, n, d) ``R``."""
         k, n, d = R.shape
         u = np.zeros_like(R)
+        if self._method == "cg":
+            cols = R.transpose(1, 0, 2).reshape(n, k * d)
+            x = _jacobi_cg(self._operator, cols, self.cg_iterations)
+            return x.reshape(n, k, d).transpose(1, 0, 2)
         if self._factor is None:
             return u
         if self._block == 1:
@@ -336,6 +363,33 @@ class EquilibriumProjector:
         r = force_imbalance(self.n, self.tail, self.head, np.asarray(forces, float))
         scale = np.abs(forces).max()
         return float(np.abs(r).max() / scale) if scale > 0 else 0.0
+
+
+def _jacobi_cg(A, B, iterations):
+    """``iterations`` steps of Jacobi-preconditioned CG on ``A X = B``, every column at once.
+
+    ``A`` is a connected graph Laplacian (singular: constants); the right-hand sides sum to
+    zero, and the iterates are kept at zero mean.
+    """
+    diag = A.diagonal()
+    inv = np.where(diag > 0, 1.0 / np.where(diag > 0, diag, 1.0), 0.0)[:, None]
+    X = np.zeros_like(B)
+    R = B - B.mean(axis=0)
+    Z = inv * R
+    P = Z.copy()
+    rz = np.einsum("ij,ij->j", R, Z)
+    for _ in range(iterations):
+        Q = A @ P
+        pq = np.einsum("ij,ij->j", P, Q)
+        alpha = np.where(pq > 0, rz / np.where(pq > 0, pq, 1.0), 0.0)
+        X += alpha * P
+        R -= alpha * Q
+        Z = inv * R
+        rz_new = np.einsum("ij,ij->j", R, Z)
+        beta = np.where(rz > 0, rz_new / np.where(rz > 0, rz, 1.0), 0.0)
+        P = Z + beta * P
+        rz = rz_new
+    return X - X.mean(axis=0)
 
 
 def ritz_lower(base, directions, compliances, volume):
