@@ -22,7 +22,14 @@ from .errors import (
     TopologyError,
 )
 from .faces import Polygons, polygons
-from .lattice import honeycomb_lattice, square_lattice, triangular_lattice
+from .lattice import (
+    cubic_lattice,
+    fcc_lattice,
+    honeycomb_lattice,
+    random_network_3d,
+    square_lattice,
+    triangular_lattice,
+)
 from .moduli import ESTIMATES, LOADINGS, Analysis, Estimates, Fields, analyze, solve_fields
 from .network import Network, contact_matrices
 from .triangulation import periodic_triangulation, random_network
@@ -34,6 +41,9 @@ _LAZY = {
     "write_assembly": "exchange",
     "certified_bounds": "bounds",
     "analyze_rotating": "rotation",
+    "analyze_3d": "moduli3d",
+    "analyze_rotating_3d": "rotation3d",
+    "EquilibriumProjector": "statics",
     "run_dem": "dem",
     "dem_moduli": "dem",
     "group_averages": "stats",
@@ -71,7 +81,10 @@ __all__ = [
     "TopologyError",
     "analyze",
     "contact_matrices",
+    "cubic_lattice",
+    "fcc_lattice",
     "honeycomb_lattice",
+    "random_network_3d",
     "periodic_triangulation",
     "polygons",
     "random_network",
