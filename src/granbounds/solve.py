@@ -139,8 +139,13 @@ class Factor:
         Time spent factorising (or setting up the preconditioner).
     """
 
+    #: CG iterations per right-hand side before the AMG back end gives up on a matrix.
+    AMG_MAX_ITERATIONS = 300
+
     def __init__(self, A, method="auto", rtol=1e-12, block=2, ordering="amd"):
         A = sp.csr_matrix(A)
+        self.block = block
+        self.fallback = None
         if method not in METHODS:
             raise ValueError(f"unknown solver {method!r}; choose from {', '.join(METHODS)}")
         method = resolve_method(method)
@@ -211,11 +216,46 @@ class Factor:
                     symmetry="symmetric",
                     strength="symmetric",
                     max_coarse=500,
+                    # not pinv: its dense SVD takes minutes where aggregation stalls
+                    coarse_solver="splu",
                 )
                 self._M = self._f.aspreconditioner(cycle="V")
         except SolverError:
             raise
         self.seconds = time.perf_counter() - t0
+
+    def _fall_back_to_direct(self):
+        direct = [m for m in available_methods() if m != "amg"][0]
+        self._direct = Factor(self.A, method=direct, block=self.block)
+        self.fallback = (
+            f"AMG-preconditioned CG did not converge in {self.AMG_MAX_ITERATIONS} "
+            f"iterations (near-singular matrix): solved by {direct} instead"
+        )
+
+    def direct(self):
+        """A direct factor of the same matrix (self if already direct)."""
+        if self.method != "amg":
+            return self
+        if self.fallback is None:
+            self._fall_back_to_direct()
+        return self._direct
+
+    def near_singular(self, rtol=1e-11):
+        """True if a pivot of the factor is zero to round-off (relative to its matrix row).
+
+        A Cholesky factor of a singular PSD matrix often completes with pivots of order
+        ``eps``; this tells such a factor from a regular one.  Only cvxopt's CHOLMOD exposes
+        its pivots here; other back ends report False (their factorisation fails instead).
+        """
+        if self.method == "cvxopt":
+            import cvxopt.cholmod as cholmod
+
+            piv = np.array(cholmod.diag(self._f)).ravel() ** 2
+        else:
+            return False
+        diag = np.abs(self.A.diagonal())
+        scale = float(diag.max()) if diag.size else 1.0
+        return bool((piv <= rtol * scale).any())
 
     def solve(self, b):
         b = np.asarray(b, dtype=np.float64)
@@ -236,6 +276,8 @@ class Factor:
             self._f.solve(B, X)
         elif self.method == "superlu":
             X = self._f.solve(B)
+        elif self.fallback is not None:
+            X = self._direct.solve(B)
         else:
             X = np.empty_like(B)
             for k in range(B.shape[1]):
@@ -246,12 +288,15 @@ class Factor:
                     rtol=self.rtol,
                     atol=0.0,
                     M=self._M,
-                    maxiter=5000,
+                    maxiter=self.AMG_MAX_ITERATIONS,
                     callback=counter,
                 )
-                if info != 0:
-                    raise SolverError(f"AMG-preconditioned CG did not converge ({info})")
                 self.iterations.append(counter.n)
+                if info != 0:
+                    # a near-singular matrix (free rotations at k_omega = 0, a weak mode):
+                    # CG would crawl for ever, so factorise once and say so
+                    self._fall_back_to_direct()
+                    return self.solve(b)
                 X[:, k] = x
         X = np.asarray(X)
         return X[:, 0] if single else X
