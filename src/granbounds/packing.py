@@ -36,6 +36,8 @@ from .assembly import Assembly
 from .cell import wrap
 from .errors import GranboundsError, TopologyError
 from .faces import polygons
+from .limits import check_memory
+from .progress import as_reporter
 from .triangulation import periodic_triangulation
 
 #: Coefficient of variation of the lognormal radii.  The cell of N jammed disks of mean radius
@@ -106,9 +108,15 @@ def fabric_anisotropy(normals):
     return float(2.0 * (lam[1] - lam[0]) / np.trace(fabric)), fabric
 
 
+#: peak memory of the generator per disk placed (measured: 1.74 GB at 10^6 disks, see
+#: benchmarks/bench_packing.py), for the estimate checked before anything is allocated
+BYTES_PER_DISK = 1800
+
+
 def _check(n, gamma, cv, aspect, seed):
     if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 10:
         raise PackingError(f"n must be an integer >= 10, got {n!r}")
+    check_memory(BYTES_PER_DISK * int(n), f"generating {int(n):,} disks")
     if not (np.isfinite(gamma) and GAMMA_RANGE[0] <= gamma <= GAMMA_RANGE[1]):
         raise PackingError(f"gamma must be in [{GAMMA_RANGE[0]}, {GAMMA_RANGE[1]}], got {gamma}")
     if not (np.isfinite(cv) and cv >= 0):
@@ -189,11 +197,10 @@ class _Jammer:
             self.steps += done
             budget -= done
             if self.progress is not None:
-                self.progress.update(done)
-                self.progress.set_postfix_str(
-                    f"phi {self.phi:.4f} p {self.pressure:.2e} |F|max/f {self._frel():.1e}",
-                    refresh=False,
+                self.progress.set_status(
+                    f"phi {self.phi:.4f} p {self.pressure:.2e} |F|max/f {self._frel():.1e}"
                 )
+                self.progress.update(done)
             if status == kern.REBUILD:
                 self.rebuilds += 1
                 # a wider skin when lists expire quickly (early, large motions), and back
@@ -328,8 +335,9 @@ def generate_packing(n, gamma, cv=DEFAULT_CV, aspect=1.0, seed=0, progress=False
         Cell aspect ratio ``Lx / Ly``.
     seed : int
         Seed of the random generator; the same seed gives the same assembly bit for bit.
-    progress : bool
-        Show a tqdm progress bar of the FIRE steps on standard error.
+    progress : Reporter or callable, optional
+        Receives the stages "jamming" (FIRE steps, with phi and the pressure) and "bonding"
+        (:mod:`granbounds.progress`); the function itself prints nothing.
 
     Returns
     -------
@@ -342,16 +350,10 @@ def generate_packing(n, gamma, cv=DEFAULT_CV, aspect=1.0, seed=0, progress=False
     n, gamma, cv, aspect, seed = int(n), float(gamma), float(cv), float(aspect), int(seed)
     rng = np.random.default_rng(seed)
     r0 = lognormal_radii(n, cv, rng)
-    bar = None
-    if progress:
-        from tqdm.auto import tqdm
-
-        bar = tqdm(desc=f"jamming {n} disks", unit=" FIRE steps", leave=False)
-    try:
-        jam = _jam(r0, aspect, rng, DEFAULT_PRESSURE, bar)
-    finally:
-        if bar is not None:
-            bar.close()
+    reporter = as_reporter(progress)
+    with reporter.task(f"jamming {n} disks", unit="FIRE steps") as task:
+        jam = _jam(r0, aspect, rng, DEFAULT_PRESSURE, task)
+    bonding = reporter.task(f"bonding to Gamma {gamma:g}")
     p, q, shift, overlap, length = jam.contacts()
     r0 = jam.r0  # the particles are now in cell order
     x = jam.x / jam.a
@@ -434,6 +436,7 @@ def generate_packing(n, gamma, cv=DEFAULT_CV, aspect=1.0, seed=0, progress=False
         faces = polygons(assembly)
     except TopologyError as exc:  # pragma: no cover - a bug, never bad input
         raise TopologyError(f"generated network is not a spanning planar network: {exc}") from None
+    bonding.close()  # (on an error the reporter's task is simply left unfinished)
     achieved = assembly.coordination_number
     anisotropy, fabric = fabric_anisotropy(assembly.normals)
     rel_overlap = overlap / (r[p] + r[q])

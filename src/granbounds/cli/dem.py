@@ -10,6 +10,7 @@ from ..assembly import Assembly, atomic_write_text
 from ..dem import dem_moduli
 from ..rotation import exact_moduli
 from . import CommandError
+from ._progress import add_quiet_argument, reporter_from_args
 from .analyze import _file_has, resolve_stiffness
 
 
@@ -37,12 +38,14 @@ def add_parser(sub):
     p.add_argument("--max-steps", type=int, default=1_000_000, help="step limit per loading")
     p.add_argument("--kn", type=float, help="normal contact stiffness (default: file, else 1)")
     g = p.add_mutually_exclusive_group()
-    g.add_argument("--kt", type=float, help="tangential contact stiffness")
+    g.add_argument(
+        "--kt", type=float, help="tangential contact stiffness (default: file, else lambda kn)"
+    )
     g.add_argument(
         "--lambda", dest="lam", type=float, help="stiffness ratio kt/kn (default: file, else 0.5)"
     )
     p.add_argument("--json", metavar="PATH", help="write JSON to PATH ('-': standard output)")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_quiet_argument(p)
     p.set_defaults(run=run)
 
 
@@ -57,10 +60,10 @@ def run(args):
     has_kn, has_kt = _file_has(args.file, ("kn", "kt"))
     kn, kt = resolve_stiffness(args, assembly, has_kn, has_kt)
     assembly = assembly.with_stiffness(kn=kn, kt=kt)
-    dem = dem_moduli(
-        assembly, args.k_omega, args.tol, args.max_steps, progress=not args.no_progress
-    )
-    exact = exact_moduli(assembly, args.k_omega)
+    report = reporter_from_args(args)
+    dem = dem_moduli(assembly, args.k_omega, args.tol, args.max_steps, progress=report)
+    with report.task("exact solve"):
+        exact = exact_moduli(assembly, args.k_omega)
     names = ("K", "G", "G_pure", "G_simple")
     doc = {
         "file": str(args.file),
