@@ -9,6 +9,12 @@ Assemblies: :func:`granbounds.lattice.random_network_3d` (Gamma 8, lambda 0.5).
 
     python benchmarks/bench_certified3d.py                     # 10^4, 10^5
     python benchmarks/bench_certified3d.py --n 1000000 --gap 1e-3
+
+Measured under load (2 cores shared with seven other jobs), gap 1e-3, Gamma 8, lambda 0.5:
+N = 2,744: 6.6 s (SuperLU exact 60 s in the same run), 10,648: 43 s, 97,336: 408 s (direct
+projection), 10^6: 1930 s, 9 CG iterations, gap 9.0e-4 (K), 7.2e-4 (G), 8.8 GB peak, of which
+the lower-side evaluations 1120 s and the projection set-up 326 s (CG projection); the
+equilibrium residual stayed at 4e-14.
 """
 
 from __future__ import annotations
