@@ -60,7 +60,7 @@ def rot90(v):
     return np.stack([-v[..., 1], v[..., 0]], axis=-1)
 
 
-def cluster_windings(n, contacts, shift):
+def cluster_windings(n, contacts, shift, return_winds=False):
     """Connected clusters of a periodic network and whether each spans the cell.
 
     A cluster spans the cell in every direction when the image windings of its cycles have
@@ -76,11 +76,16 @@ def cluster_windings(n, contacts, shift):
     contacts : (M, 2) int array
     shift : (M, d) int array
 
+    return_winds : bool
+        Also return which clusters have any cycle that winds around the cell.
+
     Returns
     -------
     labels : (N,) int array
         Cluster of every particle.
     spans : (n_clusters,) bool array
+    winds : (n_clusters,) bool array
+        Only with ``return_winds``.
     """
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import breadth_first_order, connected_components
@@ -117,7 +122,10 @@ def cluster_windings(n, contacts, shift):
     offset = offset[:n]
     winding = offset[p] + shift - offset[q]
     comp = labels[p]
-    spans = _winding_rank(comp, winding, n_clusters) == d
+    rank = _winding_rank(comp, winding, n_clusters)
+    spans = rank == d
+    if return_winds:
+        return labels, spans, rank > 0
     return labels, spans
 
 

@@ -231,6 +231,10 @@ def _main(argv):
         where = f" {display_path(exc.filename)}:" if getattr(exc, "filename", None) else ""
         print(f"{prefix}{where} {exc.strerror or exc}", file=sys.stderr)
         return EXIT_INPUT
+    except MemoryError as exc:  # an allocation no estimate foresaw
+        detail = f" ({_one_line(exc)})" if str(exc) else ""
+        print(f"{prefix} out of memory{detail}", file=sys.stderr)
+        return EXIT_INPUT
 
 
 def _one_line(exc):

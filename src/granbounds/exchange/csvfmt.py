@@ -40,9 +40,11 @@ from ._common import (
     check_radii,
     choose_dimension,
     contact_forces,
+    csv_fields,
     float_text,
     index_of_ids,
     pair_id,
+    parse_meta,
     read_text,
     warn,
     write_pair,
@@ -62,7 +64,7 @@ def _split_header(path, text, required, what):
         h += 1
     if h == len(lines):
         raise AssemblyFileError(f"{path}: missing header line (expected {','.join(required)})")
-    names = [t.strip().lower() for t in lines[h].split(",")]
+    names = [t.lower() for t in csv_fields(lines[h])]
     try:
         [float(t) for t in names]
         numeric = True
@@ -161,12 +163,10 @@ def read_csv(path, contacts=None, box=None, dim=None, sources=None):
     lookup = index_of_ids(ids, table, "id")
     meta = {"source": os.path.basename(path), "format": "csv"}
     if "meta" in values:
-        try:
-            meta = json.loads(values["meta"][0])
-        except ValueError:
-            raise AssemblyFileError(
-                f"{path}: line {values['meta'][1]}: '# meta:' is not valid JSON"
-            ) from None
+        text, number = values["meta"]
+        meta = parse_meta(text, path, number, "'# meta:'")
+        if meta is None:
+            raise AssemblyFileError(f"{path}: line {number}: '# meta:' is not valid JSON")
 
     ccomments, ccol, ctable = _split_header(contacts, read_text(contacts), ("p", "q"), "contact")
     _, cvalues = _comment_values(ccomments, contacts)

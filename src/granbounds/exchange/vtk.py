@@ -197,8 +197,8 @@ def write_vtu(assembly, path, fields=None, polygons_file="auto"):
             if polygons_file != "auto":
                 raise TopologyError("polygons exist in 2D only")
         else:
-            pruned, removal = assembly.without_rattlers()
             try:
+                pruned, removal = assembly.without_rattlers()
                 mesh = polygon_mesh(pruned)
             except TopologyError:
                 if polygons_file != "auto":
