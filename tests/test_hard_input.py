@@ -417,8 +417,10 @@ HOSTILE_TEXT = {
     "csv-deep-meta": (csv_deep_meta, ["line 2", "meta", f"{DEEP + 1} deep"]),
     "lammps-deep-meta": (lammps_deep_meta, ["line 1", "meta", f"{DEEP + 1} deep"]),
     "yade-deep-meta": (yade_deep_meta, ["line 3", "meta", f"{DEEP + 1} deep"]),
-    "csv-shift-1e12": (csv_shift_1e12, ["_contacts.csv: line 4", "1e+12", "cell length"]),
-    "csv-int-range": (csv_integer_out_of_range, ["_contacts.csv: line 4", "out of range"]),
+    # the first contact line of a written contacts file is line 6 (after '# pair:',
+    # '# particles:', '# kn:', '# kt:' and the header)
+    "csv-shift-1e12": (csv_shift_1e12, ["_contacts.csv: line 6", "1e+12", "cell length"]),
+    "csv-int-range": (csv_integer_out_of_range, ["_contacts.csv: line 6", "out of range"]),
     "dump-x-twice": (dump_x_twice, ["line 9", "column 'x' appears twice"]),
     "dump-entries-twice": (dump_entries_twice, ["column 'batom1' appears twice"]),
     "yade-format-twice": (yade_format_twice, ["line 1", "column 'x' appears twice"]),

@@ -274,7 +274,7 @@ def read_data(path, contacts=None, box=None, atom_style=None, dim=None, sources=
     n_atoms = header.get("atoms", ([None], None))[0][0]
     if n_atoms is not None and n_atoms != table.n_rows:
         raise AssemblyFileError(
-            f"{path}: line {header['atoms'][1]}: header says {int(n_atoms)} atoms, the Atoms "
+            f"{path}: line {header['atoms'][1]}: header says {n_atoms:g} atoms, the Atoms "
             f"section has {table.n_rows}"
         )
     ids = table.integers(col["id"], "atom-ID")
@@ -293,7 +293,7 @@ def read_data(path, contacts=None, box=None, atom_style=None, dim=None, sources=
         n_bonds = header.get("bonds", ([None], None))[0][0]
         if n_bonds is not None and n_bonds != bonds.n_rows:
             raise AssemblyFileError(
-                f"{path}: line {header['bonds'][1]}: header says {int(n_bonds)} bonds, the "
+                f"{path}: line {header['bonds'][1]}: header says {n_bonds:g} bonds, the "
                 f"Bonds section has {bonds.n_rows}"
             )
         atoms = np.stack([bonds.integers(2, "atom1"), bonds.integers(3, "atom2")], axis=1)
