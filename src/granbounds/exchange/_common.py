@@ -16,7 +16,7 @@ import warnings
 
 import numpy as np
 
-from .. import assembly as _assembly_module
+from .. import assembly as assembly_module
 from ..assembly import BOND_TOLERANCE, MAX_CELLS_AWAY, Assembly, bond_spans, long_bond_text
 from ..cell import wrap
 from ..errors import AssemblyError, AssemblyFileError, AssemblyWarning
@@ -274,7 +274,7 @@ def check_box(box, path, source, lengths=(2, 3)):
 
 def supports_3d():
     """Whether this granbounds builds 3D assemblies (``box`` of 3 lengths)."""
-    return 3 in getattr(_assembly_module, "DIMENSIONS", (2,))
+    return 3 in getattr(assembly_module, "DIMENSIONS", (2,))
 
 
 def warn(message):
@@ -586,7 +586,7 @@ def write_pair(path, text, companion, companion_text):
     list of str
         ``[path, companion]``.
     """
-    _assembly_module.atomic_write_files(
+    assembly_module.atomic_write_files(
         [(companion, companion_text.encode("utf-8")), (path, text.encode("utf-8"))]
     )
     return [os.fspath(path), os.fspath(companion)]

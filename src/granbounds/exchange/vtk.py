@@ -198,7 +198,7 @@ def write_vtu(assembly, path, fields=None, polygons_file="auto"):
                 raise TopologyError("polygons exist in 2D only")
         else:
             try:
-                pruned, removal = assembly.without_rattlers()
+                pruned, removal = assembly.without_rattlers()  # refuses crossing contacts
                 mesh = polygon_mesh(pruned)
             except TopologyError:
                 if polygons_file != "auto":
