@@ -654,3 +654,17 @@ def test_convert_3d_forces(tmp_path, capsys):
         "convert",
     )
     assert "G_pure_12" in err
+
+
+@pytest.mark.parametrize("count", ["1e999 atoms", "nan atoms", "1e999 bonds"])
+def test_lammps_header_count_not_a_number_is_one_line(tmp_path, count):
+    # found by the mutation test: a count of inf or nan was converted to int in the message
+    key = count.split()[1]
+    text = (
+        (DATA / "lattice_hybrid.data")
+        .read_text()
+        .replace(f"{9 if key == 'atoms' else 18} {key}", count)
+    )
+    (tmp_path / "h.data").write_text(text)
+    with pytest.raises(AssemblyFileError, match=f"line \\d+: header says (inf|nan) {key}"):
+        read_assembly(tmp_path / "h.data")
