@@ -1,0 +1,101 @@
+"""Sphinx configuration for the granbounds documentation.
+
+Build: ``python -m sphinx -W --keep-going -b html docs docs/_build/html`` (what ``.ci/run``
+runs).  The API pages are generated from the numpydoc docstrings by autosummary.
+"""
+
+import importlib.util
+import os
+import sys
+
+sys.path.insert(0, os.path.abspath(os.path.join(os.path.dirname(__file__), "..", "src")))
+
+import granbounds  # noqa: E402
+
+project = "granbounds"
+author = "the granbounds developers"
+copyright = "the granbounds developers"  # noqa: A001
+release = granbounds.__version__
+version = release
+
+extensions = [
+    "sphinx.ext.autodoc",
+    "sphinx.ext.autosummary",
+    "sphinx.ext.napoleon",
+    "sphinx.ext.mathjax",
+]
+
+# numpydoc-style docstrings through napoleon (no extra dependency)
+napoleon_google_docstring = False
+napoleon_numpy_docstring = True
+napoleon_use_rtype = False
+napoleon_use_ivar = True
+napoleon_preprocess_types = False
+
+autosummary_generate = True
+autosummary_imported_members = False
+autodoc_default_options = {
+    "members": True,
+    "undoc-members": False,
+    "show-inheritance": False,
+    "member-order": "bysource",
+}
+autodoc_typehints = "none"
+autodoc_class_signature = "separated"
+# optional extras: document their modules even where the extra is not installed
+autodoc_mock_imports = [
+    m
+    for m in ("dask", "distributed", "sksparse", "meshio", "cholespy", "cvxopt", "pyamg")
+    if importlib.util.find_spec(m) is None
+]
+
+templates_path = ["_templates"]
+exclude_patterns = ["_build"]
+default_role = "code"
+nitpicky = False
+
+html_theme = "alabaster"
+html_theme_options = {
+    "description": "Bounds on the elastic moduli of bonded granular assemblies",
+    "fixed_sidebar": True,
+    "page_width": "1100px",
+    "sidebar_width": "240px",
+}
+html_static_path = []
+html_title = f"granbounds {release}"
+
+mathjax3_config = {
+    "tex": {
+        "macros": {
+            "bm": [r"\boldsymbol{#1}", 1],
+            "tr": r"\operatorname{tr}",
+        }
+    }
+}
+
+
+# autosummary cuts a summary at the first ". ", also inside an inline literal such as
+# ``e . C . e`` (its check for broken markup re-parses the whole stanza, so it never fires):
+# keep the first stanza whole in that case.
+def _patch_autosummary_summary():
+    from sphinx.ext import autosummary
+
+    original = autosummary.extract_summary
+
+    def extract_summary(doc, settings):
+        summary = original(doc, settings)
+        if summary.count("``") % 2:
+            stanza = []
+            for line in doc:
+                if not line.strip():
+                    if stanza:
+                        break
+                    continue
+                stanza.append(line.strip())
+            summary = " ".join(stanza)
+        return summary
+
+    autosummary.extract_summary = extract_summary
+
+
+_patch_autosummary_summary()
