@@ -12,6 +12,8 @@ sys.path.insert(0, os.path.abspath(os.path.join(os.path.dirname(__file__), "..",
 
 import granbounds  # noqa: E402
 
+HERE = os.path.dirname(os.path.abspath(__file__))
+
 project = "granbounds"
 author = "the granbounds developers"
 copyright = "the granbounds developers"  # noqa: A001
@@ -99,3 +101,74 @@ def _patch_autosummary_summary():
 
 
 _patch_autosummary_summary()
+
+
+# The module pages of the API reference: every public module of the package (no leading
+# underscore, not the command line), in the order of the pipeline where known, then any other
+# in alphabetical order, so that a module added or moved needs no edit here.
+PIPELINE = [
+    "cell",
+    "assembly",
+    "lattice",
+    "triangulation",
+    "packing",
+    "exchange",
+    "faces",
+    "network",
+    "solve",
+    "moduli",
+    "bounds",
+    "rotation",
+    "dem",
+    "stats",
+    "sweep",
+    "report",
+    "plot",
+    "errors",
+]
+
+
+def _public_modules():
+    import pkgutil
+
+    names = []
+    for info in pkgutil.walk_packages(granbounds.__path__, "granbounds."):
+        parts = info.name.split(".")[1:]
+        if any(p.startswith("_") for p in parts) or parts[0] == "cli":
+            continue
+        names.append(info.name)
+
+    def key(name):
+        parts = name.split(".")[1:]
+        rank = [
+            next((i for i, p in enumerate(PIPELINE) if part == p), len(PIPELINE)) for part in parts
+        ]
+        return (rank, name)
+
+    return sorted(names, key=key)
+
+
+def _write_module_list():
+    lines = [
+        ".. This file is written by conf.py at every build: do not edit.",
+        "",
+        "Modules",
+        "=======",
+        "",
+        "Every public module, in the order of the pipeline.",
+        "",
+        ".. autosummary::",
+        "   :toctree: generated",
+        "   :template: autosummary/module.rst",
+        "",
+    ]
+    lines += [f"   {name}" for name in _public_modules()]
+    text = "\n".join(lines) + "\n"
+    path = os.path.join(HERE, "api", "modules.rst")
+    old = open(path).read() if os.path.exists(path) else None
+    if old != text:  # keep the mtime, so incremental builds stay incremental
+        with open(path, "w") as fh:
+            fh.write(text)
+
+
+_write_module_list()
