@@ -43,7 +43,7 @@ autodoc_default_options = {
     "member-order": "bysource",
 }
 autodoc_typehints = "none"
-autodoc_class_signature = "separated"
+autodoc_class_signature = "mixed"
 # optional extras: document their modules even where the extra is not installed
 autodoc_mock_imports = [
     m
@@ -83,6 +83,16 @@ def _patch_autosummary_summary():
     from sphinx.ext import autosummary
 
     original = autosummary.extract_summary
+    # "(sec. 4.1)", "eqs. 21, 24": not the end of a sentence
+    autosummary.WELL_KNOWN_ABBREVIATIONS = (
+        *autosummary.WELL_KNOWN_ABBREVIATIONS,
+        "sec.",
+        "secs.",
+        "eq.",
+        "eqs.",
+        "Fig.",
+        "Figs.",
+    )
 
     def extract_summary(doc, settings):
         summary = original(doc, settings)
