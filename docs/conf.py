@@ -47,7 +47,16 @@ autodoc_class_signature = "mixed"
 # optional extras: document their modules even where the extra is not installed
 autodoc_mock_imports = [
     m
-    for m in ("dask", "distributed", "sksparse", "meshio", "cholespy", "cvxopt", "pyamg")
+    for m in (
+        "dask",
+        "distributed",
+        "sksparse",
+        "meshio",
+        "cholespy",
+        "cvxopt",
+        "pyamg",
+        "pymetis",
+    )
     if importlib.util.find_spec(m) is None
 ]
 
@@ -122,17 +131,24 @@ PIPELINE = [
     "lattice",
     "triangulation",
     "packing",
+    "packing3d",
     "exchange",
     "faces",
     "network",
+    "statics",
     "solve",
     "moduli",
+    "moduli3d",
     "bounds",
+    "bounds3d",
     "rotation",
+    "rotation_statics",
+    "rotation3d",
     "dem",
     "stats",
     "sweep",
     "report",
+    "progress",
     "plot",
     "errors",
 ]

@@ -10,7 +10,7 @@ Every particle carries its displacement fluctuation ``u_p`` and its rotation ``o
 
 carries the force ``f_c = S_c delta_c`` (``S_c = kn nn + kt (I - nn)``), and the couple is
 ``kappa_c = k_omega (omega_q - omega_p)``, one ``k_omega`` for twisting (about ``n``) and
-rolling (about the tangents):
+rolling (about the tangents)::
 
     W = 1/2 sum_c delta_c . S_c . delta_c + 1/2 sum_c k_omega |omega_q - omega_p|^2.
 
