@@ -137,6 +137,8 @@ PIPELINE = [
     "network",
     "statics",
     "solve",
+    "rigidity",
+    "weak",
     "moduli",
     "moduli3d",
     "bounds",

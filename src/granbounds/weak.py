@@ -6,7 +6,7 @@ isostatic coordination number), ``K`` has eigenvalues of order ``kt`` next to on
 ``kn``: a Cholesky factor then loses about ``log10(kn/kt)`` digits, and at ``kt = 1e-15 kn``
 the exact moduli come out wrong by factors of ten while the backward error looks perfect.
 
-Split every edge matrix into a stiff part and a soft part,
+Split every edge matrix into a stiff part and a soft part::
 
     M_c = sum_j s_cj a_cj a_cj^T  +  P_c,          s_cj >> |P_c|,
 
