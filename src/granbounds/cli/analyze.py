@@ -8,7 +8,8 @@ import sys
 from ..assembly import Assembly, atomic_write_text
 from ..moduli import ESTIMATES, analyze
 from ..solve import METHODS
-from . import CommandError
+from . import CommandError, display_path
+from ._progress import add_quiet_argument, reporter_from_args
 
 DEFAULT_KN = 1.0
 #: --gap also reports the 2- and 3-ring neighbourhood bounds up to this many particles
@@ -27,7 +28,9 @@ def add_parser(sub):
     p.add_argument("file", help="assembly file (.npz, see README)")
     p.add_argument("--kn", type=float, help="normal contact stiffness (default: file, else 1)")
     g = p.add_mutually_exclusive_group()
-    g.add_argument("--kt", type=float, help="tangential contact stiffness")
+    g.add_argument(
+        "--kt", type=float, help="tangential contact stiffness (default: file, else lambda kn)"
+    )
     g.add_argument(
         "--lambda",
         dest="lam",
@@ -66,8 +69,10 @@ def add_parser(sub):
         type=float,
         metavar="G",
         help="also certify the moduli by conjugate gradients on both networks until the "
-        "relative gap between rigorous upper and lower bounds is below G (e.g. 1e-3)",
+        "relative gap between rigorous upper and lower bounds is below G (e.g. 1e-3; "
+        "default: the paper's estimates only)",
     )
+    add_quiet_argument(p)
     p.set_defaults(run=run)
 
 
@@ -119,6 +124,8 @@ def run(args):
             "not rigorous for rotating particles"
         )
     certified = None
+    report = reporter_from_args(args)
+    task = report.task(f"analysing {assembly.n_particles} particles")
     if args.k_omega is not None and assembly.dim == 3:
         from ..rotation3d import analyze_rotating_3d
 
@@ -129,6 +136,7 @@ def run(args):
         result = analyze_rotating(assembly, args.k_omega, kn=kn, kt=kt, solver=args.solver)
     else:
         result = analyze(assembly, kn=kn, kt=kt, solver=args.solver, dual_exact=args.dual_exact)
+        task.close()
         if args.gap is not None:
             from ..bounds import certified_bounds
 
@@ -137,9 +145,13 @@ def run(args):
             rings = (2, 3) if assembly.n_particles <= RINGS_MAX_PARTICLES else ()
             if assembly.dim == 3:  # 3D rings hold ~10x more particles: the 2-ring only
                 rings = (2,) if assembly.n_particles <= RINGS_MAX_PARTICLES_3D else ()
-            certified = certified_bounds(assembly, gap=args.gap, kn=kn, kt=kt, rings=rings)
+            with report.task(f"certifying to gap {args.gap:g}", unit="CG iterations") as cg:
+                certified = certified_bounds(
+                    assembly, gap=args.gap, kn=kn, kt=kt, rings=rings, callback=cg_progress(cg)
+                )
+    task.close()
     doc = result.to_json()
-    doc["file"] = str(args.file)
+    doc["file"] = display_path(args.file)
     if args.k_omega is not None:
         doc["k_omega"] = args.k_omega
     if certified is not None:
@@ -158,6 +170,19 @@ def run(args):
     return 0
 
 
+def cg_progress(task):
+    """``certified_bounds`` callback: one unit of ``task`` per CG iteration, gaps as status."""
+
+    def callback(iteration, record):
+        gaps = " ".join(
+            f"{k} {v['gap']:.1e}" for k, v in record.items() if isinstance(v, dict) and "gap" in v
+        )
+        task.set_status(f"gap {gaps}")
+        task.update(iteration - task.done)
+
+    return callback
+
+
 CERTIFIED_ROWS = (
     "certified_upper",
     "local_upper_k3",
@@ -166,6 +191,44 @@ CERTIFIED_ROWS = (
     "local_lower_k3",
     "certified_lower",
 )
+
+
+#: width of a number column, the space before it included
+COLUMN = 13
+
+#: what the numbers of the table are, printed under it, by dimension of the assembly
+UNITS_NOTE = {
+    2: (
+        "  moduli in the units of kn: force per length, as every 2D stress "
+        "(sigma = (1/A) sum f l);",
+        "  a 3D code's moduli are force per area: divide these by its out-of-plane thickness "
+        "(for a",
+        "  one-layer slab, the cell's size in z) to compare.",
+    ),
+    3: (
+        "  moduli in the units of kn per unit length of the positions: force per area, as "
+        "every 3D",
+        "  stress (sigma = (1/V) sum f l).",
+    ),
+}
+
+
+def number_format(values):
+    """Fixed point (``0.618626``) where every value allows it, else scientific for all.
+
+    Fixed point with six decimals keeps at least four significant digits from 0.01 up to
+    10^5; outside, every number of the table is written as ``6.186260e+07`` so that the
+    columns line up and never run together.
+    """
+    finite = [abs(v) for v in values if v is not None]
+    if all(0.01 <= v < 1e5 for v in finite):
+        return ".6f"
+    return ".6e"
+
+
+def _cell(value, missing, fmt):
+    """One number of the table, right-aligned in its column, always after a space."""
+    return f" {missing:>{COLUMN - 1}}" if value is None else f" {value:>{COLUMN - 1}{fmt}}"
 
 
 def format_table(result, name="", certified=None):
@@ -183,7 +246,7 @@ def format_table(result, name="", certified=None):
         else f"dim {d.get('dim', 3)} (no polygons)"
     )
     lines = [
-        f"assembly {name}".rstrip(),
+        f"assembly {display_path(name)}".rstrip(),
         f"  particles {result.n_particles}   contacts {result.n_contacts}   {cells}   Gamma "
         f"{result.coordination_number:.4f}   eta {result.solid_fraction:.4f}",
         f"  kn {kn:g}   kt {kt:g}   lambda {kt / kn:g}",
@@ -195,21 +258,24 @@ def format_table(result, name="", certified=None):
             f"particle(s) in {rem.n_clusters} detached cluster(s)"
         )
     lines.append("")
-    head = f"  {'estimate':<16}" + "".join(f"{k:>12}" for k in result.moduli)
-    lines.append(head + "     (units of kn)")
+    values = [getattr(m, est) for m in result.moduli.values() for est in ESTIMATES]
+    if certified is not None:
+        values += [
+            certified.moduli.get(k, {}).get(e) for k in result.moduli for e in CERTIFIED_ROWS
+        ]
+    fmt = number_format(values)
+    lines.append(f"  {'estimate':<16}" + "".join(f"{k:>{COLUMN}}" for k in result.moduli))
     for est in ESTIMATES:
         row = f"  {est:<16}"
         for m in result.moduli.values():
-            v = getattr(m, est)
-            row += f"{'refused':>12}" if v is None else f"{v:>12.6f}"
+            row += _cell(getattr(m, est), "refused", fmt)
         lines.append(row)
     if certified is not None:
         lines.append("")
         for est in CERTIFIED_ROWS:
             row = f"  {est:<16}"
             for key in result.moduli:
-                v = certified.moduli.get(key, {}).get(est)
-                row += f"{'-':>12}" if v is None else f"{v:>12.6f}"
+                row += _cell(certified.moduli.get(key, {}).get(est), "-", fmt)
             lines.append(row)
         gaps = "   ".join(
             f"{k} {certified.moduli[k]['gap']:.3g}"
@@ -222,6 +288,8 @@ def format_table(result, name="", certified=None):
             f"  certified gap (target {certified.gap_target:g}, {state} after "
             f"{certified.iterations} CG iterations): {gaps}"
         )
+    lines.append("")
+    lines.extend(UNITS_NOTE[3 if result.n_polygons is None else d.get("dim", 2)])
     lines.append("")
     chain = d["bound_chain"]
     lines.append(
