@@ -1,7 +1,7 @@
 """Slow, loop-based reference implementations for the tests.
 
-Everything here is written independently of ``src/granbounds`` from DESIGN.md (sections 2
-and 3), with explicit Python loops over particles, contacts and faces, so that the
+Everything here is written independently of ``src/granbounds`` from docs/theory (network.rst
+and cell.rst), with explicit Python loops over particles, contacts and faces, so that the
 vectorised code can be compared against it.  Only the assembly's raw arrays are used.
 """
 
@@ -36,7 +36,7 @@ def half_edges(assembly):
 
 
 def face_walks(assembly):
-    """Faces of the contact network by walking them one at a time (DESIGN.md section 3).
+    """Faces of the contact network by walking them one at a time (docs/theory/cell.rst).
 
     Around each particle the outgoing half-edges are sorted counter-clockwise by angle; the
     half-edge after ``h = u -> v`` (face on the left) is the one leaving ``v`` just clockwise

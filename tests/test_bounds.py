@@ -116,7 +116,7 @@ def test_energy_forms_agree(which):
     values = net.edge_values(UNIT_LOADINGS, X.T.reshape(4, net.n_nodes, 2))
     direct = net.energy_tensor(values)
     np.testing.assert_allclose(field_energy(net, X, chunk=37), direct, rtol=1e-12)
-    # the quadratic form T0 - B^T X - X^T B + X^T K X of DESIGN.md section 2
+    # the quadratic form T0 - B^T X - X^T B + X^T K X of docs/theory/certified.rst
     T = (uniform_energy(net) - B.T @ X - X.T @ B + X.T @ (op.K @ X)) / net.area
     np.testing.assert_allclose(T, direct, rtol=1e-11, atol=1e-13)
     np.testing.assert_allclose(
@@ -191,7 +191,7 @@ def test_every_ring_field_bounds_the_exact_moduli(net300, cert300):
 
 @pytest.mark.parametrize("lattice", ["square", "triangular"])
 def test_lattices_upper_bounds_exact(lattice):
-    # Bravais lattices: the uniform strain is exact (DESIGN.md section 6.7), so b = 0 on the
+    # Bravais lattices: the uniform strain is exact (docs/theory/network.rst), so b = 0 on the
     # particle network and every upper bound of the hierarchy is the exact modulus
     a = gb.square_lattice(6, 6) if lattice == "square" else gb.triangular_lattice(6, 6)
     an = gb.analyze(a)

@@ -44,7 +44,7 @@ def test_k_omega_infinite_matches_non_rotating_closely(network_file, capsys):
     assert rot["k_omega"] == np.inf
     for name in ("K", "G"):
         a, b = fixed["moduli"][name]["exact_strain"], rot["moduli"][name]["exact_strain"]
-        # only the one global rotation is relaxed (DESIGN.md section 8): never stiffer,
+        # only the one global rotation is relaxed (docs/theory/rotation.rst): never stiffer,
         # and close on an almost isotropic sample
         assert b <= a * (1 + 1e-12)
         assert b > a * (1 - 1e-3)

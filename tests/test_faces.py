@@ -1,4 +1,4 @@
-"""Polygons on the torus (DESIGN.md section 3) and the identities of section 6 that live on
+"""Polygons on the torus (docs/theory/cell.rst) and the identities (docs/theory/identities.rst) on
 the faces: Euler, ``sum_c h_c l_c^T = A I``, dual equilibrium, primal closure."""
 
 import numpy as np
@@ -179,7 +179,7 @@ def test_thin_cell_same_face_on_both_sides(make):
     np.testing.assert_allclose(f.rotated_polygon_vectors, r["g"], atol=1e-12)
 
 
-# -- identities of DESIGN.md section 6
+# -- identities of docs/theory/identities.rst
 @pytest.mark.parametrize("index", range(len(CASE_IDS)), ids=CASE_IDS)
 @pytest.mark.parametrize("centres", ["mean", "shifted"])
 def test_sum_h_l_is_area_identity(index, centres):

@@ -1,4 +1,4 @@
-"""Moduli and bounds (DESIGN.md sections 4-6): closed forms on lattices, the bound chain,
+"""Moduli and bounds (docs/theory/moduli.rst): closed forms on lattices, the bound chain,
 duality, Loewner order of the trial tensors, kt = 0, degree-one particles and rattlers."""
 
 import numpy as np
@@ -247,7 +247,7 @@ def test_trial_tensors_give_the_moduli():
             assert close(modulus(an, name, est), 1 / (e @ an.trial_tensors[est] @ e))
         assert close(modulus(an, name, "exact_strain"), e @ an.stiffness_tensor @ e / 4, 1e-10)
         assert close(modulus(an, name, "exact_stress"), 1 / (e @ an.compliance_tensor @ e), 1e-10)
-        # certified two-sided bounds on the strain-controlled modulus (DESIGN.md section 5)
+        # certified two-sided bounds on the strain-controlled modulus (docs/theory/moduli.rst)
         lo = e @ np.linalg.inv(an.trial_tensors["local_lower"]) @ e / 4
         assert lo <= modulus(an, name, "exact_strain") * (1 + 1e-12)
 

@@ -1,4 +1,4 @@
-"""The one network form (DESIGN.md section 2) against loop-based references: the operator,
+"""The one network form (docs/theory/network.rst) against loop-based references: the operator,
 its null space, the right-hand side, the local adjustment and the energy tensors."""
 
 import numpy as np

@@ -1,4 +1,4 @@
-"""Rotating particles with couple stiffness (sec. 2.2, eq. 6; DESIGN.md section 8)."""
+"""Rotating particles with couple stiffness (sec. 2.2, eq. 6; docs/theory/rotation.rst)."""
 
 import json
 import math

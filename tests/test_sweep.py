@@ -51,7 +51,7 @@ def test_table_has_every_point_and_every_estimate(serial_run):
         for e in ESTIMATES:
             assert all(r[f"{m}_{e}"] != "" for r in rows), f"{m}_{e} missing"
     for r in rows:
-        # the chain of DESIGN.md sec. 5, read back from the table
+        # the bound chain (docs/theory/moduli.rst), read back from the table
         for m in ("K", "G"):
             v = [float(r[f"{m}_{e}"]) for e in ESTIMATES]
             assert all(a >= b * (1 - 1e-9) for a, b in zip(v[:-1], v[1:], strict=True)), (m, v)

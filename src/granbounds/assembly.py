@@ -1,6 +1,6 @@
 """The assembly: particles and bonded contacts in a periodic cell, and its ``.npz`` file.
 
-The file format (DESIGN.md section 1) holds the arrays ``box`` (d,), ``x`` (N, d), ``r`` (N,),
+The file format (docs/guide/formats.rst) holds the arrays ``box`` (d,), ``x`` (N, d), ``r`` (N,),
 ``contacts`` (M, 2) int, ``shift`` (M, d) int and, optionally, ``normal`` (M, d), ``kn`` and
 ``kt`` (scalar or (M,)) and ``meta`` (a JSON string).  The dimension ``d`` (2: disks in a
 rectangular cell, 3: spheres in a rectangular box) is the length of ``box``.  Every command
@@ -131,7 +131,7 @@ class Removal:
 
 @dataclass(frozen=True, eq=False)
 class Assembly:
-    """Particles and bonded contacts in a periodic rectangular cell (DESIGN.md section 1).
+    """Particles and bonded contacts in a periodic rectangular cell (docs/theory/cell.rst).
 
     Disks in a rectangle (``d = 2``) or spheres in a rectangular box (``d = 3``); the
     dimension is the length of ``box``.

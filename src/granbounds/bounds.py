@@ -3,8 +3,8 @@
 The paper's bounds (eqs. 7, 8) hold for *every* admissible field: every displacement
 fluctuation ``u`` of the particle network gives an upper bound on the strain-controlled
 stiffness, every force-potential fluctuation ``phi`` of the polygon network a lower bound on the
-stress-controlled stiffness (DESIGN.md sections 2 and 5).  This module builds a hierarchy of
-ever better admissible fields on both networks and stops when the two sides meet:
+stress-controlled stiffness (docs/theory/network.rst, moduli.rst).  This module builds a
+hierarchy of ever better admissible fields on both networks and stops when the two sides meet:
 
 1. **neighbourhood local adjustment**: the local problem of eqs. (21, 24) solved for a node
    together with its neighbours out to ``k`` rings (``k = 1``: the node alone, the paper's
@@ -25,7 +25,7 @@ ever better admissible fields on both networks and stops when the two sides meet
 Which modulus is certified
 --------------------------
 A particle-network field gives the trial stiffness ``C_trial`` and a polygon-network field the
-trial compliance ``D_trial`` (energy forms, DESIGN.md section 5) with
+trial compliance ``D_trial`` (energy forms, docs/theory/moduli.rst) with
 ``inv(D_trial) <= Cfull <= C_trial`` (Loewner).  ``certified_lower`` / ``certified_upper``
 bracket the **strain-controlled** modulus (``exact_strain`` of :func:`granbounds.analyze`,
 ``e . Cfull . e / 4``) as ``[e . inv(D_trial) . e / 4, e . C_trial . e / 4]``;
@@ -38,7 +38,7 @@ bounds ``e . C . e / 4`` (eq. 7), ``local_lower_k*`` stress-controlled lower bou
 ``local_lower``.
 
 The energy of a field ``X`` (2n x 4, one column per unit loading ``B_i``) is the quadratic
-form (DESIGN.md section 2, ``b = -D^T M (A v)``)
+form (docs/theory/network.rst, ``b = -D^T M (A v)``)
 
     A_cell T(X) = T0 - b^T X - X^T b + X^T K X = T0 - b^T X - X^T r,      r = b - K X,
 
@@ -274,7 +274,7 @@ def field_energy(network, X, chunk=2**20):
     """d^2 x d^2 energy tensor of fluctuations ``X`` (dn, d^2) evaluated contact by contact.
 
     ``T_ij = (1/A) sum_c d_c(B_i) . M_c . d_c(B_j)`` with ``d_c = B_i v_c + w[head] - w[tail]``
-    (DESIGN.md section 5), summed in chunks of contacts to bound the memory.
+    (docs/theory/moduli.rst), summed in chunks of contacts to bound the memory.
     """
     dim = network.vectors.shape[1]
     W = X.reshape(network.n_nodes, dim, dim * dim)

@@ -32,7 +32,7 @@ below 3e-5 on random networks of 300 to 50,000 particles and on packings of 4,71
 modes of other assemblies may need a smaller ``tol``: ``granbounds dem`` prints the error
 against the exact solve.
 
-Stress: ``sigma = (1/A) sum_c f_c l_c^T`` (DESIGN.md section 4).
+Stress: ``sigma = (1/A) sum_c f_c l_c^T`` (docs/theory/cell.rst).
 """
 
 from __future__ import annotations

@@ -42,4 +42,4 @@ class SolverError(GranboundsError, RuntimeError):
 
 
 class BoundChainError(GranboundsError, RuntimeError):
-    """The chain of bounds of DESIGN.md section 5 was violated (a bug, never bad input)."""
+    """The bound chain (docs/theory/moduli.rst) was violated (a bug, never bad input)."""

@@ -1,4 +1,4 @@
-"""Polygons of the contact network on the torus (DESIGN.md section 3).
+"""Polygons of the contact network on the torus (docs/theory/cell.rst).
 
 The contact network is read as a map on the torus: half-edges ``p -> q`` (vector ``l``) and
 ``q -> p`` (vector ``-l``), sorted by angle around each particle.  Walking a face with the face

@@ -1,6 +1,6 @@
 """Periodic Bravais and honeycomb lattices: assemblies with closed-form answers.
 
-Used by the tests (uniform strain is exact on Bravais lattices, DESIGN.md section 6) and as
+Used by the tests (uniform strain is exact on Bravais lattices, docs/theory/network.rst) and as
 small built-in examples.
 """
 

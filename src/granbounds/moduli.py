@@ -1,4 +1,4 @@
-"""Effective moduli and the four bounds of an assembly (DESIGN.md sections 4 and 5).
+"""Effective moduli and the four bounds of an assembly (docs/theory/moduli.rst).
 
 For the loadings K, G_pure, G_simple (and G, their shear mean) six estimates are computed:
 
@@ -287,7 +287,7 @@ def analyze(assembly, kn=None, kt=None, solver="auto", check_planar=True, dual_e
         Solve the polygon network exactly too (``exact_stress`` from the dual, and the
         duality ``Cfull @ Dfull = I`` checked and reported).  If False, ``exact_stress``
         comes from the inverse of the exact stiffness tensor, the same number by duality
-        (DESIGN.md section 6, identity 5) at the cost of one factorisation fewer.  None
+        (duality, docs/theory/moduli.rst) at the cost of one factorisation fewer.  None
         (default): True up to ``DUAL_EXACT_MAX_PARTICLES`` particles.
 
     Returns

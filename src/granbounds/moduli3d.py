@@ -45,8 +45,8 @@ the moduli of :mod:`granbounds.moduli`).  In 3D:
     symmetry ``C44`` in Voigt notation), what DEM codes often call pure shear at 45 degrees.
 
 Bounds: ``inv(D_trial) <= Cfull <= C_trial`` (Loewner) for every trial tensor, so every
-modulus of the list inherits the chain of DESIGN.md section 5; the stress-controlled value lies
-below the strain-controlled one (Cauchy-Schwarz for K, the AM-HM inequality for G).
+modulus of the list inherits the bound chain (docs/theory/moduli.rst); the stress-controlled
+value lies below the strain-controlled one (Cauchy-Schwarz for K, the AM-HM inequality for G).
 """
 
 from __future__ import annotations

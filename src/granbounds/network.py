@@ -1,4 +1,4 @@
-"""The one network form behind both variational principles (DESIGN.md section 2).
+"""The one network form behind both variational principles (docs/theory/network.rst).
 
 An edge ``c`` from node ``tail[c]`` to node ``head[c]`` carries the value
 
@@ -203,15 +203,16 @@ class Network:
     def energy_tensor(self, values):
         """``T_ij = (1/A) sum_c d_c(B_i) . M_c . d_c(B_j)`` for the d^2 unit loadings.
 
-        For a trial field this is the quadratic form of its energy density (DESIGN.md
-        section 5): ``w = 1/2 e . T . e`` for a loading with flattened components ``e``.
+        For a trial field this is the quadratic form of its energy density
+        (docs/theory/moduli.rst): ``w = 1/2 e . T . e`` for a loading with flattened
+        components ``e``.
         """
         k = len(values)
         return values.reshape(k, -1) @ self.edge_duals(values).reshape(k, -1).T / self.area
 
     def flux_tensor(self, values):
         """(k, d^2) ``(1/A) sum_c (M_c d_c) v_c^T`` flattened: the average stress of a primal
-        field, or the average strain of a dual field (DESIGN.md section 4)."""
+        field, or the average strain of a dual field (docs/theory/cell.rst)."""
         flux = np.matmul(np.swapaxes(self.edge_duals(values), 1, 2), self.vectors)
         return flux.reshape(len(values), self.dim**2) / self.area
 

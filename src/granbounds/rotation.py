@@ -1,4 +1,4 @@
-"""Rotating particles with contact couples (sec. 2.2 of the paper, Fig. 3; DESIGN.md section 8).
+"""Rotating particles with couples (sec. 2.2, Fig. 3 of the paper; docs/theory/rotation.rst).
 
 Every particle carries three unknowns, its displacement fluctuation ``u_p`` and its rotation
 ``omega_p``.  At contact ``c = (p, q)`` with normal ``n``, tangent ``t = rot90(n)`` and arms
@@ -21,7 +21,7 @@ stiffness tensor annihilates the antisymmetric loading ``(0, -1, 1, 0)`` at ever
 (for bonds across a gap, ``|l| != R_p + R_q``, a rigid rotation stretches the tangential
 springs and the antisymmetric response is small but not zero).
 
-Limits (DESIGN.md section 8):
+Limits (docs/theory/rotation.rst):
 
 ``k_omega = inf``
     All rotations are equal to one global rotation ``Omega`` that no couple resists; the
@@ -628,7 +628,7 @@ def analyze_rotating(assembly, k_omega, kn=None, kt=None, solver="auto", check_p
     assembly : Assembly
     k_omega : float
         Couple stiffness ``k_omega >= 0`` (eq. 6); ``np.inf`` gives the non-rotating network
-        with the one global rotation relaxed (DESIGN.md section 8).
+        with the one global rotation relaxed (docs/theory/rotation.rst).
     kn, kt : float or (M,) array, optional
         Override the contact stiffnesses of the assembly.
     solver : str

@@ -72,7 +72,7 @@ def force_imbalance(n_nodes, tail, head, forces):
 
 
 def mean_stress(forces, branch, volume):
-    """(k, d^2) ``(1/V) sum_c f_c l_c^T`` flattened row by row (DESIGN.md section 4)."""
+    """(k, d^2) ``(1/V) sum_c f_c l_c^T`` flattened row by row (docs/theory/cell.rst)."""
     k, _, d = forces.shape
     return np.einsum("kca,cb->kab", forces, branch).reshape(k, d * d) / volume
 
@@ -81,7 +81,7 @@ def complementary_energy_tensor(forces, compliances, volume):
     """``T_ij = (1/V) sum_c f_c(i) . C_c . f_c(j)`` for force fields ``forces`` (k, M, d).
 
     For the fields of the ``d^2`` unit stresses this is the trial compliance ``D_trial`` of
-    an equilibrated field (DESIGN.md section 5): ``inv(D_trial) <= Cfull`` (Loewner).
+    an equilibrated field (docs/theory/moduli.rst): ``inv(D_trial) <= Cfull`` (Loewner).
     """
     k = len(forces)
     cf = np.einsum("cab,kcb->kca", compliances, forces)

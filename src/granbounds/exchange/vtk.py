@@ -8,7 +8,7 @@ when contact forces are given, ``normal_force`` ``f . n``, ``tangential_force`` 
 ``force`` (3 components); vertex cells carry NaN in the contact fields.
 
 ``<name>_polygons.vtu`` holds the polygons (faces) of the network on the torus
-(DESIGN.md section 3) as ``polygon`` cells, each drawn from the unwrapped vertices of its
+(docs/theory/cell.rst) as ``polygon`` cells, each drawn from the unwrapped vertices of its
 face walk and shifted so its centre lies in the cell.  Cell data ``polygon_id`` (the labels
 of :func:`granbounds.faces.polygons`), ``n_vertices`` and ``area``; point data
 ``particle_id``.
