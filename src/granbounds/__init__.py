@@ -24,6 +24,7 @@ from .errors import (
     BoundChainError,
     FloppyNetworkError,
     GranboundsError,
+    MemoryLimitError,
     SolverError,
     TopologyError,
 )
@@ -116,6 +117,7 @@ __all__ = [
     "BoundChainError",
     "FloppyNetworkError",
     "GranboundsError",
+    "MemoryLimitError",
     "SolverError",
     "TopologyError",
 ]
