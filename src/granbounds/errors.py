@@ -47,3 +47,11 @@ class MemoryLimitError(GranboundsError, MemoryError):
 
 class BoundChainError(GranboundsError, RuntimeError):
     """The bound chain (docs/theory/moduli.rst) was violated (a bug, never bad input)."""
+
+
+class AssemblyWarning(UserWarning):
+    """Something in an input file was dropped or reinterpreted while reading it.
+
+    For example the z coordinates of a 3D file read as a 2D assembly, or a contacts file
+    without entries; the CLI prints each one as a ``warning:`` line.
+    """

@@ -77,6 +77,7 @@ def run(args):
         scheduler=args.scheduler,
         progress=reporter_from_args(args),
         generator=args.generator,
+        rotation_points=preset["rotation_points"],
     )
     n_yes = sum(r["agrees"] == "yes" for r in ctx["findings"])
     print(
