@@ -19,6 +19,7 @@ Interaction list
     the 0-based line order of the spheres (the body ids of a scene of spheres only, as
     exported by ``yade.export.text``; a scene whose first bodies are walls needs the ``id``
     column: ``textExt(..., format="id_x_y_z_r")``).  The image shift is the minimum image.
+
 Both files written here carry a ``# pair:`` comment with the same id; a sphere file and an
 interaction list with different pair ids are refused (one was replaced without the other).
 """
