@@ -218,3 +218,12 @@ def test_floppy_particles_pruned():
     res = analyze_3d(b)
     assert res.diagnostics["floppy_particles_removed"] == [n]
     assert res.n_particles == n
+
+
+def test_residual_is_meaningful_on_a_bravais_lattice():
+    """FCC: uniform strain is exact, b and the fluctuations are round-off; the backward
+    error must still be round-off (it printed 0.27 when normalised by |K||x| + |b|)."""
+    from granbounds.lattice import fcc_lattice
+    from granbounds.moduli import analyze
+
+    assert analyze(fcc_lattice(3, 3, 3)).diagnostics["primal"]["residual"] < 1e-12

@@ -336,10 +336,13 @@ def exact_fluctuations(network, rhs, method="auto", check_floppy=False, what="ne
         x[d:] = factor.solve(rhs[d:])
     t2 = time.perf_counter()
     r = K @ x - rhs
-    # normwise backward error |r| / (|K| |x| + |b|): meaningful even where b cancels to
-    # round-off because the uniform field is already exact (Bravais lattices)
+    # normwise backward error |r| / (|K| (|x| + |v|) + |b|), with |v| the largest edge
+    # vector: b = -D^T M (A v) is a sum of terms of size |K| |v| for a unit loading, so this
+    # stays meaningful where b cancels to round-off because the uniform field is already
+    # exact (Bravais lattices, where x and b are both of round-off size)
     k_norm = float(abs(K).sum(axis=1).max())
-    denom = k_norm * np.abs(x).max(axis=0) + np.abs(rhs).max(axis=0)
+    v_max = float(np.abs(network.vectors).max()) if network.n_edges else 0.0
+    denom = k_norm * (np.abs(x).max(axis=0) + v_max) + np.abs(rhs).max(axis=0)
     res = np.abs(r).max(axis=0) / np.where(denom > 0, denom, 1.0)
     k = rhs.shape[1]
     return ExactSolution(
