@@ -461,26 +461,7 @@ def analyze(assembly, kn=None, kt=None, solver="auto", check_planar=True, dual_e
             values[est] = stress_modulus(D[est], e) if est in D else None
         moduli[name] = Estimates(name, **values)
     moduli["G"] = shear_mean(moduli["G_pure"], moduli["G_simple"])
-    for m in moduli.values():
-        for est, v in m.as_dict().items():
-            if v is not None and not np.isfinite(v):
-                raise BoundChainError(f"{m.loading} {est} is {v}: not a meaningful modulus")
-    # the local adjustments' 2x2 solves lose about log10(kn/kt) digits (the exact solves
-    # lose none beyond SPLIT_RATIO: split solve, accuracy gate above); the slack is capped
-    # at CHAIN_COND_CAP, so the chain can fail at every ratio (tolerance <= 1.5e-6)
-    cond = min(spring_ratio(kn_c, kt_c), CHAIN_COND_CAP) if rigid_tangent else 1.0
-    tolerance = CHAIN_RTOL + 64 * np.finfo(float).eps * cond
-    worst = max(m.chain_violation() for m in moduli.values())
-    diagnostics["bound_chain"] = {
-        "holds": bool(worst <= tolerance),
-        "max_violation": float(worst),
-        "tolerance": float(tolerance),
-    }
-    if worst > tolerance:
-        bad = max(moduli.values(), key=lambda m: m.chain_violation())
-        raise BoundChainError(
-            f"the bound chain fails for {bad.loading} by {worst:.3g} (relative): {bad.as_dict()}"
-        )
+    diagnostics["bound_chain"] = check_bound_chain(moduli, kn_c, kt_c, rigid_tangent)
     times["total"] = time.perf_counter() - t0
     diagnostics["seconds"] = times
     trial = {k: C[k] for k in ("uniform_strain", "local_upper")}
@@ -501,6 +482,35 @@ def analyze(assembly, kn=None, kt=None, solver="auto", check_planar=True, dual_e
         refused=refused,
         diagnostics=diagnostics,
     )
+
+
+def check_bound_chain(moduli, kn_c, kt_c, rigid_tangent):
+    """Check ``uniform_stress <= local_lower <= exact_stress <= exact_strain <= local_upper
+    <= uniform_strain`` for every loading; the ``bound_chain`` diagnostics, or raise.
+
+    The local adjustments' block solves lose about ``log10(kn/kt)`` digits (the exact solves
+    lose none beyond :data:`~granbounds.weak.SPLIT_RATIO`: split solve and accuracy gate),
+    so the slack is ``CHAIN_RTOL + 64 eps min(kn/kt, CHAIN_COND_CAP)``, at most 1.5e-6
+    relative: the check can fail at every ratio.
+
+    Raises
+    ------
+    BoundChainError
+        A modulus is not finite, or the chain is violated beyond the slack.
+    """
+    for m in moduli.values():
+        for est, v in m.as_dict().items():
+            if v is not None and not np.isfinite(v):
+                raise BoundChainError(f"{m.loading} {est} is {v}: not a meaningful modulus")
+    cond = min(spring_ratio(kn_c, kt_c), CHAIN_COND_CAP) if rigid_tangent else 1.0
+    tolerance = CHAIN_RTOL + 64 * np.finfo(float).eps * cond
+    worst = max(m.chain_violation() for m in moduli.values())
+    if worst > tolerance:
+        bad = max(moduli.values(), key=lambda m: m.chain_violation())
+        raise BoundChainError(
+            f"the bound chain fails for {bad.loading} by {worst:.3g} (relative): {bad.as_dict()}"
+        )
+    return {"holds": True, "max_violation": float(worst), "tolerance": float(tolerance)}
 
 
 def _spd_inverse(C, rtol=1e-12):

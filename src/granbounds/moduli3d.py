@@ -56,9 +56,8 @@ import time
 import numpy as np
 
 from .cell import cluster_windings
-from .errors import BoundChainError, FloppyNetworkError, TopologyError
+from .errors import FloppyNetworkError, TopologyError
 from .moduli import (
-    CHAIN_RTOL,
     ESTIMATES,
     LOWER,
     UPPER,
@@ -66,6 +65,7 @@ from .moduli import (
     Estimates,
     _rel,
     _stiffness_summary,
+    check_bound_chain,
     particle_network,
 )
 from .network import contact_matrices, exact_fluctuations, unit_loadings
@@ -371,23 +371,7 @@ def analyze_3d(assembly, kn=None, kt=None, solver="auto"):
         diagnostics["exact_stress_from"] = "pseudo-inverse of the stiffness tensor"
 
     moduli = moduli_from_tensors(C, D, dim)
-    for m in moduli.values():
-        for est, v in m.as_dict().items():
-            if v is not None and not np.isfinite(v):
-                raise BoundChainError(f"{m.loading} {est} is {v}: not a meaningful modulus")
-    cond = float(np.max(kn_c) / np.min(kt_c)) if rigid_tangent else 1.0
-    tolerance = CHAIN_RTOL + 64 * np.finfo(float).eps * cond
-    worst = max(m.chain_violation() for m in moduli.values())
-    diagnostics["bound_chain"] = {
-        "holds": bool(worst <= tolerance),
-        "max_violation": float(worst),
-        "tolerance": float(tolerance),
-    }
-    if worst > tolerance:
-        bad = max(moduli.values(), key=lambda m: m.chain_violation())
-        raise BoundChainError(
-            f"the bound chain fails for {bad.loading} by {worst:.3g} (relative): {bad.as_dict()}"
-        )
+    diagnostics["bound_chain"] = check_bound_chain(moduli, kn_c, kt_c, rigid_tangent)
     times["total"] = time.perf_counter() - t0
     diagnostics["seconds"] = times
     trial = {k: C[k] for k in ("uniform_strain", "local_upper")}
