@@ -50,13 +50,41 @@ from .progress import as_reporter
 PAPER_GAMMAS = (4.0, 4.25, 4.5, 4.75, 5.0, 5.25, 5.5, 5.75, 6.0)
 PAPER_LAMBDAS = (0.05, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.8, 1.0)
 PAPER_N = 50_000
+#: default Gamma grid of a 3D sweep (sphere packings bond to Gamma in [4, 10])
+GAMMAS_3D = (4.0, 5.0, 6.0, 7.0, 8.0, 9.0, 10.0)
 GAMMA_RANGE = (3.0, 6.0)
+#: coordination numbers a packing of each dimension can be bonded to
+GAMMA_RANGES = {2: GAMMA_RANGE, 3: (4.0, 10.0)}
+DIMS = (2, 3)
 MIN_PARTICLES = 16
 #: how long to try to reach a Dask scheduler given by address
 CONNECT_TIMEOUT = "10s"
 
 #: the moduli of the JSON contract, in table order
 MODULI = ("K", "G_pure", "G_simple", "G")
+#: the moduli of a 3D point (:mod:`granbounds.moduli3d`), in table order
+MODULI_3D = (
+    "K",
+    "G",
+    "G_pure_12",
+    "G_pure_13",
+    "G_pure_23",
+    "G_simple_12",
+    "G_simple_13",
+    "G_simple_23",
+)
+
+
+def moduli_names(dim=2):
+    """The moduli of a point of dimension ``dim``, in table order."""
+    return MODULI if dim == 2 else MODULI_3D
+
+
+def _tag(generator, dim):
+    """Generator part of cache and point file names: 3D files never share a 2D name."""
+    return generator if dim == 2 else f"{generator}_3d"
+
+
 #: analysis stages timed by ``analyze`` (``diagnostics["seconds"]``)
 STAGES = (
     "topology",
@@ -98,21 +126,32 @@ def packing_generator(generator="auto"):
     return "packing"
 
 
-def make_assembly(n, gamma, seed=0, cv=None, aspect=1.0, generator="auto"):
+def make_assembly(n, gamma, seed=0, cv=None, aspect=1.0, generator="auto", dim=2):
     """One assembly of ``n`` particles with coordination number close to ``gamma``.
 
     The packing generator :func:`granbounds.packing.generate_packing` when available (or
     ``generator="packing"``), otherwise the test network
-    :func:`granbounds.triangulation.random_network`.  The generator's name and the
+    :func:`granbounds.triangulation.random_network` (2D only).  With ``dim=3`` a jammed
+    sphere packing (``generate_packing(n, gamma, dim=3)``).  The generator's name and the
     generation time are added to ``meta["sweep"]``.
     """
     t0 = time.perf_counter()
     generator = packing_generator(generator)
+    if dim not in DIMS:
+        raise SweepError(f"dim must be 2 or 3, got {dim!r}")
+    if dim == 3 and generator != "packing":
+        raise SweepError(
+            f"generator {generator!r} makes only 2D networks: a 3D sweep needs 'packing'"
+        )
     if generator == "packing":
         from .packing import generate_packing
 
         kwargs = {} if cv is None else {"cv": cv}
-        assembly = generate_packing(n, gamma, aspect=aspect, seed=seed, progress=False, **kwargs)
+        if dim == 3:
+            kwargs["dim"] = 3
+        else:
+            kwargs["aspect"] = aspect
+        assembly = generate_packing(n, gamma, seed=seed, progress=False, **kwargs)
     else:
         from .triangulation import random_network
 
@@ -122,6 +161,7 @@ def make_assembly(n, gamma, seed=0, cv=None, aspect=1.0, generator="auto"):
         "generator": generator,
         "n": int(n),
         "gamma_target": float(gamma),
+        "dim": int(dim),
         "seed": int(seed),
         "seconds": time.perf_counter() - t0,
     }
@@ -165,7 +205,8 @@ def _values(name, values):
 class Grid:
     """The points of a sweep: every ``gamma`` x ``realisation`` x ``lambda``.
 
-    Packing ``(gamma, realisation)`` uses the seed ``seed + realisation``.
+    Packing ``(gamma, realisation)`` uses the seed ``seed + realisation``.  ``dim = 3``:
+    sphere packings, Gamma in [4, 10].
     """
 
     gammas: tuple = PAPER_GAMMAS
@@ -174,14 +215,22 @@ class Grid:
     realisations: int = 1
     seed: int = 0
     gap: float | None = None  # also certify every point to this relative gap (bounds.py)
+    dim: int = 2
 
     def __post_init__(self):
         set_ = object.__setattr__
+        if isinstance(self.dim, bool) or self.dim not in DIMS:
+            raise SweepError(f"dim must be 2 or 3, got {self.dim!r}")
+        set_(self, "dim", int(self.dim))
         gammas = _values("Gamma", self.gammas)
-        lo, hi = GAMMA_RANGE
+        lo, hi = GAMMA_RANGES[self.dim]
         for g in gammas:
             if not lo <= g <= hi:
-                raise SweepError(f"Gamma must lie in [{lo:g}, {hi:g}], got {g:g}")
+                raise SweepError(
+                    f"Gamma must lie in [{lo:g}, {hi:g}]"
+                    + ("" if self.dim == 2 else " in 3D")
+                    + f", got {g:g}"
+                )
         lambdas = _values("lambda", self.lambdas)
         for v in lambdas:
             if v < 0:
@@ -219,6 +268,7 @@ class Grid:
             "realisations": self.realisations,
             "seed": self.seed,
             "gap": self.gap,
+            "dim": self.dim,
         }
 
 
@@ -231,19 +281,25 @@ def exact_label(value):
     return repr(float(value))
 
 
-def packing_path(out, generator, n, gamma, seed):
-    """Cache file of one packing in ``out/assemblies/`` (named by the exact Gamma)."""
-    return Path(out) / "assemblies" / f"{generator}_N{n}_G{exact_label(gamma)}_s{seed}.npz"
+def packing_path(out, generator, n, gamma, seed, dim=2):
+    """Cache file of one packing in ``out/assemblies/`` (named by the exact Gamma).
+
+    3D packings are named ``GENERATOR_3d_...``: they never share a 2D packing's name.
+    """
+    tag = _tag(generator, dim)
+    return Path(out) / "assemblies" / f"{tag}_N{n}_G{exact_label(gamma)}_s{seed}.npz"
 
 
-def point_path(out, generator, n, gamma, seed, lam, gap=None):
+def point_path(out, generator, n, gamma, seed, lam, gap=None, dim=2):
     """File of one finished point in ``out/points/`` (certified points are kept apart).
 
-    The name holds the exact Gamma, lambda and gap (:func:`exact_label`); the record inside
-    repeats them and is checked against them on reading (:func:`load_point`).
+    The name holds the dimension (``GENERATOR_3d_...`` in 3D), the exact Gamma, lambda and
+    gap (:func:`exact_label`); the record inside repeats them and is checked against them on
+    reading (:func:`load_point`).
     """
     tail = "" if gap is None else f"_gap{exact_label(gap)}"
-    name = f"{generator}_N{n}_G{exact_label(gamma)}_s{seed}_L{exact_label(lam)}{tail}.json"
+    tag = _tag(generator, dim)
+    name = f"{tag}_N{n}_G{exact_label(gamma)}_s{seed}_L{exact_label(lam)}{tail}.json"
     return Path(out) / "points" / name
 
 
@@ -257,10 +313,15 @@ def _legacy_point_path(out, generator, n, gamma, seed, lam, gap=None):
     return Path(out) / "points" / f"{generator}_N{n}_G{gamma:g}_s{seed}_L{lam:g}{tail}.json"
 
 
-def point_problem(record, generator, n, gamma, seed, lam, gap=None):
-    """Why ``record`` is not a valid finished point of these exact parameters (None: it is)."""
+def point_problem(record, generator, n, gamma, seed, lam, gap=None, dim=2):
+    """Why ``record`` is not a valid finished point of these exact parameters (None: it is).
+
+    A record without ``dim`` is a 2D point (written before 3D sweeps existed).
+    """
     if not isinstance(record, dict):
         return "not a JSON object"
+    if record.get("dim", 2) != dim:
+        return f"dim is {record.get('dim', 2)!r}, not {dim!r}"
     want = {"lambda": lam, "gamma_target": gamma, "n": n, "seed": seed, "generator": generator}
     for key, value in want.items():
         if key not in record:
@@ -272,7 +333,7 @@ def point_problem(record, generator, n, gamma, seed, lam, gap=None):
     moduli = record.get("moduli")
     if not isinstance(moduli, dict):
         return "no 'moduli' block"
-    for m in MODULI:
+    for m in moduli_names(dim):
         block = moduli.get(m)
         if not isinstance(block, dict):
             return f"no modulus {m!r}"
@@ -282,7 +343,7 @@ def point_problem(record, generator, n, gamma, seed, lam, gap=None):
     return None
 
 
-def load_point(out, generator, n, gamma, seed, lam, gap=None):
+def load_point(out, generator, n, gamma, seed, lam, gap=None, dim=2):
     """The record of a finished point, or ``(None, reason)`` if it must be (re)computed.
 
     Returns ``(record, None)`` for a valid point file.  A file that cannot be parsed or
@@ -290,10 +351,10 @@ def load_point(out, generator, n, gamma, seed, lam, gap=None):
     missing file gives ``(None, None)``.  A point file of an older granbounds (rounded
     parameters in its name) is used when its record matches exactly.
     """
-    path = point_path(out, generator, n, gamma, seed, lam, gap)
+    path = point_path(out, generator, n, gamma, seed, lam, gap, dim=dim)
     candidates = [path]
     legacy = _legacy_point_path(out, generator, n, gamma, seed, lam, gap)
-    if legacy != path:
+    if legacy != path and dim == 2:
         candidates.append(legacy)
     for i, p in enumerate(candidates):
         if not p.exists():
@@ -303,7 +364,7 @@ def load_point(out, generator, n, gamma, seed, lam, gap=None):
         except (OSError, ValueError) as exc:
             problem = f"unreadable ({type(exc).__name__}: {exc})"
         else:
-            problem = point_problem(record, generator, n, gamma, seed, lam, gap)
+            problem = point_problem(record, generator, n, gamma, seed, lam, gap, dim=dim)
         if problem is None:
             return record, None
         if i == 0:  # a legacy file that does not match is another point's: not an error
@@ -325,31 +386,34 @@ def prepare_directory(out):
     return out
 
 
-def cached_assembly(out, n, gamma, seed, generator="auto"):
+def cached_assembly(out, n, gamma, seed, generator="auto", dim=2):
     """The packing of ``(n, gamma, seed)`` from ``out/assemblies/``, made and cached if new.
 
     Returns ``(assembly, generated)``.
     """
     generator = packing_generator(generator)
-    path = packing_path(out, generator, n, gamma, seed)
-    cached = find_packing(out, generator, n, gamma, seed)
+    path = packing_path(out, generator, n, gamma, seed, dim=dim)
+    cached = find_packing(out, generator, n, gamma, seed, dim=dim)
     if cached is not None:
         return Assembly.load(cached), False
-    assembly = make_assembly(n, gamma, seed=seed, generator=generator)
+    kw = {} if dim == 2 else {"dim": dim}
+    assembly = make_assembly(n, gamma, seed=seed, generator=generator, **kw)
     path.parent.mkdir(parents=True, exist_ok=True)
     assembly.save(path)
     return assembly, True
 
 
-def find_packing(out, generator, n, gamma, seed):
+def find_packing(out, generator, n, gamma, seed, dim=2):
     """The cached packing file of these exact parameters, or None.
 
     A file of an older granbounds (Gamma rounded in its name) is used when the parameters
-    recorded in it are exactly these.
+    recorded in it are exactly these (2D only).
     """
-    path = packing_path(out, generator, n, gamma, seed)
+    path = packing_path(out, generator, n, gamma, seed, dim=dim)
     if path.exists():
         return path
+    if dim != 2:
+        return None
     legacy = _legacy_packing_path(out, generator, n, gamma, seed)
     if legacy == path or not legacy.exists():
         return None
@@ -385,6 +449,7 @@ def analyze_point(assembly, lam, solver="auto", gap=None):
             if name in doc["moduli"]:
                 doc["moduli"][name].update(values)
     return {
+        "dim": int(assembly.dim),
         "lambda": float(lam),
         "gamma": float(result.coordination_number),
         "gamma_packing": float(assembly.coordination_number),
@@ -407,8 +472,9 @@ def _point_task(assembly, lam, solver, gap=None):
     return analyze_point(assembly, lam, solver, gap=gap)
 
 
-def _packing_task(n, gamma, seed, generator):
-    return make_assembly(n, gamma, seed=seed, generator=generator)
+def _packing_task(n, gamma, seed, generator, dim=2):
+    kw = {} if dim == 2 else {"dim": dim}
+    return make_assembly(n, gamma, seed=seed, generator=generator, **kw)
 
 
 # --- execution -----------------------------------------------------------------------------
@@ -636,7 +702,7 @@ def missing_points(grid, out, generator):
     for g, k, s in grid.packings:
         missing = []
         for lam in grid.lambdas:
-            record, problem = load_point(out, generator, grid.n, g, s, lam, grid.gap)
+            record, problem = load_point(out, generator, grid.n, g, s, lam, grid.gap, dim=grid.dim)
             if record is None:
                 missing.append(lam)
                 if problem:
@@ -648,7 +714,9 @@ def missing_points(grid, out, generator):
 
 def _execute(grid, out, generator, todo, workers, scheduler, reporter, solver):
     """Generate missing packings and compute missing points; write each as it finishes."""
-    cached = {key: find_packing(out, generator, grid.n, key[0], key[2]) for key in todo}
+    cached = {
+        key: find_packing(out, generator, grid.n, key[0], key[2], dim=grid.dim) for key in todo
+    }
     n_gen = sum(path is None for path in cached.values())
     total = n_gen + sum(len(v) for v in todo.values())
     task = reporter.task("sweep: packings + points", total=total, unit="tasks")
@@ -679,7 +747,7 @@ def _execute(grid, out, generator, todo, workers, scheduler, reporter, solver):
             task.set_status(f"{len(errors)} failed")
         elif what == "packing":
             assembly = fut.result()
-            assembly.save(packing_path(out, generator, grid.n, g, s))
+            assembly.save(packing_path(out, generator, grid.n, g, s, dim=grid.dim))
             counts["packing"] += 1
             task.set_status(f"packing Gamma {g:g} seed {s} made")
         else:
@@ -694,7 +762,7 @@ def _execute(grid, out, generator, todo, workers, scheduler, reporter, solver):
                 seconds_generation=assembly.meta.get("sweep", {}).get("seconds"),
             )
             atomic_write_text(
-                point_path(out, generator, grid.n, g, s, lam, grid.gap),
+                point_path(out, generator, grid.n, g, s, lam, grid.gap, dim=grid.dim),
                 json.dumps(record, indent=1, sort_keys=True) + "\n",
             )
             counts["point"] += 1
@@ -709,7 +777,8 @@ def _execute(grid, out, generator, todo, workers, scheduler, reporter, solver):
             if cached[key] is not None:
                 submit_points(key, Assembly.load(cached[key]))
             else:
-                submit(("packing", key), _packing_task, grid.n, g, s, generator)
+                extra = () if grid.dim == 2 else (grid.dim,)
+                submit(("packing", key), _packing_task, grid.n, g, s, generator, *extra)
         while pending:
             done, _ = cf.wait(list(pending), return_when=cf.FIRST_COMPLETED)
             for fut in done:
@@ -773,7 +842,9 @@ def estimate(grid, out, workers=None, generator="auto", calibrate=True, solver="
     out = Path(out)
     todo, _ = missing_points(grid, out, generator)
     n_todo = sum(len(v) for v in todo.values())
-    n_pack = sum(find_packing(out, generator, grid.n, g, s) is None for g, _, s in todo)
+    n_pack = sum(
+        find_packing(out, generator, grid.n, g, s, dim=grid.dim) is None for g, _, s in todo
+    )
     if workers == 0:
         n_workers = 1
     else:
@@ -781,7 +852,8 @@ def estimate(grid, out, workers=None, generator="auto", calibrate=True, solver="
     t_pack = t_point = math.nan
     basis = "no estimate"
     done = []
-    for path in sorted(out.glob(f"points/{generator}_N{grid.n}_*.json"))[:50]:
+    tag = _tag(generator, grid.dim)
+    for path in sorted(out.glob(f"points/{tag}_N{grid.n}_*.json"))[:50]:
         try:
             record = json.loads(path.read_text())
         except (OSError, ValueError):
@@ -799,12 +871,13 @@ def estimate(grid, out, workers=None, generator="auto", calibrate=True, solver="
         g = grid.gammas[len(grid.gammas) // 2]
         lam = grid.lambdas[len(grid.lambdas) // 2]
         # warm up first (compiled kernels load, imports): not part of the rate
+        kw = {} if grid.dim == 2 else {"dim": grid.dim}
         try:
-            analyze_point(make_assembly(300, g, generator=generator), lam, solver)
+            analyze_point(make_assembly(300, g, generator=generator, **kw), lam, solver)
         except GranboundsError:  # only a warm-up
             pass
         t = time.perf_counter()
-        assembly = make_assembly(n_cal, g, seed=grid.seed, generator=generator)
+        assembly = make_assembly(n_cal, g, seed=grid.seed, generator=generator, **kw)
         t_pack = time.perf_counter() - t
         t = time.perf_counter()
         analyze_point(assembly, lam, solver, gap=grid.gap)
@@ -831,6 +904,7 @@ def estimate(grid, out, workers=None, generator="auto", calibrate=True, solver="
 
 #: leading columns of the table, in order
 COLUMNS = (
+    "dim",
     "gamma_target",
     "gamma",
     "gamma_packing",
@@ -853,9 +927,9 @@ COLUMNS = (
 CERTIFIED = ("certified_lower", "certified_upper", "gap")
 
 
-def estimate_columns():
+def estimate_columns(dim=2):
     """``<modulus>_<estimate>`` for every modulus and estimate of the JSON contract."""
-    return [f"{m}_{e}" for m in MODULI for e in ESTIMATES]
+    return [f"{m}_{e}" for m in moduli_names(dim) for e in ESTIMATES]
 
 
 def collect(grid, out, generator="auto"):
@@ -864,7 +938,7 @@ def collect(grid, out, generator="auto"):
     rows = []
     for g, k, s in grid.packings:
         for lam in grid.lambdas:
-            record, _ = load_point(out, generator, grid.n, g, s, lam, grid.gap)
+            record, _ = load_point(out, generator, grid.n, g, s, lam, grid.gap, dim=grid.dim)
             if record is None:  # missing or damaged (run_sweep recomputes those)
                 continue
             record["realisation"] = k
@@ -875,7 +949,9 @@ def collect(grid, out, generator="auto"):
 def flat_row(record):
     """One table row: the leading columns, every estimate, then the stage times."""
     row = {c: record.get(c) for c in COLUMNS}
-    for m in MODULI:
+    dim = record.get("dim", 2)  # points written before 3D sweeps are 2D
+    row["dim"] = dim
+    for m in moduli_names(dim):
         for e in ESTIMATES:
             row[f"{m}_{e}"] = record["moduli"].get(m, {}).get(e)
         for e in CERTIFIED:  # present when the sweep certified its points (--gap)
@@ -886,13 +962,21 @@ def flat_row(record):
     return row
 
 
-def table_csv(rows):
-    """The tidy table (one row per point) as CSV text."""
+def table_csv(rows, dim=None):
+    """The tidy table (one row per point, one dimension) as CSV text.
+
+    ``dim`` defaults to that of the first row (2 when there is none).
+    """
+    if dim is None:
+        dim = rows[0].get("dim", 2) if rows else 2
+    mixed = {r.get("dim", 2) for r in rows} - {dim}
+    if mixed:
+        raise SweepError(f"points of dimension {sorted(mixed)} in a {dim}D table")
     buf = io.StringIO()
-    names = list(COLUMNS) + estimate_columns()
+    names = list(COLUMNS) + estimate_columns(dim)
     certified = [
         f"{m}_{e}"
-        for m in MODULI
+        for m in moduli_names(dim)
         for e in CERTIFIED
         if any(e in r["moduli"].get(m, {}) for r in rows)
     ]
@@ -915,7 +999,7 @@ def results_document(rows, grid, generator, extra=None):
     doc = {
         "grid": grid.to_dict(),
         "generator": generator,
-        "columns": list(COLUMNS) + estimate_columns(),
+        "columns": list(COLUMNS) + estimate_columns(grid.dim),
         "points": rows,
     }
     if extra:
@@ -926,7 +1010,7 @@ def results_document(rows, grid, generator, extra=None):
 def write_tables(rows, out, grid, generator, extra=None):
     """Write ``out/results.csv`` and ``out/results.json`` atomically."""
     out = Path(out)
-    atomic_write_text(out / "results.csv", table_csv(rows))
+    atomic_write_text(out / "results.csv", table_csv(rows, grid.dim))
     atomic_write_text(
         out / "results.json",
         json.dumps(results_document(rows, grid, generator, extra), indent=1) + "\n",

@@ -35,8 +35,13 @@ def parse_list(text, name):
 def add_grid_arguments(p, gammas, lambdas, n):
     p.add_argument(
         "--gamma",
-        default=",".join(f"{g:g}" for g in gammas),
-        help="coordination numbers, comma-separated, each in [3, 6] (default: %(default)s)",
+        default=None,
+        help="coordination numbers, comma-separated, each in [3, 6] ([4, 10] with --dim 3) "
+        "(default: "
+        + ",".join(f"{g:g}" for g in gammas)
+        + "; with --dim 3: "
+        + ",".join(f"{g:g}" for g in sweep.GAMMAS_3D)
+        + ")",
     )
     p.add_argument(
         "--lambda",
@@ -48,6 +53,13 @@ def add_grid_arguments(p, gammas, lambdas, n):
     p.add_argument("--realisations", type=int, default=1, help="packings per Gamma (default: 1)")
     p.add_argument(
         "--seed", type=int, default=0, help="seed of realisation 0; realisation k uses seed+k"
+    )
+    p.add_argument(
+        "--dim",
+        type=int,
+        choices=sweep.DIMS,
+        default=2,
+        help="2: disk packings; 3: sphere packings (generator 'packing' only) (default: 2)",
     )
 
 
@@ -120,7 +132,8 @@ def plan_text(grid, out, plan, generator, backend):
     return (
         f"sweep: {plan.n_points} point(s) = Gamma {_values(grid.gammas)} x lambda "
         f"{_values(grid.lambdas)} x {grid.realisations} realisation(s), N = {grid.n}, "
-        f"generator {generator}"
+        + ("" if grid.dim == 2 else "3D sphere packings, ")
+        + f"generator {generator}"
         + ("" if grid.gap is None else f", certified to gap {grid.gap:g}")
         + f"; {plan.n_todo} to compute ({plan.n_packings} packing(s) to make) on {backend}; "
         f"{when}; writing {out}/results.csv, results.json, points/, assemblies/ "
@@ -156,8 +169,18 @@ def grid_from_args(args):
     """The :class:`~granbounds.sweep.Grid` of the arguments; CommandError if unusable."""
     if args.workers is not None and args.workers < 0:
         raise CommandError(f"--workers must be >= 0, got {args.workers}")
+    dim = getattr(args, "dim", 2)
+    if args.gamma is None:
+        args.gamma = ",".join(
+            f"{g:g}" for g in (sweep.PAPER_GAMMAS if dim == 2 else sweep.GAMMAS_3D)
+        )
+    if dim == 3 and getattr(args, "generator", "auto") == "random_network":
+        raise CommandError(
+            "--generator random_network makes only 2D networks: drop it for --dim 3"
+        )
     try:
         return sweep.Grid(
+            dim=dim,
             gammas=parse_list(args.gamma, "gamma"),
             lambdas=parse_list(args.lam, "lambda"),
             n=args.n,
