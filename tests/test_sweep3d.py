@@ -143,3 +143,26 @@ def test_cli_refuses_random_network_in_3d(tmp_path, capsys):
     assert code != 0
     err = capsys.readouterr().err
     assert "only 2D" in err and "Traceback" not in err
+
+
+def test_moduli_against_gamma_figure_draws(run3d):
+    import matplotlib
+
+    from granbounds.plot import study
+
+    assert matplotlib.get_backend().lower() == "agg"
+    points = json.loads((run3d / "results.json").read_text())["points"]
+    ax = study.plot_moduli_vs_gamma(points, 0.2, "K")
+    lines = ax.get_lines()
+    assert len(lines) == len(study.AGAINST_GAMMA) == 4
+    by_label = {ln.get_label(): ln for ln in lines}
+    voigt = by_label["effective-medium theory (uniform strain, Voigt)"].get_ydata()
+    exact = by_label["exact"].get_ydata()
+    lower = by_label["local adjustment lower bound"].get_ydata()
+    assert list(by_label["exact"].get_xdata()) == list(GAMMAS)
+    assert (voigt >= exact).all() and (exact >= lower).all()
+    axes = study.plot_moduli_vs_gamma_pair(points, 1.0)
+    assert len(axes) == 2 and all(len(a.get_lines()) == 4 for a in axes)
+    with pytest.raises(ValueError, match="no point"):
+        study.plot_moduli_vs_gamma(points, 0.5)
+    study.plt.close("all")

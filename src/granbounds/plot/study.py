@@ -135,6 +135,83 @@ def plot_local_gap(points, ax=None, moduli=("K", "G"), uniform=False):
     return ax
 
 
+#: estimates of :func:`plot_moduli_vs_gamma`: (estimate, style, label)
+AGAINST_GAMMA = (
+    ("uniform_strain", "k-", "effective-medium theory (uniform strain, Voigt)"),
+    ("exact_strain", "ko", "exact"),
+    ("local_lower", "-s", "local adjustment lower bound"),
+    ("uniform_stress", "--v", "uniform stress lower bound"),
+)
+
+
+def moduli_against_gamma(points, lam, modulus="K"):
+    """gammas, {estimate: values} of one modulus at stiffness ratio ``lam`` (realisation means).
+
+    Gammas without a point at ``lam`` are left out.
+    """
+    gammas, values = [], {}
+    for g, (lams, v) in sorted(_table(points, modulus).items()):
+        hit = np.flatnonzero(np.isclose(lams, lam))
+        if not len(hit):
+            continue
+        gammas.append(g)
+        for name, col in v.items():
+            values.setdefault(name, []).append(col[hit[0]])
+    return np.asarray(gammas), {k: np.asarray(v) for k, v in values.items()}
+
+
+def plot_moduli_vs_gamma(points, lam, modulus="K", ax=None):
+    """A modulus against coordination number Gamma at one stiffness ratio ``lam``.
+
+    What rock physics calls effective-medium theory for bonded grains (Digby, Walton:
+    every contact follows the mean strain) is the uniform strain bound (eq. 9), drawn as a
+    line; below it the exact modulus (circles) and the rigorous lower bounds of the uniform
+    stress (eq. 10) and local adjustment (eq. 24) fields.  Four lines.
+
+    Parameters
+    ----------
+    points : list of dict
+        Point records of a sweep (2D or 3D).
+    lam : float
+        Stiffness ratio ``kt / kn`` of the curve.
+    modulus : str
+        ``"K"`` or ``"G"`` (or any loading of the records).
+    ax : matplotlib Axes, optional
+
+    Returns
+    -------
+    matplotlib Axes
+    """
+    if ax is None:
+        _, ax = plt.subplots(figsize=(4.2, 3.2))
+    gammas, v = moduli_against_gamma(points, lam, modulus)
+    if not len(gammas):
+        raise ValueError(f"no point at lambda = {lam:g}")
+    for name, style, label in AGAINST_GAMMA:
+        ys = v.get(name)
+        if ys is None:
+            ys = np.full(len(gammas), np.nan)
+        kw = {"mfc": "none"} if name == "exact_strain" else {}
+        ax.plot(gammas, ys, style, ms=4, lw=1.2, label=label, **kw)
+    ax.set_xlabel("coordination number $\\Gamma$")
+    ax.set_ylabel(LABELS.get(modulus, modulus))
+    ax.set_title(f"{modulus} at $\\lambda = k_t/k_n$ = {lam:g}", fontsize=9)
+    ax.set_ylim(bottom=0)
+    ax.legend(fontsize=6)
+    return ax
+
+
+def plot_moduli_vs_gamma_pair(points, lam, moduli=("K", "G"), axes=None):
+    """:func:`plot_moduli_vs_gamma` for K and G side by side; returns the Axes array."""
+    if axes is None:
+        fig, axes = plt.subplots(1, len(moduli), figsize=(4.0 * len(moduli), 3.2))
+    axes = np.atleast_1d(axes)
+    for ax, m in zip(axes, moduli, strict=True):
+        plot_moduli_vs_gamma(points, lam, m, ax=ax)
+    axes[0].figure.tight_layout()
+    return axes
+
+
 def save_figure(fig, stem, formats=("png", "pdf"), dpi=150):
     """Write ``fig`` to ``stem.png`` and ``stem.pdf``; returns the paths."""
     stem = Path(stem)
