@@ -166,3 +166,59 @@ def test_moduli_against_gamma_figure_draws(run3d):
     with pytest.raises(ValueError, match="no point"):
         study.plot_moduli_vs_gamma(points, 0.5)
     study.plt.close("all")
+
+
+def test_reproduce_dim3_quick_writes_the_report(tmp_path, capsys):
+    out = tmp_path / "r3d"
+    code = main(
+        ["reproduce", "--dim", "3", "--quick", "--workers", "0", "--quiet", "--out", str(out)]
+    )
+    assert code == 0
+    assert "reproduce --dim 3" in capsys.readouterr().out
+    text = (out / "report.md").read_text()
+    assert "![moduli against Gamma](figures/moduli_vs_gamma.png)" in text
+    assert (out / "figures" / "moduli_vs_gamma.png").stat().st_size > 0
+    assert "27,000" in text and "Voigt / exact" in text
+    rows = read_csv(out / "results.csv")
+    assert {r["dim"] for r in rows} == {"3"} and len(rows) == 9
+    # every table row: Voigt >= exact >= local lower >= uniform stress, Voigt / exact >= 1
+    table = [ln for ln in text.splitlines() if ln.startswith("| ") and ln[2].isdigit()]
+    moduli_rows = [ln for ln in table if ln.count("|") == 9]
+    assert len(moduli_rows) == 2 * 9
+    for ln in moduli_rows:
+        cells = [c.strip() for c in ln.strip("|").split("|")]
+        voigt, up, ex, lo, us, ratio = map(float, cells[2:])
+        assert voigt >= up >= ex >= lo >= us > 0
+        assert ratio >= 1.0
+    doc = json.loads((out / "results.json").read_text())
+    corr = doc["correlations"]
+    assert len(corr) == 3
+    for c in corr:
+        assert c["rho_u"][0] == 1.0 and c["L_u"] > 0
+        # the paper's rule N >= (5 L_u / R_avg)^3 (sec. 6.3)
+        assert c["n_required_3d"] == pytest.approx((5 * c["L_u"]) ** 3, abs=1.0)
+
+
+def test_pair_correlation_of_a_plane_wave_is_sinc():
+    """u = e_x cos(k x): over pairs at distance r, <u_p . u_q> averages cos(k . dr) / 2 over
+    directions, sin(k r) / (2 k r); with <|u|^2> = 1/2, rho(r) = sin(k r) / (k r)."""
+    from granbounds.report3d import pair_correlation_3d
+
+    rng = np.random.default_rng(1)
+    L = 20.0
+    x = rng.random((6000, 3)) * L
+    k = 2 * np.pi / L * 2
+    u = np.zeros_like(x)
+    u[:, 0] = np.cos(k * x[:, 0])
+    r, rho, n_pairs = pair_correlation_3d(x, u, (L, L, L), n_bins=20)
+    assert rho[0] == 1.0 and n_pairs > 0
+    # bin means of sin(kr)/(kr) over uniformly scattered pairs: weight r^2 within a bin
+    width = r[2] - r[1]
+    expect = []
+    for c in r[1:]:
+        t = np.linspace(c - width / 2, c + width / 2, 2001)
+        w = t**2
+        expect.append((np.sinc(k * t / np.pi) * w).sum() / w.sum())  # sinc(t) = sin(pi t)/(pi t)
+    err = np.abs(rho[1:] - np.asarray(expect))
+    assert err[0] < 0.06  # ~1,200 pairs in the first bin: sampling noise ~ 0.02
+    assert err[1:].max() < 0.01

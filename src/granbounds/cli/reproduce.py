@@ -36,6 +36,14 @@ def add_parser(sub):
         help="particle numbers of the finite-size study (default: 1000,2000 with "
         "--quick, else 5000,12500,25000,50000; 'none' to skip)",
     )
+    p.add_argument(
+        "--dim",
+        type=int,
+        choices=(2, 3),
+        default=2,
+        help="3: the study on sphere packings (Voigt / lower / exact against Gamma, L_u); "
+        "--quick is then Gamma 5,7,9 x lambda 0.1,0.5,1 at N = 1,000",
+    )
     p.add_argument("--realisations", type=int, default=1, help="packings per Gamma")
     p.add_argument("--seed", type=int, default=0, help="seed of realisation 0")
     add_execution_arguments(p)
@@ -57,6 +65,8 @@ def _finite_sizes(text, default):
 
 
 def run(args):
+    if args.dim == 3:
+        return run_3d(args)
     preset = report.QUICK if args.quick else report.FULL
     gammas = preset["gammas"] or sweep.PAPER_GAMMAS
     lambdas = preset["lambdas"] or sweep.PAPER_LAMBDAS
@@ -83,5 +93,39 @@ def run(args):
     print(
         f"reproduce: {len(ctx['points'])} point(s), {n_yes}/{len(ctx['findings'])} findings "
         f"agree, {ctx['timings']['total']:.1f} s; report {out / 'report.md'}"
+    )
+    return 0
+
+
+def run_3d(args):
+    from .. import report3d
+
+    preset = report3d.QUICK_3D if args.quick else report3d.FULL_3D
+    if args.finite_size is not None:
+        raise CommandError("--finite-size is not available with --dim 3")
+    if args.generator == "random_network":
+        raise CommandError(
+            "--generator random_network makes only 2D networks: drop it for --dim 3"
+        )
+    gammas = preset["gammas"] or sweep.GAMMAS_3D
+    lambdas = preset["lambdas"] or sweep.PAPER_LAMBDAS
+    args.gamma = args.gamma if args.gamma is not None else ",".join(f"{v:g}" for v in gammas)
+    args.lam = args.lam if args.lam is not None else ",".join(f"{v:g}" for v in lambdas)
+    args.n = args.n if args.n is not None else preset["n"]
+    grid = grid_from_args(args)
+    out = prepare(args.out)
+    announce(args, grid, out, reporter_from_args(args))
+    ctx = report3d.reproduce_3d(
+        out,
+        grid,
+        workers=args.workers,
+        scheduler=args.scheduler,
+        progress=reporter_from_args(args),
+    )
+    lu = [c["L_u"] for c in ctx["correlations"] if c["L_u"] is not None]
+    print(
+        f"reproduce --dim 3: {len(ctx['points'])} point(s), L_u "
+        + (f"{min(lu):.2f}-{max(lu):.2f} R_avg" if lu else "not measured")
+        + f", {ctx['timings']['total']:.1f} s; report {out / 'report.md'}"
     )
     return 0

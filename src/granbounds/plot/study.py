@@ -191,8 +191,11 @@ def plot_moduli_vs_gamma(points, lam, modulus="K", ax=None):
         ys = v.get(name)
         if ys is None:
             ys = np.full(len(gammas), np.nan)
-        kw = {"mfc": "none"} if name == "exact_strain" else {}
-        ax.plot(gammas, ys, style, ms=4, lw=1.2, label=label, **kw)
+        if name == "exact_strain":  # on top, larger: the bounds' markers lie close to it
+            kw = {"mfc": "none", "ms": 8, "mew": 1.2, "zorder": 3}
+        else:
+            kw = {"ms": 4}
+        ax.plot(gammas, ys, style, lw=1.2, label=label, **kw)
     ax.set_xlabel("coordination number $\\Gamma$")
     ax.set_ylabel(LABELS.get(modulus, modulus))
     ax.set_title(f"{modulus} at $\\lambda = k_t/k_n$ = {lam:g}", fontsize=9)

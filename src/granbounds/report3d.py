@@ -1,0 +1,359 @@
+"""The 3D study's ``report.md``: effective-medium theory (Voigt) against exact and lower bounds.
+
+:func:`reproduce_3d` runs a 3D sweep (:mod:`granbounds.sweep` with ``dim = 3``: jammed
+sphere packings bonded to Gamma in [4, 10]), draws K and G against coordination number at
+one lambda (:func:`granbounds.plot.study.plot_moduli_vs_gamma_pair`), tabulates the uniform
+strain (Voigt, the effective-medium theory of bonded grains), rigorous lower and exact moduli
+over Gamma and lambda, measures the displacement correlation length ``L_u`` (eq. 27) and
+compares it with the paper's estimate ``N >= 27,000`` (sec. 6.3:
+``N^(1/3) 2 R_avg = L_box``, ``L_box / 2 >= 5 L_u``).
+"""
+
+from __future__ import annotations
+
+import time
+from datetime import UTC, datetime
+from pathlib import Path
+
+import numpy as np
+
+from .assembly import atomic_write_text
+from .report import PAPER_L_U, _f, _md_table
+
+#: ``reproduce --dim 3 --quick``: 3 Gamma x 3 lambda at N = 1,000 (seconds on 2 cores).
+QUICK_3D = {"gammas": (5.0, 7.0, 9.0), "lambdas": (0.1, 0.5, 1.0), "n": 1000}
+#: ``reproduce --dim 3``: Gamma 4-10 x the paper's lambdas at the paper's N >= 27,000.
+FULL_3D = {"gammas": None, "lambdas": None, "n": 27_000}
+#: the lambda of the moduli-against-Gamma figure
+FIG_LAMBDA = 0.5
+#: the paper's estimate of the particles a 3D simulation needs (sec. 6.3, L_u = 6 R_avg)
+PAPER_N_REQUIRED_3D = 27_000
+
+
+def displacement_correlation(assembly, kn=1.0, kt=0.5, n_bins=30, r_max=None, solver="auto"):
+    """Correlation function and length ``L_u`` of the exact displacement fluctuation (3D).
+
+    The fluctuation ``u`` of the particle network under the isotropic strain ``E = I``
+    (compression, as the paper's Fig. 7) with its mean removed;
+    ``rho_u(r) = <u_p . u_q>_{|x_p - x_q| ~ r} / <|u|^2>`` over all particle pairs up to
+    ``r_max`` (minimum image; a periodic k-d tree), and ``L_u = integral rho_u dr``
+    (eq. 27, :func:`granbounds.stats.correlation_length`).  Distances in units of ``R_avg``.
+
+    Returns
+    -------
+    dict
+        ``r``, ``rho_u`` (``n_bins + 1``, with ``rho(0) = 1``), ``L_u``, ``L_u_fit``,
+        ``reached_r_max``, ``L_box`` (cube side / R_avg), ``R_avg``, ``n_particles``,
+        ``n_pairs``, ``n_required_3d`` (:func:`granbounds.stats.required_particles`).
+    """
+    from .moduli import particle_network
+    from .moduli3d import prune_floppy
+    from .network import exact_fluctuations, unit_loadings
+    from .stats import correlation_length, required_particles
+
+    a = assembly.with_stiffness(kn=kn, kt=kt)
+    pruned, _ = a.without_rattlers()
+    pruned, _ = prune_floppy(pruned)
+    dim = pruned.dim
+    net = particle_network(pruned)
+    exact = exact_fluctuations(net, net.rhs(unit_loadings(dim)), method=solver)
+    diag = [i * dim + i for i in range(dim)]  # loadings 11, 22, 33: E = I
+    u = exact.w[diag].sum(axis=0)  # (N, d)
+    u = u - u.mean(axis=0)
+    R_avg = float(pruned.r.mean())
+    box = np.asarray(pruned.box, float) / R_avg
+    r, rho, n_pairs = pair_correlation_3d(pruned.x / R_avg, u, box, n_bins, r_max)
+    length = correlation_length(r, rho)
+    return {
+        "r": r.tolist(),
+        "rho_u": [None if not np.isfinite(v) else float(v) for v in rho],
+        "L_u": length["L"],
+        "L_u_fit": length["L_fit"],
+        "reached_r_max": length["reached_r_max"],
+        "L_box": float(np.cbrt(np.prod(box))),
+        "R_avg": R_avg,
+        "n_particles": int(pruned.n_particles),
+        "n_pairs": n_pairs,
+        "n_required_3d": required_particles(length["L"])["3d"],
+    }
+
+
+def pair_correlation_3d(x, u, box, n_bins=30, r_max=None):
+    """``rho(r) = <u_p . u_q>_{|x_p - x_q| in bin} / <|u|^2>`` over all pairs up to ``r_max``.
+
+    Parameters
+    ----------
+    x : (N, 3) array
+        Positions in a periodic box (minimum image).
+    u : (N, 3) array
+        The field (its mean is not removed here).
+    box : (3,) array
+        Cell sides.
+    n_bins : int
+    r_max : float, optional
+        Largest distance (default and at most half the smallest side).
+
+    Returns
+    -------
+    r : (n_bins + 1,) array
+        0, then the bin centres.
+    rho : (n_bins + 1,) array
+        1, then the bin means (NaN for an empty bin).
+    n_pairs : int
+    """
+    from scipy.spatial import cKDTree
+
+    box = np.asarray(box, float)
+    x = np.mod(np.asarray(x, float), box)
+    half = 0.5 * float(box.min())
+    r_max = half if r_max is None else min(float(r_max), half)
+    tree = cKDTree(x, boxsize=box)
+    pairs = tree.query_pairs(r_max, output_type="ndarray")
+    dx = x[pairs[:, 1]] - x[pairs[:, 0]]
+    dx -= box * np.round(dx / box)
+    dist = np.linalg.norm(dx, axis=1)
+    dots = np.einsum("ij,ij->i", u[pairs[:, 0]], u[pairs[:, 1]])
+    edges = np.linspace(0.0, r_max, int(n_bins) + 1)
+    idx = np.clip(np.digitize(dist, edges) - 1, 0, n_bins - 1)
+    counts = np.bincount(idx, minlength=n_bins)
+    sums = np.bincount(idx, weights=dots, minlength=n_bins)
+    norm = float(np.mean(np.einsum("ij,ij->i", u, u)))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rho = np.where(counts > 0, sums / counts, np.nan) / norm
+    r = np.concatenate([[0.0], 0.5 * (edges[1:] + edges[:-1])])
+    return r, np.concatenate([[1.0], rho]), int(len(pairs))
+
+
+def voigt_table(points, modulus):
+    """Rows Gamma, lambda: Voigt (uniform strain), the lower bounds, exact, Voigt / exact."""
+    cells = {}
+    for p in points:
+        key = (float(p["gamma_target"]), float(p["lambda"]))
+        cells.setdefault(key, []).append(p["moduli"][modulus])
+    rows = []
+    for key in sorted(cells):
+        es = cells[key]
+
+        def mean(name, es=es):
+            v = [e[name] for e in es if e.get(name) is not None]
+            return float(np.mean(v)) if v else None
+
+        voigt, ex = mean("uniform_strain"), mean("exact_strain")
+        rows.append(
+            [
+                f"{key[0]:g}",
+                f"{key[1]:g}",
+                _f(voigt, 4),
+                _f(mean("local_upper"), 4),
+                _f(ex, 4),
+                _f(mean("local_lower"), 4),
+                _f(mean("uniform_stress"), 4),
+                "-" if voigt is None or not ex else f"{voigt / ex:.3f}",
+            ]
+        )
+    return _md_table(
+        [
+            "Gamma",
+            "lambda",
+            "Voigt (uniform strain)",
+            "local upper",
+            "exact",
+            "local lower",
+            "uniform stress",
+            "Voigt / exact",
+        ],
+        rows,
+    )
+
+
+def correlation_table(rows):
+    """The measured correlation lengths and the particles they ask for."""
+    out = []
+    for c in rows:
+        out.append(
+            [
+                f"{c['gamma']:g}",
+                f"{c['lambda']:g}",
+                str(c["n_particles"]),
+                f"{c['L_box']:.1f}",
+                _f(c["L_u"], 2) + (" (to r_max)" if c["reached_r_max"] else ""),
+                _f(c["L_u_fit"], 2),
+                "-" if c["n_required_3d"] is None else f"{c['n_required_3d']:,}",
+            ]
+        )
+    return _md_table(
+        ["Gamma", "lambda", "N", "L_box / R_avg", "L_u / R_avg", "L_u fit", "N >= (5 L_u)^3"],
+        out,
+    )
+
+
+def render_report_3d(ctx):
+    """The Markdown text of the 3D ``report.md`` from :func:`reproduce_3d`'s context."""
+    grid = ctx["grid"]
+    L = [
+        "# Micromechanical bounds in 3D: effective-medium theory, bounds and exact moduli",
+        "",
+        f"Generated by `granbounds reproduce --dim 3` on "
+        f"{datetime.now(UTC).strftime('%Y-%m-%d %H:%M UTC')}. Bonded sphere packings "
+        "(granbounds.packing.generate_packing(n, gamma, dim=3)), kn = 1, kt = lambda; moduli "
+        "in units of kn / R with mean radius R = 1.",
+        "",
+        "## Set-up",
+        "",
+        f"- Grid: Gamma = {', '.join(f'{v:g}' for v in grid['gammas'])}; lambda = "
+        f"{', '.join(f'{v:g}' for v in grid['lambdas'])}; N = {grid['n']:,} spheres per "
+        f"packing; {grid['realisations']} realisation(s), seed {grid['seed']}; "
+        f"{len(ctx['points'])} points.",
+    ]
+    for k, v in ctx.get("timings", {}).items():
+        L.append(f"- {k}: {v:.1f} s")
+    for note in ctx.get("notes", []):
+        L.append(f"- {note}")
+    L += [
+        "",
+        "## Moduli against coordination number",
+        "",
+        "Effective-medium theory of bonded grains (every contact follows the mean strain: "
+        "Digby, Walton) is the uniform strain bound (eq. 9), an upper bound; the rigorous "
+        "lower bounds come from equilibrated contact forces (uniform stress, eq. 10, as "
+        "minimum-norm forces; local adjustment forces projected onto equilibrium, eq. 24).",
+        "",
+    ]
+    if "moduli_vs_gamma" in ctx.get("figures", {}):
+        L += [f"![moduli against Gamma]({ctx['figures']['moduli_vs_gamma']})", ""]
+    for m in ("K", "G"):
+        L += [f"### {m}", "", voigt_table(ctx["points"], m), ""]
+    corr = ctx.get("correlations") or []
+    L += ["## Correlation length L_u and the paper's N >= 27,000", ""]
+    if corr:
+        L += [
+            "Displacement fluctuation under isotropic compression, `rho_u` over all particle "
+            "pairs up to L_box / 2, `L_u = integral rho_u dr` up to its first zero (eq. 27).",
+            "",
+            correlation_table(corr),
+            "",
+            f"The paper (sec. 6.3) takes L_u = {PAPER_L_U:g} R_avg from its 2D study and, "
+            "with N^(1/3) 2 R_avg = L_box and L_box / 2 >= 5 L_u, asks N >= (5 L_u / "
+            f"R_avg)^3 = {PAPER_N_REQUIRED_3D:,} spheres in 3D. "
+            + _n_note(corr, ctx["grid"]["n"]),
+            "",
+        ]
+    else:
+        L += ["Not measured (no lambda > 0 in the grid, or the solve failed).", ""]
+    L += [
+        "## Files",
+        "",
+        "- `results.csv`: one row per point (column `dim` = 3), every estimate of K, G and "
+        "the axis shears G_pure_ab, G_simple_ab.",
+        "- `results.json`: every point with its `moduli` block and `correlations`.",
+        "",
+    ]
+    return "\n".join(L)
+
+
+def _n_note(corr, n):
+    ls = [c["L_u"] for c in corr if c["L_u"] is not None]
+    if not ls:
+        return "No L_u was measured."
+    worst = max(ls)
+    need = max(c["n_required_3d"] for c in corr if c["n_required_3d"] is not None)
+    cut = any(c["reached_r_max"] for c in corr)
+    text = (
+        f"Measured here: L_u up to {worst:.2f} R_avg, i.e. N >= {need:,} by the same rule "
+        f"({'above' if need > PAPER_N_REQUIRED_3D else 'at or below'} the paper's estimate)."
+    )
+    if cut:
+        text += (
+            " Some rho_u stay positive to L_box / 2: those L_u are truncated by the cell "
+            "(an underestimate)."
+        )
+    if n < need:
+        text += (
+            f" These packings (N = {n:,}) are below the N this L_u asks for: their L_u is "
+            "itself limited by the cell, so a finite-size study at larger N is the check."
+        )
+    return text
+
+
+def reproduce_3d(
+    out,
+    grid,
+    workers=None,
+    scheduler=None,
+    progress=None,
+    fig_lambda=FIG_LAMBDA,
+    correlation_lambdas=None,
+):
+    """The 3D study into ``out``: sweep, moduli-against-Gamma figure, tables, ``L_u``.
+
+    ``grid`` is a :class:`granbounds.sweep.Grid` with ``dim = 3``.  The figure is drawn at
+    the grid's lambda nearest ``fig_lambda``; ``L_u`` is measured on every Gamma's packing
+    (realisation 0) at that lambda (or at each of ``correlation_lambdas``).
+
+    Returns
+    -------
+    dict
+        The report context (``points``, ``figures``, ``correlations``, ``timings``, ...).
+    """
+    from . import sweep as sw
+    from .assembly import Assembly
+    from .errors import GranboundsError
+    from .plot import study as pst
+    from .progress import as_reporter
+
+    if grid.dim != 3:
+        raise sw.SweepError(f"reproduce_3d needs a 3D grid, got dim = {grid.dim}")
+    reporter = as_reporter(progress)
+    out = Path(out)
+    t0 = time.perf_counter()
+    res = sw.run_sweep(
+        grid, out, workers=workers, scheduler=scheduler, progress=progress, generator="packing"
+    )
+    timings = {
+        f"sweep ({res.n_computed} points computed, {res.n_reused} reused, "
+        f"{res.n_generated} packings generated, {res.backend})": res.seconds
+    }
+    points = res.rows
+    notes = []
+    figdir = out / "figures"
+    figdir.mkdir(exist_ok=True)
+    figures = {}
+    lams = [v for v in grid.lambdas if v > 0] or list(grid.lambdas)
+    lam_fig = min(lams, key=lambda v: (abs(v - fig_lambda), v))
+    if lam_fig != fig_lambda:
+        notes.append(f"The figure uses the grid's nearest lambda = {lam_fig:g}.")
+    with reporter.task("figure: moduli against Gamma"):
+        axes = pst.plot_moduli_vs_gamma_pair(points, lam_fig)
+        pst.save_figure(axes[0].figure, figdir / "moduli_vs_gamma")
+        figures["moduli_vs_gamma"] = "figures/moduli_vs_gamma.png"
+    t = time.perf_counter()
+    corr = []
+    corr_lams = [v for v in (correlation_lambdas or [lam_fig]) if v > 0]
+    if corr_lams:
+        with reporter.task("correlation lengths", total=len(grid.gammas) * len(corr_lams)) as st:
+            for g in grid.gammas:
+                path = sw.find_packing(out, "packing", grid.n, g, grid.seed, dim=3)
+                packing = Assembly.load(path)
+                for lam in corr_lams:
+                    try:
+                        c = displacement_correlation(packing, kn=1.0, kt=lam)
+                    except GranboundsError as exc:
+                        notes.append(f"L_u at Gamma = {g:g}, lambda = {lam:g} failed: {exc}")
+                    else:
+                        c.update(gamma=g, **{"lambda": lam})
+                        corr.append(c)
+                    st.update()
+    timings["correlation lengths"] = time.perf_counter() - t
+    timings["total"] = time.perf_counter() - t0
+    extra = {"correlations": corr, "seconds": timings}
+    sw.write_tables(points, out, grid, "packing", extra)
+    ctx = {
+        "grid": grid.to_dict(),
+        "points": points,
+        "figures": figures,
+        "correlations": corr,
+        "timings": timings,
+        "notes": notes,
+    }
+    atomic_write_text(out / "report.md", render_report_3d(ctx))
+    return ctx
