@@ -197,6 +197,11 @@ def test_reproduce_dim3_quick_writes_the_report(tmp_path, capsys):
         assert c["rho_u"][0] == 1.0 and c["L_u"] > 0
         # the paper's rule N >= (5 L_u / R_avg)^3 (sec. 6.3)
         assert c["n_required_3d"] == pytest.approx((5 * c["L_u"]) ** 3, abs=1.0)
+    fs = doc["finite_size"]
+    assert [c["n"] for c in fs] == [500, 1000, 2000]
+    boxes = [c["L_box"] for c in fs]
+    assert boxes == sorted(boxes)  # more spheres at about the same density: a larger cell
+    assert "Finite-size study" in text and (out / "figures" / "finite_size.png").exists()
 
 
 def test_pair_correlation_of_a_plane_wave_is_sinc():

@@ -21,9 +21,21 @@ from .assembly import atomic_write_text
 from .report import PAPER_L_U, _f, _md_table
 
 #: ``reproduce --dim 3 --quick``: 3 Gamma x 3 lambda at N = 1,000 (seconds on 2 cores).
-QUICK_3D = {"gammas": (5.0, 7.0, 9.0), "lambdas": (0.1, 0.5, 1.0), "n": 1000}
+QUICK_3D = {
+    "gammas": (5.0, 7.0, 9.0),
+    "lambdas": (0.1, 0.5, 1.0),
+    "n": 1000,
+    "finite_size": (500, 1000, 2000),
+}
 #: ``reproduce --dim 3``: Gamma 4-10 x the paper's lambdas at the paper's N >= 27,000.
-FULL_3D = {"gammas": None, "lambdas": None, "n": 27_000}
+FULL_3D = {
+    "gammas": None,
+    "lambdas": None,
+    "n": 27_000,
+    "finite_size": (1000, 4000, 12_000, 27_000),
+}
+#: the finite-size study of L_u is at the grid's Gamma nearest this
+FS_GAMMA = 6.0
 #: the lambda of the moduli-against-Gamma figure
 FIG_LAMBDA = 0.5
 #: the paper's estimate of the particles a 3D simulation needs (sec. 6.3, L_u = 6 R_avg)
@@ -240,6 +252,21 @@ def render_report_3d(ctx):
         ]
     else:
         L += ["Not measured (no lambda > 0 in the grid, or the solve failed).", ""]
+    fs = ctx.get("finite_size") or []
+    if fs:
+        L += [
+            f"### Finite-size study at Gamma = {fs[0]['gamma']:g}, lambda = {fs[0]['lambda']:g}",
+            "",
+            "L_u of one packing per N: a length the cell resolves stays put as L_box grows; "
+            "one that grows with L_box is limited by the cell.",
+            "",
+            correlation_table(fs),
+            "",
+            _fs_note(fs),
+            "",
+        ]
+        if "finite_size" in ctx.get("figures", {}):
+            L += [f"![finite size]({ctx['figures']['finite_size']})", ""]
     L += [
         "## Files",
         "",
@@ -249,6 +276,24 @@ def render_report_3d(ctx):
         "",
     ]
     return "\n".join(L)
+
+
+def _fs_note(fs):
+    ok = [c for c in fs if c["L_u"] is not None]
+    if len(ok) < 2:
+        return "Too few lengths for a trend."
+    small, large = ok[0], ok[-1]
+    ratio = large["L_u"] / small["L_u"]
+    box = large["L_box"] / small["L_box"]
+    trend = (
+        "grows with the cell (not converged)"
+        if ratio > 1 + 0.5 * (box - 1)
+        else "changes by less than half the cell's growth (close to converged)"
+    )
+    return (
+        f"From N = {small['n_particles']:,} to {large['n_particles']:,} spheres the cell "
+        f"grows {box:.2f}x and L_u {ratio:.2f}x: L_u {trend}."
+    )
 
 
 def _n_note(corr, n):
@@ -283,12 +328,15 @@ def reproduce_3d(
     progress=None,
     fig_lambda=FIG_LAMBDA,
     correlation_lambdas=None,
+    finite_size=(),
 ):
     """The 3D study into ``out``: sweep, moduli-against-Gamma figure, tables, ``L_u``.
 
     ``grid`` is a :class:`granbounds.sweep.Grid` with ``dim = 3``.  The figure is drawn at
     the grid's lambda nearest ``fig_lambda``; ``L_u`` is measured on every Gamma's packing
-    (realisation 0) at that lambda (or at each of ``correlation_lambdas``).
+    (realisation 0) at that lambda (or at each of ``correlation_lambdas``), and on packings
+    of ``finite_size`` spheres at the grid's Gamma nearest ``FS_GAMMA`` (cached in
+    ``out/assemblies``): ``L_u`` against the cell size.
 
     Returns
     -------
@@ -344,14 +392,36 @@ def reproduce_3d(
                         corr.append(c)
                     st.update()
     timings["correlation lengths"] = time.perf_counter() - t
+    t = time.perf_counter()
+    fs = []
+    if finite_size and corr_lams:
+        g_fs = min(grid.gammas, key=lambda v: (abs(v - FS_GAMMA), v))
+        lam = corr_lams[0]
+        with reporter.task("finite-size study of L_u", total=len(finite_size), unit="N") as st:
+            for n in finite_size:
+                try:
+                    a, _ = sw.cached_assembly(out, n, g_fs, grid.seed, "packing", dim=3)
+                    c = displacement_correlation(a, kn=1.0, kt=lam)
+                except GranboundsError as exc:
+                    notes.append(f"finite-size study: N = {n} failed: {exc}")
+                else:
+                    c.update(gamma=g_fs, n=n, **{"lambda": lam})
+                    fs.append(c)
+                st.update()
+        if len(fs) >= 2:
+            ax = pst.plot_finite_size([{**c, "L_phi": None} for c in fs])
+            pst.save_figure(ax.figure, figdir / "finite_size")
+            figures["finite_size"] = "figures/finite_size.png"
+    timings["finite-size study"] = time.perf_counter() - t
     timings["total"] = time.perf_counter() - t0
-    extra = {"correlations": corr, "seconds": timings}
+    extra = {"correlations": corr, "finite_size": fs, "seconds": timings}
     sw.write_tables(points, out, grid, "packing", extra)
     ctx = {
         "grid": grid.to_dict(),
         "points": points,
         "figures": figures,
         "correlations": corr,
+        "finite_size": fs,
         "timings": timings,
         "notes": notes,
     }

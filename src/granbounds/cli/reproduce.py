@@ -101,8 +101,6 @@ def run_3d(args):
     from .. import report3d
 
     preset = report3d.QUICK_3D if args.quick else report3d.FULL_3D
-    if args.finite_size is not None:
-        raise CommandError("--finite-size is not available with --dim 3")
     if args.generator == "random_network":
         raise CommandError(
             "--generator random_network makes only 2D networks: drop it for --dim 3"
@@ -121,6 +119,7 @@ def run_3d(args):
         workers=args.workers,
         scheduler=args.scheduler,
         progress=reporter_from_args(args),
+        finite_size=_finite_sizes(args.finite_size, preset["finite_size"]),
     )
     lu = [c["L_u"] for c in ctx["correlations"] if c["L_u"] is not None]
     print(
