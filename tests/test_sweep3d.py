@@ -227,3 +227,7 @@ def test_pair_correlation_of_a_plane_wave_is_sinc():
     err = np.abs(rho[1:] - np.asarray(expect))
     assert err[0] < 0.06  # ~1,200 pairs in the first bin: sampling noise ~ 0.02
     assert err[1:].max() < 0.01
+    # a pair budget: a subset of first members, the same function within sampling noise
+    r2, rho2, n2 = pair_correlation_3d(x, u, (L, L, L), n_bins=20, max_pairs=n_pairs // 4)
+    assert n2 < n_pairs / 2
+    assert np.abs(rho2[2:] - rho[2:]).max() < 0.05

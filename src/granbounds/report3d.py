@@ -90,13 +90,24 @@ def displacement_correlation(assembly, kn=1.0, kt=0.5, n_bins=30, r_max=None, so
     }
 
 
-def pair_correlation_3d(x, u, box, n_bins=30, r_max=None):
-    """``rho(r) = <u_p . u_q>_{|x_p - x_q| in bin} / <|u|^2>`` over all pairs up to ``r_max``.
+#: pair budget of :func:`pair_correlation_3d` (beyond it, a seeded subset of first members)
+MAX_PAIRS = 20_000_000
+#: pairs held in memory at once
+CHUNK_PAIRS = 2_000_000
+
+
+def pair_correlation_3d(x, u, box, n_bins=30, r_max=None, max_pairs=MAX_PAIRS, seed=0):
+    """``rho(r) = <u_p . u_q>_{|x_p - x_q| in bin} / <|u|^2>`` over pairs up to ``r_max``.
+
+    Every ordered pair ``(p, q)``, ``p != q``, at minimum-image distance up to ``r_max`` (a
+    periodic k-d tree), in chunks of first members of about ``CHUNK_PAIRS`` pairs; when all
+    pairs would exceed ``max_pairs``, only a seeded random subset of first members ``p``
+    (each with all its partners ``q``) is used.
 
     Parameters
     ----------
     x : (N, 3) array
-        Positions in a periodic box (minimum image).
+        Positions in a periodic box.
     u : (N, 3) array
         The field (its mean is not removed here).
     box : (3,) array
@@ -104,6 +115,8 @@ def pair_correlation_3d(x, u, box, n_bins=30, r_max=None):
     n_bins : int
     r_max : float, optional
         Largest distance (default and at most half the smallest side).
+    max_pairs : int
+    seed : int
 
     Returns
     -------
@@ -112,28 +125,43 @@ def pair_correlation_3d(x, u, box, n_bins=30, r_max=None):
     rho : (n_bins + 1,) array
         1, then the bin means (NaN for an empty bin).
     n_pairs : int
+        Ordered pairs used.
     """
     from scipy.spatial import cKDTree
 
     box = np.asarray(box, float)
     x = np.mod(np.asarray(x, float), box)
+    u = np.asarray(u, float)
+    n = len(x)
     half = 0.5 * float(box.min())
     r_max = half if r_max is None else min(float(r_max), half)
     tree = cKDTree(x, boxsize=box)
-    pairs = tree.query_pairs(r_max, output_type="ndarray")
-    dx = x[pairs[:, 1]] - x[pairs[:, 0]]
-    dx -= box * np.round(dx / box)
-    dist = np.linalg.norm(dx, axis=1)
-    dots = np.einsum("ij,ij->i", u[pairs[:, 0]], u[pairs[:, 1]])
+    per_point = max(1.0, n / float(np.prod(box)) * 4.0 / 3.0 * np.pi * r_max**3)
+    n_first = min(n, max(1, int(max_pairs / per_point)))
+    if n_first < n:
+        first = np.sort(np.random.default_rng(seed).choice(n, n_first, replace=False))
+    else:
+        first = np.arange(n)
+    chunk = max(1, int(CHUNK_PAIRS / per_point))
     edges = np.linspace(0.0, r_max, int(n_bins) + 1)
-    idx = np.clip(np.digitize(dist, edges) - 1, 0, n_bins - 1)
-    counts = np.bincount(idx, minlength=n_bins)
-    sums = np.bincount(idx, weights=dots, minlength=n_bins)
+    counts = np.zeros(n_bins, np.int64)
+    sums = np.zeros(n_bins)
+    for start in range(0, len(first), chunk):  # chunks of particles, bounded memory
+        idx = first[start : start + chunk]
+        sub = cKDTree(x[idx], boxsize=box)
+        m = sub.sparse_distance_matrix(tree, r_max, output_type="ndarray")
+        i, j, dist = idx[m["i"]], m["j"], m["v"]
+        other = i != j
+        i, j, dist = i[other], j[other], dist[other]
+        dots = np.einsum("ij,ij->i", u[i], u[j])
+        b = np.clip(np.digitize(dist, edges) - 1, 0, n_bins - 1)
+        counts += np.bincount(b, minlength=n_bins)
+        sums += np.bincount(b, weights=dots, minlength=n_bins)
     norm = float(np.mean(np.einsum("ij,ij->i", u, u)))
     with np.errstate(invalid="ignore", divide="ignore"):
-        rho = np.where(counts > 0, sums / counts, np.nan) / norm
+        rho = np.where(counts > 0, sums / np.maximum(counts, 1), np.nan) / norm
     r = np.concatenate([[0.0], 0.5 * (edges[1:] + edges[:-1])])
-    return r, np.concatenate([[1.0], rho]), int(len(pairs))
+    return r, np.concatenate([[1.0], rho]), int(counts.sum())
 
 
 def voigt_table(points, modulus):
