@@ -307,20 +307,21 @@ def render_report_3d(ctx):
 
 
 def _fs_note(fs):
-    ok = [c for c in fs if c["L_u"] is not None]
+    ok = [c for c in fs if c["L_u"] is not None and c["L_u"] > 0]
     if len(ok) < 2:
         return "Too few lengths for a trend."
-    small, large = ok[0], ok[-1]
-    ratio = large["L_u"] / small["L_u"]
-    box = large["L_box"] / small["L_box"]
+    lb = np.log([c["L_box"] for c in ok])
+    lu = np.log([c["L_u"] for c in ok])
+    slope = float(np.polyfit(lb, lu, 1)[0])
     trend = (
-        "grows with the cell (not converged)"
-        if ratio > 1 + 0.5 * (box - 1)
-        else "changes by less than half the cell's growth (close to converged)"
+        "close to 1: L_u grows with the cell, it is limited by the cell (not converged)"
+        if slope > 0.5
+        else "well below 1: L_u is close to converged (noise aside)"
     )
     return (
-        f"From N = {small['n_particles']:,} to {large['n_particles']:,} spheres the cell "
-        f"grows {box:.2f}x and L_u {ratio:.2f}x: L_u {trend}."
+        f"From N = {ok[0]['n_particles']:,} to {ok[-1]['n_particles']:,} spheres "
+        f"(L_box {ok[0]['L_box']:.1f} to {ok[-1]['L_box']:.1f} R_avg) the least-squares slope "
+        f"of ln L_u against ln L_box is {slope:.2f}, {trend}."
     )
 
 
