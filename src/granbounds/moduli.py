@@ -35,7 +35,7 @@ from .errors import (
 from .faces import polygons
 from .network import UNIT_LOADINGS, Network, contact_matrices, exact_fluctuations
 from .weak import (
-    accurate_duals,
+    edge_duals,
     energy_and_flux,
     exact_tensors,
     spring_ratio,
@@ -538,7 +538,7 @@ def _spd_inverse(C, rtol=1e-12):
 
 def _trial_energy(network, values, normals, c_normal, c_tangential):
     """Energy tensor of a trial field, the two springs of each contact kept apart."""
-    duals = accurate_duals(values, normals, c_normal, c_tangential)
+    duals = edge_duals(network, values, normals, c_normal, c_tangential)
     return energy_and_flux(values, duals, network.vectors, network.area)[0]
 
 

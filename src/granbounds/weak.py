@@ -137,6 +137,17 @@ def accurate_duals(values, normals, c_normal, c_tangential):
     return (cn * dn)[:, :, None] * normals[None] + ct[None, :, None] * tangential
 
 
+#: Up to this spring ratio the stored edge matrices give ``M_c d_c`` to within ``1e3 eps``.
+STORED_MATRICES_RATIO = 1e3
+
+
+def edge_duals(network, values, normals, c_normal, c_tangential):
+    """``M_c d_c``: from the stored matrices, or from the two springs at extreme ratios."""
+    if spring_ratio(c_normal, c_tangential) <= STORED_MATRICES_RATIO:
+        return network.edge_duals(values)
+    return accurate_duals(values, normals, c_normal, c_tangential)
+
+
 def energy_and_flux(values, duals, vectors, area):
     """Energy tensor ``(1/A) sum d(B_i) . M d(B_j)`` and flux ``(1/A) sum (M d) v^T``."""
     k, _, d = values.shape
@@ -292,7 +303,7 @@ def exact_tensors(
     Beyond it, the network of the stiff springs alone decides: if it is rigid, ``K`` is
     dominated by it and Cholesky is still accurate; if it is floppy (the network is rigid
     only through its weak springs), the split formulation is solved instead.  Energies
-    and fluxes always come from the two springs separately (:func:`accurate_duals`).
+    and fluxes come from the two springs separately at extreme ratios (:func:`edge_duals`).
     """
     from .network import exact_fluctuations
 
@@ -309,7 +320,7 @@ def exact_tensors(
     else:
         ex = exact_fluctuations(network, rhs, method=method, check_floppy=check_floppy, what=what)
         values = network.edge_values(loadings, ex.w)
-        duals = accurate_duals(values, normals, c_normal, c_tangential)
+        duals = edge_duals(network, values, normals, c_normal, c_tangential)
     energy, flux = energy_and_flux(values, duals, network.vectors, network.area)
     return ExactTensors(
         energy=energy,
