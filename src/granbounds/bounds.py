@@ -686,6 +686,28 @@ def _record(C, D):
     }
 
 
+def _iterate_pair(cg_up, cg_lo, record, history, done, callback, max_iter):
+    """Step the block CGs of both networks together until ``done`` (or a stop).
+
+    ``history`` holds the record of iteration 0 and gets one record per step; ``callback``
+    (iteration, record) may return True to stop.  Returns ``(iterations, converged)``.
+    """
+    iterations = 0
+    converged = done(history[-1])
+    stop = callback is not None and bool(callback(0, history[-1]))
+    while not (converged or stop) and iterations < max_iter:
+        if cg_up.exhausted and cg_lo.exhausted:
+            break
+        cg_up.step()
+        cg_lo.step()
+        iterations += 1
+        rec = record(cg_up.tensor(), cg_lo.tensor())
+        history.append(rec)
+        converged = done(rec)
+        stop = callback is not None and bool(callback(iterations, rec))
+    return iterations, converged
+
+
 def certified_bounds(
     assembly,
     gap=1e-3,
@@ -819,19 +841,7 @@ def certified_bounds(
         return all(rec[name]["gap"] <= gap for name in converge_on)
 
     t = time.perf_counter()
-    iterations = 0
-    converged = done(history[-1])
-    stop = callback is not None and bool(callback(0, history[-1]))
-    while not (converged or stop) and iterations < max_iter:
-        if cg_up.exhausted and cg_lo.exhausted:
-            break
-        cg_up.step()
-        cg_lo.step()
-        iterations += 1
-        rec = _record(cg_up.tensor(), cg_lo.tensor())
-        history.append(rec)
-        converged = done(rec)
-        stop = callback is not None and bool(callback(iterations, rec))
+    iterations, converged = _iterate_pair(cg_up, cg_lo, _record, history, done, callback, max_iter)
     times["cg"] = time.perf_counter() - t
 
     # final fields: direct evaluation, contact by contact
@@ -1084,20 +1094,8 @@ def certified_bounds_rotating(
     if max_iter is None:
         max_iter = int(20 * np.sqrt(pruned.n_particles)) + 200
     history = [record(cg_up.tensor(), cg_lo.tensor())]
-    iterations = 0
-    converged = done(history[-1])
-    stop = callback is not None and bool(callback(0, history[-1]))
     t = time.perf_counter()
-    while not (converged or stop) and iterations < max_iter:
-        if cg_up.exhausted and cg_lo.exhausted:
-            break
-        cg_up.step()
-        cg_lo.step()
-        iterations += 1
-        rec = record(cg_up.tensor(), cg_lo.tensor())
-        history.append(rec)
-        converged = done(rec)
-        stop = callback is not None and bool(callback(iterations, rec))
+    iterations, converged = _iterate_pair(cg_up, cg_lo, record, history, done, callback, max_iter)
     times["cg"] = time.perf_counter() - t
     exhausted = {"upper": cg_up.exhausted, "lower": cg_lo.exhausted}
     for cg in (cg_up, cg_lo):
