@@ -22,7 +22,7 @@ import time
 
 def make_assembly(n, gamma, seed, source):
     if source == "packing":
-        from granbounds.packing import generate_packing
+        from granbounds.planar.packing import generate_packing
 
         return generate_packing(n, gamma, seed=seed)
     from granbounds import random_network
@@ -71,7 +71,7 @@ def main():
         "--source",
         choices=["packing", "random"],
         default="packing",
-        help="jammed disk packing (granbounds.packing) or random Delaunay network",
+        help="jammed disk packing (granbounds.planar.packing) or random Delaunay network",
     )
     ap.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()

@@ -8,7 +8,7 @@ default back end (cvxopt CHOLMOD with METIS nested dissection) and SuperLU are t
 same assembly, SuperLU only up to ``--superlu-max`` particles (its fill grows much faster),
 and AMG-preconditioned CG to a 1e-12 relative residual (``solver="amg"``, no factor) up to
 ``--amg-max`` and wherever the Cholesky run is skipped.
-Assemblies come from :func:`granbounds.lattice.random_network_3d` (jittered cubic lattice with
+Assemblies come from :func:`granbounds.core.lattice.random_network_3d` (jittered cubic lattice with
 random near-neighbour bonds, Gamma 8) unless a sphere packing generator is asked for.
 
     python benchmarks/bench_analyze3d.py                     # 3,000 to 100,000
@@ -31,13 +31,13 @@ import time
 
 
 def make_assembly(n, gamma, seed):
-    from granbounds.lattice import random_network_3d
+    from granbounds.core.lattice import random_network_3d
 
     return random_network_3d(n, gamma, seed=seed)
 
 
 def one_size(n, gamma, seed, solvers):
-    from granbounds.moduli3d import analyze_3d
+    from granbounds.spatial.moduli3d import analyze_3d
 
     analyze_3d(make_assembly(200, gamma, 1))  # warm-up: imports
     t = time.perf_counter()

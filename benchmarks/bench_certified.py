@@ -67,7 +67,7 @@ class _PeakSampler(threading.Thread):
 
 def child(n, gap, rings, direct, seed, precondition, check_planar=True):
     import granbounds as gb
-    from granbounds.bounds import certified_bounds
+    from granbounds.analysis.bounds import certified_bounds
 
     t = time.perf_counter()
     a = gb.random_network(n, 4.5, seed=seed)

@@ -5,7 +5,7 @@ projection uses Jacobi-CG on the scalar contact Laplacian plus the exact tree co
 ``PROJECTION_DIRECT_MAX`` particles (no factorisation at all), a Cholesky factor below.  As a
 baseline in the same run, the exact solve by SuperLU is timed on the smallest size only (its
 fill makes it hopeless beyond a few thousand spheres in 3D, see bench_analyze3d.py).
-Assemblies: :func:`granbounds.lattice.random_network_3d` (Gamma 8, lambda 0.5).
+Assemblies: :func:`granbounds.core.lattice.random_network_3d` (Gamma 8, lambda 0.5).
 
     python benchmarks/bench_certified3d.py                     # 10^4, 10^5
     python benchmarks/bench_certified3d.py --n 1000000 --gap 1e-3
@@ -28,8 +28,8 @@ import time
 
 
 def one_size(n, gamma, gap, seed, superlu):
-    from granbounds.bounds3d import certified_bounds_3d
-    from granbounds.lattice import random_network_3d
+    from granbounds.core.lattice import random_network_3d
+    from granbounds.spatial.bounds3d import certified_bounds_3d
 
     t = time.perf_counter()
     a = random_network_3d(n, gamma, seed=seed)
@@ -53,7 +53,7 @@ def one_size(n, gamma, gap, seed, superlu):
         "seconds": c.diagnostics["seconds"],
     }
     if superlu:
-        from granbounds.moduli3d import analyze_3d
+        from granbounds.spatial.moduli3d import analyze_3d
 
         t = time.perf_counter()
         r = analyze_3d(a, solver="superlu")

@@ -1,12 +1,12 @@
 """DEM time to 1e-3 accuracy against the exact solve, on the same assemblies, in one run.
 
-For every assembly (a jammed packing from :func:`granbounds.packing.generate_packing` when
+For every assembly (a jammed packing from :func:`granbounds.planar.packing.generate_packing` when
 it is importable and works, else :func:`granbounds.random_network`) and every rotation
 setting (no rotation; free rotation ``k_omega = 0``; ``k_omega = 0.1 kn R_avg^2``):
 
-- exact: :func:`granbounds.rotation.exact_moduli` (sparse assembly, one factorisation, the
+- exact: :func:`granbounds.planar.rotation.exact_moduli` (sparse assembly, one factorisation, the
   four unit loadings), zero-mode counting off;
-- DEM: :func:`granbounds.dem.dem_moduli` (three loadings K, G_pure, G_simple) at the
+- DEM: :func:`granbounds.planar.dem.dem_moduli` (three loadings K, G_pure, G_simple) at the
   stopping tolerances ``--tols``; the fastest tolerance whose K and G are both within 1e-3
   of the exact values gives the ratio ``DEM seconds / exact seconds``.
 
@@ -27,7 +27,7 @@ import time
 def make_assembly(n, gamma, seed, source):
     if source == "packing":
         try:
-            from granbounds.packing import generate_packing
+            from granbounds.planar.packing import generate_packing
 
             return generate_packing(n, gamma, seed=seed), "packing"
         except Exception as exc:  # noqa: BLE001 - fall back, and say so
@@ -38,8 +38,8 @@ def make_assembly(n, gamma, seed, source):
 
 
 def one_assembly(assembly, tols, k_settings):
-    from granbounds.dem import dem_moduli
-    from granbounds.rotation import couple_stiffness_scale, exact_moduli
+    from granbounds.planar.dem import dem_moduli
+    from granbounds.planar.rotation import couple_stiffness_scale, exact_moduli
 
     unit = couple_stiffness_scale(assembly)
     rows = []
@@ -93,7 +93,7 @@ def main(argv=None):
     args = ap.parse_args(argv)
 
     from granbounds import random_network
-    from granbounds.dem import run_dem
+    from granbounds.planar.dem import run_dem
 
     run_dem(random_network(100, 4.5, seed=0), "K", k_omega=0.1)  # warm-up (numba)
     run_dem(random_network(100, 4.5, seed=0), "K")

@@ -11,10 +11,10 @@ until a non-zero eigenvalue) on the same pinned operator, in the same run.
 import argparse
 import time
 
+from granbounds.analysis.moduli import analyze, particle_network
 from granbounds.errors import FloppyNetworkError
-from granbounds.moduli import analyze, particle_network
-from granbounds.packing import generate_packing
-from granbounds.solve import count_zero_modes
+from granbounds.network.solve import count_zero_modes
+from granbounds.planar.packing import generate_packing
 
 
 def main():

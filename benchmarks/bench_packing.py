@@ -21,8 +21,8 @@ import time
 
 import numpy as np
 
-from granbounds.packing import generate_packing
-from granbounds.triangulation import periodic_triangulation
+from granbounds.planar.packing import generate_packing
+from granbounds.planar.triangulation import periodic_triangulation
 
 
 def budget_seconds(n):

@@ -44,7 +44,7 @@ def budget_seconds(n):
 
 
 def _one(n, gamma, seed, others, queue):
-    from granbounds.packing3d import bond_to_gamma, jammed_network, packing3d_arrays
+    from granbounds.spatial.packing3d import bond_to_gamma, jammed_network, packing3d_arrays
 
     packing3d_arrays(50, gamma, seed=1)  # numba compile or cache load
     t0, c0 = time.perf_counter(), time.process_time()

@@ -26,7 +26,7 @@ import time
 
 def make_assembly(n, gamma, seed, source):
     if source == "packing":
-        from granbounds.packing import generate_packing
+        from granbounds.planar.packing import generate_packing
 
         return generate_packing(n, gamma, seed=seed)
     from granbounds import random_network
@@ -54,7 +54,7 @@ def main():
     args = ap.parse_args()
 
     from granbounds import analyze, random_network
-    from granbounds.rotation import analyze_rotating, couple_stiffness_scale
+    from granbounds.planar.rotation import analyze_rotating, couple_stiffness_scale
 
     warm = random_network(300, args.gamma, seed=1)
     analyze(warm)

@@ -2,7 +2,7 @@
 
 1. one sweep point (packing + ``analyze_point``) in 3D and in 2D at the same N: the ratio;
 2. ``reproduce --dim 3 --quick`` end to end (target: well under a minute on 2 cores);
-3. the 3D displacement correlation (:func:`granbounds.report3d.displacement_correlation`)
+3. the 3D displacement correlation (:func:`granbounds.study.report3d.displacement_correlation`)
    at a few N, with its pair count.
 
 Timings on a shared machine are noisy: the load average is printed; rerun on an idle machine
@@ -19,9 +19,9 @@ import os
 import tempfile
 import time
 
-from granbounds import sweep
 from granbounds.cli import main
-from granbounds.report3d import displacement_correlation
+from granbounds.study import sweep
+from granbounds.study.report3d import displacement_correlation
 
 
 def timed(fn, *args, **kwargs):

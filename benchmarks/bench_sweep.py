@@ -3,10 +3,10 @@
 The target is 10 minutes on this 2-core machine.  The full sweep is too long to run inside a
 benchmark on a shared machine, so this script measures its parts and EXTRAPOLATES:
 
-1. packing generation (granbounds.packing.generate_packing, else random_network) at a few
+1. packing generation (granbounds.planar.packing.generate_packing, else random_network) at a few
    N, up to one packing of N = 50,000 itself (or, with --quick, fitted to ``t = a N^b`` and
    extrapolated);
-2. one analysis point (granbounds.moduli.analyze) at N = 50,000 on a network of the same
+2. one analysis point (granbounds.analysis.moduli.analyze) at N = 50,000 on a network of the same
    size, split into topology (rattlers, polygons, planarity), assembly, factorisation and
    solve (``diagnostics["seconds"]``); "bounds" is the rest (local adjustment, energies);
 3. a reduced end-to-end sweep (run_sweep, local processes) for the parallel efficiency.
@@ -29,7 +29,7 @@ import time
 import numpy as np
 
 from granbounds import analyze, random_network
-from granbounds import sweep as sw
+from granbounds.study import sweep as sw
 
 FULL_GAMMAS = len(sw.PAPER_GAMMAS)
 FULL_LAMBDAS = len(sw.PAPER_LAMBDAS)

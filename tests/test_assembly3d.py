@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 import granbounds as gb
-from granbounds.cell import cluster_windings, minimum_image, wrap
-from granbounds.lattice import cubic_lattice, fcc_lattice
+from granbounds.core.cell import cluster_windings, minimum_image, wrap
+from granbounds.core.lattice import cubic_lattice, fcc_lattice
 
 
 def test_cubic_lattice_geometry():

@@ -1,4 +1,4 @@
-"""Tests of the certified bounds (granbounds.bounds).
+"""Tests of the certified bounds (granbounds.analysis.bounds).
 
 Expected values come from a second method (the direct factorisation of
 :func:`granbounds.analyze`, dense reference solves written with loops), from closed forms
@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 import granbounds as gb
-from granbounds.bounds import (
+from granbounds.analysis.bounds import (
     CertificationError,
     block_operator,
     certified_bounds,
@@ -24,8 +24,8 @@ from granbounds.bounds import (
     spatially_ordered,
     uniform_energy,
 )
-from granbounds.moduli import LOADINGS, particle_network, polygon_network
-from granbounds.network import UNIT_LOADINGS
+from granbounds.analysis.moduli import LOADINGS, particle_network, polygon_network
+from granbounds.network.form import UNIT_LOADINGS
 
 NAMES = ("K", "G_pure", "G_simple", "G")
 RTOL = 1e-10

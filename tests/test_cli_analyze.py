@@ -16,7 +16,7 @@ from conftest import (
 )
 
 import granbounds as gb
-from granbounds.moduli import ESTIMATES
+from granbounds.analysis.moduli import ESTIMATES
 
 MODULI = ("K", "G_pure", "G_simple", "G")
 CONTRACT = (
@@ -270,7 +270,7 @@ def test_main_without_command_is_usage_error(run_cli):
 
 
 def _missing_back_end():
-    from granbounds.solve import METHODS, available_methods
+    from granbounds.network.solve import METHODS, available_methods
 
     missing = [m for m in METHODS if m != "auto" and m not in available_methods()]
     return missing[0] if missing else None

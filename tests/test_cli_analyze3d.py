@@ -4,7 +4,7 @@ import json
 
 import numpy as np
 
-from granbounds.lattice import cubic_lattice, random_network_3d
+from granbounds.core.lattice import cubic_lattice, random_network_3d
 
 
 def test_analyze_3d_table_and_json(tmp_path, run_cli):

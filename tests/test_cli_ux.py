@@ -74,7 +74,7 @@ def test_lazy_names_are_listed_and_resolve():
     assert set(gb.__all__) <= set(names)
     for name in gb.__all__:
         assert getattr(gb, name) is not None
-    assert gb.moduli.analyze is gb.analyze  # sub-modules are attributes too
+    assert gb.analysis.moduli.analyze is gb.analyze  # sub-packages and modules are attributes
     with pytest.raises(AttributeError, match="no attribute 'nonsense'"):
         gb.nonsense  # noqa: B018
 

@@ -1,4 +1,4 @@
-"""The crossing test of :mod:`granbounds.faces` against a brute-force loop over images."""
+"""The crossing test of :mod:`granbounds.planar.faces` against a brute-force loop over images."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import pytest
 
 import granbounds as gb
 from granbounds.errors import TopologyError
-from granbounds.faces import _first_crossing_compiled, check_no_crossings, first_crossing
+from granbounds.planar.faces import _first_crossing_compiled, check_no_crossings, first_crossing
 
 
 def _crosses(a0, a1, b0, b1):

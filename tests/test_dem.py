@@ -9,9 +9,9 @@ import scipy.linalg as la
 
 import granbounds as gb
 from granbounds.cli import main
-from granbounds.dem import critical_time_step, dem_moduli, run_dem
 from granbounds.errors import GranboundsError, SolverError
-from granbounds.rotation import RotatingNetwork, analyze_rotating
+from granbounds.planar.dem import critical_time_step, dem_moduli, run_dem
+from granbounds.planar.rotation import RotatingNetwork, analyze_rotating
 
 
 @pytest.fixture(scope="module")

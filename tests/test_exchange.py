@@ -438,7 +438,7 @@ def test_vtu_polygons_tile_the_cell(tmp_path):
     area = np.concatenate(m.cell_data["area"])
     np.testing.assert_allclose(area.sum(), a.area, rtol=1e-12)
     assert (area > 0).all()  # counter-clockwise walks
-    # polygon vertex means are the face centres of granbounds.faces (in the cell)
+    # polygon vertex means are the face centres of granbounds.planar.faces (in the cell)
     centre = np.zeros((faces.n_polygons, 2))
     sizes = np.zeros(faces.n_polygons, int)
     for block, pid in zip(m.cells, m.cell_data["polygon_id"], strict=True):

@@ -390,7 +390,7 @@ def test_overlapping_contacts_are_refused():
 
 def test_small_random_network_whose_image_band_is_too_thin():
     """Found by hypothesis: 20 points where the half-cell band of images gave 61 edges."""
-    from granbounds.triangulation import random_network
+    from granbounds.planar.triangulation import random_network
 
     a = random_network(20, 4.0, seed=13404)
     faces = gb.polygons(a)

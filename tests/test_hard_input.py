@@ -24,7 +24,7 @@ import numpy as np
 import pytest
 
 import granbounds as gb
-from granbounds import limits
+from granbounds.core import limits
 from granbounds.errors import AssemblyError, AssemblyFileError, MemoryLimitError, TopologyError
 from granbounds.exchange import read_assembly, write_assembly
 
@@ -520,7 +520,7 @@ def test_translated_by_1e8_is_the_same_assembly(network):
 @pytest.mark.parametrize("numpy_max", [10**9, 0])
 @pytest.mark.parametrize("scale", [1e-160, 1e155])
 def test_scaled_crossing_is_found(monkeypatch, scale, numpy_max):
-    monkeypatch.setattr("granbounds.faces.NUMPY_CROSSING_MAX_CONTACTS", numpy_max)
+    monkeypatch.setattr("granbounds.planar.faces.NUMPY_CROSSING_MAX_CONTACTS", numpy_max)
     a = gb.square_lattice(4, 4)
     bad = gb.Assembly(
         box=a.box * scale,
@@ -530,7 +530,7 @@ def test_scaled_crossing_is_found(monkeypatch, scale, numpy_max):
         shift=np.vstack([a.shift, [[0, 0]]]),
     )
     with pytest.raises(TopologyError, match=r"contacts \d+ \[4, 5\] and 32 \[16, 17\] cross"):
-        gb.faces.check_no_crossings(bad)
+        gb.planar.faces.check_no_crossings(bad)
 
 
 @pytest.mark.parametrize("scale", [1e-160, 1e155])
@@ -563,7 +563,7 @@ def test_bond_longer_than_the_cell_is_refused():
 
 @pytest.mark.parametrize("numpy_max", [10**9, 0])  # the NumPy grid, the compiled walk
 def test_long_contact_crossing_found_without_tiling(monkeypatch, numpy_max):
-    monkeypatch.setattr("granbounds.faces.NUMPY_CROSSING_MAX_CONTACTS", numpy_max)
+    monkeypatch.setattr("granbounds.planar.faces.NUMPY_CROSSING_MAX_CONTACTS", numpy_max)
     # a contact spanning the whole cell of a 12 x 12 lattice crosses 11 bonds across it
     a = gb.square_lattice(12, 12)
     n = a.n_particles
@@ -580,7 +580,7 @@ def test_long_contact_crossing_found_without_tiling(monkeypatch, numpy_max):
 
 # -- memory for generation
 def test_generate_refuses_more_than_memory():
-    from granbounds.packing import generate_packing
+    from granbounds.planar.packing import generate_packing
 
     with pytest.raises(MemoryLimitError, match=r"1,000,000,000 disks needs about .* TiB"):
         generate_packing(10**9, 4.5)
@@ -709,7 +709,7 @@ def test_cli_unforeseen_out_of_memory_is_one_line(tmp_path, run_cli, monkeypatch
     def exhausted(*args, **kwargs):
         raise MemoryError("Unable to allocate 7.28 TiB for an array")
 
-    monkeypatch.setattr("granbounds.moduli.particle_network", exhausted)
+    monkeypatch.setattr("granbounds.analysis.moduli.particle_network", exhausted)
     code, _, err = run_cli("analyze", path)
     assert code == 1 and "Traceback" not in err and len(err.strip().splitlines()) == 1
     assert "out of memory (Unable to allocate 7.28 TiB" in err
@@ -717,7 +717,7 @@ def test_cli_unforeseen_out_of_memory_is_one_line(tmp_path, run_cli, monkeypatch
 
 # -- the same rules in 3D
 def test_3d_long_shift_refused_and_translation_wrapped():
-    from granbounds.lattice import cubic_lattice
+    from granbounds.core.lattice import cubic_lattice
 
     a = cubic_lattice(3)
     s = a.shift.copy()
@@ -733,7 +733,7 @@ def test_3d_long_shift_refused_and_translation_wrapped():
 def test_3d_interpenetrating_networks_are_not_called_crossing():
     # two simple cubic networks, one at the body centres of the other (as in CsCl): in 3D
     # they need not meet, so neither the crossing nor the winding rule applies
-    from granbounds.lattice import cubic_lattice
+    from granbounds.core.lattice import cubic_lattice
 
     a = cubic_lattice(3)
     n = a.n_particles

@@ -9,8 +9,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import granbounds as gb
+from granbounds.analysis.moduli import ESTIMATES, LOADINGS, particle_network, polygon_network
 from granbounds.errors import FloppyNetworkError
-from granbounds.moduli import ESTIMATES, LOADINGS, particle_network, polygon_network
 
 SQ3 = np.sqrt(3.0)
 CHAIN_ORDER = ESTIMATES[::-1]  # uniform_stress <= ... <= uniform_strain

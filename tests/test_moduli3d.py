@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 import granbounds as gb
-from granbounds.lattice import cubic_lattice, fcc_lattice, random_network_3d
-from granbounds.moduli3d import (
+from granbounds.core.lattice import cubic_lattice, fcc_lattice, random_network_3d
+from granbounds.spatial.moduli3d import (
     analyze_3d,
     deviatoric_projector,
     moduli_from_tensors,
@@ -223,7 +223,7 @@ def test_floppy_particles_pruned():
 def test_residual_is_meaningful_on_a_bravais_lattice():
     """FCC: uniform strain is exact, b and the fluctuations are round-off; the backward
     error must still be round-off (it printed 0.27 when normalised by |K||x| + |b|)."""
-    from granbounds.lattice import fcc_lattice
-    from granbounds.moduli import analyze
+    from granbounds.analysis.moduli import analyze
+    from granbounds.core.lattice import fcc_lattice
 
     assert analyze(fcc_lattice(3, 3, 3)).diagnostics["primal"]["residual"] < 1e-12

@@ -7,8 +7,8 @@ import reference as ref
 from conftest import triangular_with_dangling
 
 import granbounds as gb
-from granbounds.moduli import particle_network, polygon_network
-from granbounds.network import UNIT_LOADINGS, contact_matrices, exact_fluctuations
+from granbounds.analysis.moduli import particle_network, polygon_network
+from granbounds.network.form import UNIT_LOADINGS, contact_matrices, exact_fluctuations
 
 
 def cases():
@@ -211,7 +211,7 @@ def test_network_of_self_loops_only():
 
 
 def test_every_available_back_end_gives_the_same_moduli():
-    from granbounds.solve import available_methods
+    from granbounds.network.solve import available_methods
 
     a = gb.random_network(200, 4.3, seed=13, kt=0.2)
     base = gb.analyze(a, solver="superlu")
@@ -224,7 +224,7 @@ def test_every_available_back_end_gives_the_same_moduli():
 
 
 def _missing_back_end():
-    from granbounds.solve import METHODS, available_methods
+    from granbounds.network.solve import METHODS, available_methods
 
     missing = [m for m in METHODS if m != "auto" and m not in available_methods()]
     return missing[0] if missing else None

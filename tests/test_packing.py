@@ -12,7 +12,7 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from granbounds import analyze, periodic_triangulation, polygons
-from granbounds.packing import (
+from granbounds.planar.packing import (
     DEFAULT_PRESSURE,
     FORCE_TOL,
     PackingError,

@@ -14,16 +14,16 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from granbounds import analyze
-from granbounds.assembly import Assembly
 from granbounds.cli import main
-from granbounds.packing import (
+from granbounds.core.assembly import Assembly
+from granbounds.planar.packing import (
     DEFAULT_PRESSURE,
     FORCE_TOL,
     PackingError,
     fabric_anisotropy,
     generate_packing,
 )
-from granbounds.packing3d import GAMMA_RANGE
+from granbounds.spatial.packing3d import GAMMA_RANGE
 
 N = 1000
 TARGETS = (4.0, 5.0, 7.0, 10.0)
@@ -332,7 +332,7 @@ def test_lowering_never_splits_the_network():
     # network, so it must be put back and a clique bond (both ends keeping >= 3) go instead
     from itertools import combinations
 
-    from granbounds.packing3d import _lower
+    from granbounds.spatial.packing3d import _lower
 
     pairs = [(a, b) for a, b in combinations(range(5), 2)]
     pairs += [(a + 5, b + 5) for a, b in pairs] + [(0, 5)]

@@ -13,7 +13,7 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
 from granbounds import generate_packing, polygons  # noqa: E402
-from granbounds.moduli import solve_fields  # noqa: E402
+from granbounds.analysis.moduli import solve_fields  # noqa: E402
 from granbounds.plot.assembly import (  # noqa: E402
     MAX_SIDES,
     _polygon_colours,

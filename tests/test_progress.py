@@ -15,12 +15,12 @@ from pathlib import Path
 
 import pytest
 
-import granbounds.sweep as sweep
+import granbounds.study.sweep as sweep
 from granbounds import random_network
 from granbounds.cli import build_parser, main
 from granbounds.cli._progress import StreamReporter, duration
-from granbounds.dem import dem_moduli
-from granbounds.packing import generate_packing
+from granbounds.planar.dem import dem_moduli
+from granbounds.planar.packing import generate_packing
 from granbounds.progress import SILENT, Reporter, as_reporter
 
 SRC = str(Path(sweep.__file__).resolve().parents[1])

@@ -1,4 +1,4 @@
-"""Tests of ``granbounds reproduce``, granbounds.report and granbounds.plot.study."""
+"""Tests of ``granbounds reproduce``, granbounds.study.report and granbounds.plot.study."""
 
 from __future__ import annotations
 
@@ -10,10 +10,10 @@ import time
 import matplotlib
 import pytest
 
-import granbounds.sweep as sweep
-from granbounds import report
+import granbounds.study.sweep as sweep
+from granbounds.analysis.moduli import ESTIMATES
 from granbounds.cli import main
-from granbounds.moduli import ESTIMATES
+from granbounds.study import report
 
 TINY = [
     "--quick",
@@ -174,11 +174,11 @@ def test_findings_without_correlations_are_not_measured():
 
 
 def test_without_the_statistics_module_the_report_says_so(tmp_path, monkeypatch):
-    monkeypatch.setitem(sys.modules, "granbounds.stats", None)  # import fails
+    monkeypatch.setitem(sys.modules, "granbounds.analysis.stats", None)  # import fails
     args = [a if a != "200,400" else "none" for a in TINY]
     assert main(["reproduce", "--out", str(tmp_path), *args]) == 0
     text = (tmp_path / "report.md").read_text()
-    assert "granbounds.stats is not available" in text
+    assert "granbounds.analysis.stats is not available" in text
     assert "| L_u ~ 6 R_avg | sec. 6.3 | - | not measured |" in text
     doc = json.loads((tmp_path / "results.json").read_text())
     assert doc["L_u"] is None and len(doc["points"]) == 4

@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 import granbounds as gb
+from granbounds.analysis.moduli import ESTIMATES
 from granbounds.cli import main
 from granbounds.errors import GranboundsError
-from granbounds.moduli import ESTIMATES
-from granbounds.rotation import (
+from granbounds.planar.rotation import (
     RotatingNetwork,
     analyze_rotating,
     couple_stiffness_scale,
@@ -144,7 +144,7 @@ def test_exact_field_balances_forces_and_moments(network):
     """Equilibrium of every particle, forces and moments (r x f plus couples), eq. (1)."""
     pruned, _ = network.without_rattlers()
     net = RotatingNetwork.from_assembly(pruned)
-    from granbounds.rotation import _solve_finite
+    from granbounds.planar.rotation import _solve_finite
 
     k_omega = 0.2
     b = net.rhs(np.stack(list(UNIT.values())))
@@ -304,7 +304,7 @@ def test_infinite_limit_is_nonrotating_with_global_rotation_relaxed(network):
     # the local bound is analyze's local adjustment of the loading E - Omega J, Omega the
     # common rotation of the uniform field (a rigid rotation with the shared contact point)
     assert inf.diagnostics["local_upper_field"] == "adjusted"
-    net = gb.moduli.particle_network(network.without_rattlers()[0])
+    net = gb.analysis.moduli.particle_network(network.without_rattlers()[0])
     omega = np.array(inf.diagnostics["common_rotation"])  # one per unit loading
     J = np.array([[0.0, -1.0], [1.0, 0.0]])
     loads = np.eye(4).reshape(4, 2, 2) - omega[:, None, None] * J

@@ -1,11 +1,11 @@
-"""Rotating spheres with contact couples (granbounds.rotation3d)."""
+"""Rotating spheres with contact couples (granbounds.spatial.rotation3d)."""
 
 import numpy as np
 import pytest
 
-from granbounds.lattice import cubic_lattice, fcc_lattice, random_network_3d
-from granbounds.moduli3d import analyze_3d
-from granbounds.rotation3d import RotatingSpheres, analyze_rotating_3d
+from granbounds.core.lattice import cubic_lattice, fcc_lattice, random_network_3d
+from granbounds.spatial.moduli3d import analyze_3d
+from granbounds.spatial.rotation3d import RotatingSpheres, analyze_rotating_3d
 
 ANTISYMMETRIC = [np.array(v, float) for v in ([0, 1, 0, -1, 0, 0, 0, 0, 0],
                                               [0, 0, 1, 0, 0, 0, -1, 0, 0],

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 import granbounds as gb
-from granbounds.rotation import analyze_rotating, couple_stiffness_scale, sweep_k_omega
-from granbounds.rotation_statics import (
+from granbounds.planar.rotation import analyze_rotating, couple_stiffness_scale, sweep_k_omega
+from granbounds.planar.rotation_statics import (
     SYMMETRIC_PROJECTOR,
     forces_and_couples,
     rotating_polygon_network,
@@ -265,7 +265,7 @@ def test_touching_disks_unchanged_gapped_moved():
     """The shared contact point x_p + a l is x_p + R_p n for touching disks: the rotation
     columns of the kinematics are the old ``-R_p t`` and ``-R_q t`` to round-off (so every
     result is unchanged), while across a gap they differ."""
-    from granbounds.rotation import RotatingNetwork
+    from granbounds.planar.rotation import RotatingNetwork
 
     for asm in (rhombic_pair(), gb.triangular_lattice(3, 2), gb.square_lattice(3, 4)):
         net = RotatingNetwork.from_assembly(asm)
@@ -283,7 +283,7 @@ def test_touching_disks_unchanged_gapped_moved():
 # --- certified bounds with rotation -----------------------------------------------------------
 @pytest.mark.parametrize("k_omega", [0.05, 2.0])
 def test_certified_bounds_bracket_the_exact_rotating_moduli(network, k_omega):
-    from granbounds.bounds import certified_bounds_rotating
+    from granbounds.analysis.bounds import certified_bounds_rotating
 
     res = analyze_rotating(network, k_omega)
     cert = certified_bounds_rotating(network, k_omega, gap=1e-4)
@@ -321,7 +321,7 @@ def test_cli_gap_with_k_omega(tmp_path, network, capsys):
 def test_certified_bounds_at_infinite_couple_stiffness(network):
     """k_omega = inf: the non-rotating run with the common rotation relaxed brackets the
     rotating limit (exact_strain is below the non-rotating one)."""
-    from granbounds.bounds import certified_bounds_rotating
+    from granbounds.analysis.bounds import certified_bounds_rotating
 
     res = analyze_rotating(network, np.inf)
     cert = certified_bounds_rotating(network, np.inf, gap=1e-4)

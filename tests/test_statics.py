@@ -1,13 +1,13 @@
-"""Equilibrated force fields by projection (granbounds.statics), in 2D and 3D."""
+"""Equilibrated force fields by projection (granbounds.network.statics), in 2D and 3D."""
 
 import numpy as np
 import pytest
 
 import granbounds as gb
-from granbounds.lattice import random_network_3d
-from granbounds.moduli import particle_network
-from granbounds.network import contact_matrices
-from granbounds.statics import (
+from granbounds.analysis.moduli import particle_network
+from granbounds.core.lattice import random_network_3d
+from granbounds.network.form import contact_matrices
+from granbounds.network.statics import (
     EquilibriumProjector,
     complementary_energy_tensor,
     force_imbalance,
@@ -71,7 +71,7 @@ def test_projection_is_the_closest_equilibrated_field(network):
 def test_a_force_circulating_around_a_loop_is_self_equilibrated():
     """A constant force around a closed (non-winding) loop of contacts balances at every
     particle and has zero average stress: the projection onto zero stress keeps it."""
-    a = gb.lattice.cubic_lattice(3)
+    a = gb.core.lattice.cubic_lattice(3)
     # the square 0 -> 1 -> 4 -> 3 -> 0 in the plane x = 0 (particle (i, j, k) is 9i + 3j + k)
     loop = [(0, 1), (1, 4), (4, 3), (3, 0)]
     f = np.zeros((1, a.n_contacts, 3))
@@ -136,7 +136,7 @@ def test_minimum_norm_field_is_exact_at_lambda_one(dim):
     C = contact_matrices(a.normals, 1 / k, 1 / k)
     D = complementary_energy_tensor(proj.particular, C, a.volume)
     # the exact strain-controlled stiffness, inverted (duality)
-    from granbounds.network import exact_fluctuations, unit_loadings
+    from granbounds.network.form import exact_fluctuations, unit_loadings
 
     net = particle_network(a)
     U = unit_loadings(dim)

@@ -15,8 +15,8 @@ import pytest
 from conftest import square_with_rattler_and_cluster
 
 import granbounds as gb
-from granbounds import stats
-from granbounds.cell import wrap
+from granbounds.analysis import stats
+from granbounds.core.cell import wrap
 
 matplotlib.use("Agg")
 

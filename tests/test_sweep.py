@@ -1,4 +1,4 @@
-"""Tests of granbounds.sweep and ``granbounds sweep``: the tidy table, resuming, Dask."""
+"""Tests of granbounds.study.sweep and ``granbounds sweep``: the tidy table, resuming, Dask."""
 
 from __future__ import annotations
 
@@ -8,10 +8,10 @@ import json
 import numpy as np
 import pytest
 
-import granbounds.sweep as sweep
+import granbounds.study.sweep as sweep
 from granbounds import Assembly, analyze
+from granbounds.analysis.moduli import ESTIMATES
 from granbounds.cli import main
-from granbounds.moduli import ESTIMATES
 
 N = 200
 GEN = "random_network"  # fast and independent of the packing generator

@@ -8,10 +8,10 @@ import json
 import numpy as np
 import pytest
 
-import granbounds.sweep as sweep
+import granbounds.study.sweep as sweep
 from granbounds import Assembly
+from granbounds.analysis.moduli import ESTIMATES
 from granbounds.cli import main
-from granbounds.moduli import ESTIMATES
 
 N = 400
 GAMMAS = (5.0, 7.0)
@@ -207,7 +207,7 @@ def test_reproduce_dim3_quick_writes_the_report(tmp_path, capsys):
 def test_pair_correlation_of_a_plane_wave_is_sinc():
     """u = e_x cos(k x): over pairs at distance r, <u_p . u_q> averages cos(k . dr) / 2 over
     directions, sin(k r) / (2 k r); with <|u|^2> = 1/2, rho(r) = sin(k r) / (k r)."""
-    from granbounds.report3d import pair_correlation_3d
+    from granbounds.study.report3d import pair_correlation_3d
 
     rng = np.random.default_rng(1)
     L = 20.0

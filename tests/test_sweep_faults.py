@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pytest
 
-import granbounds.sweep as sweep
+import granbounds.study.sweep as sweep
 from granbounds import analyze, random_network
 from granbounds.cli import main
 
@@ -156,7 +156,7 @@ def test_cli_resume_over_a_damaged_point_file(tmp_path, capsys):
 LOCAL = """
 import sys
 sys.path.insert(0, {src!r})
-from granbounds import sweep
+from granbounds.study import sweep
 grid = sweep.Grid(gammas=(4.0, 5.0), lambdas=tuple(0.05 * k for k in range(1, 21)), n={n})
 sweep.run_sweep(grid, {out!r}, workers=2, generator="random_network")
 """
@@ -165,7 +165,7 @@ DASK = """
 import sys
 sys.path.insert(0, {src!r})
 from distributed import Client, LocalCluster
-from granbounds import sweep
+from granbounds.study import sweep
 if __name__ == "__main__":
     with LocalCluster(n_workers=2, threads_per_worker=1, dashboard_address=None) as cluster:
         with Client(cluster) as client:
@@ -237,7 +237,7 @@ def test_watchdog_thread_alone_ends_an_orphan(tmp_path):
         f"""
         import os, sys, time
         sys.path.insert(0, {SRC!r})
-        from granbounds import sweep
+        from granbounds.study import sweep
         sys.platform = "darwin"  # no PR_SET_PDEATHSIG
         sweep._exit_with_parent(int(sys.argv[1]), poll=0.1)
         open({str(armed)!r}, "w").close()

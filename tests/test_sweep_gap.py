@@ -2,7 +2,7 @@
 
 import csv
 
-from granbounds import sweep
+from granbounds.study import sweep
 
 
 def test_certified_points_bracket_the_exact_moduli(tmp_path):

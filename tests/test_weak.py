@@ -8,19 +8,19 @@ the duality identity between the two networks.
 import numpy as np
 import pytest
 
+from granbounds.analysis.moduli import analyze, particle_network, polygon_network
+from granbounds.core.lattice import square_lattice, triangular_lattice
 from granbounds.errors import FloppyNetworkError, SolverError
-from granbounds.faces import polygons
-from granbounds.lattice import square_lattice, triangular_lattice
-from granbounds.moduli import analyze, particle_network, polygon_network
-from granbounds.network import UNIT_LOADINGS, exact_fluctuations
-from granbounds.packing import generate_packing
-from granbounds.rigidity import network_floppy_lower_bound
-from granbounds.weak import (
+from granbounds.network.form import UNIT_LOADINGS, exact_fluctuations
+from granbounds.network.rigidity import network_floppy_lower_bound
+from granbounds.network.weak import (
     accurate_duals,
     energy_and_flux,
     exact_fluctuations_split,
     stiff_part_floppy,
 )
+from granbounds.planar.faces import polygons
+from granbounds.planar.packing import generate_packing
 
 
 @pytest.fixture(scope="module")
@@ -152,7 +152,7 @@ def test_vanishing_kt_on_a_rigid_network(rigid45):
 
 
 def test_inaccurate_primal_is_refused(monkeypatch, hypostatic):
-    import granbounds.moduli as moduli
+    import granbounds.analysis.moduli as moduli
 
     monkeypatch.setattr(moduli, "ACCURACY_LIMIT", 0.0)
     with pytest.raises(SolverError, match="accurate only to"):
@@ -162,7 +162,7 @@ def test_inaccurate_primal_is_refused(monkeypatch, hypostatic):
 def test_bound_chain_check_can_fail_at_extreme_ratios(monkeypatch, hypostatic):
     """exact_stress raised 1e-5 above exact_strain is caught at kt = 1e-30 (tolerance was
     1e16 there)."""
-    import granbounds.moduli as moduli
+    import granbounds.analysis.moduli as moduli
     from granbounds.errors import BoundChainError
 
     K = analyze(hypostatic, kt=1e-30).moduli["K"]
@@ -184,7 +184,7 @@ def test_cli_says_rigid_only_through_kt_and_the_accuracy(tmp_path, hypostatic, r
 
 
 def test_certified_gap_is_met_by_every_loading(rigid45):
-    from granbounds.bounds import certified_bounds
+    from granbounds.analysis.bounds import certified_bounds
 
     cert = certified_bounds(rigid45, gap=1e-4)
     assert cert.converged

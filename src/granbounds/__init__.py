@@ -1,15 +1,20 @@
 """granbounds: effective elastic moduli and micromechanical bounds of granular assemblies.
 
-The pipeline, one module a step: :mod:`cell` (periodic geometry) -> :mod:`assembly` (the data
-object and its file) -> :mod:`packing` (generation) and :mod:`exchange` (other formats) ->
-:mod:`faces` (polygons on the torus) -> :mod:`network` (the one primal/dual network form) ->
-:mod:`moduli` (exact moduli and the paper's bounds), :mod:`bounds` (certified bounds),
-:mod:`rotation` and :mod:`dem` (rotating particles, explicit dynamics) -> :mod:`stats`
-(group averages, correlations) -> :mod:`sweep` (many runs, local or distributed) ->
-:mod:`plot`, :mod:`cli`.
+The pipeline, one sub-package a step:
+
+- :mod:`.core`: periodic cell, the assembly object and its file, lattices;
+- :mod:`.exchange`: other formats (LAMMPS, YADE, CSV, VTK);
+- :mod:`.network`: the one primal/dual network form in any dimension, its solvers, rigidity,
+  equilibrated forces by projection;
+- :mod:`.planar`: what exists only in 2D (polygons, force and moment potentials, disk
+  packings, rotating disks, DEM);
+- :mod:`.spatial`: 3D (sphere packings, exact moduli, certified bounds, rotating spheres);
+- :mod:`.analysis`: what users ask for in either dimension (moduli and bounds, certified
+  bounds, statistics);
+- :mod:`.study`: sweeps and their reports; then :mod:`.plot` and :mod:`.cli`.
 
 ``import granbounds`` loads only the exceptions: every other public name (and every
-sub-module) loads its module on first use, so that the command line and scripts that need
+sub-package) loads its module on first use, so that the command line and scripts that need
 one function do not pay for NumPy, SciPy and numba up front.  ``dir(granbounds)`` lists them
 all.
 """
@@ -31,74 +36,59 @@ from .errors import (
 
 #: public name -> the module that defines it, loaded on first use
 _LAZY = {
-    "Assembly": "assembly",
-    "Removal": "assembly",
-    "Polygons": "faces",
-    "polygons": "faces",
-    "honeycomb_lattice": "lattice",
-    "square_lattice": "lattice",
-    "triangular_lattice": "lattice",
-    "random_network_3d": "lattice",
-    "cubic_lattice": "lattice",
-    "fcc_lattice": "lattice",
-    "ESTIMATES": "moduli",
-    "LOADINGS": "moduli",
-    "Analysis": "moduli",
-    "Estimates": "moduli",
-    "Fields": "moduli",
-    "analyze": "moduli",
-    "solve_fields": "moduli",
-    "Network": "network",
-    "contact_matrices": "network",
-    "periodic_triangulation": "triangulation",
-    "random_network": "triangulation",
-    "generate_packing": "packing",
-    "generate_packing3d": "packing3d",
+    "Assembly": "core.assembly",
+    "Removal": "core.assembly",
+    "Polygons": "planar.faces",
+    "polygons": "planar.faces",
+    "honeycomb_lattice": "core.lattice",
+    "square_lattice": "core.lattice",
+    "triangular_lattice": "core.lattice",
+    "random_network_3d": "core.lattice",
+    "cubic_lattice": "core.lattice",
+    "fcc_lattice": "core.lattice",
+    "ESTIMATES": "analysis.moduli",
+    "LOADINGS": "analysis.moduli",
+    "Analysis": "analysis.moduli",
+    "Estimates": "analysis.moduli",
+    "Fields": "analysis.moduli",
+    "analyze": "analysis.moduli",
+    "solve_fields": "analysis.moduli",
+    "Network": "network.form",
+    "contact_matrices": "network.form",
+    "periodic_triangulation": "planar.triangulation",
+    "random_network": "planar.triangulation",
+    "generate_packing": "planar.packing",
+    "generate_packing3d": "spatial.packing3d",
     "read_assembly": "exchange",
     "read_any": "exchange",
     "write_assembly": "exchange",
-    "certified_bounds": "bounds",
-    "CertifiedBounds": "bounds",
-    "analyze_rotating": "rotation",
-    "analyze_3d": "moduli3d",
-    "analyze_rotating_3d": "rotation3d",
-    "EquilibriumProjector": "statics",
-    "run_dem": "dem",
-    "dem_moduli": "dem",
-    "group_averages": "stats",
-    "correlations": "stats",
-    "finite_size_study": "stats",
-    "run_sweep": "sweep",
+    "certified_bounds": "analysis.bounds",
+    "CertifiedBounds": "analysis.bounds",
+    "analyze_rotating": "planar.rotation",
+    "analyze_3d": "spatial.moduli3d",
+    "analyze_rotating_3d": "spatial.rotation3d",
+    "EquilibriumProjector": "network.statics",
+    "run_dem": "planar.dem",
+    "dem_moduli": "planar.dem",
+    "group_averages": "analysis.stats",
+    "correlations": "analysis.stats",
+    "finite_size_study": "analysis.stats",
+    "run_sweep": "study.sweep",
 }
 
-#: sub-modules reachable as attributes (``granbounds.moduli``) without an explicit import
+#: sub-packages reachable as attributes (``granbounds.analysis``) without an explicit import
 _SUBMODULES = (
-    "assembly",
-    "bounds",
-    "bounds3d",
-    "cell",
+    "analysis",
     "cli",
-    "dem",
+    "core",
     "errors",
     "exchange",
-    "faces",
-    "lattice",
-    "moduli",
-    "moduli3d",
     "network",
-    "packing",
-    "packing3d",
+    "planar",
     "plot",
-    "report",
-    "rigidity",
-    "rotation",
-    "rotation3d",
-    "solve",
-    "statics",
-    "stats",
-    "sweep",
-    "triangulation",
-    "weak",
+    "progress",
+    "spatial",
+    "study",
 )
 
 

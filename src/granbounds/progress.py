@@ -1,8 +1,8 @@
 """Progress of long computations, reported to a caller-supplied object (the library never prints).
 
 Long-running functions of the library (:func:`granbounds.generate_packing`,
-:func:`granbounds.sweep.run_sweep`, :func:`granbounds.dem.dem_moduli`,
-:func:`granbounds.report.reproduce`, :func:`granbounds.rotation.sweep_k_omega`) take a
+:func:`granbounds.study.sweep.run_sweep`, :func:`granbounds.planar.dem.dem_moduli`,
+:func:`granbounds.study.report.reproduce`, :func:`granbounds.planar.rotation.sweep_k_omega`) take a
 ``progress`` argument: a :class:`Reporter`, or a plain callable that receives one
 :class:`Event` per change.  They open one :class:`Task` per stage
 (``reporter.task("jamming 5000 disks", unit="FIRE steps")``), advance it and close it; short

@@ -5,9 +5,9 @@ from __future__ import annotations
 import json
 import sys
 
-from ..assembly import atomic_write_text
-from ..moduli import ESTIMATES, analyze
-from ..solve import METHODS
+from ..analysis.moduli import ESTIMATES, analyze
+from ..core.assembly import atomic_write_text
+from ..network.solve import METHODS
 from . import CommandError, display_path
 from ._inputs import (
     add_input_arguments,
@@ -143,11 +143,11 @@ def run(args):
     report = reporter_from_args(args)
     task = report.task(f"analysing {assembly.n_particles} particles")
     if args.k_omega is not None and assembly.dim == 3:
-        from ..rotation3d import analyze_rotating_3d
+        from ..spatial.rotation3d import analyze_rotating_3d
 
         result = analyze_rotating_3d(assembly, args.k_omega, kn=kn, kt=kt, solver=args.solver)
     elif args.k_omega is not None:
-        from ..rotation import analyze_rotating
+        from ..planar.rotation import analyze_rotating
 
         result = analyze_rotating(
             assembly,
@@ -158,7 +158,7 @@ def run(args):
             dual_exact=args.dual_exact is not False,
         )
         if args.gap is not None:
-            from ..bounds import certified_bounds_rotating
+            from ..analysis.bounds import certified_bounds_rotating
 
             with report.task(f"certifying to gap {args.gap:g}", unit="CG iterations") as cg:
                 certified = certified_bounds_rotating(
@@ -168,7 +168,7 @@ def run(args):
         result = analyze(assembly, kn=kn, kt=kt, solver=args.solver, dual_exact=args.dual_exact)
         task.close()
         if args.gap is not None:
-            from ..bounds import certified_bounds
+            from ..analysis.bounds import certified_bounds
 
             # the neighbourhood (ring) bounds cost more than the whole CG run on large
             # networks; report them where they are cheap
@@ -283,9 +283,10 @@ def _cell(value, missing, fmt):
 
 
 def format_table(result, name="", certified=None, stiffness_from=None):
-    """A readable report of one :class:`~granbounds.moduli.Analysis`.
+    """A readable report of one :class:`~granbounds.analysis.moduli.Analysis`.
 
-    With ``certified`` (a :class:`~granbounds.bounds.CertifiedBounds`) the neighbourhood and
+    With ``certified`` (a :class:`~granbounds.analysis.bounds.CertifiedBounds`) the neighbourhood
+    and
     certified bounds follow the paper's six estimates; with ``stiffness_from`` (``{"kn":
     where, "kt": where}``) a line says where the stiffnesses came from.
     """

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..analysis.moduli import LOADINGS, solve_fields
 from ..errors import AssemblyError
 from ..exchange import EXTENSIONS, format_of, output_files, write_assembly
-from ..moduli import LOADINGS, solve_fields
 from . import CommandError
 from ._inputs import (
     add_input_arguments,
@@ -59,7 +59,7 @@ def _check_stiffness(args):
         raise CommandError(f"--kt must be >= 0, got {args.kt}")
 
 
-#: --forces names: the 2D unit loadings and the 3D ones of granbounds.moduli3d.loadings
+#: --forces names: the 2D unit loadings and the 3D ones of granbounds.spatial.moduli3d.loadings
 FORCE_LOADINGS_3D = (
     "K",
     *(f"G_{kind}_{ab}" for kind in ("pure", "simple") for ab in ("12", "13", "23")),
@@ -80,9 +80,9 @@ def full_forces(assembly, loading):
             raise CommandError(f"--forces {loading} is a 3D loading; in 2D: {', '.join(LOADINGS)}")
         forces[keep] = solve_fields(assembly, loading).duals["exact"]
         return forces
-    from ..moduli import particle_network
-    from ..moduli3d import loadings
-    from ..network import exact_fluctuations
+    from ..analysis.moduli import particle_network
+    from ..network.form import exact_fluctuations
+    from ..spatial.moduli3d import loadings
 
     named = loadings(3)
     if loading not in named:

@@ -7,9 +7,9 @@ import json
 import math
 import os
 
-from ..assembly import atomic_write_bytes, atomic_write_text
-from ..moduli import analyze
-from ..packing import generate_packing
+from ..analysis.moduli import analyze
+from ..core.assembly import atomic_write_bytes, atomic_write_text
+from ..planar.packing import generate_packing
 from . import CommandError
 from ._progress import add_quiet_argument, reporter_from_args
 from .analyze import format_table

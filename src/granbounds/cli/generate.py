@@ -6,9 +6,9 @@ import math
 import os
 import time
 
-from ..packing import DEFAULT_CV, GAMMA_RANGE, generate_packing
-from ..packing3d import GAMMA_RANGE as GAMMA_RANGE_3D
-from ..packing3d import MIN_N as MIN_N_3D
+from ..planar.packing import DEFAULT_CV, GAMMA_RANGE, generate_packing
+from ..spatial.packing3d import GAMMA_RANGE as GAMMA_RANGE_3D
+from ..spatial.packing3d import MIN_N as MIN_N_3D
 from . import CommandError
 from ._progress import add_quiet_argument, reporter_from_args
 

@@ -7,7 +7,7 @@ paper's findings against the measurements.  Resumable: rerun with the same ``--o
 
 from __future__ import annotations
 
-from .. import report, sweep
+from ..study import report, sweep
 from . import CommandError
 from ._progress import reporter_from_args
 from .sweep import add_execution_arguments, announce, grid_from_args, parse_list, prepare
@@ -98,7 +98,7 @@ def run(args):
 
 
 def run_3d(args):
-    from .. import report3d
+    from ..study import report3d
 
     preset = report3d.QUICK_3D if args.quick else report3d.FULL_3D
     if args.generator == "random_network":

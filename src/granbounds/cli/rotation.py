@@ -10,9 +10,9 @@ import os
 
 import numpy as np
 
-from ..assembly import atomic_write_bytes, atomic_write_text
-from ..rotation import couple_stiffness_scale, fig3_row, sweep_k_omega
-from ..solve import METHODS
+from ..core.assembly import atomic_write_bytes, atomic_write_text
+from ..network.solve import METHODS
+from ..planar.rotation import couple_stiffness_scale, fig3_row, sweep_k_omega
 from . import CommandError
 from ._inputs import (
     add_input_arguments,

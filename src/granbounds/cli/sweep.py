@@ -1,7 +1,7 @@
 """``granbounds sweep``: moduli and bounds over a grid of Gamma and lambda (Fig. 5).
 
-Defaults are the paper's grid (:data:`granbounds.sweep.PAPER_GAMMAS` x
-:data:`granbounds.sweep.PAPER_LAMBDAS`, N = 50,000).  Results go to ``DIR/results.csv`` and
+Defaults are the paper's grid (:data:`granbounds.study.sweep.PAPER_GAMMAS` x
+:data:`granbounds.study.sweep.PAPER_LAMBDAS`, N = 50,000).  Results go to ``DIR/results.csv`` and
 ``DIR/results.json``; an interrupted sweep resumes from the point files in ``DIR/points/``.
 """
 
@@ -11,8 +11,8 @@ import os
 import sys
 from pathlib import Path
 
-from .. import sweep
-from ..solve import METHODS
+from ..network.solve import METHODS
+from ..study import sweep
 from . import CommandError
 from ._progress import add_quiet_argument, duration, reporter_from_args
 
@@ -80,7 +80,7 @@ def add_execution_arguments(p):
         "--generator",
         choices=sweep.GENERATORS,
         default="auto",
-        help="packing generator (auto: granbounds.packing if installed, else random_network)",
+        help="packing generator (auto: the jammed packings if installed, else random_network)",
     )
 
 
@@ -166,7 +166,7 @@ def announce(args, grid, out, report):
 
 
 def grid_from_args(args):
-    """The :class:`~granbounds.sweep.Grid` of the arguments; CommandError if unusable."""
+    """The :class:`~granbounds.study.sweep.Grid` of the arguments; CommandError if unusable."""
     if args.workers is not None and args.workers < 0:
         raise CommandError(f"--workers must be >= 0, got {args.workers}")
     dim = getattr(args, "dim", 2)

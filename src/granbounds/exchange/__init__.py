@@ -46,7 +46,7 @@ import warnings
 import zipfile
 from dataclasses import dataclass, field
 
-from ..assembly import Assembly
+from ..core.assembly import Assembly
 from ..errors import AssemblyFileError, AssemblyWarning
 from . import csvfmt, lammps, vtk, yade
 

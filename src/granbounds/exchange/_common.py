@@ -3,7 +3,7 @@
 Readers parse a block of text lines with NumPy's C parser (:func:`numpy.loadtxt`); only when
 that fails, or a value is bad, are the lines scanned one by one to name the offending line,
 so the slow path runs on bad files only.  :func:`build_assembly` turns particle positions
-and contact pairs read from any format into an :class:`~granbounds.assembly.Assembly`:
+and contact pairs read from any format into an :class:`~granbounds.core.assembly.Assembly`:
 positions are wrapped into the cell and, when a file gives no image shifts, every contact
 gets the minimum image of ``q`` seen from ``p``.
 """
@@ -16,17 +16,17 @@ import warnings
 
 import numpy as np
 
-from .. import assembly as assembly_module
-from ..assembly import BOND_TOLERANCE, MAX_CELLS_AWAY, Assembly, bond_spans, long_bond_text
-from ..cell import wrap
-from ..errors import AssemblyError, AssemblyFileError, AssemblyWarning
-from ..limits import (
+from ..core import assembly as assembly_module
+from ..core.assembly import BOND_TOLERANCE, MAX_CELLS_AWAY, Assembly, bond_spans, long_bond_text
+from ..core.cell import wrap
+from ..core.limits import (
     JSONLimitError,
     NotRegularFileError,
     check_memory,
     check_regular_file,
     load_json,
 )
+from ..errors import AssemblyError, AssemblyFileError, AssemblyWarning
 
 #: a contact whose minimum-image branch vector is longer than this times r_p + r_q is rejected
 MAX_LENGTH_RATIO = 3.0
@@ -579,7 +579,7 @@ def write_pair(path, text, companion, companion_text):
     """Write a particles file and its contacts file so that they change together.
 
     The contacts file is renamed first, the particles file last; a failure in between puts
-    the old contacts file back (:func:`granbounds.assembly.replace_together`).
+    the old contacts file back (:func:`granbounds.core.assembly.replace_together`).
 
     Returns
     -------

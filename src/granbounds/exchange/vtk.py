@@ -19,11 +19,11 @@ NaN colour).  Open both (and the polygons) together in ParaView.
 ``<name>_polygons.vtu`` (2D only)
     The polygons (faces) of the network on the torus as ``polygon`` cells, each drawn from
     the unwrapped vertices of its face walk and shifted so its centre lies in the cell.
-    Cell data ``polygon_id`` (the labels of :func:`granbounds.faces.polygons`),
+    Cell data ``polygon_id`` (the labels of :func:`granbounds.planar.faces.polygons`),
     ``n_vertices`` and ``area``; point data ``particle_id``.
 
 Every file is written with the mode of any other output (``0666`` less the umask) and the
-set is replaced together (:func:`granbounds.assembly.replace_together`).
+set is replaced together (:func:`granbounds.core.assembly.replace_together`).
 """
 
 from __future__ import annotations
@@ -32,7 +32,7 @@ import os
 
 import numpy as np
 
-from ..assembly import _unlink_quietly, replace_together, temporary_path
+from ..core.assembly import _unlink_quietly, replace_together, temporary_path
 from ..errors import TopologyError
 from ._common import contact_forces
 
@@ -140,7 +140,7 @@ def polygon_mesh(assembly, faces=None):
     """The meshio mesh of the polygons, one ``polygon`` block per number of vertices."""
     import meshio
 
-    from ..faces import face_walks, polygons
+    from ..planar.faces import face_walks, polygons
 
     if faces is None:
         polygons(assembly)  # refuses a network that is not planar or does not span

@@ -70,7 +70,7 @@ def polygon_paths(assembly, max_sides=MAX_SIDES):
     """
     from matplotlib.path import Path
 
-    from ..faces import face_walks
+    from ..planar.faces import face_walks
 
     box = np.asarray(assembly.box, float)
     _, face, vertices, _, sizes = face_walks(assembly)
@@ -352,7 +352,7 @@ def plot_force_chains(
     ----------
     assembly : Assembly
     loadings : sequence of str
-        Names of :data:`granbounds.moduli.LOADINGS`.
+        Names of :data:`granbounds.analysis.moduli.LOADINGS`.
     polygons : bool
         Fill the polygons by number of sides (with their legend) under the forces.
     disks : bool, optional
@@ -371,8 +371,8 @@ def plot_force_chains(
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from ..faces import polygons as find_polygons
-    from ..moduli import solve_fields
+    from ..analysis.moduli import solve_fields
+    from ..planar.faces import polygons as find_polygons
 
     pruned, _ = assembly.without_rattlers()
     faces = find_polygons(pruned)

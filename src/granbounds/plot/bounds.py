@@ -1,4 +1,4 @@
-"""Figures of the certified bounds (:mod:`granbounds.bounds`): gap against rings and iterations."""
+"""Figures of the certified bounds (:mod:`~granbounds.analysis.bounds`): gap, rings, iterations."""
 
 from __future__ import annotations
 

@@ -1,8 +1,9 @@
 """Figures of the Gamma x lambda study (Fig. 5 of the paper and the gap of the local bounds).
 
-The functions take the point records of a sweep (:func:`granbounds.sweep.collect`, or the
+The functions take the point records of a sweep (:func:`granbounds.study.sweep.collect`, or the
 ``"points"`` of ``results.json``): dicts with ``gamma_target``, ``lambda`` and the ``moduli``
-block of :meth:`granbounds.moduli.Analysis.to_json`.  Realisations of one ``(Gamma, lambda)``
+block of :meth:`granbounds.analysis.moduli.Analysis.to_json`.  Realisations of one ``(Gamma,
+lambda)``
 are averaged.
 """
 
@@ -230,7 +231,7 @@ def save_figure(fig, stem, formats=("png", "pdf"), dpi=150):
 def plot_finite_size(rows, ax=None):
     """Correlation lengths ``L_u``, ``L_phi`` (units of R_avg) against the cell size L_box.
 
-    ``rows`` are those of :func:`granbounds.stats.finite_size_study`; the dotted line is
+    ``rows`` are those of :func:`granbounds.analysis.stats.finite_size_study`; the dotted line is
     ``L_box / 2``, the largest distance a periodic cell can resolve.
     """
     if ax is None:

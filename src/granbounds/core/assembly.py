@@ -1,0 +1,1010 @@
+"""The assembly: particles and bonded contacts in a periodic cell, and its ``.npz`` file.
+
+The file format (docs/guide/formats.rst) holds the arrays ``box`` (d,), ``x`` (N, d), ``r`` (N,),
+``contacts`` (M, 2) int, ``shift`` (M, d) int and, optionally, ``normal`` (M, d), ``kn`` and
+``kt`` (scalar or (M,)) and ``meta`` (a JSON string).  The dimension ``d`` (2: disks in a
+rectangular cell, 3: spheres in a rectangular box) is the length of ``box``.  Every command
+reads and writes it.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import io
+import json
+import lzma
+import math
+import os
+import tempfile
+import zipfile
+import zlib
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import numpy as np
+
+from ..errors import AssemblyError, AssemblyFileError, MemoryLimitError, TopologyError
+from .cell import branch_vectors, cluster_windings, rot90, wrap
+from .limits import (
+    MAX_META_BYTES,
+    JSONLimitError,
+    NotRegularFileError,
+    check_memory,
+    check_regular_file,
+    format_bytes,
+    load_json,
+)
+
+REQUIRED_ARRAYS = ("box", "x", "r", "contacts", "shift")
+#: Dimensions an assembly may have (length of ``box``).
+DIMENSIONS = (2, 3)
+OPTIONAL_ARRAYS = ("normal", "kn", "kt", "meta")
+
+
+def _describe(a):
+    return f"shape {a.shape} and dtype {a.dtype}"
+
+
+def _shape_text(shape, free):
+    dims = (
+        ["N" if s is None else str(s) for s in shape]
+        if free == "N"
+        else ["M" if s is None else str(s) for s in shape]
+    )
+    return "(" + ", ".join(dims) + ("," if len(dims) == 1 else "") + ")"
+
+
+def _float_array(name, value, shape, free="N", why=""):
+    """``value`` as a finite float64 array of ``shape`` (None matches any length)."""
+    a = np.asarray(value)
+    if a.dtype == object or a.dtype.kind not in "iuf":
+        raise AssemblyError(f"array '{name}' must be real numbers, got {_describe(a)}")
+    if a.ndim != len(shape) or any(
+        s is not None and s != t for s, t in zip(shape, a.shape, strict=True)
+    ):
+        want = _shape_text(shape, free)
+        raise AssemblyError(f"array '{name}' must have shape {want}{why}, got shape {a.shape}")
+    a = np.array(a, dtype=np.float64, order="C")
+    bad = ~np.isfinite(a)
+    if bad.any():
+        idx = tuple(int(i) for i in np.argwhere(bad)[0])
+        raise AssemblyError(f"array '{name}' has a non-finite value {a[idx]} at index {idx}")
+    return a
+
+
+def _int_array(name, value, shape, why=""):
+    a = np.asarray(value)
+    if a.dtype.kind not in "iu":
+        raise AssemblyError(f"array '{name}' must be integers, got {_describe(a)}")
+    if a.ndim != len(shape) or any(
+        s is not None and s != t for s, t in zip(shape, a.shape, strict=True)
+    ):
+        want = _shape_text(shape, "M")
+        raise AssemblyError(f"array '{name}' must have shape {want}{why}, got shape {a.shape}")
+    if a.dtype.kind == "u" and a.dtype.itemsize >= 8 and a.size:
+        big = a > np.iinfo(np.int64).max
+        if big.any():
+            idx = tuple(int(i) for i in np.argwhere(big)[0])
+            raise AssemblyError(
+                f"array '{name}' has {a[idx]} at index {idx}, out of the range of a signed "
+                "64-bit integer (a negative number stored as unsigned?)"
+            )
+    return np.array(a, dtype=np.int64, order="C")
+
+
+def _stiffness(name, value, n_contacts, allow_zero):
+    a = np.asarray(value)
+    if a.ndim == 0:
+        a = _float_array(name, a, ())
+    else:
+        a = _float_array(name, a, (n_contacts,))
+    bad = (a < 0) | (a == 0) if not allow_zero else a < 0
+    with np.errstate(divide="ignore", over="ignore"):
+        tiny = (a > 0) & ~np.isfinite(1.0 / np.where(a > 0, a, 1.0))
+    if tiny.any():
+        i = int(np.argmax(tiny)) if a.ndim else 0
+        where = f" at contact {i}" if a.ndim else ""
+        raise AssemblyError(
+            f"'{name}' = {a.ravel()[i]:g}{where} is too small: its compliance 1/{name} "
+            "overflows (use 0 for no stiffness)"
+        )
+    if bad.any():
+        rule = ">= 0" if allow_zero else "> 0"
+        if a.ndim == 0:
+            raise AssemblyError(f"'{name}' must be {rule}, got {float(a)}")
+        i = int(np.argmax(bad))
+        raise AssemblyError(f"'{name}' must be {rule}, got {a[i]} at contact {i}")
+    return a
+
+
+#: a centre further than this many cell lengths from the origin has lost its place in the
+#: cell to round-off (to worse than 2^30 * 2^-52 = 2.4e-7 of the cell) and is refused
+MAX_CELLS_AWAY = 2**30
+#: relative round-off allowed on the bond rule ``|l_k| <= L_k``
+BOND_TOLERANCE = 1e-9
+_AXES = "xyz"
+
+
+def _into_cell(x, box, contacts, shift):
+    """Positions wrapped into the cell, shifts corrected, every bond at most one cell long.
+
+    Wrapping first makes every later geometric test work on coordinates of the size of the
+    cell (a network translated by whole cells is the same assembly).  A bond joins
+    neighbouring particles, so its branch vector spans at most one cell length along each
+    axis, ``|l_k| <= L_k``: the rule is scale-free, accepts a particle bonded to its own
+    nearest image, and refuses a shift that sends a contact across many cells (which would
+    otherwise cost memory and time in proportion to the cells it crosses).
+
+    Parameters
+    ----------
+    x : (N, d) array
+    box : (d,) array
+    contacts, shift : (M, 2), (M, d) int arrays
+
+    Returns
+    -------
+    x : (N, d) array in ``[0, L)``
+    shift : (M, d) int array, the same branch vectors
+    """
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        cells = np.abs(x / box)
+    far = ~(cells <= MAX_CELLS_AWAY)
+    if far.any():
+        i, k = (int(v) for v in np.argwhere(far)[0])
+        raise AssemblyError(
+            f"particle {i} at {x[i].tolist()} lies {cells[i, k]:.3g} cell lengths from the "
+            f"origin along {_AXES[k]}: its place in the cell is lost to round-off (more than "
+            f"2^30 cells away)"
+        )
+    x, image = wrap(x, box)
+    moved, span = bond_spans(x, image, box, contacts, shift)
+    long = ~(span <= 1.0 + BOND_TOLERANCE)
+    if long.any():
+        c, k = (int(v) for v in np.argwhere(long)[0])
+        raise AssemblyError(
+            f"contact {c} {contacts[c].tolist()} {long_bond_text(shift[c], span[c, k], k)}"
+        )
+    return x, moved
+
+
+def bond_spans(x, image, box, contacts, shift):
+    """Shifts corrected for wrapped positions, and how many cell lengths each bond spans.
+
+    Parameters
+    ----------
+    x : (N, d) array
+        Positions in the cell.
+    image : (N, d) int array
+        Whole cells removed from each position by :func:`~granbounds.core.cell.wrap`.
+    box : (d,) array
+    contacts, shift : (M, 2), (M, d) int arrays
+        Shifts as given (for the unwrapped positions).
+
+    Returns
+    -------
+    shift : (M, d) int array
+        ``shift + image[q] - image[p]`` (the same branch vectors).
+    span : (M, d) array
+        ``|l_k| / L_k``; a bond spans at most one cell length (``<= 1``).
+    """
+    p, q = contacts[:, 0], contacts[:, 1]
+    images = image[q] - image[p]
+    with np.errstate(over="ignore", invalid="ignore"):
+        span = np.abs(branch_vectors(x, box, contacts, shift.astype(float) + images)) / box
+    # a clipped shift is still far longer than a cell (refused all the same): the integer
+    # correction for the wrapping cannot overflow
+    limit = 4 * MAX_CELLS_AWAY
+    return np.clip(shift, -limit, limit) + images, span
+
+
+def long_bond_text(shift, span, k):
+    """Why a bond of ``shift`` spanning ``span`` cell lengths along axis ``k`` is refused."""
+    return (
+        f"with shift {np.asarray(shift).tolist()} spans {span:.3g} cell lengths along "
+        f"{_AXES[k]}: a bond joins neighbouring particles, at most one cell length apart "
+        "(|l_k| <= L_k)"
+    )
+
+
+@dataclass(frozen=True)
+class Removal:
+    """What was taken out of an assembly before analysis, and why.
+
+    Indices refer to the particles and contacts of the assembly as given.
+    """
+
+    rattlers: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    cluster_particles: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    cluster_contacts: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    n_clusters: int = 0
+
+    @property
+    def n_removed(self):
+        return len(self.rattlers) + len(self.cluster_particles)
+
+    def to_dict(self):
+        return {
+            "rattlers": {
+                "count": int(len(self.rattlers)),
+                "reason": "particles without contacts carry no load",
+                "particles": self.rattlers.tolist(),
+            },
+            "clusters": {
+                "count": int(self.n_clusters),
+                "reason": "groups of bonded particles not joined to the load-bearing network",
+                "particles": self.cluster_particles.tolist(),
+                "contacts": self.cluster_contacts.tolist(),
+            },
+        }
+
+
+@dataclass(frozen=True, eq=False)
+class Assembly:
+    """Particles and bonded contacts in a periodic rectangular cell (docs/theory/cell.rst).
+
+    Disks in a rectangle (``d = 2``) or spheres in a rectangular box (``d = 3``); the
+    dimension is the length of ``box``.
+
+    Parameters
+    ----------
+    box : (d,) array
+        Cell side lengths ``(Lx, Ly)`` or ``(Lx, Ly, Lz)``, all > 0.
+    x : (N, d) array
+        Particle centres.
+    r : (N,) array
+        Particle radii, > 0.
+    contacts : (M, 2) int array
+        Particle pairs ``(p, q)``.
+    shift : (M, d) int array
+        Periodic image of ``q`` seen from ``p``: ``l = x[q] + shift * box - x[p]``.
+    normal : (M, d) array, optional
+        Unit contact normals (for non-disk shapes); default ``l / |l|``.
+    kn, kt : float or (M,) array
+        Normal and tangential contact stiffness (eq. 4), ``kn > 0``, ``kt >= 0``.
+    meta : dict
+        Free-form description (generator, seed, parameters).
+    """
+
+    box: np.ndarray
+    x: np.ndarray
+    r: np.ndarray
+    contacts: np.ndarray
+    shift: np.ndarray
+    normal: np.ndarray | None = None
+    kn: np.ndarray | float = 1.0
+    kt: np.ndarray | float = 0.5
+    meta: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        set_ = object.__setattr__
+        box = np.asarray(self.box)
+        dim = box.shape[0] if box.ndim == 1 and box.shape[0] in DIMENSIONS else 2
+        box = _float_array("box", box, (dim,), why=" (2D) or (3,) (3D)" if dim == 2 else "")
+        if (box <= 0).any():
+            raise AssemblyError(f"array 'box' must be > 0, got {box.tolist()}")
+        # the dimension is the length of box: name it when another array disagrees
+        why = f" to match 'box' of shape ({dim},)"
+        x = _float_array("x", self.x, (None, dim), why=why)
+        n = len(x)
+        if n == 0:
+            raise AssemblyError("the assembly has no particles (array 'x' is empty)")
+        r = _float_array("r", self.r, (n,))
+        if (r <= 0).any():
+            i = int(np.argmax(r <= 0))
+            raise AssemblyError(f"array 'r' must be > 0, got {r[i]} at particle {i}")
+        contacts = _int_array("contacts", self.contacts, (None, 2))
+        m = len(contacts)
+        shift = _int_array("shift", self.shift, (m, dim), why=why)
+        out = (contacts < 0) | (contacts >= n)
+        if out.any():
+            c, k = (int(v) for v in np.argwhere(out)[0])
+            raise AssemblyError(
+                f"array 'contacts' index {contacts[c, k]} at contact {c} is out of range "
+                f"for {n} particles"
+            )
+        x, shift = _into_cell(x, box, contacts, shift)
+        self_bond = (contacts[:, 0] == contacts[:, 1]) & (shift == 0).all(axis=1)
+        if self_bond.any():
+            c = int(np.argmax(self_bond))
+            raise AssemblyError(
+                f"contact {c} bonds particle {contacts[c, 0]} to itself in the same image"
+            )
+        _check_duplicates(contacts, shift)
+        set_(self, "box", box)
+        set_(self, "x", x)
+        set_(self, "r", r)
+        set_(self, "contacts", contacts)
+        set_(self, "shift", shift)
+        if self.normal is not None:
+            normal = _float_array("normal", self.normal, (m, dim), "M", why)
+            length = _lengths(normal)
+            bad = np.abs(length - 1.0) > 1e-6
+            if bad.any():
+                c = int(np.argmax(bad))
+                raise AssemblyError(
+                    f"array 'normal' must hold unit vectors, got length {length[c]:.6g} "
+                    f"at contact {c}"
+                )
+            set_(self, "normal", normal / length[:, None])
+        length = _lengths(self.branch_vectors) if m else np.zeros(0)
+        if self.normal is None and (length == 0).any():
+            c = int(np.argmax(length == 0))
+            raise AssemblyError(f"contact {c} has a zero branch vector (coincident centres)")
+        set_(self, "kn", _stiffness("kn", self.kn, m, allow_zero=False))
+        set_(self, "kt", _stiffness("kt", self.kt, m, allow_zero=True))
+        meta = self.meta
+        if isinstance(meta, str | bytes):
+            try:
+                meta = load_json(meta)
+            except JSONLimitError as exc:
+                raise AssemblyError(f"'meta' is refused: {exc}") from None
+            except ValueError as exc:
+                raise AssemblyError(f"'meta' is not valid JSON: {exc}") from None
+        if not isinstance(meta, dict):
+            raise AssemblyError(f"'meta' must be a JSON object, got {type(meta).__name__}")
+        set_(self, "meta", dict(meta))
+
+    @classmethod
+    def from_pairs(cls, x, r, pairs, box, *, kn=1.0, kt=0.5, normal=None, meta=None):
+        """An assembly from positions, radii and bonded pairs, images by minimum image.
+
+        Each pair ``(p, q)`` bonds ``p`` to the image of ``q`` nearest to it: the integer
+        shift is ``s = -round((x_q - x_p) / L)``, so ``l = x_q + s L - x_p`` is the
+        shortest branch vector.  For a contact that is not the shortest connection of its
+        particles (cells a few particles wide), build :class:`Assembly` with explicit
+        ``shift`` instead.
+
+        Parameters
+        ----------
+        x : (N, d) array
+            Particle centres (any image), ``d = 2`` or ``3``.
+        r : (N,) array
+            Radii, > 0.
+        pairs : (M, 2) int array
+            Bonded particle pairs.
+        box : (d,) array
+            Cell side lengths ``(Lx, Ly[, Lz])``.
+        kn, kt : float or (M,) array
+            Contact stiffnesses (eq. 4).
+        normal : (M, d) array, optional
+            Unit contact normals (non-spherical shapes).
+        meta : dict, optional
+
+        Raises
+        ------
+        AssemblyError
+            Bad arrays (as :class:`Assembly`), or a pair whose nearest image is ambiguous:
+            its shortest branch vector is not shorter than half the cell along an axis.
+        """
+        box = np.asarray(box, float)
+        dim = box.shape[0] if box.ndim == 1 and box.shape[0] in DIMENSIONS else 2
+        box = _float_array("box", box, (dim,))
+        x = _float_array("x", x, (None, dim), why=f" to match 'box' of shape ({dim},)")
+        if (box <= 0).any():
+            raise AssemblyError(f"array 'box' must be > 0, got {box.tolist()}")
+        pairs = _int_array("pairs", pairs, (None, 2))
+        out = (pairs < 0) | (pairs >= len(x))
+        if out.any():
+            c, k = (int(v) for v in np.argwhere(out)[0])
+            raise AssemblyError(
+                f"array 'pairs' index {pairs[c, k]} at pair {c} is out of range for "
+                f"{len(x)} particles"
+            )
+        d = x[pairs[:, 1]] - x[pairs[:, 0]]
+        shift = -np.round(d / box).astype(np.int64)
+        reach = np.abs(d + shift * box) / box  # per axis, at most 1/2
+        ambiguous = (reach >= 0.5 - 1e-9).any(axis=1)
+        if ambiguous.any():
+            c = int(np.argmax(ambiguous))
+            raise AssemblyError(
+                f"pair {c} {pairs[c].tolist()}: its nearest image is ambiguous (the particles "
+                "are half a cell apart); give the image shifts explicitly: Assembly(..., "
+                "shift=...)"
+            )
+        return cls(
+            box=box,
+            x=x,
+            r=r,
+            contacts=pairs,
+            shift=shift,
+            normal=normal,
+            kn=kn,
+            kt=kt,
+            meta={} if meta is None else meta,
+        )
+
+    def __repr__(self):
+        stiffness = []
+        for name in ("kn", "kt"):
+            v = getattr(self, name)
+            stiffness.append(
+                f"{name}={float(v):g}" if np.ndim(v) == 0 else f"{name}=[{v.min():g}..{v.max():g}]"
+            )
+        box = " x ".join(f"{v:g}" for v in self.box)
+        return (
+            f"Assembly({self.dim}D, {self.n_particles} particles, {self.n_contacts} contacts, "
+            f"box {box}, Gamma {self.coordination_number:.4g}, {', '.join(stiffness)})"
+        )
+
+    # -- sizes and derived geometry ---------------------------------------------------------
+    @property
+    def n_particles(self):
+        return len(self.x)
+
+    @property
+    def n_contacts(self):
+        return len(self.contacts)
+
+    @property
+    def dim(self):
+        """Dimension ``d`` of the cell: 2 (disks) or 3 (spheres)."""
+        return len(self.box)
+
+    @property
+    def area(self):
+        """Measure of the cell: its area in 2D, its volume in 3D (what tensors are per)."""
+        return float(np.prod(self.box))
+
+    @property
+    def volume(self):
+        """Measure of the cell (the same number as :attr:`area`, named for 3D)."""
+        return self.area
+
+    @cached_property
+    def branch_vectors(self):
+        """(M, d) branch vectors ``l_c`` from p to the bonded image of q (sec. 2)."""
+        return branch_vectors(self.x, self.box, self.contacts, self.shift)
+
+    @cached_property
+    def normals(self):
+        """(M, d) unit contact normals ``n_c`` (given, or ``l_c / |l_c|`` for disks)."""
+        if self.normal is not None:
+            return self.normal
+        l = self.branch_vectors
+        return l / _lengths(l)[:, None]
+
+    @property
+    def tangents(self):
+        """(M, 2) unit tangents ``t_c = rot90(n_c)`` (2D only: in 3D the tangent plane has
+        no preferred direction)."""
+        if self.dim != 2:
+            raise AssemblyError("contact tangents are defined in 2D only (use the normals)")
+        return rot90(self.normals)
+
+    def contact_stiffness(self):
+        """Per-contact ``(kn, kt)`` as two (M,) arrays."""
+        m = self.n_contacts
+        return np.broadcast_to(self.kn, (m,)).copy(), np.broadcast_to(self.kt, (m,)).copy()
+
+    @cached_property
+    def degree(self):
+        """(N,) number of contacts of every particle."""
+        return np.bincount(self.contacts.ravel(), minlength=self.n_particles)
+
+    @property
+    def coordination_number(self):
+        """``Gamma = 2M/N`` over the particles that have contacts (sec. 2)."""
+        n = int((self.degree > 0).sum())
+        return 2.0 * self.n_contacts / n if n else 0.0
+
+    @property
+    def solid_fraction(self):
+        """``eta = sum(pi r^2) / A`` (2D) or ``sum(4/3 pi r^3) / V`` (3D)."""
+        if self.dim == 3:
+            return float(4.0 / 3.0 * np.pi * np.sum(self.r**3) / self.area)
+        return float(np.pi * np.sum(self.r**2) / self.area)
+
+    @property
+    def stiffness_ratio(self):
+        """``lambda = kt/kn`` when both are scalars, else None."""
+        if np.ndim(self.kn) == 0 and np.ndim(self.kt) == 0:
+            return float(self.kt) / float(self.kn)
+        return None
+
+    # -- changed copies ---------------------------------------------------------------------
+    def in_cell_units(self):
+        """The same assembly scaled by a power of two so the longer cell side is in [1, 2).
+
+        The scaling is exact in floating point (only exponents change).  In 2D the moduli
+        are force per length, like ``kn``, so they do not depend on the scale: analyses run
+        on this copy, where a cell of size 1e-160 (areas below the normal floating-point
+        range) or 1e155 (products of branch vectors overflow) is an ordinary one.
+
+        Returns
+        -------
+        Assembly
+            ``self`` when no scaling is needed (or the cell is not 2D, where moduli would
+            scale); else a copy (not validated again: scaling keeps every property
+            checked) with ``box``, ``x`` and ``r`` scaled.
+        """
+        k = 1 - int(np.frexp(self.box.max())[1])
+        if k == 0 or len(self.box) != 2:
+            return self
+        scaled = copy.copy(self)
+        for name in ("box", "x", "r"):
+            object.__setattr__(scaled, name, np.ldexp(getattr(self, name), k))
+        scaled.__dict__.pop("branch_vectors", None)
+        return scaled
+
+    def with_stiffness(self, kn=None, kt=None):
+        """A copy with ``kn`` and/or ``kt`` replaced (scalars or (M,) arrays)."""
+        return dataclasses.replace(
+            self,
+            kn=self.kn if kn is None else kn,
+            kt=self.kt if kt is None else kt,
+        )
+
+    def subset(self, keep_particles):
+        """The assembly restricted to ``keep_particles`` (bool (N,)) and contacts among them.
+
+        Returns
+        -------
+        Assembly, (M,) bool array of the contacts kept
+        """
+        keep = np.asarray(keep_particles, bool)
+        new_index = np.cumsum(keep) - 1
+        keep_c = keep[self.contacts].all(axis=1)
+
+        def per_contact(v):
+            return v if np.ndim(v) == 0 else v[keep_c]
+
+        sub = type(self)(
+            box=self.box,
+            x=self.x[keep],
+            r=self.r[keep],
+            contacts=new_index[self.contacts[keep_c]],
+            shift=self.shift[keep_c],
+            normal=None if self.normal is None else self.normal[keep_c],
+            kn=per_contact(self.kn),
+            kt=per_contact(self.kt),
+            meta=self.meta,
+        )
+        if self.__dict__.get("_planar", False):
+            sub.__dict__["_planar"] = True  # part of a planar drawing is planar
+        return sub, keep_c
+
+    def check_planar(self):
+        """Raise :class:`~granbounds.errors.TopologyError` if two contacts cross.
+
+        Every contact is tested, also those of clusters :meth:`without_rattlers` would drop
+        (a crossing anywhere means the assembly is broken).  The test runs once per
+        assembly; copies made by :meth:`subset` inherit its result.
+        """
+        if len(self.box) != 2:
+            return  # contacts of a 3D network do not cross: planarity is a 2D notion
+        if not self.__dict__.get("_planar", False):
+            from ..planar.faces import check_no_crossings
+
+            check_no_crossings(self)
+            self.__dict__["_planar"] = True
+
+    def without_rattlers(self, check_planar=True):
+        """Remove particles without contacts and clusters not joined to the main network.
+
+        The load-bearing network is the cluster of bonded particles that spans the cell in
+        every direction (the largest such cluster; the largest one if none does);
+        particles with no contact (rattlers) and every other cluster are removed and
+        reported, never silently.
+
+        Parameters
+        ----------
+        check_planar : bool
+            First refuse crossing contacts anywhere in the assembly (:meth:`check_planar`):
+            a second network overlaid on the first, or a cluster laid across it, is a
+            broken assembly, not a detached cluster to drop.
+
+        Returns
+        -------
+        Assembly, Removal
+
+        Raises
+        ------
+        TopologyError
+            Two contacts cross (with ``check_planar``).
+        """
+        if check_planar:
+            self.check_planar()
+        labels, spans, winds = cluster_windings(
+            self.n_particles, self.contacts, self.shift, return_winds=True
+        )
+        rattler = self.degree == 0
+        sizes = np.bincount(labels, weights=~rattler, minlength=len(spans))
+        # the cluster that spans the cell (at most one can, in a planar network; in 3D the
+        # largest of those that do); if none does, the largest, which the analysis then
+        # refuses with the reason
+        main = int(np.argmax(np.where(spans, sizes, -1))) if spans.any() else int(np.argmax(sizes))
+        if len(self.box) == 2 and spans.any() and winds.sum() > 1:
+            # the faces of a spanning planar network are discs: no other cluster can wind
+            # around the cell without crossing (or lying on) its contacts (in 3D two
+            # interpenetrating networks can)
+            other = int(np.flatnonzero(winds & (np.arange(len(winds)) != main))[0])
+            a, b = (int(np.argmax(labels == c)) for c in (main, other))
+            raise TopologyError(
+                f"the clusters of particles {a} and {b} both wind around the cell: in a "
+                "planar network only one can, so their contacts cross or overlap (a second "
+                "network laid over the first?)"
+            )
+        keep = labels == main
+        others = ~keep & ~rattler
+        if keep.all():
+            return self, Removal()
+        sub, keep_c = self.subset(keep)
+        removal = Removal(
+            rattlers=np.flatnonzero(rattler),
+            cluster_particles=np.flatnonzero(others),
+            cluster_contacts=np.flatnonzero(~keep_c),
+            n_clusters=int(len(np.unique(labels[others]))),
+        )
+        return sub, removal
+
+    # -- file I/O ---------------------------------------------------------------------------
+    def to_arrays(self):
+        """The arrays of the ``.npz`` format as a dict."""
+        arrays = {
+            "box": self.box,
+            "x": self.x,
+            "r": self.r,
+            "contacts": self.contacts,
+            "shift": self.shift,
+            "kn": np.asarray(self.kn),
+            "kt": np.asarray(self.kt),
+            "meta": np.asarray(json.dumps(self.meta, sort_keys=True)),
+        }
+        if self.normal is not None:
+            arrays["normal"] = self.normal
+        return arrays
+
+    def save(self, path):
+        """Write the assembly to ``path`` (``.npz``) atomically and reproducibly.
+
+        The zip members carry a fixed time stamp, so the same assembly gives the same file
+        bit for bit.
+        """
+        buf = io.BytesIO()
+        with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+            for name, value in self.to_arrays().items():
+                info = zipfile.ZipInfo(name + ".npy", date_time=(1980, 1, 1, 0, 0, 0))
+                info.compress_type = zipfile.ZIP_DEFLATED
+                member = io.BytesIO()
+                np.lib.format.write_array(member, np.asarray(value), allow_pickle=False)
+                zf.writestr(info, member.getvalue())
+        atomic_write_bytes(path, buf.getvalue())
+
+    @classmethod
+    def load(cls, path):
+        """Read an assembly from a ``.npz`` file.
+
+        Only the members the format defines are read; each one's zip flags, compression
+        method, ``.npy`` header and declared sizes are checked, and the memory the arrays
+        need is compared with the memory available, before anything is inflated.
+
+        Raises
+        ------
+        AssemblyFileError
+            The file is missing, unreadable, not a regular file, not a ``.npz`` archive,
+            lacks an array, or a member is encrypted, compressed by an unsupported method,
+            corrupt or declares more data than it holds.
+        AssemblyError
+            An array has the wrong shape, dtype or value.
+        MemoryLimitError
+            The arrays need more memory than is available.
+        """
+        path = os.fspath(path)
+        arrays = _read_npz(path)
+        missing = [k for k in REQUIRED_ARRAYS if k not in arrays]
+        if missing:
+            raise AssemblyFileError(f"{path}: missing array '{missing[0]}'")
+        kwargs = {k: arrays[k] for k in REQUIRED_ARRAYS}
+        for k in ("normal", "kn", "kt"):
+            if k in arrays:
+                kwargs[k] = arrays[k]
+        if "meta" in arrays:
+            meta = arrays["meta"]
+            if meta.dtype.kind not in "US" or meta.ndim != 0:
+                raise AssemblyFileError(f"{path}: array 'meta' must be a JSON string")
+            meta = meta.item()
+            kwargs["meta"] = meta.decode("utf-8", "replace") if isinstance(meta, bytes) else meta
+        try:
+            return cls(**kwargs)
+        except AssemblyError as exc:
+            raise type(exc)(f"{path}: {exc}") from None
+
+
+#: zip compression methods a ``.npz`` member may use (numpy writes stored or deflate)
+_METHODS = {
+    zipfile.ZIP_STORED: "stored",
+    zipfile.ZIP_DEFLATED: "deflate",
+    zipfile.ZIP_BZIP2: "bzip2",
+    zipfile.ZIP_LZMA: "lzma",
+}
+_NPY_MAGIC = b"\x93NUMPY"
+#: what may go wrong inflating or parsing a member that passed the checks
+_READ_ERRORS = (
+    zipfile.BadZipFile,
+    zlib.error,
+    lzma.LZMAError,
+    EOFError,
+    ValueError,
+    OSError,
+    RuntimeError,
+    NotImplementedError,
+)
+
+
+def _read_npz(path):
+    """The arrays of the members :data:`REQUIRED_ARRAYS` and :data:`OPTIONAL_ARRAYS`.
+
+    Other members are never opened.  Raises :class:`AssemblyFileError` naming ``path``.
+    """
+    try:
+        check_regular_file(path, ".npz file")
+        with open(path, "rb") as fh:
+            if fh.read(len(_NPY_MAGIC)) == _NPY_MAGIC:
+                raise AssemblyFileError(f"{path}: not a .npz archive (a single .npy array)")
+            fh.seek(0)
+            with zipfile.ZipFile(fh) as zf:
+                infos = {}
+                for name in REQUIRED_ARRAYS + OPTIONAL_ARRAYS:
+                    for member in (name + ".npy", name):
+                        try:
+                            infos[name] = zf.getinfo(member)
+                            break
+                        except KeyError:
+                            continue
+                headers = {name: _npy_header(zf, info, path) for name, info in infos.items()}
+                _check_declared_shapes(headers, path)
+                if "meta" in headers and headers["meta"][3] > 4 * MAX_META_BYTES:
+                    raise AssemblyFileError(
+                        f"{path}: array 'meta' holds {format_bytes(headers['meta'][3])}, more "
+                        f"than the {format_bytes(MAX_META_BYTES)} a meta text may have"
+                    )
+                raw = sum(h[3] for h in headers.values())
+                count = sum(math.prod(h[0]) for h in headers.values())
+                # the raw bytes, plus float64 copies and the validation's temporaries
+                check_memory(raw + 4 * 8 * count, f"{path}: reading the arrays")
+                return {name: _npy_data(zf, infos[name], headers[name], path) for name in headers}
+    except (AssemblyError, MemoryLimitError):
+        raise
+    except FileNotFoundError:
+        raise AssemblyFileError(f"{path}: no such file") from None
+    except IsADirectoryError:
+        raise AssemblyFileError(f"{path}: is a directory, not a .npz file") from None
+    except PermissionError:
+        raise AssemblyFileError(f"{path}: permission denied") from None
+    except NotRegularFileError as exc:
+        raise AssemblyFileError(str(exc)) from None
+    except _READ_ERRORS as exc:
+        raise AssemblyFileError(f"{path}: not a readable .npz file ({exc})") from None
+
+
+def _npy_header(zf, info, path):
+    """``(shape, fortran_order, dtype, nbytes, header_length)`` of a member, checked.
+
+    The zip entry's flags and method are checked before it is opened; the ``.npy`` header
+    (a few hundred bytes) is the only part inflated.
+    """
+    where = f"{path}: member {info.filename}"
+    if info.flag_bits & 0x1:
+        raise AssemblyFileError(f"{where} is encrypted (a .npz archive holds plain members)")
+    if info.compress_type not in _METHODS:
+        raise AssemblyFileError(
+            f"{where} uses zip compression method {info.compress_type}, which is not "
+            f"supported ({', '.join(_METHODS.values())})"
+        )
+    try:
+        with zf.open(info) as fp:
+            version = np.lib.format.read_magic(fp)
+            if version == (1, 0):
+                shape, fortran, dtype = np.lib.format.read_array_header_1_0(fp)
+            elif version == (2, 0):
+                shape, fortran, dtype = np.lib.format.read_array_header_2_0(fp)
+            elif version == (3, 0):
+                # 2.0 with a UTF-8 header (numpy has no public reader): the header of a
+                # numeric array is ASCII, read as 2.0
+                size = fp.read(4)
+                raw = fp.read(int.from_bytes(size, "little") if len(size) == 4 else 0)
+                shape, fortran, dtype = np.lib.format.read_array_header_2_0(io.BytesIO(size + raw))
+            else:
+                raise AssemblyFileError(f"{where}: unsupported .npy format version {version}")
+            header_length = fp.tell()
+    except AssemblyFileError:
+        raise
+    except _READ_ERRORS as exc:
+        raise AssemblyFileError(f"{where} is not a readable .npy array ({exc})") from None
+    if any(n < 0 for n in shape):
+        raise AssemblyFileError(f"{where} declares a negative dimension, shape {shape}")
+    if dtype.hasobject:
+        raise AssemblyFileError(f"{where} holds Python objects (pickled data is never loaded)")
+    nbytes = math.prod(shape) * dtype.itemsize
+    held = info.file_size - header_length
+    if nbytes > held:
+        raise AssemblyFileError(
+            f"{where} declares shape {shape} of {dtype} ({format_bytes(nbytes)}) but holds "
+            f"{format_bytes(max(held, 0))} of data"
+        )
+    return shape, fortran, dtype, nbytes, header_length
+
+
+def _check_declared_shapes(headers, path):
+    """Row counts of the members agree (checked on the headers, before any data is read)."""
+    shapes = {name: h[0] for name, h in headers.items()}
+    for group, names in (
+        ("particle", ("x", "r")),
+        ("contact", ("contacts", "shift", "normal", "kn", "kt")),
+    ):
+        given = [n for n in names if len(shapes.get(n, ())) > 0]
+        for name in given[1:]:
+            first = given[0]
+            if shapes[name][0] != shapes[first][0]:
+                raise AssemblyError(
+                    f"{path}: array '{name}' must have one row per {group}, "
+                    f"{shapes[first][0]} as '{first}', got shape {shapes[name]}"
+                )
+
+
+def _npy_data(zf, info, header, path):
+    """The array of a member whose header :func:`_npy_header` has checked."""
+    shape, fortran, dtype, nbytes, header_length = header
+    try:
+        with zf.open(info) as fp:
+            fp.read(header_length)
+            data = fp.read(nbytes)
+    except _READ_ERRORS as exc:
+        raise AssemblyFileError(f"{path}: member {info.filename} is corrupt ({exc})") from None
+    if len(data) != nbytes:
+        raise AssemblyFileError(f"{path}: member {info.filename} is truncated")
+    a = np.frombuffer(data, dtype=dtype, count=math.prod(shape))
+    return a.reshape(shape, order="F" if fortran else "C")
+
+
+def _lengths(v):
+    """(M,) Euclidean lengths of the rows of ``v`` (M, d)."""
+    if v.shape[1] == 2:
+        return np.hypot(v[:, 0], v[:, 1])
+    return np.sqrt(np.einsum("ij,ij->i", v, v))
+
+
+def _check_duplicates(contacts, shift):
+    """Raise if a contact appears twice, also as ``(q, p, -shift)``."""
+    if len(contacts) < 2:
+        return
+    p, q = contacts[:, 0].copy(), contacts[:, 1].copy()
+    s = shift.copy()
+    # canonical orientation: p < q, or p == q with the shift lexicographically positive
+    nonzero = s != 0
+    first = np.argmax(nonzero, axis=1)
+    lead = np.where(nonzero.any(axis=1), s[np.arange(len(s)), first], 0)
+    flip = (p > q) | ((p == q) & (lead < 0))
+    p[flip], q[flip] = q[flip], p[flip]
+    s[flip] = -s[flip]
+    keys = np.column_stack([p, q, s])
+    order = np.lexsort(keys.T[::-1])
+    sk = keys[order]
+    same = (sk[1:] == sk[:-1]).all(axis=1)
+    if same.any():
+        i = int(np.argmax(same))
+        a, b = sorted((int(order[i]), int(order[i + 1])))
+        raise AssemblyError(
+            f"contacts {a} and {b} are the same bond (particles {contacts[a].tolist()}, "
+            f"shift {shift[a].tolist()} and {shift[b].tolist()})"
+        )
+
+
+def temporary_path(path, suffix=".part"):
+    """A new empty file beside ``path`` (same directory, so a rename is atomic).
+
+    Its mode is what a plain ``open()`` would give (``0666`` less the umask), not the
+    ``0600`` of :func:`tempfile.mkstemp`.
+    """
+    path = os.fspath(path)
+    directory = os.path.dirname(os.path.abspath(path))
+    fd, tmp = tempfile.mkstemp(dir=directory, prefix=".tmp-", suffix=suffix)
+    os.close(fd)
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o666 & ~umask)
+    return tmp
+
+
+def _write_temporary(path, data):
+    tmp = temporary_path(path)
+    try:
+        with open(tmp, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+    except BaseException:
+        _unlink_quietly(tmp)
+        raise
+    return tmp
+
+
+def _unlink_quietly(path):
+    try:
+        os.unlink(path)
+    except OSError:
+        pass
+
+
+def atomic_write_bytes(path, data):
+    """Write ``data`` to ``path`` through a temporary file and an atomic rename."""
+    path = os.fspath(path)
+    tmp = _write_temporary(path, data)
+    try:
+        os.replace(tmp, path)
+    except BaseException:
+        _unlink_quietly(tmp)
+        raise
+
+
+def replace_together(moves):
+    """Rename the complete temporary files ``moves`` ([(tmp, final), ...]) onto their names.
+
+    The files of one output (a particles file and its contacts file, say) must change
+    together: the renames run in the order given, and when one fails the files already
+    renamed are put back (from hard-link backups of the old files, or removed when there
+    was none), so a failure leaves the old set, not a mix.  Only if that roll-back fails
+    too can a mix remain; the two-file formats write a pair id in every file of a set so
+    that their readers refuse it.
+
+    Raises
+    ------
+    OSError
+        The first failing rename, after the roll-back.
+    """
+    done, backups = [], []
+    try:
+        for k, (tmp, final) in enumerate(moves):
+            backup = None
+            if k < len(moves) - 1 and os.path.lexists(final):
+                backup = temporary_path(final, suffix=".old")
+                os.unlink(backup)
+                try:
+                    os.link(final, backup)
+                    backups.append(backup)
+                except OSError:
+                    backup = None  # no hard links here: the pair id still guards
+            os.replace(tmp, final)
+            done.append((final, backup))
+    except BaseException:
+        for final, backup in reversed(done):
+            try:
+                if backup is not None:
+                    os.replace(backup, final)
+                else:
+                    os.unlink(final)
+            except OSError:
+                pass
+        for tmp, _ in moves:
+            _unlink_quietly(tmp)
+        raise
+    finally:
+        for backup in backups:
+            if os.path.lexists(backup):
+                _unlink_quietly(backup)
+
+
+def atomic_write_files(items):
+    """Write several files so that they change together (see :func:`replace_together`).
+
+    Parameters
+    ----------
+    items : list of (path, bytes)
+        Written in this order; the last one is the file that names the set (the particles
+        file), renamed last.
+    """
+    moves = []
+    try:
+        for path, data in items:
+            moves.append((_write_temporary(path, data), os.fspath(path)))
+    except BaseException:
+        for tmp, _ in moves:
+            _unlink_quietly(tmp)
+        raise
+    replace_together(moves)
+
+
+def atomic_write_text(path, text):
+    """Write ``text`` (UTF-8) to ``path`` atomically."""
+    atomic_write_bytes(path, text.encode("utf-8"))

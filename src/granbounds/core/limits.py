@@ -1,0 +1,197 @@
+"""Limits on what a file or an argument may ask for: memory, JSON nesting, file kinds.
+
+Every reader checks what a file *declares* (sizes, shapes, nesting) against these limits
+before it allocates or parses, so a hostile or broken file ends in one line naming the
+estimate and the limit, never in an allocation that takes the machine down or a parser
+that recurses out of its stack.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import stat
+
+import numpy as np
+
+from ..errors import GranboundsError, MemoryLimitError
+
+#: deepest nesting of lists and objects accepted in a ``meta`` JSON text
+MAX_META_DEPTH = 64
+#: longest ``meta`` JSON text accepted, in bytes
+MAX_META_BYTES = 4 * 2**20
+
+#: memory limit in bytes; None: the memory available now (``MemAvailable`` of
+#: ``/proc/meminfo``, else psutil).  Tests and batch jobs may set it lower.
+memory_limit = None
+
+
+#: cgroup files of a container's memory limit and use (v2, then v1)
+_CGROUP = (
+    ("/sys/fs/cgroup/memory.max", "/sys/fs/cgroup/memory.current"),
+    (
+        "/sys/fs/cgroup/memory/memory.limit_in_bytes",
+        "/sys/fs/cgroup/memory/memory.usage_in_bytes",
+    ),
+)
+
+
+def _read_int(path):
+    try:
+        with open(path, encoding="ascii") as fh:
+            return int(fh.read().split()[0])
+    except (OSError, ValueError, IndexError):
+        return None  # absent, or "max": no limit
+
+
+def available_memory():
+    """Bytes of memory available to this process (None when it cannot be told).
+
+    The machine's ``MemAvailable`` (else psutil's), and no more than what is left below the
+    memory limit of the container (cgroup), if it has one.
+    """
+    if memory_limit is not None:
+        return int(memory_limit)
+    machine = None
+    try:
+        with open("/proc/meminfo", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    machine = int(line.split()[1]) * 1024
+                    break
+    except (OSError, ValueError, IndexError):
+        pass
+    if machine is None:
+        try:
+            import psutil
+
+            machine = int(psutil.virtual_memory().available)
+        except ImportError:  # pragma: no cover - every supported platform has one of them
+            pass
+    for limit_file, usage_file in _CGROUP:
+        limit, usage = _read_int(limit_file), _read_int(usage_file)
+        if limit is not None and usage is not None and limit < 2**60:
+            left = max(limit - usage, 0)
+            machine = left if machine is None else min(machine, left)
+            break
+    return machine
+
+
+def format_bytes(n):
+    """``n`` bytes as text with a binary prefix: ``'14.6 TiB'``."""
+    n = float(n)
+    for unit in ("B", "KiB", "MiB", "GiB", "TiB", "PiB"):
+        if abs(n) < 1024 or unit == "PiB":
+            return f"{n:.0f} {unit}" if unit == "B" else f"{n:.3g} {unit}"
+        n /= 1024
+    raise AssertionError("unreachable")  # pragma: no cover
+
+
+def check_memory(estimate, what):
+    """Raise :class:`MemoryLimitError` if ``estimate`` bytes exceed the available memory.
+
+    Parameters
+    ----------
+    estimate : float
+        Bytes the operation is expected to need.
+    what : str
+        The operation, for the message (``"reading x.npy of A.npz"``).
+    """
+    limit = available_memory()
+    if limit is not None and estimate > limit:
+        raise MemoryLimitError(
+            f"{what} needs about {format_bytes(estimate)} of memory, more than the "
+            f"{format_bytes(limit)} available"
+        )
+
+
+def check_regular_file(path, kind="file"):
+    """``os.stat`` of ``path``, refusing what is not a regular file before it is opened.
+
+    A named pipe or a device would block or never end; a directory cannot be read.
+
+    Raises
+    ------
+    FileNotFoundError, PermissionError, OSError
+        From :func:`os.stat` (the caller turns them into its own message).
+    IsADirectoryError
+        ``path`` is a directory.
+    NotRegularFileError
+        ``path`` is a pipe, socket or device.
+    """
+    st = os.stat(path)
+    if stat.S_ISDIR(st.st_mode):
+        raise IsADirectoryError(path)
+    if not stat.S_ISREG(st.st_mode):
+        if stat.S_ISFIFO(st.st_mode):
+            what = "a named pipe"
+        elif stat.S_ISSOCK(st.st_mode):
+            what = "a socket"
+        elif stat.S_ISCHR(st.st_mode) or stat.S_ISBLK(st.st_mode):
+            what = "a device"
+        else:
+            what = "not a regular file"
+        raise NotRegularFileError(f"{path}: is {what}, not a regular {kind}")
+    return st
+
+
+class NotRegularFileError(GranboundsError, OSError):
+    """A path names a pipe, socket or device where a regular file is needed."""
+
+
+def json_depth(text):
+    """Deepest nesting of ``[`` / ``{`` outside JSON strings (vectorised scan, no recursion).
+
+    A quote is escaped when an odd number of backslashes precedes it; brackets between an
+    opening and a closing quote belong to a string and are not counted.
+    """
+    b = np.frombuffer(text.encode("utf-8", "surrogatepass"), np.uint8)
+    if b.size == 0:
+        return 0
+    idx = np.arange(b.size)
+    backslash = b == ord("\\")
+    # length of the run of backslashes just before each position
+    last_other = np.maximum.accumulate(np.where(backslash, -1, idx))
+    run_before = np.empty(b.size, np.int64)
+    run_before[0] = 0
+    run_before[1:] = idx[:-1] - last_other[:-1]
+    quote = (b == ord('"')) & (run_before % 2 == 0)
+    in_string = (np.cumsum(quote) % 2 == 1) | quote
+    step = np.zeros(b.size, np.int64)
+    outside = ~in_string
+    step[outside & ((b == ord("[")) | (b == ord("{")))] = 1
+    step[outside & ((b == ord("]")) | (b == ord("}")))] = -1
+    return int(max(0, np.cumsum(step).max()))
+
+
+class JSONLimitError(ValueError):
+    """A JSON text nests deeper or is longer than the limits allow."""
+
+
+def load_json(text, max_depth=None, max_bytes=None):
+    """``json.loads(text)`` after checking its size and nesting depth.
+
+    Raises
+    ------
+    JSONLimitError
+        More than ``max_bytes`` (default :data:`MAX_META_BYTES`) or nested deeper than
+        ``max_depth`` (default :data:`MAX_META_DEPTH`).
+    ValueError
+        Not valid JSON.
+    """
+    max_depth = MAX_META_DEPTH if max_depth is None else max_depth
+    max_bytes = MAX_META_BYTES if max_bytes is None else max_bytes
+    if isinstance(text, bytes):
+        text = text.decode("utf-8", "replace")
+    size = len(text.encode("utf-8", "surrogatepass"))
+    if size > max_bytes:
+        raise JSONLimitError(
+            f"{format_bytes(size)} of JSON, more than the {format_bytes(max_bytes)} allowed"
+        )
+    depth = json_depth(text)
+    if depth > max_depth:
+        raise JSONLimitError(f"JSON nested {depth} deep, more than the {max_depth} allowed")
+    try:
+        return json.loads(text)
+    except RecursionError:  # pragma: no cover - the depth check comes first
+        raise JSONLimitError("JSON nested too deep") from None

@@ -1,0 +1,68 @@
+"""Counting floppy modes fast: a pebble-game certificate for a network's zero modes.
+
+A network node has ``d`` unknowns (displacement or force potential); an edge whose matrix
+``M_c`` has rank ``r`` constrains ``r`` combinations of its two ends' unknowns.  Whatever
+the geometry, a sub-network on ``V'`` nodes can constrain at most ``d V' - d`` combinations
+(its ``d`` common translations cost it nothing), so the rank of the operator ``K = D^T M D``
+is at most the size of a maximal ``(d, d)``-sparse set of edges (each edge counted ``r``
+times).  The ``(d, d)`` pebble game finds such a set in near-linear time.  Hence
+
+    zero modes of K besides the translations  >=  (pebbles left) - d
+
+is a rigorous lower bound, found without a factorisation or an eigen-solver.  For a generic
+geometry in 2D on the flat torus it is usually exact (it misses only sub-networks whose
+cycles all close without winding, where the plane's ``2 V' - 3`` count applies); lattices are
+not generic (a square lattice at ``kt = 0`` has floppy shear lines the count does not see), so
+a zero count is not proof of rigidity: the factorisation still checks that.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def edge_ranks(matrices, rtol=1e-12):
+    """(M,) rank of each symmetric PSD edge matrix, relative to its own largest eigenvalue."""
+    w = np.linalg.eigvalsh(matrices)
+    top = w[:, -1:]
+    return ((w > rtol * np.where(top > 0, top, 1.0)) & (top > 0)).sum(axis=1)
+
+
+def floppy_lower_bound(n_nodes, tail, head, ranks, d):
+    """Lower bound on the zero modes of a network besides its ``d`` translations.
+
+    Parameters
+    ----------
+    n_nodes : int
+    tail, head : (M,) int arrays
+    ranks : (M,) int array
+        How many independent constraints each edge imposes (rank of ``M_c``).
+    d : int
+        Unknowns per node.
+
+    Returns
+    -------
+    int
+    """
+    from ._rigidity_kernels import pebble_game
+
+    ranks = np.asarray(ranks, dtype=np.int64)
+    t = np.repeat(np.asarray(tail, dtype=np.int64), ranks)
+    h = np.repeat(np.asarray(head, dtype=np.int64), ranks)
+    if n_nodes <= 1:
+        return 0
+    # the counting argument alone settles under-constrained networks
+    if len(t) < d * n_nodes - d:
+        quick = d * n_nodes - d - len(t)
+    else:
+        quick = 0
+    _, free = pebble_game(int(n_nodes), t, h, int(d))
+    return max(int(free) - d, quick, 0)
+
+
+def network_floppy_lower_bound(network, rtol=1e-12):
+    """:func:`floppy_lower_bound` of a :class:`~granbounds.network.form.Network`."""
+    d = network.vectors.shape[1]
+    return floppy_lower_bound(
+        network.n_nodes, network.tail, network.head, edge_ranks(network.matrices, rtol), d
+    )

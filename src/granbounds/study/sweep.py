@@ -1,0 +1,1019 @@
+"""Sweeps over coordination number Gamma and stiffness ratio lambda (sec. 6, Fig. 5).
+
+A sweep is a grid of *points* ``(Gamma, realisation, lambda)``.  One packing is made per
+``(Gamma, realisation)`` and reused for every lambda (its file is cached in
+``DIR/assemblies/``); each point is one call of :func:`granbounds.analysis.moduli.analyze` at
+``kn = 1``, ``kt = lambda`` (one factorisation of the particle network and one of the polygon
+network, reused for the loadings K, G_pure and G_simple).  Every finished point is written
+atomically to ``DIR/points/`` as one JSON file, so an interrupted sweep resumes where it
+stopped; ``DIR/results.csv`` and ``DIR/results.json`` are rebuilt from the point files.
+
+Points run on local worker processes (:class:`concurrent.futures.ProcessPoolExecutor`) or on
+a Dask distributed cluster (``scheduler=ADDRESS`` or a ``distributed.Client``).  Only the
+calling process writes files: workers receive the packing as an argument and return plain
+dicts, so a cluster needs no shared file system.
+
+The paper's grid (sec. 6.1: "nine different isotropic assemblies with average coordination
+numbers Gamma in the range 4-6, and for each ... nine different stiffness ratios lambda in the
+range 0.05-1.0"; the values themselves are not listed) is taken as
+
+* ``PAPER_GAMMAS`` = 4, 4.25, ..., 6 (equal steps of 0.25),
+* ``PAPER_LAMBDAS`` = 0.05, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.8, 1.0 (denser at small lambda,
+  where the moduli change fastest),
+
+at ``N = 50,000`` particles.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import csv
+import io
+import json
+import math
+import multiprocessing
+import os
+import signal
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..analysis.moduli import ESTIMATES
+from ..core.assembly import Assembly, atomic_write_text
+from ..errors import GranboundsError
+from ..progress import as_reporter
+
+PAPER_GAMMAS = (4.0, 4.25, 4.5, 4.75, 5.0, 5.25, 5.5, 5.75, 6.0)
+PAPER_LAMBDAS = (0.05, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.8, 1.0)
+PAPER_N = 50_000
+#: default Gamma grid of a 3D sweep (sphere packings bond to Gamma in [4, 10])
+GAMMAS_3D = (4.0, 5.0, 6.0, 7.0, 8.0, 9.0, 10.0)
+GAMMA_RANGE = (3.0, 6.0)
+#: coordination numbers a packing of each dimension can be bonded to
+GAMMA_RANGES = {2: GAMMA_RANGE, 3: (4.0, 10.0)}
+DIMS = (2, 3)
+MIN_PARTICLES = 16
+#: how long to try to reach a Dask scheduler given by address
+CONNECT_TIMEOUT = "10s"
+
+#: the moduli of the JSON contract, in table order
+MODULI = ("K", "G_pure", "G_simple", "G")
+#: the moduli of a 3D point (:mod:`granbounds.spatial.moduli3d`), in table order
+MODULI_3D = (
+    "K",
+    "G",
+    "G_pure_12",
+    "G_pure_13",
+    "G_pure_23",
+    "G_simple_12",
+    "G_simple_13",
+    "G_simple_23",
+)
+
+
+def moduli_names(dim=2):
+    """The moduli of a point of dimension ``dim``, in table order."""
+    return MODULI if dim == 2 else MODULI_3D
+
+
+def _tag(generator, dim):
+    """Generator part of cache and point file names: 3D files never share a 2D name."""
+    return generator if dim == 2 else f"{generator}_3d"
+
+
+#: analysis stages timed by ``analyze`` (``diagnostics["seconds"]``)
+STAGES = (
+    "topology",
+    "primal_assembly",
+    "primal_factor",
+    "primal_solve",
+    "dual_assembly",
+    "dual_factor",
+    "dual_solve",
+    "total",
+)
+
+
+class SweepError(GranboundsError, ValueError):
+    """A sweep's grid or directory is unusable, or some of its points failed."""
+
+
+# --- packings ------------------------------------------------------------------------------
+
+
+GENERATORS = ("auto", "packing", "random_network")
+
+
+def packing_generator(generator="auto"):
+    """Name of the packing generator :func:`make_assembly` uses.
+
+    ``"auto"`` is ``"packing"`` when :func:`granbounds.planar.packing.generate_packing` is
+    importable, else ``"random_network"`` (:func:`granbounds.planar.triangulation.random_network`,
+    a
+    random planar network rather than a packing).
+    """
+    if generator not in GENERATORS:
+        raise SweepError(f"generator must be one of {', '.join(GENERATORS)}, got {generator!r}")
+    if generator != "auto":
+        return generator
+    try:
+        from ..planar.packing import generate_packing  # noqa: F401
+    except ImportError:
+        return "random_network"
+    return "packing"
+
+
+def make_assembly(n, gamma, seed=0, cv=None, aspect=1.0, generator="auto", dim=2):
+    """One assembly of ``n`` particles with coordination number close to ``gamma``.
+
+    The packing generator :func:`granbounds.planar.packing.generate_packing` when available (or
+    ``generator="packing"``), otherwise the test network
+    :func:`granbounds.planar.triangulation.random_network` (2D only).  With ``dim=3`` a jammed
+    sphere packing (``generate_packing(n, gamma, dim=3)``).  The generator's name and the
+    generation time are added to ``meta["sweep"]``.
+    """
+    t0 = time.perf_counter()
+    generator = packing_generator(generator)
+    if dim not in DIMS:
+        raise SweepError(f"dim must be 2 or 3, got {dim!r}")
+    if dim == 3 and generator != "packing":
+        raise SweepError(
+            f"generator {generator!r} makes only 2D networks: a 3D sweep needs 'packing'"
+        )
+    if generator == "packing":
+        from ..planar.packing import generate_packing
+
+        kwargs = {} if cv is None else {"cv": cv}
+        if dim == 3:
+            kwargs["dim"] = 3
+        else:
+            kwargs["aspect"] = aspect
+        assembly = generate_packing(n, gamma, seed=seed, progress=False, **kwargs)
+    else:
+        from ..planar.triangulation import random_network
+
+        assembly = random_network(n, gamma, seed=seed)
+    meta = dict(assembly.meta)
+    meta["sweep"] = {
+        "generator": generator,
+        "n": int(n),
+        "gamma_target": float(gamma),
+        "dim": int(dim),
+        "seed": int(seed),
+        "seconds": time.perf_counter() - t0,
+    }
+    return Assembly(
+        box=assembly.box,
+        x=assembly.x,
+        r=assembly.r,
+        contacts=assembly.contacts,
+        shift=assembly.shift,
+        normal=assembly.normal,
+        kn=assembly.kn,
+        kt=assembly.kt,
+        meta=meta,
+    )
+
+
+# --- the grid ------------------------------------------------------------------------------
+
+
+def _values(name, values):
+    try:
+        out = [float(v) for v in values]
+    except (TypeError, ValueError):
+        raise SweepError(f"{name} must be numbers, got {values!r}") from None
+    if not out:
+        raise SweepError(f"the {name} grid is empty")
+    for v in out:
+        if not math.isfinite(v):
+            raise SweepError(f"{name} must be finite, got {v}")
+    unique = tuple(dict.fromkeys(out))
+    if len(unique) < len(out):
+        twice = sorted({v for v in out if out.count(v) > 1})
+        raise SweepError(
+            f"{name} {', '.join(repr(v) for v in twice)} given more than once: give each "
+            "value once"
+        )
+    return unique
+
+
+@dataclass(frozen=True)
+class Grid:
+    """The points of a sweep: every ``gamma`` x ``realisation`` x ``lambda``.
+
+    Packing ``(gamma, realisation)`` uses the seed ``seed + realisation``.  ``dim = 3``:
+    sphere packings, Gamma in [4, 10].
+    """
+
+    gammas: tuple = PAPER_GAMMAS
+    lambdas: tuple = PAPER_LAMBDAS
+    n: int = PAPER_N
+    realisations: int = 1
+    seed: int = 0
+    gap: float | None = None  # also certify every point to this relative gap (bounds.py)
+    dim: int = 2
+
+    def __post_init__(self):
+        set_ = object.__setattr__
+        if isinstance(self.dim, bool) or self.dim not in DIMS:
+            raise SweepError(f"dim must be 2 or 3, got {self.dim!r}")
+        set_(self, "dim", int(self.dim))
+        gammas = _values("Gamma", self.gammas)
+        lo, hi = GAMMA_RANGES[self.dim]
+        for g in gammas:
+            if not lo <= g <= hi:
+                raise SweepError(
+                    f"Gamma must lie in [{lo:g}, {hi:g}]"
+                    + ("" if self.dim == 2 else " in 3D")
+                    + f", got {g:g}"
+                )
+        lambdas = _values("lambda", self.lambdas)
+        for v in lambdas:
+            if v < 0:
+                raise SweepError(f"lambda must be >= 0, got {v:g}")
+        if int(self.n) != self.n or self.n < MIN_PARTICLES:
+            raise SweepError(f"N must be an integer >= {MIN_PARTICLES}, got {self.n}")
+        if int(self.realisations) != self.realisations or self.realisations < 1:
+            raise SweepError(f"realisations must be an integer >= 1, got {self.realisations}")
+        if int(self.seed) != self.seed or self.seed < 0:
+            raise SweepError(f"seed must be an integer >= 0, got {self.seed}")
+        set_(self, "gammas", gammas)
+        set_(self, "lambdas", lambdas)
+        set_(self, "n", int(self.n))
+        set_(self, "realisations", int(self.realisations))
+        set_(self, "seed", int(self.seed))
+        if self.gap is not None:
+            if not 0 < float(self.gap) < 1:
+                raise SweepError(f"gap must lie in (0, 1), got {self.gap}")
+            set_(self, "gap", float(self.gap))
+
+    @property
+    def packings(self):
+        """``(gamma, realisation, seed)`` of every packing."""
+        return [(g, k, self.seed + k) for g in self.gammas for k in range(self.realisations)]
+
+    @property
+    def n_points(self):
+        return len(self.gammas) * self.realisations * len(self.lambdas)
+
+    def to_dict(self):
+        return {
+            "gammas": list(self.gammas),
+            "lambdas": list(self.lambdas),
+            "n": self.n,
+            "realisations": self.realisations,
+            "seed": self.seed,
+            "gap": self.gap,
+            "dim": self.dim,
+        }
+
+
+def exact_label(value):
+    """The shortest text that reads back as exactly ``value`` (``repr`` of the float).
+
+    ``0.3`` and ``0.3000001`` give ``"0.3"`` and ``"0.3000001"``: distinct parameters never
+    share a file name.
+    """
+    return repr(float(value))
+
+
+def packing_path(out, generator, n, gamma, seed, dim=2):
+    """Cache file of one packing in ``out/assemblies/`` (named by the exact Gamma).
+
+    3D packings are named ``GENERATOR_3d_...``: they never share a 2D packing's name.
+    """
+    tag = _tag(generator, dim)
+    return Path(out) / "assemblies" / f"{tag}_N{n}_G{exact_label(gamma)}_s{seed}.npz"
+
+
+def point_path(out, generator, n, gamma, seed, lam, gap=None, dim=2):
+    """File of one finished point in ``out/points/`` (certified points are kept apart).
+
+    The name holds the dimension (``GENERATOR_3d_...`` in 3D), the exact Gamma, lambda and
+    gap (:func:`exact_label`); the record inside repeats them and is checked against them on
+    reading (:func:`load_point`).
+    """
+    tail = "" if gap is None else f"_gap{exact_label(gap)}"
+    tag = _tag(generator, dim)
+    name = f"{tag}_N{n}_G{exact_label(gamma)}_s{seed}_L{exact_label(lam)}{tail}.json"
+    return Path(out) / "points" / name
+
+
+def _legacy_packing_path(out, generator, n, gamma, seed):
+    """Name of a packing cache file written before names held exact parameters."""
+    return Path(out) / "assemblies" / f"{generator}_N{n}_G{gamma:g}_s{seed}.npz"
+
+
+def _legacy_point_path(out, generator, n, gamma, seed, lam, gap=None):
+    tail = "" if gap is None else f"_gap{gap:g}"
+    return Path(out) / "points" / f"{generator}_N{n}_G{gamma:g}_s{seed}_L{lam:g}{tail}.json"
+
+
+def point_problem(record, generator, n, gamma, seed, lam, gap=None, dim=2):
+    """Why ``record`` is not a valid finished point of these exact parameters (None: it is).
+
+    A record without ``dim`` is a 2D point (written before 3D sweeps existed).
+    """
+    if not isinstance(record, dict):
+        return "not a JSON object"
+    if record.get("dim", 2) != dim:
+        return f"dim is {record.get('dim', 2)!r}, not {dim!r}"
+    want = {"lambda": lam, "gamma_target": gamma, "n": n, "seed": seed, "generator": generator}
+    for key, value in want.items():
+        if key not in record:
+            return f"no {key!r}"
+        if record[key] != value:
+            return f"{key} is {record[key]!r}, not {value!r}"
+    if record.get("gap") != gap and not (gap is None and "gap" not in record):
+        return f"gap is {record.get('gap')!r}, not {gap!r}"
+    moduli = record.get("moduli")
+    if not isinstance(moduli, dict):
+        return "no 'moduli' block"
+    for m in moduli_names(dim):
+        block = moduli.get(m)
+        if not isinstance(block, dict):
+            return f"no modulus {m!r}"
+        for e in ESTIMATES:
+            if e not in block or not (block[e] is None or isinstance(block[e], int | float)):
+                return f"{m} {e} is missing or not a number"
+    return None
+
+
+def load_point(out, generator, n, gamma, seed, lam, gap=None, dim=2):
+    """The record of a finished point, or ``(None, reason)`` if it must be (re)computed.
+
+    Returns ``(record, None)`` for a valid point file.  A file that cannot be parsed or
+    whose record does not match the exact parameters gives ``(None, "PATH: reason")``; a
+    missing file gives ``(None, None)``.  A point file of an older granbounds (rounded
+    parameters in its name) is used when its record matches exactly.
+    """
+    path = point_path(out, generator, n, gamma, seed, lam, gap, dim=dim)
+    candidates = [path]
+    legacy = _legacy_point_path(out, generator, n, gamma, seed, lam, gap)
+    if legacy != path and dim == 2:
+        candidates.append(legacy)
+    for i, p in enumerate(candidates):
+        if not p.exists():
+            continue
+        try:
+            record = json.loads(p.read_text())
+        except (OSError, ValueError) as exc:
+            problem = f"unreadable ({type(exc).__name__}: {exc})"
+        else:
+            problem = point_problem(record, generator, n, gamma, seed, lam, gap, dim=dim)
+        if problem is None:
+            return record, None
+        if i == 0:  # a legacy file that does not match is another point's: not an error
+            return None, f"{p}: {problem}"
+    return None, None
+
+
+def prepare_directory(out):
+    """Create ``out``, ``out/assemblies`` and ``out/points`` and check they are writable."""
+    out = Path(out)
+    try:
+        for d in (out, out / "assemblies", out / "points"):
+            d.mkdir(parents=True, exist_ok=True)
+        probe = out / ".write-test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as exc:
+        raise SweepError(f"cannot write to directory {out}: {exc.strerror or exc}") from None
+    return out
+
+
+def cached_assembly(out, n, gamma, seed, generator="auto", dim=2):
+    """The packing of ``(n, gamma, seed)`` from ``out/assemblies/``, made and cached if new.
+
+    Returns ``(assembly, generated)``.
+    """
+    generator = packing_generator(generator)
+    path = packing_path(out, generator, n, gamma, seed, dim=dim)
+    cached = find_packing(out, generator, n, gamma, seed, dim=dim)
+    if cached is not None:
+        return Assembly.load(cached), False
+    kw = {} if dim == 2 else {"dim": dim}
+    assembly = make_assembly(n, gamma, seed=seed, generator=generator, **kw)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    assembly.save(path)
+    return assembly, True
+
+
+def find_packing(out, generator, n, gamma, seed, dim=2):
+    """The cached packing file of these exact parameters, or None.
+
+    A file of an older granbounds (Gamma rounded in its name) is used when the parameters
+    recorded in it are exactly these (2D only).
+    """
+    path = packing_path(out, generator, n, gamma, seed, dim=dim)
+    if path.exists():
+        return path
+    if dim != 2:
+        return None
+    legacy = _legacy_packing_path(out, generator, n, gamma, seed)
+    if legacy == path or not legacy.exists():
+        return None
+    try:
+        meta = Assembly.load(legacy).meta.get("sweep", {})
+    except (GranboundsError, OSError, ValueError):
+        return None
+    ok = meta.get("gamma_target") == gamma and meta.get("seed") == seed and meta.get("n") == n
+    return legacy if ok else None
+
+
+# --- one point -----------------------------------------------------------------------------
+
+
+def analyze_point(assembly, lam, solver="auto", gap=None):
+    """Exact moduli and bounds of ``assembly`` at ``kn = 1``, ``kt = lam`` as a flat dict.
+
+    The record holds the achieved Gamma and solid fraction eta of the analysed (pruned)
+    network, the ``moduli`` block of :meth:`Analysis.to_json`, and the stage times.  With
+    ``gap`` the certified bounds of :func:`granbounds.analysis.bounds.certified_bounds` are added
+    to
+    each loading (``certified_upper``, ``certified_lower``, ...), as ``analyze --gap`` does.
+    """
+    from ..analysis.moduli import analyze
+
+    t0 = time.perf_counter()
+    result = analyze(assembly, kn=1.0, kt=float(lam), solver=solver)
+    doc = result.to_json()
+    if gap is not None:
+        from ..analysis.bounds import certified_bounds
+
+        cert = certified_bounds(assembly, gap=gap, kn=1.0, kt=float(lam), rings=()).to_json()
+        for name, values in cert["moduli"].items():
+            if name in doc["moduli"]:
+                doc["moduli"][name].update(values)
+    return {
+        "dim": int(assembly.dim),
+        "lambda": float(lam),
+        "gamma": float(result.coordination_number),
+        "gamma_packing": float(assembly.coordination_number),
+        "eta": float(result.solid_fraction),
+        "n_particles": int(result.n_particles),
+        "n_contacts": int(result.n_contacts),
+        "n_removed": int(result.removed.n_removed),
+        "r_avg": float(np.mean(assembly.r)),
+        "moduli": doc["moduli"],
+        "refused": doc["refused"],
+        "bound_chain": doc["diagnostics"]["bound_chain"],
+        "stage_seconds": {k: float(v) for k, v in doc["diagnostics"]["seconds"].items()},
+        "seconds": time.perf_counter() - t0,
+    }
+
+
+def _point_task(assembly, lam, solver, gap=None):
+    if gap is None:
+        return analyze_point(assembly, lam, solver)
+    return analyze_point(assembly, lam, solver, gap=gap)
+
+
+def _packing_task(n, gamma, seed, generator, dim=2):
+    kw = {} if dim == 2 else {"dim": dim}
+    return make_assembly(n, gamma, seed=seed, generator=generator, **kw)
+
+
+# --- execution -----------------------------------------------------------------------------
+
+
+#: seconds between two checks of a worker that its parent process is still alive
+PARENT_POLL = 0.5
+_PR_SET_PDEATHSIG = 1
+
+
+def _exit_with_parent(parent_pid, poll=PARENT_POLL):
+    """End this process (exit code 1) as soon as ``parent_pid`` is no longer its parent.
+
+    On Linux the kernel sends SIGKILL when the parent dies (``prctl(PR_SET_PDEATHSIG)``); on
+    every system a daemon thread also polls ``os.getppid()`` (a child whose parent died is
+    adopted by another process), which also covers a parent that died before the ``prctl``.
+    """
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+        except (OSError, AttributeError):  # pragma: no cover - no prctl: the thread remains
+            pass
+
+    def watch():
+        while os.getppid() == parent_pid:
+            time.sleep(poll)
+        os._exit(1)
+
+    if os.getppid() != parent_pid:
+        os._exit(1)
+    threading.Thread(target=watch, daemon=True, name="parent-watchdog").start()
+
+
+def _worker_init(parent_pid):
+    """Worker initialiser: Ctrl-C is the parent's to handle (it stops the workers), and the
+    worker exits when the parent dies (even by SIGKILL), leaving no orphan behind."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _exit_with_parent(parent_pid)
+
+
+class _Serial(cf.Executor):
+    """Runs every task at once in this process (``workers=0``; tests and debugging)."""
+
+    def submit(self, fn, /, *args, **kwargs):
+        fut = cf.Future()
+        try:
+            fut.set_result(fn(*args, **kwargs))
+        except Exception as exc:  # noqa: BLE001 - handed to the caller through the future
+            fut.set_exception(exc)
+        return fut
+
+
+class _Backend:
+    """An executor plus a way to ship a large object to the workers once."""
+
+    def __init__(self, workers=None, scheduler=None):
+        self.client = None
+        self._own_client = False
+        if scheduler is not None:
+            try:
+                from distributed import Client
+            except ImportError:  # the optional extra granbounds[distributed]
+                raise SweepError(
+                    "a scheduler needs dask.distributed, which is not installed: "
+                    "pip install 'granbounds[distributed]'"
+                ) from None
+            if isinstance(scheduler, str):
+                try:
+                    self.client = Client(scheduler, timeout=CONNECT_TIMEOUT)
+                except (OSError, TimeoutError, ValueError) as exc:
+                    raise SweepError(
+                        f"cannot connect to the Dask scheduler at {scheduler}: {exc}"
+                    ) from None
+                self._own_client = True
+            else:
+                self.client = scheduler
+            self.executor = self.client.get_executor(pure=False)
+            self.kind = f"dask {self.client.scheduler.address}"
+        elif workers == 0:
+            self.executor = _Serial()
+            self.kind = "serial"
+        else:
+            n = workers or os.cpu_count() or 1
+            self.executor = cf.ProcessPoolExecutor(
+                max_workers=n,
+                mp_context=multiprocessing.get_context("spawn"),
+                initializer=_worker_init,
+                initargs=(os.getpid(),),
+            )
+            self.kind = f"{n} local process(es)"
+
+    def share(self, obj):
+        if self.client is not None:
+            return self.client.scatter(obj, broadcast=False)
+        return obj
+
+    def close(self, cancel=False):
+        if self.client is None:
+            if cancel:  # interrupted: stop the running tasks too (they are recomputed later)
+                procs = getattr(self.executor, "_processes", None) or {}
+                for proc in list(procs.values()):
+                    proc.terminate()
+            self.executor.shutdown(wait=not cancel, cancel_futures=cancel)
+        elif self._own_client:
+            self.client.close()
+
+
+@dataclass
+class SweepResult:
+    """What a sweep did: the table rows and how many points were computed or reused."""
+
+    grid: Grid
+    out: Path
+    generator: str
+    rows: list
+    n_computed: int
+    n_reused: int
+    n_generated: int
+    seconds: float
+    backend: str
+    errors: list = field(default_factory=list)
+    damaged: list = field(default_factory=list)
+
+    def to_dict(self):
+        return {
+            "grid": self.grid.to_dict(),
+            "generator": self.generator,
+            "n_points": len(self.rows),
+            "n_computed": self.n_computed,
+            "n_reused": self.n_reused,
+            "n_generated": self.n_generated,
+            "seconds": self.seconds,
+            "backend": self.backend,
+        }
+
+
+def run_sweep(
+    grid, out, workers=None, scheduler=None, progress=None, solver="auto", generator="auto"
+):
+    """Run (or resume) a sweep and rebuild ``out/results.csv`` and ``out/results.json``.
+
+    Parameters
+    ----------
+    grid : Grid
+    out : path
+        Output directory (created); packings go to ``out/assemblies/``, points to
+        ``out/points/``.
+    workers : int, optional
+        Local worker processes (default: the number of cores); 0 runs every task in this
+        process.  Workers exit when this process dies.
+    scheduler : str or distributed.Client, optional
+        Run on a Dask cluster instead of local processes.
+    progress : Reporter or callable, optional
+        Receives the stage "packings + points" and a note for every point file that is
+        damaged or does not match its parameters (it is recomputed); see
+        :mod:`granbounds.progress`.
+    solver : str
+        Sparse solver back end (:mod:`granbounds.network.solve`).
+    generator : {"auto", "packing", "random_network"}
+        See :func:`make_assembly`; part of the cache and point file names.
+
+    Returns
+    -------
+    SweepResult
+        ``damaged`` lists the point files that were recomputed, with the reason.
+
+    Raises
+    ------
+    SweepError
+        The directory is not writable, or points failed (the others are kept; rerun to retry).
+    """
+    t0 = time.perf_counter()
+    reporter = as_reporter(progress)
+    out = prepare_directory(out)
+    generator = packing_generator(generator)
+    todo, damaged = missing_points(grid, out, generator)
+    for problem in damaged:
+        reporter.note(f"point file {problem}: recomputing it")
+    n_generated = n_computed = 0
+    errors = []
+    backend = "none (every point already computed)"
+    if todo:
+        n_generated, n_computed, errors, backend = _execute(
+            grid, out, generator, todo, workers, scheduler, reporter, solver
+        )
+    rows = collect(grid, out, generator)
+    write_tables(rows, out, grid, generator)
+    result = SweepResult(
+        grid=grid,
+        out=out,
+        generator=generator,
+        rows=rows,
+        n_computed=n_computed,
+        n_reused=grid.n_points - sum(len(v) for v in todo.values()),
+        n_generated=n_generated,
+        seconds=time.perf_counter() - t0,
+        backend=backend,
+        errors=errors,
+        damaged=damaged,
+    )
+    if errors:
+        what, key, exc = errors[0]
+        raise SweepError(
+            f"{len(errors)} task(s) of the sweep failed, first: {what} Gamma={key[0]:g} "
+            f"seed={key[2]}: {type(exc).__name__}: {exc} (finished points are kept; rerun to "
+            "retry the rest)"
+        )
+    return result
+
+
+def missing_points(grid, out, generator):
+    """The points of ``grid`` without a valid point file in ``out``.
+
+    Returns
+    -------
+    todo : dict
+        ``(gamma, realisation, seed)`` -> list of the lambdas to compute.
+    damaged : list of str
+        ``"PATH: reason"`` of every point file that exists but does not validate.
+    """
+    todo, damaged = {}, []
+    for g, k, s in grid.packings:
+        missing = []
+        for lam in grid.lambdas:
+            record, problem = load_point(out, generator, grid.n, g, s, lam, grid.gap, dim=grid.dim)
+            if record is None:
+                missing.append(lam)
+                if problem:
+                    damaged.append(problem)
+        if missing:
+            todo[(g, k, s)] = missing
+    return todo, damaged
+
+
+def _execute(grid, out, generator, todo, workers, scheduler, reporter, solver):
+    """Generate missing packings and compute missing points; write each as it finishes."""
+    cached = {
+        key: find_packing(out, generator, grid.n, key[0], key[2], dim=grid.dim) for key in todo
+    }
+    n_gen = sum(path is None for path in cached.values())
+    total = n_gen + sum(len(v) for v in todo.values())
+    task = reporter.task("sweep: packings + points", total=total, unit="tasks")
+    backend = _Backend(workers, scheduler)
+    pending = {}  # future -> ("packing", key) or ("point", key, lam, assembly)
+    errors = []
+    counts = {"packing": 0, "point": 0}
+
+    def submit(tag, fn, *args):
+        fut = backend.executor.submit(fn, *args)
+        if backend.kind == "serial":
+            finish(fut, tag)  # done already: write it before the next task runs
+        else:
+            pending[fut] = tag
+
+    def submit_points(key, assembly):
+        shared = backend.share(assembly)
+        for lam in todo[key]:
+            extra = () if grid.gap is None else (grid.gap,)
+            submit(("point", key, lam, assembly), _point_task, shared, lam, solver, *extra)
+
+    def finish(fut, tag):
+        what, key, *rest = tag
+        g, _, s = key
+        exc = fut.exception()
+        if exc is not None:
+            errors.append((what, key, exc))
+            task.set_status(f"{len(errors)} failed")
+        elif what == "packing":
+            assembly = fut.result()
+            assembly.save(packing_path(out, generator, grid.n, g, s, dim=grid.dim))
+            counts["packing"] += 1
+            task.set_status(f"packing Gamma {g:g} seed {s} made")
+        else:
+            lam, assembly = rest
+            record = fut.result()
+            record.update(
+                gamma_target=g,
+                n=grid.n,
+                seed=s,
+                generator=generator,
+                gap=grid.gap,
+                seconds_generation=assembly.meta.get("sweep", {}).get("seconds"),
+            )
+            atomic_write_text(
+                point_path(out, generator, grid.n, g, s, lam, grid.gap, dim=grid.dim),
+                json.dumps(record, indent=1, sort_keys=True) + "\n",
+            )
+            counts["point"] += 1
+            task.set_status(f"point Gamma {g:g} lambda {lam:g} done")
+        task.update(1)
+        if exc is None and what == "packing":
+            submit_points(key, assembly)
+
+    try:
+        for key in todo:
+            g, _, s = key
+            if cached[key] is not None:
+                submit_points(key, Assembly.load(cached[key]))
+            else:
+                extra = () if grid.dim == 2 else (grid.dim,)
+                submit(("packing", key), _packing_task, grid.n, g, s, generator, *extra)
+        while pending:
+            done, _ = cf.wait(list(pending), return_when=cf.FIRST_COMPLETED)
+            for fut in done:
+                finish(fut, pending.pop(fut))
+    except BaseException:
+        backend.close(cancel=True)
+        raise
+    finally:
+        task.close()
+    backend.close()
+    return counts["packing"], counts["point"], errors, backend.kind
+
+
+# --- what a sweep is about to do ------------------------------------------------------------
+
+#: particles of the packing timed by :func:`estimate` when no point of the grid's N exists
+CALIBRATION_N = 4000
+#: cost of a packing and of a point grows about as ``N ** SCALING_EXPONENT`` (measured from
+#: N = 4,000 to 16,000: packing N^1.03, point N^0.82; an estimate, not a bound)
+SCALING_EXPONENT = 1.1
+
+
+@dataclass
+class Plan:
+    """What :func:`run_sweep` would do, and roughly how long it would take.
+
+    Attributes
+    ----------
+    n_points, n_todo, n_packings : int
+        Points of the grid, points to compute, packings to generate.
+    workers : int
+        Tasks that run at once.
+    seconds_packing, seconds_point : float
+        Estimated time of one packing and of one point at the grid's N.
+    seconds : float
+        Estimated wall time of the whole sweep.
+    basis : str
+        Where the estimate comes from (the point files of ``out``, or a calibration run).
+    """
+
+    n_points: int
+    n_todo: int
+    n_packings: int
+    workers: int
+    seconds_packing: float
+    seconds_point: float
+    seconds: float
+    basis: str
+
+
+def estimate(grid, out, workers=None, generator="auto", calibrate=True, solver="auto"):
+    """A :class:`Plan` of ``run_sweep(grid, out, workers)`` from measured rates.
+
+    The time of a packing and of a point comes from the point files already in ``out`` at
+    the grid's N (their recorded times), else from generating and analysing one packing of
+    ``min(N, CALIBRATION_N)`` particles here (after a warm-up on a tiny one) and scaling by
+    ``N ** SCALING_EXPONENT``
+    (``calibrate=False``: no estimate, times are NaN).  Nothing is written.
+    """
+    generator = packing_generator(generator)
+    out = Path(out)
+    todo, _ = missing_points(grid, out, generator)
+    n_todo = sum(len(v) for v in todo.values())
+    n_pack = sum(
+        find_packing(out, generator, grid.n, g, s, dim=grid.dim) is None for g, _, s in todo
+    )
+    if workers == 0:
+        n_workers = 1
+    else:
+        n_workers = max(1, min(workers or os.cpu_count() or 1, os.cpu_count() or 1))
+    t_pack = t_point = math.nan
+    basis = "no estimate"
+    done = []
+    tag = _tag(generator, grid.dim)
+    for path in sorted(out.glob(f"points/{tag}_N{grid.n}_*.json"))[:50]:
+        try:
+            record = json.loads(path.read_text())
+        except (OSError, ValueError):
+            continue
+        if isinstance(record, dict) and isinstance(record.get("seconds"), float):
+            done.append(record)
+    if done:
+        t_point = float(np.median([r["seconds"] for r in done]))
+        gens = [r.get("seconds_generation") for r in done]
+        gens = [v for v in gens if isinstance(v, float)]
+        t_pack = float(np.median(gens)) if gens else t_point
+        basis = f"{len(done)} point(s) already computed in {out}"
+    elif calibrate and n_todo:
+        n_cal = min(grid.n, CALIBRATION_N)
+        g = grid.gammas[len(grid.gammas) // 2]
+        lam = grid.lambdas[len(grid.lambdas) // 2]
+        # warm up first (compiled kernels load, imports): not part of the rate
+        kw = {} if grid.dim == 2 else {"dim": grid.dim}
+        try:
+            analyze_point(make_assembly(300, g, generator=generator, **kw), lam, solver)
+        except GranboundsError:  # only a warm-up
+            pass
+        t = time.perf_counter()
+        assembly = make_assembly(n_cal, g, seed=grid.seed, generator=generator, **kw)
+        t_pack = time.perf_counter() - t
+        t = time.perf_counter()
+        analyze_point(assembly, lam, solver, gap=grid.gap)
+        t_point = time.perf_counter() - t
+        scale = (grid.n / n_cal) ** SCALING_EXPONENT
+        t_pack, t_point = t_pack * scale, t_point * scale
+        basis = f"a packing of {n_cal} particles made and analysed here"
+        if n_cal < grid.n:
+            basis += f", scaled as N^{SCALING_EXPONENT:g}"
+    seconds = (n_pack * t_pack + n_todo * t_point) / n_workers if n_todo else 0.0
+    return Plan(
+        n_points=grid.n_points,
+        n_todo=n_todo,
+        n_packings=n_pack,
+        workers=n_workers,
+        seconds_packing=t_pack,
+        seconds_point=t_point,
+        seconds=seconds,
+        basis=basis,
+    )
+
+
+# --- tables --------------------------------------------------------------------------------
+
+#: leading columns of the table, in order
+COLUMNS = (
+    "dim",
+    "gamma_target",
+    "gamma",
+    "gamma_packing",
+    "eta",
+    "n",
+    "n_particles",
+    "n_contacts",
+    "n_removed",
+    "lambda",
+    "seed",
+    "realisation",
+    "generator",
+    "r_avg",
+    "seconds",
+    "seconds_generation",
+)
+
+
+#: certified estimates added to each loading by ``gap`` (see :func:`analyze_point`)
+CERTIFIED = ("certified_lower", "certified_upper", "gap")
+
+
+def estimate_columns(dim=2):
+    """``<modulus>_<estimate>`` for every modulus and estimate of the JSON contract."""
+    return [f"{m}_{e}" for m in moduli_names(dim) for e in ESTIMATES]
+
+
+def collect(grid, out, generator="auto"):
+    """The records of every valid finished point of ``grid`` in ``out/points/`` (grid order)."""
+    generator = packing_generator(generator)
+    rows = []
+    for g, k, s in grid.packings:
+        for lam in grid.lambdas:
+            record, _ = load_point(out, generator, grid.n, g, s, lam, grid.gap, dim=grid.dim)
+            if record is None:  # missing or damaged (run_sweep recomputes those)
+                continue
+            record["realisation"] = k
+            rows.append(record)
+    return rows
+
+
+def flat_row(record):
+    """One table row: the leading columns, every estimate, then the stage times."""
+    row = {c: record.get(c) for c in COLUMNS}
+    dim = record.get("dim", 2)  # points written before 3D sweeps are 2D
+    row["dim"] = dim
+    for m in moduli_names(dim):
+        for e in ESTIMATES:
+            row[f"{m}_{e}"] = record["moduli"].get(m, {}).get(e)
+        for e in CERTIFIED:  # present when the sweep certified its points (--gap)
+            if e in record["moduli"].get(m, {}):
+                row[f"{m}_{e}"] = record["moduli"][m][e]
+    for st in STAGES:
+        row[f"seconds_{st}"] = record.get("stage_seconds", {}).get(st)
+    return row
+
+
+def table_csv(rows, dim=None):
+    """The tidy table (one row per point, one dimension) as CSV text.
+
+    ``dim`` defaults to that of the first row (2 when there is none).
+    """
+    if dim is None:
+        dim = rows[0].get("dim", 2) if rows else 2
+    mixed = {r.get("dim", 2) for r in rows} - {dim}
+    if mixed:
+        raise SweepError(f"points of dimension {sorted(mixed)} in a {dim}D table")
+    buf = io.StringIO()
+    names = list(COLUMNS) + estimate_columns(dim)
+    certified = [
+        f"{m}_{e}"
+        for m in moduli_names(dim)
+        for e in CERTIFIED
+        if any(e in r["moduli"].get(m, {}) for r in rows)
+    ]
+    names += certified + [f"seconds_{s}" for s in STAGES]
+    w = csv.DictWriter(buf, fieldnames=names, lineterminator="\n")
+    w.writeheader()
+    for r in rows:
+        flat = flat_row(r)
+        w.writerow(
+            {
+                k: ("" if v is None else repr(v) if isinstance(v, float) else v)
+                for k, v in flat.items()
+            }
+        )
+    return buf.getvalue()
+
+
+def results_document(rows, grid, generator, extra=None):
+    """The ``results.json`` document: parameters and every point with its ``moduli`` block."""
+    doc = {
+        "grid": grid.to_dict(),
+        "generator": generator,
+        "columns": list(COLUMNS) + estimate_columns(grid.dim),
+        "points": rows,
+    }
+    if extra:
+        doc.update(extra)
+    return doc
+
+
+def write_tables(rows, out, grid, generator, extra=None):
+    """Write ``out/results.csv`` and ``out/results.json`` atomically."""
+    out = Path(out)
+    atomic_write_text(out / "results.csv", table_csv(rows, grid.dim))
+    atomic_write_text(
+        out / "results.json",
+        json.dumps(results_document(rows, grid, generator, extra), indent=1) + "\n",
+    )
