@@ -58,7 +58,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..errors import GranboundsError
-from ..network.form import _invert_spd_blocks, unit_loadings
+from ..network.form import _invert_spd_blocks, block_energy, unit_loadings
 from ..planar.faces import polygons
 from .moduli import LOADINGS, Estimates, particle_network, polygon_network
 
@@ -284,7 +284,7 @@ def field_energy(network, X, chunk=2**20):
         sl = slice(s, s + chunk)
         d = np.einsum("kab,cb->cak", U, network.vectors[sl])
         d += W[network.head[sl]] - W[network.tail[sl]]
-        T += np.einsum("cai,cab,cbj->ij", d, network.matrices[sl], d)
+        T += block_energy(d.transpose(2, 0, 1), network.matrices[sl])
     return 0.5 * (T + T.T) / network.area
 
 

@@ -56,6 +56,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..errors import SolverError, TopologyError
+from .form import block_energy
 from .solve import Factor
 
 
@@ -74,7 +75,7 @@ def force_imbalance(n_nodes, tail, head, forces):
 def mean_stress(forces, branch, volume):
     """(k, d^2) ``(1/V) sum_c f_c l_c^T`` flattened row by row (docs/theory/cell.rst)."""
     k, _, d = forces.shape
-    return np.einsum("kca,cb->kab", forces, branch).reshape(k, d * d) / volume
+    return np.matmul(forces.transpose(0, 2, 1), branch).reshape(k, d * d) / volume
 
 
 def complementary_energy_tensor(forces, compliances, volume):
@@ -83,9 +84,7 @@ def complementary_energy_tensor(forces, compliances, volume):
     For the fields of the ``d^2`` unit stresses this is the trial compliance ``D_trial`` of
     an equilibrated field (docs/theory/moduli.rst): ``inv(D_trial) <= Cfull`` (Loewner).
     """
-    k = len(forces)
-    cf = np.einsum("cab,kcb->kca", compliances, forces)
-    T = forces.reshape(k, -1) @ cf.reshape(k, -1).T / volume
+    T = block_energy(forces, compliances) / volume
     return 0.5 * (T + T.T)
 
 
@@ -97,6 +96,7 @@ class _Tree:
     edge: np.ndarray  # (n,) contact joining node and parent, -1 at the root
     sign: np.ndarray  # (n,) +1 if the node is the head of that contact, -1 if the tail
     levels: list  # node arrays, deepest last
+    order: np.ndarray  # (n,) breadth-first order, the root first
 
 
 def _spanning_tree(n, tail, head):
@@ -138,7 +138,7 @@ def _spanning_tree(n, tail, head):
     srt = np.argsort(depth, kind="stable")
     bounds = np.searchsorted(depth[srt], np.arange(1, depth.max() + 2))
     levels = [srt[bounds[i] : bounds[i + 1]] for i in range(len(bounds) - 1)]
-    return _Tree(parent=parent, edge=edge, sign=sign, levels=levels)
+    return _Tree(parent=parent, edge=edge, sign=sign, levels=levels, order=order.astype(np.int64))
 
 
 class EquilibriumProjector:
@@ -164,8 +164,15 @@ class EquilibriumProjector:
         conjugate gradients on all right-hand sides at once (scalar weights only).  The
         projection is then not quite the closest field, but the tree correction still
         equilibrates it to round-off, so it is as rigorous (for large 3D networks, whose
-        Cholesky factors do not fit the time).
+        Cholesky factors do not fit the time); or ``"amg"``: conjugate gradients
+        preconditioned by smoothed-aggregation multigrid V-cycles
+        (:mod:`granbounds.network.multigrid`) to the relative residual ``amg_rtol``, all
+        right-hand sides at once (scalar weights only): close to the exact projection at a
+        cost linear in the size.
     cg_iterations : int
+        Steps of the ``"cg"`` solver.
+    amg_rtol : float
+        Relative residual of the ``"amg"`` solver.
 
     Attributes
     ----------
@@ -177,7 +184,16 @@ class EquilibriumProjector:
     """
 
     def __init__(
-        self, n_nodes, tail, head, branch, volume, weights=None, solver="auto", cg_iterations=60
+        self,
+        n_nodes,
+        tail,
+        head,
+        branch,
+        volume,
+        weights=None,
+        solver="auto",
+        cg_iterations=60,
+        amg_rtol=1e-6,
     ):
         t0 = time.perf_counter()
         self.n = int(n_nodes)
@@ -191,7 +207,9 @@ class EquilibriumProjector:
         self.scalar = w.ndim == 1
         self.weights = w
         self.cg_iterations = int(cg_iterations)
-        if solver == "cg" and not self.scalar:
+        self.amg_rtol = float(amg_rtol)
+        self.solve_info = []
+        if solver in ("cg", "amg") and not self.scalar:
             solver = "auto"
         self._tree = _spanning_tree(self.n, self.tail, self.head)
         self._build_factor(solver)
@@ -220,7 +238,7 @@ class EquilibriumProjector:
     @property
     def method(self):
         """The solver of the weighted Laplacian (``"cg"`` or the factor's back end)."""
-        if self._method == "cg" or self._factor is None:
+        if self._method in ("cg", "amg") or self._factor is None:
             return self._method
         return self._factor.method
 
@@ -260,9 +278,13 @@ class EquilibriumProjector:
         self._operator = A.tocsr()
         b = self._block
         self._method = solver
-        if solver == "cg":
+        if solver in ("cg", "amg"):
             self._factor = None
             self._pinned = None
+            if solver == "amg":
+                from .multigrid import BlockAMG
+
+                self._amg = BlockAMG(self._operator)
             return
         self._pinned = self._operator[b:, b:].tocsc()
         if n > 1:
@@ -288,6 +310,13 @@ class EquilibriumProjector:
             cols = R.transpose(1, 0, 2).reshape(n, k * d)
             x = _jacobi_cg(self._operator, cols, self.cg_iterations)
             return x.reshape(n, k, d).transpose(1, 0, 2)
+        if self._method == "amg":
+            from .multigrid import block_pcg
+
+            cols = R.transpose(1, 0, 2).reshape(n, k * d)
+            x, info = block_pcg(self._operator, cols, self._amg.vcycle, rtol=self.amg_rtol)
+            self.solve_info.append(info)
+            return x.reshape(n, k, d).transpose(1, 0, 2)
         if self._factor is None:
             return u
         if self._block == 1:
@@ -310,7 +339,7 @@ class EquilibriumProjector:
         Its average stress is not controlled; see :meth:`project`.
         """
         forces = np.asarray(forces, float)
-        r = force_imbalance(self.n, self.tail, self.head, forces)
+        r = self._imbalance(forces)
         u = self._solve(-r)
         du = u[:, self.head] - u[:, self.tail]
         out = forces + self._apply_weights(du)
@@ -345,22 +374,32 @@ class EquilibriumProjector:
 
     def _tree_correction(self, forces):
         """Remove the force imbalance exactly: carry it along the spanning tree to its root."""
+        from ._statics_kernels import subtree_sums
+
         tree = self._tree
-        r = force_imbalance(self.n, self.tail, self.head, forces)  # (k, n, d)
-        s = r.copy()
-        for nodes in tree.levels[:0:-1]:  # deepest level first, the root last
-            np.add.at(s, (slice(None), tree.parent[nodes]), s[:, nodes])
+        s = self._imbalance(forces)  # (k, n, d)
+        subtree_sums(tree.order, tree.parent, s)
         out = forces.copy()
-        nonroot = tree.parent >= 0
-        nodes = np.flatnonzero(nonroot)
+        nodes = tree.order[1:]
         # contact e joins node p to its parent: adding g to f_e changes p's imbalance by
         # sign * g, so g = -sign * (imbalance of p's subtree) balances the subtree
         out[:, tree.edge[nodes]] -= tree.sign[nodes][None, :, None] * s[:, nodes]
         return out
 
+    def _imbalance(self, forces):
+        """``D^T f`` (k, n, d) of fields (k, M, d): one sparse product per field."""
+        if getattr(self, "_incidence", None) is None:
+            m = len(self.tail)
+            rows = np.concatenate([self.head, self.tail])
+            vals = np.concatenate([np.ones(m), -np.ones(m)])
+            cols = np.concatenate([np.arange(m), np.arange(m)])
+            self._incidence = sp.csr_matrix((vals, (rows, cols)), shape=(self.n, m))
+        forces = np.asarray(forces, float)
+        return np.stack([self._incidence @ f for f in forces])
+
     def residual(self, forces):
         """Relative equilibrium residual ``max_p |D^T f|_p / max_c |f_c|`` (max over fields)."""
-        r = force_imbalance(self.n, self.tail, self.head, np.asarray(forces, float))
+        r = self._imbalance(forces)
         scale = np.abs(forces).max()
         return float(np.abs(r).max() / scale) if scale > 0 else 0.0
 
@@ -392,7 +431,7 @@ def _jacobi_cg(A, B, iterations):
     return X - X.mean(axis=0)
 
 
-def ritz_lower(base, directions, compliances, volume):
+def ritz_lower(base, directions, compliances, volume, base_energy=None):
     """Best equilibrated fields ``base + directions . Gamma`` (Loewner-least energy tensor).
 
     ``base`` (k, M, d) are equilibrated fields of the k unit stresses, ``directions``
@@ -401,6 +440,9 @@ def ritz_lower(base, directions, compliances, volume):
     ``Gamma = -(G^T C G)^+ G^T C F`` minimises the whole k x k energy tensor in the Loewner
     sense, so the result is below both ``base`` and ``base + directions`` (any ``Gamma``).
 
+    ``base_energy``, the complementary energy tensor of ``base`` if already known, saves
+    its evaluation.
+
     Returns
     -------
     fields : (k, M, d) array
@@ -408,10 +450,9 @@ def ritz_lower(base, directions, compliances, volume):
         Their complementary energy tensor (per unit volume).
     """
     H_dd = complementary_energy_tensor(directions, compliances, volume)
-    cd = np.einsum("cab,kcb->kca", compliances, directions)
-    m, k = len(directions), len(base)
-    H_db = cd.reshape(m, -1) @ base.reshape(k, -1).T / volume
-    base_energy = complementary_energy_tensor(base, compliances, volume)
+    H_db = block_energy(directions, compliances, base) / volume
+    if base_energy is None:
+        base_energy = complementary_energy_tensor(base, compliances, volume)
     lam, V = np.linalg.eigh(H_dd)
     # directions of (round-off) zero energy are dropped, measured against the base fields:
     # when the base is already optimal the directions are round-off themselves

@@ -41,8 +41,8 @@ from ..analysis.bounds import (
     uniform_energy,
 )
 from ..analysis.moduli import Estimates, particle_network
-from ..network.form import contact_matrices, unit_loadings
-from ..network.statics import EquilibriumProjector, ritz_lower
+from ..network.form import _apply_blocks, contact_matrices
+from ..network.statics import EquilibriumProjector, complementary_energy_tensor, ritz_lower
 from .moduli3d import _check_spanning, prune_floppy, strain_moduli, stress_moduli
 
 #: Loadings whose gap decides convergence.
@@ -57,10 +57,11 @@ PROJECTION_DIRECT_MAX = 300_000
 def _forces(net, X, dim):
     """(d^2, M, d) contact forces ``S_c (B_i l_c + x[head] - x[tail])`` of fields X (dn, d^2)."""
     k = dim * dim
-    W = X.reshape(net.n_nodes, dim, k)
-    d = np.einsum("kab,cb->cak", unit_loadings(dim), net.vectors)
-    d += W[net.head] - W[net.tail]
-    return np.einsum("cab,cbk->kca", net.matrices, d)
+    W = np.ascontiguousarray(X.reshape(net.n_nodes, dim, k).transpose(2, 0, 1))
+    d = W[:, net.head] - W[:, net.tail]
+    for i in range(k):  # loading (a, b) = divmod(i, d): (B_i l)_a = l_b
+        d[i, :, i // dim] += net.vectors[:, i % dim]
+    return _apply_blocks(net.matrices, d)
 
 
 def _record(C, D, dim):
@@ -149,12 +150,13 @@ def certified_bounds_3d(
     )  # fmt: skip
     compliance = contact_matrices(pruned.normals, 1.0 / kn_c, 1.0 / kt_c)
     base = proj.particular
+    base_energy = complementary_energy_tensor(base, compliance, volume)
     times["projection_setup"] = time.perf_counter() - t
     residuals = [proj.residual_particular]
 
     def lower(X):
         directions = proj.self_equilibrated_part(_forces(net, X, dim))
-        fields, D = ritz_lower(base, directions, compliance, volume)
+        fields, D = ritz_lower(base, directions, compliance, volume, base_energy)
         residuals.append(proj.residual(fields))
         return D
 
