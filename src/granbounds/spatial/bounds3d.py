@@ -48,9 +48,10 @@ from .moduli3d import _check_spanning, prune_floppy, strain_moduli, stress_modul
 #: Loadings whose gap decides convergence.
 CONVERGE_ON = ("K", "G")
 
-#: Above this many particles the projection's Laplacian is solved approximately by
-#: Jacobi-preconditioned CG (the tree correction still equilibrates to round-off) instead of
-#: by a Cholesky factor, whose fill grows like N^(4/3) in 3D.
+#: Above this many particles the projection's Laplacian is solved iteratively, by conjugate
+#: gradients preconditioned with smoothed-aggregation multigrid to a relative residual of
+#: 1e-6 (the tree correction still equilibrates to round-off), instead of by a Cholesky
+#: factor, whose fill grows like N^(4/3) in 3D.
 PROJECTION_DIRECT_MAX = 300_000
 
 
@@ -100,7 +101,7 @@ def certified_bounds_3d(
         Evaluate the lower bounds at least every this many CG iterations.
     projection_solver : str, optional
         Back end of the projection's Laplacian (default: direct up to
-        ``PROJECTION_DIRECT_MAX`` particles, else ``"cg"``, see
+        ``PROJECTION_DIRECT_MAX`` particles, else ``"amg"``, see
         :class:`granbounds.network.statics.EquilibriumProjector`).
     """
     t_start = time.perf_counter()
@@ -143,7 +144,7 @@ def certified_bounds_3d(
     times["upper_assembly"] = time.perf_counter() - t
     t = time.perf_counter()
     if projection_solver is None:
-        projection_solver = "auto" if pruned.n_particles <= PROJECTION_DIRECT_MAX else "cg"
+        projection_solver = "auto" if pruned.n_particles <= PROJECTION_DIRECT_MAX else "amg"
     proj = EquilibriumProjector(
         net.n_nodes, net.tail, net.head, net.vectors, volume, weights=kn_c,
         solver=projection_solver,
