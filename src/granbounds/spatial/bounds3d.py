@@ -52,7 +52,7 @@ CONVERGE_ON = ("K", "G")
 #: gradients preconditioned with smoothed-aggregation multigrid to a relative residual of
 #: 1e-6 (the tree correction still equilibrates to round-off), instead of by a Cholesky
 #: factor, whose fill grows like N^(4/3) in 3D.
-PROJECTION_DIRECT_MAX = 300_000
+PROJECTION_DIRECT_MAX = 20_000
 
 
 def _forces(net, X, dim):
