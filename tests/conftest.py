@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import os
 import sys
 
@@ -326,6 +327,33 @@ DATA = os.path.join(os.path.dirname(__file__), "data")
 CORE_MIXED = os.path.join(DATA, "core_mixed.npz")
 
 
+def tilted_normals(l, t):
+    """(M, 2) unit vectors ``l_c / |l_c|`` turned by ``2 arctan(t_c)`` (at most 0.3 rad for
+    ``|t| <= 0.151``), computed with correctly rounded operations only: the same bits on every
+    IEEE 754 machine and numpy version."""
+    u = l / np.sqrt(l[:, 0] * l[:, 0] + l[:, 1] * l[:, 1])[:, None]
+    d = 1.0 + t * t
+    c, s = (1.0 - t * t) / d, 2.0 * t / d
+    w = np.stack([c * u[:, 0] - s * u[:, 1], s * u[:, 0] + c * u[:, 1]], 1)
+    return w / np.sqrt(w[:, 0] * w[:, 0] + w[:, 1] * w[:, 1])[:, None]
+
+
+def write_core_mixed(path=CORE_MIXED):
+    """Write :func:`build_core_mixed` to ``path``, its normals as the recipe computes them.
+
+    :class:`~granbounds.Assembly` divides given normals by their ``hypot`` length, which can
+    move a component by an ulp (library rounding again); the file holds the recipe's bits
+    instead, so loading it and building it divide the same numbers by the same ``hypot``.
+    """
+    a = build_core_mixed()
+    rng = np.random.default_rng(2002)  # the recipe's first draw is the tilt
+    raw = tilted_normals(a.branch_vectors, rng.uniform(-0.151, 0.151, a.n_contacts))
+    stored = copy.copy(a)
+    object.__setattr__(stored, "normal", raw)
+    stored.save(path)
+    return a
+
+
 def build_core_mixed():
     """The assembly stored in ``tests/data/core_mixed.npz``.
 
@@ -334,6 +362,14 @@ def build_core_mixed():
     the face's first vertex), a rattler, a detached two-particle cluster (inside a third
     triangle), per-contact kn and kt, and given contact normals tilted up to 0.3 rad from the
     branch vectors (non-disk shapes).
+
+    The file is the regression reference and :func:`test_stored_core_mixed_assembly` checks it
+    bit for bit against this recipe, so the recipe uses only operations IEEE 754 rounds
+    correctly (``+ - * /`` and ``sqrt``): the tilt is the rational rotation
+    ``((1 - t^2) / (1 + t^2), 2 t / (1 + t^2))`` with ``t = tan(angle / 2)`` drawn uniformly,
+    not ``cos`` / ``sin`` of ``arctan2(l) + angle``. Library trigonometry is only accurate to
+    a few ulp and its rounding differs between numpy versions and CPUs (the first version of
+    this file had normals from an ``arctan2`` 1-2 ulp away from the one numpy 2.4 gives).
     """
     rng = np.random.default_rng(2002)
     base = gb.random_network(90, 4.6, seed=2002)
@@ -357,15 +393,14 @@ def build_core_mixed():
     shift.append([0, 0])
     a = extend(base, x=x_new, r=[0.1] * 5, contacts=contacts, shift=shift)
     m = a.n_contacts
-    l = a.branch_vectors
-    angle = np.arctan2(l[:, 1], l[:, 0]) + rng.uniform(-0.3, 0.3, m)
+    normal = tilted_normals(a.branch_vectors, rng.uniform(-0.151, 0.151, m))
     return gb.Assembly(
         box=a.box,
         x=a.x,
         r=a.r,
         contacts=a.contacts,
         shift=a.shift,
-        normal=np.stack([np.cos(angle), np.sin(angle)], 1),
+        normal=normal,
         kn=rng.uniform(0.5, 2.0, m),
         kt=rng.uniform(0.05, 1.0, m),
         meta={"generator": "tests/conftest.py:build_core_mixed"},

@@ -459,12 +459,21 @@ def test_exact_tensors_match_dense_reference(make):
 
 
 def test_stored_core_mixed_assembly():
-    from conftest import CORE_MIXED, build_core_mixed
+    from conftest import CORE_MIXED, build_core_mixed, tilted_normals
 
     a = gb.Assembly.load(CORE_MIXED)
     b = build_core_mixed()
+    # bit for bit: the recipe uses correctly rounded operations only (no trigonometry)
     for name in ("box", "x", "r", "contacts", "shift", "normal", "kn", "kt"):
         np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+    t = np.random.default_rng(2002).uniform(-0.151, 0.151, b.n_contacts)
+    with np.load(CORE_MIXED) as raw:
+        np.testing.assert_array_equal(raw["normal"], tilted_normals(b.branch_vectors, t))
+    # the tilt is the rational rotation's angle 2 arctan(t), up to round-off
+    u = b.branch_vectors / np.linalg.norm(b.branch_vectors, axis=1)[:, None]
+    cross = u[:, 0] * b.normal[:, 1] - u[:, 1] * b.normal[:, 0]
+    tilt = np.arctan2(cross, (u * b.normal).sum(1))
+    np.testing.assert_allclose(tilt, 2 * np.arctan(t), rtol=0, atol=1e-14)
     assert a.n_particles == 95 and a.n_contacts == 210
     an = gb.analyze(a)
     # removed: the rattler 92 and the detached pair 93-94 with its contact 209
