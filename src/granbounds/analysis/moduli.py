@@ -14,7 +14,9 @@ name                field                                               principl
 ==================  ==================================================  ===============
 
 Each trial field is linear in the loading, so each has a 4x4 tensor (its energy as a
-quadratic form); every modulus is a contraction of one of those tensors.
+quadratic form); every modulus is a contraction of one of those tensors.  The tensors are
+computed for the loadings of the moduli themselves (:data:`TRIAL_BASIS`: K, G_pure, G_simple
+and the rotation), where a modulus is a diagonal entry, and returned for the unit loadings.
 """
 
 from __future__ import annotations
@@ -32,12 +34,12 @@ from ..errors import (
     SolverError,
     TopologyError,
 )
-from ..network.form import UNIT_LOADINGS, Network, contact_matrices, exact_fluctuations
+from ..network.form import Network, contact_matrices, exact_fluctuations
 from ..network.weak import (
-    edge_duals,
-    energy_and_flux,
     exact_tensors,
+    spring_energy,
     spring_ratio,
+    spring_rhs,
     stiff_part_floppy,
 )
 from ..planar.faces import polygons
@@ -51,6 +53,7 @@ ESTIMATES = (
     "uniform_stress",
 )
 UPPER = ("uniform_strain", "local_upper", "exact_strain")
+TRIAL_ESTIMATES = ("uniform_strain", "local_upper", "local_lower", "uniform_stress")
 LOWER = ("exact_stress", "local_lower", "uniform_stress")
 
 #: Flattened unit loadings of the moduli (eq. 25), components 11, 12, 21, 22.
@@ -59,6 +62,20 @@ LOADINGS = {
     "G_pure": np.array([1.0, 0.0, 0.0, -1.0]),
     "G_simple": np.array([0.0, 1.0, 1.0, 0.0]),
 }
+
+#: The loadings the trial fields are built for: K, G_pure, G_simple and the rotation
+#: ``[[0, 1], [-1, 0]]`` (rows of ``P``, ``P P^T = 2 I``).  A modulus is then the diagonal
+#: entry of a trial tensor in this basis, the energy of its own field, not a contraction of
+#: the tensor of the unit loadings ``B_i``: at ``kt << kn`` a unit loading's uniform or local
+#: field carries tangential forces of order one (``B_11 h`` is not along the normal), its
+#: complementary energy is of order ``kn/kt``, and ``e . D . e`` of order one would be the
+#: difference of such entries, losing ``log10(kn/kt)`` digits.
+TRIAL_BASIS = np.array(
+    [LOADINGS["K"], LOADINGS["G_pure"], LOADINGS["G_simple"], [0.0, 1.0, -1.0, 0.0]]
+).reshape(4, 2, 2)
+
+#: The macroscopic rotation in the coordinates of :data:`TRIAL_BASIS`.
+ROTATION_IN_BASIS = np.array([0.0, 0.0, 0.0, 1.0])
 
 #: Relative slack allowed in the bound chain (round-off of sums over ~1e6 contacts).
 CHAIN_RTOL = 1e-9
@@ -327,15 +344,19 @@ def analyze(assembly, kn=None, kt=None, solver="auto", check_planar=True, dual_e
 
     # --- particle network: upper bounds and the exact strain-controlled solution ---------
     t = time.perf_counter()
+    # every tensor below is the quadratic form of the loadings TRIAL_BASIS (rows of P):
+    # T_b = P T P^T; the unit-loading tensors returned are T = P^T T_b P / 4
+    P = TRIAL_BASIS.reshape(4, 4)
     primal = particle_network(pruned)
-    b = primal.rhs(UNIT_LOADINGS)
-    uniform = primal.uniform_values(UNIT_LOADINGS)
-    local = primal.edge_values(UNIT_LOADINGS, primal.local_adjustment(b))
+    springs = (pruned.normals, kn_c, kt_c)
+    b = spring_rhs(primal, TRIAL_BASIS, *springs)
+    uniform = primal.uniform_values(TRIAL_BASIS)
+    local = primal.edge_values(TRIAL_BASIS, primal.local_adjustment(b, springs))
     times["primal_assembly"] = time.perf_counter() - t
     exact = exact_tensors(
         primal,
         b,
-        UNIT_LOADINGS,
+        TRIAL_BASIS,
         pruned.normals,
         kn_c,
         kt_c,
@@ -352,14 +373,15 @@ def analyze(assembly, kn=None, kt=None, solver="auto", check_planar=True, dual_e
         "local_upper": _trial_energy(primal, local, pruned.normals, kn_c, kt_c),
         "exact_strain": exact.energy,
     }
-    stress = exact.flux.T  # column j: stress of unit strain j
+    stress = P @ exact.flux.T  # (k, l): P_k : stress of the loading P_l
     diagnostics["primal"] = {
         "solver": exact.method,
         "residual": exact.residual,
         "n_unknowns": 2 * primal.n_nodes,
         "energy_vs_stress_tensor": _rel(C["exact_strain"], stress),
     }
-    Cfull = 0.5 * (stress + stress.T)
+    Cb = 0.5 * (stress + stress.T)
+    Cfull = P.T @ Cb @ P / 4.0
     consistency = diagnostics["primal"]["energy_vs_stress_tensor"]
     if consistency > ACCURACY_LIMIT:
         raise SolverError(
@@ -376,13 +398,14 @@ def analyze(assembly, kn=None, kt=None, solver="auto", check_planar=True, dual_e
     Dfull = None
     if rigid_tangent:
         dual = polygon_network(pruned, faces)
-        bd = dual.rhs(UNIT_LOADINGS)
+        dual_springs = (pruned.normals, 1.0 / kn_c, 1.0 / kt_c)
+        bd = spring_rhs(dual, TRIAL_BASIS, *dual_springs)
         D["uniform_stress"] = _trial_energy(
-            dual, dual.uniform_values(UNIT_LOADINGS), pruned.normals, 1 / kn_c, 1 / kt_c
+            dual, dual.uniform_values(TRIAL_BASIS), pruned.normals, 1 / kn_c, 1 / kt_c
         )
         D["local_lower"] = _trial_energy(
             dual,
-            dual.edge_values(UNIT_LOADINGS, dual.local_adjustment(bd)),
+            dual.edge_values(TRIAL_BASIS, dual.local_adjustment(bd, dual_springs)),
             pruned.normals,
             1 / kn_c,
             1 / kt_c,
@@ -394,7 +417,7 @@ def analyze(assembly, kn=None, kt=None, solver="auto", check_planar=True, dual_e
                 dex = exact_tensors(
                     dual,
                     bd,
-                    UNIT_LOADINGS,
+                    TRIAL_BASIS,
                     pruned.normals,
                     1.0 / kn_c,
                     1.0 / kt_c,
@@ -411,16 +434,17 @@ def analyze(assembly, kn=None, kt=None, solver="auto", check_planar=True, dual_e
             times["dual_assembly"] += dex.operator_seconds
             times["dual_factor"] = dex.factor_seconds
             times["dual_solve"] = dex.solve_seconds
-            strain = dex.flux.T
+            strain = P @ dex.flux.T  # (k, l): P_k : strain of the stress P_l
             D["exact_stress"] = dex.energy
-            Dfull = 0.5 * (strain + strain.T)
+            Db = 0.5 * (strain + strain.T)
+            Dfull = P.T @ Db @ P / 4.0
             diagnostics["dual"] = {
                 "solver": dex.method,
                 "residual": dex.residual,
                 "n_unknowns": 2 * dual.n_nodes,
                 "energy_vs_strain_tensor": _rel(D["exact_stress"], strain),
             }
-            duality = float(np.abs(Cfull @ Dfull - np.eye(4)).max())
+            duality = _duality_error(Cb, Db)
             diagnostics["duality_error"] = duality
             worst = max(duality, diagnostics["dual"]["energy_vs_strain_tensor"])
             if worst > ACCURACY_LIMIT:
@@ -432,8 +456,8 @@ def analyze(assembly, kn=None, kt=None, solver="auto", check_planar=True, dual_e
                 )
                 dex = None
         if dex is None:
-            Dfull = _spd_inverse(Cfull)
-            D["exact_stress"] = Dfull
+            D["exact_stress"] = 4.0 * _spd_inverse(Cb, rotation=ROTATION_IN_BASIS)
+            Dfull = P.T @ D["exact_stress"] @ P / 4.0
             diagnostics["exact_stress_from"] = "inverse of the stiffness tensor (duality)"
     else:
         reason = (
@@ -443,7 +467,7 @@ def analyze(assembly, kn=None, kt=None, solver="auto", check_planar=True, dual_e
         refused = {"local_lower": reason, "uniform_stress": reason}
         # stress-controlled modulus from the primal: Schur complement / pseudo-inverse,
         # the rotation mode that kt = 0 leaves free is orthogonal to symmetric loadings
-        D["exact_stress"] = np.linalg.pinv(Cfull, hermitian=True, rcond=1e-10)
+        D["exact_stress"] = 4.0 * np.linalg.pinv(Cb, hermitian=True, rcond=1e-10)
         diagnostics["exact_stress_from"] = "pseudo-inverse of the stiffness tensor"
 
     # what the exact moduli can be trusted to: the primal's own consistency, and the
@@ -452,20 +476,21 @@ def analyze(assembly, kn=None, kt=None, solver="auto", check_planar=True, dual_e
     if "duality_error" in diagnostics and "dual_exact_failed" not in diagnostics:
         checks.append(diagnostics["duality_error"])
     diagnostics["accuracy"] = float(max(checks))
+    # a modulus is a diagonal entry of a tensor in the basis: the energy of its own field
     moduli = {}
     for name, e in LOADINGS.items():
+        coef = P @ e / 2.0  # e = P^T coef: a unit vector, exactly
         values = {}
         for est in UPPER:
-            values[est] = strain_modulus(C[est], e)
+            values[est] = strain_modulus(C[est], coef)
         for est in LOWER:
-            values[est] = stress_modulus(D[est], e) if est in D else None
+            values[est] = stress_modulus(D[est], coef) if est in D else None
         moduli[name] = Estimates(name, **values)
+    trial = {k: P.T @ v @ P / 4.0 for k, v in {**C, **D}.items() if k in TRIAL_ESTIMATES}
     moduli["G"] = shear_mean(moduli["G_pure"], moduli["G_simple"])
     diagnostics["bound_chain"] = check_bound_chain(moduli, kn_c, kt_c, rigid_tangent)
     times["total"] = time.perf_counter() - t0
     diagnostics["seconds"] = times
-    trial = {k: C[k] for k in ("uniform_strain", "local_upper")}
-    trial.update({k: D[k] for k in ("local_lower", "uniform_stress") if k in D})
     return Analysis(
         n_particles=pruned.n_particles,
         n_contacts=pruned.n_contacts,
@@ -488,10 +513,13 @@ def check_bound_chain(moduli, kn_c, kt_c, rigid_tangent):
     """Check ``uniform_stress <= local_lower <= exact_stress <= exact_strain <= local_upper
     <= uniform_strain`` for every loading; the ``bound_chain`` diagnostics, or raise.
 
-    The local adjustments' block solves lose about ``log10(kn/kt)`` digits (the exact solves
-    lose none beyond :data:`~granbounds.network.weak.SPLIT_RATIO`: split solve and accuracy gate),
-    so the slack is ``CHAIN_RTOL + 64 eps min(kn/kt, CHAIN_COND_CAP)``, at most 1.5e-6
-    relative: the check can fail at every ratio.
+    The slack is ``CHAIN_RTOL + 64 eps min(kn/kt, CHAIN_COND_CAP)``, at most 1.5e-6
+    relative: the check can fail at every ratio.  The trial estimates are accurate to a few
+    ``eps`` at any ratio (each modulus the energy of its own field, :data:`TRIAL_BASIS`;
+    energies from the springs' projections; ill-conditioned blocks solved from the springs),
+    and the exact solves are gated (split solve beyond
+    :data:`~granbounds.network.weak.SPLIT_RATIO`, :data:`ACCURACY_LIMIT`); the ``eps kn/kt``
+    term covers the solves' own conditioning (Cholesky of ``K`` below the split ratio).
 
     Raises
     ------
@@ -513,7 +541,7 @@ def check_bound_chain(moduli, kn_c, kt_c, rigid_tangent):
     return {"holds": True, "max_violation": float(worst), "tolerance": float(tolerance)}
 
 
-def _spd_inverse(C, rtol=1e-12):
+def _spd_inverse(C, rtol=1e-12, rotation=None):
     """Inverse of the symmetric stiffness tensor through its eigenvalues.
 
     ``e . inv(C) . e = sum (v_i . e)^2 / c_i`` is a sum of positive terms, with no
@@ -521,10 +549,13 @@ def _spd_inverse(C, rtol=1e-12):
     (``c_i < rtol max c``) is dropped only if its mode is the macroscopic rotation: that mode
     is carried by ``kt`` alone and couples to symmetric loadings through ``kt`` alone, so at
     such ratios its share of ``e . D . e`` is of order ``kt``, below the round-off of the rest.
+    ``rotation`` is that mode in the coordinates of ``C`` (default: the unit loadings,
+    ``(0, 1, -1, 0) / sqrt 2``; :data:`ROTATION_IN_BASIS` for :data:`TRIAL_BASIS`).
     """
     w, V = np.linalg.eigh(C)
     lost = w <= rtol * w.max()
-    rotation = np.array([0.0, 1.0, -1.0, 0.0]) / np.sqrt(2.0)
+    if rotation is None:
+        rotation = np.array([0.0, 1.0, -1.0, 0.0]) / np.sqrt(2.0)
     if lost.any():
         overlap = np.abs(rotation @ V[:, lost])
         if (overlap < 1 - 1e-6).any():
@@ -536,10 +567,23 @@ def _spd_inverse(C, rtol=1e-12):
     return (V[:, keep] / w[keep]) @ V[:, keep].T
 
 
+def _duality_error(Cb, Db):
+    """``max |S^-1 (Cb Db / 4 - I) S|``, ``S = diag(Cb)^(1/2)``: ``Cfull Dfull = I`` checked
+    in the basis :data:`TRIAL_BASIS` (``Cb Db = 4 I`` as ``P P^T = 2 I``), each entry
+    relative to the loadings' own scales.
+
+    The rotation's stiffness is of order ``kt`` and its compliance of order ``1/kt``; unscaled,
+    their products with the round-off of the other entries exceed any fixed tolerance at
+    ``kt/kn ~ 1e-10`` however accurate both solves are.
+    """
+    s = np.sqrt(np.maximum(np.diag(Cb), 1e-300))
+    return float(np.abs((Cb @ Db / 4.0 - np.eye(4)) * s[None, :] / s[:, None]).max())
+
+
 def _trial_energy(network, values, normals, c_normal, c_tangential):
-    """Energy tensor of a trial field, the two springs of each contact kept apart."""
-    duals = edge_duals(network, values, normals, c_normal, c_tangential)
-    return energy_and_flux(values, duals, network.vectors, network.area)[0]
+    """Energy tensor of a trial field, the two springs of each contact kept apart
+    (:func:`~granbounds.network.weak.spring_energy`)."""
+    return spring_energy(values, normals, c_normal, c_tangential, network.area)
 
 
 def _weak_spring_note(pruned, primal, kn_c, kt_c, stiff_floppy):
@@ -615,9 +659,11 @@ def solve_fields(assembly, loading, network="particles", solver="auto", faces=No
     pruned, _ = assembly.without_rattlers()
     if faces is None:
         faces = polygons(pruned)
+    kn_c, kt_c = pruned.contact_stiffness()
     if network == "particles":
         net = particle_network(pruned)
-        check = not bool((pruned.contact_stiffness()[1] > 0).all())
+        check = not bool((kt_c > 0).all())
+        springs = (pruned.normals, kn_c, kt_c)
     elif network == "polygons":
         if not (pruned.contact_stiffness()[1] > 0).all():
             raise GranboundsError(
@@ -626,12 +672,14 @@ def solve_fields(assembly, loading, network="particles", solver="auto", faces=No
             )
         net = polygon_network(pruned, faces)
         check = False
+        springs = (pruned.normals, 1.0 / kn_c, 1.0 / kt_c)
     else:
         raise ValueError(f"network must be 'particles' or 'polygons', got {network!r}")
-    b = net.rhs(A)
+    b = spring_rhs(net, A, *springs)
     what = {"particles": "particle network", "polygons": "polygon network"}[network]
     ex = exact_fluctuations(net, b, method=solver, check_floppy=check, what=what)
-    w = {"exact": ex.w[0], "local": net.local_adjustment(b)[0], "uniform": np.zeros_like(ex.w[0])}
+    local = net.local_adjustment(b, springs)[0]
+    w = {"exact": ex.w[0], "local": local, "uniform": np.zeros_like(ex.w[0])}
     values = {k: net.edge_values(A, v[None])[0] for k, v in w.items()}
     duals = {k: net.edge_duals(v[None])[0] for k, v in values.items()}
     return Fields(

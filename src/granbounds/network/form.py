@@ -100,6 +100,89 @@ def _invert_spd_blocks(blocks):
     return inv / scale[:, None, None]
 
 
+#: A 2x2 block with ``det < ILL_CONDITIONED_DET trace^2`` (eigenvalue ratio below about
+#: 1e-6) is solved from the springs in :meth:`Network.local_adjustment`.
+ILL_CONDITIONED_DET = 1e-6
+
+
+def _solve_blocks_from_springs(network, nodes, b, normals, c_normal, c_tangential):
+    """Solve the 2x2 blocks of ``nodes`` from the springs of their edges, no cancellation.
+
+    With rank-one terms ``(u, w) = (n_c, cn_c), (t_c, ct_c)`` over the node's edges,
+    ``H = sum w u u^T`` has ``det H = sum_{i<j} w_i w_j (u_i x u_j)^2`` (Cauchy-Binet) and
+    ``adj(H) = sum w (rot u)(rot u)^T``: both sums of positive terms, ``adj(H) b`` from
+    projections of ``b``, so ``H^-1 b = adj(H) b / det H`` is accurate to a few ``eps``
+    however far apart the eigenvalues are.  Vectorised over the edge ends (and pairs of
+    ends) of the nodes, which are few: only the ill-conditioned blocks come here.
+
+    Parameters
+    ----------
+    network : Network
+    nodes : (q,) int
+    b : (k, q, 2) array
+        Right-hand sides of those nodes.
+    normals : (M, 2) array
+    c_normal, c_tangential : float or (M,) arrays
+
+    Returns
+    -------
+    solved : (q,) bool
+        Where ``det H > 0`` (elsewhere the least-squares solution stands).
+    x : (k, q, 2) array
+    """
+    m = network.n_edges
+    cn = np.broadcast_to(np.asarray(c_normal, dtype=np.float64), (m,))
+    ct = np.broadcast_to(np.asarray(c_tangential, dtype=np.float64), (m,))
+    slot = np.full(network.n_nodes, -1)
+    slot[nodes] = np.arange(len(nodes))
+    loop = network.tail == network.head
+    edge = np.concatenate([np.flatnonzero(~loop)] * 2)
+    end = slot[np.concatenate([network.tail[~loop], network.head[~loop]])]
+    keep = end >= 0
+    edge, end = edge[keep], end[keep]
+    order = np.argsort(end, kind="stable")
+    edge, end = edge[order], end[order]
+    n = normals[edge]
+    t = np.stack([-n[:, 1], n[:, 0]], axis=1)
+    q = len(nodes)
+    # each node's coefficients relative to its block's trace: no overflow near the float range
+    diag = network.diagonal_blocks[nodes]
+    scale = diag[:, 0, 0] + diag[:, 1, 1]
+    scale = np.where(scale > 0, scale, 1.0)
+    a, c = cn[edge] / scale[end], ct[edge] / scale[end]
+    # own pair (n_c, t_c) of each end: n x t = |n|^2
+    nn = n[:, 0] * n[:, 0] + n[:, 1] * n[:, 1]
+    det = np.bincount(end, weights=a * c * nn * nn, minlength=q)
+    # pairs of ends of one node: (n_i, n_j), (t_i, t_j) with (n_i x n_j)^2, the mixed ones
+    # with (n_i . n_j)^2 (n_i x t_j = n_i . n_j)
+    counts = np.bincount(end, minlength=q)
+    start = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    pos = np.arange(len(end))
+    partners = counts[end] - (pos - start[end]) - 1  # later ends of the same node
+    i = np.repeat(pos, partners)
+    offset = np.arange(len(i)) - np.repeat(np.cumsum(partners) - partners, partners)
+    j = i + 1 + offset
+    cross = n[i, 0] * n[j, 1] - n[i, 1] * n[j, 0]
+    dot = n[i, 0] * n[j, 0] + n[i, 1] * n[j, 1]
+    pair = (a[i] * a[j] + c[i] * c[j]) * cross * cross + (a[i] * c[j] + c[i] * a[j]) * dot * dot
+    det += np.bincount(end[i], weights=pair, minlength=q)
+    # adj(H) b = sum cn (t . b) t + ct (n . b) n
+    bb = b[:, end]  # (k, E, 2)
+    bt = bb[..., 0] * t[:, 0] + bb[..., 1] * t[:, 1]
+    bn = bb[..., 0] * n[:, 0] + bb[..., 1] * n[:, 1]
+    y = (a * bt)[..., None] * t + (c * bn)[..., None] * n
+    adj_b = np.stack(
+        [
+            np.stack([np.bincount(end, weights=yk[:, comp], minlength=q) for comp in (0, 1)], 1)
+            for yk in y
+        ]
+    )
+    solved = det > 0
+    x = np.zeros_like(adj_b)
+    x[:, solved] = adj_b[:, solved] / det[solved, None] / scale[solved, None]
+    return solved, x
+
+
 @dataclass(frozen=True, eq=False)
 class Network:
     """A network of d-vector nodes joined by edges with d x d edge matrices (d = 2, 3).
@@ -234,17 +317,38 @@ class Network:
         )
         return blocks.reshape(-1, d, d)
 
-    def local_adjustment(self, rhs):
+    def local_adjustment(self, rhs, springs=None):
         """Fluctuations of the local adjustment field (eqs. 21, 24), (k, n, d).
 
         Each node minimises the energy of its own edges with its neighbours held at the
         uniform field: ``(sum M_c) w = sum M_c A v_c`` (``v_c`` pointing away), one
         block-Jacobi step from ``w = 0``.  A singular block (a node whose edges cannot resist
         some direction) is solved in the least-squares sense, which still minimises.
+
+        Parameters
+        ----------
+        rhs : (d n, k) array
+        springs : (normals, c_normal, c_tangential), optional
+            The two springs of every edge, ``M_c = cn nn^T + ct (I - nn^T)`` (2D).  Given,
+            the blocks whose two eigenvalues are far apart (a degree-one particle at
+            ``kt << kn``: ``kn nn^T + kt tt^T``) are solved from the springs
+            (:func:`_solve_blocks_from_springs`) rather than from their stored entries,
+            which hold the small eigenvalue only to ``eps`` times the large one.  Any
+            ``w`` gives a rigorous bound (eqs. 7, 8); this keeps ``w`` the one of eq. 21/24.
         """
         k = rhs.shape[1]
         b = rhs.T.reshape(k, self.n_nodes, self.dim)
-        return _apply_blocks(_invert_spd_blocks(self.diagonal_blocks), b)
+        blocks = self.diagonal_blocks
+        w = _apply_blocks(_invert_spd_blocks(blocks), b)
+        if springs is not None and self.dim == 2:
+            trace = np.einsum("nii->n", blocks)
+            B = blocks / np.where(trace > 0, trace, 1.0)[:, None, None]  # unit trace
+            det = B[:, 0, 0] * B[:, 1, 1] - B[:, 0, 1] * B[:, 1, 0]
+            ill = np.flatnonzero(det < ILL_CONDITIONED_DET)
+            if len(ill):
+                solved, x = _solve_blocks_from_springs(self, ill, b[:, ill], *springs)
+                w[:, ill[solved]] = x[:, solved]
+        return w
 
 
 #: Largest pinned operator whose zero modes are counted by eigenvalues after a failed factor.

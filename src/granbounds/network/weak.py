@@ -125,16 +125,23 @@ def _refine(A, lu, rhs, max_steps=30, tol=4 * 2.0**-52):
 
 
 def accurate_duals(values, normals, c_normal, c_tangential):
-    """(k, M, d) ``M_c d_c = cn (n . d) n + ct (d - (n . d) n)`` from the two springs.
+    """(k, M, d) ``M_c d_c = cn (n . d) n + ct sum_j (t_j . d) t_j`` from the two springs.
 
     The same product as with the stored matrices ``cn nn + ct (I - nn)``, but the weak
-    spring's part is not lost to the round-off of the strong one's entries.
+    spring's part is not lost to the round-off of the strong one's entries: both parts come
+    from projections on ``n`` and an orthonormal tangent basis ``t_j``.  (The tangential part
+    as ``d - (n . d) n`` would carry an error ``eps |d|`` along ``n``, which ``ct >> cn``
+    turns into an error ``eps ct / cn`` relative to the normal force.)
     """
     cn = np.broadcast_to(np.asarray(c_normal, dtype=np.float64), (normals.shape[0],))
     ct = np.broadcast_to(np.asarray(c_tangential, dtype=np.float64), (normals.shape[0],))
     dn = np.einsum("kmd,md->km", values, normals)
-    tangential = values - dn[:, :, None] * normals[None]
-    return (cn * dn)[:, :, None] * normals[None] + ct[None, :, None] * tangential
+    out = (cn * dn)[:, :, None] * normals[None]
+    tang = _tangent_bases(normals)
+    for j in range(tang.shape[1]):
+        dt = np.einsum("kmd,md->km", values, tang[:, j])
+        out = out + (ct * dt)[:, :, None] * tang[None, :, j]
+    return out
 
 
 #: Up to this spring ratio the stored edge matrices give ``M_c d_c`` to within ``1e3 eps``.
@@ -146,6 +153,58 @@ def edge_duals(network, values, normals, c_normal, c_tangential):
     if spring_ratio(c_normal, c_tangential) <= STORED_MATRICES_RATIO:
         return network.edge_duals(values)
     return accurate_duals(values, normals, c_normal, c_tangential)
+
+
+def spring_rhs(network, loadings, normals, c_normal, c_tangential):
+    """(d n, k) right-hand sides ``b = -D^T M (A v)`` with ``M (A v)`` from :func:`edge_duals`.
+
+    The same as :meth:`~granbounds.network.form.Network.rhs` up to
+    :data:`STORED_MATRICES_RATIO`; beyond it each contact's weak spring keeps its own digits.
+    """
+    y = edge_duals(network, network.uniform_values(loadings), normals, c_normal, c_tangential)
+    k, n, d = len(loadings), network.n_nodes, network.dim
+    b = np.zeros((k, n, d))
+    for kk in range(k):
+        for comp in range(d):
+            b[kk, :, comp] = np.bincount(
+                network.tail, weights=y[kk, :, comp], minlength=n
+            ) - np.bincount(network.head, weights=y[kk, :, comp], minlength=n)
+    return b.reshape(k, -1).T
+
+
+def spring_energy(values, normals, c_normal, c_tangential, area):
+    """Energy tensor ``(1/A) sum_c cn (n . d_i)(n . d_j) + ct (t . d_i)(t . d_j)`` (eq. 5).
+
+    ``d . M_c d`` from the projections of ``d`` on the normal and on an orthonormal tangent
+    basis (eqs. 7, 8), a sum of the two springs' own quadratic forms.  With ``d . (M_c d)``
+    instead, the weak spring's share ``d - (n . d) n`` carries the round-off of the strong
+    one, ``eps |d|`` along ``n``, and that enters the energy linearly: a relative error of
+    ``eps ct / cn`` on a field that is nearly normal at ``ct >> cn`` (1e-6 at 1e10).  Here an
+    error ``eps |d|`` of a projection enters as ``2 ct (t . d) eps |d|``, small exactly when the
+    weak spring's share of the energy is.
+
+    Parameters
+    ----------
+    values : (k, M, d) array
+        Edge values ``d_c`` of k loadings.
+    normals : (M, d) array
+    c_normal, c_tangential : float or (M,) arrays
+    area : float
+
+    Returns
+    -------
+    (k, k) array
+    """
+    m = normals.shape[0]
+    cn = np.broadcast_to(np.asarray(c_normal, dtype=np.float64), (m,))
+    ct = np.broadcast_to(np.asarray(c_tangential, dtype=np.float64), (m,))
+    dn = np.einsum("kmd,md->km", values, normals)
+    energy = (dn * cn) @ dn.T
+    tang = _tangent_bases(normals)  # (M, d-1, d)
+    for j in range(tang.shape[1]):
+        dt = np.einsum("kmd,md->km", values, tang[:, j])
+        energy = energy + (dt * ct) @ dt.T
+    return energy / area
 
 
 def energy_and_flux(values, duals, vectors, area):
@@ -302,8 +361,9 @@ def exact_tensors(
     Up to :data:`SPLIT_RATIO` a Cholesky factor of ``K`` (:func:`exact_fluctuations`).
     Beyond it, the network of the stiff springs alone decides: if it is rigid, ``K`` is
     dominated by it and Cholesky is still accurate; if it is floppy (the network is rigid
-    only through its weak springs), the split formulation is solved instead.  Energies
-    and fluxes come from the two springs separately at extreme ratios (:func:`edge_duals`).
+    only through its weak springs), the split formulation is solved instead.  Fluxes come
+    from the two springs separately at extreme ratios (:func:`edge_duals`), energies from
+    their projections (:func:`spring_energy`; the split form's own ``s (a . d) a`` there).
     """
     from .form import exact_fluctuations
 
@@ -317,11 +377,13 @@ def exact_tensors(
     if floppy:
         ex = exact_fluctuations_split(network, loadings, normals, c_normal, c_tangential, what)
         values, duals = ex.values, ex.duals
+        energy, flux = energy_and_flux(values, duals, network.vectors, network.area)
     else:
         ex = exact_fluctuations(network, rhs, method=method, check_floppy=check_floppy, what=what)
         values = network.edge_values(loadings, ex.w)
         duals = edge_duals(network, values, normals, c_normal, c_tangential)
-    energy, flux = energy_and_flux(values, duals, network.vectors, network.area)
+        flux = energy_and_flux(values, duals, network.vectors, network.area)[1]
+        energy = spring_energy(values, normals, c_normal, c_tangential, network.area)
     return ExactTensors(
         energy=energy,
         flux=flux,
