@@ -1,6 +1,8 @@
 """Moduli and bounds (docs/theory/moduli.rst): closed forms on lattices, the bound chain,
 duality, Loewner order of the trial tensors, kt = 0, degree-one particles and rattlers."""
 
+from fractions import Fraction
+
 import numpy as np
 import pytest
 import reference as ref
@@ -661,13 +663,125 @@ def test_kt_zero_is_the_limit_of_small_kt():
             assert -1e-12 <= (v1 - v0) / v0 < 1e-5, (name, est)
 
 
-@pytest.mark.parametrize("lam", [3e-8, 1e-8, 1e-10])
+@pytest.mark.parametrize("lam", [3e-8, 1e-8, 1e-10, 1e-12, 1e-14])
 def test_triangular_lattice_small_lambda(lam):
     an = gb.analyze(gb.triangular_lattice(4, 2), kt=lam)
     expected = triangular_closed_form(1.0, lam)
     for name, value in expected.items():
         assert close(modulus(an, name, "exact_strain"), value, 1e-10)
-        assert close(modulus(an, name, "exact_stress"), value, 1e-6)
+        assert close(modulus(an, name, "exact_stress"), value, 1e-10)
+    # isotropic stress on the triangular lattice: the uniform forces sigma h are central and
+    # are the exact ones, so every K estimate is the closed form, to round-off at any ratio
+    for est in ESTIMATES:
+        assert close(modulus(an, "K", est), expected["K"], 1e-13), est
+    assert_chain(an, rtol=1e-13)
+
+
+def exact_trial_energies(net, normals, c_n, c_t, loading):
+    """``e . T . e`` of the uniform and of the local-adjustment field of one loading (eqs. 9,
+    10, 21, 24), in exact rational arithmetic from the float inputs: edge matrices
+    ``c_n nn^T + c_t tt^T``, node blocks and their 2x2 solves, energies, with no rounding."""
+    m = net.n_edges
+    E = [[Fraction(float(x)) for x in row] for row in np.asarray(loading).reshape(2, 2)]
+
+    def mul(M, x):
+        return (M[0][0] * x[0] + M[0][1] * x[1], M[1][0] * x[0] + M[1][1] * x[1])
+
+    C = []
+    for c in range(m):
+        n0, n1 = Fraction(float(normals[c, 0])), Fraction(float(normals[c, 1]))
+        a, b = Fraction(float(c_n[c])), Fraction(float(c_t[c]))
+        off = (a - b) * n0 * n1
+        C.append(((a * n0 * n0 + b * n1 * n1, off), (off, a * n1 * n1 + b * n0 * n0)))
+    Ev = [mul(E, [Fraction(float(x)) for x in net.vectors[c]]) for c in range(m)]
+    H = [[[Fraction(0)] * 2 for _ in range(2)] for _ in range(net.n_nodes)]
+    r = [[Fraction(0)] * 2 for _ in range(net.n_nodes)]
+    for c in range(m):
+        t, h = int(net.tail[c]), int(net.head[c])
+        if t == h:
+            continue
+        y = mul(C[c], Ev[c])
+        for i in range(2):
+            r[t][i] += y[i]
+            r[h][i] -= y[i]
+            for j in range(2):
+                H[t][i][j] += C[c][i][j]
+                H[h][i][j] += C[c][i][j]
+    phi = []
+    for (a, b), (c, d) in H:
+        det = a * d - b * c
+        phi.append((d, -b, -c, a, det))
+    phi = [
+        ((d * rp[0] + mb * rp[1]) / det, (mc * rp[0] + a * rp[1]) / det)
+        for (d, mb, mc, a, det), rp in zip(phi, r, strict=True)
+    ]
+
+    def energy(w):
+        total = Fraction(0)
+        for c in range(m):
+            t, h = int(net.tail[c]), int(net.head[c])
+            dv = (Ev[c][0] + w[h][0] - w[t][0], Ev[c][1] + w[h][1] - w[t][1])
+            y = mul(C[c], dv)
+            total += dv[0] * y[0] + dv[1] * y[1]
+        return total / Fraction(float(net.area))
+
+    zero = (Fraction(0), Fraction(0))
+    return energy([zero] * net.n_nodes), energy(phi)
+
+
+def trial_errors(assembly, kt, loadings, sides=("lower", "upper")):
+    """Relative errors of the four trial estimates of :func:`gb.analyze` against
+    :func:`exact_trial_energies`, estimate -> loading -> error."""
+    an = gb.analyze(assembly, kt=kt)
+    pruned, _ = assembly.with_stiffness(kt=kt).in_cell_units().without_rattlers()
+    kn_c, kt_c = pruned.contact_stiffness()
+    nets = {}
+    if "upper" in sides:
+        nets["upper"] = (particle_network(pruned), kn_c, kt_c)
+    if "lower" in sides:
+        nets["lower"] = (polygon_network(pruned, gb.polygons(pruned)), 1 / kn_c, 1 / kt_c)
+    err = {}
+    for side, (net, c_n, c_t) in nets.items():
+        for name in loadings:
+            uniform, local = exact_trial_energies(net, pruned.normals, c_n, c_t, LOADINGS[name])
+            if side == "upper":
+                pairs = {"uniform_strain": uniform / 4, "local_upper": local / 4}
+            else:
+                pairs = {"uniform_stress": 1 / uniform, "local_lower": 1 / local}
+            for est, value in pairs.items():
+                err.setdefault(est, {})[name] = float(modulus(an, name, est) / value - 1)
+    return err
+
+
+@pytest.mark.parametrize("lam", [1e-10, 1e-14])
+def test_trial_estimates_exact_at_extreme_ratios_triangular(lam):
+    # the local_lower of K came out 1.7e-6 above exact_stress at kt = 1e-10 (the modulus was
+    # a contraction of unit-loading tensors of order kn/kt); G's lower bounds are ~kt, so
+    # only a relative check against exact arithmetic sees their digits
+    err = trial_errors(gb.triangular_lattice(4, 2), lam, ("K", "G_pure", "G_simple"))
+    for est, by_loading in err.items():
+        for name, e in by_loading.items():
+            assert abs(e) < 1e-14, (est, name, e)
+
+
+def test_trial_estimates_exact_with_dangling_particles_at_extreme_ratio():
+    # degree-one particles: local blocks kn nn + kt tt with eigenvalues 1e13 apart, whose
+    # stored entries hold kt to eps kn only (local_upper was 4e-7 off at kt = 1e-13)
+    from conftest import CORE_MIXED
+
+    err = trial_errors(gb.Assembly.load(CORE_MIXED), 1e-13, ("K", "G_simple"))
+    for est, by_loading in err.items():
+        for name, e in by_loading.items():
+            assert abs(e) < 1e-14, (est, name, e)
+
+
+@pytest.mark.parametrize("lam, seed", [(1e-10, 1), (1e-12, 2), (1e-14, 3)])
+def test_lower_trial_estimates_exact_on_random_network(lam, seed):
+    a = gb.random_network(200, 4.5, seed=seed)
+    err = trial_errors(a, lam, ("G_pure",), sides=("lower",))
+    for est, by_loading in err.items():
+        assert abs(by_loading["G_pure"]) < 1e-14, (est, by_loading)
+    assert_chain(gb.analyze(a, kt=lam), rtol=1e-13)
 
 
 @settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.too_slow])
