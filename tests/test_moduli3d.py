@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 import granbounds as gb
+from granbounds.analysis.moduli import ESTIMATES
 from granbounds.core.lattice import cubic_lattice, fcc_lattice, random_network_3d
 from granbounds.spatial.moduli3d import (
     analyze_3d,
@@ -65,6 +66,22 @@ def test_fcc_closed_form(radius, kn, kt):
     np.testing.assert_allclose(
         res.trial_tensors["uniform_strain"], res.stiffness_tensor, rtol=0, atol=1e-12
     )
+
+
+@pytest.mark.parametrize("lam", [1e-10, 1e-13])
+def test_fcc_bulk_estimates_exact_at_extreme_ratios(lam):
+    # fcc under isotropic strain or stress: central forces, the uniform strain and the
+    # minimum-norm equilibrated field are both exact, so all six K estimates are
+    # K = (C11 + 2 C12)/3 = sqrt2 kn / (3 R) at any kt (local_lower came out 9e-7 above it
+    # at kt = 1e-10: stored compliances and unit-loading contractions of order kn/kt)
+    R, kn = 0.5, 1.0
+    res = analyze_3d(fcc_lattice(2, radius=R, kn=kn, kt=lam))
+    for est, value in res.moduli["K"].as_dict().items():
+        assert value == pytest.approx(SQ2 * kn / (3 * R), rel=1e-13), est
+    for name, m in res.moduli.items():
+        values = [m[k] for k in ESTIMATES[::-1]]
+        for lo, hi in zip(values[:-1], values[1:], strict=True):
+            assert lo <= hi * (1 + 1e-13), (name, m.as_dict())
 
 
 def test_isotropic_normalisations():

@@ -71,10 +71,10 @@ from ..errors import FloppyNetworkError, TopologyError
 from ..network.form import contact_matrices, exact_fluctuations, unit_loadings
 from ..network.statics import (
     EquilibriumProjector,
-    complementary_energy_tensor,
     mean_stress,
     ritz_lower,
 )
+from ..network.weak import edge_duals, spring_energy
 
 
 def _e(pairs, d):
@@ -168,6 +168,97 @@ def stress_moduli(D, dim):
         shear_stress_modulus(D, dim) if dim == 3 else 0.5 * (out["G_pure"] + out["G_simple"])
     )
     return out
+
+
+def _energy_loadings(dim):
+    """Loadings whose fields' energies give every modulus as a diagonal entry.
+
+    Returns
+    -------
+    L : (k, d^2) array
+        Flattened loadings: the named ones of :func:`loadings`, the rotations and (3D)
+        ``e11 + e22 - 2 e33``, which completes an orthogonal basis of the deviators.
+    spec : dict
+        ``named``: name -> (kind, row); ``basis``: rows of an orthogonal basis of all
+        loadings; ``deviatoric``: rows of an orthogonal basis of the deviators.
+    """
+    named = loadings(dim)
+    rows = [e for _, e in named.values()]
+    spec = {"named": {name: (kind, i) for i, (name, (kind, _)) in enumerate(named.items())}}
+    if dim == 2:
+        rows.append(_e({(0, 1): 1, (1, 0): -1}, 2))
+        spec["basis"] = [0, 1, 2, 3]
+        spec["deviatoric"] = [1, 2]
+        return np.array(rows), spec
+    for a, b in ((0, 1), (0, 2), (1, 2)):
+        rows.append(_e({(a, b): 1, (b, a): -1}, 3))
+    rows.append(_e({(0, 0): 1, (1, 1): 1, (2, 2): -2}, 3))
+    # K, G_pure_12, e11 + e22 - 2 e33, the three symmetric shears, the three rotations
+    spec["basis"] = [0, 1, 10, 4, 5, 6, 7, 8, 9]
+    spec["deviatoric"] = [1, 10, 4, 5, 6]
+    return np.array(rows), spec
+
+
+def _combine(L, fields):
+    """(k, n, d) fields of the loadings ``L`` from the (d^2, n, d) fields of the unit ones."""
+    return np.einsum("li,ind->lnd", L, fields)
+
+
+def _sub(T, rows):
+    return T[np.ix_(rows, rows)]
+
+
+def _extend(Tb, L, lb_inv):
+    """The quadratic form of all loadings ``L`` from the one ``Tb`` of the basis rows."""
+    c = L @ lb_inv  # l_j = sum_k c_jk b_k
+    return c @ Tb @ c.T
+
+
+def _moduli_from_energies(E, ED, L, spec, dim):
+    """Estimates of every modulus from the energies ``l_k . T . l_k`` of the loadings ``L``.
+
+    The named moduli are diagonal entries; ``G`` (3D) sums those of an orthogonal basis of
+    the deviators (``T :: P_dev``), positive terms.  The formulas are those of
+    :func:`strain_modulus`, :func:`stress_modulus`, :func:`shear_strain_modulus` and
+    :func:`shear_stress_modulus`.
+    """
+    norm2 = (L * L).sum(axis=1)
+    out = {}
+    for name, (kind, k) in spec["named"].items():
+        values = {est: None for est in ESTIMATES}
+        for est in UPPER:
+            if est in E:
+                w = float(E[est][k, k])
+                values[est] = w / norm2[k] ** 2 if kind == "bulk" else w / (2.0 * norm2[k])
+        for est in LOWER:
+            if est in ED:
+                values[est] = _stress_value(float(ED[est][k, k]), kind, norm2[k])
+        out[name] = Estimates(loading=name, **values)
+    if dim == 3:
+        dev = spec["deviatoric"]
+        values = {est: None for est in ESTIMATES}
+        for est in UPPER:
+            if est in E:
+                values[est] = float(sum(E[est][k, k] / norm2[k] for k in dev)) / 10.0
+        for est in LOWER:
+            if est in ED:
+                energy = float(sum(ED[est][k, k] / norm2[k] for k in dev))  # D :: P_dev
+                values[est] = 2.5 * _stress_value(energy, "bulk", 1.0)  # 5 / (2 D :: P_dev)
+        G = Estimates(loading="G", **values)
+        return {"K": out.pop("K"), "G": G, **out}
+    from ..analysis.moduli import shear_mean
+
+    out["G"] = shear_mean(out["G_pure"], out["G_simple"])
+    return out
+
+
+def _stress_value(energy, kind, norm2):
+    if not energy > 0:
+        raise TopologyError(
+            "the network carries no load in this loading (zero complementary energy): "
+            "it does not span the cell"
+        )
+    return 1.0 / energy if kind == "bulk" else norm2 / (2.0 * energy)
 
 
 def moduli_from_tensors(C, D, dim):
@@ -299,11 +390,19 @@ def analyze_3d(assembly, kn=None, kt=None, solver="auto"):
     }
 
     # --- particle network: upper bounds and the exact strain-controlled solution ---------
+    # energies are taken for the fields of the moduli's own loadings (_ENERGY_LOADINGS), from
+    # the springs' projections: a contraction of unit-loading tensors would lose
+    # log10(kn/kt) digits where a unit loading's field is far stiffer than the modulus
+    L, spec = _energy_loadings(dim)
+    LL = L.reshape(-1, dim, dim)
+    lb = L[spec["basis"]]  # orthogonal rows: T = lb^T diag(1/|l|^2) T_b diag(1/|l|^2) lb
+    lb_inv = lb.T / (lb * lb).sum(axis=1)
     t = time.perf_counter()
     primal = particle_network(pruned)
     b = primal.rhs(U)
-    uniform = primal.uniform_values(U)
-    local = primal.edge_values(U, primal.local_adjustment(b))
+    uniform = primal.uniform_values(LL)
+    w_local = primal.local_adjustment(b)
+    local = primal.edge_values(LL, _combine(L, w_local))
     times["primal_assembly"] = time.perf_counter() - t
     exact = exact_fluctuations(
         primal, b, method=solver, check_floppy=not rigid_tangent, what="particle network"
@@ -312,20 +411,26 @@ def analyze_3d(assembly, kn=None, kt=None, solver="auto"):
     times["primal_factor"] = exact.factor_seconds
     times["primal_solve"] = exact.solve_seconds
     t = time.perf_counter()
-    exact_values = primal.edge_values(U, exact.w)
-    C = {
-        "uniform_strain": primal.energy_tensor(uniform),
-        "local_upper": primal.energy_tensor(local),
-        "exact_strain": primal.energy_tensor(exact_values),
+    exact_values = primal.edge_values(LL, _combine(L, exact.w))
+    vol = pruned.volume
+    springs = (pruned.normals, kn_c, kt_c)
+    E = {
+        "uniform_strain": spring_energy(uniform, *springs, vol),
+        "local_upper": spring_energy(local, *springs, vol),
+        "exact_strain": spring_energy(exact_values, *springs, vol),
     }
-    stress = primal.flux_tensor(exact_values).T
+    duals = edge_duals(primal, exact_values, *springs)
+    flux = np.einsum("kmi,mj->kij", duals, primal.vectors).reshape(len(L), -1) / vol
+    stress_b = lb @ flux[spec["basis"]].T  # (k, l): l_k : stress of the loading l_l
     diagnostics["primal"] = {
         "solver": exact.method,
         "residual": exact.residual,
         "n_unknowns": dim * primal.n_nodes,
-        "energy_vs_stress_tensor": _rel(C["exact_strain"], stress),
+        "energy_vs_stress_tensor": _rel(_sub(E["exact_strain"], spec["basis"]), stress_b),
     }
-    Cfull = 0.5 * (stress + stress.T)
+    Cb = 0.5 * (stress_b + stress_b.T)
+    Cfull = lb_inv @ Cb @ lb_inv.T
+    C = {k: lb_inv @ _sub(v, spec["basis"]) @ lb_inv.T for k, v in E.items()}
     times["primal_tensors"] = time.perf_counter() - t
 
     # --- equilibrated forces: lower bounds; exact_stress by duality ----------------------
@@ -344,12 +449,23 @@ def analyze_3d(assembly, kn=None, kt=None, solver="auto"):
         )
         compliance = contact_matrices(pruned.normals, 1.0 / kn_c, 1.0 / kt_c)
         base = proj.particular  # W-minimum-norm fields of the unit stresses
-        D["uniform_stress"] = complementary_energy_tensor(base, compliance, pruned.volume)
         # self-equilibrated parts of the local-adjustment forces, one per unit strain
-        forces_local = primal.edge_duals(local)
+        forces_local = primal.edge_duals(primal.edge_values(U, w_local))
         directions = proj.self_equilibrated_part(forces_local)
-        fields_ll, D["local_lower"] = ritz_lower(base, directions, compliance, pruned.volume)
+        fields_ll, _ = ritz_lower(base, directions, compliance, pruned.volume)
+        # any equilibrated field bounds (eq. 8): its energy from the springs, loading by
+        # loading (the Ritz step's own tensor holds the compliance 1/kt to eps/kt only)
+        compliances = (pruned.normals, 1.0 / kn_c, 1.0 / kt_c)
+        ED = {
+            "uniform_stress": spring_energy(_combine(L, base), *compliances, vol),
+            "local_lower": spring_energy(_combine(L, fields_ll), *compliances, vol),
+        }
         Dfull = np.linalg.inv(Cfull)
+        # l_k . inv(C) . l_l = (N Cb^-1 N)_kl (N = diag |l|^2), and the other loadings from
+        # the basis ones: the rotations' compliances 1/kt stay in their own block
+        n2 = (lb * lb).sum(axis=1)
+        ED["exact_stress"] = _extend(n2[:, None] * np.linalg.inv(Cb) * n2[None, :], L, lb_inv)
+        D = {k: lb_inv @ _sub(v, spec["basis"]) @ lb_inv.T for k, v in ED.items()}
         D["exact_stress"] = Dfull
         stress_check = mean_stress(fields_ll, pruned.branch_vectors, pruned.volume)
         diagnostics["statics"] = {
@@ -368,9 +484,12 @@ def analyze_3d(assembly, kn=None, kt=None, solver="auto"):
         refused = {"local_lower": reason, "uniform_stress": reason}
         Dfull = np.linalg.pinv(Cfull, hermitian=True, rcond=1e-10)
         D["exact_stress"] = Dfull
+        n2 = (lb * lb).sum(axis=1)
+        pinv_b = np.linalg.pinv(Cb, hermitian=True, rcond=1e-10)
+        ED = {"exact_stress": _extend(n2[:, None] * pinv_b * n2[None, :], L, lb_inv)}
         diagnostics["exact_stress_from"] = "pseudo-inverse of the stiffness tensor"
 
-    moduli = moduli_from_tensors(C, D, dim)
+    moduli = _moduli_from_energies(E, ED, L, spec, dim)
     diagnostics["bound_chain"] = check_bound_chain(moduli, kn_c, kt_c, rigid_tangent)
     times["total"] = time.perf_counter() - t0
     diagnostics["seconds"] = times
