@@ -60,7 +60,12 @@ def test_couple_stiffness_orders_the_moduli(net3d):
             assert m.exact_strain <= m.local_upper * (1 + 1e-12)
             assert m.local_upper <= m.uniform_strain * (1 + 1e-12)
             assert m.exact_stress <= m.exact_strain * (1 + 1e-12)
-            assert m.local_lower is None
+            # lower bounds with admissible wrenches, refused at k_omega = 0 only
+            if kw == 0:
+                assert m.local_lower is None and m.uniform_stress is None
+            else:
+                assert m.uniform_stress <= m.local_lower * (1 + 1e-12)
+                assert m.local_lower <= m.exact_stress * (1 + 1e-12)
         prev = res
     # k_omega = inf: the non-rotating network with one global rotation free
     for name, m in prev.moduli.items():

@@ -24,11 +24,17 @@ a Schur complement); ``k_omega = 0`` lets spheres spin about a lone bond and gea
 those zero modes are regularised (relative 1e-10 on the rotation unknowns) and the solution
 refined against the unregularised operator, whose residual is reported.
 
-Estimates (upper bounds, eq. 7; the lower bounds would need force fields in moment balance
-too, and are refused here): ``uniform_strain`` (``u = 0`` and the best common rotation),
-``local_upper`` (one 6x6 block-Jacobi step per particle from it; the Ritz field of the
-uniform field, the common rotations and the local corrections if the plain step were ever
-worse), ``exact_strain``.
+Estimates.  Upper bounds (eq. 7): ``uniform_strain`` (``u = 0`` and the best common
+rotation), ``local_upper`` (one 6x6 block-Jacobi step per particle from it; the Ritz field of
+the uniform field, the common rotations and the local corrections if the plain step were ever
+worse), ``exact_strain``.  Lower bounds (eq. 8 with couples, for ``0 < k_omega <= inf`` and
+``kt > 0``): admissible contact wrenches, in force and moment balance at every particle
+(:mod:`granbounds.spatial.rotation_statics3d`): ``uniform_stress`` is the minimum-norm
+admissible field (weights ``I/kn`` on forces, ``I/k_omega`` on couples), ``local_lower``
+projects the wrenches of the local-adjustment fields of the nine unit strains onto the
+self-equilibrated ones and Ritz-combines them with it; ``exact_stress`` is the pseudo-inverse
+of the stiffness tensor on the symmetric tensors.  At ``k_omega = 0`` (couples must vanish)
+and with ``kt = 0`` (infinite compliance) the lower bounds are refused.
 """
 
 from __future__ import annotations
@@ -41,7 +47,7 @@ from functools import cached_property
 import numpy as np
 import scipy.sparse as sp
 
-from ..analysis.moduli import CHAIN_RTOL, Analysis, _stiffness_summary
+from ..analysis.moduli import Analysis, _stiffness_summary, check_bound_chain
 from ..errors import BoundChainError, FloppyNetworkError, GranboundsError, SolverError
 from ..network.form import contact_matrices, unit_loadings
 from ..network.solve import Factor, count_zero_modes
@@ -50,9 +56,18 @@ from .moduli3d import _check_spanning, moduli_from_tensors
 #: Relative size of the regularisation of the rotation unknowns at zero-energy modes.
 REGULARISATION = 1e-10
 
+#: Why the lower bounds are refused at ``k_omega = 0``.
 REFUSED_REASON = (
-    "not computed with particle rotation: equilibrated force fields must then balance "
-    "moments too, which the projection of granbounds.network.statics does not enforce"
+    "k_omega = 0: no contact carries a couple, so the forces alone must balance the moments, "
+    "and the exact correction to round-off (a wrench carried along a spanning tree) needs a "
+    "couple on every tree contact; no field is provably in moment balance (the bounds tend "
+    "to positive values as k_omega -> 0+)"
+)
+
+#: Why the lower bounds are refused with ``kt = 0`` on some contact.
+REFUSED_KT = (
+    "kt = 0 on some contacts: the contact compliance 1/kt is infinite, so no admissible "
+    "wrench field has finite complementary energy (eq. 8)"
 )
 
 
@@ -294,7 +309,7 @@ def _ritz(net, k_omega, U, base, directions):
     return base + coef.T @ directions
 
 
-def analyze_rotating_3d(assembly, k_omega, kn=None, kt=None, solver="auto"):
+def analyze_rotating_3d(assembly, k_omega, kn=None, kt=None, solver="auto", lower_bounds=True):
     """Exact moduli and upper bounds of a 3D assembly of rotating spheres (module docstring).
 
     Parameters
@@ -304,13 +319,18 @@ def analyze_rotating_3d(assembly, k_omega, kn=None, kt=None, solver="auto"):
     k_omega : float
         Couple stiffness ``>= 0``, or ``np.inf``.
 
+    lower_bounds : bool
+        Compute ``uniform_stress`` and ``local_lower`` (admissible wrenches, one more
+        factorisation of a 6N network); False refuses them ("not requested").
+
     Returns
     -------
     Analysis
-        As :func:`granbounds.spatial.moduli3d.analyze_3d`; the lower-bound estimates are None with
-        the
-        reason in ``refused``, ``exact_stress`` is the pseudo-inverse of the stiffness tensor
-        on the symmetric tensors.
+        As :func:`granbounds.spatial.moduli3d.analyze_3d`; ``exact_stress`` is the
+        pseudo-inverse of the stiffness tensor on the symmetric tensors, the lower-bound
+        trial compliances (9 x 9, on ``sym(B_i)``) are in ``trial_tensors`` and their
+        equilibrium residuals in ``diagnostics["statics"]``.  At ``k_omega = 0`` or with
+        ``kt = 0`` the lower bounds are None with the reason in ``refused``.
     """
     try:
         k_omega = float(k_omega)
@@ -360,15 +380,32 @@ def analyze_rotating_3d(assembly, k_omega, kn=None, kt=None, solver="auto"):
         local_field = "ritz"
     Cfull = 0.5 * (stress + stress.T)
     D = {"exact_stress": np.linalg.pinv(Cfull, hermitian=True, rcond=1e-10)}
+    kn_c, kt_c = pruned.contact_stiffness()
+    rigid_tangent = bool((kt_c > 0).all())
+    statics = None
+    if not lower_bounds:
+        reason = "not requested (lower_bounds=False)"
+    elif not rigid_tangent:
+        reason = REFUSED_KT
+    elif k_omega == 0:
+        reason = REFUSED_REASON
+    else:
+        reason = None
+        from .rotation_statics3d import lower_bounds as wrench_bounds
+
+        # the local-adjustment fields of all nine unit strains from u = 0, omega = 0 (the
+        # common rotation of local_upper is the antisymmetric part of the gradient: the
+        # same wrenches, so local_upper's fields lie in their span)
+        local0 = np.einsum("nab,knb->kna", inv, b.reshape(9, net.n_particles, 6)).reshape(9, n)
+        compliance = contact_matrices(pruned.normals, 1.0 / kn_c, 1.0 / kt_c)
+        D_lower, _, statics = wrench_bounds(net, k_omega, compliance, local0, solver)
+        D.update(D_lower)
     moduli = moduli_from_tensors(C, D, 3)
-    worst = max(m.chain_violation() for m in moduli.values())
-    if worst > CHAIN_RTOL:
-        bad = max(moduli.values(), key=lambda m: m.chain_violation())
-        raise BoundChainError(
-            f"the bound chain with rotation fails for {bad.loading} by {worst:.3g} "
-            f"(relative) at k_omega = {k_omega}: {bad.as_dict()}"
-        )
-    refused = {e: REFUSED_REASON for e in ("local_lower", "uniform_stress")}
+    try:
+        chain = check_bound_chain(moduli, kn_c, kt_c, rigid_tangent)
+    except BoundChainError as exc:
+        raise BoundChainError(f"with rotation at k_omega = {k_omega}: {exc}") from None
+    refused = {} if reason is None else {e: reason for e in ("local_lower", "uniform_stress")}
     diagnostics = {
         "dim": 3,
         "k_omega": k_omega if math.isfinite(k_omega) else "inf",
@@ -388,9 +425,12 @@ def analyze_rotating_3d(assembly, k_omega, kn=None, kt=None, solver="auto"):
         },
         "local_upper_field": local_field,
         "exact_stress_from": "pseudo-inverse of the stiffness tensor (symmetric tensors)",
-        "bound_chain": {"holds": True, "max_violation": float(worst)},
+        "bound_chain": chain,
         "seconds": {"factor": t_factor, "total": time.perf_counter() - t0},
     }
+    if statics is not None:
+        diagnostics["statics"] = statics
+        diagnostics["seconds"]["statics"] = statics["seconds"]["total"]
     return Analysis(
         n_particles=pruned.n_particles,
         n_contacts=pruned.n_contacts,
@@ -402,7 +442,10 @@ def analyze_rotating_3d(assembly, k_omega, kn=None, kt=None, solver="auto"):
         moduli=moduli,
         stiffness_tensor=Cfull,
         compliance_tensor=None,
-        trial_tensors={k: C[k] for k in ("uniform_strain", "local_upper")},
+        trial_tensors={
+            **{k: C[k] for k in ("uniform_strain", "local_upper")},
+            **{k: D[k] for k in ("local_lower", "uniform_stress") if k in D},
+        },
         removed=removal,
         refused=refused,
         diagnostics=diagnostics,
