@@ -3,6 +3,7 @@
 import json
 
 import numpy as np
+import pytest
 
 from granbounds.core.lattice import cubic_lattice, random_network_3d
 
@@ -44,3 +45,30 @@ def test_analyze_3d_bad_file_one_line(tmp_path, run_cli):
     assert code != 0
     assert len(err.strip().splitlines()) == 1
     assert "'shift'" in err and "(81, 3)" in err and "Traceback" not in err
+
+
+def test_rotation_sweep_3d_with_lower_bounds(tmp_path, run_cli):
+    """``granbounds rotation`` on a 3D file: all six estimates, the chain, both limits."""
+    from granbounds.spatial.moduli3d import analyze_3d
+
+    a = random_network_3d(216, 7.0, seed=4)
+    path = tmp_path / "a.npz"
+    a.save(path)
+    out = tmp_path / "fig"
+    code, text, err = run_cli("rotation", path, "--out", out, "--points", "3", "--no-plot")
+    assert code == 0, err
+    doc = json.loads((out / "rotation.json").read_text())
+    order = ("uniform_stress", "local_lower", "exact_stress", "exact_strain", "local_upper")
+    order += ("uniform_strain",)
+    for row in doc["table"]:
+        for name in ("K", "G", "G_simple_13"):
+            vals = [row[f"{name}_{e}"] for e in order]
+            assert all(x <= y * (1 + 1e-10) for x, y in zip(vals[:-1], vals[1:], strict=True))
+    plain = analyze_3d(a)
+    assert doc["limits"]["non_rotating"]["G"] == pytest.approx(plain.moduli["G"].exact_strain)
+    low = doc["limits"]["infinite_couple_stiffness_lower"]["K"]
+    assert low["uniform_stress"] == pytest.approx(plain.moduli["K"].uniform_stress, rel=1e-10)
+    assert "wrench" in doc["lower_bounds"]
+    code, text, err = run_cli("analyze", path, "--k-omega", "0.5")
+    assert code == 0, err
+    assert "refused" not in text

@@ -355,7 +355,12 @@ def format_table(result, name="", certified=None, stiffness_from=None):
     if pr:
         lines.append(f"  particle network: {pr['solver']}, residual {pr['residual']:.1e}")
     st = d.get("statics")
-    if st:
+    if st and "moment_residual" in st:
+        lines.append(
+            f"  admissible wrenches (projection, {st['solver']}): equilibrium residual "
+            f"forces {st['force_residual']:.1e}, moments {st['moment_residual']:.1e}"
+        )
+    elif st:
         lines.append(
             f"  equilibrated forces (projection, {st['solver']}): equilibrium residual "
             f"{st['equilibrium_residual']:.1e}"

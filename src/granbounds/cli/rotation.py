@@ -24,8 +24,6 @@ from ._inputs import (
 from ._progress import add_quiet_argument, reporter_from_args
 from .analyze import resolve_stiffness
 
-MODULI = ("K", "G_pure", "G_simple", "G")
-
 
 def add_parser(sub):
     p = sub.add_parser(
@@ -59,6 +57,20 @@ def add_parser(sub):
     p.set_defaults(run=run)
 
 
+def _sweep_3d(assembly, ks, solver, progress):
+    """:func:`granbounds.spatial.rotation3d.analyze_rotating_3d` at every ``k_omega``."""
+    from ..progress import as_reporter
+    from ..spatial.rotation3d import analyze_rotating_3d
+
+    results = []
+    with as_reporter(progress).task("k_omega values", total=len(ks), unit="solves") as task:
+        for k in ks:
+            results.append(analyze_rotating_3d(assembly, k, solver=solver))
+            task.set_status(f"k_omega {k:.3g} done")
+            task.update()
+    return results
+
+
 def run(args):
     resolve_positionals(args)
     if args.points < 2:
@@ -78,13 +90,19 @@ def run(args):
     unit = couple_stiffness_scale(assembly)
     scaled = np.logspace(math.log10(args.kmin), math.log10(args.kmax), args.points)
     ks = [0.0, *(unit * scaled), math.inf]
-    results = sweep_k_omega(assembly, ks, solver=args.solver, progress=reporter_from_args(args))
+    progress = reporter_from_args(args)
+    if assembly.dim == 3:
+        results = _sweep_3d(assembly, ks, args.solver, progress)
+    else:
+        results = sweep_k_omega(assembly, ks, solver=args.solver, progress=progress)
     zero, *middle, inf = results
     table = [
         fig3_row(float(s), float(k), r) for s, k, r in zip(scaled, ks[1:-1], middle, strict=True)
     ]
     non_rot = inf.diagnostics["non_rotating_exact_strain"]
-    non_rot = {**non_rot, "G": 0.5 * (non_rot["G_pure"] + non_rot["G_simple"])}
+    if assembly.dim == 2:
+        non_rot = {**non_rot, "G": 0.5 * (non_rot["G_pure"] + non_rot["G_simple"])}
+    MODULI = tuple(zero.moduli)
     limits = {
         "free_rotation": {n: zero.moduli[n].exact_strain for n in MODULI},
         "infinite_couple_stiffness": {n: inf.moduli[n].exact_strain for n in MODULI},
@@ -109,9 +127,17 @@ def run(args):
         "n_contacts": zero.n_contacts,
         "table": table,
         "limits": limits,
-        "zero_modes_at_k_omega_0": zero.diagnostics["zero_modes"],
-        "lower_bounds": "rotating polygon network: force and moment potentials (eq. 8 with "
-        "couples); uniform_stress with the best moment potentials",
+        "zero_modes_at_k_omega_0": zero.diagnostics.get(
+            "zero_modes", zero.diagnostics.get("free_spins")
+        ),
+        "lower_bounds": (
+            "admissible contact wrenches (granbounds.spatial.rotation_statics3d): force and "
+            "moment balance at every particle by projection (eq. 8 with couples); "
+            "uniform_stress the minimum-norm field, weights I/kn and I/k_omega"
+            if assembly.dim == 3
+            else "rotating polygon network: force and moment potentials (eq. 8 with "
+            "couples); uniform_stress with the best moment potentials"
+        ),
         "refused": zero.refused,
     }
     atomic_write_text(os.path.join(args.out, "rotation.json"), json.dumps(doc, indent=2) + "\n")

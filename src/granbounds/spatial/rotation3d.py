@@ -51,7 +51,7 @@ from ..analysis.moduli import Analysis, _stiffness_summary, check_bound_chain
 from ..errors import BoundChainError, FloppyNetworkError, GranboundsError, SolverError
 from ..network.form import contact_matrices, unit_loadings
 from ..network.solve import Factor, count_zero_modes
-from .moduli3d import _check_spanning, moduli_from_tensors
+from .moduli3d import _check_spanning, moduli_from_tensors, strain_moduli
 
 #: Relative size of the regularisation of the rotation unknowns at zero-energy modes.
 REGULARISATION = 1e-10
@@ -292,7 +292,9 @@ def _solve_infinite(net, b, solver):
     r_o = u @ k_col + omega @ kappa - bO
     scale = float(abs(Kuu).sum(axis=1).max()) * max(np.abs(x).max(), 1e-300) + np.abs(b).max()
     res = max(np.abs(r_u).max(), np.abs(r_o).max()) / scale
-    return x, float(res), factor.method, t1 - t0, 0
+    held = np.zeros((len(b), n))  # Omega held at zero: the non-rotating solution
+    held[:, u_dofs] = y
+    return x, float(res), factor.method, t1 - t0, 0, held
 
 
 def _ritz(net, k_omega, U, base, directions):
@@ -346,10 +348,11 @@ def analyze_rotating_3d(assembly, k_omega, kn=None, kt=None, solver="auto", lowe
     net = RotatingSpheres.from_assembly(pruned)
     U = unit_loadings(3)
     b = net.rhs(U)
+    held = None
     if math.isfinite(k_omega):
         x, residual, method, t_factor, spins = _solve_finite(net, k_omega, b, solver)
     else:
-        x, residual, method, t_factor, spins = _solve_infinite(net, b, solver)
+        x, residual, method, t_factor, spins, held = _solve_infinite(net, b, solver)
     C_exact, f_exact = net.energy_tensor(x, k_omega, U)
     stress = net.stress(f_exact).T
     # upper bounds: uniform strain with the best common rotation, then a 6x6 local step
@@ -428,6 +431,11 @@ def analyze_rotating_3d(assembly, k_omega, kn=None, kt=None, solver="auto", lowe
         "bound_chain": chain,
         "seconds": {"factor": t_factor, "total": time.perf_counter() - t0},
     }
+    P_sym = 0.5 * (np.eye(9) + np.eye(9).reshape(3, 3, 3, 3).transpose(0, 1, 3, 2).reshape(9, 9))
+    diagnostics["duality_error"] = float(np.abs(Cfull @ D["exact_stress"] - P_sym).max())
+    if held is not None:
+        C_held = net.energy_tensor(held, k_omega, U)[0]
+        diagnostics["non_rotating_exact_strain"] = strain_moduli(C_held, 3)
     if statics is not None:
         diagnostics["statics"] = statics
         diagnostics["seconds"]["statics"] = statics["seconds"]["total"]

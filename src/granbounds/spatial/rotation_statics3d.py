@@ -111,11 +111,6 @@ SYMMETRIC_BASIS = (
 SYMMETRIC_UNIT = SYMMETRIC_BASIS.T @ SYMMETRIC_BASIS
 
 
-def _cross(a, b):
-    """Row-wise cross product of broadcastable (..., 3) arrays."""
-    return np.cross(a, b)
-
-
 def wrench_imbalance(net, wrenches):
     """(k, N, 6) net force and moment about the centre on every particle (module docstring).
 
@@ -131,7 +126,7 @@ def wrench_imbalance(net, wrenches):
     w = np.asarray(wrenches, float)
     k, m, _ = w.shape
     f, kap = w[..., :3], w[..., 3:]
-    fxl = _cross(f, net.branch[None])
+    fxl = np.cross(f, net.branch[None])
     a = net.arm[None, :, None]
     on_tail = np.concatenate([-f, a * fxl - kap], axis=-1)  # (k, M, 6)
     on_head = np.concatenate([f, (1.0 - a) * fxl + kap], axis=-1)
@@ -275,30 +270,47 @@ class WrenchProjector:
         A = np.concatenate(list(_cross_matrix(L[picked])), axis=1)
         self._root_inverse = np.linalg.pinv(A)
 
-    def tree_correction(self, wrenches):
-        """Balance every particle exactly: the root fix, then the subtree wrenches carried
-        along the spanning tree (module docstring).  (k, M, 6)."""
-        w = np.array(wrenches, float)
-        k = len(w)
-        R = _cross(self._L[None], w[..., :3]).sum(axis=1)  # (k, 3) root moment
-        g = (-R @ self._root_inverse.T).reshape(k, 3, 3)
-        np.add.at(w, (slice(None), self._root_edges, slice(0, 3)), g)
+    def _root_fix(self, root_moment):
+        """(k, M, 6) forces on the three root contacts with ``sum_i L_i x g_i = -R``."""
+        k = len(root_moment)
+        w = np.zeros((k, len(self.net.tail), 6))
+        w[:, self._root_edges, :3] = (-root_moment @ self._root_inverse.T).reshape(k, 3, 3)
+        return w
+
+    def _tree_pass(self, w):
+        """``w`` plus the tree contacts' wrenches that balance every subtree (in place)."""
         tree = self._tree
         s = wrench_imbalance(self.net, w)  # (k, N, 6)
         for nodes in tree.levels[:0:-1]:  # deepest level first; depth 1 feeds only the root
             par = tree.parent[nodes]
             d = tree.sign[nodes][:, None] * self.net.branch[tree.edge[nodes]]
             F = s[:, nodes, :3]
-            moved = np.concatenate([F, s[:, nodes, 3:] + _cross(d[None], F)], axis=-1)
+            moved = np.concatenate([F, s[:, nodes, 3:] + np.cross(d[None], F)], axis=-1)
             np.add.at(s, (slice(None), par), moved)
         nodes = self._nodes
-        sign = self._tree.sign[nodes][None, :, None]
+        sign = tree.sign[nodes][None, :, None]
         g = -sign * s[:, nodes, :3]
-        h = -sign * s[:, nodes, 3:] - _cross(self._arm[None], g)
-        e = self._tree.edge[nodes]
+        h = -sign * s[:, nodes, 3:] - np.cross(self._arm[None], g)
+        e = tree.edge[nodes]
         w[:, e, :3] += g
         w[:, e, 3:] += h
         return w
+
+    def tree_correction(self, wrenches):
+        """Balance every particle exactly: the root fix, then the subtree wrenches carried
+        along the spanning tree (module docstring).  (k, M, 6).
+
+        The root is left with the round-off of the moments transported to it (``eps`` times
+        the cell size over the bond length, times the square root of the number of
+        contacts); that remainder, measured at the root, is removed by a second root fix
+        whose own (tiny) imbalance is carried along the tree on its own.
+        """
+        w = np.array(wrenches, float)
+        R = np.cross(self._L[None], w[..., :3]).sum(axis=1)  # (k, 3) root moment, exactly
+        w = self._tree_pass(w + self._root_fix(R))
+        root = self._tree.parent < 0
+        left = wrench_imbalance(self.net, w)[:, root, 3:].sum(axis=1)
+        return w + self._tree_pass(self._root_fix(left))
 
     # -- projections -----------------------------------------------------------------------
     def _solve_step(self, w):
@@ -315,7 +327,9 @@ class WrenchProjector:
         """
         w = np.asarray(wrenches, float)
         if self.finite:
-            w = self._solve_step(self._solve_step(w))  # one step of iterative refinement
+            # one direct solve: its error only moves the field off the closest one (the
+            # tree correction balances it exactly whatever the accuracy), at ~1e-14 here
+            w = self._solve_step(w)
         else:
             # force balance, then no antisymmetric stress (the non-rotating minimum-norm
             # fields of the antisymmetric unit stresses): the W-closest such forces
