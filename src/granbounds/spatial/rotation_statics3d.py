@@ -3,7 +3,7 @@
 With rotation a statically admissible field is a contact **wrench** ``w_c = (f_c, kappa_c)``
 (a force and a couple, 3 + 3 components) at every contact, in force *and* moment balance at
 every particle, with the prescribed average stress ``sigma = (1/V) sum_c f_c l_c^T``.  Its
-complementary energy (eq. 8 with couples)
+complementary energy (eq. 8 with couples)::
 
     W* = 1/2 sum_c (f_c . C_c . f_c + |kappa_c|^2 / k_omega),   C_c = nn/kn + (I - nn)/kt,
 
@@ -13,13 +13,13 @@ fields is the exact stress-controlled solution.
 Equilibrium is the transpose of the kinematics
 -----------------------------------------------
 :mod:`granbounds.spatial.rotation3d` maps the particle unknowns ``x_p = (u_p, omega_p)`` and
-the macroscopic gradient ``E`` to the contact deformations
+the macroscopic gradient ``E`` to the contact deformations::
 
     delta_c = E l_c + u_q - u_p + a (l_c x omega_p) + (1 - a) (l_c x omega_q),
     rho_c   = omega_q - omega_p                                    (eq. 6),
 
 ``a = R_p / (R_p + R_q)``, the shared contact point ``x_c = x_p + a l_c``.  Virtual work
-``sum_c (f_c . delta_c + kappa_c . rho_c)`` then collects, for every particle,
+``sum_c (f_c . delta_c + kappa_c . rho_c)`` then collects, for every particle::
 
     F_p = sum_{c: head = p} f_c - sum_{c: tail = p} f_c                (force balance)
     M_p = sum_{c: tail = p} (a f_c x l_c - kappa_c)
