@@ -34,7 +34,15 @@ def add_parser(sub):
         "--finite-size",
         metavar="N,N,...",
         help="particle numbers of the finite-size study (default: 1000,2000 with "
-        "--quick, else 5000,12500,25000,50000; 'none' to skip)",
+        "--quick, else 5000,12500,25000,50000; --dim 3: 250,500,1000 with --quick, else "
+        "1000,4000,12000,27000; 'none' to skip)",
+    )
+    p.add_argument(
+        "--finite-size-realisations",
+        type=int,
+        metavar="K",
+        help="--dim 3: packings (seeds) per size of the finite-size study, for the mean and "
+        "standard error of L_u per size (default 3)",
     )
     p.add_argument(
         "--dim",
@@ -67,6 +75,8 @@ def _finite_sizes(text, default):
 def run(args):
     if args.dim == 3:
         return run_3d(args)
+    if args.finite_size_realisations is not None:
+        raise CommandError("--finite-size-realisations is for --dim 3 only")
     preset = report.QUICK if args.quick else report.FULL
     gammas = preset["gammas"] or sweep.PAPER_GAMMAS
     lambdas = preset["lambdas"] or sweep.PAPER_LAMBDAS
@@ -110,6 +120,10 @@ def run_3d(args):
     args.gamma = args.gamma if args.gamma is not None else ",".join(f"{v:g}" for v in gammas)
     args.lam = args.lam if args.lam is not None else ",".join(f"{v:g}" for v in lambdas)
     args.n = args.n if args.n is not None else preset["n"]
+    k = args.finite_size_realisations
+    k = preset["finite_size_realisations"] if k is None else k
+    if k < 1:
+        raise CommandError(f"--finite-size-realisations must be >= 1, got {k}")
     grid = grid_from_args(args)
     out = prepare(args.out)
     announce(args, grid, out, reporter_from_args(args))
@@ -120,11 +134,20 @@ def run_3d(args):
         scheduler=args.scheduler,
         progress=reporter_from_args(args),
         finite_size=_finite_sizes(args.finite_size, preset["finite_size"]),
+        finite_size_realisations=k,
     )
     lu = [c["L_u"] for c in ctx["correlations"] if c["L_u"] is not None]
+    trend = (ctx.get("finite_size_summary") or {}).get("trend") or {}
+    slope = ""
+    if trend.get("slope") is not None:
+        se = trend["slope_se"]
+        slope = f", ln L_u / ln L_box slope {trend['slope']:.2f}" + (
+            "" if se is None else f" +- {se:.2f}"
+        )
     print(
         f"reproduce --dim 3: {len(ctx['points'])} point(s), L_u "
         + (f"{min(lu):.2f}-{max(lu):.2f} R_avg" if lu else "not measured")
+        + slope
         + f", {ctx['timings']['total']:.1f} s; report {out / 'report.md'}"
     )
     return 0

@@ -26,7 +26,12 @@ def _draw_group(ga, ax, quantity):
     prefix, uniform, label, amp, comp = _QUANTITIES[quantity]
     deg = np.degrees(ga.theta)
     u = ga.bins[uniform]
-    ax.plot(deg, u, color="0.6", lw=1, label="uniform (eq. 9/10)")
+    three = getattr(ga, "dim", 2) == 3
+    if three and uniform.startswith("sigma_h"):
+        what = "uniform stress (minimum-norm equilibrated)"
+    else:
+        what = "uniform (eq. 9/10)"
+    ax.plot(deg, u, color="0.6", lw=1, marker="." if three else None, label=what)
     styles = {"exact": ("C0", "o", "-"), "local": ("C3", "s", "--")}
     for kind, (color, marker, ls) in styles.items():
         obs = ga.bins[f"{prefix}_{kind}"]
@@ -50,9 +55,14 @@ def _draw_group(ga, ax, quantity):
                 label=rf"eq. 26, ${_GREEK[amp]}_{comp}={a:.3f}$",
             )
     ax.axhline(0.0, color="k", lw=0.5)
-    ax.set_xlim(0, 180)
-    ax.set_xticks([0, 45, 90, 135, 180])
-    ax.set_xlabel(r"contact normal orientation $\theta$ (degrees)")
+    if getattr(ga, "dim", 2) == 3:
+        ax.set_xlim(0, 90)
+        ax.set_xticks([0, 30, 60, 90])
+        ax.set_xlabel(r"angle $\theta$ of the normal to the loading axis (degrees)")
+    else:
+        ax.set_xlim(0, 180)
+        ax.set_xticks([0, 45, 90, 135, 180])
+        ax.set_xlabel(r"contact normal orientation $\theta$ (degrees)")
     ax.set_ylabel(f"group average of {label}")
     ax.legend(fontsize=7, loc="best")
     return ax
@@ -63,7 +73,10 @@ def plot_group_averages(ga, ax=None, quantity=None):
 
     Markers: group averages of the exact (filled) and local-adjustment (open) fields; lines:
     the generalised uniform fields of eq. (26), the fitted amplitude times the uniform field's
-    group average; grey: the uniform field itself.
+    group average; grey: the uniform field itself.  A 3D ``ga`` is drawn against the angle
+    to its loading axis, 0 to 90 degrees, at the centres of its groups of equal solid
+    angle (the tangential component is the meridional one; the local force field is the
+    projected local-adjustment field of the 3D lower bound).
 
     Parameters
     ----------
@@ -80,7 +93,11 @@ def plot_group_averages(ga, ax=None, quantity=None):
     """
     if ax is None:
         fig, axes = plt.subplots(2, 2, figsize=(10, 7.5), constrained_layout=True)
-        fig.suptitle(f"group averages, loading {ga.loading} ({ga.n_contacts} contacts)")
+        dim = getattr(ga, "dim", 2)
+        fig.suptitle(
+            f"group averages, loading {ga.loading} ({ga.n_contacts} contacts"
+            + (", 3D, groups of equal solid angle)" if dim == 3 else ")")
+        )
         for a, q in zip(axes.ravel(), _QUANTITIES, strict=True):
             _draw_group(ga, a, q)
         return axes

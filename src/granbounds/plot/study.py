@@ -249,3 +249,51 @@ def plot_finite_size(rows, ax=None):
     ax.legend(fontsize=7)
     ax.figure.tight_layout()
     return ax
+
+
+def plot_length_scaling(summary, ax=None, label="$L_u$"):
+    """A correlation length against the cell size over several realisations per size.
+
+    ``summary`` is :func:`granbounds.analysis.stats.finite_size_summary`: each realisation
+    (small grey dots), the mean of each size with its standard error (error bars), the
+    fitted power law ``A L_box^s`` (line, slope and its standard error in the legend) and
+    ``L_box / 2``, the largest distance a periodic cell resolves (dotted).
+    """
+    if ax is None:
+        _, ax = plt.subplots(figsize=(4.4, 3.4))
+    key = summary["key"]
+    sizes = summary["sizes"]
+    lb = np.array([s["L_box"] for s in sizes], float)
+    mean = np.array([s[key] for s in sizes], float)
+    se = np.array([np.nan if s[f"{key}_se"] is None else s[f"{key}_se"] for s in sizes])
+    for s in sizes:
+        ax.plot([s["L_box"]] * len(s["values"]), s["values"], ".", color="0.6", ms=4)
+    ax.errorbar(
+        lb,
+        mean,
+        yerr=np.nan_to_num(se),
+        fmt="o",
+        color="C0",
+        capsize=3,
+        label=f"{label}: mean $\\pm$ s.e.",
+    )
+    trend = summary.get("trend")
+    if trend and trend.get("slope") is not None:
+        xs = np.geomspace(lb.min(), lb.max(), 50)
+        err = "" if trend["slope_se"] is None else f" $\\pm$ {trend['slope_se']:.2f}"
+        ax.plot(
+            xs,
+            trend["prefactor"] * xs ** trend["slope"],
+            "-",
+            color="C0",
+            lw=1,
+            label=f"fit, slope {trend['slope']:.2f}{err}",
+        )
+    ax.plot(lb, lb / 2, "k:", lw=0.8, label="$L_{box}/2$")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("$L_{box} / R_{avg}$")
+    ax.set_ylabel("correlation length / $R_{avg}$")
+    ax.legend(fontsize=7)
+    ax.figure.tight_layout()
+    return ax
