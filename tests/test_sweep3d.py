@@ -198,10 +198,77 @@ def test_reproduce_dim3_quick_writes_the_report(tmp_path, capsys):
         # the paper's rule N >= (5 L_u / R_avg)^3 (sec. 6.3)
         assert c["n_required_3d"] == pytest.approx((5 * c["L_u"]) ** 3, abs=1.0)
     fs = doc["finite_size"]
-    assert [c["n"] for c in fs] == [500, 1000, 2000]
+    # three sizes, three realisations (seeds 0, 1, 2) each
+    assert [(c["n"], c["seed"]) for c in fs] == [
+        (n, s) for n in (250, 500, 1000) for s in range(3)
+    ]
     boxes = [c["L_box"] for c in fs]
-    assert boxes == sorted(boxes)  # more spheres at about the same density: a larger cell
+    # more spheres at about the same density: a larger cell, whatever the seed
+    by_n = [[c["L_box"] for c in fs if c["n"] == n] for n in (250, 500, 1000)]
+    assert max(by_n[0]) < min(by_n[1]) and max(by_n[1]) < min(by_n[2])
     assert "Finite-size study" in text and (out / "figures" / "finite_size.png").exists()
+    summary = doc["finite_size_summary"]
+    for z in summary["sizes"]:
+        vals = [c["L_u"] for c in fs if c["n"] == z["n"]]
+        assert z["n_realisations"] == 3 == len(vals)
+        assert z["L_u"] == pytest.approx(np.mean(vals), rel=1e-12)
+        assert z["L_u_se"] == pytest.approx(np.std(vals, ddof=1) / np.sqrt(3), rel=1e-10)
+        assert f"{z['L_u']:.2f} +- {z['L_u_se']:.2f}" in text
+    from scipy.stats import linregress
+
+    ref = linregress(np.log(boxes), np.log([c["L_u"] for c in fs]))
+    trend = summary["trend"]
+    assert trend["slope"] == pytest.approx(ref.slope, rel=1e-10)
+    assert trend["slope_se"] == pytest.approx(ref.stderr, rel=1e-8)
+    assert f"{trend['slope']:.2f} +- {trend['slope_se']:.2f}" in text
+    # Fig. 6 in 3D: shear and compression at every lambda, counts summing to the contacts
+    ga = doc["group_averages"]
+    assert "Fig. 6 in 3D" in text and (out / "figures" / "fig6.png").exists()
+    assert (out / "figures" / "fig6_groups.png").exists()
+    for name in ("G_axial", "K"):
+        assert sorted(ga[name]) == ["0.1", "0.5", "1"]
+        for g in ga[name].values():
+            assert g["dim"] == 3 and sum(g["bins"]["count"]) == g["n_contacts"]
+            assert g["zeta"]["uniform"]["n"] == 1.0
+    # lambda = 1: the minimum-norm equilibrated forces are exact, xi = 1
+    assert ga["G_axial"]["1"]["xi"]["exact"]["n"] == pytest.approx(1.0, abs=1e-8)
+    # a rerun reuses every statistic and gives the same numbers
+    first = {k: doc[k] for k in ("finite_size_summary", "group_averages")}
+    assert (
+        main(
+            ["reproduce", "--dim", "3", "--quick", "--workers", "0", "--quiet", "--out", str(out)]
+        )
+        == 0
+    )
+    doc2 = json.loads((out / "results.json").read_text())
+    assert {k: doc2[k] for k in first} == first
+    text2 = (out / "report.md").read_text()
+    assert "9 of 9 L_u reused" in text2 and "6 of 6 reused" in text2
+
+
+def test_statistics_cache_recomputes_on_other_parameters_or_damage(tmp_path):
+    from granbounds.study.report3d import _cached_json
+
+    calls = []
+
+    def compute():
+        calls.append(1)
+        return {"value": len(calls)}
+
+    path = tmp_path / "statistics" / "x.json"
+    assert _cached_json(path, {"n": 1}, compute) == ({"value": 1}, False)
+    assert _cached_json(path, {"n": 1}, compute) == ({"value": 1}, True)
+    assert _cached_json(path, {"n": 2}, compute) == ({"value": 2}, False)  # other parameters
+    path.write_text('{"params": {"n": 2}, "res')  # an interrupted write of another program
+    assert _cached_json(path, {"n": 2}, compute) == ({"value": 3}, False)
+    assert json.loads(path.read_text()) == {"params": {"n": 2}, "result": {"value": 3}}
+
+
+def test_reproduce_2d_refuses_finite_size_realisations(tmp_path, capsys):
+    code = main(["reproduce", "--finite-size-realisations", "2", "--out", str(tmp_path / "x")])
+    assert code != 0
+    err = capsys.readouterr().err
+    assert "--dim 3 only" in err and "Traceback" not in err
 
 
 def test_pair_correlation_of_a_plane_wave_is_sinc():
