@@ -3,7 +3,9 @@
 1. one sweep point (packing + ``analyze_point``) in 3D and in 2D at the same N: the ratio;
 2. ``reproduce --dim 3 --quick`` end to end (target: well under a minute on 2 cores);
 3. the 3D displacement correlation (:func:`granbounds.study.report3d.displacement_correlation`)
-   at a few N, with its pair count.
+   at a few N, with its pair count;
+4. the 3D group averages (:func:`granbounds.analysis.stats.group_averages`, Fig. 6 in 3D) at
+   the same N, against the correlation run.
 
 Timings on a shared machine are noisy: the load average is printed; rerun on an idle machine
 for numbers to quote.
@@ -19,6 +21,7 @@ import os
 import tempfile
 import time
 
+from granbounds.analysis.stats import group_averages
 from granbounds.cli import main
 from granbounds.study import sweep
 from granbounds.study.report3d import displacement_correlation
@@ -54,6 +57,11 @@ def main_(argv=None):
         a = sweep.make_assembly(n, 6.0, dim=3)
         c, tc = timed(displacement_correlation, a, 1.0, 0.5)
         print(f"L_u at N = {n}: {tc:.2f} s, {c['n_pairs']:,} pairs, L_u = {c['L_u']:.2f} R_avg")
+        ga, tg = timed(group_averages, a.with_stiffness(kn=1.0, kt=0.5), "G_axial", 12)
+        print(
+            f"group averages at N = {n}: {tg:.2f} s ({tg / tc:.2f} of the L_u run), "
+            f"zeta_n {ga.zeta['exact']['n']:.3f}, xi_n {ga.xi['exact']['n']:.3f}"
+        )
     print(f"load average after: {os.getloadavg()}")
 
 
