@@ -263,9 +263,9 @@ def group_average_study(
 def finite_size_study_3d(out, sizes, gamma, lam, seeds, reporter=None, notes=None):
     """``L_u`` of packings of every size in ``sizes`` and every seed, cached per realisation.
 
-    The packings come from (and go to) ``out/assemblies`` (:func:`granbounds.study.sweep.
-    cached_assembly`), each measurement to ``out/statistics`` (atomic JSON): a rerun redoes
-    only what is missing.
+    The packings come from (and go to) ``out/assemblies``
+    (:func:`granbounds.study.sweep.cached_assembly`), each measurement to
+    ``out/statistics`` (atomic JSON): a rerun redoes only what is missing.
 
     Returns
     -------
@@ -582,11 +582,18 @@ def _check_note(summary):
     text += f" (its L_u = {PAPER_L_U:g} R_avg, from 2D). "
     sc = self_consistent_size(summary.get("trend"))
     trend = summary.get("trend") or {}
-    if sc["n"] is not None:
+    margins = [z["L_box"] / (10.0 * z["L_u"]) for z in summary["sizes"]]
+    if min(margins) >= 1:
         text += (
-            f"Extrapolating the fitted L_u = {trend['prefactor']:.3g} L_box^{trend['slope']:.2f}, "
-            f"the rule L_box / 2 >= 5 L_u is met from L_box = {sc['L_box']:,.0f} R_avg, "
-            f"N = {sc['n']:,.0f} by the paper's count"
+            "The rule L_box / 2 >= 5 L_u holds at every size measured (L_box / (10 L_u) from "
+            f"{margins[0]:.2f} to {margins[-1]:.2f}). "
+        )
+    if sc["n"] is not None:
+        fit = f"L_u = {trend['prefactor']:.3g} L_box^{trend['slope']:.2f}"
+        text += (
+            f"On the fitted {fit} (slope below 1: L_box / L_u grows with the cell) the rule "
+            f"holds from L_box = {sc['L_box']:,.1f} R_avg, N = {sc['n']:,.0f} by the paper's "
+            "count"
         )
         if trend.get("slope_ci95") and trend["slope_ci95"][1] >= 1:
             text += (
