@@ -737,11 +737,12 @@ def reproduce_3d(
             }
             shear = res_ga[GROUP_LOADINGS[0]]
             ax = pstats.plot_amplitudes(ga_lams, shear)
-            pst.save_figure(ax.figure, figdir / "fig6")
+            # PNG only: a PDF costs about a second each, --quick runs in seconds
+            pst.save_figure(ax.figure, figdir / "fig6", formats=("png",))
             figures["fig6"] = "figures/fig6.png"
             at = min(range(len(ga_lams)), key=lambda i: (abs(ga_lams[i] - fig_lambda), i))
-            # the curves of the shear (PNG only: a four-panel PDF costs a second);
-            # compression is in the table (its tangential prediction vanishes)
+            # the curves of the shear; compression is in the table (its tangential
+            # prediction vanishes)
             name = GROUP_LOADINGS[0]
             axes = pstats.plot_group_averages(res_ga[name][at])
             axes.ravel()[0].figure.suptitle(
