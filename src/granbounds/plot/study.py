@@ -241,14 +241,7 @@ def plot_finite_size(rows, ax=None):
     for key, style, label in (("L_u", "o-", "$L_u$"), ("L_phi", "s--", "$L_\\phi$")):
         ys = np.array([np.nan if r[key] is None else r[key] for r in rows], float)
         ax.plot(lb, ys, style, label=label)
-    ax.plot(lb, lb / 2, "k:", lw=0.8, label="$L_{box}/2$")
-    ax.set_xscale("log")
-    ax.set_yscale("log")
-    ax.set_xlabel("$L_{box} / R_{avg}$")
-    ax.set_ylabel("correlation length / $R_{avg}$")
-    ax.legend(fontsize=7)
-    ax.figure.tight_layout()
-    return ax
+    return _length_axes(ax, lb)
 
 
 def plot_length_scaling(summary, ax=None, label="$L_u$"):
@@ -289,6 +282,11 @@ def plot_length_scaling(summary, ax=None, label="$L_u$"):
             lw=1,
             label=f"fit, slope {trend['slope']:.2f}{err}",
         )
+    return _length_axes(ax, lb)
+
+
+def _length_axes(ax, lb):
+    """Log axes of a correlation length against the cell size, with ``L_box / 2`` dotted."""
     ax.plot(lb, lb / 2, "k:", lw=0.8, label="$L_{box}/2$")
     ax.set_xscale("log")
     ax.set_yscale("log")
