@@ -67,6 +67,112 @@ def test_analyze_does_not_load_numba_plotting_or_distributed(tmp_path):
     assert not loaded & {"numba", "llvmlite", "matplotlib", "dask", "distributed", "meshio"}
 
 
+def submodules_after(code, prefix):
+    """Modules under ``prefix`` loaded by running ``code`` in a fresh interpreter."""
+    probe = (
+        f"{code}\nimport sys\n"
+        f"print(' '.join(sorted(m for m in sys.modules if m.startswith({prefix!r}))), "
+        "file=sys.__stdout__)"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", probe], capture_output=True, text=True, env=child_env()
+    )
+    assert out.returncode == 0, out.stderr
+    return set(out.stdout.splitlines()[-1].split())
+
+
+def test_analyze_of_npz_loads_no_other_format_reader(tmp_path):
+    path = tmp_path / "a.npz"
+    gb.random_network(300, 4.5, seed=1).save(path)
+    code = f"from granbounds.cli import main\nmain(['analyze', {str(path)!r}, '-q'])"
+    loaded = submodules_after(code, "granbounds.exchange")
+    assert loaded == {"granbounds.exchange"}
+
+
+def test_format_modules_still_resolve_as_attributes():
+    code = "import granbounds.exchange as ex\nassert ex.lammps.read_data and ex.yade.read_yade"
+    loaded = submodules_after(code, "granbounds.exchange.")
+    assert {"granbounds.exchange.lammps", "granbounds.exchange.yade"} <= loaded
+    with pytest.raises(AttributeError):
+        gb.exchange.no_such_format  # noqa: B018
+
+
+def test_generate_2d_loads_no_3d_generator(tmp_path):
+    code = (
+        "from granbounds.cli import main\n"
+        f"main(['generate', '--n', '30', '--gamma', '4', '-q', '-o', {str(tmp_path / 'g.npz')!r}])"
+    )
+    loaded = submodules_after(code, "granbounds.spatial")
+    assert not loaded & {"granbounds.spatial.packing3d", "granbounds.spatial._packing3d_kernels"}
+
+
+def test_3d_arguments_are_still_checked_against_the_3d_generator(capsys):
+    from granbounds.spatial.packing3d import GAMMA_RANGE, MIN_N
+
+    assert main(["generate", "--dim", "3", "--n", "30", "--gamma", "20", "-o", "x.npz"]) == 1
+    assert f"[{GAMMA_RANGE[0]:g}, {GAMMA_RANGE[1]:g}] in 3D" in capsys.readouterr().err
+    assert (
+        main(["generate", "--dim", "3", "--n", str(MIN_N - 1), "--gamma", "6", "-o", "x.npz"]) == 1
+    )
+    assert f"--n must be >= {MIN_N}" in capsys.readouterr().err
+
+
+MALLOPT_PROBE = """
+import ctypes, sys
+from granbounds import cli
+calls = []
+class Libc:
+    def mallopt(self, param, value):
+        calls.append((param, value))
+        return 1
+ctypes.CDLL = lambda name: Libc()
+code = cli.main(sys.argv[1:])
+print(calls, code)
+"""
+
+
+def mallopt_calls(argv, **env):
+    script = MALLOPT_PROBE.replace("cli.main(sys.argv[1:])", "cli.main()" if argv else "0")
+    out = subprocess.run(
+        [sys.executable, "-c", script, *argv],
+        capture_output=True,
+        text=True,
+        env=child_env(**env),
+    )
+    assert out.returncode == 0, out.stderr
+    return out.stdout.splitlines()[-1]
+
+
+@pytest.mark.skipif(
+    not sys.platform.startswith("linux") or not os.confstr("CS_GNU_LIBC_VERSION"),
+    reason="glibc only",
+)
+def test_command_line_sets_the_mmap_threshold_unless_the_user_did(tmp_path):
+    from granbounds.cli import M_MMAP_THRESHOLD, M_TRIM_THRESHOLD, MMAP_THRESHOLD
+
+    path = tmp_path / "a.npz"
+    gb.random_network(100, 4.5, seed=1).save(path)
+    argv = ["analyze", str(path), "-q"]
+    expected = [(M_MMAP_THRESHOLD, MMAP_THRESHOLD), (M_TRIM_THRESHOLD, 2 * MMAP_THRESHOLD)]
+    assert mallopt_calls(argv) == f"{expected} 0"
+    assert mallopt_calls(argv, MALLOC_TRIM_THRESHOLD_="1000000") == "[] 0"
+    assert mallopt_calls(["--version"]).startswith("granbounds")  # exits before any tuning
+
+
+def test_main_called_from_python_leaves_the_allocator_alone(tmp_path, monkeypatch):
+    import granbounds.cli as cli
+
+    calls = []
+    monkeypatch.setattr(cli, "tune_malloc", lambda: calls.append(1))
+    path = tmp_path / "a.npz"
+    gb.random_network(100, 4.5, seed=1).save(path)
+    assert main(["analyze", str(path), "-q"]) == 0
+    assert calls == []
+    monkeypatch.setattr(sys, "argv", ["granbounds", "analyze", str(path), "-q"])
+    assert main() == 0
+    assert calls == [1]
+
+
 def test_lazy_names_are_listed_and_resolve():
     names = dir(gb)
     for name in ("certified_bounds", "read_assembly", "generate_packing", "Assembly", "analyze"):

@@ -174,6 +174,47 @@ def _safe_streams():
             pass
 
 
+#: glibc ``mallopt`` parameters (malloc.h)
+M_TRIM_THRESHOLD = -1
+M_MMAP_THRESHOLD = -3
+#: blocks from this size up are mapped afresh each time (glibc's largest allowed value on
+#: 64-bit systems); free memory at the top of the heap beyond twice that goes back to the OS
+MMAP_THRESHOLD = 32 << 20
+#: the environment variables through which a user sets these himself (then left alone)
+MALLOC_VARIABLES = ("MALLOC_MMAP_THRESHOLD_", "MALLOC_TRIM_THRESHOLD_", "MALLOC_TOP_PAD_")
+
+
+def tune_malloc():
+    """Let glibc's allocator reuse the memory of freed arrays instead of mapping new pages.
+
+    By default glibc maps every block of 128 KiB and more afresh and returns it to the system
+    when freed; it raises that threshold only as such blocks are freed, so a command's first
+    analysis pays a page fault for every page of every large temporary array (about 0.1-0.3 s
+    of system time on 50,000 particles, which a second analysis in the same process does not
+    pay).  The command line (:func:`main` without ``argv``) runs in a process of its own: it
+    sets the threshold at once, as a warm process has it.  Nothing is done off glibc or when
+    the user sets ``MALLOC_*_`` variables.
+
+    Returns
+    -------
+    bool
+        Whether the allocator was tuned.
+    """
+    if not sys.platform.startswith("linux") or any(v in os.environ for v in MALLOC_VARIABLES):
+        return False
+    try:
+        if not os.confstr("CS_GNU_LIBC_VERSION"):
+            return False
+        import ctypes
+
+        mallopt = ctypes.CDLL(None).mallopt
+    except (AttributeError, OSError, ValueError):
+        return False
+    return bool(mallopt(M_MMAP_THRESHOLD, MMAP_THRESHOLD)) and bool(
+        mallopt(M_TRIM_THRESHOLD, 2 * MMAP_THRESHOLD)
+    )
+
+
 def _missing_dependency(exc):
     """The extra that provides the module of a ModuleNotFoundError, or None."""
     root = (exc.name or "").split(".")[0]
@@ -191,7 +232,7 @@ def main(argv=None):
     """Run the command line; returns the exit code (130 after Ctrl-C, silently)."""
     try:
         _safe_streams()
-        return _main(sys.argv[1:] if argv is None else list(argv))
+        return _main(sys.argv[1:] if argv is None else list(argv), own_process=argv is None)
     except KeyboardInterrupt:
         return EXIT_INTERRUPTED
     except BrokenPipeError:  # the reader went away (``| head``): stop quietly, as cat does
@@ -207,7 +248,7 @@ def main(argv=None):
         return EXIT_INPUT
 
 
-def _main(argv):
+def _main(argv, own_process=False):
     command = _command_of(argv)
     parser = build_parser(load=[command] if command in COMMANDS else ())
     args = parser.parse_args(argv)
@@ -215,6 +256,8 @@ def _main(argv):
         parser.print_help(sys.stderr)
         return EXIT_USAGE
     prefix = f"granbounds {args.command}: error:"
+    if own_process:  # the command line itself, not main() called from a Python program
+        tune_malloc()
     try:
         return int(args.run(args) or 0)
     except GranboundsError as exc:

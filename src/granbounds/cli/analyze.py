@@ -180,6 +180,20 @@ def run(args):
                     assembly, gap=args.gap, kn=kn, kt=kt, rings=rings, callback=cg_progress(cg)
                 )
     task.close()
+    if args.json:
+        text = json.dumps(json_document(args, result, loaded, sources, certified), indent=2)
+        if args.json == "-":
+            sys.stdout.write(text + "\n")
+            return 0
+        atomic_write_text(args.json, text + "\n")
+    print(format_table(result, args.file, certified=certified, stiffness_from=sources))
+    if args.k_omega is not None and assembly.dim == 2:
+        print(_rotating_lines(result))
+    return 0
+
+
+def json_document(args, result, loaded, sources, certified=None):
+    """The ``--json`` document: the analysis, the file, how it was read, certified bounds."""
     doc = result.to_json()
     doc["file"] = display_path(args.file)
     doc["diagnostics"] = {**doc["diagnostics"], "input": input_report(loaded, sources)}
@@ -191,16 +205,7 @@ def run(args):
             if name in doc["moduli"]:
                 doc["moduli"][name].update(values)
         doc["certified"] = {k: v for k, v in cj.items() if k != "moduli"}
-    text = json.dumps(doc, indent=2)
-    if args.json == "-":
-        sys.stdout.write(text + "\n")
-        return 0
-    if args.json:
-        atomic_write_text(args.json, text + "\n")
-    print(format_table(result, args.file, certified=certified, stiffness_from=sources))
-    if args.k_omega is not None and assembly.dim == 2:
-        print(_rotating_lines(result))
-    return 0
+    return doc
 
 
 def _rotating_lines(result):

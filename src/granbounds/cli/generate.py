@@ -7,8 +7,6 @@ import os
 import time
 
 from ..planar.packing import DEFAULT_CV, GAMMA_RANGE, generate_packing
-from ..spatial.packing3d import GAMMA_RANGE as GAMMA_RANGE_3D
-from ..spatial.packing3d import MIN_N as MIN_N_3D
 from . import CommandError
 from ._progress import add_quiet_argument, reporter_from_args
 
@@ -68,10 +66,14 @@ def check_packing_arguments(args):
     dim = getattr(args, "dim", 2)
     if dim not in (2, 3):
         raise CommandError(f"--dim must be 2 or 3, got {dim}")
-    n_min = 10 if dim == 2 else MIN_N_3D
+    n_min, (lo, hi) = 10, GAMMA_RANGE
+    if dim == 3:  # the 3D generator (and its numba kernels) loads only for a 3D packing
+        from ..spatial.packing3d import GAMMA_RANGE as GAMMA_RANGE_3D
+        from ..spatial.packing3d import MIN_N as MIN_N_3D
+
+        n_min, (lo, hi) = MIN_N_3D, GAMMA_RANGE_3D
     if args.n < n_min:
         raise CommandError(f"--n must be >= {n_min}, got {args.n}")
-    lo, hi = GAMMA_RANGE if dim == 2 else GAMMA_RANGE_3D
     if not (math.isfinite(args.gamma) and lo <= args.gamma <= hi):
         where = "" if dim == 2 else " in 3D"
         raise CommandError(f"--gamma must be in [{lo:g}, {hi:g}]{where}, got {args.gamma}")

@@ -48,7 +48,9 @@ from dataclasses import dataclass, field
 
 from ..core.assembly import Assembly
 from ..errors import AssemblyFileError, AssemblyWarning
-from . import csvfmt, lammps, vtk, yade
+
+#: the format modules, imported on first use (a .npz file needs none of them)
+FORMAT_MODULES = ("csvfmt", "lammps", "vtk", "yade")
 
 #: extension -> format name
 EXTENSIONS = {
@@ -148,6 +150,8 @@ def read_assembly(
     if atom_style is not None and fmt != "lammps":
         raise AssemblyFileError(f"{path}: an atom style applies to LAMMPS data files only")
     if fmt == "lammps":
+        from . import lammps
+
         return lammps.read_data(
             path, contacts=contacts, box=box, atom_style=atom_style, dim=dim, sources=sources
         )
@@ -161,9 +165,15 @@ def read_assembly(
             )
     kwargs = {"contacts": contacts, "box": box, "dim": dim, "sources": sources}
     if fmt == "dump":
+        from . import lammps
+
         return lammps.read_dump(path, **kwargs)
     if fmt == "yade":
+        from . import yade
+
         return yade.read_yade(path, **kwargs)
+    from . import csvfmt
+
     return csvfmt.read_csv(path, **kwargs)
 
 
@@ -231,6 +241,8 @@ def output_files(path, fmt=None, contacts=None):
     path = os.fspath(path)
     fmt = format_of(path, fmt, writing=True)
     if fmt == "vtk":
+        from . import vtk
+
         return [path, vtk.contacts_path(path), vtk.polygon_path(path)]
     files = [path]
     if fmt in COMPANION_EXT:
@@ -331,7 +343,11 @@ def write_assembly(assembly, path, fmt=None, fields=None, contacts=None, polygon
         assembly.save(path)
         return [os.fspath(path)]
     if fmt == "vtk":
+        from . import vtk
+
         return vtk.write_vtu(assembly, path, fields=fields, polygons_file=polygons)
+    from . import csvfmt, lammps, yade
+
     if fmt == "lammps":
         return lammps.write_data(assembly, path)
     if contacts is None:
@@ -343,6 +359,14 @@ def write_assembly(assembly, path, fmt=None, fields=None, contacts=None, polygon
     if fmt == "yade":
         return yade.write_yade(assembly, path, contacts)
     return csvfmt.write_csv(assembly, path, contacts, fields=fields)
+
+
+def __getattr__(name):
+    if name in FORMAT_MODULES:  # ``granbounds.exchange.lammps`` without importing it first
+        import importlib
+
+        return importlib.import_module(f".{name}", __name__)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 __all__ = [
