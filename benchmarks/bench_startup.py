@@ -1,14 +1,23 @@
 """Start-up cost of the command line and of ``import granbounds``, and numba's first run.
 
 Measures, each in fresh processes (median of ``--repeat`` rounds, all in this one run; with
-``--baseline-src`` the two checkouts alternate run by run):
+``--baseline-src`` the two checkouts alternate run by run), wall time and CPU time (user +
+system, all threads; steadier than wall time on a loaded machine):
 
 * ``granbounds --version`` and ``granbounds --help`` (targets: under 0.3 s),
 * ``import granbounds`` (target: under 0.5 s), beside the bare interpreter (``python -c pass``),
-* ``granbounds analyze FILE`` of a 50,000-particle packing against ``analyze`` of the same
-  file inside a warm process (target: within 1.3x),
-* the first run of ``granbounds generate`` with an empty numba cache (every kernel compiled)
-  against a second run with the cache filled.
+* ``granbounds analyze FILE`` of a 50,000-particle packing against, in a warm process (imports
+  done, one analysis run before), ``analyze(a)`` alone (the issue's baseline; target: within
+  1.3x) and ``Assembly.load`` + ``analyze``; also the first ``analyze`` of a fresh process
+  after its imports,
+* the first run of ``granbounds generate`` (and, with ``--first-run-demo``, of ``granbounds
+  demo``) with an empty numba cache (every kernel compiled) against a second run with the
+  cache filled.
+
+Byte code: the children cache it in a temporary ``PYTHONPYCACHEPREFIX`` (one untimed round
+fills it), as an installed package has its ``.pyc`` files from ``pip install``, also where the
+environment sets ``PYTHONDONTWRITEBYTECODE`` (``--no-bytecode`` keeps that setting: then every
+run compiles granbounds' own modules from source, about 0.1 s more).
 
 The console script is run as ``python -c "from granbounds.cli import main; main()"``, which
 is what the installed ``granbounds`` script does, without a shell wrapper (pyenv shims add
@@ -21,6 +30,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -32,86 +42,163 @@ SRC = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), 
 
 
 def wall(cmd, env):
-    """Wall time in seconds of running ``cmd`` (a list) once."""
+    """(wall, CPU) seconds of running ``cmd`` (a list) once; CPU = user + system."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t = time.perf_counter()
     subprocess.run(cmd, check=True, env=env, stdout=subprocess.DEVNULL)
-    return time.perf_counter() - t
+    elapsed = time.perf_counter() - t
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime
+    return elapsed, cpu
 
 
 def cli(*args):
     return [sys.executable, "-c", CONSOLE, *args]
 
 
+IN_PROCESS = """
+import sys, time
+import granbounds as gb
+gb.Assembly, gb.analyze
+import scipy.sparse.csgraph  # everything analyze imports, before the first clock
+def clocks():
+    return time.perf_counter(), time.process_time()
+def since(t):
+    now = clocks()
+    return [now[0] - t[0], now[1] - t[1]]
+t = clocks(); a = gb.Assembly.load(sys.argv[1]); load1 = since(t)
+t = clocks(); gb.analyze(a); first = since(t)
+t = clocks(); a = gb.Assembly.load(sys.argv[1]); load2 = since(t)
+t = clocks(); gb.analyze(a); warm = since(t)
+print(*first, *(l + w for l, w in zip(load2, warm)), *warm)
+"""
+
+
 def in_process_analyze(path, env):
-    """Time of ``analyze(Assembly.load(path))`` in a warm process (after one run)."""
-    code = (
-        "import sys, time\n"
-        "import granbounds as gb\n"
-        "gb.analyze(gb.Assembly.load(sys.argv[1]))\n"
-        "t = time.perf_counter()\n"
-        "gb.analyze(gb.Assembly.load(sys.argv[1]))\n"
-        "print(time.perf_counter() - t)\n"
-    )
+    """(wall, CPU) of ``analyze`` in one fresh process: first call, warm load + analyze and
+    warm call alone (after a first one)."""
     out = subprocess.run(
-        [sys.executable, "-c", code, path], check=True, capture_output=True, text=True, env=env
+        [sys.executable, "-c", IN_PROCESS, path],
+        check=True,
+        capture_output=True,
+        text=True,
+        env=env,
     )
-    return float(out.stdout.split()[-1])
-
-
-def measurements(path, tmp, args):
-    """name -> function(env) -> seconds, each run once per round."""
-    gen = cli("generate", "--n", str(args.first_run_n), "--gamma", "4.5", "--seed", "3", "-q")
+    v = [float(x) for x in out.stdout.split()[-6:]]
     return {
-        "python -c pass": lambda env: wall([sys.executable, "-c", "pass"], env),
-        "granbounds --version": lambda env: wall(cli("--version"), env),
-        "granbounds --help": lambda env: wall(cli("--help"), env),
-        "import granbounds": lambda env: wall([sys.executable, "-c", "import granbounds"], env),
-        "generate, cache filled": lambda env: wall([*gen, "-o", os.path.join(tmp, "w.npz")], env),
-        "analyze in a warm process": lambda env: in_process_analyze(path, env),
-        "granbounds analyze (new process)": lambda env: wall(cli("analyze", path), env),
+        "analyze, first call in a process": (v[0], v[1]),
+        "load + analyze in a warm process": (v[2], v[3]),
+        "analyze in a warm process": (v[4], v[5]),
     }
 
 
+def measurements(path, tmp, args):
+    """name -> function(env) -> {name: (wall, CPU)}, each run once per round."""
+    gen = cli("generate", "--n", str(args.first_run_n), "--gamma", "4.5", "--seed", "3", "-q")
+
+    def one(name, cmd):
+        return lambda env: {name: wall(cmd, env)}
+
+    return [
+        one("python -c pass", [sys.executable, "-c", "pass"]),
+        one("granbounds --version", cli("--version")),
+        one("granbounds --help", cli("--help")),
+        one("import granbounds", [sys.executable, "-c", "import granbounds"]),
+        one("generate, cache filled", [*gen, "-o", os.path.join(tmp, "w.npz")]),
+        *(
+            [one("demo, cache filled", cli("demo", "--out", os.path.join(tmp, "demo"), "-q"))]
+            if args.first_run_demo
+            else []
+        ),
+        lambda env: in_process_analyze(path, env),
+        one("granbounds analyze (new process)", cli("analyze", path, "-q")),
+    ]
+
+
+def child_env(src, tmp, args):
+    """Environment of one checkout's children: its sources, an empty numba cache and, unless
+    ``--no-bytecode``, a byte-code cache of its own."""
+    env = dict(
+        os.environ,
+        PYTHONPATH=src,
+        NUMBA_CACHE_DIR=tempfile.mkdtemp(dir=tmp, prefix="numba-cache-"),
+    )
+    if not args.no_bytecode:
+        env.pop("PYTHONDONTWRITEBYTECODE", None)
+        env["PYTHONPYCACHEPREFIX"] = tempfile.mkdtemp(dir=tmp, prefix="pycache-")
+    return env
+
+
 def measure_all(sources, path, tmp, args):
-    """label -> name -> median seconds; the checkouts alternate run by run, so that a change
-    of load on the machine affects them alike."""
-    envs = {}
+    """label -> name -> (median wall, median CPU); the checkouts alternate run by run, so
+    that a change of load on the machine affects them alike."""
+    envs = {label: child_env(src, tmp, args) for label, src in sources.items()}
     times = {label: {} for label in sources}
-    for label, src in sources.items():
-        cache = tempfile.mkdtemp(dir=tmp, prefix="numba-cache-")
-        envs[label] = dict(os.environ, PYTHONPATH=src, NUMBA_CACHE_DIR=cache)
-    # numba's first run: each checkout's empty cache directory forces every kernel to compile
+    # numba's first run: each checkout's empty cache directory forces every kernel to
+    # compile (byte code is cached first, so that only numba's compilation differs)
     gen = cli("generate", "--n", str(args.first_run_n), "--gamma", "4.5", "--seed", "3", "-q")
     for label, env in envs.items():
-        cold = wall([*gen, "-o", os.path.join(tmp, "cold.npz")], env)
-        times[label]["generate, empty numba cache"] = [cold]
+        wall([sys.executable, "-c", "import granbounds.cli.demo, granbounds.cli.analyze"], env)
+        times[label]["generate, empty numba cache"] = [
+            wall([*gen, "-o", os.path.join(tmp, "cold.npz")], env)
+        ]
+        if args.first_run_demo:
+            cold = os.path.join(tmp, "demo-cold")
+            times[label]["demo, empty numba cache"] = [wall(cli("demo", "--out", cold, "-q"), env)]
+    runs = measurements(path, tmp, args)
+    for env in envs.values():  # untimed: byte code, file cache
+        for run in runs:
+            run(env)
     for _ in range(args.repeat):
-        for name, run in measurements(path, tmp, args).items():
+        for run in runs:
             for label, env in envs.items():
-                times[label].setdefault(name, []).append(run(env))
+                for name, value in run(env).items():
+                    times[label].setdefault(name, []).append(value)
     return {
-        label: {name: statistics.median(v) for name, v in t.items()} for label, t in times.items()
+        label: {
+            name: tuple(statistics.median(x[i] for x in v) for i in range(2))
+            for name, v in t.items()
+        }
+        for label, t in times.items()
     }
 
 
 TARGETS = {"granbounds --version": 0.3, "granbounds --help": 0.3, "import granbounds": 0.5}
+CLI = "granbounds analyze (new process)"
+
+
+def ratio_lines(t):
+    """(text, wall ratio, CPU ratio) of the ratios the issue asks about."""
+    pairs = [
+        (f"{CLI} / analyze in a warm process (target <= 1.3)", CLI, "analyze in a warm process"),
+        (f"{CLI} / load + analyze in a warm process", CLI, "load + analyze in a warm process"),
+        (f"{CLI} / first analyze in a process", CLI, "analyze, first call in a process"),
+        ("import granbounds / bare interpreter", "import granbounds", "python -c pass"),
+        (
+            "generate: first run / cached run (numba compilation)",
+            "generate, empty numba cache",
+            "generate, cache filled",
+        ),
+        ("demo: first run / cached run", "demo, empty numba cache", "demo, cache filled"),
+    ]
+    return [
+        (text, t[a][0] / t[b][0], t[a][1] / t[b][1]) for text, a, b in pairs if a in t and b in t
+    ]
 
 
 def report(label, t):
     print(f"\n{label}")
     width = max(len(k) for k in t)
-    for name, v in t.items():
+    print(f"  {'':<{width}}  {'wall':>8}    {'CPU':>8}")
+    for name, (w, c) in t.items():
         target = TARGETS.get(name)
         mark = (
-            "" if target is None else f"target < {target:g} s: {'ok' if v < target else 'MISSED'}"
+            "" if target is None else f"target < {target:g} s: {'ok' if w < target else 'MISSED'}"
         )
-        print(f"  {name:<{width}}  {v:8.3f} s  {mark}")
-    ratio = t["granbounds analyze (new process)"] / t["analyze in a warm process"]
-    print(f"  ratio CLI analyze / in-process analyze: {ratio:.2f} (target <= 1.3)")
-    bare = t["import granbounds"] / t["python -c pass"]
-    print(f"  ratio import granbounds / bare interpreter: {bare:.2f}")
-    first = t["generate, empty numba cache"] / t["generate, cache filled"]
-    print(f"  ratio first run / cached run of generate (numba compilation): {first:.2f}")
+        print(f"  {name:<{width}}  {w:8.3f} s  {c:8.3f} s  {mark}")
+    print("  ratios (wall, CPU)")
+    for text, rw, rc in ratio_lines(t):
+        print(f"    {text}: {rw:.2f}, {rc:.2f}")
 
 
 def main():
@@ -121,6 +208,16 @@ def main():
     ap.add_argument("--repeat", type=int, default=5, help="runs per measurement (median)")
     ap.add_argument(
         "--first-run-n", type=int, default=2000, help="particles for the numba first-run test"
+    )
+    ap.add_argument(
+        "--first-run-demo",
+        action="store_true",
+        help="also time granbounds demo with an empty numba cache and a filled one (slow)",
+    )
+    ap.add_argument(
+        "--no-bytecode",
+        action="store_true",
+        help="keep the environment's PYTHONDONTWRITEBYTECODE (granbounds compiled every run)",
     )
     ap.add_argument(
         "--baseline-src",
@@ -147,11 +244,10 @@ def main():
     for label, src in sources.items():
         report(f"{label} ({src})", results[label])
     if args.baseline_src:
-        print("\nspeed-up baseline / this checkout")
-        for name in results["this checkout"]:
-            print(
-                f"  {name:<34} {results['baseline'][name] / results['this checkout'][name]:6.2f}x"
-            )
+        print("\nspeed-up baseline / this checkout (wall, CPU)")
+        for name, (w, c) in results["this checkout"].items():
+            bw, bc = results["baseline"][name]
+            print(f"  {name:<40} {bw / w:6.2f}x  {bc / c:6.2f}x")
 
 
 if __name__ == "__main__":
