@@ -189,7 +189,7 @@ def tune_malloc():
 
     By default glibc maps every block of 128 KiB and more afresh and returns it to the system
     when freed; it raises that threshold only as such blocks are freed, so a command's first
-    analysis pays a page fault for every page of every large temporary array (about 0.1-0.3 s
+    analysis pays a page fault for every page of every large temporary array (0.1-0.5 s
     of system time on 50,000 particles, which a second analysis in the same process does not
     pay).  The command line (:func:`main` without ``argv``) runs in a process of its own: it
     sets the threshold at once, as a warm process has it.  Nothing is done off glibc or when
