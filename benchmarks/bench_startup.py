@@ -142,9 +142,10 @@ def measure_all(sources, path, tmp, args):
         times[label]["generate, empty numba cache"] = [
             wall([*gen, "-o", os.path.join(tmp, "cold.npz")], env)
         ]
-        if args.first_run_demo:
-            cold = os.path.join(tmp, "demo-cold")
-            times[label]["demo, empty numba cache"] = [wall(cli("demo", "--out", cold, "-q"), env)]
+        if args.first_run_demo:  # a cache of its own: generate's run above filled env's
+            fresh = dict(env, NUMBA_CACHE_DIR=tempfile.mkdtemp(dir=tmp, prefix="numba-demo-"))
+            cold = cli("demo", "--out", os.path.join(tmp, "demo-cold"), "-q")
+            times[label]["demo, empty numba cache"] = [wall(cold, fresh)]
     runs = measurements(path, tmp, args)
     for env in envs.values():  # untimed: byte code, file cache
         for run in runs:
