@@ -77,7 +77,8 @@ def main():
         print(json.dumps(one_size(args.one, args.gamma, args.gap, args.seed, args.superlu)))
         return
     print(f"{'N':>9} {'gen s':>7} {'cert s':>8} {'iters':>6} {'gap K':>9} {'gap G':>9} "
-          f"{'RSS MB':>8} {'eq.res':>8}  baseline")  # fmt: skip
+          f"{'RSS MB':>8} {'eq.res':>8} {'proj.':>6} {'setup s':>8} {'lower s':>8}  "
+          "baseline")  # fmt: skip
     for n in [args.superlu_n, *args.n]:
         base = n == args.superlu_n
         cmd = [sys.executable, __file__, "--one", str(n), "--gamma", str(args.gamma),
@@ -93,7 +94,9 @@ def main():
         )
         print(f"{r['n']:9d} {r['generation_seconds']:7.1f} {r['wall']:8.1f} {r['iterations']:6d} "
               f"{r['gap_K']:9.2e} {r['gap_G']:9.2e} {r['peak_rss_mb']:8.0f} "
-              f"{r['equilibrium_residual']:8.1e}  {extra}", flush=True)  # fmt: skip
+              f"{r['equilibrium_residual']:8.1e} {r['projection']:>6} "
+              f"{r['seconds']['projection_setup']:8.1f} {r['seconds']['lower_evaluations']:8.1f}  "
+              f"{extra}", flush=True)  # fmt: skip
 
 
 if __name__ == "__main__":

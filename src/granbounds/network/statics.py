@@ -96,7 +96,7 @@ class _Tree:
     edge: np.ndarray  # (n,) contact joining node and parent, -1 at the root
     sign: np.ndarray  # (n,) +1 if the node is the head of that contact, -1 if the tail
     levels: list  # node arrays, deepest last
-    order: np.ndarray  # (n,) breadth-first order, the root first
+    sweeps: list  # per level, deepest first: (nodes sorted by parent, run starts, parents)
 
 
 def _spanning_tree(n, tail, head):
@@ -138,7 +138,13 @@ def _spanning_tree(n, tail, head):
     srt = np.argsort(depth, kind="stable")
     bounds = np.searchsorted(depth[srt], np.arange(1, depth.max() + 2))
     levels = [srt[bounds[i] : bounds[i + 1]] for i in range(len(bounds) - 1)]
-    return _Tree(parent=parent, edge=edge, sign=sign, levels=levels, order=order.astype(np.int64))
+    sweeps = []
+    for nodes in levels[:0:-1]:  # deepest level first; depth 1 feeds only the root
+        srt = nodes[np.argsort(parent[nodes], kind="stable")]
+        par = parent[srt]
+        starts = np.flatnonzero(np.r_[True, par[1:] != par[:-1]])
+        sweeps.append((srt, starts, par[starts]))
+    return _Tree(parent=parent, edge=edge, sign=sign, levels=levels, sweeps=sweeps)
 
 
 class EquilibriumProjector:
@@ -374,13 +380,16 @@ class EquilibriumProjector:
 
     def _tree_correction(self, forces):
         """Remove the force imbalance exactly: carry it along the spanning tree to its root."""
-        from ._statics_kernels import subtree_sums
-
         tree = self._tree
-        s = self._imbalance(forces)  # (k, n, d)
-        subtree_sums(tree.order, tree.parent, s)
+        r = self._imbalance(forces)  # (k, n, d)
+        k, n, d = r.shape
+        s = np.ascontiguousarray(r.transpose(1, 0, 2)).reshape(n, k * d)
+        # subtree sums, level by level: each node's children summed in one reduceat
+        for nodes, starts, parents in tree.sweeps:
+            s[parents] += np.add.reduceat(s[nodes], starts, axis=0)
+        s = s.reshape(n, k, d).transpose(1, 0, 2)
         out = forces.copy()
-        nodes = tree.order[1:]
+        nodes = np.flatnonzero(tree.parent >= 0)
         # contact e joins node p to its parent: adding g to f_e changes p's imbalance by
         # sign * g, so g = -sign * (imbalance of p's subtree) balances the subtree
         out[:, tree.edge[nodes]] -= tree.sign[nodes][None, :, None] * s[:, nodes]
