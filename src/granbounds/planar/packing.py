@@ -24,13 +24,14 @@ wide lognormal size distribution, Gamma between 4 and 6):
    always a subset of a triangulation and the network is planar.
 
 Everything is deterministic: the seed drives one ``numpy.random.Generator`` and the kernels
-(:mod:`._packing_kernels`) give the same bits for the same input.
+(:mod:`granbounds.core._jamming_kernels`) give the same bits for the same input.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from ..core import _jamming_kernels as jk
 from ..core.assembly import Assembly
 from ..core.cell import wrap
 from ..core.limits import check_memory
@@ -142,7 +143,11 @@ class _Jammer:
     The 3D protocol (:mod:`.packing3d`) subclasses it with the sphere kernels.
     """
 
-    kern = kern
+    #: the dimension, FIRE's rms stopping fraction and the cell-list cells per cut-off of
+    #: the shared kernels (:mod:`granbounds.core._jamming_kernels`)
+    dim = 2
+    rms_fraction = kern.RMS_FRACTION
+    cells_per_cutoff = kern.CELLS_PER_CUTOFF
 
     def __init__(self, x, r0, box, progress):
         self.x = x
@@ -177,9 +182,9 @@ class _Jammer:
         """Wrap, sort the particles by cell (memory locality) and build the Verlet list."""
         self.x, _ = wrap(self.x, self.box)
         rad = self.a * self.r0
-        order = self.kern.cell_order(self.x, self.box, 2.0 * float(rad.max()) + skin)
+        order = jk.cell_order(self.x, self.box, 2.0 * float(rad.max()) + skin)
         self.x, self.v, self.r0 = self.x[order], self.v[order], self.r0[order]
-        return self.kern.neighbour_list(self.x, self.box, self.a * self.r0, skin)
+        return jk.neighbour_list(self.x, self.box, self.a * self.r0, skin, self.cells_per_cutoff)
 
     def minimise(self, ftol, max_steps, fabs):
         """FIRE until max |F| <= max(ftol * mean contact force, fabs) or ``max_steps``."""
@@ -192,7 +197,7 @@ class _Jammer:
             rad = self.a * self.r0
             before = self.state[5]
             chunk = min(budget, 2000)
-            status = self.kern.fire(
+            status = jk.fire(
                 self.x,
                 self.v,
                 rad,
@@ -206,6 +211,8 @@ class _Jammer:
                 fabs,
                 self.state,
                 self.out,
+                self.rms_fraction,
+                jk.AXES[self.dim],
             )
             done = int(self.state[5] - before)
             self.steps += done
@@ -215,7 +222,7 @@ class _Jammer:
                     f"phi {self.phi:.4f} p {self.pressure:.2e} |F|max/f {self._frel():.1e}"
                 )
                 self.progress.update(done)
-            if status == kern.REBUILD:
+            if status == jk.REBUILD:
                 self.rebuilds += 1
                 # a wider skin when lists expire quickly (early, large motions), and back
                 if done < 25:
@@ -223,8 +230,8 @@ class _Jammer:
                 elif done > 400:
                     self.skin = max(self.skin / 1.5, SKIN_RANGE[0])
                 continue
-            if status == kern.CONVERGED or budget <= 0:
-                return status == kern.CONVERGED
+            if status == jk.CONVERGED or budget <= 0:
+                return status == jk.CONVERGED
             # a whole chunk without a rebuild: the motions are small, narrow the skin
             self.skin = max(self.skin / 1.5, SKIN_RANGE[0])
 

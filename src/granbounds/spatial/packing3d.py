@@ -6,9 +6,10 @@ The 3D counterpart of :mod:`.packing`, with the same protocol and conventions:
    (:func:`.packing.lognormal_radii`); centres uniform in a periodic cubic cell at a solid
    fraction above jamming.
 2. **Jamming**: frictionless harmonic spheres (``f = k delta``, unit ``k`` and masses)
-   relaxed by FIRE (:mod:`._packing3d_kernels`, 3D cell lists) and decompressed in stages
-   (:func:`.packing.relax_to_pressure`) until the pressure ``p = (1/3V) sum_c f_c |l_c|``
-   is about ``pressure`` (1e-4 k): the touching pairs are the force-bearing network.
+   relaxed by FIRE (:mod:`granbounds.core._jamming_kernels`, 3D cell lists) and
+   decompressed in stages (:func:`.packing.relax_to_pressure`) until the pressure
+   ``p = (1/3V) sum_c f_c |l_c|`` is about ``pressure`` (1e-4 k): the touching pairs are the
+   force-bearing network.
 3. **Rattlers**: a frictionless sphere needs at least ``d + 1 = 4`` contacts for stable
    equilibrium (fewer normals always lie in a closed hemisphere, so some small motion
    opens every contact); spheres with fewer are removed, repeatedly.  The remaining network
@@ -39,6 +40,7 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
+from ..core import _jamming_kernels as jk
 from ..core.assembly import Assembly
 from ..core.cell import wrap
 from ..core.limits import check_memory
@@ -98,7 +100,9 @@ def _norm(l):
 class _Jammer3(_Jammer):
     """Soft frictionless spheres in a fixed periodic cube, radii ``a * r0``."""
 
-    kern = kern3
+    dim = 3
+    rms_fraction = kern3.RMS_FRACTION
+    cells_per_cutoff = kern3.CELLS_PER_CUTOFF
 
     @property
     def volume(self):
@@ -169,7 +173,7 @@ def _near_pairs(x, box, r, need):
                 f"near-contacts for {need} bonds reach across half the cell "
                 f"(side {box.min():.3g}): use a larger n or a smaller gamma"
             )
-        start, nbr, off = kern3.neighbour_list(x, box, r, skin)
+        start, nbr, off = jk.neighbour_list(x, box, r, skin, kern3.CELLS_PER_CUTOFF)
         p, q, s, off = half_pairs(start, nbr, off, box)
         if len(p) < need:
             skin *= 2.0
