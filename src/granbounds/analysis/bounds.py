@@ -687,6 +687,51 @@ def _record(C, D):
     }
 
 
+def certified_result(final, stress, local, scaled, tensors, **fields):
+    """The :class:`CertifiedBounds` of a finished certification (2D, rotating, 3D).
+
+    Parameters
+    ----------
+    final : dict
+        Loading -> ``lower``, ``upper``, ``gap`` of the final strain-controlled moduli, in
+        the order of the report.
+    stress : (dict, dict)
+        Loading -> stress-controlled modulus of the lower-side and upper-side trial tensors
+        (``certified_stress_lower``/``_upper``).
+    local : dict
+        ``k`` -> (upper, lower) loading -> modulus of the neighbourhood local adjustment with
+        ``k`` rings, ``k = 1`` first (eqs. 21, 24).
+    scaled : (dict, dict)
+        Upper and lower loading -> modulus of the optimally scaled local fields.
+    tensors : (C_lower, C_trial, D_trial)
+        The certified stiffness interval ``C_lower = D_trial^-1 <= C <= C_trial``.
+    **fields
+        The other fields of :class:`CertifiedBounds`.
+    """
+    stress_lo, stress_up = stress
+    up_s, lo_s = scaled
+    moduli = {}
+    for name, m in final.items():
+        values = {
+            "certified_lower": m["lower"],
+            "certified_upper": m["upper"],
+            "gap": m["gap"],
+            "certified_stress_lower": stress_lo[name],
+            "certified_stress_upper": stress_up[name],
+        }
+        for k, (up, lo) in local.items():
+            values[f"local_upper_k{k}"] = up[name]
+            values[f"local_lower_k{k}"] = lo[name]
+        values["local_upper_scaled"] = up_s[name]
+        values["local_lower_scaled"] = lo_s[name]
+        moduli[name] = Estimates(name, **values)
+    C_lower, C_trial, D_trial = tensors
+    tensor_bounds = TensorBounds(
+        C_lower=C_lower, C_upper=C_trial, D_trial=D_trial, C_trial=C_trial
+    )
+    return CertifiedBounds(moduli=moduli, tensor_bounds=tensor_bounds, **fields)
+
+
 def _iterate_pair(cg_up, cg_lo, record, history, done, callback, max_iter):
     """Step the block CGs of both networks together until ``done`` (or a stop).
 
@@ -864,28 +909,16 @@ def certified_bounds(
     converged = done(final)
     stress_lo = _with_G(_stress_moduli(D_trial))
     stress_up = _with_G(_stress_moduli(np.linalg.inv(C_trial)))
-
-    moduli = {}
-    for name in ("K", "G_pure", "G_simple", "G"):
-        moduli[name] = {
-            "certified_lower": final[name]["lower"],
-            "certified_upper": final[name]["upper"],
-            "gap": final[name]["gap"],
-            "certified_stress_lower": stress_lo[name],
-            "certified_stress_upper": stress_up[name],
-        }
-    for k in (1, *rings):
-        up = _with_G(_strain_moduli(local_tensors[("upper", k)]))
-        lo = _with_G(_stress_moduli(local_tensors[("lower", k)]))
-        for name in moduli:
-            moduli[name][f"local_upper_k{k}"] = up[name]
-            moduli[name][f"local_lower_k{k}"] = lo[name]
+    local = {
+        k: (
+            _with_G(_strain_moduli(local_tensors[("upper", k)])),
+            _with_G(_stress_moduli(local_tensors[("lower", k)])),
+        )
+        for k in (1, *rings)
+    }
     area = pruned.area
     up_s = _with_G({m: v[0] / (4.0 * area) for m, v in scaled["upper"].items()})
     lo_s = _with_G({m: area / v[0] for m, v in scaled["lower"].items()})
-    for name in moduli:
-        moduli[name]["local_upper_scaled"] = up_s[name]
-        moduli[name]["local_lower_scaled"] = lo_s[name]
 
     times["total"] = time.perf_counter() - t_start
     diagnostics = {
@@ -895,7 +928,7 @@ def certified_bounds(
         "removed": removal.to_dict(),
         "precondition": precondition,
         "converge_on": list(converge_on),
-        "target_met": {name: bool(final[name]["gap"] <= gap) for name in moduli},
+        "target_met": {name: bool(m["gap"] <= gap) for name, m in final.items()},
         "energy_recurrence_error": recurrence_error,
         "scaling_alpha": {
             side: {m: v[1] for m, v in scaled[side].items()} for side in ("upper", "lower")
@@ -904,15 +937,16 @@ def certified_bounds(
         "exhausted": exhausted,
         "seconds": times,
     }
-    return CertifiedBounds(
-        moduli={name: Estimates(name, **values) for name, values in moduli.items()},
+    return certified_result(
+        final,
+        (stress_lo, stress_up),
+        local,
+        (up_s, lo_s),
+        (np.linalg.inv(D_trial), C_trial, D_trial),
         history=history,
         iterations=iterations,
         converged=converged,
         seconds=times["total"],
-        tensor_bounds=TensorBounds(
-            C_lower=np.linalg.inv(D_trial), C_upper=C_trial, D_trial=D_trial, C_trial=C_trial
-        ),
         gap_target=float(gap),
         rings=rings,
         diagnostics=diagnostics,
@@ -1116,23 +1150,10 @@ def certified_bounds_rotating(
     converged = done(final)
     stress_lo = _with_G(_stress_moduli(D_trial))
     stress_up = _with_G(_stress_moduli(_sym_inverse(C_trial)))
-    moduli = {}
-    up1, lo1 = _with_G(_strain_moduli(local_up)), _with_G(_stress_moduli(local_lo))
+    local = {1: (_with_G(_strain_moduli(local_up)), _with_G(_stress_moduli(local_lo)))}
     area = pruned.area
     up_s = _with_G({m: v[0] / (4.0 * area) for m, v in scaled_up.items()})
     lo_s = _with_G({m: area / v[0] for m, v in scaled_lo.items()})
-    for name in ("K", "G_pure", "G_simple", "G"):
-        moduli[name] = {
-            "certified_lower": final[name]["lower"],
-            "certified_upper": final[name]["upper"],
-            "gap": final[name]["gap"],
-            "certified_stress_lower": stress_lo[name],
-            "certified_stress_upper": stress_up[name],
-            "local_upper_k1": up1[name],
-            "local_lower_k1": lo1[name],
-            "local_upper_scaled": up_s[name],
-            "local_lower_scaled": lo_s[name],
-        }
     times["total"] = time.perf_counter() - t_start
     diagnostics = {
         "k_omega": k_omega,
@@ -1140,7 +1161,7 @@ def certified_bounds_rotating(
         "n_contacts": pruned.n_contacts,
         "n_polygons": faces.n_polygons,
         "n_unknowns": {"upper": n, "lower": dual.n_dofs},
-        "target_met": {name: bool(final[name]["gap"] <= gap) for name in moduli},
+        "target_met": {name: bool(m["gap"] <= gap) for name, m in final.items()},
         "removed": removal.to_dict(),
         "precondition": "local",
         "converge_on": list(converge_on),
@@ -1148,15 +1169,16 @@ def certified_bounds_rotating(
         "exhausted": exhausted,
         "seconds": times,
     }
-    return CertifiedBounds(
-        moduli={name: Estimates(name, **values) for name, values in moduli.items()},
+    return certified_result(
+        final,
+        (stress_lo, stress_up),
+        local,
+        (up_s, lo_s),
+        (_sym_inverse(D_trial), C_trial, D_trial),
         history=history,
         iterations=iterations,
         converged=converged,
         seconds=times["total"],
-        tensor_bounds=TensorBounds(
-            C_lower=_sym_inverse(D_trial), C_upper=C_trial, D_trial=D_trial, C_trial=C_trial
-        ),
         gap_target=float(gap),
         rings=(),
         diagnostics=diagnostics,

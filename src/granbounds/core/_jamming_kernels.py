@@ -66,6 +66,16 @@ def _pair(x, box, rad, skin, i, j, sx, sy, sz, fill, k, nbr, off, axes):
     return 0
 
 
+@nb.njit(cache=True, inline="always")
+def _periodic(g, nc):
+    """Cell index ``g`` (within one period of ``[0, nc)``) wrapped, and its image shift."""
+    if g < 0:
+        return g + nc, -1
+    if g >= nc:
+        return g - nc, 1
+    return g, 0
+
+
 @nb.njit(cache=True)
 def _fill(x, box, rad, skin, cell_size, start, nbr, off, axes):
     """One pass over the cell list, filling ``nbr``/``off`` up to their capacity.
@@ -126,32 +136,11 @@ def _fill(x, box, rad, skin, cell_size, start, nbr, off, axes):
         ri = int(np.ceil((rad[i] + r_max + skin) / cell_size))
         rz = ri * z_images
         for ddx in range(-ri, ri + 1):
-            gx = cx + ddx
-            sx = 0
-            if gx < 0:
-                gx += ncx
-                sx = -1
-            elif gx >= ncx:
-                gx -= ncx
-                sx = 1
+            gx, sx = _periodic(cx + ddx, ncx)
             for ddy in range(-ri, ri + 1):
-                gy = cy + ddy
-                sy = 0
-                if gy < 0:
-                    gy += ncy
-                    sy = -1
-                elif gy >= ncy:
-                    gy -= ncy
-                    sy = 1
+                gy, sy = _periodic(cy + ddy, ncy)
                 for ddz in range(-rz, rz + 1):
-                    gz = cz + ddz
-                    sz = 0
-                    if gz < 0:
-                        gz += ncz
-                        sz = -1
-                    elif gz >= ncz:
-                        gz -= ncz
-                        sz = 1
+                    gz, sz = _periodic(cz + ddz, ncz)
                     c = (gx * ncy + gy) * ncz + gz
                     for t in range(head[c], head[c + 1]):
                         j = members[t]

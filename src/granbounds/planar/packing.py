@@ -129,10 +129,15 @@ def _check(n, gamma, cv, aspect, seed):
     check_memory(BYTES_PER_DISK * int(n), f"generating {int(n):,} disks")
     if not (np.isfinite(gamma) and GAMMA_RANGE[0] <= gamma <= GAMMA_RANGE[1]):
         raise PackingError(f"gamma must be in [{GAMMA_RANGE[0]}, {GAMMA_RANGE[1]}], got {gamma}")
-    if not (np.isfinite(cv) and cv >= 0):
-        raise PackingError(f"cv must be a finite number >= 0, got {cv}")
     if not (np.isfinite(aspect) and aspect > 0):
         raise PackingError(f"aspect must be > 0, got {aspect}")
+    check_cv_seed(cv, seed)
+
+
+def check_cv_seed(cv, seed):
+    """Raise PackingError unless ``cv`` is finite and >= 0 and ``seed`` an integer >= 0."""
+    if not (np.isfinite(cv) and cv >= 0):
+        raise PackingError(f"cv must be a finite number >= 0, got {cv}")
     if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
         raise PackingError(f"seed must be an integer >= 0, got {seed!r}")
 
@@ -252,6 +257,82 @@ class _Jammer:
         overlap = rad[p] + rad[q] - d
         touch = overlap > 0
         return p[touch], q[touch], shift[touch], overlap[touch] / self.a, d[touch] / self.a
+
+
+def jammed_contacts(jam, min_contacts, noun):
+    """The contact network of a jammed state, in the cell of mean radius 1, rattlers removed.
+
+    Parameters
+    ----------
+    jam : _Jammer
+        After :func:`relax_to_pressure`.
+    min_contacts : int
+        ``d + 1``: fewer frictionless contacts make a rattler (:func:`remove_rattlers`).
+    noun : str
+        "disks" or "spheres", for the error message.
+
+    Returns
+    -------
+    box, x, r : the cell and the kept particles (cell order)
+    p, q, shift, overlap : the touching pairs of the kept particles, canonical
+        (:func:`canonical_edges`), and their overlaps
+    r_all : (N,) the radii of every particle placed (cell order)
+    n_rattlers : int
+    """
+    p, q, shift, overlap, _length = jam.contacts()
+    r_all = jam.r0  # the particles are now in cell order
+    box = jam.box / jam.a
+    x, image = wrap(jam.x / jam.a, box)
+    shift = shift + image[q] - image[p]
+    n = len(r_all)
+    keep = remove_rattlers(n, p, q, min_contacts)
+    if keep.sum() < min_contacts + 1:
+        raise PackingError(
+            f"only {int(keep.sum())} of {n} {noun} are in the jammed network: use a larger n"
+        )
+    new_index = np.cumsum(keep) - 1
+    live = keep[p] & keep[q]
+    p, q, shift, overlap = new_index[p[live]], new_index[q[live]], shift[live], overlap[live]
+    p, q, shift = canonical_edges(p, q, shift)
+    return box, x[keep], r_all[keep], p, q, shift, overlap, r_all, int(n - keep.sum())
+
+
+def jamming_meta(jam, phi_start):
+    """The ``protocol`` entries of the jamming stages (part of the packing ``meta``)."""
+    return {
+        "target_pressure": DEFAULT_PRESSURE,
+        "phi_start": phi_start,
+        "stages": jam.stages,
+        "fire_steps": int(jam.steps),
+        "neighbour_rebuilds": int(jam.rebuilds),
+    }
+
+
+def residual_meta(jam):
+    """The ``residual_force`` entry of the packing ``meta``: FIRE's final residuals."""
+    return {
+        "max": float(jam.out[2]),
+        "rms": float(jam.out[5]),
+        "mean_contact_force": float(jam.out[3]),
+    }
+
+
+def bonding_meta(rel_overlap, gap_added):
+    """The ``overlap`` and ``added_gap`` entries of the packing ``meta``."""
+    return {
+        "overlap": {
+            "definition": "delta / (r_p + r_q) of the touching pairs of the jammed network",
+            "mean": float(rel_overlap.mean()),
+            "median": float(np.median(rel_overlap)),
+            "max": float(rel_overlap.max()),
+        },
+        "added_gap": {
+            "definition": "gap / (r_p + r_q) of the bridged near-contacts",
+            "count": int(len(gap_added)),
+            "mean": float(gap_added.mean()) if len(gap_added) else 0.0,
+            "max": float(gap_added.max()) if len(gap_added) else 0.0,
+        },
+    }
 
 
 def half_pairs(start, nbr, off, box):
@@ -457,25 +538,9 @@ def generate_packing(n, gamma, cv=DEFAULT_CV, aspect=1.0, seed=0, progress=False
     with reporter.task(f"jamming {n} disks", unit="FIRE steps") as task:
         jam = _jam(r0, aspect, rng, DEFAULT_PRESSURE, task)
     bonding = reporter.task(f"bonding to Gamma {gamma:g}")
-    p, q, shift, overlap, length = jam.contacts()
-    r0 = jam.r0  # the particles are now in cell order
-    x = jam.x / jam.a
-    box = jam.box / jam.a
-    x, image = wrap(x, box)
-    shift = shift + image[q] - image[p]
+    box, x, r, p, q, shift, overlap, r0, n_rattlers = jammed_contacts(jam, 3, "disks")
     eta_packing = float(np.pi * np.sum(r0**2) / (box[0] * box[1]))
-    keep = remove_rattlers(n, p, q)
-    n_rattlers = int(n - keep.sum())
-    if keep.sum() < 4:
-        raise PackingError(
-            f"only {int(keep.sum())} of {n} disks are in the jammed network: use a larger n"
-        )
-    new_index = np.cumsum(keep) - 1
-    live = keep[p] & keep[q]
-    p, q, shift, overlap = new_index[p[live]], new_index[q[live]], shift[live], overlap[live]
-    x, r = x[keep], r0[keep]
     n_kept = len(x)
-    p, q, shift = canonical_edges(p, q, shift)
     contact_normals = x[q] + shift * box - x[p]
     jammed_anisotropy, _ = fabric_anisotropy(
         contact_normals / np.hypot(*contact_normals.T)[:, None]
@@ -556,21 +621,13 @@ def generate_packing(n, gamma, cv=DEFAULT_CV, aspect=1.0, seed=0, progress=False
             "contact_law": "frictionless harmonic disks, f = k delta, unit k and masses",
             "minimiser": "FIRE 2.0",
             "force_tolerance": FORCE_TOL,
-            "target_pressure": DEFAULT_PRESSURE,
-            "phi_start": PHI_START,
-            "stages": jam.stages,
-            "fire_steps": int(jam.steps),
-            "neighbour_rebuilds": int(jam.rebuilds),
+            **jamming_meta(jam, PHI_START),
             "bonding": "power-triangulation edges by increasing gap/(r_p + r_q)"
             if n_added or not n_removed
             else "smallest-overlap contacts unbonded, dual forest, degree >= 2",
         },
         "pressure": jam.pressure,
-        "residual_force": {
-            "max": float(jam.out[2]),
-            "rms": float(jam.out[5]),
-            "mean_contact_force": float(jam.out[3]),
-        },
+        "residual_force": residual_meta(jam),
         "eta_packing": eta_packing,
         "n_particles": int(assembly.n_particles),
         "n_contacts": int(assembly.n_contacts),
@@ -590,17 +647,6 @@ def generate_packing(n, gamma, cv=DEFAULT_CV, aspect=1.0, seed=0, progress=False
         "fabric_anisotropy": anisotropy,
         "fabric_tensor": fabric.tolist(),
         "min_degree": int(degree.min()),
-        "overlap": {
-            "definition": "delta / (r_p + r_q) of the touching pairs of the jammed network",
-            "mean": float(rel_overlap.mean()),
-            "median": float(np.median(rel_overlap)),
-            "max": float(rel_overlap.max()),
-        },
-        "added_gap": {
-            "definition": "gap / (r_p + r_q) of the bridged near-contacts",
-            "count": int(len(gap_added)),
-            "mean": float(gap_added.mean()) if len(gap_added) else 0.0,
-            "max": float(gap_added.max()) if len(gap_added) else 0.0,
-        },
+        **bonding_meta(rel_overlap, gap_added),
     }
     return Assembly(box=box, x=x, r=r, contacts=contacts, shift=bs, kn=1.0, kt=0.5, meta=meta)

@@ -8,16 +8,7 @@ from __future__ import annotations
 
 import numba as nb
 
-from ..core._jamming_kernels import CONVERGED, MAX_STEPS, REBUILD
-
-__all__ = [
-    "CELLS_PER_CUTOFF",
-    "CONVERGED",
-    "MAX_STEPS",
-    "REBUILD",
-    "RMS_FRACTION",
-    "greedy_unbond",
-]
+__all__ = ["CELLS_PER_CUTOFF", "RMS_FRACTION", "greedy_unbond"]
 
 #: FIRE also stops when the rms residual is this fraction of the max-residual threshold
 #: (0.1 in 2D: the slow modes of 3D packings near jamming make the last halving of the rms

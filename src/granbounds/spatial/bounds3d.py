@@ -28,19 +28,18 @@ import numpy as np
 from ..analysis.bounds import (
     PRECONDITIONERS,
     CertificationError,
-    CertifiedBounds,
-    TensorBounds,
     _amg_preconditioner,
     _BlockCG,
     _rel_gap,
     _tensor,
     block_operator,
+    certified_result,
     neighbourhood_adjustment,
     network_rhs,
     spatially_ordered,
     uniform_energy,
 )
-from ..analysis.moduli import Estimates, particle_network
+from ..analysis.moduli import particle_network
 from ..network.form import contact_matrices, unit_loadings
 from ..network.statics import EquilibriumProjector, ritz_lower
 from .moduli3d import _check_spanning, prune_floppy, strain_moduli, stress_moduli
@@ -239,27 +238,11 @@ def certified_bounds_3d(
     converged = done(final)
     stress_lo = stress_moduli(D_trial, dim)
     stress_up = stress_moduli(np.linalg.inv(C_trial), dim)
-    moduli = {}
-    for name in final:
-        moduli[name] = {
-            "certified_lower": final[name]["lower"],
-            "certified_upper": final[name]["upper"],
-            "gap": final[name]["gap"],
-            "certified_stress_lower": stress_lo[name],
-            "certified_stress_upper": stress_up[name],
-        }
-    for k in (1, *rings):
-        up = strain_moduli(local_up[k], dim)
-        lo = stress_moduli(local_lo[k], dim)
-        for name in moduli:
-            moduli[name][f"local_upper_k{k}"] = up[name]
-            moduli[name][f"local_lower_k{k}"] = lo[name]
-    up_s = strain_moduli(scaled_up, dim)
-    lo_s = stress_moduli(local_lo[1], dim)
-    for name in moduli:
-        moduli[name]["local_upper_scaled"] = up_s[name]
-        # the Ritz step of the lower side already contains every scaling
-        moduli[name]["local_lower_scaled"] = lo_s[name]
+    local = {
+        k: (strain_moduli(local_up[k], dim), stress_moduli(local_lo[k], dim)) for k in (1, *rings)
+    }
+    # the Ritz step of the lower side already contains every scaling
+    scaled = (strain_moduli(scaled_up, dim), local[1][1])
     times["total"] = time.perf_counter() - t_start
     diagnostics = {
         "dim": dim,
@@ -279,15 +262,16 @@ def certified_bounds_3d(
         "exhausted": {"upper": exhausted},
         "seconds": times,
     }
-    return CertifiedBounds(
-        moduli={name: Estimates(name, **values) for name, values in moduli.items()},
+    return certified_result(
+        final,
+        (stress_lo, stress_up),
+        local,
+        scaled,
+        (np.linalg.inv(D_trial), C_trial, D_trial),
         history=history,
         iterations=iterations,
         converged=converged,
         seconds=times["total"],
-        tensor_bounds=TensorBounds(
-            C_lower=np.linalg.inv(D_trial), C_upper=C_trial, D_trial=D_trial, C_trial=C_trial
-        ),
         gap_target=float(gap),
         rings=rings,
         diagnostics=diagnostics,

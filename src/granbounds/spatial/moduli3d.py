@@ -59,11 +59,9 @@ from ..analysis.moduli import (
     ESTIMATES,
     LOWER,
     UPPER,
-    Analysis,
     Estimates,
     _rel,
-    _stiffness_summary,
-    check_bound_chain,
+    analysis_result,
     particle_network,
 )
 from ..core.cell import cluster_windings
@@ -371,24 +369,15 @@ def analyze_3d(assembly, kn=None, kt=None, solver="auto"):
         diagnostics["exact_stress_from"] = "pseudo-inverse of the stiffness tensor"
 
     moduli = moduli_from_tensors(C, D, dim)
-    diagnostics["bound_chain"] = check_bound_chain(moduli, kn_c, kt_c, rigid_tangent)
-    times["total"] = time.perf_counter() - t0
-    diagnostics["seconds"] = times
-    trial = {k: C[k] for k in ("uniform_strain", "local_upper")}
-    trial.update({k: D[k] for k in ("local_lower", "uniform_stress") if k in D})
-    return Analysis(
-        n_particles=pruned.n_particles,
-        n_contacts=pruned.n_contacts,
+    return analysis_result(
+        pruned,
+        removal,
+        moduli,
+        (C, D, Cfull, Dfull),
+        (kn_c, kt_c),
+        refused,
+        diagnostics,
+        times,
+        t0,
         n_polygons=None,
-        coordination_number=pruned.coordination_number,
-        solid_fraction=pruned.solid_fraction,
-        kn=_stiffness_summary(pruned.kn),
-        kt=_stiffness_summary(pruned.kt),
-        moduli=moduli,
-        stiffness_tensor=Cfull,
-        compliance_tensor=Dfull if rigid_tangent else None,
-        trial_tensors=trial,
-        removed=removal,
-        refused=refused,
-        diagnostics=diagnostics,
     )

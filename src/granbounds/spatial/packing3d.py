@@ -42,7 +42,6 @@ from scipy.sparse.csgraph import connected_components
 
 from ..core import _jamming_kernels as jk
 from ..core.assembly import Assembly
-from ..core.cell import wrap
 from ..core.limits import check_memory
 from ..errors import TopologyError
 from ..planar.packing import (
@@ -53,13 +52,16 @@ from ..planar.packing import (
     SKIN_RANGE,
     PackingError,
     _Jammer,
-    canonical_edges,
+    bonding_meta,
+    check_cv_seed,
     edge_keys,
     fabric_anisotropy,
     half_pairs,
+    jammed_contacts,
+    jamming_meta,
     lognormal_radii,
     relax_to_pressure,
-    remove_rattlers,
+    residual_meta,
 )
 from ..progress import as_reporter
 from . import _packing3d_kernels as kern3
@@ -137,10 +139,7 @@ def _check(n, gamma, cv, seed):
         raise PackingError(f"gamma must be a finite number, got {gamma!r}")
     if not lo <= gamma <= hi:
         raise PackingError(f"gamma must be in [{lo:g}, {hi:g}] in 3D, got {gamma}")
-    if not (np.isfinite(cv) and cv >= 0):
-        raise PackingError(f"cv must be a finite number >= 0, got {cv}")
-    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
-        raise PackingError(f"seed must be an integer >= 0, got {seed!r}")
+    check_cv_seed(cv, seed)
     check_memory(BYTES_PER_SPHERE * int(n), f"generating {int(n):,} spheres")
 
 
@@ -310,25 +309,8 @@ def jammed_network(n, cv=DEFAULT_CV, seed=0, progress=False, gamma=None):
     reporter = as_reporter(progress)
     with reporter.task(f"jamming {n} spheres", unit="FIRE steps") as task:
         jam = _jam(r0, rng, DEFAULT_PRESSURE, task)
-    p, q, shift, overlap, _length = jam.contacts()
-    r0 = jam.r0  # the particles are now in cell order
-    x = jam.x / jam.a
-    box = jam.box / jam.a
-    x, image = wrap(x, box)
-    shift = shift + image[q] - image[p]
-    volume = float(np.prod(box))
-    eta_packing = float(4.0 / 3.0 * np.pi * np.sum(r0**3) / volume)
-    keep = remove_rattlers(n, p, q, MIN_CONTACTS)
-    n_rattlers = int(n - keep.sum())
-    if keep.sum() < MIN_CONTACTS + 1:
-        raise PackingError(
-            f"only {int(keep.sum())} of {n} spheres are in the jammed network: use a larger n"
-        )
-    new_index = np.cumsum(keep) - 1
-    live = keep[p] & keep[q]
-    p, q, shift, overlap = new_index[p[live]], new_index[q[live]], shift[live], overlap[live]
-    x, r = x[keep], r0[keep]
-    p, q, shift = canonical_edges(p, q, shift)
+    box, x, r, p, q, shift, overlap, r0, n_rattlers = jammed_contacts(jam, MIN_CONTACTS, "spheres")
+    eta_packing = float(4.0 / 3.0 * np.pi * np.sum(r0**3) / float(np.prod(box)))
     l = x[q] + shift * box - x[p]
     jammed_anisotropy, _ = fabric_anisotropy(l / _norm(l)[:, None])
     overlap_rel = overlap / (r[p] + r[q])
@@ -419,11 +401,7 @@ def bond_to_gamma(jammed, gamma):
             "rms_force_tolerance": kern3.RMS_FRACTION * FORCE_TOL,
             "final_stage_steps": FINAL_STEPS,
             "final_stage_converged": bool(jam.stages[-1]["converged"]),
-            "target_pressure": DEFAULT_PRESSURE,
-            "phi_start": PHI_START,
-            "stages": jam.stages,
-            "fire_steps": int(jam.steps),
-            "neighbour_rebuilds": int(jam.rebuilds),
+            **jamming_meta(jam, PHI_START),
             "rattlers": f"fewer than {MIN_CONTACTS} contacts, removed repeatedly",
             "bonding": "contacts, then near-contacts by increasing gap/(r_p + r_q)"
             if n_added or not n_removed
@@ -432,11 +410,7 @@ def bond_to_gamma(jammed, gamma):
             "fabric_passes": n_iterations,
         },
         "pressure": jam.pressure,
-        "residual_force": {
-            "max": float(jam.out[2]),
-            "rms": float(jam.out[5]),
-            "mean_contact_force": float(jam.out[3]),
-        },
+        "residual_force": residual_meta(jam),
         "eta_packing": eta_packing,
         "n_particles": n_kept,
         "n_contacts": m,
@@ -455,18 +429,7 @@ def bond_to_gamma(jammed, gamma):
         "fabric_anisotropy_definition": "sqrt(3/2 a:a), a = (15/2) dev <n n>",
         "fabric_tensor": fabric.tolist(),
         "min_degree": int(degree.min()),
-        "overlap": {
-            "definition": "delta / (r_p + r_q) of the touching pairs of the jammed network",
-            "mean": float(overlap_rel.mean()),
-            "median": float(np.median(overlap_rel)),
-            "max": float(overlap_rel.max()),
-        },
-        "added_gap": {
-            "definition": "gap / (r_p + r_q) of the bridged near-contacts",
-            "count": int(len(gap_added)),
-            "mean": float(gap_added.mean()) if len(gap_added) else 0.0,
-            "max": float(gap_added.max()) if len(gap_added) else 0.0,
-        },
+        **bonding_meta(overlap_rel, gap_added),
         "bond_gap_range": [float(bond_gap.min()), float(bond_gap.max())],
     }
     return {"box": box, "x": x, "r": r, "contacts": contacts, "shift": bs, "meta": meta}
