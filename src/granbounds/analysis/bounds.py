@@ -687,7 +687,7 @@ def _record(C, D):
     }
 
 
-def certified_result(final, stress, local, scaled, tensors, **fields):
+def certified_result(final, stress, local, scaled, tensors, run, diagnostics, times):
     """The :class:`CertifiedBounds` of a finished certification (2D, rotating, 3D).
 
     Parameters
@@ -705,9 +705,14 @@ def certified_result(final, stress, local, scaled, tensors, **fields):
         Upper and lower loading -> modulus of the optimally scaled local fields.
     tensors : (C_lower, C_trial, D_trial)
         The certified stiffness interval ``C_lower = D_trial^-1 <= C <= C_trial``.
-    **fields
-        The other fields of :class:`CertifiedBounds`.
+    run : (history, iterations, converged, gap_target, rings)
+        As the attributes of :class:`CertifiedBounds`.
+    diagnostics : dict
+        Returned with ``"seconds": times`` appended.
+    times : dict
+        Seconds per stage; ``times["total"]`` is the run's.
     """
+    history, iterations, converged, gap_target, rings = run
     stress_lo, stress_up = stress
     up_s, lo_s = scaled
     moduli = {}
@@ -729,7 +734,17 @@ def certified_result(final, stress, local, scaled, tensors, **fields):
     tensor_bounds = TensorBounds(
         C_lower=C_lower, C_upper=C_trial, D_trial=D_trial, C_trial=C_trial
     )
-    return CertifiedBounds(moduli=moduli, tensor_bounds=tensor_bounds, **fields)
+    return CertifiedBounds(
+        moduli=moduli,
+        history=history,
+        iterations=iterations,
+        converged=converged,
+        seconds=times["total"],
+        tensor_bounds=tensor_bounds,
+        gap_target=gap_target,
+        rings=rings,
+        diagnostics={**diagnostics, "seconds": times},
+    )
 
 
 def _iterate_pair(cg_up, cg_lo, record, history, done, callback, max_iter):
@@ -935,22 +950,11 @@ def certified_bounds(
         },
         "block_rank": {"upper": cg_up.rank_history[-1:], "lower": cg_lo.rank_history[-1:]},
         "exhausted": exhausted,
-        "seconds": times,
     }
-    return certified_result(
-        final,
-        (stress_lo, stress_up),
-        local,
-        (up_s, lo_s),
-        (np.linalg.inv(D_trial), C_trial, D_trial),
-        history=history,
-        iterations=iterations,
-        converged=converged,
-        seconds=times["total"],
-        gap_target=float(gap),
-        rings=rings,
-        diagnostics=diagnostics,
-    )
+    run = (history, iterations, converged, float(gap), rings)
+    tensors = (np.linalg.inv(D_trial), C_trial, D_trial)
+    stress = (stress_lo, stress_up)
+    return certified_result(final, stress, local, (up_s, lo_s), tensors, run, diagnostics, times)
 
 
 # ------------------------------------------------------------- rotating particles
@@ -1167,22 +1171,11 @@ def certified_bounds_rotating(
         "converge_on": list(converge_on),
         "energy_recurrence_error": recurrence_error,
         "exhausted": exhausted,
-        "seconds": times,
     }
-    return certified_result(
-        final,
-        (stress_lo, stress_up),
-        local,
-        (up_s, lo_s),
-        (_sym_inverse(D_trial), C_trial, D_trial),
-        history=history,
-        iterations=iterations,
-        converged=converged,
-        seconds=times["total"],
-        gap_target=float(gap),
-        rings=(),
-        diagnostics=diagnostics,
-    )
+    run = (history, iterations, converged, float(gap), ())
+    tensors = (_sym_inverse(D_trial), C_trial, D_trial)
+    stress = (stress_lo, stress_up)
+    return certified_result(final, stress, local, (up_s, lo_s), tensors, run, diagnostics, times)
 
 
 def _certified_infinite_couple_stiffness(

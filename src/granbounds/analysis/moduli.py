@@ -461,23 +461,13 @@ def analyze(assembly, kn=None, kt=None, solver="auto", check_planar=True, dual_e
             values[est] = stress_modulus(D[est], e) if est in D else None
         moduli[name] = Estimates(name, **values)
     moduli["G"] = shear_mean(moduli["G_pure"], moduli["G_simple"])
+    tensors = (C, D, Cfull, Dfull)
     return analysis_result(
-        pruned,
-        removal,
-        moduli,
-        (C, D, Cfull, Dfull),
-        (kn_c, kt_c),
-        refused,
-        diagnostics,
-        times,
-        t0,
-        n_polygons=faces.n_polygons,
+        pruned, removal, moduli, tensors, refused, diagnostics, times, t0, faces.n_polygons
     )
 
 
-def analysis_result(
-    pruned, removal, moduli, tensors, stiffness, refused, diagnostics, times, t0, n_polygons
-):
+def analysis_result(pruned, removal, moduli, tensors, refused, diagnostics, times, t0, n_polygons):
     """The :class:`Analysis` of :func:`analyze` (2D) or
     :func:`granbounds.spatial.moduli3d.analyze_3d` (3D).
 
@@ -494,15 +484,13 @@ def analysis_result(
     tensors : (C, D, Cfull, Dfull)
         Estimate -> trial stiffness, estimate -> trial compliance, the exact stiffness and
         the exact compliance (reported when every ``kt > 0``).
-    stiffness : (kn_c, kt_c)
-        Contact stiffnesses (:meth:`Assembly.contact_stiffness`).
     times : dict
         Seconds per stage, ``times["total"]`` set here (from ``t0``).
     n_polygons : int or None
         None in 3D (no polygon network).
     """
     C, D, Cfull, Dfull = tensors
-    kn_c, kt_c = stiffness
+    kn_c, kt_c = pruned.contact_stiffness()
     rigid_tangent = bool((kt_c > 0).all())
     diagnostics["bound_chain"] = check_bound_chain(moduli, kn_c, kt_c, rigid_tangent)
     times["total"] = time.perf_counter() - t0

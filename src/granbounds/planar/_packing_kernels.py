@@ -1,7 +1,7 @@
-"""Numba kernels of the 2D packing generator that are its own: the dual-forest bond removal.
+"""2D settings of the jamming kernels, and the bond removal that keeps the network planar.
 
-The cell lists, harmonic forces and FIRE are shared with 3D
-(:mod:`granbounds.core._jamming_kernels`); this module holds their 2D settings.
+The kernels themselves (cell lists, harmonic forces, FIRE) are those of both dimensions,
+:mod:`granbounds.core._jamming_kernels`.
 """
 
 from __future__ import annotations

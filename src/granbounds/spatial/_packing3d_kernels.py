@@ -1,7 +1,6 @@
-"""Numba kernels of the 3D packing generator that are its own: the bond removal.
+"""Sphere-packing specifics: the FIRE and cell-list settings in 3D, and the bond removal.
 
-The cell lists, harmonic forces and FIRE are shared with 2D
-(:mod:`granbounds.core._jamming_kernels`); this module holds their 3D settings.
+Disks and spheres jam with the same numba kernels (:mod:`granbounds.core._jamming_kernels`).
 """
 
 from __future__ import annotations

@@ -260,22 +260,11 @@ def certified_bounds_3d(
         "equilibrium_residual": float(max(residuals)),
         "block_rank": {"upper": cg.rank_history[-1:]},
         "exhausted": {"upper": exhausted},
-        "seconds": times,
     }
-    return certified_result(
-        final,
-        (stress_lo, stress_up),
-        local,
-        scaled,
-        (np.linalg.inv(D_trial), C_trial, D_trial),
-        history=history,
-        iterations=iterations,
-        converged=converged,
-        seconds=times["total"],
-        gap_target=float(gap),
-        rings=rings,
-        diagnostics=diagnostics,
-    )
+    run = (history, iterations, converged, float(gap), rings)
+    tensors = (np.linalg.inv(D_trial), C_trial, D_trial)
+    stress = (stress_lo, stress_up)
+    return certified_result(final, stress, local, scaled, tensors, run, diagnostics, times)
 
 
 def _better(D_new, D_old, dim, names):

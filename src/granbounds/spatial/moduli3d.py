@@ -369,15 +369,5 @@ def analyze_3d(assembly, kn=None, kt=None, solver="auto"):
         diagnostics["exact_stress_from"] = "pseudo-inverse of the stiffness tensor"
 
     moduli = moduli_from_tensors(C, D, dim)
-    return analysis_result(
-        pruned,
-        removal,
-        moduli,
-        (C, D, Cfull, Dfull),
-        (kn_c, kt_c),
-        refused,
-        diagnostics,
-        times,
-        t0,
-        n_polygons=None,
-    )
+    tensors = (C, D, Cfull, Dfull)
+    return analysis_result(pruned, removal, moduli, tensors, refused, diagnostics, times, t0, None)
