@@ -37,7 +37,7 @@ AXES = {2: (0, 1), 3: (0, 1, 2)}
 _UNIT_BALL = {2: np.pi, 3: 4.0 / 3.0 * np.pi}
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True)
 def _pair(x, box, rad, skin, i, j, sx, sy, sz, fill, k, nbr, off, axes):
     """Test the pair (i, image ``s`` of j); store it at ``k`` when filling.  Returns 0 or 1.
 
@@ -66,7 +66,7 @@ def _pair(x, box, rad, skin, i, j, sx, sy, sz, fill, k, nbr, off, axes):
     return 0
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True)
 def _periodic(g, nc):
     """Cell index ``g`` (within one period of ``[0, nc)``) wrapped, and its image shift."""
     if g < 0:

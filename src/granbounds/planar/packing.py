@@ -145,7 +145,8 @@ def check_cv_seed(cv, seed):
 class _Jammer:
     """The soft-disk state of the jamming protocol (fixed cell, radii ``a * r0``).
 
-    The 3D protocol (:mod:`.packing3d`) subclasses it with the sphere kernels.
+    The 3D protocol (:mod:`granbounds.spatial.packing3d`) subclasses it with the sphere
+    settings; both run the kernels of :mod:`granbounds.core._jamming_kernels`.
     """
 
     #: the dimension, FIRE's rms stopping fraction and the cell-list cells per cut-off of
