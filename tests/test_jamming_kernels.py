@@ -91,24 +91,8 @@ def test_fire_relaxes_an_overlapping_cloud(dim):
     for _ in range(50):  # rebuild the list whenever a particle moved skin / 2
         x = x - np.floor(x / box) * box
         start, nbr, off = jk.neighbour_list(x, box, rad, skin, 1)
-        x_ref = x.copy()
-        status = jk.fire(
-            x,
-            v,
-            rad,
-            start,
-            nbr,
-            off,
-            x_ref,
-            skin,
-            1e-3,
-            5000,
-            1e-12,
-            state,
-            out,
-            0.1,
-            jk.AXES[dim],
-        )
+        lists = (start, nbr, off, x.copy(), skin)
+        status = jk.fire(x, v, rad, *lists, 1e-3, 5000, 1e-12, state, out, 0.1, jk.AXES[dim])
         if status != jk.REBUILD:
             break
     assert status == jk.CONVERGED
