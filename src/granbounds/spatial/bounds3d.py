@@ -40,26 +40,28 @@ from ..analysis.bounds import (
     uniform_energy,
 )
 from ..analysis.moduli import particle_network
-from ..network.form import contact_matrices, unit_loadings
-from ..network.statics import EquilibriumProjector, ritz_lower
+from ..network.form import _apply_blocks, contact_matrices
+from ..network.statics import EquilibriumProjector, complementary_energy_tensor, ritz_lower
 from .moduli3d import _check_spanning, prune_floppy, strain_moduli, stress_moduli
 
 #: Loadings whose gap decides convergence.
 CONVERGE_ON = ("K", "G")
 
-#: Above this many particles the projection's Laplacian is solved approximately by
-#: Jacobi-preconditioned CG (the tree correction still equilibrates to round-off) instead of
-#: by a Cholesky factor, whose fill grows like N^(4/3) in 3D.
-PROJECTION_DIRECT_MAX = 300_000
+#: Above this many particles the projection's Laplacian is solved iteratively, by conjugate
+#: gradients preconditioned with smoothed-aggregation multigrid to a relative residual of
+#: 1e-6 (the tree correction still equilibrates to round-off), instead of by a Cholesky
+#: factor, whose fill grows like N^(4/3) in 3D.
+PROJECTION_DIRECT_MAX = 20_000
 
 
 def _forces(net, X, dim):
     """(d^2, M, d) contact forces ``S_c (B_i l_c + x[head] - x[tail])`` of fields X (dn, d^2)."""
     k = dim * dim
-    W = X.reshape(net.n_nodes, dim, k)
-    d = np.einsum("kab,cb->cak", unit_loadings(dim), net.vectors)
-    d += W[net.head] - W[net.tail]
-    return np.einsum("cab,cbk->kca", net.matrices, d)
+    W = np.ascontiguousarray(X.reshape(net.n_nodes, dim, k).transpose(2, 0, 1))
+    d = W[:, net.head] - W[:, net.tail]
+    for i in range(k):  # loading (a, b) = divmod(i, d): (B_i l)_a = l_b
+        d[i, :, i // dim] += net.vectors[:, i % dim]
+    return _apply_blocks(net.matrices, d)
 
 
 def _record(C, D, dim):
@@ -98,7 +100,7 @@ def certified_bounds_3d(
         Evaluate the lower bounds at least every this many CG iterations.
     projection_solver : str, optional
         Back end of the projection's Laplacian (default: direct up to
-        ``PROJECTION_DIRECT_MAX`` particles, else ``"cg"``, see
+        ``PROJECTION_DIRECT_MAX`` particles, else ``"amg"``, see
         :class:`granbounds.network.statics.EquilibriumProjector`).
     """
     t_start = time.perf_counter()
@@ -141,19 +143,20 @@ def certified_bounds_3d(
     times["upper_assembly"] = time.perf_counter() - t
     t = time.perf_counter()
     if projection_solver is None:
-        projection_solver = "auto" if pruned.n_particles <= PROJECTION_DIRECT_MAX else "cg"
+        projection_solver = "auto" if pruned.n_particles <= PROJECTION_DIRECT_MAX else "amg"
     proj = EquilibriumProjector(
         net.n_nodes, net.tail, net.head, net.vectors, volume, weights=kn_c,
         solver=projection_solver,
     )  # fmt: skip
     compliance = contact_matrices(pruned.normals, 1.0 / kn_c, 1.0 / kt_c)
     base = proj.particular
+    base_energy = complementary_energy_tensor(base, compliance, volume)
     times["projection_setup"] = time.perf_counter() - t
     residuals = [proj.residual_particular]
 
     def lower(X):
         directions = proj.self_equilibrated_part(_forces(net, X, dim))
-        fields, D = ritz_lower(base, directions, compliance, volume)
+        fields, D = ritz_lower(base, directions, compliance, volume, base_energy)
         residuals.append(proj.residual(fields))
         return D
 
