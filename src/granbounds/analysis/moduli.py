@@ -488,13 +488,44 @@ def analyze(assembly, kn=None, kt=None, solver="auto", check_planar=True, dual_e
         moduli[name] = Estimates(name, **values)
     trial = {k: P.T @ v @ P / 4.0 for k, v in {**C, **D}.items() if k in TRIAL_ESTIMATES}
     moduli["G"] = shear_mean(moduli["G_pure"], moduli["G_simple"])
+    tensors = (trial, Cfull, Dfull)
+    return analysis_result(
+        pruned, removal, moduli, tensors, refused, diagnostics, times, t0, faces.n_polygons
+    )
+
+
+def analysis_result(pruned, removal, moduli, tensors, refused, diagnostics, times, t0, n_polygons):
+    """The :class:`Analysis` of :func:`analyze` (2D) or
+    :func:`granbounds.spatial.moduli3d.analyze_3d` (3D).
+
+    Checks the bound chain (:func:`check_bound_chain`) and stops the clock.
+
+    Parameters
+    ----------
+    pruned : Assembly
+        The assembly analysed (rattlers removed).
+    removal : Removal
+        What :meth:`Assembly.without_rattlers` removed.
+    moduli : dict
+        Loading -> :class:`Estimates`.
+    tensors : (trial, Cfull, Dfull)
+        Estimate -> trial tensor (:attr:`Analysis.trial_tensors`), the exact stiffness and
+        the exact compliance (reported when every ``kt > 0``).
+    times : dict
+        Seconds per stage, ``times["total"]`` set here (from ``t0``).
+    n_polygons : int or None
+        None in 3D (no polygon network).
+    """
+    trial, Cfull, Dfull = tensors
+    kn_c, kt_c = pruned.contact_stiffness()
+    rigid_tangent = bool((kt_c > 0).all())
     diagnostics["bound_chain"] = check_bound_chain(moduli, kn_c, kt_c, rigid_tangent)
     times["total"] = time.perf_counter() - t0
     diagnostics["seconds"] = times
     return Analysis(
         n_particles=pruned.n_particles,
         n_contacts=pruned.n_contacts,
-        n_polygons=faces.n_polygons,
+        n_polygons=n_polygons,
         coordination_number=pruned.coordination_number,
         solid_fraction=pruned.solid_fraction,
         kn=_stiffness_summary(pruned.kn),
