@@ -244,3 +244,22 @@ def test_residual_is_meaningful_on_a_bravais_lattice():
     from granbounds.core.lattice import fcc_lattice
 
     assert analyze(fcc_lattice(3, 3, 3)).diagnostics["primal"]["residual"] < 1e-12
+
+
+def test_isostatic_central_force_packing_has_zero_stress_moduli():
+    # Gamma = 6 with kt = 0 and no internal floppy mode: M = 3N constraints against 3(N - 1)
+    # fluctuations and 6 strains leave 3 strains of zero stiffness (Maxwell).  A stress with a
+    # part along them meets infinite compliance: its stress-controlled modulus is zero, and
+    # the pseudo-inverse (which ignored them) gave exact_stress far above exact_strain.
+    a = gb.generate_packing3d(500, 6.0, seed=0)
+    res = analyze_3d(a, kt=0.0)
+    assert res.coordination_number == 6.0
+    assert res.diagnostics["zero_stiffness_strains"] == 3
+    assert res.diagnostics["bound_chain"]["holds"]
+    for name, m in res.moduli.items():
+        assert 0.0 <= m.exact_stress <= m.exact_strain, name
+    assert res.moduli["G"].exact_stress == 0.0
+    # above isostaticity the same packing bonded to Gamma = 8 has none
+    res8 = analyze_3d(gb.generate_packing3d(500, 8.0, seed=0), kt=0.0)
+    assert "zero_stiffness_strains" not in res8.diagnostics
+    assert res8.moduli["G"].exact_stress > 0.9 * res8.moduli["G"].exact_strain

@@ -250,7 +250,28 @@ def _moduli_from_energies(E, ED, L, spec, dim):
     return out
 
 
+def _symmetric_pseudo_inverse(Cb, dim):
+    """Pseudo-inverse of the basis tensor ``Cb`` and the projector on its symmetric null space.
+
+    The basis rows of :func:`_energy_loadings` are the symmetric loadings first, then the
+    rotations, which carry no stress and are left out.  Eigenvalues below ``1e-10`` of the
+    largest are zero-stiffness strains (with ``kt = 0`` an isostatic network has some).
+    """
+    n_sym = dim * (dim + 1) // 2
+    S = Cb[:n_sym, :n_sym]
+    w, V = np.linalg.eigh(0.5 * (S + S.T))
+    zero = w <= 1e-10 * max(float(w.max(initial=0.0)), 1e-300)
+    pinv = np.zeros_like(Cb)
+    null = np.zeros_like(Cb)
+    Vp, V0 = V[:, ~zero], V[:, zero]
+    pinv[:n_sym, :n_sym] = (Vp / w[~zero]) @ Vp.T
+    null[:n_sym, :n_sym] = V0 @ V0.T
+    return pinv, null
+
+
 def _stress_value(energy, kind, norm2):
+    if energy == np.inf:
+        return 0.0
     if not energy > 0:
         raise TopologyError(
             "the network carries no load in this loading (zero complementary energy): "
@@ -483,9 +504,19 @@ def analyze_3d(assembly, kn=None, kt=None, solver="auto"):
         Dfull = np.linalg.pinv(Cfull, hermitian=True, rcond=1e-10)
         D["exact_stress"] = Dfull
         n2 = (lb * lb).sum(axis=1)
-        pinv_b = np.linalg.pinv(Cb, hermitian=True, rcond=1e-10)
+        pinv_b, null_b = _symmetric_pseudo_inverse(Cb, dim)
         ED = {"exact_stress": _extend(n2[:, None] * pinv_b * n2[None, :], L, lb_inv)}
-        diagnostics["exact_stress_from"] = "pseudo-inverse of the stiffness tensor"
+        # a stress with a part along a zero-stiffness strain (an isostatic network's shear
+        # modes) has infinite compliance: its stress-controlled modulus is zero
+        z = (L @ lb_inv) * n2[None, :]
+        along = np.einsum("lk,km,lm->l", z, null_b, z)
+        soft = along > 1e-8 * np.einsum("lk,lk->l", z, z)
+        ED["exact_stress"][soft, soft] = np.inf
+        if soft.any():
+            diagnostics["zero_stiffness_strains"] = int(round(np.trace(null_b)))
+        diagnostics["exact_stress_from"] = (
+            "pseudo-inverse of the stiffness tensor on the symmetric tensors"
+        )
 
     moduli = _moduli_from_energies(E, ED, L, spec, dim)
     trial = {k: C[k] for k in ("uniform_strain", "local_upper")}
