@@ -701,12 +701,13 @@ def certified_result(final, stress, local, scaled, tensors, run, diagnostics, ti
     local : dict
         ``k`` -> (upper, lower) loading -> modulus of the neighbourhood local adjustment with
         ``k`` rings, ``k = 1`` first (eqs. 21, 24).
-    scaled : (dict, dict)
+    scaled : tuple of dict
         Upper and lower loading -> modulus of the optimally scaled local fields.
-    tensors : (C_lower, C_trial, D_trial)
-        The certified stiffness interval ``C_lower = D_trial^-1 <= C <= C_trial``.
-    run : (history, iterations, converged, gap_target, rings)
-        As the attributes of :class:`CertifiedBounds`.
+    tensors : tuple
+        ``(C_lower, C_trial, D_trial)``: the certified stiffness interval ``C_lower = D_trial^-1 <= C <= C_trial``.
+    run : tuple
+        ``(history, iterations, converged, gap_target, rings)``, as the attributes of
+        :class:`CertifiedBounds`.
     diagnostics : dict
         Returned with ``"seconds": times`` appended.
     times : dict
