@@ -14,10 +14,9 @@ random near-neighbour bonds, Gamma 8) unless a sphere packing generator is asked
     python benchmarks/bench_analyze3d.py                     # 3,000 to 100,000
     python benchmarks/bench_analyze3d.py --n 100000 --superlu-max 0 --no-direct-above 30000
 
-Measured under load (2 cores shared with seven other jobs), Gamma 8:
-N = 2,744: 3.2 s (factor 0.9 s), SuperLU 32 s (10.2x), AMG-CG 23 s, 0.4 GB;
-N = 10,648: 26 s (factor 10.5 s), 0.5 GB; N = 29,791: 68 s (factor 33 s), 1.3 GB;
-N = 97,336: 166 s (factor 111 s, projection 35 s), 5.8 GB.
+Measured on the idle 2-core machine, Gamma 8: N = 2,744: 0.58 s (factor 0.17 s), SuperLU
+3.83 s (6.6x), AMG-CG 0.80 s, 0.3 GB; N = 10,648: 3.4 s (factor 1.5 s), 0.4 GB; N = 29,791:
+15.5 s (factor 9.1 s), 1.3 GB; N = 97,336: AMG-CG 36 s, 1.4 GB.
 """
 
 from __future__ import annotations

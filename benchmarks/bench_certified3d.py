@@ -10,11 +10,12 @@ Assemblies: :func:`granbounds.core.lattice.random_network_3d` (Gamma 8, lambda 0
     python benchmarks/bench_certified3d.py                     # 10^4, 10^5
     python benchmarks/bench_certified3d.py --n 1000000 --gap 1e-3
 
-Measured under load (2 cores shared with seven other jobs), gap 1e-3, Gamma 8, lambda 0.5:
-N = 2,744: 6.6 s (SuperLU exact 60 s in the same run), 10,648: 43 s, 97,336: 408 s (direct
-projection), 10^6: 1930 s, 9 CG iterations, gap 9.0e-4 (K), 7.2e-4 (G), 8.8 GB peak, of which
-the lower-side evaluations 1120 s and the projection set-up 326 s (CG projection); the
-equilibrium residual stayed at 4e-14.
+Measured on the idle 2-core machine, gap 1e-3, Gamma 8, lambda 0.5 (projection by multigrid
+CG from 20,000 spheres): N = 2,744: 0.4 s (SuperLU exact 3.1 s in the same run, 8.2x),
+97,336: 17.3 s, 10^6: 277 s, 7 CG iterations, gap 5.2e-4 (K), 4.3e-4 (G), 9.1 GB peak, of which
+the projection set-up 83 s and the lower-side evaluations 74 s; the equilibrium residual stayed
+at 1e-13.  (Before the multigrid projection and the block-energy products, under load: 10^6 in
+1930 s.)
 """
 
 from __future__ import annotations
