@@ -389,3 +389,22 @@ def test_closed_pipe_stops_quietly(tmp_path):
     os.close(write)
     assert proc.returncode == 141
     assert proc.stderr == b""
+
+
+def test_command_line_defers_numpy_f2py(tmp_path):
+    # SciPy's "from numpy import *" imports numpy.f2py (0.2 s); the command line registers it
+    # lazily: not executed by a command, still complete when someone uses it
+    path = tmp_path / "a.npz"
+    gb.square_lattice(4, 4).save(path)
+    code = (
+        "import sys; sys.argv = ['granbounds', 'analyze', sys.argv[1], '-q']\n"
+        "from granbounds.cli import main\n"
+        "rc = main()\n"
+        "before = 'numpy.f2py.f2py2e' in sys.modules\n"
+        "import numpy.f2py\n"
+        "print(rc, before, callable(numpy.f2py.run_main), 'numpy.f2py.f2py2e' in sys.modules)\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code, str(path)], capture_output=True, text=True, check=True
+    ).stdout.splitlines()[-1].split()
+    assert out == ["0", "False", "True", "True"]

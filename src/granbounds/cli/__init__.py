@@ -215,6 +215,49 @@ def tune_malloc():
     )
 
 
+#: Modules no command uses that a dependency imports anyway: SciPy's array-API layer runs
+#: ``from numpy import *``, which imports ``numpy.f2py`` (the Fortran wrapper generator, and
+#: through it charset_normalizer: about 0.2 s of every command that uses SciPy).
+UNUSED_MODULES = ("numpy.f2py",)
+
+
+def defer_unused_modules():
+    """Register :data:`UNUSED_MODULES` as lazy modules: their code runs on first attribute use.
+
+    For the command line's own process only (like :func:`tune_malloc`), before anything
+    imports NumPy's users.  A module already imported, or not found, is left alone; one
+    that is deferred is also set as the attribute of its package (``numpy.f2py``), so that
+    the package's own lazy ``__getattr__`` finds it.  A caller that does use it gets it in
+    full: ``importlib.util.LazyLoader`` executes the module on first attribute access.
+
+    Returns
+    -------
+    list of str
+        The modules deferred.
+    """
+    import importlib
+    import importlib.util
+
+    done = []
+    for name in UNUSED_MODULES:
+        if name in sys.modules:
+            continue
+        parent, _, leaf = name.rpartition(".")
+        try:
+            spec = importlib.util.find_spec(name)
+        except (ImportError, ValueError):
+            continue
+        if spec is None or spec.loader is None:
+            continue
+        spec.loader = importlib.util.LazyLoader(spec.loader)
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[name] = module
+        spec.loader.exec_module(module)
+        setattr(importlib.import_module(parent), leaf, module)
+        done.append(name)
+    return done
+
+
 def _missing_dependency(exc):
     """The extra that provides the module of a ModuleNotFoundError, or None."""
     root = (exc.name or "").split(".")[0]
@@ -232,6 +275,8 @@ def main(argv=None):
     """Run the command line; returns the exit code (130 after Ctrl-C, silently)."""
     try:
         _safe_streams()
+        if argv is None and _command_of(sys.argv[1:]) is not None:
+            defer_unused_modules()  # a command will import NumPy; --help, --version do not
         return _main(sys.argv[1:] if argv is None else list(argv), own_process=argv is None)
     except KeyboardInterrupt:
         return EXIT_INTERRUPTED
