@@ -72,3 +72,33 @@ def test_rotation_sweep_3d_with_lower_bounds(tmp_path, run_cli):
     code, text, err = run_cli("analyze", path, "--k-omega", "0.5")
     assert code == 0, err
     assert "refused" not in text
+
+
+def test_analyze_3d_gap_with_rotation(tmp_path, run_cli):
+    from granbounds.spatial.rotation3d import analyze_rotating_3d
+
+    a = random_network_3d(343, 7.0, seed=2)
+    path = tmp_path / "a.npz"
+    a.save(path)
+    code, out, err = run_cli("analyze", path, "--k-omega", "0.05", "--gap", "1e-3")
+    assert code == 0, err
+    assert "certified_lower" in out and "certified gap (target 0.001, reached" in out
+    code, out, err = run_cli("analyze", path, "--k-omega", "0.05", "--gap", "1e-3", "--json", "-")
+    assert code == 0, err
+    doc = json.loads(out)
+    exact = analyze_rotating_3d(a, 0.05)
+    for name in ("K", "G"):
+        m = doc["moduli"][name]
+        e = exact.moduli[name].exact_strain
+        assert m["certified_lower"] <= e * (1 + 1e-12) and e <= m["certified_upper"] * (1 + 1e-12)
+        assert m["gap"] <= 1e-3
+    code, out, err = run_cli("analyze", path, "--k-omega", "0", "--gap", "1e-3")
+    assert code != 0 and len(err.strip().splitlines()) == 1
+
+
+def test_analyze_3d_gap_table(tmp_path, run_cli):
+    path = tmp_path / "a.npz"
+    random_network_3d(216, 7.0, seed=5).save(path)
+    code, out, err = run_cli("analyze", path, "--gap", "1e-3")
+    assert code == 0, err
+    assert "certified gap (target 0.001, reached" in out

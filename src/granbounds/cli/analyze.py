@@ -76,9 +76,10 @@ def add_parser(sub):
         "--gap",
         type=float,
         metavar="G",
-        help="also certify the moduli by conjugate gradients on both networks until the "
-        "relative gap between rigorous upper and lower bounds is below G (e.g. 1e-3; "
-        "default: the paper's estimates only)",
+        help="also certify the moduli by conjugate gradients until the relative gap between "
+        "rigorous upper and lower bounds is below G (e.g. 1e-3; default: the paper's "
+        "estimates only); with --k-omega KW > 0 (2D or 3D) the bounds of the rotating "
+        "particles",
     )
     add_quiet_argument(p)
     p.set_defaults(run=run)
@@ -134,11 +135,6 @@ def run(args):
             f"--gap with --k-omega needs KW > 0, got {args.k_omega} (at k_omega = 0 no "
             "couple-carrying field has a finite complementary energy: no lower bound)"
         )
-    if args.k_omega is not None and args.gap is not None and assembly.dim == 3:
-        raise CommandError(
-            "--gap cannot be combined with --k-omega for 3D assemblies: certified bounds "
-            "with rotation are 2D only"
-        )
     certified = None
     report = reporter_from_args(args)
     task = report.task(f"analysing {assembly.n_particles} particles")
@@ -146,6 +142,20 @@ def run(args):
         from ..spatial.rotation3d import analyze_rotating_3d
 
         result = analyze_rotating_3d(assembly, args.k_omega, kn=kn, kt=kt, solver=args.solver)
+        task.close()
+        if args.gap is not None:
+            from ..spatial.bounds_rotating3d import certified_bounds_rotating_3d
+
+            with report.task(f"certifying to gap {args.gap:g}", unit="CG iterations") as cg:
+                certified = certified_bounds_rotating_3d(
+                    assembly,
+                    args.k_omega,
+                    gap=args.gap,
+                    kn=kn,
+                    kt=kt,
+                    callback=cg_progress(cg),
+                    solver=args.solver,
+                )
     elif args.k_omega is not None:
         from ..planar.rotation import analyze_rotating
 

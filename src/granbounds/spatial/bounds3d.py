@@ -256,6 +256,7 @@ def certified_bounds_3d(
         "floppy_particles_removed": floppy.tolist(),
         "precondition": precondition,
         "converge_on": list(converge_on),
+        "target_met": {name: bool(m["gap"] <= gap) for name, m in final.items()},
         "energy_recurrence_error": recurrence_error,
         "lower_side": "projected CG forces + Ritz step (granbounds.network.statics)",
         "lower_evaluations": n_lower,

@@ -68,17 +68,14 @@ from .rotation_statics3d import (
 )
 
 #: Orthonormal basis of the antisymmetric 3x3 tensors (rows, flattened).
-ANTISYMMETRIC_BASIS = (
-    np.array(
-        [
-            [0, 1, 0, -1, 0, 0, 0, 0, 0],
-            [0, 0, 1, 0, 0, 0, -1, 0, 0],
-            [0, 0, 0, 0, 0, 1, 0, -1, 0],
-        ],
-        float,
-    )
-    / math.sqrt(2)
-)
+ANTISYMMETRIC_BASIS = np.array(
+    [
+        [0, 1, 0, -1, 0, 0, 0, 0, 0],
+        [0, 0, 1, 0, 0, 0, -1, 0, 0],
+        [0, 0, 0, 0, 0, 1, 0, -1, 0],
+    ],
+    float,
+) / math.sqrt(2)
 
 
 @dataclass(frozen=True, eq=False)
