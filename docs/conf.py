@@ -149,6 +149,7 @@ PIPELINE = [
     "moduli3d",
     "bounds3d",
     "rotation3d",
+    "bounds_rotating3d",
     "analysis",
     "moduli",
     "bounds",

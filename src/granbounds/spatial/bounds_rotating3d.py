@@ -3,7 +3,7 @@
 The 3D analogue of :func:`granbounds.analysis.bounds.certified_bounds_rotating`, built like
 :func:`granbounds.spatial.bounds3d.certified_bounds_3d`:
 
-- upper side (eq. 7): block preconditioned CG (:class:`granbounds.analysis.bounds._BlockCG`)
+- upper side (eq. 7): block preconditioned CG (``granbounds.analysis.bounds._BlockCG``)
   on the six-unknowns-per-particle operator of :mod:`granbounds.spatial.rotation3d`
   (displacement and rotation, eq. 6 with couples), preconditioned by its 6x6 block-Jacobi
   step (the local adjustment with rotation), started from that step at ``u = 0, omega = 0``;
