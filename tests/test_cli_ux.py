@@ -404,7 +404,11 @@ def test_command_line_defers_numpy_f2py(tmp_path):
         "import numpy.f2py\n"
         "print(rc, before, callable(numpy.f2py.run_main), 'numpy.f2py.f2py2e' in sys.modules)\n"
     )
-    out = subprocess.run(
-        [sys.executable, "-c", code, str(path)], capture_output=True, text=True, check=True
-    ).stdout.splitlines()[-1].split()
+    out = (
+        subprocess.run(
+            [sys.executable, "-c", code, str(path)], capture_output=True, text=True, check=True
+        )
+        .stdout.splitlines()[-1]
+        .split()
+    )
     assert out == ["0", "False", "True", "True"]

@@ -704,7 +704,8 @@ def certified_result(final, stress, local, scaled, tensors, run, diagnostics, ti
     scaled : tuple of dict
         Upper and lower loading -> modulus of the optimally scaled local fields.
     tensors : tuple
-        ``(C_lower, C_trial, D_trial)``: the certified stiffness interval ``C_lower = D_trial^-1 <= C <= C_trial``.
+        ``(C_lower, C_trial, D_trial)``: the certified stiffness interval
+        ``C_lower = D_trial^-1 <= C <= C_trial``.
     run : tuple
         ``(history, iterations, converged, gap_target, rings)``, as the attributes of
         :class:`CertifiedBounds`.
