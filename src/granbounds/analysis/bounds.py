@@ -1204,6 +1204,33 @@ def _certified_infinite_couple_stiffness(
     up, lo = _with_G(_strain_moduli(C_rot)), _with_G(_strain_moduli(C_low))
     stress_lo = _with_G(_stress_moduli(D))
     stress_up = _with_G(_stress_moduli(_sym_inverse(C_rot)))
+    return relaxed_result(
+        cert,
+        (up, lo, stress_lo, stress_up),
+        (C_low, C_rot, D),
+        gap,
+        converge_on,
+        "non-rotating certified bounds",
+    )
+
+
+def relaxed_result(cert, values, tensors, gap, converge_on, source):
+    """``cert`` with its certified moduli and tensors replaced (the ``k_omega = inf`` limits).
+
+    Parameters
+    ----------
+    cert : CertifiedBounds
+    values : tuple of dict
+        ``(upper, lower, stress_lower, stress_upper)`` loading -> modulus.
+    tensors : tuple
+        ``(C_lower, C_upper, D_trial)``.
+    gap : float
+    converge_on : tuple of str
+    source : str
+        What the bounds were computed from (``diagnostics["from"]``).
+    """
+    up, lo, stress_lo, stress_up = values
+    C_low, C_up, D = tensors
     moduli = {}
     for name, m in cert.moduli.items():
         moduli[name] = {
@@ -1214,17 +1241,27 @@ def _certified_infinite_couple_stiffness(
             "certified_stress_lower": stress_lo[name],
             "certified_stress_upper": stress_up[name],
         }
-    converged = all(moduli[name]["gap"] <= gap for name in converge_on)
     diagnostics = {
         **cert.diagnostics,
         "k_omega": "inf",
-        "from": "non-rotating certified bounds",
+        "from": source,
         "target_met": {name: bool(m["gap"] <= gap) for name, m in moduli.items()},
     }
     return dataclasses.replace(
         cert,
         moduli={name: Estimates(name, **values) for name, values in moduli.items()},
-        converged=converged,
-        tensor_bounds=TensorBounds(C_lower=C_low, C_upper=C_rot, D_trial=D, C_trial=C_rot),
+        converged=all(moduli[name]["gap"] <= gap for name in converge_on),
+        tensor_bounds=TensorBounds(C_lower=C_low, C_upper=C_up, D_trial=D, C_trial=C_up),
         diagnostics=diagnostics,
     )
+
+
+def require_tangential_stiffness(kt_c, fields="equilibrated force field"):
+    """Raise :class:`CertificationError` unless ``kt > 0`` on every contact (eq. 8)."""
+    if not (kt_c > 0).all():
+        bad = int(np.argmax(~(kt_c > 0)))
+        raise CertificationError(
+            f"kt = {kt_c[bad]} on contact {bad} (of the pruned assembly): the contact compliance "
+            f"1/kt is infinite, so no {fields} has finite energy and there is no lower bound "
+            "(eq. 8); certified bounds need kt > 0 on every contact"
+        )

@@ -36,6 +36,7 @@ from ..analysis.bounds import (
     certified_result,
     neighbourhood_adjustment,
     network_rhs,
+    require_tangential_stiffness,
     spatially_ordered,
     uniform_energy,
 )
@@ -125,13 +126,7 @@ def certified_bounds_3d(
     if unknown:
         raise CertificationError(f"unknown loading(s) in converge_on: {unknown}")
     kn_c, kt_c = pruned.contact_stiffness()
-    if not (kt_c > 0).all():
-        bad = int(np.argmax(~(kt_c > 0)))
-        raise CertificationError(
-            f"kt = {kt_c[bad]} on contact {bad} (of the pruned assembly): the contact compliance "
-            "1/kt is infinite, so no equilibrated force field has finite energy and there is "
-            "no lower bound (eq. 8); certified bounds need kt > 0 on every contact"
-        )
+    require_tangential_stiffness(kt_c)
     volume = pruned.volume
     times["topology"] = time.perf_counter() - t_start
 

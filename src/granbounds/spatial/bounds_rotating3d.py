@@ -38,7 +38,6 @@ by the tree correction, are admissible at no extra energy).  ``k_omega = 0`` is 
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import time
 from dataclasses import dataclass
@@ -48,13 +47,13 @@ import scipy.sparse as sp
 
 from ..analysis.bounds import (
     CertificationError,
-    TensorBounds,
     _BlockCG,
     _rel_gap,
     _tensor,
     certified_result,
+    relaxed_result,
+    require_tangential_stiffness,
 )
-from ..analysis.moduli import Estimates
 from ..network.form import contact_matrices
 from ..network.statics import complementary_energy_tensor, ritz_lower
 from .bounds3d import CONVERGE_ON
@@ -197,13 +196,7 @@ def certified_bounds_rotating_3d(
     pruned, removal = assembly.without_rattlers()
     _check_spanning(pruned)
     kn_c, kt_c = pruned.contact_stiffness()
-    if not (kt_c > 0).all():
-        bad = int(np.argmax(~(kt_c > 0)))
-        raise CertificationError(
-            f"kt = {kt_c[bad]} on contact {bad} (of the pruned assembly): the contact compliance "
-            "1/kt is infinite, so no admissible wrench field has finite energy and there is "
-            "no lower bound (eq. 8); certified bounds need kt > 0 on every contact"
-        )
+    require_tangential_stiffness(kt_c, "admissible wrench field")
     volume = pruned.volume
     times["topology"] = time.perf_counter() - t_start
 
@@ -358,27 +351,11 @@ def _infinite(assembly, gap, kn, kt, max_iter, callback, converge_on, check_ever
     up, lo = strain_moduli(C_rot, 3), strain_moduli(C_low, 3)
     stress_lo = stress_moduli(D_sym, 3)
     stress_up = stress_moduli(_full(np.linalg.inv(S @ C_rot @ S.T)), 3)
-    moduli = {}
-    for name, m in cert.moduli.items():
-        moduli[name] = {
-            **m,
-            "certified_lower": lo[name],
-            "certified_upper": up[name],
-            "gap": _rel_gap(up[name], lo[name]),
-            "certified_stress_lower": stress_lo[name],
-            "certified_stress_upper": stress_up[name],
-        }
-    converged = all(moduli[name]["gap"] <= gap for name in converge_on)
-    diagnostics = {
-        **cert.diagnostics,
-        "k_omega": "inf",
-        "from": "non-rotating certified bounds (common rotation relaxed, symmetric stresses)",
-        "target_met": {name: bool(m["gap"] <= gap) for name, m in moduli.items()},
-    }
-    return dataclasses.replace(
+    return relaxed_result(
         cert,
-        moduli={name: Estimates(name, **values) for name, values in moduli.items()},
-        converged=converged,
-        tensor_bounds=TensorBounds(C_lower=C_low, C_upper=C_rot, D_trial=D_sym, C_trial=C_rot),
-        diagnostics=diagnostics,
+        (up, lo, stress_lo, stress_up),
+        (C_low, C_rot, D_sym),
+        gap,
+        converge_on,
+        "non-rotating certified bounds (common rotation relaxed, symmetric stresses)",
     )
