@@ -181,45 +181,23 @@ def certified_bounds_3d(
         prec = lambda R: R.copy()  # noqa: E731
     cg = _BlockCG(op, B, X1, T0, volume, prec)
     del X1, KX1
-    D_last = local_lo[1]
-    D_best = D_last
-    history = [_record(cg.tensor(), D_best, dim)]
+    D_best = local_lo[1]
     if max_iter is None:
         max_iter = int(20 * np.cbrt(pruned.n_particles) ** 1.5) + 200
-
-    def done(rec):
-        return all(rec[name]["gap"] <= gap for name in converge_on)
-
     t = time.perf_counter()
-    t_lower = 0.0
-    n_lower = 1 + len(rings)
-    iterations, since = 0, 0
-    converged = done(history[-1])
-    stop = callback is not None and bool(callback(0, history[-1]))
-    while not (converged or stop) and iterations < max_iter and not cg.exhausted:
-        cg.step()
-        iterations += 1
-        since += 1
-        rec = _record(cg.tensor(), D_best, dim)
-        # the upper bounds have (nearly) stopped moving: time to see where the lower are
-        settling = all(
-            history[-1][name]["upper"] - rec[name]["upper"] <= 0.25 * gap * rec[name]["upper"]
-            for name in converge_on
-        )
-        if done(rec) or settling or since >= check_every or cg.exhausted:
-            tl = time.perf_counter()
-            D_new = lower(cg.X)
-            t_lower += time.perf_counter() - tl
-            n_lower += 1
-            since = 0
-            # keep the better lower side per loading: the tensors need not be ordered, so
-            # keep whichever has the larger K and G (both are rigorous)
-            if _better(D_new, D_best, dim, converge_on):
-                D_best = D_new
-            rec = _record(cg.tensor(), D_best, dim)
-        history.append(rec)
-        converged = done(rec)
-        stop = callback is not None and bool(callback(iterations, rec))
+    history, iterations, D_best, n_lower, t_lower = iterate_certified(
+        cg,
+        lambda C, D: _record(C, D, dim),
+        lower,
+        lambda new, old: _better(new, old, dim, converge_on),
+        D_best,
+        gap,
+        converge_on,
+        check_every,
+        max_iter,
+        callback,
+    )
+    n_lower += 1 + len(rings)
     times["cg"] = time.perf_counter() - t
     times["lower_evaluations"] = t_lower
 
@@ -233,7 +211,7 @@ def certified_bounds_3d(
     times["final_evaluation"] = time.perf_counter() - t
     recurrence_error = float(np.abs(C_trial - cg.tensor()).max() / np.abs(C_trial).max())
     final = _record(C_trial, D_trial, dim)
-    converged = done(final)
+    converged = all(final[name]["gap"] <= gap for name in converge_on)
     stress_lo = stress_moduli(D_trial, dim)
     stress_up = stress_moduli(np.linalg.inv(C_trial), dim)
     local = {
@@ -264,6 +242,71 @@ def certified_bounds_3d(
     tensors = (np.linalg.inv(D_trial), C_trial, D_trial)
     stress = (stress_lo, stress_up)
     return certified_result(final, stress, local, scaled, tensors, run, diagnostics, times)
+
+
+def iterate_certified(
+    cg, record, lower, better, D_best, gap, converge_on, check_every, max_iter, callback
+):
+    """Block-CG steps of the upper side, the lower side evaluated only when it may pay.
+
+    The lower side (a projection of the iterate's forces, the expensive part) is evaluated
+    when the upper bounds alone would meet the target against the last lower bounds, when
+    they move by less than a quarter of the target gap in one step, and at the latest every
+    ``check_every`` steps; the better (rigorous) lower side is kept.
+
+    Parameters
+    ----------
+    cg : _BlockCG
+    record : callable
+        ``(C, D) -> {loading: {"upper", "lower", "gap"}}``.
+    lower : callable
+        ``X -> D`` (trial compliance of the projected fields of the iterate ``X``).
+    better : callable
+        ``(D_new, D_old) -> bool``.
+    D_best : array
+        The lower side so far.
+    gap, converge_on, check_every, max_iter, callback
+        As in :func:`certified_bounds_3d`.
+
+    Returns
+    -------
+    history, iterations, D_best, n_lower, t_lower
+        The records from iteration 0, the steps taken, the lower side kept, the number of
+        lower-side evaluations and their seconds.
+    """
+    history = [record(cg.tensor(), D_best)]
+
+    def done(rec):
+        return all(rec[name]["gap"] <= gap for name in converge_on)
+
+    t_lower, n_lower = 0.0, 0
+    iterations, since = 0, 0
+    converged = done(history[-1])
+    stop = callback is not None and bool(callback(0, history[-1]))
+    while not (converged or stop) and iterations < max_iter and not cg.exhausted:
+        cg.step()
+        iterations += 1
+        since += 1
+        rec = record(cg.tensor(), D_best)
+        # the upper bounds have (nearly) stopped moving: time to see where the lower are
+        settling = all(
+            history[-1][name]["upper"] - rec[name]["upper"] <= 0.25 * gap * rec[name]["upper"]
+            for name in converge_on
+        )
+        if done(rec) or settling or since >= check_every or cg.exhausted:
+            tl = time.perf_counter()
+            D_new = lower(cg.X)
+            t_lower += time.perf_counter() - tl
+            n_lower += 1
+            since = 0
+            # keep the better lower side: the tensors need not be ordered (both rigorous)
+            if better(D_new, D_best):
+                D_best = D_new
+            rec = record(cg.tensor(), D_best)
+        history.append(rec)
+        converged = done(rec)
+        stop = callback is not None and bool(callback(iterations, rec))
+    return history, iterations, D_best, n_lower, t_lower
 
 
 def _better(D_new, D_old, dim, names):

@@ -56,7 +56,7 @@ from ..analysis.bounds import (
 )
 from ..network.form import contact_matrices
 from ..network.statics import complementary_energy_tensor, ritz_lower
-from .bounds3d import CONVERGE_ON
+from .bounds3d import CONVERGE_ON, iterate_certified
 from .moduli3d import _check_spanning, strain_moduli, stress_moduli
 from .rotation3d import REFUSED_REASON, RotatingSpheres
 from .rotation_statics3d import (
@@ -249,40 +249,22 @@ def certified_bounds_rotating_3d(
     cg = _BlockCG(op, B, X1, T0, volume, op.local_adjustment)
     del X1, KX1
     D_best = local_lo
-    history = [_record(cg.tensor(), D_best)]
     if max_iter is None:
         max_iter = int(20 * np.cbrt(pruned.n_particles) ** 1.5) + 200
-
-    def done(rec):
-        return all(rec[name]["gap"] <= gap for name in converge_on)
-
     t = time.perf_counter()
-    t_lower = 0.0
-    n_lower = 1
-    iterations, since = 0, 0
-    converged = done(history[-1])
-    stop = callback is not None and bool(callback(0, history[-1]))
-    while not (converged or stop) and iterations < max_iter and not cg.exhausted:
-        cg.step()
-        iterations += 1
-        since += 1
-        rec = _record(cg.tensor(), D_best)
-        settling = all(
-            history[-1][name]["upper"] - rec[name]["upper"] <= 0.25 * gap * rec[name]["upper"]
-            for name in converge_on
-        )
-        if done(rec) or settling or since >= check_every or cg.exhausted:
-            tl = time.perf_counter()
-            D_new = lower(cg.X)
-            t_lower += time.perf_counter() - tl
-            n_lower += 1
-            since = 0
-            if _better(D_new, D_best, converge_on):
-                D_best = D_new
-            rec = _record(cg.tensor(), D_best)
-        history.append(rec)
-        converged = done(rec)
-        stop = callback is not None and bool(callback(iterations, rec))
+    history, iterations, D_best, n_lower, t_lower = iterate_certified(
+        cg,
+        _record,
+        lower,
+        lambda new, old: _better(new, old, converge_on),
+        D_best,
+        gap,
+        converge_on,
+        check_every,
+        max_iter,
+        callback,
+    )
+    n_lower += 1
     times["cg"] = time.perf_counter() - t
     times["lower_evaluations"] = t_lower
 
@@ -293,7 +275,7 @@ def certified_bounds_rotating_3d(
     times["final_evaluation"] = time.perf_counter() - t
     recurrence_error = float(np.abs(C6 - cg.tensor()).max() / np.abs(C6).max())
     final = _record(C6, D_best)
-    converged = done(final)
+    converged = all(final[name]["gap"] <= gap for name in converge_on)
     C_trial, D_trial = _full(C6), _full(D_best)
     stress_lo = stress_moduli(D_trial, 3)
     stress_up = stress_moduli(_full(np.linalg.inv(C6)), 3)
