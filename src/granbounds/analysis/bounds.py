@@ -829,15 +829,7 @@ def certified_bounds(
             converge_on=("K", "G") if converge_on == CONVERGE_ON else converge_on,
         )  # fmt: skip
     t_start = time.perf_counter()
-    if not gap > 0:
-        raise CertificationError(f"gap must be > 0, got {gap!r}")
-    if precondition not in PRECONDITIONERS:
-        raise CertificationError(
-            f"precondition must be one of {', '.join(PRECONDITIONERS)}, got {precondition!r}"
-        )
-    rings = tuple(int(k) for k in rings)
-    if any(k < 2 for k in rings):
-        raise CertificationError(f"rings must all be >= 2 (k = 1 is always computed), got {rings}")
+    rings = check_arguments(gap, precondition, rings)
     unknown = [c for c in converge_on if c not in ("K", "G", *LOADINGS)]
     if unknown:
         raise CertificationError(f"unknown loading(s) in converge_on: {unknown}")
@@ -964,28 +956,30 @@ def certified_bounds(
 
 @dataclass(frozen=True, eq=False)
 class RotatingBlockOperator:
-    """``K`` of a :class:`~granbounds.planar.rotation.RotatingNetwork` (3 unknowns a node) for
-    :class:`_BlockCG`: the product, the 3x3 block-Jacobi step (the local adjustment with
-    rotation) and the projection off the null space (translations of the particle network,
-    a constant moment potential of the polygon network)."""
+    """``K`` of a network of ``b`` unknowns a node (displacement and rotation) for
+    :class:`_BlockCG`: the product, the b x b block-Jacobi step (the local adjustment with
+    rotation, eq. 21) and the projection off the null space.  ``b = 3`` for a
+    :class:`~granbounds.planar.rotation.RotatingNetwork` (translations of the particle
+    network, a constant moment potential of the polygon network), ``b = 6`` for rotating
+    spheres (the rigid translations)."""
 
     n_nodes: int
     K: sp.csr_matrix
-    jacobi: np.ndarray  # (n, 3, 3) pseudo-inverses of the diagonal blocks
-    null_components: tuple  # which of the 3 unknowns have a constant null mode
+    jacobi: np.ndarray  # (n, b, b) pseudo-inverses of the diagonal blocks
+    null_components: tuple  # which of the b unknowns have a constant null mode
 
     def apply(self, X):
         return self.K @ X
 
     def local_adjustment(self, R):
-        k = R.shape[1]
-        r = R.reshape(self.n_nodes, 3, k)
+        k, b = R.shape[1], self.jacobi.shape[1]
+        r = R.reshape(self.n_nodes, b, k)
         return np.einsum("nab,nbk->nak", self.jacobi, r).reshape(-1, k)
 
     def project_null(self, Z):
-        Zn = Z.reshape(self.n_nodes, 3, -1)
-        for c in self.null_components:
-            Zn[:, c] -= Zn[:, c].mean(axis=0, keepdims=True)
+        Zn = Z.reshape(self.n_nodes, self.jacobi.shape[1], -1)
+        c = list(self.null_components)
+        Zn[:, c] -= Zn[:, c].mean(axis=0, keepdims=True)
         return Z
 
 
@@ -1265,3 +1259,17 @@ def require_tangential_stiffness(kt_c, fields="equilibrated force field"):
             f"1/kt is infinite, so no {fields} has finite energy and there is no lower bound "
             "(eq. 8); certified bounds need kt > 0 on every contact"
         )
+
+
+def check_arguments(gap, precondition, rings):
+    """Validate the common arguments of the certified bounds; the rings as a tuple of ints."""
+    if not gap > 0:
+        raise CertificationError(f"gap must be > 0, got {gap!r}")
+    if precondition not in PRECONDITIONERS:
+        raise CertificationError(
+            f"precondition must be one of {', '.join(PRECONDITIONERS)}, got {precondition!r}"
+        )
+    rings = tuple(int(k) for k in rings)
+    if any(k < 2 for k in rings):
+        raise CertificationError(f"rings must all be >= 2 (k = 1 is always computed), got {rings}")
+    return rings

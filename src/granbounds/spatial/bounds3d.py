@@ -26,7 +26,6 @@ import time
 import numpy as np
 
 from ..analysis.bounds import (
-    PRECONDITIONERS,
     CertificationError,
     _amg_preconditioner,
     _BlockCG,
@@ -34,6 +33,7 @@ from ..analysis.bounds import (
     _tensor,
     block_operator,
     certified_result,
+    check_arguments,
     neighbourhood_adjustment,
     network_rhs,
     require_tangential_stiffness,
@@ -105,15 +105,7 @@ def certified_bounds_3d(
         :class:`granbounds.network.statics.EquilibriumProjector`).
     """
     t_start = time.perf_counter()
-    if not gap > 0:
-        raise CertificationError(f"gap must be > 0, got {gap!r}")
-    if precondition not in PRECONDITIONERS:
-        raise CertificationError(
-            f"precondition must be one of {', '.join(PRECONDITIONERS)}, got {precondition!r}"
-        )
-    rings = tuple(int(k) for k in rings)
-    if any(k < 2 for k in rings):
-        raise CertificationError(f"rings must all be >= 2 (k = 1 is always computed), got {rings}")
+    rings = check_arguments(gap, precondition, rings)
     times = {}
     if kn is not None or kt is not None:
         assembly = assembly.with_stiffness(kn=kn, kt=kt)

@@ -40,13 +40,12 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse as sp
 
 from ..analysis.bounds import (
     CertificationError,
+    RotatingBlockOperator,
     _BlockCG,
     _rel_gap,
     _tensor,
@@ -75,32 +74,6 @@ ANTISYMMETRIC_BASIS = np.array(
     ],
     float,
 ) / math.sqrt(2)
-
-
-@dataclass(frozen=True, eq=False)
-class RotatingSphereOperator:
-    """``K`` of :class:`~granbounds.spatial.rotation3d.RotatingSpheres` for ``_BlockCG``.
-
-    The product, the 6x6 block-Jacobi step (the local adjustment with rotation, eq. 21) and
-    the projection off the null space (the rigid translations, unknowns 0-2 of every node).
-    """
-
-    n_nodes: int
-    K: sp.csr_matrix
-    jacobi: np.ndarray  # (n, 6, 6) pseudo-inverses of the diagonal blocks
-
-    def apply(self, X):
-        return self.K @ X
-
-    def local_adjustment(self, R):
-        k = R.shape[1]
-        r = R.reshape(self.n_nodes, 6, k)
-        return np.einsum("nab,nbk->nak", self.jacobi, r).reshape(-1, k)
-
-    def project_null(self, Z):
-        Zn = Z.reshape(self.n_nodes, 6, -1)
-        Zn[:, :3] -= Zn[:, :3].mean(axis=0, keepdims=True)
-        return Z
 
 
 def _full(T6):
@@ -204,10 +177,11 @@ def certified_bounds_rotating_3d(
     net = RotatingSpheres.from_assembly(pruned)
     L = SYMMETRIC_BASIS.reshape(6, 3, 3)
     blocks = net.diagonal_blocks(k_omega)
-    op = RotatingSphereOperator(
+    op = RotatingBlockOperator(  # null space: the rigid translations, unknowns 0-2
         n_nodes=net.n_particles,
         K=net.operator(k_omega),
         jacobi=np.linalg.pinv(blocks, rcond=1e-12, hermitian=True),
+        null_components=(0, 1, 2),
     )
     del blocks
     B = np.ascontiguousarray(net.rhs(L).T)  # (6N, 6)
