@@ -391,18 +391,28 @@ def test_closed_pipe_stops_quietly(tmp_path):
     assert proc.stderr == b""
 
 
-def test_command_line_defers_numpy_f2py(tmp_path):
-    # SciPy's "from numpy import *" imports numpy.f2py (0.2 s); the command line registers it
-    # lazily: not executed by a command, still complete when someone uses it
+@pytest.mark.parametrize(
+    "module, inner, attribute",
+    [
+        ("numpy.f2py", "numpy.f2py.f2py2e", "run_main"),
+        ("numpy.testing", "numpy.testing._private.utils", "assert_allclose"),
+        ("numpy.polynomial", "numpy.polynomial.polynomial", "Polynomial"),
+    ],
+)
+def test_command_line_defers_unused_numpy_modules(tmp_path, module, inner, attribute):
+    # SciPy's "from numpy import *" imports NumPy's lazy sub-packages (numpy.f2py alone is
+    # 0.2 s); the command line registers the unused ones lazily: not executed by a command,
+    # still complete when someone uses them
     path = tmp_path / "a.npz"
     gb.square_lattice(4, 4).save(path)
     code = (
         "import sys; sys.argv = ['granbounds', 'analyze', sys.argv[1], '-q']\n"
         "from granbounds.cli import main\n"
         "rc = main()\n"
-        "before = 'numpy.f2py.f2py2e' in sys.modules\n"
-        "import numpy.f2py\n"
-        "print(rc, before, callable(numpy.f2py.run_main), 'numpy.f2py.f2py2e' in sys.modules)\n"
+        f"before = {inner!r} in sys.modules\n"
+        f"import {module}\n"
+        f"from {module} import {attribute}\n"
+        f"print(rc, before, callable({attribute}), {inner!r} in sys.modules)\n"
     )
     out = (
         subprocess.run(

@@ -216,9 +216,12 @@ def tune_malloc():
 
 
 #: Modules no command uses that a dependency imports anyway: SciPy's array-API layer runs
-#: ``from numpy import *``, which imports ``numpy.f2py`` (the Fortran wrapper generator, and
-#: through it charset_normalizer: about 0.2 s of every command that uses SciPy).
-UNUSED_MODULES = ("numpy.f2py",)
+#: ``from numpy import *``, which imports NumPy's lazy sub-packages ``numpy.f2py`` (the
+#: Fortran wrapper generator, and through it charset_normalizer: about 0.2 s of every command
+#: that uses SciPy), ``numpy.testing`` (with unittest, importlib.metadata and email: 0.03 s)
+#: and ``numpy.polynomial``.  (``numpy.random``, ``numpy.fft`` and ``numpy.ma`` are used on
+#: the way, by SciPy's own imports and by ``np.median``: deferring them would gain nothing.)
+UNUSED_MODULES = ("numpy.f2py", "numpy.testing", "numpy.polynomial")
 
 
 def defer_unused_modules():
