@@ -124,6 +124,20 @@ def contact_fraction(assembly):
     return assembly.r[p] / (assembly.r[p] + assembly.r[q])
 
 
+def _particle_gradient(l, a):
+    """(M, 3, 6) ``G_c`` of the particle network: ``d_c = (E l_c, 0) + G_c [x_p; x_q]`` with
+    ``x = (u, omega)``, ``d = (delta, omega_q - omega_p)`` (eq. 6, arms ``a l`` and
+    ``-(1 - a) l``)."""
+    jl = rot90(l)
+    G = np.zeros((len(l), 3, 6))
+    G[:, 0, 0] = G[:, 1, 1] = -1.0
+    G[:, 0, 3] = G[:, 1, 4] = 1.0
+    G[:, :2, 2] = -a[:, None] * jl
+    G[:, :2, 5] = -(1.0 - a)[:, None] * jl
+    G[:, 2, 2], G[:, 2, 5] = -1.0, 1.0
+    return G
+
+
 @dataclass(frozen=True, eq=False)
 class _BlockPattern:
     """Sparsity of a node-block operator: 3x3 blocks at (tail, head), (head, tail), (i, i).
@@ -244,23 +258,14 @@ class RotatingNetwork:
         kn, kt = assembly.contact_stiffness()
         p, q = assembly.contacts.T
         l = assembly.branch_vectors
-        a = contact_fraction(assembly)
-        jl = rot90(l)
-        m = len(p)
-        G = np.zeros((m, 3, 6))
-        G[:, 0, 0] = G[:, 1, 1] = -1.0
-        G[:, 0, 3] = G[:, 1, 4] = 1.0
-        G[:, :2, 2] = -a[:, None] * jl
-        G[:, :2, 5] = -(1.0 - a)[:, None] * jl
-        G[:, 2, 2], G[:, 2, 5] = -1.0, 1.0
         return cls(
             n_nodes=assembly.n_particles,
             tail=p,
             head=q,
             vectors=l,
             matrices=contact_matrices(assembly.normals, kn, kt),
-            gradient=G,
-            moment_vectors=np.zeros((m, 2)),
+            gradient=_particle_gradient(l, contact_fraction(assembly)),
+            moment_vectors=np.zeros((len(p), 2)),
             area=assembly.area,
             kn=kn,
             kt=kt,
@@ -413,6 +418,77 @@ class RotatingNetwork:
         if weight > 0 and math.isfinite(weight):
             blocks = blocks + weight * self._scalar_data[pos]
         return blocks
+
+
+@dataclass(frozen=True, eq=False)
+class RotatingDisks:
+    """The 2D particle network with rotation in the terms of 3D's
+    :class:`~granbounds.spatial.rotation3d.RotatingSpheres`, for the contact wrenches of
+    :mod:`granbounds.network.wrenches`: three unknowns ``x[3p:3p+3] = (u_x, u_y, omega)`` a
+    particle, couples of one component.
+
+    A frozen record of the geometry and stiffness (``dataclasses.replace`` gives the same
+    network with other contact stiffnesses); the kinematics are :class:`RotatingNetwork`'s.
+    """
+
+    n_particles: int
+    tail: np.ndarray
+    head: np.ndarray
+    branch: np.ndarray  # (M, 2)
+    stiffness: np.ndarray  # (M, 2, 2)
+    arm: np.ndarray  # (M,) a = R_p / (R_p + R_q)
+    volume: float  # the cell's area
+    kn: np.ndarray
+
+    @classmethod
+    def from_assembly(cls, assembly):
+        kn, kt = assembly.contact_stiffness()
+        p, q = assembly.contacts.T
+        return cls(
+            n_particles=assembly.n_particles,
+            tail=p,
+            head=q,
+            branch=assembly.branch_vectors,
+            stiffness=contact_matrices(assembly.normals, kn, kt),
+            arm=contact_fraction(assembly),
+            volume=assembly.area,
+            kn=kn,
+        )
+
+    @cached_property
+    def network(self):
+        """The :class:`RotatingNetwork` of these springs (``kt`` is only a diagnostic there:
+        the normal-normal entry of the stiffness stands in for it)."""
+        n = self.branch / np.linalg.norm(self.branch, axis=1)[:, None]
+        kt = np.einsum("ca,cab,cb->c", rot90(n), self.stiffness, rot90(n))
+        return RotatingNetwork(
+            n_nodes=self.n_particles,
+            tail=self.tail,
+            head=self.head,
+            vectors=self.branch,
+            matrices=self.stiffness,
+            gradient=_particle_gradient(self.branch, self.arm),
+            moment_vectors=np.zeros((len(self.tail), 2)),
+            area=self.volume,
+            kn=self.kn,
+            kt=kt,
+        )
+
+    @property
+    def n_dofs(self):
+        return 3 * self.n_particles
+
+    def operator(self, k_omega):
+        """CSR ``K`` (3N square) with couple stiffness ``k_omega`` (finite)."""
+        return self.network.operator(k_omega)
+
+    def relative_displacements(self, x, loadings=None):
+        """(k, M, 2) ``delta_c`` of fields ``x`` (k, 3N), with ``E l_c`` if loadings given."""
+        return self.network.relative_displacements(x, loadings)
+
+    def rotation_jumps(self, x):
+        """(k, M, 1) ``omega_q - omega_p``."""
+        return self.network.rotation_jumps(x)[..., None]
 
 
 @dataclass(frozen=True)
