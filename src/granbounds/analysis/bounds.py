@@ -771,6 +771,94 @@ def _iterate_pair(cg_up, cg_lo, record, history, done, callback, max_iter):
     return iterations, converged
 
 
+def iterate_certified(
+    cg,
+    record,
+    lower,
+    better,
+    D_best,
+    gap,
+    converge_on,
+    check_every,
+    max_iter,
+    callback,
+    partner=None,
+):
+    """Block-CG steps of the upper side, the lower side evaluated only when it may pay.
+
+    The lower side (a projection of the iterate's forces, the expensive part) is evaluated
+    when the upper bounds alone would meet the target against the last lower bounds, when
+    they move by less than a quarter of the target gap in one step, and at the latest every
+    ``check_every`` steps; the better (rigorous) lower side is kept.  A ``partner`` (a block
+    CG of the lower side, such as the 2D polygon network's) steps alongside; ``lower`` reads
+    its iterate itself.
+
+    Parameters
+    ----------
+    cg : _BlockCG
+    record : callable
+        ``(C, D) -> {loading: {"upper", "lower", "gap"}}``.
+    lower : callable
+        ``X -> D`` (trial compliance of the projected fields of the iterate ``X``).
+    better : callable
+        ``(D_new, D_old) -> bool``.
+    D_best : array
+        The lower side so far.
+    gap, converge_on, check_every, max_iter, callback
+        As in :func:`granbounds.spatial.bounds3d.certified_bounds_3d`.
+    partner : _BlockCG, optional
+        A lower-side block CG stepped with ``cg``.
+
+    Returns
+    -------
+    history, iterations, D_best, n_lower, t_lower
+        The records from iteration 0, the steps taken, the lower side kept, the number of
+        lower-side evaluations and their seconds.
+    """
+
+    def exhausted():
+        return cg.exhausted and (partner is None or partner.exhausted)
+
+    history = [record(cg.tensor(), D_best)]
+
+    def done(rec):
+        return all(rec[name]["gap"] <= gap for name in converge_on)
+
+    t_lower, n_lower = 0.0, 0
+    iterations, since = 0, 0
+    final_seen = False  # the lower side has seen the upper side's last iterate
+    converged = done(history[-1])
+    stop = callback is not None and bool(callback(0, history[-1]))
+    while not (converged or stop) and iterations < max_iter and not exhausted():
+        cg.step()
+        if partner is not None:
+            partner.step()
+        iterations += 1
+        since += 1
+        rec = record(cg.tensor(), D_best)
+        # the upper bounds have (nearly) stopped moving: time to see where the lower are
+        settling = all(
+            history[-1][name]["upper"] - rec[name]["upper"] <= 0.25 * gap * rec[name]["upper"]
+            for name in converge_on
+        )
+        fresh = not final_seen  # an iterate has changed since the last evaluation
+        if fresh and (done(rec) or settling or since >= check_every or cg.exhausted):
+            final_seen = exhausted()
+            tl = time.perf_counter()
+            D_new = lower(cg.X)
+            t_lower += time.perf_counter() - tl
+            n_lower += 1
+            since = 0
+            # keep the better lower side: the tensors need not be ordered (both rigorous)
+            if better(D_new, D_best):
+                D_best = D_new
+            rec = record(cg.tensor(), D_best)
+        history.append(rec)
+        converged = done(rec)
+        stop = callback is not None and bool(callback(iterations, rec))
+    return history, iterations, D_best, n_lower, t_lower
+
+
 def certified_bounds(
     assembly,
     gap=1e-3,
@@ -1021,6 +1109,8 @@ def certified_bounds_rotating(
     callback=None,
     converge_on=CONVERGE_ON,
     check_planar=True,
+    solver="auto",
+    check_every=25,
 ):
     """Bounds on the moduli of rotating particles (eq. 6) certified to a relative gap.
 
@@ -1028,15 +1118,28 @@ def certified_bounds_rotating(
     adjustment with rotation) on both rotating networks at once: the particle network
     ``(u, omega)`` (upper bounds, eq. 7) and the polygon network of force and moment
     potentials ``(phi, psi)`` (lower bounds, eq. 8 with couples,
-    :mod:`granbounds.planar.rotation_statics`), started from the local adjustment fields.  Every
-    iterate is admissible, so every bound is rigorous; no factorisation.  The polygon side
-    carries only symmetric stresses, so its trial compliance is inverted on the symmetric
-    matrices (the strain side annihilates the antisymmetric one: a rigid rotation of the cell
-    costs nothing).  Same result object as :func:`certified_bounds` (no ring bounds):
-    ``local_lower_k1`` is :func:`granbounds.planar.rotation.analyze_rotating`'s ``local_lower``;
-    ``local_upper_k1`` is the block-Jacobi step from ``u = 0, omega = 0`` (eq. 21 with
-    rotation, without the common rotation of ``analyze_rotating``'s uniform field, so it can
-    lie slightly above its ``local_upper``).
+    :mod:`granbounds.planar.rotation_statics`), started from the local adjustment fields.
+    Every iterate is admissible, so every bound is rigorous.
+
+    The polygon side alone converges slowly at small ``k_omega``: its couples have the
+    compliance ``1/k_omega``, and it needed over 1,000 iterations for a gap of 1e-3 at
+    ``k_omega/(kn R^2) = 1e-3`` on 1,860 disks (where the particle side takes 50).  So the
+    lower side also projects the particle side's contact wrenches ``(S_c delta_c, k_omega
+    rho_c)`` onto the admissible ones (:class:`granbounds.network.wrenches.WrenchProjector`,
+    one factorisation of the rotating network with ``kt = kn``, exact tree correction) and
+    takes the best field in their span and that of the minimum-norm admissible fields (a Ritz
+    step, :func:`granbounds.network.statics.ritz_lower`), evaluated sparingly as in 3D
+    (:func:`granbounds.spatial.bounds3d.iterate_certified`): at iteration 0, when the upper
+    bounds alone would meet the target or have nearly stopped moving, and at the latest
+    every ``check_every`` iterations.  Whichever lower side is better is used.
+
+    The lower sides carry only symmetric stresses, so their trial compliances are inverted
+    on the symmetric matrices (the strain side annihilates the antisymmetric one: a rigid
+    rotation of the cell costs nothing).  Same result object as :func:`certified_bounds` (no
+    ring bounds): ``local_lower_k1`` is :func:`granbounds.planar.rotation.analyze_rotating`'s
+    ``local_lower``; ``local_upper_k1`` is the block-Jacobi step from ``u = 0, omega = 0``
+    (eq. 21 with rotation, without the common rotation of ``analyze_rotating``'s uniform
+    field, so it can lie slightly above its ``local_upper``).
 
     Parameters
     ----------
@@ -1049,20 +1152,31 @@ def certified_bounds_rotating(
         (``D_trial`` on them, still a lower bound); both only tighten the bracket.
     gap, kn, kt, max_iter, callback, converge_on, check_planar
         As for :func:`certified_bounds`.
+    solver : str
+        Sparse solver back end of the wrench projection (:mod:`granbounds.network.solve`).
+    check_every : int
+        Largest number of iterations between two evaluations of the projected lower side.
 
     Returns
     -------
     CertifiedBounds
+        ``diagnostics["lower_side"]`` says which lower side gave the final bounds,
+        ``"lower_evaluations"`` how often the projection was evaluated and
+        ``"force_residual"`` / ``"moment_residual"`` the equilibrium residuals of the
+        projected fields.
 
     Raises
     ------
     CertificationError
         ``k_omega <= 0``, ``kt = 0`` on some contact, or a bad parameter.
     """
-    from ..network.form import UNIT_LOADINGS
-    from ..planar.rotation import RotatingNetwork, _check_k_omega
+    from ..network.form import UNIT_LOADINGS, contact_matrices
+    from ..network.statics import complementary_energy_tensor, ritz_lower
+    from ..network.wrenches import WrenchProjector, contact_wrenches, wrench_compliances
+    from ..planar.rotation import RotatingDisks, RotatingNetwork, _check_k_omega
     from ..planar.rotation_statics import (
         SYMMETRIC_LOADINGS,
+        SYMMETRIC_PROJECTOR,
         local_step,
         rotating_polygon_network,
         uniform_moment_potentials,
@@ -1115,6 +1229,35 @@ def certified_bounds_rotating(
     cg_lo, local_lo, scaled_lo = _rotating_side(dual, w, SYMMETRIC_LOADINGS, (2,), start_lo)
     times["assembly"] = time.perf_counter() - t
 
+    # the projected lower side: admissible wrench fields on the particle network
+    t = time.perf_counter()
+    disks = RotatingDisks.from_assembly(pruned)
+    proj = WrenchProjector(disks, k_omega, solver=solver)
+    compliance = wrench_compliances(
+        disks, contact_matrices(pruned.normals, 1.0 / kn_c, 1.0 / kt_c), k_omega
+    )
+    base = proj.minimum_norm(SYMMETRIC_PROJECTOR)  # (4, M, 3): the fields of sym(B_i)
+    base_energy = complementary_energy_tensor(base, compliance, pruned.area)
+    residuals = [proj.residual(base)]
+    zero_stress = np.zeros((len(UNIT_LOADINGS), 4))
+    times["projection_setup"] = time.perf_counter() - t
+
+    best = [base]  # the admissible wrench fields of the lower side so far
+
+    def lower(X):
+        # the best fields in the span of the minimum-norm ones, the projected wrenches of the
+        # particle side, the polygon side's (admissible as they are) and the best so far:
+        # Loewner-below all of them, so every lower bound only improves
+        wr = contact_wrenches(disks, np.ascontiguousarray(X.T), k_omega, UNIT_LOADINGS)
+        polygon_side = dual.edge_values(np.ascontiguousarray(cg_lo.X.T), SYMMETRIC_LOADINGS)
+        directions = np.concatenate(
+            [proj.project(wr, zero_stress), polygon_side - base, best[0] - base]
+        )
+        fields, D = ritz_lower(base, directions, compliance, pruned.area, base_energy)
+        residuals.append(proj.residual(fields))
+        best[0] = fields
+        return D
+
     def record(C, D):
         up = _with_G(_strain_moduli(C))
         lo = _with_G(_strain_moduli(_sym_inverse(D)))
@@ -1123,31 +1266,45 @@ def certified_bounds_rotating(
             for name in up
         }
 
-    def done(rec):
-        return all(rec[name]["gap"] <= gap for name in converge_on)
-
     if max_iter is None:
         max_iter = int(20 * np.sqrt(pruned.n_particles)) + 200
-    history = [record(cg_up.tensor(), cg_lo.tensor())]
     t = time.perf_counter()
-    iterations, converged = _iterate_pair(cg_up, cg_lo, record, history, done, callback, max_iter)
+    D_projected = lower(cg_up.X)
+    history, iterations, D_projected, n_lower, t_lower = iterate_certified(
+        cg_up,
+        record,
+        lower,
+        lambda new, old: True,  # each evaluation is Loewner-below the last
+        D_projected,
+        gap,
+        converge_on,
+        check_every,
+        max_iter,
+        callback,
+        partner=cg_lo,
+    )
     times["cg"] = time.perf_counter() - t
+    times["lower_evaluations"] = t_lower
     exhausted = {"upper": cg_up.exhausted, "lower": cg_lo.exhausted}
+    if n_lower == 0 or not (cg_up.exhausted and cg_lo.exhausted):
+        D_projected = lower(cg_up.X)  # the last iterates of both sides in the lower side
+        n_lower += 1
     for cg in (cg_up, cg_lo):
         cg.release()
-    # final fields: direct evaluation, contact by contact
+    # final fields: direct evaluation, contact by contact (the lower side's already are)
     d = primal.edge_values(np.ascontiguousarray(cg_up.X.T), UNIT_LOADINGS)
     C_trial = primal.energy_form(d, d, k_omega)
     d = dual.edge_values(np.ascontiguousarray(cg_lo.X.T), SYMMETRIC_LOADINGS)
-    D_trial = dual.energy_form(d, d, w)
+    D_dual = dual.energy_form(d, d, w)
     del d
-    C_trial, D_trial = 0.5 * (C_trial + C_trial.T), 0.5 * (D_trial + D_trial.T)
+    C_trial, D_dual = 0.5 * (C_trial + C_trial.T), 0.5 * (D_dual + D_dual.T)
     recurrence_error = max(
         float(np.abs(C_trial - cg_up.tensor()).max() / np.abs(C_trial).max()),
-        float(np.abs(D_trial - cg_lo.tensor()).max() / np.abs(D_trial).max()),
+        float(np.abs(D_dual - cg_lo.tensor()).max() / np.abs(D_dual).max()),
     )
+    D_trial = D_projected
     final = record(C_trial, D_trial)
-    converged = done(final)
+    converged = all(final[name]["gap"] <= gap for name in converge_on)
     stress_lo = _with_G(_stress_moduli(D_trial))
     stress_up = _with_G(_stress_moduli(_sym_inverse(C_trial)))
     local = {1: (_with_G(_strain_moduli(local_up)), _with_G(_stress_moduli(local_lo)))}
@@ -1167,6 +1324,14 @@ def certified_bounds_rotating(
         "converge_on": list(converge_on),
         "energy_recurrence_error": recurrence_error,
         "exhausted": exhausted,
+        "lower_side": (
+            "Ritz step over the projected particle-side wrenches (granbounds.network.wrenches) "
+            "and the polygon network's fields"
+        ),
+        "lower_evaluations": n_lower + 1,
+        "projection_solver": proj.method,
+        "force_residual": float(max(r[0] for r in residuals)),
+        "moment_residual": float(max(r[1] for r in residuals)),
     }
     run = (history, iterations, converged, float(gap), ())
     tensors = (_sym_inverse(D_trial), C_trial, D_trial)

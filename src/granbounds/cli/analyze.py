@@ -172,7 +172,13 @@ def run(args):
 
             with report.task(f"certifying to gap {args.gap:g}", unit="CG iterations") as cg:
                 certified = certified_bounds_rotating(
-                    assembly, args.k_omega, gap=args.gap, kn=kn, kt=kt, callback=cg_progress(cg)
+                    assembly,
+                    args.k_omega,
+                    gap=args.gap,
+                    kn=kn,
+                    kt=kt,
+                    callback=cg_progress(cg),
+                    solver=args.solver,
                 )
     else:
         result = analyze(assembly, kn=kn, kt=kt, solver=args.solver, dual_exact=args.dual_exact)
@@ -358,6 +364,13 @@ def format_table(result, name="", certified=None, stiffness_from=None):
             f"  certified gap (target {certified.gap_target:g}, {state} after "
             f"{certified.iterations} CG iterations): {gaps}"
         )
+        cd = certified.diagnostics
+        if "moment_residual" in cd:
+            lines.append(
+                f"  certified lower side: admissible wrenches ({cd['lower_evaluations']} "
+                f"projections, {cd['projection_solver']}), equilibrium residual forces "
+                f"{cd['force_residual']:.1e}, moments {cd['moment_residual']:.1e}"
+            )
     lines.append("")
     lines.extend(UNITS_NOTE[3 if result.n_polygons is None else d.get("dim", 2)])
     lines.append("")

@@ -34,6 +34,7 @@ from ..analysis.bounds import (
     block_operator,
     certified_result,
     check_arguments,
+    iterate_certified,
     neighbourhood_adjustment,
     network_rhs,
     require_tangential_stiffness,
@@ -234,71 +235,6 @@ def certified_bounds_3d(
     tensors = (np.linalg.inv(D_trial), C_trial, D_trial)
     stress = (stress_lo, stress_up)
     return certified_result(final, stress, local, scaled, tensors, run, diagnostics, times)
-
-
-def iterate_certified(
-    cg, record, lower, better, D_best, gap, converge_on, check_every, max_iter, callback
-):
-    """Block-CG steps of the upper side, the lower side evaluated only when it may pay.
-
-    The lower side (a projection of the iterate's forces, the expensive part) is evaluated
-    when the upper bounds alone would meet the target against the last lower bounds, when
-    they move by less than a quarter of the target gap in one step, and at the latest every
-    ``check_every`` steps; the better (rigorous) lower side is kept.
-
-    Parameters
-    ----------
-    cg : _BlockCG
-    record : callable
-        ``(C, D) -> {loading: {"upper", "lower", "gap"}}``.
-    lower : callable
-        ``X -> D`` (trial compliance of the projected fields of the iterate ``X``).
-    better : callable
-        ``(D_new, D_old) -> bool``.
-    D_best : array
-        The lower side so far.
-    gap, converge_on, check_every, max_iter, callback
-        As in :func:`certified_bounds_3d`.
-
-    Returns
-    -------
-    history, iterations, D_best, n_lower, t_lower
-        The records from iteration 0, the steps taken, the lower side kept, the number of
-        lower-side evaluations and their seconds.
-    """
-    history = [record(cg.tensor(), D_best)]
-
-    def done(rec):
-        return all(rec[name]["gap"] <= gap for name in converge_on)
-
-    t_lower, n_lower = 0.0, 0
-    iterations, since = 0, 0
-    converged = done(history[-1])
-    stop = callback is not None and bool(callback(0, history[-1]))
-    while not (converged or stop) and iterations < max_iter and not cg.exhausted:
-        cg.step()
-        iterations += 1
-        since += 1
-        rec = record(cg.tensor(), D_best)
-        # the upper bounds have (nearly) stopped moving: time to see where the lower are
-        settling = all(
-            history[-1][name]["upper"] - rec[name]["upper"] <= 0.25 * gap * rec[name]["upper"]
-            for name in converge_on
-        )
-        if done(rec) or settling or since >= check_every or cg.exhausted:
-            tl = time.perf_counter()
-            D_new = lower(cg.X)
-            t_lower += time.perf_counter() - tl
-            n_lower += 1
-            since = 0
-            # keep the better lower side: the tensors need not be ordered (both rigorous)
-            if better(D_new, D_best):
-                D_best = D_new
-            rec = record(cg.tensor(), D_best)
-        history.append(rec)
-        converged = done(rec)
-        stop = callback is not None and bool(callback(iterations, rec))
-    return history, iterations, D_best, n_lower, t_lower
 
 
 def _better(D_new, D_old, dim, names):

@@ -50,12 +50,13 @@ from ..analysis.bounds import (
     _rel_gap,
     _tensor,
     certified_result,
+    iterate_certified,
     relaxed_result,
     require_tangential_stiffness,
 )
 from ..network.form import contact_matrices
 from ..network.statics import complementary_energy_tensor, ritz_lower
-from .bounds3d import CONVERGE_ON, iterate_certified
+from .bounds3d import CONVERGE_ON
 from .moduli3d import _check_spanning, strain_moduli, stress_moduli
 from .rotation3d import REFUSED_REASON, RotatingSpheres
 from .rotation_statics3d import (
