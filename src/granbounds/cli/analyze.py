@@ -138,40 +138,28 @@ def run(args):
     certified = None
     report = reporter_from_args(args)
     task = report.task(f"analysing {assembly.n_particles} particles")
-    if args.k_omega is not None and assembly.dim == 3:
-        from ..spatial.rotation3d import analyze_rotating_3d
+    if args.k_omega is not None:
+        if assembly.dim == 3:
+            from ..spatial.bounds_rotating3d import certified_bounds_rotating_3d as certify
+            from ..spatial.rotation3d import analyze_rotating_3d
 
-        result = analyze_rotating_3d(assembly, args.k_omega, kn=kn, kt=kt, solver=args.solver)
+            result = analyze_rotating_3d(assembly, args.k_omega, kn=kn, kt=kt, solver=args.solver)
+        else:
+            from ..analysis.bounds import certified_bounds_rotating as certify
+            from ..planar.rotation import analyze_rotating
+
+            result = analyze_rotating(
+                assembly,
+                args.k_omega,
+                kn=kn,
+                kt=kt,
+                solver=args.solver,
+                dual_exact=args.dual_exact is not False,
+            )
         task.close()
         if args.gap is not None:
-            from ..spatial.bounds_rotating3d import certified_bounds_rotating_3d
-
             with report.task(f"certifying to gap {args.gap:g}", unit="CG iterations") as cg:
-                certified = certified_bounds_rotating_3d(
-                    assembly,
-                    args.k_omega,
-                    gap=args.gap,
-                    kn=kn,
-                    kt=kt,
-                    callback=cg_progress(cg),
-                    solver=args.solver,
-                )
-    elif args.k_omega is not None:
-        from ..planar.rotation import analyze_rotating
-
-        result = analyze_rotating(
-            assembly,
-            args.k_omega,
-            kn=kn,
-            kt=kt,
-            solver=args.solver,
-            dual_exact=args.dual_exact is not False,
-        )
-        if args.gap is not None:
-            from ..analysis.bounds import certified_bounds_rotating
-
-            with report.task(f"certifying to gap {args.gap:g}", unit="CG iterations") as cg:
-                certified = certified_bounds_rotating(
+                certified = certify(
                     assembly,
                     args.k_omega,
                     gap=args.gap,

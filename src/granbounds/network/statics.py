@@ -225,19 +225,12 @@ class EquilibriumProjector:
         B = np.eye(d * d).reshape(d * d, d, d)
         uniform = np.einsum("kab,cb->kca", B, self.branch)  # B_j l_c
         fields = self.equilibrate(self._apply_weights(uniform))
-        C1 = mean_stress(fields, self.branch, self.volume).T  # column j: stress of B_j
-        try:
-            inv = np.linalg.inv(C1)
-        except np.linalg.LinAlgError:
-            raise TopologyError(
-                "no equilibrated force field reaches every average stress: the network does "
-                "not span the cell"
-            ) from None
+        self.particular, C1 = unit_stress_fields(
+            fields,
+            lambda f: mean_stress(f, self.branch, self.volume),
+            "equilibrated force field reaches every average stress",
+        )
         self.unit_stiffness = 0.5 * (C1 + C1.T)
-        self.particular = np.einsum("jcx,ji->icx", fields, inv)
-        # restore the unit stresses exactly (inv(C1) carries the round-off of C1)
-        err = mean_stress(self.particular, self.branch, self.volume) - np.eye(d * d)
-        self.particular -= np.einsum("jcx,ij->icx", self.particular, err)
         self.residual_particular = self.residual(self.particular)
         self.seconds["particular"] = time.perf_counter() - t1
 
@@ -411,6 +404,25 @@ class EquilibriumProjector:
         r = self._imbalance(forces)
         scale = np.abs(forces).max()
         return float(np.abs(r).max() / scale) if scale > 0 else 0.0
+
+
+def unit_stress_fields(fields, coordinates, what):
+    """Combinations of admissible ``fields`` (k, M, w) with the k unit stresses.
+
+    ``coordinates(fields)`` (k, k) are the fields' stress coordinates; column j of its
+    transpose ``C1`` is the stress of field j, so ``fields . inv(C1)`` has the unit stresses,
+    restored exactly afterwards (``inv(C1)`` carries the round-off of ``C1``).  ``what``
+    completes the message "no ... : the network does not span the cell" of a singular
+    ``C1``.  Returns the fields and ``C1``.
+    """
+    C1 = coordinates(fields).T
+    try:
+        inv = np.linalg.inv(C1)
+    except np.linalg.LinAlgError:
+        raise TopologyError(f"no {what}: the network does not span the cell") from None
+    P = np.einsum("jcx,ji->icx", fields, inv)
+    err = coordinates(P) - np.eye(len(C1))
+    return P - np.einsum("jcx,ij->icx", P, err), C1
 
 
 def _jacobi_cg(A, B, iterations):

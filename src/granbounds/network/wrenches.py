@@ -89,7 +89,7 @@ import scipy.sparse as sp
 
 from ..errors import FloppyNetworkError, GranboundsError, SolverError, TopologyError
 from .solve import Factor, count_zero_modes
-from .statics import EquilibriumProjector, _spanning_tree, mean_stress
+from .statics import EquilibriumProjector, _spanning_tree, mean_stress, unit_stress_fields
 
 
 def symmetric_basis(d):
@@ -137,6 +137,27 @@ def cross_matrix(l):
         ],
         1,
     )
+
+
+def particle_fields(assembly):
+    """The fields of a rotating particle network record (``RotatingDisks``,
+    ``RotatingSpheres``) of ``assembly``: contacts, branch vectors, stiffness matrices
+    ``S_c`` (eq. 5), the contact fraction ``a = R_p / (R_p + R_q)``, the cell's measure and
+    ``kn``."""
+    from .form import contact_matrices
+
+    kn, kt = assembly.contact_stiffness()
+    p, q = assembly.contacts.T
+    return {
+        "n_particles": assembly.n_particles,
+        "tail": p,
+        "head": q,
+        "branch": assembly.branch_vectors,
+        "stiffness": contact_matrices(assembly.normals, kn, kt),
+        "arm": assembly.r[p] / (assembly.r[p] + assembly.r[q]),
+        "volume": assembly.volume,
+        "kn": kn,
+    }
 
 
 def wrench_imbalance(net, wrenches):
@@ -385,17 +406,11 @@ class WrenchProjector:
             # the non-rotating minimum-norm fields of the symmetric unit stresses
             f = np.einsum("ki,icx->kcx", self.basis, self._forces.particular)
             fields = self.tree_correction(np.concatenate([f, zeros], axis=-1))
-        C1 = self.stress_coordinates(fields).T  # column j: stress of field j
-        try:
-            inv = np.linalg.inv(C1)
-        except np.linalg.LinAlgError:
-            raise TopologyError(
-                "no admissible wrench field reaches every symmetric average stress: the "
-                "network does not span the cell"
-            ) from None
-        P = np.einsum("jcx,ji->icx", fields, inv)
-        err = self.stress_coordinates(P) - np.eye(n_sym)
-        self.particular = P - np.einsum("jcx,ij->icx", P, err)
+        self.particular, _ = unit_stress_fields(
+            fields,
+            self.stress_coordinates,
+            "admissible wrench field reaches every symmetric average stress",
+        )
 
     def stress_coordinates(self, wrenches):
         """(k, s) coordinates of the average stress on :attr:`basis`."""

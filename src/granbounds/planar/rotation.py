@@ -442,18 +442,9 @@ class RotatingDisks:
 
     @classmethod
     def from_assembly(cls, assembly):
-        kn, kt = assembly.contact_stiffness()
-        p, q = assembly.contacts.T
-        return cls(
-            n_particles=assembly.n_particles,
-            tail=p,
-            head=q,
-            branch=assembly.branch_vectors,
-            stiffness=contact_matrices(assembly.normals, kn, kt),
-            arm=contact_fraction(assembly),
-            volume=assembly.area,
-            kn=kn,
-        )
+        from ..network.wrenches import particle_fields
+
+        return cls(**particle_fields(assembly))
 
     @cached_property
     def network(self):

@@ -102,20 +102,11 @@ class RotatingSpheres:
 
     @classmethod
     def from_assembly(cls, assembly):
+        from ..network.wrenches import particle_fields
+
         if assembly.dim != 3:
             raise GranboundsError("RotatingSpheres needs a 3D assembly")
-        kn, kt = assembly.contact_stiffness()
-        p, q = assembly.contacts.T
-        return cls(
-            n_particles=assembly.n_particles,
-            tail=p,
-            head=q,
-            branch=assembly.branch_vectors,
-            stiffness=contact_matrices(assembly.normals, kn, kt),
-            arm=assembly.r[p] / (assembly.r[p] + assembly.r[q]),
-            volume=assembly.volume,
-            kn=kn,
-        )
+        return cls(**particle_fields(assembly))
 
     @property
     def n_dofs(self):
