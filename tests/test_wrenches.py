@@ -180,3 +180,9 @@ def test_certified_bounds_at_small_couple_stiffness_converge_fast(assembly):
     assert cert.diagnostics["moment_residual"] < 1e-12
     lower = [h["G"]["lower"] for h in cert.history]
     assert all(b >= a * (1 - 1e-12) for a, b in zip(lower[:-1], lower[1:], strict=True))
+    # the polygon side alone (no projection) is still rigorous, but far slower here
+    alone = certified_bounds_rotating(assembly, k_omega, gap=1e-4, project=False)
+    assert alone.iterations > 3 * cert.iterations
+    assert "moment_residual" not in alone.diagnostics
+    for name in ("K", "G"):
+        assert alone.moduli[name]["certified_lower"] <= res.moduli[name].exact_strain * (1 + 1e-10)

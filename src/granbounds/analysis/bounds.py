@@ -1099,6 +1099,70 @@ def _sym_inverse(T):
     return np.linalg.pinv(P @ T @ P, hermitian=True, rcond=1e-12)
 
 
+class _ProjectedLowerSide:
+    """The projected lower side of :func:`certified_bounds_rotating` (its docstring).
+
+    :meth:`lower` takes the particle side's iterate ``X`` (3N, 4) and returns the trial
+    compliance (4 x 4 on ``sym(B_i)``) of the best admissible wrench fields in the span of
+    the minimum-norm ones, the projected wrenches of ``X``, the polygon side's fields (from
+    ``cg_lo``, admissible as they are) and the best fields so far: Loewner-below each of
+    them, so every lower bound only improves.
+    """
+
+    def __init__(self, pruned, kn_c, kt_c, k_omega, solver, dual, cg_lo):
+        from ..network.form import contact_matrices
+        from ..network.statics import complementary_energy_tensor
+        from ..network.wrenches import WrenchProjector, wrench_compliances
+        from ..planar.rotation import RotatingDisks
+        from ..planar.rotation_statics import SYMMETRIC_PROJECTOR
+
+        t = time.perf_counter()
+        self.disks = RotatingDisks.from_assembly(pruned)
+        self.k_omega, self.area, self.dual, self.cg_lo = k_omega, pruned.area, dual, cg_lo
+        self.proj = WrenchProjector(self.disks, k_omega, solver=solver)
+        C = contact_matrices(pruned.normals, 1.0 / kn_c, 1.0 / kt_c)
+        self.compliance = wrench_compliances(self.disks, C, k_omega)
+        self.base = self.proj.minimum_norm(SYMMETRIC_PROJECTOR)  # (4, M, 3): sym(B_i)
+        self.base_energy = complementary_energy_tensor(self.base, self.compliance, self.area)
+        self.best = self.base
+        self.residuals = [self.proj.residual(self.base)]
+        self.evaluations = 0
+        self.seconds = time.perf_counter() - t
+
+    def lower(self, X):
+        from ..network.form import UNIT_LOADINGS
+        from ..network.statics import ritz_lower
+        from ..network.wrenches import contact_wrenches
+        from ..planar.rotation_statics import SYMMETRIC_LOADINGS
+
+        k = len(UNIT_LOADINGS)
+        wr = contact_wrenches(self.disks, np.ascontiguousarray(X.T), self.k_omega, UNIT_LOADINGS)
+        polygon_side = self.dual.edge_values(
+            np.ascontiguousarray(self.cg_lo.X.T), SYMMETRIC_LOADINGS
+        )
+        directions = np.concatenate(
+            [
+                self.proj.project(wr, np.zeros((k, 4))),
+                polygon_side - self.base,
+                self.best - self.base,
+            ]
+        )
+        self.best, D = ritz_lower(
+            self.base, directions, self.compliance, self.area, self.base_energy
+        )
+        self.residuals.append(self.proj.residual(self.best))
+        self.evaluations += 1
+        return D
+
+    def diagnostics(self):
+        return {
+            "lower_evaluations": self.evaluations,
+            "projection_solver": self.proj.method,
+            "force_residual": float(max(r[0] for r in self.residuals)),
+            "moment_residual": float(max(r[1] for r in self.residuals)),
+        }
+
+
 def certified_bounds_rotating(
     assembly,
     k_omega,
@@ -1111,6 +1175,7 @@ def certified_bounds_rotating(
     check_planar=True,
     solver="auto",
     check_every=25,
+    project=True,
 ):
     """Bounds on the moduli of rotating particles (eq. 6) certified to a relative gap.
 
@@ -1156,6 +1221,9 @@ def certified_bounds_rotating(
         Sparse solver back end of the wrench projection (:mod:`granbounds.network.solve`).
     check_every : int
         Largest number of iterations between two evaluations of the projected lower side.
+    project : bool
+        Use the projected lower side (default); False keeps the polygon side alone (no
+        factorisation, slow at small ``k_omega``).
 
     Returns
     -------
@@ -1170,13 +1238,10 @@ def certified_bounds_rotating(
     CertificationError
         ``k_omega <= 0``, ``kt = 0`` on some contact, or a bad parameter.
     """
-    from ..network.form import UNIT_LOADINGS, contact_matrices
-    from ..network.statics import complementary_energy_tensor, ritz_lower
-    from ..network.wrenches import WrenchProjector, contact_wrenches, wrench_compliances
-    from ..planar.rotation import RotatingDisks, RotatingNetwork, _check_k_omega
+    from ..network.form import UNIT_LOADINGS
+    from ..planar.rotation import RotatingNetwork, _check_k_omega
     from ..planar.rotation_statics import (
         SYMMETRIC_LOADINGS,
-        SYMMETRIC_PROJECTOR,
         local_step,
         rotating_polygon_network,
         uniform_moment_potentials,
@@ -1229,35 +1294,6 @@ def certified_bounds_rotating(
     cg_lo, local_lo, scaled_lo = _rotating_side(dual, w, SYMMETRIC_LOADINGS, (2,), start_lo)
     times["assembly"] = time.perf_counter() - t
 
-    # the projected lower side: admissible wrench fields on the particle network
-    t = time.perf_counter()
-    disks = RotatingDisks.from_assembly(pruned)
-    proj = WrenchProjector(disks, k_omega, solver=solver)
-    compliance = wrench_compliances(
-        disks, contact_matrices(pruned.normals, 1.0 / kn_c, 1.0 / kt_c), k_omega
-    )
-    base = proj.minimum_norm(SYMMETRIC_PROJECTOR)  # (4, M, 3): the fields of sym(B_i)
-    base_energy = complementary_energy_tensor(base, compliance, pruned.area)
-    residuals = [proj.residual(base)]
-    zero_stress = np.zeros((len(UNIT_LOADINGS), 4))
-    times["projection_setup"] = time.perf_counter() - t
-
-    best = [base]  # the admissible wrench fields of the lower side so far
-
-    def lower(X):
-        # the best fields in the span of the minimum-norm ones, the projected wrenches of the
-        # particle side, the polygon side's (admissible as they are) and the best so far:
-        # Loewner-below all of them, so every lower bound only improves
-        wr = contact_wrenches(disks, np.ascontiguousarray(X.T), k_omega, UNIT_LOADINGS)
-        polygon_side = dual.edge_values(np.ascontiguousarray(cg_lo.X.T), SYMMETRIC_LOADINGS)
-        directions = np.concatenate(
-            [proj.project(wr, zero_stress), polygon_side - base, best[0] - base]
-        )
-        fields, D = ritz_lower(base, directions, compliance, pruned.area, base_energy)
-        residuals.append(proj.residual(fields))
-        best[0] = fields
-        return D
-
     def record(C, D):
         up = _with_G(_strain_moduli(C))
         lo = _with_G(_strain_moduli(_sym_inverse(D)))
@@ -1268,30 +1304,40 @@ def certified_bounds_rotating(
 
     if max_iter is None:
         max_iter = int(20 * np.sqrt(pruned.n_particles)) + 200
-    t = time.perf_counter()
-    D_projected = lower(cg_up.X)
-    history, iterations, D_projected, n_lower, t_lower = iterate_certified(
-        cg_up,
-        record,
-        lower,
-        lambda new, old: True,  # each evaluation is Loewner-below the last
-        D_projected,
-        gap,
-        converge_on,
-        check_every,
-        max_iter,
-        callback,
-        partner=cg_lo,
-    )
+    projection = None
+    if project:
+        projection = _ProjectedLowerSide(pruned, kn_c, kt_c, k_omega, solver, dual, cg_lo)
+        times["projection_setup"] = projection.seconds
+        t = time.perf_counter()
+        history, iterations, D_trial, n_lower, t_lower = iterate_certified(
+            cg_up,
+            record,
+            projection.lower,
+            lambda new, old: True,  # each evaluation is Loewner-below the last
+            projection.lower(cg_up.X),  # iteration 0
+            gap,
+            converge_on,
+            check_every,
+            max_iter,
+            callback,
+            partner=cg_lo,
+        )
+        if n_lower == 0 or not (cg_up.exhausted and cg_lo.exhausted):
+            D_trial = projection.lower(cg_up.X)  # the last iterates of both sides
+        times["lower_evaluations"] = t_lower
+    else:  # the polygon side alone: no factorisation
+        history = [record(cg_up.tensor(), cg_lo.tensor())]
+        t = time.perf_counter()
+
+        def done(rec):
+            return all(rec[name]["gap"] <= gap for name in converge_on)
+
+        iterations, _ = _iterate_pair(cg_up, cg_lo, record, history, done, callback, max_iter)
     times["cg"] = time.perf_counter() - t
-    times["lower_evaluations"] = t_lower
     exhausted = {"upper": cg_up.exhausted, "lower": cg_lo.exhausted}
-    if n_lower == 0 or not (cg_up.exhausted and cg_lo.exhausted):
-        D_projected = lower(cg_up.X)  # the last iterates of both sides in the lower side
-        n_lower += 1
     for cg in (cg_up, cg_lo):
         cg.release()
-    # final fields: direct evaluation, contact by contact (the lower side's already are)
+    # final fields: direct evaluation, contact by contact (the projected side's already are)
     d = primal.edge_values(np.ascontiguousarray(cg_up.X.T), UNIT_LOADINGS)
     C_trial = primal.energy_form(d, d, k_omega)
     d = dual.edge_values(np.ascontiguousarray(cg_lo.X.T), SYMMETRIC_LOADINGS)
@@ -1302,7 +1348,8 @@ def certified_bounds_rotating(
         float(np.abs(C_trial - cg_up.tensor()).max() / np.abs(C_trial).max()),
         float(np.abs(D_dual - cg_lo.tensor()).max() / np.abs(D_dual).max()),
     )
-    D_trial = D_projected
+    if not project:
+        D_trial = D_dual
     final = record(C_trial, D_trial)
     converged = all(final[name]["gap"] <= gap for name in converge_on)
     stress_lo = _with_G(_stress_moduli(D_trial))
@@ -1325,14 +1372,14 @@ def certified_bounds_rotating(
         "energy_recurrence_error": recurrence_error,
         "exhausted": exhausted,
         "lower_side": (
-            "Ritz step over the projected particle-side wrenches (granbounds.network.wrenches) "
-            "and the polygon network's fields"
+            "polygon network of force and moment potentials (block CG, no factorisation)"
+            if projection is None
+            else "Ritz step over the projected particle-side wrenches "
+            "(granbounds.network.wrenches) and the polygon network's fields"
         ),
-        "lower_evaluations": n_lower + 1,
-        "projection_solver": proj.method,
-        "force_residual": float(max(r[0] for r in residuals)),
-        "moment_residual": float(max(r[1] for r in residuals)),
     }
+    if projection is not None:
+        diagnostics.update(projection.diagnostics())
     run = (history, iterations, converged, float(gap), ())
     tensors = (_sym_inverse(D_trial), C_trial, D_trial)
     stress = (stress_lo, stress_up)
