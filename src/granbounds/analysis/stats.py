@@ -542,9 +542,6 @@ def group_averages(assembly, loading, n_bins=18, solver="auto", axis=None):
     per_contact["f_n_exact_particles"], per_contact["f_t_exact_particles"] = components(
         prim.duals["exact"]
     )
-    bins = {"count": count}
-    bins.update({k: _group_means(index, v, n_bins) for k, v in per_contact.items()})
-    zeta, xi = _amplitudes(bins, count, ("exact", "local", "uniform", "exact_particles"))
     f_scale = max(float(np.abs(prim.duals["exact"]).max()), 1e-300)
     diagnostics = {
         "residual_particles": prim.residual,
@@ -554,19 +551,8 @@ def group_averages(assembly, loading, n_bins=18, solver="auto", axis=None):
         ),
         "removed": removal.to_dict(),
     }
-    edges, centres = orientation_edges(n_bins, 2)
-    return GroupAverages(
-        loading=name,
-        strain=E,
-        stress=sigma,
-        theta=centres,
-        edges=edges,
-        bins=bins,
-        zeta=zeta,
-        xi=xi,
-        n_contacts=pruned.n_contacts,
-        diagnostics=diagnostics,
-    )
+    kinds = ("exact", "local", "uniform", "exact_particles")
+    return _grouped(name, E, sigma, index, count, per_contact, kinds, pruned, diagnostics)
 
 
 def contact_fields_3d(assembly, E, solver="auto"):
@@ -691,20 +677,29 @@ def _group_averages_3d(assembly, loading, n_bins, solver, axis):
             per_contact[f"{prefix}_n_{kind}"] = cn
             per_contact[f"{prefix}_t_{kind}"] = ct
             per_contact[f"{prefix}_a_{kind}"] = ca
-    bins = {"count": count}
-    bins.update({k: _group_means(index, v, n_bins) for k, v in per_contact.items()})
-    zeta, xi = _amplitudes(bins, count, ("exact", "local", "uniform"))
-    edges, centres = orientation_edges(n_bins, 3)
     diagnostics = {
         "residual_particles": fields["residual"],
         "equilibrium_residual": fields["equilibrium_residual"],
         "axisymmetric": axisymmetric,
         "removed": fields["removal"].to_dict(),
     }
+    kinds = ("exact", "local", "uniform")
+    return _grouped(
+        name, E, fields["stress"], index, count, per_contact, kinds, pruned, diagnostics, axis=a
+    )
+
+
+def _grouped(name, E, sigma, index, count, per_contact, kinds, pruned, diagnostics, **extra):
+    """:class:`GroupAverages` of per-contact quantities grouped by ``index`` (2D or 3D)."""
+    n_bins = len(count)
+    bins = {"count": count}
+    bins.update({k: _group_means(index, v, n_bins) for k, v in per_contact.items()})
+    zeta, xi = _amplitudes(bins, count, kinds)
+    edges, centres = orientation_edges(n_bins, pruned.dim)
     return GroupAverages(
         loading=name,
         strain=E,
-        stress=fields["stress"],
+        stress=sigma,
         theta=centres,
         edges=edges,
         bins=bins,
@@ -712,8 +707,8 @@ def _group_averages_3d(assembly, loading, n_bins, solver, axis):
         xi=xi,
         n_contacts=pruned.n_contacts,
         diagnostics=diagnostics,
-        dim=3,
-        axis=a,
+        dim=pruned.dim,
+        **extra,
     )
 
 
