@@ -522,6 +522,18 @@ def analysis_result(pruned, removal, moduli, tensors, refused, diagnostics, time
     diagnostics["bound_chain"] = check_bound_chain(moduli, kn_c, kt_c, rigid_tangent)
     times["total"] = time.perf_counter() - t0
     diagnostics["seconds"] = times
+    tensors = (trial, Cfull, Dfull if rigid_tangent else None)
+    return make_analysis(pruned, removal, moduli, tensors, refused, diagnostics, n_polygons)
+
+
+def make_analysis(pruned, removal, moduli, tensors, refused, diagnostics, n_polygons):
+    """:class:`Analysis` of ``pruned`` with the assembly's summary figures filled in.
+
+    ``tensors`` is ``(trial, stiffness, compliance)`` (the compliance None where it is not
+    reported); the bound chain is the caller's (:func:`analysis_result`, or rotation's own
+    check, which names ``k_omega``).
+    """
+    trial, Cfull, Dfull = tensors
     return Analysis(
         n_particles=pruned.n_particles,
         n_contacts=pruned.n_contacts,
@@ -532,7 +544,7 @@ def analysis_result(pruned, removal, moduli, tensors, refused, diagnostics, time
         kt=_stiffness_summary(pruned.kt),
         moduli=moduli,
         stiffness_tensor=Cfull,
-        compliance_tensor=Dfull if rigid_tangent else None,
+        compliance_tensor=Dfull,
         trial_tensors=trial,
         removed=removal,
         refused=refused,

@@ -85,9 +85,8 @@ from ..analysis.moduli import (
     CHAIN_RTOL,
     ESTIMATES,
     LOADINGS,
-    Analysis,
     Estimates,
-    _stiffness_summary,
+    make_analysis,
     shear_mean,
     strain_modulus,
     stress_modulus,
@@ -911,21 +910,14 @@ class _Problem:
             }
         trial = {k: C[k] for k in ("uniform_strain", "local_upper")}
         trial.update({k: D[k] for k in ("local_lower", "uniform_stress") if k in D})
-        return Analysis(
-            n_particles=pruned.n_particles,
-            n_contacts=pruned.n_contacts,
-            n_polygons=self.faces.n_polygons,
-            coordination_number=pruned.coordination_number,
-            solid_fraction=pruned.solid_fraction,
-            kn=_stiffness_summary(pruned.kn),
-            kt=_stiffness_summary(pruned.kt),
-            moduli=moduli,
-            stiffness_tensor=Cfull,
-            compliance_tensor=Dfull,
-            trial_tensors=trial,
-            removed=self.removal,
-            refused=refused,
-            diagnostics=diagnostics,
+        return make_analysis(
+            pruned,
+            self.removal,
+            moduli,
+            (trial, Cfull, Dfull),
+            refused,
+            diagnostics,
+            self.faces.n_polygons,
         )
 
 

@@ -47,7 +47,7 @@ from functools import cached_property
 import numpy as np
 import scipy.sparse as sp
 
-from ..analysis.moduli import Analysis, _stiffness_summary, check_bound_chain
+from ..analysis.moduli import check_bound_chain, make_analysis
 from ..errors import BoundChainError, FloppyNetworkError, GranboundsError, SolverError
 from ..network.form import contact_matrices, unit_loadings
 from ..network.solve import Factor, count_zero_modes
@@ -430,22 +430,8 @@ def analyze_rotating_3d(assembly, k_omega, kn=None, kt=None, solver="auto", lowe
     if statics is not None:
         diagnostics["statics"] = statics
         diagnostics["seconds"]["statics"] = statics["seconds"]["total"]
-    return Analysis(
-        n_particles=pruned.n_particles,
-        n_contacts=pruned.n_contacts,
-        n_polygons=None,
-        coordination_number=pruned.coordination_number,
-        solid_fraction=pruned.solid_fraction,
-        kn=_stiffness_summary(pruned.kn),
-        kt=_stiffness_summary(pruned.kt),
-        moduli=moduli,
-        stiffness_tensor=Cfull,
-        compliance_tensor=None,
-        trial_tensors={
-            **{k: C[k] for k in ("uniform_strain", "local_upper")},
-            **{k: D[k] for k in ("local_lower", "uniform_stress") if k in D},
-        },
-        removed=removal,
-        refused=refused,
-        diagnostics=diagnostics,
-    )
+    trial = {
+        **{k: C[k] for k in ("uniform_strain", "local_upper")},
+        **{k: D[k] for k in ("local_lower", "uniform_stress") if k in D},
+    }
+    return make_analysis(pruned, removal, moduli, (trial, Cfull, None), refused, diagnostics, None)
