@@ -12,6 +12,8 @@ runs in a fixed order, so the same input gives the same bits.
 
 from __future__ import annotations
 
+import math
+
 import numba as nb
 import numpy as np
 
@@ -37,7 +39,17 @@ AXES = {2: (0, 1), 3: (0, 1, 2)}
 _UNIT_BALL = {2: np.pi, 3: 4.0 / 3.0 * np.pi}
 
 
-@nb.njit(cache=True)
+#: Options of the kernels, with an eye on the first run's compile time (empty numba cache):
+#: nothing calls them through a C function pointer (no cfunc wrapper to compile), and the
+#: pair test of the all-pairs search is inlined in numba's IR, not compiled on its own.  The
+#: kernels allocate nothing, call no ``min``/``max``/``int``/``**`` (each an overload numba
+#: compiles on first use) and the cell-list search has its pair test written out (an inlined
+#: helper keeps the 3D branches in 2D, numba's dead-branch pruning runs before inlining).
+_KERNEL = {"cache": True, "no_cfunc_wrapper": True}
+_INLINE = {**_KERNEL, "inline": "always"}
+
+
+@nb.njit(**_INLINE)
 def _pair(x, box, rad, skin, i, j, sx, sy, sz, fill, k, nbr, off, axes):
     """Test the pair (i, image ``s`` of j); store it at ``k`` when filling.  Returns 0 or 1.
 
@@ -66,87 +78,137 @@ def _pair(x, box, rad, skin, i, j, sx, sy, sz, fill, k, nbr, off, axes):
     return 0
 
 
-@nb.njit(cache=True)
-def _periodic(g, nc):
-    """Cell index ``g`` (within one period of ``[0, nc)``) wrapped, and its image shift."""
-    if g < 0:
-        return g + nc, -1
-    if g >= nc:
-        return g - nc, 1
-    return g, 0
+@nb.njit(**_KERNEL)
+def _fill_all(x, box, rad, skin, start, nbr, off, axes):
+    """Every pair and every one of the ``3^d`` nearest images (cells too small for a list).
 
-
-@nb.njit(cache=True)
-def _fill(x, box, rad, skin, cell_size, start, nbr, off, axes):
-    """One pass over the cell list, filling ``nbr``/``off`` up to their capacity.
-
-    Returns the number of pairs found (more than the capacity: nothing valid, call again).
+    Fills ``nbr``/``off`` up to their capacity; returns the number of pairs found.
     """
     dim = len(axes)
     n = x.shape[0]
     cap = nbr.shape[0]
-    ncx = max(int(box[0] // cell_size), 1)
-    ncy = max(int(box[1] // cell_size), 1)
-    ncz = max(int(box[2] // cell_size), 1) if dim == 3 else 1
-    r_max = 0.0
-    for i in range(n):
-        r_max = max(r_max, rad[i])
-    reach = int(np.ceil((2.0 * r_max + skin) / cell_size))
-    # the z shifts and cell offsets: none in 2D (one layer of cells)
+    # the z shifts: none in 2D
     z_images = 1 if dim == 3 else 0
     k = 0
-    if ncx <= 2 * reach or ncy <= 2 * reach or (dim == 3 and ncz <= 2 * reach):
-        # small cells: every pair, every one of the 3^d nearest images
-        for i in range(n):
-            start[i] = k
-            for j in range(i, n):
-                for sx in range(-1, 2):
-                    for sy in range(-1, 2):
-                        for sz in range(-z_images, z_images + 1):
-                            if j == i and (sx + 1) * 9 + (sy + 1) * 3 + sz + 1 <= 13:
-                                continue  # each self-image pair once (positive shift)
-                            k += _pair(
-                                x, box, rad, skin, i, j, sx, sy, sz, k < cap, k, nbr, off, axes
-                            )
-        start[n] = k
-        return k
-    n_cells = ncx * ncy * ncz
-    cell = np.empty(n, np.int64)
     for i in range(n):
-        cx = min(int(x[i, 0] / box[0] * ncx), ncx - 1)
-        cy = min(int(x[i, 1] / box[1] * ncy), ncy - 1)
-        cz = min(int(x[i, 2] / box[2] * ncz), ncz - 1) if dim == 3 else 0
+        start[i] = k
+        for j in range(i, n):
+            for sx in range(-1, 2):
+                for sy in range(-1, 2):
+                    for sz in range(-z_images, z_images + 1):
+                        if j == i and (sx + 1) * 9 + (sy + 1) * 3 + sz + 1 <= 13:
+                            continue  # each self-image pair once (positive shift)
+                        k += _pair(x, box, rad, skin, i, j, sx, sy, sz, k < cap, k, nbr, off, axes)
+    start[n] = k
+    return k
+
+
+@nb.njit(**_KERNEL)
+def _fill_cells(
+    x, box, rad, skin, cell_size, r_max, nc, cell, members, head, fillpos, start, nbr, off, axes
+):
+    """One pass over the cell list (``nc`` cells a side), filling ``nbr``/``off`` up to their
+    capacity.
+
+    ``cell``, ``members`` ``(N,)``, ``head`` ``(n_cells + 1,)`` (zero) and ``fillpos``
+    ``(n_cells,)`` are work arrays.  Returns the number of pairs found (more than the
+    capacity: nothing valid, call again).
+    """
+    dim = len(axes)
+    n = x.shape[0]
+    cap = nbr.shape[0]
+    ncx = nc[0]
+    ncy = nc[1]
+    ncz = nc[2]
+    z_images = 1 if dim == 3 else 0
+    n_cells = ncx * ncy * ncz
+    for i in range(n):
+        cx = np.int64(x[i, 0] / box[0] * ncx)
+        if cx > ncx - 1:
+            cx = ncx - 1
+        cy = np.int64(x[i, 1] / box[1] * ncy)
+        if cy > ncy - 1:
+            cy = ncy - 1
+        cz = 0
+        if dim == 3:
+            cz = np.int64(x[i, 2] / box[2] * ncz)
+            if cz > ncz - 1:
+                cz = ncz - 1
         cell[i] = (cx * ncy + cy) * ncz + cz
-    head = np.zeros(n_cells + 1, np.int64)
+    # counting sort by cell
     for i in range(n):
         head[cell[i] + 1] += 1
     for c in range(n_cells):
         head[c + 1] += head[c]
-    members = np.empty(n, np.int64)
-    fillpos = head[:-1].copy()
+        fillpos[c] = head[c]
     for i in range(n):
         members[fillpos[cell[i]]] = i
         fillpos[cell[i]] += 1
+    k = 0
     for i in range(n):
         start[i] = k
         cz = cell[i] % ncz
         cy = (cell[i] // ncz) % ncy
         cx = cell[i] // (ncz * ncy)
-        # cells within this particle's own reach r_i + r_max + skin
-        ri = int(np.ceil((rad[i] + r_max + skin) / cell_size))
+        # cells within this particle's own reach r_i + r_max + skin (a ceiling, q > 0)
+        q = (rad[i] + r_max + skin) / cell_size
+        ri = np.int64(q)
+        if ri < q:
+            ri += 1
         rz = ri * z_images
         for ddx in range(-ri, ri + 1):
-            gx, sx = _periodic(cx + ddx, ncx)
+            # the cell wrapped into [0, nc) and its image shift, on each axis
+            gx = cx + ddx
+            sx = 0
+            if gx < 0:
+                gx += ncx
+                sx = -1
+            elif gx >= ncx:
+                gx -= ncx
+                sx = 1
+            ox = sx * box[0]
             for ddy in range(-ri, ri + 1):
-                gy, sy = _periodic(cy + ddy, ncy)
+                gy = cy + ddy
+                sy = 0
+                if gy < 0:
+                    gy += ncy
+                    sy = -1
+                elif gy >= ncy:
+                    gy -= ncy
+                    sy = 1
+                oy = sy * box[1]
                 for ddz in range(-rz, rz + 1):
-                    gz, sz = _periodic(cz + ddz, ncz)
+                    gz = cz + ddz
+                    sz = 0
+                    if gz < 0:
+                        gz += ncz
+                        sz = -1
+                    elif gz >= ncz:
+                        gz -= ncz
+                        sz = 1
+                    oz = 0.0
+                    if dim == 3:
+                        oz = sz * box[2]
                     c = (gx * ncy + gy) * ncz + gz
                     for t in range(head[c], head[c + 1]):
                         j = members[t]
                         if j < i or (j == i and sx == 0 and sy == 0 and sz == 0):
                             continue
-                        k += _pair(x, box, rad, skin, i, j, sx, sy, sz, k < cap, k, nbr, off, axes)
+                        dx = x[j, 0] + ox - x[i, 0]
+                        dy = x[j, 1] + oy - x[i, 1]
+                        d2 = dx * dx + dy * dy
+                        if dim == 3:
+                            dz = x[j, 2] + oz - x[i, 2]
+                            d2 += dz * dz
+                        cut = rad[i] + rad[j] + skin
+                        if d2 < cut * cut:
+                            if k < cap:
+                                nbr[k] = j
+                                off[k, 0] = ox
+                                off[k, 1] = oy
+                                if dim == 3:
+                                    off[k, 2] = oz
+                            k += 1
     start[n] = k
     return k
 
@@ -191,11 +253,30 @@ def neighbour_list(x, box, rad, skin, cells_per_cutoff=1, capacity=None):
         density = n / float(np.prod(box))
         capacity = int(0.7 * n * density * _UNIT_BALL[dim] * (2 * rm + skin) ** dim)
     capacity = max(int(capacity), 16)
+    # the cells and their work arrays here: less for numba to compile in the kernels
+    r_max = float(rad.max())
+    nc = np.ones(3, np.int64)
+    for a in range(dim):
+        nc[a] = max(int(float(box[a]) // cell_size), 1)
+    reach = int(np.ceil((2.0 * r_max + skin) / cell_size))
+    small = bool(np.any(nc[:dim] <= 2 * reach))
+    n_cells = int(np.prod(nc))
     start = np.zeros(n + 1, np.int64)
+    if not small:
+        cell = np.empty(n, np.int64)
+        members = np.empty(n, np.int64)
+        fillpos = np.empty(n_cells, np.int64)
     while True:
         nbr = np.empty(capacity, np.int64)
         off = np.empty((capacity, dim))
-        k = _fill(x, box, rad, skin, cell_size, start, nbr, off, AXES[dim])
+        if small:
+            k = _fill_all(x, box, rad, skin, start, nbr, off, AXES[dim])
+        else:
+            head = np.zeros(n_cells + 1, np.int64)
+            k = _fill_cells(
+                x, box, rad, skin, cell_size, r_max, nc, cell, members, head, fillpos, start,
+                nbr, off, AXES[dim],
+            )  # fmt: skip
         if k <= capacity:
             return start, nbr[:k], off[:k]
         capacity = k
@@ -216,7 +297,7 @@ def cell_order(x, box, cell_size):
     return np.argsort(cell, kind="stable")
 
 
-@nb.njit(cache=True)
+@nb.njit(**_KERNEL)
 def _forces(x, rad, start, nbr, off, force, n_touch, axes):
     """Harmonic repulsion ``f = delta`` (unit stiffness) of overlapping particles (half list).
 
@@ -230,8 +311,10 @@ def _forces(x, rad, start, nbr, off, force, n_touch, axes):
     """
     dim = len(axes)
     n = x.shape[0]
-    force[:] = 0.0
-    n_touch[:] = 0
+    for i in range(n):
+        for a in range(dim):
+            force[i, a] = 0.0
+        n_touch[i] = 0
     e = 0.0
     w = 0.0
     touch = 0
@@ -255,7 +338,7 @@ def _forces(x, rad, start, nbr, off, force, n_touch, axes):
                 d2 += dz * dz
             s = ri + rad[j]
             if d2 < s * s and d2 > 0.0:
-                d = np.sqrt(d2)
+                d = math.sqrt(d2)
                 delta = s - d
                 if dim == 3:
                     g = delta / d
@@ -284,7 +367,6 @@ def _forces(x, rad, start, nbr, off, force, n_touch, axes):
     return e, w, touch, fs
 
 
-@nb.njit(cache=True)
 def fire(
     x, v, rad, start, nbr, off, x_ref, skin, ftol, max_steps, fabs, state, out, rms_fraction, axes
 ):
@@ -309,18 +391,31 @@ def fire(
         left), REBUILD (a particle moved more than skin / 2 since the list was built) or
         MAX_STEPS.
     """
+    n, dim = x.shape
+    force = np.empty((n, dim))
+    n_touch = np.empty(n, np.int64)
+    return _fire(
+        x, v, rad, start, nbr, off, x_ref, skin, ftol, max_steps, fabs, state, out,
+        rms_fraction, force, n_touch, axes,
+    )  # fmt: skip
+
+
+@nb.njit(**_KERNEL)
+def _fire(
+    x, v, rad, start, nbr, off, x_ref, skin, ftol, max_steps, fabs, state, out, rms_fraction,
+    force, n_touch, axes,
+):  # fmt: skip
+    """:func:`fire`, with the work arrays ``force`` ``(N, d)`` and ``n_touch`` ``(N,)``."""
     dim = len(axes)
     # frictionless force balance needs d + 1 contacts: the force tolerance is asked of the
     # load-bearing particles only, not of the rattlers, which are removed afterwards
     min_loaded = dim + 1
     n = x.shape[0]
-    force = np.empty((n, dim))
-    n_touch = np.empty(n, np.int64)
     dt, alpha, n_pos, n_neg, dt_max = state[0], state[1], state[2], state[3], state[4]
     dt_min = 0.02 * dt_max / 10.0
     alpha0 = 0.25
     n_delay = 20
-    limit2 = (0.5 * skin) ** 2
+    limit2 = (0.5 * skin) * (0.5 * skin)
     status = MAX_STEPS
     for step in range(max_steps + 1):
         e_tot, w_tot, touch, f_tot = _forces(x, rad, start, nbr, off, force, n_touch, axes)
@@ -333,7 +428,7 @@ def fire(
             d2 = 0.0
             p = 0.0
             for a in range(dim):
-                f2 += force[i, a] ** 2
+                f2 += force[i, a] * force[i, a]
                 da = x[i, a] - x_ref[i, a]
                 d2 += da * da
                 p += force[i, a] * v[i, a]
@@ -345,11 +440,13 @@ def fire(
             power += p
         out[0] = e_tot
         out[1] = w_tot
-        out[2] = np.sqrt(fmax2)
+        out[2] = math.sqrt(fmax2)
         out[3] = f_tot / touch if touch > 0 else 0.0
         out[4] = touch
-        out[5] = np.sqrt(fnorm2 / n)
-        threshold = max(ftol * out[3], fabs)
+        out[5] = math.sqrt(fnorm2 / n)
+        threshold = ftol * out[3]
+        if fabs > threshold:  # max(), without compiling an overload of it
+            threshold = fabs
         # the largest residual grows with N (an extreme value), the rms does not: either
         # test passes, so large packings are held to the rms one
         if touch == 0 or out[2] <= threshold or out[5] <= rms_fraction * threshold:
@@ -364,13 +461,17 @@ def fire(
             n_pos += 1
             n_neg = 0
             if n_pos > n_delay:
-                dt = min(dt * 1.1, dt_max)
+                dt = dt * 1.1
+                if dt_max < dt:
+                    dt = dt_max
                 alpha *= 0.99
         else:
             n_pos = 0
             n_neg += 1
             if state[5] > n_delay:
-                dt = max(dt * 0.5, dt_min)
+                dt = dt * 0.5
+                if dt_min > dt:
+                    dt = dt_min
                 alpha = alpha0
             for i in range(n):
                 for a in range(dim):
@@ -384,9 +485,9 @@ def fire(
         for i in range(n):
             v2 = 0.0
             for a in range(dim):
-                v2 += v[i, a] ** 2
+                v2 += v[i, a] * v[i, a]
             vnorm2 += v2
-        mix = alpha * np.sqrt(vnorm2 / fnorm2) if fnorm2 > 0 else 0.0
+        mix = alpha * math.sqrt(vnorm2 / fnorm2) if fnorm2 > 0 else 0.0
         for i in range(n):
             for a in range(dim):
                 v[i, a] = (1.0 - alpha) * v[i, a] + mix * force[i, a]
