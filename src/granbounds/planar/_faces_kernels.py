@@ -8,7 +8,7 @@ import numba
 import numpy as np
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, no_cfunc_wrapper=True)
 def first_crossing(mid, half, length, cell_start, cell_items, ncx, ncy):
     """First pair of crossing segments, or (-1, -1); coordinates in units of the cell.
 
@@ -22,10 +22,21 @@ def first_crossing(mid, half, length, cell_start, cell_items, ncx, ncy):
     m = mid.shape[0]
     for i in range(m):
         li = length[i]
-        rx = int(np.ceil(li * ncx))
-        ry = int(np.ceil(li * ncy))
-        cx = min(int(mid[i, 0] * ncx), ncx - 1)
-        cy = min(int(mid[i, 1] * ncy), ncy - 1)
+        # ceilings and cells by casts and tests (li, mid >= 0): no int/min/np.ceil to compile
+        qx = li * ncx
+        rx = np.int64(qx)
+        if rx < qx:
+            rx += 1
+        qy = li * ncy
+        ry = np.int64(qy)
+        if ry < qy:
+            ry += 1
+        cx = np.int64(mid[i, 0] * ncx)
+        if cx > ncx - 1:
+            cx = ncx - 1
+        cy = np.int64(mid[i, 1] * ncy)
+        if cy > ncy - 1:
+            cy = ncy - 1
         ax, ay = -half[i, 0], -half[i, 1]
         bx, by = half[i, 0], half[i, 1]
         for ux in range(cx - rx, cx + rx + 1):
@@ -42,7 +53,8 @@ def first_crossing(mid, half, length, cell_start, cell_items, ncx, ncy):
                         continue
                     ox = mid[j, 0] + imx - mid[i, 0]
                     oy = mid[j, 1] + imy - mid[i, 1]
-                    if ox * ox + oy * oy > (0.5 * (li + lj)) ** 2:
+                    reach = 0.5 * (li + lj)
+                    if ox * ox + oy * oy > reach * reach:
                         continue
                     px, py = ox - half[j, 0], oy - half[j, 1]
                     qx, qy = ox + half[j, 0], oy + half[j, 1]

@@ -16,7 +16,7 @@ RMS_FRACTION = 0.1
 CELLS_PER_CUTOFF = 1
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, no_cfunc_wrapper=True)
 def greedy_removal(order, p, q, left, right, degree, parent, removed, n_remove, min_degree):
     """Remove bonds in ``order`` keeping the removed set a forest of the dual network.
 
@@ -47,7 +47,10 @@ def greedy_removal(order, p, q, left, right, degree, parent, removed, n_remove, 
             b = parent[b]
         if a == b:
             continue
-        parent[max(a, b)] = min(a, b)
+        if a < b:  # the larger root joins the smaller (no min/max overloads to compile)
+            parent[b] = a
+        else:
+            parent[a] = b
         removed[c] = True
         degree[p[c]] -= 1
         degree[q[c]] -= 1

@@ -18,7 +18,7 @@ RMS_FRACTION = 0.2
 CELLS_PER_CUTOFF = 2
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, no_cfunc_wrapper=True)
 def greedy_unbond(order, p, q, degree, removed, keep, n_remove, min_degree):
     """Unbond contacts in ``order`` while both particles keep more than ``min_degree`` bonds.
 
