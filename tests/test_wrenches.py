@@ -186,3 +186,17 @@ def test_certified_bounds_at_small_couple_stiffness_converge_fast(assembly):
     assert "moment_residual" not in alone.diagnostics
     for name in ("K", "G"):
         assert alone.moduli[name]["certified_lower"] <= res.moduli[name].exact_strain * (1 + 1e-10)
+
+
+def test_the_projection_is_built_only_when_the_polygon_side_lags(assembly):
+    # stiff couples: the polygon side alone is on course, so nothing is factorised and the
+    # run is the polygon side's own; soft couples: the projection is built
+    scale = couple_stiffness_scale(assembly)
+    stiff = certified_bounds_rotating(assembly, 1e2 * scale, gap=1e-3)
+    alone = certified_bounds_rotating(assembly, 1e2 * scale, gap=1e-3, project=False)
+    assert stiff.diagnostics["projection"] == "not needed"
+    assert stiff.iterations == alone.iterations
+    for name in ("K", "G"):
+        assert stiff.moduli[name]["certified_lower"] == alone.moduli[name]["certified_lower"]
+    soft = certified_bounds_rotating(assembly, 1e-3 * scale, gap=1e-3)
+    assert soft.diagnostics["lower_evaluations"] >= 1 and "projection_solver" in soft.diagnostics

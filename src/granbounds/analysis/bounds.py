@@ -790,8 +790,11 @@ def iterate_certified(
     when the upper bounds alone would meet the target against the last lower bounds, when
     they move by less than a quarter of the target gap in one step, and at the latest every
     ``check_every`` steps; the better (rigorous) lower side is kept.  A ``partner`` (a block
-    CG of the lower side, such as the 2D polygon network's) steps alongside; ``lower`` reads
-    its iterate itself.
+    CG of the lower side, such as the 2D polygon network's) steps alongside: ``record`` then
+    gets ``(D_best, partner.tensor())`` (both rigorous; it may take the better bound per
+    loading), ``lower`` reads the partner's iterate itself, and since the partner's bounds
+    stand in between evaluations, evaluations for settled upper bounds back off (1, 2, 4, ...
+    steps apart, up to ``check_every``).
 
     Parameters
     ----------
@@ -819,7 +822,10 @@ def iterate_certified(
     def exhausted():
         return cg.exhausted and (partner is None or partner.exhausted)
 
-    history = [record(cg.tensor(), D_best)]
+    def lower_side():
+        return D_best if partner is None else (D_best, partner.tensor())
+
+    history = [record(cg.tensor(), lower_side())]
 
     def done(rec):
         return all(rec[name]["gap"] <= gap for name in converge_on)
@@ -827,6 +833,7 @@ def iterate_certified(
     t_lower, n_lower = 0.0, 0
     iterations, since = 0, 0
     final_seen = False  # the lower side has seen the upper side's last iterate
+    wait = 1  # steps between evaluations for settled upper bounds
     converged = done(history[-1])
     stop = callback is not None and bool(callback(0, history[-1]))
     while not (converged or stop) and iterations < max_iter and not exhausted():
@@ -835,15 +842,17 @@ def iterate_certified(
             partner.step()
         iterations += 1
         since += 1
-        rec = record(cg.tensor(), D_best)
+        rec = record(cg.tensor(), lower_side())
         # the upper bounds have (nearly) stopped moving: time to see where the lower are
         settling = all(
             history[-1][name]["upper"] - rec[name]["upper"] <= 0.25 * gap * rec[name]["upper"]
             for name in converge_on
-        )
+        ) and (since >= wait)
         fresh = not final_seen  # an iterate has changed since the last evaluation
         if fresh and (done(rec) or settling or since >= check_every or cg.exhausted):
             final_seen = exhausted()
+            if partner is not None:
+                wait = min(2 * wait, check_every)
             tl = time.perf_counter()
             D_new = lower(cg.X)
             t_lower += time.perf_counter() - tl
@@ -852,7 +861,7 @@ def iterate_certified(
             # keep the better lower side: the tensors need not be ordered (both rigorous)
             if better(D_new, D_best):
                 D_best = D_new
-            rec = record(cg.tensor(), D_best)
+            rec = record(cg.tensor(), lower_side())
         history.append(rec)
         converged = done(rec)
         stop = callback is not None and bool(callback(iterations, rec))
@@ -1102,14 +1111,42 @@ def _sym_inverse(T):
 class _ProjectedLowerSide:
     """The projected lower side of :func:`certified_bounds_rotating` (its docstring).
 
-    :meth:`lower` takes the particle side's iterate ``X`` (3N, 4) and returns the trial
-    compliance (4 x 4 on ``sym(B_i)``) of the best admissible wrench fields in the span of
-    the minimum-norm ones, the projected wrenches of ``X``, the polygon side's fields (from
-    ``cg_lo``, admissible as they are) and the best fields so far: Loewner-below each of
-    them, so every lower bound only improves.
+    :meth:`lower` takes the particle side's iterate ``X`` (3N, 4) and returns a trial
+    compliance (4 x 4 on ``sym(B_i)``): that of the best admissible wrench fields in the span
+    of the minimum-norm ones, the projected wrenches of ``X``, the polygon side's fields (from
+    ``cg_lo``, admissible as they are) and the best fields so far, Loewner-below each of them
+    (so every lower bound only improves).  The projection (a factorisation and a few solves)
+    is built at the first call at which the polygon side, at the rate its gap has shrunk
+    since the last call, would need more than ``horizon`` further iterations to meet the
+    target; until then a call returns the polygon side's own tensor.
     """
 
-    def __init__(self, pruned, kn_c, kt_c, k_omega, solver, dual, cg_lo):
+    def __init__(self, pruned, kn_c, kt_c, k_omega, solver, dual, cg_up, cg_lo, gap_of, horizon):
+        self.pruned, self.kn_c, self.kt_c = pruned, kn_c, kt_c
+        self.k_omega, self.solver, self.area, self.dual = k_omega, solver, pruned.area, dual
+        self.cg_up, self.cg_lo = cg_up, cg_lo
+        self.gap_of, self.horizon = gap_of, horizon
+        self.proj = None
+        self.seen = None  # the steps of both sides at the last evaluation
+        self.evaluations = 0
+        self.seconds = 0.0
+        self.last = (0, gap_of(cg_up.tensor(), cg_lo.tensor()))  # polygon steps, its gap
+
+    def _needed(self):
+        """Whether the polygon side is too slow to meet the target within ``horizon``."""
+        steps, gap = (
+            len(self.cg_lo.rank_history),
+            self.gap_of(self.cg_up.tensor(), self.cg_lo.tensor()),
+        )
+        (steps0, gap0), self.last = self.last, (steps, gap)
+        if gap <= 1.0:  # the target is met (``gap_of`` is relative to it)
+            return False
+        if steps <= steps0 or not gap < gap0:
+            return True  # no progress to extrapolate
+        rate = np.log(gap0 / gap) / (steps - steps0)  # per iteration
+        return bool(np.log(gap) / rate > self.horizon)
+
+    def _build(self):
         from ..network.form import contact_matrices
         from ..network.statics import complementary_energy_tensor
         from ..network.wrenches import WrenchProjector, wrench_compliances
@@ -1117,16 +1154,14 @@ class _ProjectedLowerSide:
         from ..planar.rotation_statics import SYMMETRIC_PROJECTOR
 
         t = time.perf_counter()
-        self.disks = RotatingDisks.from_assembly(pruned)
-        self.k_omega, self.area, self.dual, self.cg_lo = k_omega, pruned.area, dual, cg_lo
-        self.proj = WrenchProjector(self.disks, k_omega, solver=solver)
-        C = contact_matrices(pruned.normals, 1.0 / kn_c, 1.0 / kt_c)
-        self.compliance = wrench_compliances(self.disks, C, k_omega)
+        self.disks = RotatingDisks.from_assembly(self.pruned)
+        self.proj = WrenchProjector(self.disks, self.k_omega, solver=self.solver)
+        C = contact_matrices(self.pruned.normals, 1.0 / self.kn_c, 1.0 / self.kt_c)
+        self.compliance = wrench_compliances(self.disks, C, self.k_omega)
         self.base = self.proj.minimum_norm(SYMMETRIC_PROJECTOR)  # (4, M, 3): sym(B_i)
         self.base_energy = complementary_energy_tensor(self.base, self.compliance, self.area)
         self.best = self.base
         self.residuals = [self.proj.residual(self.base)]
-        self.evaluations = 0
         self.seconds = time.perf_counter() - t
 
     def lower(self, X):
@@ -1135,6 +1170,10 @@ class _ProjectedLowerSide:
         from ..network.wrenches import contact_wrenches
         from ..planar.rotation_statics import SYMMETRIC_LOADINGS
 
+        if self.proj is None:
+            if not self._needed():
+                return self.cg_lo.tensor()
+            self._build()
         k = len(UNIT_LOADINGS)
         wr = contact_wrenches(self.disks, np.ascontiguousarray(X.T), self.k_omega, UNIT_LOADINGS)
         polygon_side = self.dual.edge_values(
@@ -1152,9 +1191,19 @@ class _ProjectedLowerSide:
         )
         self.residuals.append(self.proj.residual(self.best))
         self.evaluations += 1
+        self.seen = self._steps()
         return D
 
+    def _steps(self):
+        return (len(self.cg_up.rank_history), len(self.cg_lo.rank_history))
+
+    def current(self):
+        """Whether the last evaluation saw the last iterates of both sides."""
+        return self.seen == self._steps()
+
     def diagnostics(self):
+        if self.proj is None:
+            return {"lower_evaluations": 0, "projection": "not needed"}
         return {
             "lower_evaluations": self.evaluations,
             "projection_solver": self.proj.method,
@@ -1192,11 +1241,16 @@ def certified_bounds_rotating(
     lower side also projects the particle side's contact wrenches ``(S_c delta_c, k_omega
     rho_c)`` onto the admissible ones (:class:`granbounds.network.wrenches.WrenchProjector`,
     one factorisation of the rotating network with ``kt = kn``, exact tree correction) and
-    takes the best field in their span and that of the minimum-norm admissible fields (a Ritz
-    step, :func:`granbounds.network.statics.ritz_lower`), evaluated sparingly as in 3D
-    (:func:`granbounds.spatial.bounds3d.iterate_certified`): at iteration 0, when the upper
-    bounds alone would meet the target or have nearly stopped moving, and at the latest
-    every ``check_every`` iterations.  Whichever lower side is better is used.
+    takes the best field in their span, that of the minimum-norm admissible fields, the
+    polygon iterate's and the best so far (a Ritz step,
+    :func:`granbounds.network.statics.ritz_lower`), evaluated sparingly as in 3D
+    (:func:`iterate_certified`): when the upper bounds alone would meet the target or have
+    settled (then 1, 2, 4, ... iterations apart), and at the latest every ``check_every``
+    iterations; between evaluations the polygon side's bounds count too (the better one per
+    loading).  The projection is built only when it is needed: at the first evaluation at
+    which the polygon side, at the rate its gap has been shrinking, would take more than
+    ``check_every`` further iterations; with stiff couples it never is, and the run is the
+    polygon side's own.
 
     The lower sides carry only symmetric stresses, so their trial compliances are inverted
     on the symmetric matrices (the strain side annihilates the antisymmetric one: a rigid
@@ -1295,8 +1349,13 @@ def certified_bounds_rotating(
     times["assembly"] = time.perf_counter() - t
 
     def record(C, D):
+        # D: one trial compliance, or several (each rigorous): the best bound per loading
         up = _with_G(_strain_moduli(C))
-        lo = _with_G(_strain_moduli(_sym_inverse(D)))
+        los = [
+            _with_G(_strain_moduli(_sym_inverse(Di)))
+            for Di in (D if isinstance(D, tuple) else (D,))
+        ]
+        lo = {name: max(x[name] for x in los) for name in up}
         return {
             name: {"upper": up[name], "lower": lo[name], "gap": _rel_gap(up[name], lo[name])}
             for name in up
@@ -1306,15 +1365,25 @@ def certified_bounds_rotating(
         max_iter = int(20 * np.sqrt(pruned.n_particles)) + 200
     projection = None
     if project:
-        projection = _ProjectedLowerSide(pruned, kn_c, kt_c, k_omega, solver, dual, cg_lo)
-        times["projection_setup"] = projection.seconds
+        projection = _ProjectedLowerSide(
+            pruned,
+            kn_c,
+            kt_c,
+            k_omega,
+            solver,
+            dual,
+            cg_up,
+            cg_lo,
+            lambda C, D: max(record(C, D)[name]["gap"] for name in converge_on) / gap,
+            horizon=check_every,
+        )
         t = time.perf_counter()
         history, iterations, D_trial, n_lower, t_lower = iterate_certified(
             cg_up,
             record,
             projection.lower,
             lambda new, old: True,  # each evaluation is Loewner-below the last
-            projection.lower(cg_up.X),  # iteration 0
+            cg_lo.tensor(),  # iteration 0: the polygon side's local field
             gap,
             converge_on,
             check_every,
@@ -1322,9 +1391,10 @@ def certified_bounds_rotating(
             callback,
             partner=cg_lo,
         )
-        if n_lower == 0 or not (cg_up.exhausted and cg_lo.exhausted):
+        if projection.proj is not None and not projection.current():
             D_trial = projection.lower(cg_up.X)  # the last iterates of both sides
-        times["lower_evaluations"] = t_lower
+        times["projection_setup"] = projection.seconds
+        times["lower_evaluations"] = t_lower - projection.seconds
     else:  # the polygon side alone: no factorisation
         history = [record(cg_up.tensor(), cg_lo.tensor())]
         t = time.perf_counter()
@@ -1348,7 +1418,7 @@ def certified_bounds_rotating(
         float(np.abs(C_trial - cg_up.tensor()).max() / np.abs(C_trial).max()),
         float(np.abs(D_dual - cg_lo.tensor()).max() / np.abs(D_dual).max()),
     )
-    if not project:
+    if projection is None or projection.proj is None:
         D_trial = D_dual
     final = record(C_trial, D_trial)
     converged = all(final[name]["gap"] <= gap for name in converge_on)
@@ -1373,7 +1443,7 @@ def certified_bounds_rotating(
         "exhausted": exhausted,
         "lower_side": (
             "polygon network of force and moment potentials (block CG, no factorisation)"
-            if projection is None
+            if projection is None or projection.proj is None
             else "Ritz step over the projected particle-side wrenches "
             "(granbounds.network.wrenches) and the polygon network's fields"
         ),

@@ -359,6 +359,11 @@ def format_table(result, name="", certified=None, stiffness_from=None):
                 f"projections, {cd['projection_solver']}), equilibrium residual forces "
                 f"{cd['force_residual']:.1e}, moments {cd['moment_residual']:.1e}"
             )
+        elif cd.get("projection") == "not needed":
+            lines.append(
+                "  certified lower side: the polygon network's potentials alone (on course "
+                "for the target: no projection)"
+            )
     lines.append("")
     lines.extend(UNITS_NOTE[3 if result.n_polygons is None else d.get("dim", 2)])
     lines.append("")

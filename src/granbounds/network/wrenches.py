@@ -160,7 +160,16 @@ def particle_fields(assembly):
     }
 
 
-def wrench_imbalance(net, wrenches):
+def _incidence(net):
+    """(P, Q) CSR ``(N, M)`` incidence of the tails and heads of ``net``'s contacts."""
+    n, m = net.n_particles, len(net.tail)
+    cols = np.arange(m)
+    P = sp.csr_matrix((np.ones(m), (net.tail, cols)), shape=(n, m))
+    Q = sp.csr_matrix((np.ones(m), (net.head, cols)), shape=(n, m))
+    return P, Q
+
+
+def wrench_imbalance(net, wrenches, incidence=None):
     """(k, N, d + r) net force and moment about the centre on every particle.
 
     Written from the statics (forces at the shared contact point, arms ``a l`` and
@@ -172,6 +181,8 @@ def wrench_imbalance(net, wrenches):
     net : RotatingDisks or RotatingSpheres
     wrenches : (k, M, d + r) array
         ``(f_c, kappa_c)`` of ``k`` fields.
+    incidence : tuple, optional
+        The tail and head incidence matrices of ``net`` if already built.
     """
     w = np.asarray(wrenches, float)
     k, m, _ = w.shape
@@ -182,9 +193,7 @@ def wrench_imbalance(net, wrenches):
     on_tail = np.concatenate([-f, a * fxl - kap], axis=-1)  # (k, M, d + r)
     on_head = np.concatenate([f, (1.0 - a) * fxl + kap], axis=-1)
     n = net.n_particles
-    cols = np.arange(m)
-    P = sp.csr_matrix((np.ones(m), (net.tail, cols)), shape=(n, m))
-    Q = sp.csr_matrix((np.ones(m), (net.head, cols)), shape=(n, m))
+    P, Q = _incidence(net) if incidence is None else incidence
     width = w.shape[2]
     flat = lambda v: v.transpose(1, 0, 2).reshape(m, k * width)  # noqa: E731
     out = P @ flat(on_tail) + Q @ flat(on_head)
@@ -208,10 +217,10 @@ def contact_wrenches(net, x, k_omega, loadings):
     ``x`` (k, n_dofs); at ``k_omega = inf`` the couples are set to zero (they are not
     determined by the kinematics and cost no complementary energy).
     """
-    delta = net.relative_displacements(x, loadings)
+    delta, rho = net.deformations(x, loadings)
     f = np.einsum("cab,kcb->kca", net.stiffness, delta)
     if math.isfinite(k_omega):
-        kap = k_omega * net.rotation_jumps(x)
+        kap = k_omega * rho
     else:
         kap = np.zeros(f.shape[:-1] + (moment_components(f.shape[-1]),))
     return np.concatenate([f, kap], axis=-1)
@@ -265,6 +274,7 @@ class WrenchProjector:
         self.k_omega = float(k_omega)
         self.finite = math.isfinite(self.k_omega)
         self.volume = net.volume
+        self._incidence = _incidence(net)
         self._tree = _spanning_tree(net.n_particles, net.tail, net.head)
         self._tree_geometry()
         if self.finite:
@@ -329,7 +339,7 @@ class WrenchProjector:
     def _tree_pass(self, w):
         """``w`` plus the tree contacts' wrenches that balance every subtree (in place)."""
         tree, d = self._tree, self.dim
-        s = wrench_imbalance(self.net, w)  # (k, N, d + r)
+        s = wrench_imbalance(self.net, w, self._incidence)  # (k, N, d + r)
         for nodes in tree.levels[:0:-1]:  # deepest level first; depth 1 feeds only the root
             par = tree.parent[nodes]
             off = tree.sign[nodes][:, None] * self.net.branch[tree.edge[nodes]]
@@ -358,12 +368,12 @@ class WrenchProjector:
         R = cross(self._L[None], w[..., :d]).sum(axis=1)  # (k, r) root moment, exactly
         w = self._tree_pass(w + self._root_fix(R))
         root = self._tree.parent < 0
-        left = wrench_imbalance(self.net, w)[:, root, d:].sum(axis=1)
+        left = wrench_imbalance(self.net, w, self._incidence)[:, root, d:].sum(axis=1)
         return w + self._tree_pass(self._root_fix(left))
 
     # -- projections -----------------------------------------------------------------------
     def _solve_step(self, w):
-        r = wrench_imbalance(self.net, w).reshape(len(w), -1)
+        r = wrench_imbalance(self.net, w, self._incidence).reshape(len(w), -1)
         z = np.zeros_like(r)
         z[:, self._idx] = self._factor.solve(np.ascontiguousarray(-r[:, self._idx].T)).T
         return w + contact_wrenches(self.weighted, z, self.k_omega, None)
@@ -436,7 +446,7 @@ class WrenchProjector:
         ``max |M_p| / max(max |f_c| max |l_c|, max |kappa_c|)`` over all fields."""
         d = self.dim
         w = np.asarray(wrenches, float)
-        r = wrench_imbalance(self.net, w)
+        r = wrench_imbalance(self.net, w, self._incidence)
         f_scale = float(np.abs(w[..., :d]).max())
         m_scale = max(
             f_scale * float(np.abs(self.net.branch).max()), float(np.abs(w[..., d:]).max())

@@ -480,6 +480,16 @@ class RotatingDisks:
         """(k, M, 1) ``omega_q - omega_p``."""
         return self.network.rotation_jumps(x)[..., None]
 
+    def deformations(self, x, loadings=None):
+        """``(delta, rho)``: :meth:`relative_displacements` and :meth:`rotation_jumps` from
+        one evaluation of the network's gradient."""
+        d = self.network.edge_values(x)
+        rho = d[..., 2:]
+        delta = d[..., :2]
+        if loadings is not None:
+            delta = delta + self.network.uniform_values(loadings)[..., :2]
+        return delta, rho
+
 
 @dataclass(frozen=True)
 class _Exact:

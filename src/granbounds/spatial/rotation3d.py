@@ -173,6 +173,10 @@ class RotatingSpheres:
         X = x.reshape(len(x), self.n_particles, 6)[:, :, 3:]
         return X[:, self.head] - X[:, self.tail]
 
+    def deformations(self, x, loadings=None):
+        """``(delta, rho)``: :meth:`relative_displacements` and :meth:`rotation_jumps`."""
+        return self.relative_displacements(x, loadings), self.rotation_jumps(x)
+
     def energy_tensor(self, x, k_omega, loadings):
         d = self.relative_displacements(x, loadings)
         f = np.einsum("cab,kcb->kca", self.stiffness, d)
