@@ -287,7 +287,7 @@ def test_rolling_particle_is_condensed_out(network):
 def test_infinite_limit_is_nonrotating_with_global_rotation_relaxed(network):
     ref = gb.analyze(network)
     inf = analyze_rotating(network, np.inf)
-    big = analyze_rotating(network, 1e9)
+    big = analyze_rotating(network, 1e8 * couple_stiffness_scale(network))
     for name in ("K", "G_pure", "G_simple"):
         # Omega held at zero: exactly analyze's non-rotating network
         nr = inf.diagnostics["non_rotating_exact_strain"][name]

@@ -200,3 +200,50 @@ def test_the_projection_is_built_only_when_the_polygon_side_lags(assembly):
         assert stiff.moduli[name]["certified_lower"] == alone.moduli[name]["certified_lower"]
     soft = certified_bounds_rotating(assembly, 1e-3 * scale, gap=1e-3)
     assert soft.diagnostics["lower_evaluations"] >= 1 and "projection_solver" in soft.diagnostics
+
+
+def test_block_inverse_keeps_the_displacements_of_stiff_rotation_blocks():
+    # a particle's block couples displacements (~kn) and a rotation (~k_omega deg); at a
+    # disparity of 1e14 the inverse must still be the inverse (a cut on the unscaled
+    # eigenvalues dropped the displacements from 1e12 on)
+    from granbounds.planar.rotation_statics import invert_blocks
+
+    rng = np.random.default_rng(4)
+    A = rng.normal(size=(5, 3, 3))
+    blocks = np.einsum("nab,ncb->nac", A, A) + 0.1 * np.eye(3)
+    for stiff in (1.0, 1e8, 1e14):
+        B = blocks.copy()
+        B[:, 2, :] *= math.sqrt(stiff)
+        B[:, :, 2] *= math.sqrt(stiff)
+        inv = invert_blocks(B)
+        np.testing.assert_allclose(
+            np.einsum("nab,nbc->nac", inv, B), np.broadcast_to(np.eye(3), B.shape), atol=1e-6
+        )
+
+
+def test_couple_stiffness_beyond_the_accurate_range_is_refused(assembly, tmp_path, capsys):
+    from granbounds.cli import main
+    from granbounds.core.limits import K_OMEGA_SCALED_MAX
+    from granbounds.errors import GranboundsError
+
+    k_omega = 10 * K_OMEGA_SCALED_MAX * couple_stiffness_scale(assembly)
+    with pytest.raises(GranboundsError, match="use k_omega = inf"):
+        analyze_rotating(assembly, k_omega)
+    with pytest.raises(GranboundsError, match="use k_omega = inf"):
+        certified_bounds_rotating(assembly, k_omega, gap=1e-3)
+    path = tmp_path / "a.npz"
+    assembly.save(path)
+    assert main(["analyze", str(path), "--k-omega", f"{k_omega:g}"]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "kn R_avg^2" in err
+    assert main(["rotation", str(path), "--max", "1e12", "--out", str(tmp_path / "r")]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--max" in err
+    # at the limit itself the moduli are those at inf to far better than its accuracy
+    at = analyze_rotating(assembly, K_OMEGA_SCALED_MAX * couple_stiffness_scale(assembly))
+    inf = analyze_rotating(assembly, np.inf)
+    for name in ("K", "G"):
+        assert at.moduli[name].exact_strain == pytest.approx(
+            inf.moduli[name].exact_strain, rel=1e-8
+        )
+        assert at.moduli[name].local_upper == pytest.approx(inf.moduli[name].local_upper, rel=1e-8)

@@ -1292,6 +1292,7 @@ def certified_bounds_rotating(
     CertificationError
         ``k_omega <= 0``, ``kt = 0`` on some contact, or a bad parameter.
     """
+    from ..core.limits import check_k_omega_range
     from ..network.form import UNIT_LOADINGS
     from ..planar.rotation import RotatingNetwork, _check_k_omega
     from ..planar.rotation_statics import (
@@ -1327,6 +1328,7 @@ def certified_bounds_rotating(
             f"kt = {kt_c[bad]} on contact {bad} (of the pruned assembly): the contact compliance "
             "1/kt is infinite, so there is no lower bound (eq. 8); certified bounds need kt > 0"
         )
+    check_k_omega_range(pruned, k_omega)
     faces = polygons(pruned, check_planar=check_planar)
     times = {"topology": time.perf_counter() - t_start}
     t = time.perf_counter()

@@ -11,6 +11,7 @@ import os
 import numpy as np
 
 from ..core.assembly import atomic_write_bytes, atomic_write_text
+from ..core.limits import K_OMEGA_SCALED_MAX
 from ..network.solve import METHODS
 from ..planar.rotation import couple_stiffness_scale, fig3_row, sweep_k_omega
 from . import CommandError
@@ -77,6 +78,11 @@ def run(args):
         raise CommandError(f"--points must be >= 2, got {args.points}")
     if not (args.kmin > 0 and args.kmax > args.kmin and math.isfinite(args.kmax)):
         raise CommandError(f"need 0 < --min < --max, got {args.kmin} and {args.kmax}")
+    if args.kmax > K_OMEGA_SCALED_MAX:
+        raise CommandError(
+            f"--max {args.kmax:g} is above {K_OMEGA_SCALED_MAX:g}, the largest finite "
+            "k_omega/(kn R_avg^2) solved accurately; the sweep adds k_omega = inf itself"
+        )
     if os.path.exists(args.out) and not os.path.isdir(args.out):
         raise CommandError(f"--out {args.out}: exists and is not a directory")
     check_outputs(

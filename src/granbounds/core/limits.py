@@ -1,4 +1,5 @@
-"""Limits on what a file or an argument may ask for: memory, JSON nesting, file kinds.
+"""Limits on what a file or an argument may ask for: memory, JSON nesting, file kinds, the
+couple stiffness.
 
 Every reader checks what a file *declares* (sizes, shapes, nesting) against these limits
 before it allocates or parses, so a hostile or broken file ends in one line naming the
@@ -9,6 +10,7 @@ that recurses out of its stack.
 from __future__ import annotations
 
 import json
+import math
 import os
 import stat
 
@@ -195,3 +197,39 @@ def load_json(text, max_depth=None, max_bytes=None):
         return json.loads(text)
     except RecursionError:  # pragma: no cover - the depth check comes first
         raise JSONLimitError("JSON nested too deep") from None
+
+
+#: Largest finite couple stiffness, in units of ``kn R_avg^2``.  The rotating systems lose
+#: accuracy like ``eps k_omega / (kn R^2)`` (the exact solves' energy against their stress
+#: tensor: 5e-9 at 1e10 in 2D, 1e-7 in 3D; 5e-7 at 1e12, where the 3D local adjustment
+#: loses its displacements and the factorisation fails beyond 1e15), while the moduli differ
+#: from those at ``k_omega = inf`` by an amount of order ``kn R^2 / k_omega`` (2.5e-12 at
+#: 1e10 on 1,860 disks): beyond it, ``inf`` is the answer.
+K_OMEGA_SCALED_MAX = 1e10
+
+
+def check_k_omega_range(pruned, k_omega):
+    """Refuse a finite ``k_omega`` above :data:`K_OMEGA_SCALED_MAX` ``kn R_avg^2``.
+
+    Parameters
+    ----------
+    pruned : Assembly
+        Rattlers removed (as analysed).
+    k_omega : float
+
+    Raises
+    ------
+    GranboundsError
+        With the scaled value and the advice to use ``inf``.
+    """
+    if not math.isfinite(k_omega) or k_omega == 0:
+        return
+    kn, _ = pruned.contact_stiffness()
+    scaled = k_omega / (float(np.mean(kn)) * float(np.mean(pruned.r)) ** 2)
+    if scaled > K_OMEGA_SCALED_MAX:
+        raise GranboundsError(
+            f"k_omega = {k_omega:g} is {scaled:.3g} kn R_avg^2, above the "
+            f"{K_OMEGA_SCALED_MAX:g} up to which finite couple stiffnesses are solved "
+            "accurately; use k_omega = inf (the moduli approach their values there like "
+            "kn R_avg^2 / k_omega)"
+        )

@@ -92,6 +92,7 @@ from ..analysis.moduli import (
     stress_modulus,
 )
 from ..core.cell import rot90
+from ..core.limits import check_k_omega_range
 from ..errors import BoundChainError, FloppyNetworkError, GranboundsError, SolverError
 from ..network.form import UNIT_LOADINGS, _apply_blocks, contact_matrices
 from ..network.solve import Factor, count_zero_modes
@@ -805,6 +806,7 @@ class _Problem:
         from .rotation_statics import SYMMETRIC_PROJECTOR, lower_bounds
 
         pruned, net = self.pruned, self.net
+        check_k_omega_range(pruned, k_omega)
         t0 = time.perf_counter()
         if math.isfinite(k_omega):
             exact = _solve_finite(net, k_omega, self.b, self.solver)

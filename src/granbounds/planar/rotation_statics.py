@@ -345,11 +345,28 @@ _MODULUS_LOADINGS = (
 
 
 def invert_blocks(blocks):
-    """Pseudo-inverses of symmetric positive semi-definite (n, 3, 3) blocks."""
-    w, V = np.linalg.eigh(blocks)
+    """Pseudo-inverses of symmetric positive semi-definite (n, 3, 3) blocks.
+
+    Each block is scaled to a unit diagonal first (``S B S``, ``S = diag(B)^-1/2``) and its
+    eigenvalues cut relative to the largest of the scaled block: the displacement and
+    rotation entries of a block differ by the couple stiffness, and a cut on the unscaled
+    block lost accuracy with it (4e-7 at a ratio of 1e8) and dropped the displacements from
+    1e12 up.  Unknowns whose diagonal entry is below ``1e-12`` of the displacements' are
+    left out (zero rows and columns).
+    """
+    diag = np.einsum("nii->ni", blocks)
+    # an unknown whose stiffness is round-off next to the displacements' (a rotation that no
+    # spring resists at kt = k_omega = 0) is left out, as an unscaled cut would
+    ref = diag[:, :2].max(axis=1, keepdims=True)
+    ref = np.where(ref > 0, ref, diag.max(axis=1, keepdims=True))
+    live = diag > 1e-12 * ref
+    scale = np.where(live, 1.0 / np.sqrt(np.where(live, diag, 1.0)), 0.0)
+    scaled = blocks * scale[:, :, None] * scale[:, None, :]
+    w, V = np.linalg.eigh(scaled)
     top = np.maximum(w.max(axis=1, keepdims=True), 1e-300)
     inv_w = np.where(w > 1e-12 * top, 1.0 / np.where(w > 0, w, 1.0), 0.0)
-    return np.einsum("nab,nb,ncb->nac", V, inv_w, V)
+    inv = np.einsum("nab,nb,ncb->nac", V, inv_w, V)
+    return inv * scale[:, :, None] * scale[:, None, :]
 
 
 def local_step(blocks, residual):

@@ -54,6 +54,7 @@ from ..analysis.bounds import (
     relaxed_result,
     require_tangential_stiffness,
 )
+from ..core.limits import check_k_omega_range
 from ..network.form import contact_matrices
 from ..network.statics import complementary_energy_tensor, ritz_lower
 from .bounds3d import CONVERGE_ON
@@ -169,6 +170,7 @@ def certified_bounds_rotating_3d(
         assembly = assembly.with_stiffness(kn=kn, kt=kt)
     pruned, removal = assembly.without_rattlers()
     _check_spanning(pruned)
+    check_k_omega_range(pruned, k_omega)
     kn_c, kt_c = pruned.contact_stiffness()
     require_tangential_stiffness(kt_c, "admissible wrench field")
     volume = pruned.volume

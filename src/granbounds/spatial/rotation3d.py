@@ -48,6 +48,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..analysis.moduli import check_bound_chain, make_analysis
+from ..core.limits import check_k_omega_range
 from ..errors import BoundChainError, FloppyNetworkError, GranboundsError, SolverError
 from ..network.form import contact_matrices, unit_loadings
 from ..network.solve import Factor, count_zero_modes
@@ -340,6 +341,7 @@ def analyze_rotating_3d(assembly, k_omega, kn=None, kt=None, solver="auto", lowe
         assembly = assembly.with_stiffness(kn=kn, kt=kt)
     pruned, removal = assembly.without_rattlers()
     _check_spanning(pruned)
+    check_k_omega_range(pruned, k_omega)
     net = RotatingSpheres.from_assembly(pruned)
     U = unit_loadings(3)
     b = net.rhs(U)
