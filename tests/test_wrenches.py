@@ -3,7 +3,9 @@
 The 3D side of the same module is tested in test_rotation_statics3d.py; here the disks:
 the equilibrium operator against the kinematics, exact balance and stress, the bound
 property and its exactness at kt = kn, the limit k_omega -> 0, and the certified bounds
-whose lower side uses the projection.
+whose lower side uses the projection; with them the ends of the couple-stiffness range
+(refusal above it, exact_stress from duality where the polygon solve fails at tiny
+k_omega).
 """
 
 import math
@@ -247,3 +249,22 @@ def test_couple_stiffness_beyond_the_accurate_range_is_refused(assembly, tmp_pat
             inf.moduli[name].exact_strain, rel=1e-8
         )
         assert at.moduli[name].local_upper == pytest.approx(inf.moduli[name].local_upper, rel=1e-8)
+
+
+@pytest.mark.parametrize("scaled", [1e-18, 1e-14, 1e-12, 1e-10])
+def test_soft_couples_keep_an_accurate_exact_stress(scaled):
+    # at tiny k_omega the polygon network's compliances 1/k_omega >> 1/kn defeat its
+    # factorisation or its accuracy: exact_stress must then come from duality (the
+    # stiffness tensor), never from an inaccurate solve, and the analysis must not fail
+    a = _assembly(n=600, seed=3)
+    k_omega = scaled * couple_stiffness_scale(a)
+    res = analyze_rotating(a, k_omega)
+    P = SYMMETRIC_PROJECTOR
+    D = np.linalg.pinv(P @ res.stiffness_tensor @ P)
+    for name, e in gb.LOADINGS.items():
+        e = np.asarray(e, float)
+        # the stress-controlled modulus of the loading e (normalised as e . C . e / 4 is
+        # the strain-controlled one): 1 / (e . D . e)
+        assert res.moduli[name].exact_stress == pytest.approx(1.0 / (e @ D @ e), rel=1e-6)
+    d = res.diagnostics
+    assert "dual_exact_failed" in d or d["duality_error"] <= 1e-6

@@ -82,6 +82,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from ..analysis.moduli import (
+    ACCURACY_LIMIT,
     CHAIN_RTOL,
     ESTIMATES,
     LOADINGS,
@@ -842,7 +843,20 @@ class _Problem:
                 diagnostics["duality_error"] = float(
                     np.abs(Cfull @ Dfull - SYMMETRIC_PROJECTOR).max()
                 )
-            else:
+                worst = max(
+                    diagnostics["duality_error"],
+                    diagnostics["polygons"]["energy_vs_strain_tensor"],
+                )
+                if worst > ACCURACY_LIMIT:
+                    # the particle side passed its own check: an inaccurate polygon solve
+                    # (1/k_omega >> 1/kn at small k_omega) is replaced by duality, and said so
+                    diagnostics["dual_exact_failed"] = (
+                        f"the rotating polygon-network solve is accurate only to {worst:.1e} "
+                        f"at k_omega/(kn R_avg^2) = {k_omega / couple_stiffness_scale(pruned):.3g}"
+                        "; exact_stress from duality"
+                    )
+                    Dfull = None
+            if Dfull is None:
                 D["exact_stress"] = np.linalg.pinv(
                     SYMMETRIC_PROJECTOR @ Cfull @ SYMMETRIC_PROJECTOR
                 )

@@ -321,7 +321,14 @@ def lower_bounds(net, k_omega, rhs_parts, uniform, solver="auto", exact=True):
     diagnostics = {"local_lower_field": field}
     Dfull = None
     if exact:
-        x, info = solve_exact(net, k_omega, b, solver)
+        try:
+            x, info = solve_exact(net, k_omega, b, solver)
+        except FloppyNetworkError as exc:
+            # kt > 0, k_omega > 0: the network has no zero modes, a failed factor is
+            # round-off from compliances of very different sizes (1/k_omega >> 1/kn at tiny
+            # k_omega): the caller takes exact_stress from duality and says so
+            diagnostics["dual_exact_failed"] = " ".join(str(exc).split())
+            return D, None, diagnostics
         d = net.edge_values(x, loads)
         D["exact_stress"] = net.energy_form(d, d, weight)
         strain = SYMMETRIC_PROJECTOR @ net.flux(d, weight).T  # column j: strain of sym(B_j)
