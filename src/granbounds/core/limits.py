@@ -208,6 +208,13 @@ def load_json(text, max_depth=None, max_bytes=None):
 K_OMEGA_SCALED_MAX = 1e10
 
 
+def couple_stiffness_unit(pruned):
+    """``kn R_avg^2`` (mean kn, mean radius) of an assembly without rattlers: the unit of
+    ``k_omega`` in Fig. 3 and in :data:`K_OMEGA_SCALED_MAX`."""
+    kn, _ = pruned.contact_stiffness()
+    return float(np.mean(kn)) * float(np.mean(pruned.r)) ** 2
+
+
 def check_k_omega_range(pruned, k_omega):
     """Refuse a finite ``k_omega`` above :data:`K_OMEGA_SCALED_MAX` ``kn R_avg^2``.
 
@@ -224,8 +231,7 @@ def check_k_omega_range(pruned, k_omega):
     """
     if not math.isfinite(k_omega) or k_omega == 0:
         return
-    kn, _ = pruned.contact_stiffness()
-    scaled = k_omega / (float(np.mean(kn)) * float(np.mean(pruned.r)) ** 2)
+    scaled = k_omega / couple_stiffness_unit(pruned)
     if scaled > K_OMEGA_SCALED_MAX:
         raise GranboundsError(
             f"k_omega = {k_omega:g} is {scaled:.3g} kn R_avg^2, above the "

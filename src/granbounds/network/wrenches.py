@@ -142,8 +142,8 @@ def cross_matrix(l):
 def particle_fields(assembly):
     """The fields of a rotating particle network record (``RotatingDisks``,
     ``RotatingSpheres``) of ``assembly``: contacts, branch vectors, stiffness matrices
-    ``S_c`` (eq. 5), the contact fraction ``a = R_p / (R_p + R_q)``, the cell's measure and
-    ``kn``."""
+    ``S_c`` (eq. 5), the contact fraction ``a = R_p / (R_p + R_q)``, the cell's measure,
+    ``kn`` and ``kt``."""
     from .form import contact_matrices
 
     kn, kt = assembly.contact_stiffness()
@@ -157,6 +157,7 @@ def particle_fields(assembly):
         "arm": assembly.r[p] / (assembly.r[p] + assembly.r[q]),
         "volume": assembly.volume,
         "kn": kn,
+        "kt": kt,
     }
 
 
@@ -279,7 +280,7 @@ class WrenchProjector:
         self._tree_geometry()
         if self.finite:
             eye = np.broadcast_to(np.eye(d), net.stiffness.shape)
-            self.weighted = replace(net, stiffness=net.kn[:, None, None] * eye)
+            self.weighted = replace(net, stiffness=net.kn[:, None, None] * eye, kt=net.kn)
             K = self.weighted.operator(self.k_omega)
             keep = np.ones(net.n_dofs, bool)
             keep[:d] = False  # translations of particle 0

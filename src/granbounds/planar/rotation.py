@@ -93,7 +93,7 @@ from ..analysis.moduli import (
     stress_modulus,
 )
 from ..core.cell import rot90
-from ..core.limits import check_k_omega_range
+from ..core.limits import check_k_omega_range, couple_stiffness_unit
 from ..errors import BoundChainError, FloppyNetworkError, GranboundsError, SolverError
 from ..network.form import UNIT_LOADINGS, _apply_blocks, contact_matrices
 from ..network.solve import Factor, count_zero_modes
@@ -440,6 +440,7 @@ class RotatingDisks:
     arm: np.ndarray  # (M,) a = R_p / (R_p + R_q)
     volume: float  # the cell's area
     kn: np.ndarray
+    kt: np.ndarray
 
     @classmethod
     def from_assembly(cls, assembly):
@@ -449,10 +450,7 @@ class RotatingDisks:
 
     @cached_property
     def network(self):
-        """The :class:`RotatingNetwork` of these springs (``kt`` is only a diagnostic there:
-        the normal-normal entry of the stiffness stands in for it)."""
-        n = self.branch / np.linalg.norm(self.branch, axis=1)[:, None]
-        kt = np.einsum("ca,cab,cb->c", rot90(n), self.stiffness, rot90(n))
+        """The :class:`RotatingNetwork` of these springs."""
         return RotatingNetwork(
             n_nodes=self.n_particles,
             tail=self.tail,
@@ -463,7 +461,7 @@ class RotatingDisks:
             moment_vectors=np.zeros((len(self.tail), 2)),
             area=self.volume,
             kn=self.kn,
-            kt=kt,
+            kt=self.kt,
         )
 
     @property
@@ -852,7 +850,7 @@ class _Problem:
                     # (1/k_omega >> 1/kn at small k_omega) is replaced by duality, and said so
                     diagnostics["dual_exact_failed"] = (
                         f"the rotating polygon-network solve is accurate only to {worst:.1e} "
-                        f"at k_omega/(kn R_avg^2) = {k_omega / couple_stiffness_scale(pruned):.3g}"
+                        f"at k_omega/(kn R_avg^2) = {k_omega / couple_stiffness_unit(pruned):.3g}"
                         "; exact_stress from duality"
                     )
                     Dfull = None
@@ -881,7 +879,7 @@ class _Problem:
         moduli = _estimates(C, D)
         # the exact solves lose about cond digits of round-off: compliances span 1/kn to
         # 1/kt, couples 1/k_omega against them
-        unit = float(np.mean(net.kn)) * float(np.mean(pruned.r)) ** 2
+        unit = couple_stiffness_unit(pruned)
         cond = float(np.max(net.kn) / np.min(net.kt)) if self.rigid_tangent else 1.0
         if 0 < k_omega < math.inf:
             cond *= max(k_omega / unit, unit / k_omega, 1.0)
@@ -1029,10 +1027,9 @@ def fig3_row(k_scaled, k_omega, analysis):
 
 
 def couple_stiffness_scale(assembly):
-    """``kn R_avg^2``: the unit of ``k_omega`` in Fig. 3 (mean kn, mean radius)."""
-    pruned, _ = assembly.without_rattlers()
-    kn, _ = pruned.contact_stiffness()
-    return float(np.mean(kn)) * float(np.mean(pruned.r)) ** 2
+    """``kn R_avg^2``: the unit of ``k_omega`` in Fig. 3 (mean kn, mean radius, rattlers
+    removed; :func:`granbounds.core.limits.couple_stiffness_unit`)."""
+    return couple_stiffness_unit(assembly.without_rattlers()[0])
 
 
 def exact_moduli(assembly, k_omega=None, solver="auto", count_modes=False):

@@ -54,7 +54,7 @@ from ..analysis.bounds import (
     relaxed_result,
     require_tangential_stiffness,
 )
-from ..core.limits import check_k_omega_range
+from ..core.limits import check_k_omega_range, couple_stiffness_unit
 from ..network.form import contact_matrices
 from ..network.statics import complementary_energy_tensor, ritz_lower
 from .bounds3d import CONVERGE_ON
@@ -264,7 +264,7 @@ def certified_bounds_rotating_3d(
     diagnostics = {
         "dim": 3,
         "k_omega": k_omega,
-        "k_omega_scaled": k_omega / (float(np.mean(kn_c)) * float(np.mean(pruned.r)) ** 2),
+        "k_omega_scaled": k_omega / couple_stiffness_unit(pruned),
         "n_particles": pruned.n_particles,
         "n_contacts": pruned.n_contacts,
         "n_polygons": None,

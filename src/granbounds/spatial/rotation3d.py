@@ -48,7 +48,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..analysis.moduli import check_bound_chain, make_analysis
-from ..core.limits import check_k_omega_range
+from ..core.limits import check_k_omega_range, couple_stiffness_unit
 from ..errors import BoundChainError, FloppyNetworkError, GranboundsError, SolverError
 from ..network.form import contact_matrices, unit_loadings
 from ..network.solve import Factor, count_zero_modes
@@ -100,6 +100,7 @@ class RotatingSpheres:
     arm: np.ndarray  # (M,) a = R_p / (R_p + R_q)
     volume: float
     kn: np.ndarray
+    kt: np.ndarray
 
     @classmethod
     def from_assembly(cls, assembly):
@@ -410,9 +411,7 @@ def analyze_rotating_3d(assembly, k_omega, kn=None, kt=None, solver="auto", lowe
         "dim": 3,
         "k_omega": k_omega if math.isfinite(k_omega) else "inf",
         "k_omega_scaled": (
-            k_omega / (float(np.mean(net.kn)) * float(np.mean(pruned.r)) ** 2)
-            if math.isfinite(k_omega)
-            else "inf"
+            k_omega / couple_stiffness_unit(pruned) if math.isfinite(k_omega) else "inf"
         ),
         "free_spins": spins,
         "rotating": {
