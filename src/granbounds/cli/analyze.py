@@ -6,7 +6,7 @@ import json
 import sys
 
 from ..analysis.moduli import ESTIMATES, analyze
-from ..core.assembly import atomic_write_text
+from ..core.files import atomic_write_text
 from ..network.solve import METHODS
 from . import CommandError, display_path
 from ._inputs import (

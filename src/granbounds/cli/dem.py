@@ -6,7 +6,7 @@ import json
 import math
 import sys
 
-from ..core.assembly import atomic_write_text
+from ..core.files import atomic_write_text
 from ..planar.dem import dem_moduli
 from ..planar.rotation import exact_moduli
 from . import CommandError

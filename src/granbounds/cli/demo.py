@@ -8,7 +8,7 @@ import math
 import os
 
 from ..analysis.moduli import analyze
-from ..core.assembly import atomic_write_bytes, atomic_write_text
+from ..core.files import atomic_write_bytes, atomic_write_text
 from ..planar.packing import generate_packing
 from . import CommandError
 from ._progress import add_quiet_argument, reporter_from_args

@@ -10,7 +10,7 @@ import os
 
 import numpy as np
 
-from ..core.assembly import atomic_write_bytes, atomic_write_text
+from ..core.files import atomic_write_bytes, atomic_write_text
 from ..core.limits import K_OMEGA_SCALED_MAX
 from ..network.solve import METHODS
 from ..planar.rotation import couple_stiffness_scale, fig3_row, sweep_k_omega

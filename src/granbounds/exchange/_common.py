@@ -19,6 +19,7 @@ import numpy as np
 from ..core import assembly as assembly_module
 from ..core.assembly import BOND_TOLERANCE, MAX_CELLS_AWAY, Assembly, bond_spans, long_bond_text
 from ..core.cell import wrap
+from ..core.files import atomic_write_files
 from ..core.limits import (
     JSONLimitError,
     NotRegularFileError,
@@ -579,14 +580,12 @@ def write_pair(path, text, companion, companion_text):
     """Write a particles file and its contacts file so that they change together.
 
     The contacts file is renamed first, the particles file last; a failure in between puts
-    the old contacts file back (:func:`granbounds.core.assembly.replace_together`).
+    the old contacts file back (:func:`granbounds.core.files.replace_together`).
 
     Returns
     -------
     list of str
         ``[path, companion]``.
     """
-    assembly_module.atomic_write_files(
-        [(companion, companion_text.encode("utf-8")), (path, text.encode("utf-8"))]
-    )
+    atomic_write_files([(companion, companion_text.encode("utf-8")), (path, text.encode("utf-8"))])
     return [os.fspath(path), os.fspath(companion)]

@@ -67,7 +67,7 @@ import re
 
 import numpy as np
 
-from ..core.assembly import atomic_write_text
+from ..core.files import atomic_write_text
 from ..errors import AssemblyFileError
 from ._common import (
     Table,
@@ -740,7 +740,7 @@ def write_dump(assembly, path, contacts_path):
     """Write a one-snapshot dump (``id type x y z radius``) and a local dump of the contacts.
 
     The contacts go to ``contacts_path`` as ``ITEM: ENTRIES batom1 batom2``; the two files
-    are replaced together (:func:`granbounds.core.assembly.atomic_write_files`; a dump has no
+    are replaced together (:func:`granbounds.core.files.atomic_write_files`; a dump has no
     comment lines, so no pair id).
     """
     n, m = assembly.n_particles, assembly.n_contacts

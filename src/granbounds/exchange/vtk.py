@@ -23,7 +23,7 @@ NaN colour).  Open both (and the polygons) together in ParaView.
     ``n_vertices`` and ``area``; point data ``particle_id``.
 
 Every file is written with the mode of any other output (``0666`` less the umask) and the
-set is replaced together (:func:`granbounds.core.assembly.replace_together`).
+set is replaced together (:func:`granbounds.core.files.replace_together`).
 """
 
 from __future__ import annotations
@@ -32,7 +32,7 @@ import os
 
 import numpy as np
 
-from ..core.assembly import _unlink_quietly, replace_together, temporary_path
+from ..core.files import _unlink_quietly, replace_together, temporary_path
 from ..errors import TopologyError
 from ._common import contact_forces
 

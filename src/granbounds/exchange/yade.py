@@ -239,7 +239,7 @@ def write_yade(assembly, path, contacts_path):
     The image shifts are not stored: reading back recovers them by minimum image.  Per-contact
     stiffnesses go to ``kn ks`` columns of the interaction list (scalars too, so that YADE
     users see them).  Both files carry the same ``# pair:`` id and change together
-    (:func:`granbounds.core.assembly.atomic_write_files`).
+    (:func:`granbounds.core.files.atomic_write_files`).
     """
     a = assembly
     n = a.n_particles

@@ -14,7 +14,7 @@ from datetime import UTC, datetime
 
 import numpy as np
 
-from ..core.assembly import atomic_write_text
+from ..core.files import atomic_write_text
 
 #: The paper's numbers (sec. 6.3).
 PAPER_L_U = 6.0

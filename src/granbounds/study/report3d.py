@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..core.assembly import atomic_write_text
+from ..core.files import atomic_write_text
 from .report import PAPER_L_U, _f, _md_table, amplitudes_table
 
 #: ``reproduce --dim 3 --quick``: 3 Gamma x 3 lambda at N = 1,000 (seconds on 2 cores).

@@ -43,7 +43,8 @@ from pathlib import Path
 import numpy as np
 
 from ..analysis.moduli import ESTIMATES
-from ..core.assembly import Assembly, atomic_write_text
+from ..core.assembly import Assembly
+from ..core.files import atomic_write_text
 from ..errors import GranboundsError
 from ..progress import as_reporter
 
