@@ -36,7 +36,7 @@ def make_assembly(n, gamma, seed):
 
 
 def one_size(n, gamma, seed, solvers):
-    from granbounds.spatial.moduli3d import analyze_3d
+    from granbounds.analysis.moduli import analyze_3d
 
     analyze_3d(make_assembly(200, gamma, 1))  # warm-up: imports
     t = time.perf_counter()

@@ -29,8 +29,8 @@ import time
 
 
 def one_size(n, gamma, gap, seed, superlu):
+    from granbounds.analysis.bounds import certified_bounds_3d
     from granbounds.core.lattice import random_network_3d
-    from granbounds.spatial.bounds3d import certified_bounds_3d
 
     t = time.perf_counter()
     a = random_network_3d(n, gamma, seed=seed)
@@ -54,7 +54,7 @@ def one_size(n, gamma, gap, seed, superlu):
         "seconds": c.diagnostics["seconds"],
     }
     if superlu:
-        from granbounds.spatial.moduli3d import analyze_3d
+        from granbounds.analysis.moduli import analyze_3d
 
         t = time.perf_counter()
         r = analyze_3d(a, solver="superlu")

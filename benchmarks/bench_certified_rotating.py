@@ -42,7 +42,7 @@ def main():
     args = ap.parse_args()
 
     import granbounds as gb
-    from granbounds.planar.rotation import couple_stiffness_scale
+    from granbounds.analysis.rotation import couple_stiffness_scale
 
     if args.file:
         assembly = gb.Assembly.load(args.file)

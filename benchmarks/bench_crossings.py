@@ -8,7 +8,7 @@ unwrapped with image offsets and never tiles.  Printed: seconds of each and the 
     python benchmarks/bench_crossings.py             # 20,000 and 200,000 particles
     python benchmarks/bench_crossings.py --n 1000000
 
-"New" is :func:`granbounds.planar.faces.check_no_crossings` as it is: the NumPy grid up to
+"New" is :func:`granbounds.core.crossings.check_no_crossings` as it is: the NumPy grid up to
 300,000 contacts (unless long contacts would fill it), the compiled untiled walk above.
 
 Measured (2-core machine, load average ~11 from other jobs, 2026-12-16; rerun idle).  The
@@ -29,7 +29,7 @@ import numpy as np
 
 from granbounds import Assembly, random_network
 from granbounds.core.cell import wrap
-from granbounds.planar.faces import check_no_crossings
+from granbounds.core.crossings import check_no_crossings
 
 
 def old_check(assembly):

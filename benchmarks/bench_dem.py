@@ -4,7 +4,7 @@ For every assembly (a jammed packing from :func:`granbounds.planar.packing.gener
 it is importable and works, else :func:`granbounds.random_network`) and every rotation
 setting (no rotation; free rotation ``k_omega = 0``; ``k_omega = 0.1 kn R_avg^2``):
 
-- exact: :func:`granbounds.planar.rotation.exact_moduli` (sparse assembly, one factorisation, the
+- exact: :func:`granbounds.analysis.rotation.exact_moduli` (sparse assembly, one factorisation, the
   four unit loadings), zero-mode counting off;
 - DEM: :func:`granbounds.planar.dem.dem_moduli` (three loadings K, G_pure, G_simple) at the
   stopping tolerances ``--tols``; the fastest tolerance whose K and G are both within 1e-3
@@ -38,8 +38,8 @@ def make_assembly(n, gamma, seed, source):
 
 
 def one_assembly(assembly, tols, k_settings):
+    from granbounds.analysis.rotation import couple_stiffness_scale, exact_moduli
     from granbounds.planar.dem import dem_moduli
-    from granbounds.planar.rotation import couple_stiffness_scale, exact_moduli
 
     unit = couple_stiffness_scale(assembly)
     rows = []

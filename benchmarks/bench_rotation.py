@@ -54,7 +54,7 @@ def main():
     args = ap.parse_args()
 
     from granbounds import analyze, random_network
-    from granbounds.planar.rotation import analyze_rotating, couple_stiffness_scale
+    from granbounds.analysis.rotation import analyze_rotating, couple_stiffness_scale
 
     warm = random_network(300, args.gamma, seed=1)
     analyze(warm)

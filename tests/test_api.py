@@ -103,3 +103,29 @@ def test_3d_results_are_the_same_type():
     c = gb.certified_bounds(a, gap=5e-2, rings=()).moduli["G"]
     assert type(m) is type(c) is gb.Estimates
     assert c.certified_lower == c["certified_lower"] <= c.certified_upper
+
+
+@pytest.mark.parametrize(
+    "module, name, new",
+    [
+        ("granbounds.spatial.moduli3d", "analyze_3d", "granbounds.analysis.moduli"),
+        ("granbounds.spatial.rotation3d", "analyze_rotating_3d", "granbounds.analysis.rotation"),
+        ("granbounds.spatial.bounds3d", "certified_bounds_3d", "granbounds.analysis.bounds"),
+        ("granbounds.planar.rotation", "analyze_rotating", "granbounds.analysis.rotation"),
+        (
+            "granbounds.planar.rotation_statics",
+            "uniform_moment_potentials",
+            "granbounds.planar.potentials",
+        ),
+    ],
+)
+def test_moved_names_resolve_from_their_old_paths_with_a_warning(module, name, new):
+    """The old module paths of the one-path layout are deprecation shims for one release."""
+    import importlib
+
+    old = importlib.import_module(module)
+    with pytest.warns(DeprecationWarning, match=f"moved to {new}"):
+        value = getattr(old, name)
+    assert value is getattr(importlib.import_module(new), name)
+    with pytest.raises(AttributeError):
+        old.not_a_name  # noqa: B018

@@ -13,10 +13,10 @@ import numpy as np
 import pytest
 
 import granbounds as gb
-from granbounds.analysis.bounds import (
-    CertificationError,
+from granbounds.analysis.bounds import CertificationError, certified_bounds
+from granbounds.analysis.moduli import LOADINGS, particle_network, polygon_network
+from granbounds.network.cg import (
     block_operator,
-    certified_bounds,
     field_energy,
     neighbourhood_adjustment,
     network_rhs,
@@ -24,7 +24,6 @@ from granbounds.analysis.bounds import (
     spatially_ordered,
     uniform_energy,
 )
-from granbounds.analysis.moduli import LOADINGS, particle_network, polygon_network
 from granbounds.network.form import UNIT_LOADINGS
 
 NAMES = ("K", "G_pure", "G_simple", "G")

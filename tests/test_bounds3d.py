@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from granbounds.analysis.bounds import CertificationError, certified_bounds
+from granbounds.analysis.moduli import analyze_3d
 from granbounds.core.lattice import fcc_lattice, random_network_3d
-from granbounds.spatial.moduli3d import analyze_3d
 
 
 @pytest.fixture(scope="module")
@@ -68,7 +68,7 @@ def test_kt_zero_refused_3d():
 
 
 def test_cg_projection_certifies_too(case):
-    from granbounds.spatial.bounds3d import certified_bounds_3d
+    from granbounds.analysis.bounds import certified_bounds_3d
 
     a, exact, _ = case
     cert = certified_bounds_3d(a, gap=1e-4, kt=0.2, rings=(), projection_solver="cg")

@@ -3,10 +3,9 @@
 import numpy as np
 import pytest
 
-from granbounds.analysis.bounds import CertificationError
+from granbounds.analysis.bounds import CertificationError, certified_bounds_rotating_3d
+from granbounds.analysis.rotation import analyze_rotating_3d
 from granbounds.core.lattice import cubic_lattice, random_network_3d
-from granbounds.spatial.bounds_rotating3d import certified_bounds_rotating_3d
-from granbounds.spatial.rotation3d import analyze_rotating_3d
 
 GAP = 1e-3
 

@@ -49,7 +49,7 @@ def test_analyze_3d_bad_file_one_line(tmp_path, run_cli):
 
 def test_rotation_sweep_3d_with_lower_bounds(tmp_path, run_cli):
     """``granbounds rotation`` on a 3D file: all six estimates, the chain, both limits."""
-    from granbounds.spatial.moduli3d import analyze_3d
+    from granbounds.analysis.moduli import analyze_3d
 
     a = random_network_3d(216, 7.0, seed=4)
     path = tmp_path / "a.npz"
@@ -75,7 +75,7 @@ def test_rotation_sweep_3d_with_lower_bounds(tmp_path, run_cli):
 
 
 def test_analyze_3d_gap_with_rotation(tmp_path, run_cli):
-    from granbounds.spatial.rotation3d import analyze_rotating_3d
+    from granbounds.analysis.rotation import analyze_rotating_3d
 
     a = random_network_3d(343, 7.0, seed=2)
     path = tmp_path / "a.npz"

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 import granbounds as gb
+from granbounds.core.crossings import _first_crossing_compiled, check_no_crossings, first_crossing
 from granbounds.errors import TopologyError
-from granbounds.planar.faces import _first_crossing_compiled, check_no_crossings, first_crossing
 
 
 def _crosses(a0, a1, b0, b1):

@@ -8,10 +8,11 @@ import pytest
 import scipy.linalg as la
 
 import granbounds as gb
+from granbounds.analysis.rotation import analyze_rotating
 from granbounds.cli import main
 from granbounds.errors import GranboundsError, SolverError
+from granbounds.network.particles import RotatingParticles
 from granbounds.planar.dem import critical_time_step, dem_moduli, run_dem
-from granbounds.planar.rotation import RotatingNetwork, analyze_rotating
 
 
 @pytest.fixture(scope="module")
@@ -77,9 +78,9 @@ def test_dem_square_lattice_closed_form():
 def test_critical_time_step_bounds_the_highest_frequency(network):
     """Gershgorin: 2/omega_max(true) >= the step used; the step is not absurdly small."""
     pruned, _ = network.without_rattlers()
-    net = RotatingNetwork.from_assembly(pruned)
+    net = RotatingParticles.from_assembly(pruned)
     for k_omega in (None, 0.5):
-        K = net.force_operator if k_omega is None else net.operator(k_omega)
+        K = net.operator(0.0 if k_omega is None else k_omega)
         m = np.pi * pruned.r**2
         mass = np.stack([m, m, 0.5 * m * pruned.r**2], axis=1).ravel()
         if k_omega is None:

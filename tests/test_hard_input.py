@@ -520,7 +520,7 @@ def test_translated_by_1e8_is_the_same_assembly(network):
 @pytest.mark.parametrize("numpy_max", [10**9, 0])
 @pytest.mark.parametrize("scale", [1e-160, 1e155])
 def test_scaled_crossing_is_found(monkeypatch, scale, numpy_max):
-    monkeypatch.setattr("granbounds.planar.faces.NUMPY_CROSSING_MAX_CONTACTS", numpy_max)
+    monkeypatch.setattr("granbounds.core.crossings.NUMPY_CROSSING_MAX_CONTACTS", numpy_max)
     a = gb.square_lattice(4, 4)
     bad = gb.Assembly(
         box=a.box * scale,
@@ -530,7 +530,7 @@ def test_scaled_crossing_is_found(monkeypatch, scale, numpy_max):
         shift=np.vstack([a.shift, [[0, 0]]]),
     )
     with pytest.raises(TopologyError, match=r"contacts \d+ \[4, 5\] and 32 \[16, 17\] cross"):
-        gb.planar.faces.check_no_crossings(bad)
+        gb.core.crossings.check_no_crossings(bad)
 
 
 @pytest.mark.parametrize("scale", [1e-160, 1e155])
@@ -563,7 +563,7 @@ def test_bond_longer_than_the_cell_is_refused():
 
 @pytest.mark.parametrize("numpy_max", [10**9, 0])  # the NumPy grid, the compiled walk
 def test_long_contact_crossing_found_without_tiling(monkeypatch, numpy_max):
-    monkeypatch.setattr("granbounds.planar.faces.NUMPY_CROSSING_MAX_CONTACTS", numpy_max)
+    monkeypatch.setattr("granbounds.core.crossings.NUMPY_CROSSING_MAX_CONTACTS", numpy_max)
     # a contact spanning the whole cell of a 12 x 12 lattice crosses 11 bonds across it
     a = gb.square_lattice(12, 12)
     n = a.n_particles
@@ -709,7 +709,7 @@ def test_cli_unforeseen_out_of_memory_is_one_line(tmp_path, run_cli, monkeypatch
     def exhausted(*args, **kwargs):
         raise MemoryError("Unable to allocate 7.28 TiB for an array")
 
-    monkeypatch.setattr("granbounds.analysis.moduli.particle_network", exhausted)
+    monkeypatch.setattr("granbounds.analysis.problem.particle_network", exhausted)
     code, _, err = run_cli("analyze", path)
     assert code == 1 and "Traceback" not in err and len(err.strip().splitlines()) == 1
     assert "out of memory (Unable to allocate 7.28 TiB" in err

@@ -830,3 +830,30 @@ def test_particle_fields_of_a_floppy_network_are_refused():
     with pytest.raises(FloppyNetworkError) as info:
         gb.solve_fields(gb.square_lattice(4, 4, kt=0.0), "K", network="particles")
     assert info.value.n_floppy == 6
+
+
+def test_zero_mode_count_is_deterministic_and_survives_no_convergence(monkeypatch):
+    """The floppy count of a 15 x 15 square lattice at kt = 0 (28 modes): a fixed start
+    vector and a finite tolerance (1 random start in 2,000 stalled ARPACK at tol = 0), and
+    a dense count when Lanczos does not converge."""
+    import scipy.sparse.linalg as spla
+
+    calls, real = [], spla.eigsh
+
+    def recording(*args, **kwargs):
+        calls.append(kwargs)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(spla, "eigsh", recording)
+    with pytest.raises(FloppyNetworkError) as info:
+        gb.analyze(gb.square_lattice(15, 15, kt=0.0))
+    assert info.value.n_floppy == 28 and not info.value.at_least
+    assert calls and all(c.get("v0") is not None and c.get("tol", 0) > 0 for c in calls)
+
+    def stalled(*args, **kwargs):
+        raise spla.ArpackNoConvergence("stalled", np.zeros(7), None)
+
+    monkeypatch.setattr(spla, "eigsh", stalled)
+    with pytest.raises(FloppyNetworkError) as info:
+        gb.analyze(gb.square_lattice(15, 15, kt=0.0))
+    assert info.value.n_floppy == 28

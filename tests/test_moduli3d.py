@@ -4,12 +4,11 @@ import numpy as np
 import pytest
 
 import granbounds as gb
-from granbounds.analysis.moduli import ESTIMATES
+from granbounds.analysis.moduli import ESTIMATES, analyze_3d
+from granbounds.analysis.results import moduli_from_tensors
 from granbounds.core.lattice import cubic_lattice, fcc_lattice, random_network_3d
-from granbounds.spatial.moduli3d import (
-    analyze_3d,
+from granbounds.core.tensors import (
     deviatoric_projector,
-    moduli_from_tensors,
     shear_strain_modulus,
     shear_stress_modulus,
 )

@@ -8,7 +8,8 @@ from conftest import triangular_with_dangling
 
 import granbounds as gb
 from granbounds.analysis.moduli import particle_network, polygon_network
-from granbounds.network.form import UNIT_LOADINGS, contact_matrices, exact_fluctuations
+from granbounds.network.exact import exact_fluctuations
+from granbounds.network.form import UNIT_LOADINGS, contact_matrices
 
 
 def cases():

@@ -9,15 +9,16 @@ import pytest
 
 import granbounds as gb
 from granbounds.analysis.moduli import ESTIMATES
-from granbounds.cli import main
-from granbounds.errors import GranboundsError
-from granbounds.planar.rotation import (
-    RotatingNetwork,
+from granbounds.analysis.rotation import (
     analyze_rotating,
     couple_stiffness_scale,
     exact_moduli,
     sweep_k_omega,
 )
+from granbounds.cli import main
+from granbounds.errors import GranboundsError
+from granbounds.network.exact import solve_with_rotations
+from granbounds.network.particles import RotatingParticles
 
 DATA = Path(__file__).parent / "data"
 ANTISYMMETRIC = np.array([0.0, -1.0, 1.0, 0.0])
@@ -118,7 +119,7 @@ def loop_modulus(assembly, k_omega, name):
 
 # --- kinematics and operator ----------------------------------------------------------------
 def test_operator_matches_loop_energy_and_has_translations_only(small):
-    net = RotatingNetwork.from_assembly(small)
+    net = RotatingParticles.from_assembly(small)
     for k_omega in (0.0, 0.7):
         Q, _, _ = loop_quadratic_form(small, k_omega, np.zeros((2, 2)))
         K = net.operator(k_omega).toarray()
@@ -133,25 +134,23 @@ def test_operator_matches_loop_energy_and_has_translations_only(small):
 
 
 def test_rhs_is_minus_the_energy_gradient(small):
-    net = RotatingNetwork.from_assembly(small)
+    net = RotatingParticles.from_assembly(small).network
     for E in UNIT.values():
         _, g, _ = loop_quadratic_form(small, 0.3, E)
-        b = net.rhs(E[None])[0]
+        b = net.rhs(E[None], 0.3)[:, 0]
         assert np.allclose(b, -g, atol=1e-12)
 
 
 def test_exact_field_balances_forces_and_moments(network):
     """Equilibrium of every particle, forces and moments (r x f plus couples), eq. (1)."""
     pruned, _ = network.without_rattlers()
-    net = RotatingNetwork.from_assembly(pruned)
-    from granbounds.planar.rotation import _solve_finite
-
+    net = RotatingParticles.from_assembly(pruned)
     k_omega = 0.2
-    b = net.rhs(np.stack(list(UNIT.values())))
-    x = _solve_finite(net, k_omega, b, "auto").x
+    b = net.network.rhs(np.stack(list(UNIT.values())), k_omega)
+    x = solve_with_rotations(net.network, k_omega, b).w.reshape(3, -1)
     d = net.relative_displacements(x, np.stack(list(UNIT.values())))
     f = np.einsum("cab,kcb->kca", net.stiffness, d)
-    kappa = k_omega * net.rotation_jumps(x)
+    kappa = k_omega * net.rotation_jumps(x)[..., 0]
     p, q = pruned.contacts.T
     a = pruned.r[p, None] / (pruned.r[p, None] + pruned.r[q, None])
     r_pq = a * pruned.branch_vectors  # arms to the shared contact point x_p + a l
@@ -276,7 +275,7 @@ def test_rolling_particle_is_condensed_out(network):
         with_it = analyze_rotating(pendant, k_omega)
         without = analyze_rotating(network, k_omega)
         assert with_it.diagnostics["zero_modes"]["rolling_and_gear"] == (1 if k_omega == 0 else 0)
-        assert with_it.diagnostics["rotating"]["residual"] < 1e-12
+        assert with_it.diagnostics["primal"]["residual"] < 1e-12
         for name in ("K", "G_pure", "G_simple"):
             assert with_it.moduli[name].exact_strain == pytest.approx(
                 without.moduli[name].exact_strain, rel=1e-9
@@ -304,7 +303,7 @@ def test_infinite_limit_is_nonrotating_with_global_rotation_relaxed(network):
     # the local bound is analyze's local adjustment of the loading E - Omega J, Omega the
     # common rotation of the uniform field (a rigid rotation with the shared contact point)
     assert inf.diagnostics["local_upper_field"] == "adjusted"
-    net = gb.analysis.moduli.particle_network(network.without_rattlers()[0])
+    net = gb.network.particles.particle_network(network.without_rattlers()[0])
     omega = np.array(inf.diagnostics["common_rotation"])  # one per unit loading
     J = np.array([[0.0, -1.0], [1.0, 0.0]])
     loads = np.eye(4).reshape(4, 2, 2) - omega[:, None, None] * J
@@ -362,7 +361,7 @@ def test_moduli_non_decreasing_in_k_omega_and_chain_holds(network):
 
 def test_energy_equals_stress_work(network):
     res = analyze_rotating(network, 0.4)
-    assert res.diagnostics["rotating"]["energy_vs_stress_tensor"] < 1e-10
+    assert res.diagnostics["primal"]["energy_vs_stress_tensor"] < 1e-10
 
 
 def test_exact_moduli_helper_agrees(network):

@@ -1,11 +1,12 @@
-"""Rotating spheres with contact couples (granbounds.spatial.rotation3d)."""
+"""Rotating spheres with contact couples (granbounds.analysis.rotation)."""
 
 import numpy as np
 import pytest
 
+from granbounds.analysis.moduli import analyze_3d
+from granbounds.analysis.rotation import analyze_rotating_3d
 from granbounds.core.lattice import cubic_lattice, fcc_lattice, random_network_3d
-from granbounds.spatial.moduli3d import analyze_3d
-from granbounds.spatial.rotation3d import RotatingSpheres, analyze_rotating_3d
+from granbounds.network.particles import RotatingParticles as RotatingSpheres
 
 ANTISYMMETRIC = [np.array(v, float) for v in ([0, 1, 0, -1, 0, 0, 0, 0, 0],
                                               [0, 0, 1, 0, 0, 0, -1, 0, 0],
@@ -49,8 +50,8 @@ def test_couple_stiffness_orders_the_moduli(net3d):
     prev = None
     for kw in (0.0, 0.05, 1.0, 100.0, np.inf):
         res = analyze_rotating_3d(net3d, kw)
-        assert res.diagnostics["rotating"]["residual"] < 1e-12
-        assert res.diagnostics["rotating"]["energy_vs_stress_tensor"] < 1e-10
+        assert res.diagnostics["primal"]["residual"] < 1e-12
+        assert res.diagnostics["primal"]["energy_vs_stress_tensor"] < 1e-10
         for name, m in res.moduli.items():
             # more couple stiffness, fewer admissible motions: stiffer (eq. 7)
             if prev is not None:

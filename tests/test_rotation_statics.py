@@ -8,13 +8,16 @@ import numpy as np
 import pytest
 
 import granbounds as gb
-from granbounds.planar.rotation import analyze_rotating, couple_stiffness_scale, sweep_k_omega
-from granbounds.planar.rotation_statics import (
-    SYMMETRIC_PROJECTOR,
+from granbounds.analysis.rotation import analyze_rotating, couple_stiffness_scale, sweep_k_omega
+from granbounds.core.tensors import symmetric_projector
+from granbounds.network.particles import particle_network
+from granbounds.planar.potentials import (
     forces_and_couples,
     rotating_polygon_network,
     uniform_moment_potentials,
 )
+
+SYMMETRIC_PROJECTOR = symmetric_projector(2)
 
 DATA = Path(__file__).parent / "data"
 J = np.array([[0.0, -1.0], [1.0, 0.0]])
@@ -117,7 +120,7 @@ def test_antisymmetric_stress_has_no_moment_balanced_field(network):
 def test_operator_null_space_is_a_constant_moment_potential(network):
     """Only a constant psi costs nothing: a constant phi is a uniform couple stress."""
     net = rotating_polygon_network(network, gb.polygons(network))
-    K = net.operator(0.7).toarray()
+    K = net.assemble(0.7).toarray()
     assert np.allclose(K, K.T, atol=1e-12 * np.abs(K).max())
     w, V = np.linalg.eigh(K)
     assert w.min() > -1e-12 * w.max()
@@ -139,7 +142,7 @@ def test_duality_on_random_networks(k_omega, seed):
     C, D = res.stiffness_tensor, res.compliance_tensor
     assert np.abs(C @ D - SYMMETRIC_PROJECTOR).max() < 1e-10
     assert res.diagnostics["duality_error"] < 1e-10
-    assert res.diagnostics["polygons"]["energy_vs_strain_tensor"] < 1e-10
+    assert res.diagnostics["dual"]["energy_vs_strain_tensor"] < 1e-10
     # a rigid rotation of the cell costs nothing with the shared contact point
     assert np.abs(C @ np.array([0.0, -1.0, 1.0, 0.0])).max() < 1e-12 * np.abs(C).max()
     for name, e in gb.LOADINGS.items():
@@ -200,7 +203,7 @@ def test_zero_limit_moments_balanced_by_forces_alone(network):
         )
         u0, u1 = (s.moduli[name].uniform_stress for s in small)
         assert u0 / u1 == pytest.approx(10.0, rel=1e-3)
-    couples = [s.diagnostics["polygons"]["max_couple_over_force_moment"] for s in small]
+    couples = [s.diagnostics["dual"]["max_couple_over_force_moment"] for s in small]
     assert couples[1] < 0.2 * couples[0]
 
 
@@ -252,29 +255,27 @@ def test_checkerboard_lattice_closed_form(k_omega):
     net = rotating_polygon_network(asm, gb.polygons(asm))
     e = gb.LOADINGS["G_simple"]
     sigma = e.reshape(1, 2, 2)
-    d = net.edge_values(np.zeros((1, net.n_dofs)), sigma)
-    eDe = float(net.energy_form(d, d, 1.0 / k_omega)[0, 0])  # 2 w* per unit area
+    d = net.edge_values(sigma, np.zeros((1, net.n_nodes, 3)))
+    eDe = float(net.energy(d, 1.0 / k_omega, other=d)[0, 0])  # 2 w* per unit area
     assert eDe == pytest.approx(2 / kt + 2 * (0.5 - a) ** 2 * L**2 / k_omega, rel=1e-12)
     kappa0 = np.abs(d[0, :, 2])
     np.testing.assert_allclose(kappa0, abs(0.5 - a) * L**2, rtol=1e-12)
     best = uniform_moment_potentials(net, sigma)
-    assert np.abs(net.edge_values(best, sigma)[0, :, 2]).max() < 1e-12
+    assert np.abs(net.edge_values(sigma, best)[0, :, 2]).max() < 1e-12
 
 
 def test_touching_disks_unchanged_gapped_moved():
     """The shared contact point x_p + a l is x_p + R_p n for touching disks: the rotation
     columns of the kinematics are the old ``-R_p t`` and ``-R_q t`` to round-off (so every
     result is unchanged), while across a gap they differ."""
-    from granbounds.planar.rotation import RotatingNetwork
-
     for asm in (rhombic_pair(), gb.triangular_lattice(3, 2), gb.square_lattice(3, 4)):
-        net = RotatingNetwork.from_assembly(asm)
+        net = particle_network(asm, rotating=True)
         p, q = asm.contacts.T
         t = asm.tangents
         np.testing.assert_allclose(net.gradient[:, :2, 2], -asm.r[p, None] * t, atol=1e-15)
         np.testing.assert_allclose(net.gradient[:, :2, 5], -asm.r[q, None] * t, atol=1e-15)
     gapped = checkerboard(4, 1.0, 0.45, 0.3)  # gap 0.25
-    net = RotatingNetwork.from_assembly(gapped)
+    net = particle_network(gapped, rotating=True)
     p = gapped.contacts[:, 0]
     old = -gapped.r[p, None] * gapped.tangents
     assert np.abs(net.gradient[:, :2, 2] - old).max() > 0.05

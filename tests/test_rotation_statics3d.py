@@ -1,14 +1,15 @@
-"""Admissible contact wrenches of rotating spheres (granbounds.spatial.rotation_statics3d)."""
+"""Admissible contact wrenches of rotating spheres (granbounds.network.wrenches)."""
 
 import numpy as np
 import pytest
 
+from granbounds.analysis.moduli import analyze_3d
+from granbounds.analysis.rotation import analyze_rotating_3d
 from granbounds.core.lattice import cubic_lattice, random_network_3d
+from granbounds.core.tensors import SYMMETRIC_PROJECTOR_3D as SYMMETRIC_UNIT
 from granbounds.network.form import contact_matrices
-from granbounds.spatial.moduli3d import analyze_3d
-from granbounds.spatial.rotation3d import RotatingSpheres, analyze_rotating_3d
-from granbounds.spatial.rotation_statics3d import (
-    SYMMETRIC_UNIT,
+from granbounds.network.particles import RotatingParticles as RotatingSpheres
+from granbounds.network.wrenches import (
     WrenchProjector,
     wrench_compliances,
     wrench_imbalance,

@@ -136,7 +136,8 @@ def test_minimum_norm_field_is_exact_at_lambda_one(dim):
     C = contact_matrices(a.normals, 1 / k, 1 / k)
     D = complementary_energy_tensor(proj.particular, C, a.volume)
     # the exact strain-controlled stiffness, inverted (duality)
-    from granbounds.network.form import exact_fluctuations, unit_loadings
+    from granbounds.core.tensors import unit_loadings
+    from granbounds.network.exact import exact_fluctuations
 
     net = particle_network(a)
     U = unit_loadings(dim)

@@ -1,7 +1,7 @@
 """3D group averages (sec. 6.2 in 3D) and the finite-size statistics of correlation lengths.
 
 Expected values come from closed forms on Bravais lattices (the exact field is affine), from
-the duality of the 3D bounds (:func:`granbounds.spatial.moduli3d.analyze_3d`'s trial
+the duality of the 3D bounds (:func:`granbounds.analysis.moduli.analyze_3d`'s trial
 compliances), from the binomial law of counts in groups of equal solid angle, and from
 :func:`scipy.stats.linregress`.
 """
@@ -16,9 +16,9 @@ import pytest
 from scipy.stats import chi2, linregress
 
 from granbounds.analysis import stats
+from granbounds.analysis.moduli import analyze_3d
 from granbounds.core.lattice import cubic_lattice, fcc_lattice, random_network_3d
 from granbounds.network.form import contact_matrices
-from granbounds.spatial.moduli3d import analyze_3d
 
 AXIAL = np.diag([-0.5, -0.5, 1.0])
 

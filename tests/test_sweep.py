@@ -246,7 +246,7 @@ def test_cli_unwritable_directory(tmp_path, capsys):
 
 
 def test_unreachable_scheduler_is_a_one_line_error(tmp_path, capsys, monkeypatch):
-    monkeypatch.setattr(sweep, "CONNECT_TIMEOUT", "1s")
+    monkeypatch.setattr("granbounds.study.backends.CONNECT_TIMEOUT", "1s")
     rc = main(
         [
             "sweep",

@@ -11,10 +11,11 @@ import pytest
 from granbounds.analysis.moduli import analyze, particle_network, polygon_network
 from granbounds.core.lattice import square_lattice, triangular_lattice
 from granbounds.errors import FloppyNetworkError, SolverError
-from granbounds.network.form import UNIT_LOADINGS, exact_fluctuations
+from granbounds.network.exact import exact_fluctuations
+from granbounds.network.form import UNIT_LOADINGS
 from granbounds.network.rigidity import network_floppy_lower_bound
+from granbounds.network.springs import accurate_duals
 from granbounds.network.weak import (
-    accurate_duals,
     energy_and_flux,
     exact_fluctuations_split,
     stiff_part_floppy,
@@ -152,9 +153,9 @@ def test_vanishing_kt_on_a_rigid_network(rigid45):
 
 
 def test_inaccurate_primal_is_refused(monkeypatch, hypostatic):
-    import granbounds.analysis.moduli as moduli
+    import granbounds.analysis.pipeline as pipeline
 
-    monkeypatch.setattr(moduli, "ACCURACY_LIMIT", 0.0)
+    monkeypatch.setattr(pipeline, "ACCURACY_LIMIT", 0.0)
     with pytest.raises(SolverError, match="accurate only to"):
         analyze(hypostatic, kt=0.5)
 
@@ -162,13 +163,13 @@ def test_inaccurate_primal_is_refused(monkeypatch, hypostatic):
 def test_bound_chain_check_can_fail_at_extreme_ratios(monkeypatch, hypostatic):
     """exact_stress raised 1e-5 above exact_strain is caught at kt = 1e-30 (tolerance was
     1e16 there)."""
-    import granbounds.analysis.moduli as moduli
+    import granbounds.analysis.results as results
     from granbounds.errors import BoundChainError
 
     K = analyze(hypostatic, kt=1e-30).moduli["K"]
     factor = K.exact_strain / K.exact_stress * (1 + 1e-5)
-    real = moduli.stress_modulus
-    monkeypatch.setattr(moduli, "stress_modulus", lambda t, e: real(t, e) * factor)
+    real = results.stress_value
+    monkeypatch.setattr(results, "stress_value", lambda w, k, n: real(w, k, n) * factor)
     with pytest.raises(BoundChainError):
         analyze(hypostatic, kt=1e-30)
 

@@ -15,7 +15,10 @@ import pytest
 
 import granbounds as gb
 from granbounds.analysis.bounds import certified_bounds_rotating
+from granbounds.analysis.rotation import analyze_rotating, couple_stiffness_scale
+from granbounds.core.tensors import SYMMETRIC_PROJECTOR_2D as SYMMETRIC_PROJECTOR
 from granbounds.network.form import contact_matrices
+from granbounds.network.particles import RotatingParticles as RotatingDisks
 from granbounds.network.statics import complementary_energy_tensor, mean_stress
 from granbounds.network.wrenches import (
     WrenchProjector,
@@ -25,8 +28,6 @@ from granbounds.network.wrenches import (
     wrench_compliances,
     wrench_imbalance,
 )
-from granbounds.planar.rotation import RotatingDisks, analyze_rotating, couple_stiffness_scale
-from granbounds.planar.rotation_statics import SYMMETRIC_PROJECTOR
 
 
 def _assembly(kt=0.6, n=150, gamma=4.4, seed=21):
@@ -208,7 +209,7 @@ def test_block_inverse_keeps_the_displacements_of_stiff_rotation_blocks():
     # a particle's block couples displacements (~kn) and a rotation (~k_omega deg); at a
     # disparity of 1e14 the inverse must still be the inverse (a cut on the unscaled
     # eigenvalues dropped the displacements from 1e12 on)
-    from granbounds.planar.rotation_statics import invert_blocks
+    from granbounds.network.blocks import invert_blocks
 
     rng = np.random.default_rng(4)
     A = rng.normal(size=(5, 3, 3))

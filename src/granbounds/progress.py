@@ -2,8 +2,8 @@
 
 Long-running functions of the library (:func:`granbounds.generate_packing`,
 :func:`granbounds.study.sweep.run_sweep`, :func:`granbounds.planar.dem.dem_moduli`,
-:func:`granbounds.study.report.reproduce`, :func:`granbounds.planar.rotation.sweep_k_omega`) take a
-``progress`` argument: a :class:`Reporter`, or a plain callable that receives one
+:func:`granbounds.study.report.reproduce`, :func:`granbounds.analysis.rotation.sweep_k_omega`)
+take a ``progress`` argument: a :class:`Reporter`, or a plain callable that receives one
 :class:`Event` per change.  They open one :class:`Task` per stage
 (``reporter.task("jamming 5000 disks", unit="FIRE steps")``), advance it and close it; short
 remarks (a damaged file recomputed, a plan) go to :meth:`Reporter.note`.  The command line

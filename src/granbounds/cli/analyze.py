@@ -138,51 +138,28 @@ def run(args):
     certified = None
     report = reporter_from_args(args)
     task = report.task(f"analysing {assembly.n_particles} particles")
-    if args.k_omega is not None:
-        if assembly.dim == 3:
-            from ..spatial.bounds_rotating3d import certified_bounds_rotating_3d as certify
-            from ..spatial.rotation3d import analyze_rotating_3d
+    dual_exact = args.dual_exact
+    if args.k_omega is not None and dual_exact is None:
+        dual_exact = True
+    result = analyze(
+        assembly, kn=kn, kt=kt, solver=args.solver, dual_exact=dual_exact, k_omega=args.k_omega
+    )
+    task.close()
+    if args.gap is not None:
+        from ..analysis.bounds import certified_bounds
 
-            result = analyze_rotating_3d(assembly, args.k_omega, kn=kn, kt=kt, solver=args.solver)
-        else:
-            from ..analysis.bounds import certified_bounds_rotating as certify
-            from ..planar.rotation import analyze_rotating
-
-            result = analyze_rotating(
-                assembly,
-                args.k_omega,
-                kn=kn,
-                kt=kt,
-                solver=args.solver,
-                dual_exact=args.dual_exact is not False,
-            )
-        task.close()
-        if args.gap is not None:
-            with report.task(f"certifying to gap {args.gap:g}", unit="CG iterations") as cg:
-                certified = certify(
-                    assembly,
-                    args.k_omega,
-                    gap=args.gap,
-                    kn=kn,
-                    kt=kt,
-                    callback=cg_progress(cg),
-                    solver=args.solver,
-                )
-    else:
-        result = analyze(assembly, kn=kn, kt=kt, solver=args.solver, dual_exact=args.dual_exact)
-        task.close()
-        if args.gap is not None:
-            from ..analysis.bounds import certified_bounds
-
+        rings = ()
+        if args.k_omega is None:
             # the neighbourhood (ring) bounds cost more than the whole CG run on large
             # networks; report them where they are cheap
             rings = (2, 3) if assembly.n_particles <= RINGS_MAX_PARTICLES else ()
             if assembly.dim == 3:  # 3D rings hold ~10x more particles: the 2-ring only
                 rings = (2,) if assembly.n_particles <= RINGS_MAX_PARTICLES_3D else ()
-            with report.task(f"certifying to gap {args.gap:g}", unit="CG iterations") as cg:
-                certified = certified_bounds(
-                    assembly, gap=args.gap, kn=kn, kt=kt, rings=rings, callback=cg_progress(cg)
-                )
+        with report.task(f"certifying to gap {args.gap:g}", unit="CG iterations") as cg:
+            certified = certified_bounds(
+                assembly, gap=args.gap, kn=kn, kt=kt, rings=rings, callback=cg_progress(cg),
+                k_omega=args.k_omega, solver=args.solver,
+            )  # fmt: skip
     task.close()
     if args.json:
         text = json.dumps(json_document(args, result, loaded, sources, certified), indent=2)
@@ -215,14 +192,14 @@ def json_document(args, result, loaded, sources, certified=None):
 def _rotating_lines(result):
     """Solver and duality lines of a rotating analysis (both rotating networks)."""
     d = result.diagnostics
-    rot = d["rotating"]
+    rot = d["primal"]
     lines = [
         f"  k_omega {d['k_omega']} (k_omega/(kn R_avg^2) = {d['k_omega_scaled']}), contact "
         f"point {d['contact_point']}",
         f"  rotating particle network: {rot['solver']}, residual {rot['residual']:.1e}",
     ]
-    if "polygons" in d:
-        pol = d["polygons"]
+    if "dual" in d:
+        pol = d["dual"]
         lines.append(
             f"  rotating polygon network: {pol['solver']}, residual {pol['residual']:.1e}, "
             f"duality |C D - P_sym| {d['duality_error']:.1e}"

@@ -59,7 +59,7 @@ def _check_stiffness(args):
         raise CommandError(f"--kt must be >= 0, got {args.kt}")
 
 
-#: --forces names: the 2D unit loadings and the 3D ones of granbounds.spatial.moduli3d.loadings
+#: --forces names: the 2D unit loadings and the 3D ones of granbounds.core.tensors.named_loadings
 FORCE_LOADINGS_3D = (
     "K",
     *(f"G_{kind}_{ab}" for kind in ("pure", "simple") for ab in ("12", "13", "23")),
@@ -80,9 +80,9 @@ def full_forces(assembly, loading):
             raise CommandError(f"--forces {loading} is a 3D loading; in 2D: {', '.join(LOADINGS)}")
         forces[keep] = solve_fields(assembly, loading).duals["exact"]
         return forces
-    from ..analysis.moduli import particle_network
-    from ..network.form import exact_fluctuations
-    from ..spatial.moduli3d import loadings
+    from ..core.tensors import named_loadings as loadings
+    from ..network.exact import exact_fluctuations
+    from ..network.particles import particle_network
 
     named = loadings(3)
     if loading not in named:

@@ -6,9 +6,9 @@ import json
 import math
 import sys
 
+from ..analysis.rotation import exact_moduli
 from ..core.files import atomic_write_text
 from ..planar.dem import dem_moduli
-from ..planar.rotation import exact_moduli
 from . import CommandError
 from ._inputs import (
     add_input_arguments,

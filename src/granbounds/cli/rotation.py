@@ -10,10 +10,10 @@ import os
 
 import numpy as np
 
+from ..analysis.rotation import couple_stiffness_scale, fig3_row, sweep_k_omega
 from ..core.files import atomic_write_bytes, atomic_write_text
 from ..core.limits import K_OMEGA_SCALED_MAX
 from ..network.solve import METHODS
-from ..planar.rotation import couple_stiffness_scale, fig3_row, sweep_k_omega
 from . import CommandError
 from ._inputs import (
     add_input_arguments,
@@ -59,9 +59,9 @@ def add_parser(sub):
 
 
 def _sweep_3d(assembly, ks, solver, progress):
-    """:func:`granbounds.spatial.rotation3d.analyze_rotating_3d` at every ``k_omega``."""
+    """:func:`granbounds.analysis.rotation.analyze_rotating_3d` at every ``k_omega``."""
+    from ..analysis.rotation import analyze_rotating_3d
     from ..progress import as_reporter
-    from ..spatial.rotation3d import analyze_rotating_3d
 
     results = []
     with as_reporter(progress).task("k_omega values", total=len(ks), unit="solves") as task:
@@ -137,7 +137,7 @@ def run(args):
             "zero_modes", zero.diagnostics.get("free_spins")
         ),
         "lower_bounds": (
-            "admissible contact wrenches (granbounds.spatial.rotation_statics3d): force and "
+            "admissible contact wrenches (granbounds.network.wrenches): force and "
             "moment balance at every particle by projection (eq. 8 with couples); "
             "uniform_stress the minimum-norm field, weights I/kn and I/k_omega"
             if assembly.dim == 3

@@ -13,6 +13,7 @@ import copy
 import dataclasses
 import io
 import json
+import math
 import os
 import zipfile
 from dataclasses import dataclass, field
@@ -503,17 +504,45 @@ class Assembly:
         -------
         Assembly
             ``self`` when no scaling is needed (or the cell is not 2D, where moduli would
-            scale); else a copy (not validated again: scaling keeps every property
-            checked) with ``box``, ``x`` and ``r`` scaled.
+            scale: see :meth:`in_units`); else a copy (not validated again: scaling keeps
+            every property checked) with ``box``, ``x`` and ``r`` scaled.
+        """
+        if len(self.box) != 2:
+            return self
+        return self.in_units(stiffness=False)[0]
+
+    def in_units(self, stiffness=True):
+        """The same assembly in units where the longer cell side and the largest ``kn`` lie
+        in [1, 2), by powers of two (exact in floating point: only exponents change).
+
+        A modulus (force per length^(d-1)) of the copy is ``2^(j + (2 - d) k)`` times the
+        assembly's, a couple stiffness ``2^(j + 2 k)`` times: every analysis runs in these
+        units, so that positions and stiffnesses anywhere in the floating-point range give
+        the same moduli, scaled exactly.
+
+        Returns
+        -------
+        Assembly, int, int
+            The copy (``self`` when no scaling is needed; not validated again), the length
+            exponent ``k`` and the stiffness exponent ``j``.
         """
         k = 1 - int(np.frexp(self.box.max())[1])
-        if k == 0 or len(self.box) != 2:
-            return self
+        j = 0
+        if stiffness:
+            top = float(np.max(self.kn))
+            j = 1 - int(np.frexp(top)[1]) if top > 0 and math.isfinite(top) else 0
+        if k == 0 and j == 0:
+            return self, 0, 0
         scaled = copy.copy(self)
-        for name in ("box", "x", "r"):
-            object.__setattr__(scaled, name, np.ldexp(getattr(self, name), k))
-        scaled.__dict__.pop("branch_vectors", None)
-        return scaled
+        if k:
+            for name in ("box", "x", "r"):
+                object.__setattr__(scaled, name, np.ldexp(getattr(self, name), k))
+            scaled.__dict__.pop("branch_vectors", None)
+        if j:
+            for name in ("kn", "kt"):
+                value = np.ldexp(np.asarray(getattr(self, name), dtype=float), j)
+                object.__setattr__(scaled, name, float(value) if value.ndim == 0 else value)
+        return scaled, k, j
 
     def with_stiffness(self, kn=None, kt=None):
         """A copy with ``kn`` and/or ``kt`` replaced (scalars or (M,) arrays)."""
@@ -562,7 +591,7 @@ class Assembly:
         if len(self.box) != 2:
             return  # contacts of a 3D network do not cross: planarity is a 2D notion
         if not self.__dict__.get("_planar", False):
-            from ..planar.faces import check_no_crossings
+            from .crossings import check_no_crossings
 
             check_no_crossings(self)
             self.__dict__["_planar"] = True

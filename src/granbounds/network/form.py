@@ -2,23 +2,33 @@
 
 An edge ``c`` from node ``tail[c]`` to node ``head[c]`` carries the value
 
-    d_c = A . v_c + w[head_c] - w[tail_c]          W = 1/2 sum_c d_c . M_c . d_c
+    d_c = (A v_c, s_c . A v_c) + G_c [x_tail; x_head]
+    W   = 1/2 sum_c d_c[:d] . M_c . d_c[:d] + (weight / 2) sum_c |d_c[d:]|^2
 
 For the particle network (primal) nodes are particles, ``v`` branch vectors, ``M`` contact
-stiffnesses, ``A`` the displacement gradient, ``w`` displacement fluctuations and ``d`` relative
-displacements (eqs. 2, 19, 20).  For the polygon network (dual) nodes are polygons, ``v``
-polygon vectors, ``M`` contact compliances, ``A`` the stress, ``w`` force-potential
-fluctuations and ``d`` contact forces (eqs. 11, 22, 23).  Minimising ``W`` over ``w`` gives
-equilibrium (primal) or compatibility (dual); any ``w`` gives a rigorous bound (eqs. 7, 8).
+stiffnesses, ``A`` the displacement gradient, ``x`` displacement fluctuations (and rotations)
+and ``d`` relative displacements (and rotation jumps: eqs. 2, 6, 19, 20).  For the polygon
+network (dual, 2D) nodes are polygons, ``v`` polygon vectors, ``M`` contact compliances,
+``A`` the stress, ``x`` force-potential fluctuations (and moment potentials) and ``d`` contact
+forces (and couples: eqs. 11, 22, 23).  Minimising ``W`` over ``x`` gives equilibrium (primal)
+or compatibility (dual); any ``x`` gives a rigorous bound (eqs. 7, 8).
 
-Nothing here depends on the dimension: nodes carry ``d``-vectors (``d = 2`` or ``3``, the
-number of columns of the edge vectors), edge matrices are ``d x d`` and a loading is a
-``d x d`` matrix, flattened row by row (components 11, 12, 21, 22 in 2D; 11, 12, 13, 21, ...,
-33 in 3D).  The polygon network exists in 2D only; in 3D the particle network is used as is.
+Without rotation ``G_c`` is the incidence, ``d_c = A v_c + x[head] - x[tail]``, and a node
+carries ``d`` unknowns; this is the paper's network and has fast paths throughout.  With
+rotation (``gradient`` given) a node carries ``b = d + r`` unknowns, ``r = d(d-1)/2``
+rotations (1 in 2D, 3 in 3D), and the edge values have ``d + r`` components: the vector part
+with the ``d x d`` matrices ``M_c``, the rotational part with one scalar ``weight`` for all
+edges (``k_omega`` on particles, ``1/k_omega`` on polygons), given per call so that one network
+serves every couple stiffness.
+
+Nothing here depends on the dimension: a loading is a ``d x d`` matrix, flattened row by row
+(components 11, 12, 21, 22 in 2D; 11, 12, 13, 21, ..., 33 in 3D).  Node fields are arrays
+``(k, n, b)`` (one row per loading), right-hand sides ``(b n, k)``.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -26,183 +36,91 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..core.cell import rot90
-from ..errors import FloppyNetworkError, SolverError
-from .solve import Factor, count_zero_modes, resolve_method
+from ..core.tensors import unit_loadings
+from .blocks import (
+    ILL_CONDITIONED_DET,
+    BlockPattern,
+    apply_blocks,
+    block_energy,
+    invert_blocks,
+    invert_spd_blocks,
+    solve_blocks_from_springs,
+)
+from .springs import (
+    STORED_MATRICES_RATIO,
+    accurate_duals,
+    contact_matrices,
+    spring_energy,
+    spring_ratio,
+)
+
+__all__ = [
+    "UNIT_LOADINGS",
+    "Network",
+    "apply_blocks",
+    "block_energy",
+    "contact_matrices",
+    "cross_matrix",
+    "particle_gradient",
+    "unit_loadings",
+]
 
 #: The four unit loadings ``B_i`` of 2D, components ordered 11, 12, 21, 22.
-UNIT_LOADINGS = np.eye(4).reshape(4, 2, 2)
+UNIT_LOADINGS = unit_loadings(2)
+
+# names of the kernels as earlier modules imported them
+_apply_blocks = apply_blocks
+_invert_spd_blocks = invert_spd_blocks
 
 
-def unit_loadings(dim=2):
-    """(d^2, d, d) unit loadings ``B_i``, components ordered row by row (11, 12, ..., dd)."""
-    return np.eye(dim * dim).reshape(dim * dim, dim, dim)
+def cross_matrix(l):
+    """(M, d, r) ``X_c`` with ``X_c omega = l_c x omega`` for rotations ``omega``.
 
-
-def contact_matrices(normals, k_normal, k_tangential):
-    """(M, d, d) matrices ``k_n n n^T + k_t (I - n n^T)`` (eq. 5).
-
-    In 2D ``I - n n^T = t t^T`` with ``t = rot90(n)``.  With ``k = (kn, kt)`` this is the
-    contact stiffness ``S_c``; with ``k = (1/kn, 1/kt)`` the compliance ``C_c``.
+    3D: the cross-product matrix ``[l]_x``.  2D (``omega`` about the normal of the plane):
+    ``l x omega e_z = omega (l_2, -l_1) = -omega rot90(l)``.
     """
-    kn = np.broadcast_to(k_normal, (len(normals),))
-    kt = np.broadcast_to(k_tangential, (len(normals),))
-    nn = normals[:, :, None] * normals[:, None, :]
-    if normals.shape[1] == 2:
-        t = rot90(normals)
-        return kn[:, None, None] * nn + kt[:, None, None] * t[:, :, None] * t[:, None, :]
-    eye = np.eye(normals.shape[1])
-    return kn[:, None, None] * nn + kt[:, None, None] * (eye - nn)
-
-
-def _apply_blocks(blocks, vectors):
-    """``blocks[c] @ vectors[k, c]`` for (M, d, d) blocks and (k, M, d) vectors."""
-    d = blocks.shape[1]
-    if d == 2:
-        m00, m01 = blocks[:, 0, 0], blocks[:, 0, 1]
-        m10, m11 = blocks[:, 1, 0], blocks[:, 1, 1]
-        v0, v1 = vectors[..., 0], vectors[..., 1]
-        return np.stack([m00 * v0 + m01 * v1, m10 * v0 + m11 * v1], axis=-1)
-    # broadcast products per component: numpy's matmul over many small blocks is slower
-    out = np.zeros(vectors.shape)
-    for a in range(d):
-        for b in range(d):
-            out[..., a] += blocks[:, a, b] * vectors[..., b]
-    return out
-
-
-def block_energy(F, blocks, G=None):
-    """``T_ij = sum_c F[i, c] . blocks[c] . G[j, c]`` for (k, M, d) ``F``, (m, M, d) ``G``.
-
-    One matrix product per entry of the d x d blocks, over all contacts and fields at once
-    (about five times faster than the equivalent einsum on 3D networks).  ``G`` defaults to
-    ``F``.  Returns a (k, m) array.
-    """
-    d = blocks.shape[1]
-    Fa = [np.ascontiguousarray(F[..., a]) for a in range(d)]
-    Gb = Fa if G is None else [np.ascontiguousarray(G[..., b]) for b in range(d)]
-    T = np.zeros((len(Fa[0]), len(Gb[0])))
-    for a in range(d):
-        for b in range(d):
-            T += (Fa[a] * blocks[:, a, b]) @ Gb[b].T
-    return T
-
-
-def _invert_spd_blocks(blocks):
-    """Inverses of (n, d, d) symmetric PSD blocks; pseudo-inverse where one is singular.
-
-    Blocks are scaled to unit trace first: no overflow for stiffnesses near the float range.
-    """
-    d = blocks.shape[1]
-    trace = np.einsum("nii->n", blocks)
-    scale = np.where(trace > 0, trace, 1.0)
-    B = blocks / scale[:, None, None]
-    inv = np.zeros_like(blocks)
-    if d == 2:
-        det = B[:, 0, 0] * B[:, 1, 1] - B[:, 0, 1] * B[:, 1, 0]
-        regular = det > 1e-12
-        Br = B[regular]
-        inv[regular, 0, 0] = Br[:, 1, 1]
-        inv[regular, 1, 1] = Br[:, 0, 0]
-        inv[regular, 0, 1] = -Br[:, 0, 1]
-        inv[regular, 1, 0] = -Br[:, 1, 0]
-        inv[regular] /= det[regular, None, None]
-    else:
-        # unit trace: the determinant is small exactly when the smallest eigenvalue is
-        det = np.linalg.det(B)
-        regular = det > 1e-12
-        if regular.any():
-            inv[regular] = np.linalg.inv(B[regular])
-    if (~regular).any():
-        inv[~regular] = np.linalg.pinv(B[~regular], hermitian=True)
-    return inv / scale[:, None, None]
-
-
-#: A 2x2 block with ``det < ILL_CONDITIONED_DET trace^2`` (eigenvalue ratio below about
-#: 1e-6) is solved from the springs in :meth:`Network.local_adjustment`.
-ILL_CONDITIONED_DET = 1e-6
-
-
-def _solve_blocks_from_springs(network, nodes, b, normals, c_normal, c_tangential):
-    """Solve the 2x2 blocks of ``nodes`` from the springs of their edges, no cancellation.
-
-    With rank-one terms ``(u, w) = (n_c, cn_c), (t_c, ct_c)`` over the node's edges,
-    ``H = sum w u u^T`` has ``det H = sum_{i<j} w_i w_j (u_i x u_j)^2`` (Cauchy-Binet) and
-    ``adj(H) = sum w (rot u)(rot u)^T``: both sums of positive terms, ``adj(H) b`` from
-    projections of ``b``, so ``H^-1 b = adj(H) b / det H`` is accurate to a few ``eps``
-    however far apart the eigenvalues are.  Vectorised over the edge ends (and pairs of
-    ends) of the nodes, which are few: only the ill-conditioned blocks come here.
-
-    Parameters
-    ----------
-    network : Network
-    nodes : (q,) int
-    b : (k, q, 2) array
-        Right-hand sides of those nodes.
-    normals : (M, 2) array
-    c_normal, c_tangential : float or (M,) arrays
-
-    Returns
-    -------
-    solved : (q,) bool
-        Where ``det H > 0`` (elsewhere the least-squares solution stands).
-    x : (k, q, 2) array
-    """
-    m = network.n_edges
-    cn = np.broadcast_to(np.asarray(c_normal, dtype=np.float64), (m,))
-    ct = np.broadcast_to(np.asarray(c_tangential, dtype=np.float64), (m,))
-    slot = np.full(network.n_nodes, -1)
-    slot[nodes] = np.arange(len(nodes))
-    loop = network.tail == network.head
-    edge = np.concatenate([np.flatnonzero(~loop)] * 2)
-    end = slot[np.concatenate([network.tail[~loop], network.head[~loop]])]
-    keep = end >= 0
-    edge, end = edge[keep], end[keep]
-    order = np.argsort(end, kind="stable")
-    edge, end = edge[order], end[order]
-    n = normals[edge]
-    t = np.stack([-n[:, 1], n[:, 0]], axis=1)
-    q = len(nodes)
-    # each node's coefficients relative to its block's trace: no overflow near the float range
-    diag = network.diagonal_blocks[nodes]
-    scale = diag[:, 0, 0] + diag[:, 1, 1]
-    scale = np.where(scale > 0, scale, 1.0)
-    a, c = cn[edge] / scale[end], ct[edge] / scale[end]
-    # own pair (n_c, t_c) of each end: n x t = |n|^2
-    nn = n[:, 0] * n[:, 0] + n[:, 1] * n[:, 1]
-    det = np.bincount(end, weights=a * c * nn * nn, minlength=q)
-    # pairs of ends of one node: (n_i, n_j), (t_i, t_j) with (n_i x n_j)^2, the mixed ones
-    # with (n_i . n_j)^2 (n_i x t_j = n_i . n_j)
-    counts = np.bincount(end, minlength=q)
-    start = np.concatenate([[0], np.cumsum(counts)[:-1]])
-    pos = np.arange(len(end))
-    partners = counts[end] - (pos - start[end]) - 1  # later ends of the same node
-    i = np.repeat(pos, partners)
-    offset = np.arange(len(i)) - np.repeat(np.cumsum(partners) - partners, partners)
-    j = i + 1 + offset
-    cross = n[i, 0] * n[j, 1] - n[i, 1] * n[j, 0]
-    dot = n[i, 0] * n[j, 0] + n[i, 1] * n[j, 1]
-    pair = (a[i] * a[j] + c[i] * c[j]) * cross * cross + (a[i] * c[j] + c[i] * a[j]) * dot * dot
-    det += np.bincount(end[i], weights=pair, minlength=q)
-    # adj(H) b = sum cn (t . b) t + ct (n . b) n
-    bb = b[:, end]  # (k, E, 2)
-    bt = bb[..., 0] * t[:, 0] + bb[..., 1] * t[:, 1]
-    bn = bb[..., 0] * n[:, 0] + bb[..., 1] * n[:, 1]
-    y = (a * bt)[..., None] * t + (c * bn)[..., None] * n
-    adj_b = np.stack(
+    if l.shape[1] == 2:
+        return -rot90(l)[:, :, None]
+    z = np.zeros(len(l))
+    return np.stack(
         [
-            np.stack([np.bincount(end, weights=yk[:, comp], minlength=q) for comp in (0, 1)], 1)
-            for yk in y
-        ]
+            np.stack([z, -l[:, 2], l[:, 1]], -1),
+            np.stack([l[:, 2], z, -l[:, 0]], -1),
+            np.stack([-l[:, 1], l[:, 0], z], -1),
+        ],
+        1,
     )
-    solved = det > 0
-    x = np.zeros_like(adj_b)
-    x[:, solved] = adj_b[:, solved] / det[solved, None] / scale[solved, None]
-    return solved, x
+
+
+def particle_gradient(l, arm):
+    """(M, d + r, 2b) ``G_c`` of the particle network with rotation (eq. 6).
+
+    ``x = (u, omega)`` per particle (``b = d + r``), ``d_c = (delta_c, omega_q - omega_p)``
+    with, at the shared contact point ``x_c = x_p + a l_c`` (arms ``a l`` and
+    ``-(1 - a) l``, ``a = arm``),
+
+        delta_c = E l_c + u_q - u_p + a (l_c x omega_p) + (1 - a) (l_c x omega_q).
+
+    In 2D this is ``u_q - u_p - (a omega_p + (1 - a) omega_q) rot90(l_c)``.
+    """
+    m, d = l.shape
+    r = d * (d - 1) // 2
+    b = d + r
+    X = cross_matrix(l)
+    G = np.zeros((m, d + r, 2 * b))
+    eye = np.eye(d)
+    G[:, :d, :d] = -eye
+    G[:, :d, b : b + d] = eye
+    G[:, :d, d:b] = arm[:, None, None] * X
+    G[:, :d, b + d :] = (1.0 - arm)[:, None, None] * X
+    G[:, d:, d:b] = -np.eye(r)
+    G[:, d:, b + d :] = np.eye(r)
+    return G
 
 
 @dataclass(frozen=True, eq=False)
 class Network:
-    """A network of d-vector nodes joined by edges with d x d edge matrices (d = 2, 3).
+    """A network of nodes with ``b`` unknowns joined by edges (module docstring).
 
     Parameters
     ----------
@@ -212,9 +130,22 @@ class Network:
     vectors : (M, d) array
         Edge vectors ``v_c`` (branch vectors, or polygon vectors).
     matrices : (M, d, d) array
-        Symmetric positive semi-definite edge matrices ``M_c``.
+        Symmetric positive semi-definite edge matrices ``M_c`` of the vector part.
     area : float
         Cell area (volume in 3D); tensors are per unit area (volume).
+    springs : tuple, optional
+        ``(normals, c_normal, c_tangential)`` with ``M_c = cn nn^T + ct (I - nn^T)``: products
+        and energies are then taken from the two springs where their ratio is extreme
+        (:mod:`granbounds.network.springs`), and ill-conditioned 2x2 node blocks are solved
+        from them (:meth:`local_adjustment`).
+    gradient : (M, d + r, 2b) array, optional
+        ``G_c`` on ``[x_tail; x_head]``; None is the incidence (``b = d``, ``r = 0``).
+    moment_vectors : (M, r, d) array, optional
+        ``s_c`` of the rotational part of the uniform field, ``s_c . (A v_c)`` (the polygon
+        network with moment potentials); None is zero.
+    null_components : tuple of int, optional
+        The unknowns of a node that carry a constant null mode of the operator (pinned at
+        node 0 by the exact solve): the ``d`` translations by default.
     """
 
     n_nodes: int
@@ -223,22 +154,222 @@ class Network:
     vectors: np.ndarray
     matrices: np.ndarray
     area: float
+    springs: tuple | None = None
+    gradient: np.ndarray | None = None
+    moment_vectors: np.ndarray | None = None
+    null_components: tuple | None = None
 
+    # -- sizes -----------------------------------------------------------------------------
     @property
     def n_edges(self):
         return len(self.tail)
 
     @property
     def dim(self):
-        """Dimension ``d`` of the node vectors."""
+        """Dimension ``d`` of the edge vectors."""
         return self.vectors.shape[1]
+
+    @property
+    def n_rotations(self):
+        """Rotational components ``r`` of an edge value (0 without rotation)."""
+        return 0 if self.gradient is None else self.gradient.shape[1] - self.dim
+
+    @property
+    def width(self):
+        """Unknowns per node, ``b``."""
+        return self.dim if self.gradient is None else self.gradient.shape[2] // 2
+
+    @property
+    def n_dofs(self):
+        return self.width * self.n_nodes
+
+    @property
+    def pinned_components(self):
+        """The node-0 unknowns the exact solve pins (:attr:`null_components`)."""
+        if self.null_components is None:
+            return tuple(range(self.dim))
+        return tuple(self.null_components)
+
+    @cached_property
+    def ratio(self):
+        """Largest ratio of the two springs of any edge (1 without ``springs``)."""
+        if self.springs is None:
+            return 1.0
+        return spring_ratio(self.springs[1], self.springs[2])
+
+    # -- fields ----------------------------------------------------------------------------
+    def uniform_values(self, loadings):
+        """(k, M, d + r) edge values ``(A v_c, s_c . A v_c)`` of the uniform field (eqs. 9, 10)."""
+        v = self.vectors
+        # d broadcast products: numpy's matmul over many small blocks is far slower
+        out = loadings[:, None, :, 0] * v[None, :, 0, None]
+        for b in range(1, self.dim):
+            out = out + loadings[:, None, :, b] * v[None, :, b, None]
+        r = self.n_rotations
+        if not r:
+            return out
+        rot = np.zeros(out.shape[:2] + (r,))
+        if self.moment_vectors is not None:
+            s = self.moment_vectors
+            for j in range(r):
+                rot[..., j] = sum(out[..., a] * s[:, j, a] for a in range(self.dim))
+        return np.concatenate([out, rot], axis=-1)
+
+    def edge_values(self, loadings, w):
+        """(k, M, d + r) ``d_c`` of node fields ``w`` (k, n, b), plus the uniform part of
+        ``loadings`` (k, d, d) unless None."""
+        if self.gradient is None:
+            if loadings is not None:  # (A v + w_q) - w_p: the order the results were made in
+                return self.uniform_values(loadings) + w[:, self.head] - w[:, self.tail]
+            local = w[:, self.head] - w[:, self.tail]
+        else:
+            pair = np.concatenate([w[:, self.tail], w[:, self.head]], axis=-1)  # (k, M, 2b)
+            local = np.matmul(self.gradient[None], pair[..., None])[..., 0]
+        if loadings is None:
+            return local
+        return self.uniform_values(loadings) + local
+
+    def _vector_duals(self, values):
+        if self.springs is not None and self.ratio > STORED_MATRICES_RATIO:
+            return accurate_duals(values, *self.springs)
+        return apply_blocks(self.matrices, values)
+
+    def edge_duals(self, values, weight=0.0):
+        """(k, M, d + r) ``(M_c d[:d], weight d[d:])``: contact forces and couples (primal),
+        or relative displacements and rotation jumps (dual); ``weight = inf`` counts as 0
+        (rigid couples carry what they must, at no energy)."""
+        d = self.dim
+        if self.n_rotations == 0:
+            return self._vector_duals(values)
+        out = np.empty_like(values)
+        out[..., :d] = self._vector_duals(values[..., :d])
+        w = weight if math.isfinite(weight) else 0.0
+        out[..., d:] = w * values[..., d:]
+        return out
+
+    def energy(self, values, weight=0.0, other=None):
+        """Energy tensor ``(1/A) sum_c d_i . diag(M_c, weight) . d_j`` (k, k) of edge values.
+
+        With ``springs``, the vector part comes from the projections of ``d`` on the two
+        springs (:func:`~granbounds.network.springs.spring_energy`, accurate at any ratio);
+        ``weight = inf`` leaves the rotational part out (the fields must have none).
+        ``other`` (k2, M, d + r) gives the cross form ``d_i . M . other_j`` instead.
+        """
+        d = self.dim
+        if other is None and self.springs is not None:
+            T = spring_energy(values[..., :d], *self.springs, self.area)
+        else:
+            o = values if other is None else other
+            y = apply_blocks(self.matrices, o[..., :d])
+            T = values[..., :d].reshape(len(values), -1) @ y.reshape(len(o), -1).T / self.area
+        if self.n_rotations and weight > 0 and math.isfinite(weight):
+            o = values if other is None else other
+            rot = values[..., d:].reshape(len(values), -1) @ o[..., d:].reshape(len(o), -1).T
+            T = T + weight * rot / self.area
+        return T
+
+    def energy_tensor(self, values):
+        """``T_ij = (1/A) sum_c d_c(B_i) . M_c . d_c(B_j)`` from the stored matrices.
+
+        For a trial field this is the quadratic form of its energy density
+        (docs/theory/moduli.rst): ``w = 1/2 e . T . e`` for a loading with flattened
+        components ``e``.
+        """
+        k = len(values)
+        y = apply_blocks(self.matrices, values[..., : self.dim])
+        return values[..., : self.dim].reshape(k, -1) @ y.reshape(k, -1).T / self.area
+
+    def flux(self, values, weight=0.0):
+        """(k, d^2) ``(1/A) sum_c (M_c d[:d] + weight d[d:] . s_c) v_c^T`` flattened: the
+        average stress of a primal field, or the average strain of a dual field (the
+        derivative of its complementary energy with respect to the stress)."""
+        d = self.dim
+        y = self.edge_duals(values, weight)
+        t = y[..., :d]
+        if self.n_rotations and self.moment_vectors is not None:
+            t = t + np.einsum("kmj,mja->kma", y[..., d:], self.moment_vectors)
+        flux = np.einsum("kmi,mj->kij", t, self.vectors)
+        return flux.reshape(len(values), d * d) / self.area
+
+    def flux_tensor(self, values):
+        """:meth:`flux` without rotation: the average stress (primal) or strain (dual)."""
+        return self.flux(values)
+
+    # -- operator --------------------------------------------------------------------------
+    def rhs(self, loadings, weight=0.0):
+        """(b n, k) right-hand sides ``b = -sum_c G_c^T diag(M_c, weight) (A v_c, s . A v_c)``."""
+        y = self.edge_duals(self.uniform_values(loadings), weight)
+        k, n, b = len(loadings), self.n_nodes, self.width
+        if self.gradient is None:
+            out = np.zeros((k, n, b))
+            for kk in range(k):
+                for comp in range(b):
+                    out[kk, :, comp] = np.bincount(
+                        self.tail, weights=y[kk, :, comp], minlength=n
+                    ) - np.bincount(self.head, weights=y[kk, :, comp], minlength=n)
+            return out.reshape(k, -1).T
+        per_edge = -np.matmul(self.gradient.transpose(0, 2, 1)[None], y[..., None])[..., 0]
+        return self.scatter(per_edge).T
+
+    def scatter(self, per_edge):
+        """(k, b n) sums over edges of ``(k, M, 2b)`` contributions to ``[x_tail; x_head]``."""
+        k, b = len(per_edge), self.width
+        idx = np.concatenate(
+            [b * self.tail[:, None] + np.arange(b), b * self.head[:, None] + np.arange(b)], axis=1
+        ).ravel()
+        out = np.zeros((k, self.n_dofs))
+        for kk in range(k):
+            out[kk] = np.bincount(idx, weights=per_edge[kk].ravel(), minlength=self.n_dofs)
+        return out
+
+    @cached_property
+    def _pattern(self):
+        return BlockPattern.of(self.n_nodes, self.tail, self.head)
+
+    @cached_property
+    def _vector_data(self):
+        """Blocks of ``sum_c G_v^T M_c G_v`` (the vector rows of ``G``)."""
+        d = self.dim
+        G, M = self.gradient[:, :d], self.matrices
+        MG = sum(M[:, :, a, None] * G[:, None, a, :] for a in range(d))
+        Ke = sum(G[:, a, :, None] * MG[:, a, None, :] for a in range(d))
+        return self._pattern.data(self.tail, self.head, Ke)
+
+    @cached_property
+    def _rotation_data(self):
+        """Blocks of ``sum_c G_r^T G_r`` (the rotational rows of ``G``)."""
+        g = self.gradient[:, self.dim :]
+        Ke = np.matmul(g.transpose(0, 2, 1), g)
+        return self._pattern.data(self.tail, self.head, Ke)
+
+    def assemble(self, weight=0.0, diagonal=None):
+        """CSR ``K = sum_c G_c^T diag(M_c, weight) G_c`` (b n square) for a finite ``weight``,
+        plus ``diagonal`` (b n,) if given (pins, regularisation).
+
+        Without rotation: a block Laplacian whose null space holds the ``d`` rigid
+        translations.
+        """
+        if self.gradient is None:
+            K = self.operator
+            return K if diagonal is None else (K + sp.diags(diagonal)).tocsr()
+        data = self._vector_data
+        if self.n_rotations and weight != 0:
+            data = data + weight * self._rotation_data
+        if diagonal is not None:
+            data = data.copy()
+            idx = np.arange(self.width)
+            data[self._pattern.diagonal[:, None], idx, idx] += diagonal.reshape(-1, self.width)
+        return self._pattern.matrix(data)
 
     @cached_property
     def operator(self):
-        """``K = D^T M D`` as CSR (d n_nodes square): a block Laplacian with d x d blocks.
+        """``K = D^T M D`` as CSR (d n_nodes square) of a network without rotation.
 
-        Its null space holds the d constant modes (rigid translations).
+        Its null space holds the d constant modes (rigid translations).  (With rotation:
+        :meth:`assemble` at weight 0.)
         """
+        if self.gradient is not None:
+            return self.assemble(0.0)
         # off-diagonal blocks -M_c at (tail, head) and (head, tail); diagonal blocks summed
         # per node first, so the COO holds 2 d^2 entries an edge and d^2 a node, not 4 d^2
         loop = self.tail == self.head  # a bond to its own image: no net contribution
@@ -270,55 +401,12 @@ class Network:
         )
         return K.tocsr()
 
-    def uniform_values(self, loadings):
-        """(k, M, d) edge values ``A v_c`` of the uniform field (eqs. 9, 10)."""
-        v = self.vectors
-        # d broadcast products: numpy's matmul over many small blocks is far slower
-        out = loadings[:, None, :, 0] * v[None, :, 0, None]
-        for b in range(1, self.dim):
-            out = out + loadings[:, None, :, b] * v[None, :, b, None]
-        return out
-
-    def rhs(self, loadings):
-        """(d n_nodes, k) right-hand sides ``b = -D^T M (A v)``, one column per loading."""
-        y = self.edge_duals(self.uniform_values(loadings))
-        k = len(loadings)
-        d = self.dim
-        b = np.zeros((k, self.n_nodes, d))
-        for kk in range(k):
-            for comp in range(d):
-                b[kk, :, comp] = np.bincount(
-                    self.tail, weights=y[kk, :, comp], minlength=self.n_nodes
-                ) - np.bincount(self.head, weights=y[kk, :, comp], minlength=self.n_nodes)
-        return b.reshape(k, -1).T
-
-    def edge_values(self, loadings, w):
-        """(k, M, d) ``d_c = A v_c + w[head] - w[tail]`` for fluctuations ``w`` (k, n, d)."""
-        return self.uniform_values(loadings) + w[:, self.head] - w[:, self.tail]
-
-    def edge_duals(self, values):
-        """(k, M, d) ``M_c d_c``: contact forces (primal) or relative displacements (dual)."""
-        return _apply_blocks(self.matrices, values)
-
-    def energy_tensor(self, values):
-        """``T_ij = (1/A) sum_c d_c(B_i) . M_c . d_c(B_j)`` for the d^2 unit loadings.
-
-        For a trial field this is the quadratic form of its energy density
-        (docs/theory/moduli.rst): ``w = 1/2 e . T . e`` for a loading with flattened
-        components ``e``.
-        """
-        k = len(values)
-        return values.reshape(k, -1) @ self.edge_duals(values).reshape(k, -1).T / self.area
-
-    def flux_tensor(self, values):
-        """(k, d^2) ``(1/A) sum_c (M_c d_c) v_c^T`` flattened: the average stress of a primal
-        field, or the average strain of a dual field (docs/theory/cell.rst)."""
-        flux = np.matmul(np.swapaxes(self.edge_duals(values), 1, 2), self.vectors)
-        return flux.reshape(len(values), self.dim**2) / self.area
-
     @cached_property
     def diagonal_blocks(self):
-        """(n, d, d) blocks ``sum of M_c over the edges of each node`` (self-loops excluded)."""
+        """(n, d, d) blocks ``sum of M_c over the edges of each node`` (self-loops excluded),
+        of a network without rotation (with rotation: :meth:`node_blocks`)."""
+        if self.gradient is not None:
+            return self.node_blocks(0.0)
         d = self.dim
         loop = self.tail == self.head
         M = self.matrices[~loop].reshape(-1, d * d)
@@ -334,8 +422,32 @@ class Network:
         )
         return blocks.reshape(-1, d, d)
 
-    def local_adjustment(self, rhs, springs=None):
-        """Fluctuations of the local adjustment field (eqs. 21, 24), (k, n, d).
+    def node_blocks(self, weight=0.0):
+        """(n, b, b) diagonal blocks of ``K`` at ``weight`` (a bond to its own image
+        included with rotation; without rotation it adds nothing)."""
+        if self.gradient is None:
+            return self.diagonal_blocks
+        pos = self._pattern.diagonal
+        blocks = self._vector_data[pos]
+        if self.n_rotations and weight > 0 and math.isfinite(weight):
+            blocks = blocks + weight * self._rotation_data[pos]
+        return blocks
+
+    # -- local adjustment ------------------------------------------------------------------
+    def local_step(self, residual, weight=0.0, frozen=None):
+        """Block-Jacobi step ``x_i = (K_ii)^+ r_i`` on every node, (k, n, b): the local
+        adjustment (eqs. 21, 24, with rotation) from the field whose residual is ``r``
+        (k, n, b).  ``frozen`` unknowns (component indices) are held: their rows and columns
+        of the blocks are dropped (the rotations at ``k_omega = inf``)."""
+        blocks = self.node_blocks(weight)
+        if frozen:
+            blocks = blocks.copy()
+            blocks[:, list(frozen), :] = 0.0
+            blocks[:, :, list(frozen)] = 0.0
+        return np.einsum("nab,knb->kna", invert_blocks(blocks), residual)
+
+    def local_adjustment(self, rhs, springs=None, weight=0.0):
+        """Fluctuations of the local adjustment field (eqs. 21, 24), (k, n, b).
 
         Each node minimises the energy of its own edges with its neighbours held at the
         uniform field: ``(sum M_c) w = sum M_c A v_c`` (``v_c`` pointing away), one
@@ -344,133 +456,31 @@ class Network:
 
         Parameters
         ----------
-        rhs : (d n, k) array
+        rhs : (b n, k) array
         springs : (normals, c_normal, c_tangential), optional
-            The two springs of every edge, ``M_c = cn nn^T + ct (I - nn^T)`` (2D).  Given,
-            the blocks whose two eigenvalues are far apart (a degree-one particle at
+            The two springs of every edge (default: the network's own).  Given, the 2x2
+            blocks whose two eigenvalues are far apart (a degree-one particle at
             ``kt << kn``: ``kn nn^T + kt tt^T``) are solved from the springs
-            (:func:`_solve_blocks_from_springs`) rather than from their stored entries,
-            which hold the small eigenvalue only to ``eps`` times the large one.  Any
-            ``w`` gives a rigorous bound (eqs. 7, 8); this keeps ``w`` the one of eq. 21/24.
+            (:func:`~granbounds.network.blocks.solve_blocks_from_springs`) rather than from
+            their stored entries, which hold the small eigenvalue only to ``eps`` times the
+            large one.  Any ``w`` gives a rigorous bound (eqs. 7, 8); this keeps ``w`` the one
+            of eq. 21/24.
+        weight : float
+            Of the rotational part (networks with rotation).
         """
         k = rhs.shape[1]
-        b = rhs.T.reshape(k, self.n_nodes, self.dim)
+        b = rhs.T.reshape(k, self.n_nodes, self.width)
+        if self.gradient is not None:
+            return self.local_step(b, weight)
+        springs = self.springs if springs is None else springs
         blocks = self.diagonal_blocks
-        w = _apply_blocks(_invert_spd_blocks(blocks), b)
+        w = apply_blocks(invert_spd_blocks(blocks), b)
         if springs is not None and self.dim == 2:
             trace = np.einsum("nii->n", blocks)
             B = blocks / np.where(trace > 0, trace, 1.0)[:, None, None]  # unit trace
             det = B[:, 0, 0] * B[:, 1, 1] - B[:, 0, 1] * B[:, 1, 0]
             ill = np.flatnonzero(det < ILL_CONDITIONED_DET)
             if len(ill):
-                solved, x = _solve_blocks_from_springs(self, ill, b[:, ill], *springs)
+                solved, x = solve_blocks_from_springs(self, ill, b[:, ill], *springs)
                 w[:, ill[solved]] = x[:, solved]
         return w
-
-
-#: Largest pinned operator whose zero modes are counted by eigenvalues after a failed factor.
-COUNT_MODES_MAX_UNKNOWNS = 20_000
-
-
-def _count_floppy(Kp, d):
-    """Zero modes of a singular operator: counted where cheap, else at least one."""
-    if Kp.shape[0] <= COUNT_MODES_MAX_UNKNOWNS:
-        n_zero, at_least = count_zero_modes(Kp, block=d)
-        if n_zero:
-            return n_zero, at_least
-    return 1, True
-
-
-@dataclass(frozen=True)
-class ExactSolution:
-    """Exact fluctuations of a network for the unit loadings, with diagnostics."""
-
-    w: np.ndarray  # (k, n, d)
-    residual: float  # max over loadings of the backward error |K w - b| / (|K||w| + |b|)
-    method: str
-    factor_seconds: float
-    solve_seconds: float
-    operator_seconds: float = 0.0  # building K and pinning it
-
-
-def exact_fluctuations(network, rhs, method="auto", check_floppy=False, what="network"):
-    """Minimise the network energy: solve ``K w = b`` with one node pinned.
-
-    Parameters
-    ----------
-    network : Network
-    rhs : (d n, k) array
-    method : str
-        Solver back end (see :mod:`granbounds.network.solve`).
-    check_floppy : bool
-        Look for zero-energy modes besides the translations before factorising (needed
-        when some edge matrices are singular, e.g. ``kt = 0``).
-    what : str
-        Name of the network in error messages.
-
-    Raises
-    ------
-    FloppyNetworkError
-        The pinned operator is singular: the network has zero-energy modes.
-    """
-    import time
-
-    t_start = time.perf_counter()
-    K = network.operator
-    n2 = K.shape[0]
-    d = network.dim
-    # pin node 0: removes the d translations, the pinned operator is positive definite
-    Kp = K[d:, d:]
-    if check_floppy and n2 > d:
-        # the pebble game certifies floppy modes in near-linear time (granbounds.network.rigidity);
-        # a zero count is not proof of rigidity (non-generic geometry), the factor checks
-        from .rigidity import network_floppy_lower_bound
-
-        n_zero = network_floppy_lower_bound(network)
-        if n_zero:
-            raise FloppyNetworkError(
-                f"the {what} has at least {n_zero} zero-energy (floppy) mode(s) besides the "
-                "rigid translations (pebble-game count); its moduli are not determined",
-                n_zero,
-                True,
-            )
-    method = resolve_method(method)  # a missing back end is not a floppy network
-    t0 = time.perf_counter()
-    t_operator = t0 - t_start
-    try:
-        # nested dissection in 3D: AMD's fill there costs 10-50x the factorisation time
-        factor = Factor(Kp, method=method, block=d, ordering="metis" if d == 3 else "amd")
-        if check_floppy and factor.near_singular():
-            raise SolverError("a pivot of the factor vanishes to round-off")
-    except SolverError:
-        n_zero, at_least = _count_floppy(Kp, d)
-        more = "at least " if at_least else ""
-        raise FloppyNetworkError(
-            f"the {what} has {more}{n_zero} zero-energy (floppy) mode(s) besides the rigid "
-            "translations; its moduli are not determined",
-            n_zero,
-            at_least,
-        ) from None
-    t1 = time.perf_counter()
-    x = np.zeros_like(rhs)
-    if n2 > d:
-        x[d:] = factor.solve(rhs[d:])
-    t2 = time.perf_counter()
-    r = K @ x - rhs
-    # normwise backward error |r| / (|K| (|x| + |v|) + |b|), with |v| the largest edge
-    # vector: b = -D^T M (A v) is a sum of terms of size |K| |v| for a unit loading, so this
-    # stays meaningful where b cancels to round-off because the uniform field is already
-    # exact (Bravais lattices, where x and b are both of round-off size)
-    k_norm = float(abs(K).sum(axis=1).max())
-    v_max = float(np.abs(network.vectors).max()) if network.n_edges else 0.0
-    denom = k_norm * (np.abs(x).max(axis=0) + v_max) + np.abs(rhs).max(axis=0)
-    res = np.abs(r).max(axis=0) / np.where(denom > 0, denom, 1.0)
-    k = rhs.shape[1]
-    return ExactSolution(
-        w=x.T.reshape(k, network.n_nodes, d),
-        residual=float(res.max()),
-        method=factor.method,
-        factor_seconds=t1 - t0,
-        solve_seconds=t2 - t1,
-        operator_seconds=t_operator,
-    )

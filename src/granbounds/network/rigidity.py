@@ -20,6 +20,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..core.cell import cluster_windings
+from ..errors import FloppyNetworkError, TopologyError
+
 
 def edge_ranks(matrices, rtol=1e-12):
     """(M,) rank of each symmetric PSD edge matrix, relative to its own largest eigenvalue."""
@@ -66,3 +69,56 @@ def network_floppy_lower_bound(network, rtol=1e-12):
     return floppy_lower_bound(
         network.n_nodes, network.tail, network.head, edge_ranks(network.matrices, rtol), d
     )
+
+
+def prune_floppy(assembly):
+    """Remove, repeatedly, particles that central contacts alone cannot hold (3D rigidity).
+
+    The pebble game is exact only in 2D.  With ``kt > 0`` every contact resists all
+    relative motion and a connected network has no zero modes besides the translations; a
+    particle whose contacts all have ``kt = 0`` is held by central springs only and is floppy
+    when it has fewer than ``d`` of them.  Such particles are removed until none is left; any
+    zero mode that remains (a larger floppy mechanism) is found numerically when the exact
+    solve counts the zero eigenvalues (``FloppyNetworkError``).
+
+    Returns
+    -------
+    Assembly, (k,) int array of the removed particles (indices of ``assembly``)
+    """
+    _, kt = assembly.contact_stiffness()
+    n, d = assembly.n_particles, assembly.dim
+    keep = np.ones(n, bool)
+    alive = np.ones(assembly.n_contacts, bool)
+    p, q = assembly.contacts.T
+    while True:
+        alive = keep[p] & keep[q]
+        deg = np.bincount(assembly.contacts[alive].ravel(), minlength=n)
+        held = np.bincount(assembly.contacts[alive & (kt > 0)].ravel(), minlength=n) > 0
+        floppy = keep & ~held & (deg < d)
+        if not floppy.any():
+            break
+        keep &= ~floppy
+    removed = np.flatnonzero(~keep)
+    if not len(removed):
+        return assembly, removed
+    if not keep.any():
+        raise FloppyNetworkError(
+            "every particle is floppy (fewer than d central contacts)", int(n) * d
+        )
+    sub, _ = assembly.subset(keep)
+    sub, removal = sub.without_rattlers()
+    if removal.n_removed:
+        kept = np.flatnonzero(keep)
+        extra = np.concatenate([removal.rattlers, removal.cluster_particles])
+        removed = np.sort(np.concatenate([removed, kept[extra]]))
+    return sub, removed
+
+
+def check_spanning(assembly):
+    """Raise TopologyError unless the contact network spans the cell in every direction."""
+    _, spans = cluster_windings(assembly.n_particles, assembly.contacts, assembly.shift)
+    if not spans.all():
+        dirs = "both directions" if assembly.dim == 2 else "all three directions"
+        raise TopologyError(
+            f"the contact network does not span the periodic cell in {dirs}: its moduli vanish"
+        )

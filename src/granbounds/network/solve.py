@@ -303,6 +303,10 @@ class Factor:
         return X[:, 0] if single else X
 
 
+#: largest matrix whose zero modes are counted densely when Lanczos does not converge
+DENSE_ZERO_MODES_MAX = 4000
+
+
 def count_zero_modes(A, max_modes=256, block=2):
     """Number of eigenvalues of the SPSD matrix ``A`` that are zero to round-off.
 
@@ -324,10 +328,29 @@ def count_zero_modes(A, max_modes=256, block=2):
     shift = 1e-8 * scale
     shifted = Factor(A + shift * sp.identity(n, format="csr"), method="auto", block=block)
     op = spla.LinearOperator((n, n), matvec=shifted.solve, dtype=np.float64)
+    # a fixed start vector: the same count on every run (SciPy draws a new random one per
+    # call otherwise).  The eigenvalues need only be on the right side of 1e-9 scale: tol
+    # 1e-10 on the Ritz values 1/(lambda + shift); at tol 0 a many-fold zero eigenvalue can
+    # stall its last Ritz value short of machine precision until maxiter (1 start vector in
+    # 2,000 on a 15 x 15 square lattice at kt = 0, 28 zero modes: ArpackNoConvergence)
+    v0 = np.random.default_rng(0).uniform(-1.0, 1.0, n)
     k = 8
     while True:
         k = min(k, n - 2)
-        w = spla.eigsh(A, k=k, sigma=-shift, which="LM", OPinv=op, return_eigenvectors=False)
+        ncv = min(n - 1, max(2 * k + 1, k + 32))  # room beyond a cluster of k zero modes
+        try:
+            w = spla.eigsh(
+                A, k=k, sigma=-shift, which="LM", OPinv=op, v0=v0, ncv=ncv, tol=1e-10,
+                return_eigenvectors=False,
+            )  # fmt: skip
+        except spla.ArpackNoConvergence as exc:
+            if n <= DENSE_ZERO_MODES_MAX:
+                w = np.linalg.eigvalsh(A.toarray())
+                return int((w < 1e-9 * scale).sum()), False
+            raise SolverError(
+                f"counting the zero-energy modes did not converge ({len(exc.eigenvalues)} of "
+                f"{k} eigenvalues converged)"
+            ) from None
         zero = int((w < 1e-9 * scale).sum())
         if zero < k or k >= max_modes or k >= n - 2:
             return zero, zero == k

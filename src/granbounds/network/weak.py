@@ -35,33 +35,15 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from ..errors import FloppyNetworkError
+from .springs import (
+    STORED_MATRICES_RATIO,
+    accurate_duals,
+    spring_ratio,
+    tangent_bases,
+)
 
 #: Above this ratio of the two springs of a contact, exact solves use the split formulation.
 SPLIT_RATIO = 1e6
-
-
-def spring_ratio(c_normal, c_tangential):
-    """Largest ratio of the two spring coefficients of any contact (inf if one is 0)."""
-    cn = np.atleast_1d(np.asarray(c_normal, dtype=np.float64))
-    ct = np.atleast_1d(np.asarray(c_tangential, dtype=np.float64))
-    hi = np.maximum(cn, ct)
-    lo = np.minimum(cn, ct)
-    with np.errstate(divide="ignore"):
-        return float(np.max(np.where(lo > 0, hi / np.where(lo > 0, lo, 1.0), np.inf)))
-
-
-def _tangent_bases(normals):
-    """(M, d-1, d) orthonormal bases of the planes normal to each unit ``normals[c]``."""
-    m, d = normals.shape
-    if d == 2:
-        return np.stack([-normals[:, 1], normals[:, 0]], axis=1)[:, None, :]
-    # 3D: cross with the coordinate axis least aligned with n
-    axis = np.zeros_like(normals)
-    axis[np.arange(m), np.argmin(np.abs(normals), axis=1)] = 1.0
-    t1 = np.cross(normals, axis)
-    t1 /= np.linalg.norm(t1, axis=1, keepdims=True)
-    t2 = np.cross(normals, t1)
-    return np.stack([t1, t2], axis=1)
 
 
 def split_springs(normals, c_normal, c_tangential):
@@ -84,7 +66,7 @@ def split_springs(normals, c_normal, c_tangential):
     m, d = normals.shape
     cn = np.broadcast_to(np.asarray(c_normal, dtype=np.float64), (m,))
     ct = np.broadcast_to(np.asarray(c_tangential, dtype=np.float64), (m,))
-    tang = _tangent_bases(normals)  # (M, d-1, d)
+    tang = tangent_bases(normals)  # (M, d-1, d)
     normal_stiff = cn >= ct
     nn = normals[:, :, None] * normals[:, None, :]
     tt = np.einsum("mki,mkj->mij", tang, tang)
@@ -124,30 +106,6 @@ def _refine(A, lu, rhs, max_steps=30, tol=4 * 2.0**-52):
     return np.asarray(x, dtype=np.float64)
 
 
-def accurate_duals(values, normals, c_normal, c_tangential):
-    """(k, M, d) ``M_c d_c = cn (n . d) n + ct sum_j (t_j . d) t_j`` from the two springs.
-
-    The same product as with the stored matrices ``cn nn + ct (I - nn)``, but the weak
-    spring's part is not lost to the round-off of the strong one's entries: both parts come
-    from projections on ``n`` and an orthonormal tangent basis ``t_j``.  (The tangential part
-    as ``d - (n . d) n`` would carry an error ``eps |d|`` along ``n``, which ``ct >> cn``
-    turns into an error ``eps ct / cn`` relative to the normal force.)
-    """
-    cn = np.broadcast_to(np.asarray(c_normal, dtype=np.float64), (normals.shape[0],))
-    ct = np.broadcast_to(np.asarray(c_tangential, dtype=np.float64), (normals.shape[0],))
-    dn = np.einsum("kmd,md->km", values, normals)
-    out = (cn * dn)[:, :, None] * normals[None]
-    tang = _tangent_bases(normals)
-    for j in range(tang.shape[1]):
-        dt = np.einsum("kmd,md->km", values, tang[:, j])
-        out = out + (ct * dt)[:, :, None] * tang[None, :, j]
-    return out
-
-
-#: Up to this spring ratio the stored edge matrices give ``M_c d_c`` to within ``1e3 eps``.
-STORED_MATRICES_RATIO = 1e3
-
-
 def edge_duals(network, values, normals, c_normal, c_tangential):
     """``M_c d_c``: from the stored matrices, or from the two springs at extreme ratios."""
     if spring_ratio(c_normal, c_tangential) <= STORED_MATRICES_RATIO:
@@ -170,41 +128,6 @@ def spring_rhs(network, loadings, normals, c_normal, c_tangential):
                 network.tail, weights=y[kk, :, comp], minlength=n
             ) - np.bincount(network.head, weights=y[kk, :, comp], minlength=n)
     return b.reshape(k, -1).T
-
-
-def spring_energy(values, normals, c_normal, c_tangential, area):
-    """Energy tensor ``(1/A) sum_c cn (n . d_i)(n . d_j) + ct (t . d_i)(t . d_j)`` (eq. 5).
-
-    ``d . M_c d`` from the projections of ``d`` on the normal and on an orthonormal tangent
-    basis (eqs. 7, 8), a sum of the two springs' own quadratic forms.  With ``d . (M_c d)``
-    instead, the weak spring's share ``d - (n . d) n`` carries the round-off of the strong
-    one, ``eps |d|`` along ``n``, and that enters the energy linearly: a relative error of
-    ``eps ct / cn`` on a field that is nearly normal at ``ct >> cn`` (1e-6 at 1e10).  Here an
-    error ``eps |d|`` of a projection enters as ``2 ct (t . d) eps |d|``, small exactly when the
-    weak spring's share of the energy is.
-
-    Parameters
-    ----------
-    values : (k, M, d) array
-        Edge values ``d_c`` of k loadings.
-    normals : (M, d) array
-    c_normal, c_tangential : float or (M,) arrays
-    area : float
-
-    Returns
-    -------
-    (k, k) array
-    """
-    m = normals.shape[0]
-    cn = np.broadcast_to(np.asarray(c_normal, dtype=np.float64), (m,))
-    ct = np.broadcast_to(np.asarray(c_tangential, dtype=np.float64), (m,))
-    dn = np.einsum("kmd,md->km", values, normals)
-    energy = (dn * cn) @ dn.T
-    tang = _tangent_bases(normals)  # (M, d-1, d)
-    for j in range(tang.shape[1]):
-        dt = np.einsum("kmd,md->km", values, tang[:, j])
-        energy = energy + (dt * ct) @ dt.T
-    return energy / area
 
 
 def energy_and_flux(values, duals, vectors, area):
@@ -334,65 +257,4 @@ def exact_fluctuations_split(network, loadings, normals, c_normal, c_tangential,
         factor_seconds=t1 - t0,
         solve_seconds=t2 - t1,
         operator_seconds=t0 - t_start,
-    )
-
-
-@dataclass(frozen=True)
-class ExactTensors:
-    """The exact field of a network for the unit loadings, reduced to its two tensors."""
-
-    energy: np.ndarray  # (k, k) energy tensor of the exact field
-    flux: np.ndarray  # (k, d*d) its average stress (primal) or strain (dual)
-    values: np.ndarray  # (k, M, d) edge values
-    w: np.ndarray  # (k, n, d) fluctuations
-    method: str
-    residual: float
-    factor_seconds: float
-    solve_seconds: float
-    operator_seconds: float
-    stiff_floppy: int  # floppy modes of the stiff springs alone (0 unless extreme)
-
-
-def exact_tensors(
-    network, rhs, loadings, normals, c_normal, c_tangential, method, check_floppy, what
-):
-    """Exact field of ``network`` and its tensors, robust at any spring ratio.
-
-    Up to :data:`SPLIT_RATIO` a Cholesky factor of ``K`` (:func:`exact_fluctuations`).
-    Beyond it, the network of the stiff springs alone decides: if it is rigid, ``K`` is
-    dominated by it and Cholesky is still accurate; if it is floppy (the network is rigid
-    only through its weak springs), the split formulation is solved instead.  Fluxes come
-    from the two springs separately at extreme ratios (:func:`edge_duals`), energies from
-    their projections (:func:`spring_energy`; the split form's own ``s (a . d) a`` there).
-    """
-    from .form import exact_fluctuations
-
-    ratio = spring_ratio(c_normal, c_tangential)
-    extreme = bool(np.isfinite(ratio) and ratio > SPLIT_RATIO)
-    floppy = 0
-    if extreme:
-        floppy = stiff_part_floppy(
-            network.n_nodes, network.tail, network.head, normals, c_normal, c_tangential
-        )
-    if floppy:
-        ex = exact_fluctuations_split(network, loadings, normals, c_normal, c_tangential, what)
-        values, duals = ex.values, ex.duals
-        energy, flux = energy_and_flux(values, duals, network.vectors, network.area)
-    else:
-        ex = exact_fluctuations(network, rhs, method=method, check_floppy=check_floppy, what=what)
-        values = network.edge_values(loadings, ex.w)
-        duals = edge_duals(network, values, normals, c_normal, c_tangential)
-        flux = energy_and_flux(values, duals, network.vectors, network.area)[1]
-        energy = spring_energy(values, normals, c_normal, c_tangential, network.area)
-    return ExactTensors(
-        energy=energy,
-        flux=flux,
-        values=values,
-        w=ex.w,
-        method=ex.method,
-        residual=ex.residual,
-        factor_seconds=ex.factor_seconds,
-        solve_seconds=ex.solve_seconds,
-        operator_seconds=ex.operator_seconds,
-        stiff_floppy=int(floppy),
     )

@@ -12,8 +12,8 @@ is the exact stress-controlled solution.
 
 Equilibrium is the transpose of the kinematics
 -----------------------------------------------
-The particle networks with rotation (:class:`granbounds.planar.rotation_statics.RotatingDisks`,
-:class:`granbounds.spatial.rotation3d.RotatingSpheres`) map the particle unknowns ``x_p =
+The particle network with rotation (:class:`granbounds.network.particles.RotatingParticles`)
+maps the particle unknowns ``x_p =
 (u_p, omega_p)`` and the macroscopic gradient ``E`` to the contact deformations (eq. 6)::
 
     delta_c = E l_c + u_q - u_p + a (l_c x omega_p) + (1 - a) (l_c x omega_q),
@@ -87,33 +87,11 @@ from dataclasses import replace
 import numpy as np
 import scipy.sparse as sp
 
-from ..errors import FloppyNetworkError, GranboundsError, SolverError, TopologyError
-from .solve import Factor, count_zero_modes
+from ..core.tensors import rotation_components as moment_components
+from ..core.tensors import symmetric_basis
+from ..errors import GranboundsError, TopologyError
+from .exact import factor_or_floppy
 from .statics import EquilibriumProjector, _spanning_tree, mean_stress, unit_stress_fields
-
-
-def symmetric_basis(d):
-    """(d(d+1)/2, d^2) orthonormal basis of the symmetric d x d tensors, flattened by rows.
-
-    The diagonal components first, then ``(e_ij + e_ji) / sqrt 2`` for ``i < j`` in the
-    order 12 (13, 23 in 3D).
-    """
-    rows = []
-    for i in range(d):
-        e = np.zeros((d, d))
-        e[i, i] = 1.0
-        rows.append(e.ravel())
-    for i in range(d):
-        for j in range(i + 1, d):
-            e = np.zeros((d, d))
-            e[i, j] = e[j, i] = 1.0 / math.sqrt(2.0)
-            rows.append(e.ravel())
-    return np.array(rows)
-
-
-def moment_components(d):
-    """Components of a couple (and of a rotation): 1 in 2D, 3 in 3D."""
-    return 1 if d == 2 else 3
 
 
 def cross(a, b):
@@ -139,28 +117,6 @@ def cross_matrix(l):
     )
 
 
-def particle_fields(assembly):
-    """The fields of a rotating particle network record (``RotatingDisks``,
-    ``RotatingSpheres``) of ``assembly``: contacts, branch vectors, stiffness matrices
-    ``S_c`` (eq. 5), the contact fraction ``a = R_p / (R_p + R_q)``, the cell's measure,
-    ``kn`` and ``kt``."""
-    from .form import contact_matrices
-
-    kn, kt = assembly.contact_stiffness()
-    p, q = assembly.contacts.T
-    return {
-        "n_particles": assembly.n_particles,
-        "tail": p,
-        "head": q,
-        "branch": assembly.branch_vectors,
-        "stiffness": contact_matrices(assembly.normals, kn, kt),
-        "arm": assembly.r[p] / (assembly.r[p] + assembly.r[q]),
-        "volume": assembly.volume,
-        "kn": kn,
-        "kt": kt,
-    }
-
-
 def _incidence(net):
     """(P, Q) CSR ``(N, M)`` incidence of the tails and heads of ``net``'s contacts."""
     n, m = net.n_particles, len(net.tail)
@@ -179,7 +135,7 @@ def wrench_imbalance(net, wrenches, incidence=None):
 
     Parameters
     ----------
-    net : RotatingDisks or RotatingSpheres
+    net : RotatingParticles
     wrenches : (k, M, d + r) array
         ``(f_c, kappa_c)`` of ``k`` fields.
     incidence : tuple, optional
@@ -227,26 +183,12 @@ def contact_wrenches(net, x, k_omega, loadings):
     return np.concatenate([f, kap], axis=-1)
 
 
-def _factor(K, solver, d):
-    try:
-        return Factor(K, method=solver, block=1, ordering="metis" if d == 3 else "amd")
-    except SolverError:
-        n_zero, at_least = count_zero_modes(K, block=1)
-        raise FloppyNetworkError(
-            f"the weighted rotating network of the wrench projection has "
-            f"{'at least ' if at_least else ''}{n_zero} zero-energy mode(s) besides the rigid "
-            "translations",
-            n_zero,
-            at_least,
-        ) from None
-
-
 class WrenchProjector:
     """Projection of contact wrench fields onto the admissible ones (module docstring).
 
     Parameters
     ----------
-    net : RotatingDisks or RotatingSpheres
+    net : RotatingParticles
         The rotating particle network (pruned, connected, spanning the cell).
     k_omega : float
         ``0 < k_omega <= inf``: the couple weight ``W_kappa^-1 = k_omega I``.
@@ -286,7 +228,9 @@ class WrenchProjector:
             keep[:d] = False  # translations of particle 0
             self._idx = np.flatnonzero(keep)
             self._K = K[self._idx][:, self._idx].tocsr()
-            self._factor = _factor(self._K, solver, d)
+            self._factor = factor_or_floppy(
+                self._K, solver, 1, d, "weighted rotating network of the wrench projection"
+            )
             self.method = self._factor.method
             self._forces = None
         else:

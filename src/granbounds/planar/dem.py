@@ -2,7 +2,7 @@
 
 A small homogeneous strain ``E`` deforms the periodic cell; the particles move in the
 fluctuation field relative to it (``x_p = (I + E) X_p + u_p``), so the relative displacement
-at a contact is that of :mod:`granbounds.planar.rotation` (eq. 6, or eq. 2 without rotation),
+at a contact is that of :mod:`granbounds.network.particles` (eq. 6, or eq. 2 without rotation),
 
     delta_c = E l_c + u_q - u_p - (R_p omega_p + R_q omega_q) t_c,
 
@@ -43,7 +43,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..analysis.moduli import LOADINGS
+from ..core.tensors import named_loadings
 from ..errors import GranboundsError, SolverError
 from ..progress import as_reporter
 
@@ -110,6 +110,7 @@ class DemResult:
 
 def _loading(loading):
     if isinstance(loading, str):
+        LOADINGS = {name: e for name, (_, e) in named_loadings(2).items()}
         if loading not in LOADINGS:
             raise GranboundsError(
                 f"unknown loading {loading!r}; choose from {', '.join(LOADINGS)} or a 2x2 array"
@@ -134,11 +135,11 @@ def critical_time_step(assembly, k_omega=None, density=1.0):
     Every row ``i`` of the mass-scaled stiffness ``M^-1/2 K M^-1/2`` contributes
     ``sum_j |K_ij| / sqrt(m_i m_j)``; the largest is an upper bound of ``omega_max^2``.
     """
-    from .rotation import RotatingNetwork
+    from ..network.particles import particle_network
 
-    net = RotatingNetwork.from_assembly(assembly)
+    net = particle_network(assembly, rotating=True)
     rotating = k_omega is not None
-    K = net.operator(k_omega) if rotating else net.force_operator
+    K = net.assemble(k_omega) if rotating else net.assemble(0.0)
     m = density * np.pi * assembly.r**2
     mass = np.stack([m, m, 0.5 * m * assembly.r**2], axis=1).ravel()
     if not rotating:

@@ -66,7 +66,7 @@ def plot_bracket(table, ax=None, moduli=("K", "G")):
     ----------
     table : list of dict
         Rows with ``<modulus>_bracket`` and ``<modulus>_uniform_bracket`` columns
-        (:func:`granbounds.planar.rotation.fig3_row`).
+        (:func:`granbounds.analysis.rotation.fig3_row`).
     ax : matplotlib Axes, optional
 
     Returns

@@ -1,11 +1,18 @@
-"""Three dimensions: sphere packings, their exact moduli and bounds.
+"""Three dimensions: jammed sphere packings.
 
-:mod:`.packing3d` (jammed sphere packings), :mod:`.moduli3d` (exact 9 x 9 moduli, Voigt,
-local adjustment, projected lower bounds), :mod:`.bounds3d` (certified bounds),
-:mod:`.rotation3d` (rotating spheres).
+:mod:`.packing3d` (jammed sphere packings).  The 3D analyses are the one pipeline of
+:mod:`granbounds.analysis`; :mod:`.moduli3d`, :mod:`.bounds3d`, :mod:`.rotation3d`,
+:mod:`.bounds_rotating3d` and :mod:`.rotation_statics3d` are deprecated paths to them.
 """
 
 from .._lazy import lazy_submodules
 
-__all__ = ("bounds3d", "moduli3d", "packing3d", "rotation3d")
+__all__ = (
+    "bounds3d",
+    "bounds_rotating3d",
+    "moduli3d",
+    "packing3d",
+    "rotation3d",
+    "rotation_statics3d",
+)
 __getattr__, __dir__ = lazy_submodules(__name__, __all__)

@@ -506,11 +506,11 @@ def rotation_study(assembly, n_points, kmin=1e-4, kmax=1e4):
     Returns
     -------
     dict
-        ``table`` (rows of :func:`granbounds.planar.rotation.fig3_row`), ``limits`` (exact moduli
+        ``table`` (rows of :func:`granbounds.analysis.rotation.fig3_row`), ``limits`` (exact moduli
         at
         ``k_omega = 0``, ``inf`` and non-rotating), ``unit`` (``kn R_avg^2``), ``n_particles``.
     """
-    from ..planar.rotation import couple_stiffness_scale, fig3_row, sweep_k_omega
+    from ..analysis.rotation import couple_stiffness_scale, fig3_row, sweep_k_omega
 
     unit = couple_stiffness_scale(assembly)
     scaled = np.logspace(math.log10(kmin), math.log10(kmax), n_points)

@@ -27,15 +27,9 @@ at ``N = 50,000`` particles.
 from __future__ import annotations
 
 import concurrent.futures as cf
-import csv
-import io
 import json
 import math
-import multiprocessing
 import os
-import signal
-import sys
-import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -47,6 +41,47 @@ from ..core.assembly import Assembly
 from ..core.files import atomic_write_text
 from ..errors import GranboundsError
 from ..progress import as_reporter
+from .backends import CONNECT_TIMEOUT, _exit_with_parent
+from .backends import Backend as _Backend
+from .records import (
+    CERTIFIED,
+    COLUMNS,
+    MODULI,
+    MODULI_3D,
+    STAGES,
+    SweepError,
+    estimate_columns,
+    flat_row,
+    moduli_names,
+    results_document,
+    table_csv,
+    write_tables,
+)
+
+#: the tables and the records' names live in :mod:`.records`, the workers in :mod:`.backends`
+__all__ = [
+    "CERTIFIED",
+    "CONNECT_TIMEOUT",
+    "COLUMNS",
+    "MODULI",
+    "MODULI_3D",
+    "STAGES",
+    "Grid",
+    "SweepError",
+    "SweepResult",
+    "_exit_with_parent",
+    "analyze_point",
+    "collect",
+    "estimate",
+    "estimate_columns",
+    "flat_row",
+    "make_assembly",
+    "moduli_names",
+    "results_document",
+    "run_sweep",
+    "table_csv",
+    "write_tables",
+]
 
 PAPER_GAMMAS = (4.0, 4.25, 4.5, 4.75, 5.0, 5.25, 5.5, 5.75, 6.0)
 PAPER_LAMBDAS = (0.05, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.8, 1.0)
@@ -58,49 +93,11 @@ GAMMA_RANGE = (3.0, 6.0)
 GAMMA_RANGES = {2: GAMMA_RANGE, 3: (4.0, 10.0)}
 DIMS = (2, 3)
 MIN_PARTICLES = 16
-#: how long to try to reach a Dask scheduler given by address
-CONNECT_TIMEOUT = "10s"
-
-#: the moduli of the JSON contract, in table order
-MODULI = ("K", "G_pure", "G_simple", "G")
-#: the moduli of a 3D point (:mod:`granbounds.spatial.moduli3d`), in table order
-MODULI_3D = (
-    "K",
-    "G",
-    "G_pure_12",
-    "G_pure_13",
-    "G_pure_23",
-    "G_simple_12",
-    "G_simple_13",
-    "G_simple_23",
-)
-
-
-def moduli_names(dim=2):
-    """The moduli of a point of dimension ``dim``, in table order."""
-    return MODULI if dim == 2 else MODULI_3D
 
 
 def _tag(generator, dim):
     """Generator part of cache and point file names: 3D files never share a 2D name."""
     return generator if dim == 2 else f"{generator}_3d"
-
-
-#: analysis stages timed by ``analyze`` (``diagnostics["seconds"]``)
-STAGES = (
-    "topology",
-    "primal_assembly",
-    "primal_factor",
-    "primal_solve",
-    "dual_assembly",
-    "dual_factor",
-    "dual_solve",
-    "total",
-)
-
-
-class SweepError(GranboundsError, ValueError):
-    """A sweep's grid or directory is unusable, or some of its points failed."""
 
 
 # --- packings ------------------------------------------------------------------------------
@@ -484,110 +481,6 @@ def _packing_task(n, gamma, seed, generator, dim=2):
 
 
 #: seconds between two checks of a worker that its parent process is still alive
-PARENT_POLL = 0.5
-_PR_SET_PDEATHSIG = 1
-
-
-def _exit_with_parent(parent_pid, poll=PARENT_POLL):
-    """End this process (exit code 1) as soon as ``parent_pid`` is no longer its parent.
-
-    On Linux the kernel sends SIGKILL when the parent dies (``prctl(PR_SET_PDEATHSIG)``); on
-    every system a daemon thread also polls ``os.getppid()`` (a child whose parent died is
-    adopted by another process), which also covers a parent that died before the ``prctl``.
-    """
-    if sys.platform.startswith("linux"):
-        try:
-            import ctypes
-
-            libc = ctypes.CDLL(None, use_errno=True)
-            libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
-        except (OSError, AttributeError):  # pragma: no cover - no prctl: the thread remains
-            pass
-
-    def watch():
-        while os.getppid() == parent_pid:
-            time.sleep(poll)
-        os._exit(1)
-
-    if os.getppid() != parent_pid:
-        os._exit(1)
-    threading.Thread(target=watch, daemon=True, name="parent-watchdog").start()
-
-
-def _worker_init(parent_pid):
-    """Worker initialiser: Ctrl-C is the parent's to handle (it stops the workers), and the
-    worker exits when the parent dies (even by SIGKILL), leaving no orphan behind."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    _exit_with_parent(parent_pid)
-
-
-class _Serial(cf.Executor):
-    """Runs every task at once in this process (``workers=0``; tests and debugging)."""
-
-    def submit(self, fn, /, *args, **kwargs):
-        fut = cf.Future()
-        try:
-            fut.set_result(fn(*args, **kwargs))
-        except Exception as exc:  # noqa: BLE001 - handed to the caller through the future
-            fut.set_exception(exc)
-        return fut
-
-
-class _Backend:
-    """An executor plus a way to ship a large object to the workers once."""
-
-    def __init__(self, workers=None, scheduler=None):
-        self.client = None
-        self._own_client = False
-        if scheduler is not None:
-            try:
-                from distributed import Client
-            except ImportError:  # the optional extra granbounds[distributed]
-                raise SweepError(
-                    "a scheduler needs dask.distributed, which is not installed: "
-                    "pip install 'granbounds[distributed]'"
-                ) from None
-            if isinstance(scheduler, str):
-                try:
-                    self.client = Client(scheduler, timeout=CONNECT_TIMEOUT)
-                except (OSError, TimeoutError, ValueError) as exc:
-                    raise SweepError(
-                        f"cannot connect to the Dask scheduler at {scheduler}: {exc}"
-                    ) from None
-                self._own_client = True
-            else:
-                self.client = scheduler
-            self.executor = self.client.get_executor(pure=False)
-            self.kind = f"dask {self.client.scheduler.address}"
-        elif workers == 0:
-            self.executor = _Serial()
-            self.kind = "serial"
-        else:
-            n = workers or os.cpu_count() or 1
-            self.executor = cf.ProcessPoolExecutor(
-                max_workers=n,
-                mp_context=multiprocessing.get_context("spawn"),
-                initializer=_worker_init,
-                initargs=(os.getpid(),),
-            )
-            self.kind = f"{n} local process(es)"
-
-    def share(self, obj):
-        if self.client is not None:
-            return self.client.scatter(obj, broadcast=False)
-        return obj
-
-    def close(self, cancel=False):
-        if self.client is None:
-            if cancel:  # interrupted: stop the running tasks too (they are recomputed later)
-                procs = getattr(self.executor, "_processes", None) or {}
-                for proc in list(procs.values()):
-                    proc.terminate()
-            self.executor.shutdown(wait=not cancel, cancel_futures=cancel)
-        elif self._own_client:
-            self.client.close()
-
-
 @dataclass
 class SweepResult:
     """What a sweep did: the table rows and how many points were computed or reused."""
@@ -903,38 +796,6 @@ def estimate(grid, out, workers=None, generator="auto", calibrate=True, solver="
     )
 
 
-# --- tables --------------------------------------------------------------------------------
-
-#: leading columns of the table, in order
-COLUMNS = (
-    "dim",
-    "gamma_target",
-    "gamma",
-    "gamma_packing",
-    "eta",
-    "n",
-    "n_particles",
-    "n_contacts",
-    "n_removed",
-    "lambda",
-    "seed",
-    "realisation",
-    "generator",
-    "r_avg",
-    "seconds",
-    "seconds_generation",
-)
-
-
-#: certified estimates added to each loading by ``gap`` (see :func:`analyze_point`)
-CERTIFIED = ("certified_lower", "certified_upper", "gap")
-
-
-def estimate_columns(dim=2):
-    """``<modulus>_<estimate>`` for every modulus and estimate of the JSON contract."""
-    return [f"{m}_{e}" for m in moduli_names(dim) for e in ESTIMATES]
-
-
 def collect(grid, out, generator="auto"):
     """The records of every valid finished point of ``grid`` in ``out/points/`` (grid order)."""
     generator = packing_generator(generator)
@@ -947,74 +808,3 @@ def collect(grid, out, generator="auto"):
             record["realisation"] = k
             rows.append(record)
     return rows
-
-
-def flat_row(record):
-    """One table row: the leading columns, every estimate, then the stage times."""
-    row = {c: record.get(c) for c in COLUMNS}
-    dim = record.get("dim", 2)  # points written before 3D sweeps are 2D
-    row["dim"] = dim
-    for m in moduli_names(dim):
-        for e in ESTIMATES:
-            row[f"{m}_{e}"] = record["moduli"].get(m, {}).get(e)
-        for e in CERTIFIED:  # present when the sweep certified its points (--gap)
-            if e in record["moduli"].get(m, {}):
-                row[f"{m}_{e}"] = record["moduli"][m][e]
-    for st in STAGES:
-        row[f"seconds_{st}"] = record.get("stage_seconds", {}).get(st)
-    return row
-
-
-def table_csv(rows, dim=None):
-    """The tidy table (one row per point, one dimension) as CSV text.
-
-    ``dim`` defaults to that of the first row (2 when there is none).
-    """
-    if dim is None:
-        dim = rows[0].get("dim", 2) if rows else 2
-    mixed = {r.get("dim", 2) for r in rows} - {dim}
-    if mixed:
-        raise SweepError(f"points of dimension {sorted(mixed)} in a {dim}D table")
-    buf = io.StringIO()
-    names = list(COLUMNS) + estimate_columns(dim)
-    certified = [
-        f"{m}_{e}"
-        for m in moduli_names(dim)
-        for e in CERTIFIED
-        if any(e in r["moduli"].get(m, {}) for r in rows)
-    ]
-    names += certified + [f"seconds_{s}" for s in STAGES]
-    w = csv.DictWriter(buf, fieldnames=names, lineterminator="\n")
-    w.writeheader()
-    for r in rows:
-        flat = flat_row(r)
-        w.writerow(
-            {
-                k: ("" if v is None else repr(v) if isinstance(v, float) else v)
-                for k, v in flat.items()
-            }
-        )
-    return buf.getvalue()
-
-
-def results_document(rows, grid, generator, extra=None):
-    """The ``results.json`` document: parameters and every point with its ``moduli`` block."""
-    doc = {
-        "grid": grid.to_dict(),
-        "generator": generator,
-        "columns": list(COLUMNS) + estimate_columns(grid.dim),
-        "points": rows,
-    }
-    if extra:
-        doc.update(extra)
-    return doc
-
-
-def write_tables(rows, out, grid, generator, extra=None):
-    """Write ``out/results.csv`` and ``out/results.json`` atomically."""
-    out = Path(out)
-    atomic_write_text(out / "results.csv", table_csv(rows, grid.dim))
-    atomic_write_text(
-        out / "results.json",
-        json.dumps(results_document(rows, grid, generator, extra), indent=1) + "\n",
-    )

@@ -1,6 +1,7 @@
-"""Compiled kernel of :mod:`granbounds.planar.faces`: the crossing test over a periodic cell list.
+"""Compiled kernel of :mod:`granbounds.core.crossings`: the crossing test over a periodic cell
+list.
 
-Kept apart so that importing :mod:`granbounds.planar.faces` does not import numba; the kernel is
+Kept apart so that importing :mod:`granbounds.core.crossings` does not import numba; the kernel is
 compiled once and cached (``cache=True``) on its first use.
 """
 

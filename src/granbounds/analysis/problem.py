@@ -1,0 +1,166 @@
+"""One analysis problem: an assembly prepared for analysis, and its kinematics.
+
+:class:`Problem` does what every analysis needs before any field is built, the same way in
+every case:
+
+1. the stiffness overrides;
+2. units: lengths and stiffnesses scaled by powers of two so that the cell's longer side and
+   the largest ``kn`` lie in [1, 2) (:meth:`~granbounds.core.assembly.Assembly.in_units`,
+   exact): the numerics never see the scale of the input, and the moduli are scaled back
+   exactly (:attr:`Problem.modulus_scale`);
+3. rattlers and detached clusters removed (:meth:`~granbounds.core.assembly.Assembly.
+   without_rattlers`);
+4. the topology, which depends on the dimension: in 2D the polygons of the planar network
+   (:func:`granbounds.planar.faces.polygons`; not planar or not spanning: TopologyError); in
+   3D particles that central springs alone cannot hold removed
+   (:func:`granbounds.network.rigidity.prune_floppy`) and the spanning checked;
+5. the particle network (:func:`granbounds.network.particles.particle_network`, with
+   rotations where particles rotate) and the loadings of the moduli
+   (:func:`granbounds.core.tensors.energy_loadings`).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from ..core.limits import check_k_omega_range, couple_stiffness_unit
+from ..core.tensors import energy_loadings
+from ..errors import GranboundsError
+from ..network.particles import particle_network
+from ..network.rigidity import check_spanning, prune_floppy
+
+
+def check_k_omega(k_omega):
+    """``k_omega`` as a float ``>= 0`` (or inf), else GranboundsError."""
+    try:
+        k = float(k_omega)
+    except (TypeError, ValueError):
+        raise GranboundsError(f"k_omega must be a number >= 0 or inf, got {k_omega!r}") from None
+    if not k >= 0:  # also catches NaN
+        raise GranboundsError(f"k_omega must be >= 0 (or inf), got {k_omega!r}")
+    return k
+
+
+class Problem:
+    """An assembly prepared for analysis (module docstring), shared between couple
+    stiffnesses.
+
+    Parameters
+    ----------
+    assembly : Assembly
+    kn, kt : float or (M,) array, optional
+        Override the contact stiffnesses of the assembly.
+    check_planar : bool
+        2D: run the geometric crossing test on the contacts.
+    rotating : bool
+        Particles rotate (a couple stiffness is given per analysis).
+    solver : str
+        Sparse solver back end (:mod:`granbounds.network.solve`).
+    lower_side : {"polygons", "projection", None}
+        The source of the admissible fields (:mod:`granbounds.analysis.lower`); None: the
+        polygons in 2D, the projection in 3D.
+
+    Attributes
+    ----------
+    pruned : Assembly
+        The analysed assembly, in the units of the analysis (:meth:`unscaled` for the
+        summary figures).
+    removal : Removal
+    faces : Polygons or None
+    floppy : (k,) int array
+        3D: particles removed as floppy (indices of the assembly without rattlers).
+    primal : Network
+    modulus_scale : float
+        A modulus of the input is ``modulus_scale`` times one computed on ``pruned``.
+    """
+
+    def __init__(
+        self, assembly, kn=None, kt=None, check_planar=True, rotating=False, solver="auto",
+        lower_side=None,
+    ):  # fmt: skip
+        from ..planar.faces import polygons
+
+        t0 = time.perf_counter()
+        if kn is not None or kt is not None:
+            assembly = assembly.with_stiffness(kn=kn, kt=kt)
+        d = assembly.dim
+        self.dim = d
+        self.solver = solver
+        self.rotating = bool(rotating)
+        scaled, k, j = assembly.in_units()
+        self.length_exponent, self.stiffness_exponent = k, j
+        self.modulus_scale = math.ldexp(1.0, -j - (2 - d) * k)
+        self.pruned, self.removal = scaled.without_rattlers(check_planar=check_planar)
+        self.floppy = np.zeros(0, np.int64)
+        if d == 3:
+            self.pruned, self.floppy = prune_floppy(self.pruned)
+            check_spanning(self.pruned)
+        self.faces = polygons(self.pruned, check_planar=check_planar) if d == 2 else None
+        if lower_side is None:
+            lower_side = "polygons" if d == 2 else "projection"
+        if lower_side not in ("polygons", "projection"):
+            raise GranboundsError(
+                f"lower_side must be 'polygons' or 'projection', got {lower_side!r}"
+            )
+        if lower_side == "polygons" and d != 2:
+            raise GranboundsError("the polygon lower side exists in 2D only")
+        self.lower_side = lower_side
+        self.kn, self.kt = self.pruned.contact_stiffness()
+        self.rigid_tangent = bool((self.kt > 0).all())
+        self.primal = particle_network(self.pruned, rotating=self.rotating)
+        L, spec = energy_loadings(d)
+        self.loadings, self.spec = L, spec
+        Lb = L[spec["basis"]]
+        self.basis = Lb.reshape(-1, d, d)
+        self.basis_norms = (Lb * Lb).sum(axis=1)
+        self.basis_inverse = Lb.T / self.basis_norms  # rows of L in the basis: L @ this
+        # the loadings of the moduli in the basis (None: the basis is all of them)
+        same = L.shape == Lb.shape and bool((L == Lb).all())
+        self.in_basis = None if same else L @ self.basis_inverse
+        self._statics = None
+        self.lower_bounds_requested = True
+        self.setup_seconds = time.perf_counter() - t0
+
+    # -- units -----------------------------------------------------------------------------
+    def input_stiffness(self, k):
+        """A contact stiffness of the analysis (scalar or (M,)) in the units of the input."""
+        return np.ldexp(np.asarray(k, dtype=float), -self.stiffness_exponent)
+
+    def input_length(self, x):
+        """A length of the analysis in the units of the input."""
+        return np.ldexp(np.asarray(x, dtype=float), -self.length_exponent)
+
+    def couple_stiffness(self, k_omega):
+        """``k_omega`` of the input in the units of the analysis (``2^(j + 2k)`` times)."""
+        if not math.isfinite(k_omega) or k_omega == 0:
+            return k_omega
+        return math.ldexp(k_omega, self.stiffness_exponent + 2 * self.length_exponent)
+
+    def couple_unit(self):
+        """``kn R_avg^2`` in the units of the analysis."""
+        return couple_stiffness_unit(self.pruned)
+
+    def check_k_omega(self, k_omega):
+        check_k_omega_range(self.pruned, self.couple_stiffness(k_omega))
+
+    # -- the lower side ----------------------------------------------------------------------
+    def statics(self):
+        """The lower-side strategy (:mod:`granbounds.analysis.lower`), built once."""
+        from .lower import PolygonStatics, ProjectedStatics
+
+        if self._statics is None:
+            if self.lower_side == "polygons":
+                self._statics = PolygonStatics(self.pruned, self.faces, self.rotating, self.solver)
+            else:
+                self._statics = ProjectedStatics(self.pruned, self.rotating, self.solver)
+        return self._statics
+
+    def analyze(self, k_omega=None, dual_exact=True):
+        """The :class:`~granbounds.analysis.results.Analysis` at couple stiffness ``k_omega``
+        (None without rotation); see :func:`granbounds.analysis.moduli.analyze`."""
+        from .pipeline import run
+
+        return run(self, k_omega, dual_exact)

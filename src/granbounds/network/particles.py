@@ -1,0 +1,155 @@
+"""The particle network of an assembly: one constructor for every kind of particle.
+
+Without rotation (the paper's case) a node carries the displacement fluctuation ``u_p``
+(``d`` unknowns) and an edge the relative displacement ``Delta_c = E l_c + u_q - u_p``
+(eqs. 2, 19, 20).  With rotation a node also carries its rotation ``omega_p`` (1 component
+in 2D, 3 in 3D) and an edge the relative displacement at the contact point and the rotation
+jump (eq. 6):
+
+    delta_c = E l_c + u_q - u_p + a (l_c x omega_p) + (1 - a) (l_c x omega_q),
+    rho_c   = omega_q - omega_p,
+
+with the force ``f_c = S_c delta_c`` and the couple ``kappa_c = k_omega rho_c``.  Both
+particles of a bond act on each other at one shared contact point ``x_c = x_p + a l_c``,
+``a = R_p / (R_p + R_q)`` (arms ``a l`` and ``-(1 - a) l``; for touching particles the point
+where they touch), so a bond is in moment balance by itself, which the statics of rotating
+particles need; a rigid rotation (``E`` antisymmetric, every particle turning with it) makes
+``delta = 0`` because the two arms add up to ``l``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+
+from .form import Network, particle_gradient
+from .springs import contact_matrices
+
+
+def contact_fraction(assembly):
+    """(M,) ``a = R_p / (R_p + R_q)``: the shared contact point is ``x_c = x_p + a l_c``.
+
+    Both particles of a bond act on each other at this one point (arms ``r_pq = a l`` and
+    ``r_qp = -(1 - a) l``), so a bond is in moment balance by itself; for touching disks
+    (``|l| = R_p + R_q``, ``n = l/|l|``) it is the usual ``x_p + R_p n``.
+    """
+    p, q = assembly.contacts.T
+    return assembly.r[p] / (assembly.r[p] + assembly.r[q])
+
+
+def particle_network(assembly, rotating=False):
+    """The primal network of ``assembly`` (sec. 4.1): particles, branch vectors, stiffnesses.
+
+    Parameters
+    ----------
+    assembly : Assembly
+    rotating : bool
+        Give every particle its rotation too (module docstring); the couple stiffness is the
+        ``weight`` of the network's methods.
+
+    Returns
+    -------
+    Network
+        With the springs ``(normals, kn, kt)`` of every contact.
+    """
+    kn, kt = assembly.contact_stiffness()
+    l = assembly.branch_vectors
+    return Network(
+        n_nodes=assembly.n_particles,
+        tail=assembly.contacts[:, 0],
+        head=assembly.contacts[:, 1],
+        vectors=l,
+        matrices=contact_matrices(assembly.normals, kn, kt),
+        area=assembly.area,
+        springs=(assembly.normals, kn, kt),
+        gradient=particle_gradient(l, contact_fraction(assembly)) if rotating else None,
+    )
+
+
+@dataclass(frozen=True, eq=False)
+class RotatingParticles:
+    """The particle network with rotation as a record of its geometry and springs, for the
+    statics of rotating particles (:mod:`granbounds.network.wrenches`): unknowns
+    ``x[b p : b p + b] = (u_p, omega_p)`` a particle (``b = 3`` in 2D, 6 in 3D), fields as
+    flat ``(k, b N)`` arrays.
+
+    ``dataclasses.replace`` gives the same network with other contact stiffnesses; the
+    kinematics are the :class:`~granbounds.network.form.Network`'s (:attr:`network`).
+    """
+
+    n_particles: int
+    tail: np.ndarray
+    head: np.ndarray
+    branch: np.ndarray  # (M, d)
+    normals: np.ndarray  # (M, d)
+    stiffness: np.ndarray  # (M, d, d)
+    arm: np.ndarray  # (M,) a = R_p / (R_p + R_q)
+    volume: float  # the cell's area (2D) or volume (3D)
+    kn: np.ndarray
+    kt: np.ndarray
+
+    @classmethod
+    def from_assembly(cls, assembly):
+        kn, kt = assembly.contact_stiffness()
+        p, q = assembly.contacts.T
+        return cls(
+            n_particles=assembly.n_particles,
+            tail=p,
+            head=q,
+            branch=assembly.branch_vectors,
+            normals=assembly.normals,
+            stiffness=contact_matrices(assembly.normals, kn, kt),
+            arm=contact_fraction(assembly),
+            volume=assembly.volume,
+            kn=kn,
+            kt=kt,
+        )
+
+    @property
+    def dim(self):
+        return self.branch.shape[1]
+
+    @property
+    def width(self):
+        d = self.dim
+        return d + d * (d - 1) // 2
+
+    @property
+    def n_dofs(self):
+        return self.width * self.n_particles
+
+    @cached_property
+    def network(self):
+        """The :class:`~granbounds.network.form.Network` of these springs."""
+        return Network(
+            n_nodes=self.n_particles,
+            tail=self.tail,
+            head=self.head,
+            vectors=self.branch,
+            matrices=self.stiffness,
+            area=self.volume,
+            springs=(self.normals, self.kn, self.kt),
+            gradient=particle_gradient(self.branch, self.arm),
+        )
+
+    def operator(self, k_omega):
+        """CSR ``K`` (b N square) with couple stiffness ``k_omega`` (finite)."""
+        return self.network.assemble(k_omega)
+
+    def deformations(self, x, loadings=None):
+        """``(delta, rho)`` (k, M, d) and (k, M, r) of fields ``x`` (k, b N), with ``E l_c``
+        in ``delta`` if loadings are given."""
+        w = np.asarray(x).reshape(len(x), self.n_particles, self.width)
+        values = self.network.edge_values(loadings, w)
+        d = self.dim
+        return values[..., :d], values[..., d:]
+
+    def relative_displacements(self, x, loadings=None):
+        """(k, M, d) ``delta_c`` of fields ``x`` (k, b N)."""
+        return self.deformations(x, loadings)[0]
+
+    def rotation_jumps(self, x):
+        """(k, M, r) ``omega_q - omega_p``."""
+        return self.deformations(x)[1]
