@@ -30,6 +30,7 @@ from .errors import (
     FloppyNetworkError,
     GranboundsError,
     MemoryLimitError,
+    OutputFileError,
     SolverError,
     TopologyError,
 )
@@ -114,6 +115,7 @@ __all__ = [
     "FloppyNetworkError",
     "GranboundsError",
     "MemoryLimitError",
+    "OutputFileError",
     "SolverError",
     "TopologyError",
 ]

@@ -18,6 +18,29 @@ class AssemblyFileError(AssemblyError):
     """A file could not be read or written as an assembly."""
 
 
+class OutputFileError(GranboundsError, OSError):
+    """An output could not be written, or cannot be: the message names the path as given.
+
+    Raised before the work when the output is a directory, lies in a missing or read-only
+    directory, or is a socket; and when a write fails (a full disk, a closed pipe).
+
+    Attributes
+    ----------
+    filename : str
+        The output as the caller named it (not a temporary file, not a link's target).
+    strerror : str
+        What is wrong with it.
+    errno : int or None
+        The system's error number, where a system call failed.
+    """
+
+    def __init__(self, path, reason, errno=None):
+        super().__init__(errno, reason, path)
+
+    def __str__(self):
+        return f"{self.filename}: {self.strerror}"
+
+
 class TopologyError(GranboundsError, ValueError):
     """The contact network is not a planar network that spans the periodic cell."""
 

@@ -1,8 +1,9 @@
 """What every command that takes an assembly shares: its arguments and how it reads them.
 
 :func:`add_input_arguments` adds the assembly file and ``--box``, ``--contacts``,
-``--atom-style``, ``--dim``; :func:`check_outputs` refuses an output that is one of the
-inputs before anything is read; :func:`load_input` reads the file of any format through
+``--atom-style``, ``--dim``; :func:`check_outputs` refuses, before anything is read, an
+output that is one of the inputs or cannot be written (:func:`check_output_paths`,
+:func:`check_output_directory`); :func:`load_input` reads the file of any format through
 :func:`granbounds.exchange.read_any` and prints the reader's warnings, one line each.
 """
 
@@ -120,11 +121,76 @@ def inputs_of(args, name="file"):
 
 
 def check_outputs(args, outputs, name="file"):
-    """Refuse any output (``None`` entries skipped) that is one of the inputs, before reading."""
+    """Refuse, before reading, any output that is one of the inputs or cannot be written.
+
+    ``None`` entries and ``"-"`` (standard output) are skipped; see
+    :func:`check_output_paths`.
+    """
     from ..exchange import refuse_overwrite
 
     outputs = [os.fspath(o) for o in outputs if o is not None and o != "-"]
     refuse_overwrite(inputs_of(args, name), outputs)
+    check_output_paths(outputs)
+
+
+def check_output_paths(outputs):
+    """Refuse, before any work, an output that is a directory, a socket, lies in a missing or
+    read-only directory, or is a read-only file.
+
+    Devices, named pipes, ``/dev/stdout`` and links are accepted: they are written through
+    or followed (:mod:`granbounds.core.files`).
+
+    Raises
+    ------
+    granbounds.errors.OutputFileError
+        Naming the output as given.
+    """
+    from ..core.files import check_output_path
+
+    for out in outputs:
+        if out is not None and out != "-":
+            check_output_path(out)
+
+
+def check_output_directory(directory, names=(), option="--out"):
+    """Refuse, before any work, an output directory that cannot be made or written.
+
+    Parameters
+    ----------
+    directory : str
+        Made when missing (with its parents) by the command, after this check.
+    names : iterable of str
+        The files the command writes in it, checked too when the directory exists.
+    option : str
+        The option that names the directory, for the message.
+
+    Raises
+    ------
+    CommandError
+        ``directory`` exists and is not a directory, or it (or, when missing, its nearest
+        existing parent) is not writable.
+    granbounds.errors.OutputFileError
+        One of ``names`` cannot be written (:func:`check_output_paths`).
+    """
+    directory = os.fspath(directory)
+    if os.path.isdir(directory):
+        if not os.access(directory, os.W_OK | os.X_OK):
+            raise CommandError(f"cannot write to directory {directory} ({option}): not writable")
+        check_output_paths([os.path.join(directory, n) for n in names])
+        return
+    if os.path.lexists(directory):
+        raise CommandError(f"{option} {directory}: exists and is not a directory")
+    parent = os.path.dirname(os.path.abspath(directory))
+    while not os.path.isdir(parent):
+        if os.path.lexists(parent):
+            raise CommandError(
+                f"cannot write to directory {directory} ({option}): {parent} is not a directory"
+            )
+        parent = os.path.dirname(parent)
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise CommandError(
+            f"cannot write to directory {directory} ({option}): {parent} is not writable"
+        )
 
 
 def load_input(args, name="file"):

@@ -11,11 +11,14 @@ from ..analysis.moduli import analyze
 from ..core.files import atomic_write_bytes, atomic_write_text
 from ..planar.packing import generate_packing
 from . import CommandError
+from ._inputs import check_output_directory
 from ._progress import add_quiet_argument, reporter_from_args
 from .analyze import format_table
 from .generate import check_packing_arguments, summary
 
 DEFAULT_DIR = "granbounds-demo"
+#: the files written in DIR
+OUTPUTS = ("assembly.npz", "analysis.json", "assembly.png")
 
 
 def add_parser(sub):
@@ -47,15 +50,12 @@ def _check(args):
     check_packing_arguments(args)
     if not (math.isfinite(args.lam) and args.lam >= 0):
         raise CommandError(f"--lambda must be >= 0, got {args.lam}")
-    if os.path.exists(args.out) and not os.path.isdir(args.out):
-        raise CommandError(f"--out {args.out} exists and is not a directory")
+    check_output_directory(args.out, OUTPUTS)
 
 
 def run(args):
     _check(args)
     os.makedirs(args.out, exist_ok=True)
-    if not os.access(args.out, os.W_OK):
-        raise CommandError(f"--out {args.out} is not writable")
     report = reporter_from_args(args)
     assembly = generate_packing(args.n, args.gamma, seed=args.seed, progress=report)
     assembly = assembly.with_stiffness(kn=1.0, kt=args.lam)

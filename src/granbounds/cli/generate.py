@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 import math
-import os
 import time
 
 from ..planar.packing import DEFAULT_CV, GAMMA_RANGE, generate_packing
 from . import CommandError
+from ._inputs import check_output_paths
 from ._progress import add_quiet_argument, reporter_from_args
 
 
@@ -45,20 +45,6 @@ def add_parser(sub):
     p.add_argument("-o", "--output", required=True, metavar="OUT.npz", help="output file")
     add_quiet_argument(p)
     p.set_defaults(run=run)
-
-
-def check_output(path):
-    """Raise :class:`CommandError` unless ``path`` can be written as a file."""
-    path = os.fspath(path)
-    if os.path.isdir(path):
-        raise CommandError(f"output {path} is a directory")
-    directory = os.path.dirname(os.path.abspath(path))
-    if not os.path.isdir(directory):
-        raise CommandError(f"output {path}: directory {directory} does not exist")
-    if not os.access(directory, os.W_OK) or (
-        os.path.exists(path) and not os.access(path, os.W_OK)
-    ):
-        raise CommandError(f"output {path} is not writable")
 
 
 def check_packing_arguments(args):
@@ -112,7 +98,7 @@ def summary(assembly, seconds=None):
 
 def run(args):
     check_arguments(args)
-    check_output(args.output)
+    check_output_paths([args.output])
     t0 = time.perf_counter()
     assembly = generate_packing(
         args.n,

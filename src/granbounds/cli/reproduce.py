@@ -12,6 +12,9 @@ from . import CommandError
 from ._progress import reporter_from_args
 from .sweep import add_execution_arguments, announce, grid_from_args, parse_list, prepare
 
+#: the files a study writes at the top of its directory
+OUTPUTS = ("report.md", "results.csv", "results.json")
+
 
 def add_parser(sub):
     p = sub.add_parser(
@@ -87,7 +90,7 @@ def run(args):
     if not any(v > 0 for v in grid.lambdas):
         raise CommandError("--lambda needs at least one value > 0 (lower bounds, Figs. 6, 7)")
     finite = _finite_sizes(args.finite_size, preset["finite_size"])
-    out = prepare(args.out)
+    out = prepare(args.out, OUTPUTS)
     announce(args, grid, out, reporter_from_args(args))
     ctx = report.reproduce(
         out,
@@ -125,7 +128,7 @@ def run_3d(args):
     if k < 1:
         raise CommandError(f"--finite-size-realisations must be >= 1, got {k}")
     grid = grid_from_args(args)
-    out = prepare(args.out)
+    out = prepare(args.out, OUTPUTS)
     announce(args, grid, out, reporter_from_args(args))
     ctx = report3d.reproduce_3d(
         out,

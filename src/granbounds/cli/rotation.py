@@ -17,6 +17,7 @@ from ..planar.rotation import couple_stiffness_scale, fig3_row, sweep_k_omega
 from . import CommandError
 from ._inputs import (
     add_input_arguments,
+    check_output_directory,
     check_outputs,
     load_input,
     resolve_positionals,
@@ -83,11 +84,10 @@ def run(args):
             f"--max {args.kmax:g} is above {K_OMEGA_SCALED_MAX:g}, the largest finite "
             "k_omega/(kn R_avg^2) solved accurately; the sweep adds k_omega = inf itself"
         )
-    if os.path.exists(args.out) and not os.path.isdir(args.out):
-        raise CommandError(f"--out {args.out}: exists and is not a directory")
-    check_outputs(
-        args, [os.path.join(args.out, f"rotation.{ext}") for ext in ("json", "csv", "png")]
-    )
+    names = [f"rotation.{ext}" for ext in ("json", "csv", "png")]
+    check_output_directory(args.out, names)
+    if os.path.isdir(args.out):  # a new directory holds no input
+        check_outputs(args, [os.path.join(args.out, n) for n in names])
     loaded = load_input(args)
     assembly = loaded.assembly
     kn, kt = resolve_stiffness(args, assembly, loaded.has_kn, loaded.has_kt)

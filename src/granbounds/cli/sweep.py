@@ -14,6 +14,7 @@ from pathlib import Path
 from ..network.solve import METHODS
 from ..study import sweep
 from . import CommandError
+from ._inputs import check_output_directory, check_output_paths
 from ._progress import add_quiet_argument, duration, reporter_from_args
 
 #: below this many particles x points a sweep takes seconds: no calibration run for the plan
@@ -192,11 +193,19 @@ def grid_from_args(args):
         raise CommandError(str(exc)) from None
 
 
-def prepare(out):
+#: the files a sweep writes at the top of its directory
+OUTPUTS = ("results.csv", "results.json")
+
+
+def prepare(out, outputs=OUTPUTS):
+    """Make the output directory; refuse it, or one of its ``outputs``, if not writable."""
+    check_output_directory(out, outputs)
     try:
-        return sweep.prepare_directory(out)
+        out = sweep.prepare_directory(out)
     except sweep.SweepError as exc:
         raise CommandError(str(exc)) from None
+    check_output_paths([out / name for name in outputs])
+    return out
 
 
 def run(args):
