@@ -297,6 +297,55 @@ def test_ctrl_c_while_a_command_imports_exits_130_quietly(monkeypatch, capsys):
     assert out == "" and "Traceback" not in err
 
 
+def test_ctrl_c_that_an_import_turns_into_import_error_exits_130(monkeypatch, capsys):
+    # NumPy's C extension, interrupted while it loads, reports an ImportError (from
+    # PyCapsule_Import, no KeyboardInterrupt in its chain) and every later import of NumPy
+    # fails with "cannot load module more than once per process"
+    import importlib
+
+    real = importlib.import_module
+
+    def interrupted(name, package=None):
+        if name.endswith("analyze"):
+            try:
+                signal.raise_signal(signal.SIGINT)
+            except KeyboardInterrupt:
+                pass  # swallowed, as the C extension does
+            raise ImportError("cannot load module more than once per process")
+        return real(name, package)
+
+    monkeypatch.setattr(importlib, "import_module", interrupted)
+    assert main(["analyze", "whatever.npz"]) == 130
+    out, err = capsys.readouterr()
+    assert out == "" and "Traceback" not in err
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # restored
+
+
+@pytest.mark.slow
+def test_sigint_at_any_moment_of_the_first_numpy_import_exits_quietly(tmp_path):
+    # the signal goes out at 0-200 ms once the interpreter has started and loaded
+    # granbounds.cli (what happens before that is Python's own start-up): dense over the
+    # first 60 ms, where NumPy and SciPy load, then sparser
+    path = tmp_path / "sq.npz"
+    gb.square_lattice(4, 4).save(path)
+    code = "import sys; from granbounds.cli import main; print(flush=True); sys.exit(main())"
+    delays = [k * 0.0005 for k in range(120)] + [0.08, 0.1, 0.15, 0.2]
+    for delay in delays:
+        proc = subprocess.Popen(
+            [sys.executable, "-c", code, "analyze", str(path), "-q"],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            env=child_env(),
+        )
+        proc.stdout.readline()  # the interpreter is up
+        time.sleep(delay)
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+        err = err.decode(errors="replace")
+        assert proc.returncode in (0, 130), (delay, proc.returncode, err)
+        assert "Traceback" not in err, (delay, err)
+
+
 @pytest.fixture(scope="module")
 def big_file(tmp_path_factory):
     """An assembly whose analysis lasts about a second (longer than the delays below)."""

@@ -11,8 +11,11 @@ command's module, inside the handler that turns Ctrl-C into a quiet exit with st
 
 from __future__ import annotations
 
+import contextlib
 import os
+import signal
 import sys
+import threading
 
 from ..errors import GranboundsError
 
@@ -274,12 +277,75 @@ def _missing_line(prefix, exc):
     )
 
 
+class _Interrupts:
+    """Whether Ctrl-C (SIGINT) reached :func:`main` (see :func:`watch_interrupts`)."""
+
+    received = False
+
+
+def _on_interrupt(signum, frame):
+    _Interrupts.received = True
+    raise KeyboardInterrupt
+
+
+def interrupted():
+    """Whether Ctrl-C arrived since :func:`main` started."""
+    return _Interrupts.received
+
+
+def check_interrupted():
+    """Raise KeyboardInterrupt if Ctrl-C arrived, even if an import swallowed it."""
+    if _Interrupts.received:
+        raise KeyboardInterrupt
+
+
+@contextlib.contextmanager
+def watch_interrupts():
+    """Record every Ctrl-C while the command runs, then restore the previous handler.
+
+    Ctrl-C still raises KeyboardInterrupt, but an extension module's import does not always
+    let it through: interrupted during NumPy's first import, the C extension turns it into an
+    ImportError (through ``PyCapsule_Import``, with no KeyboardInterrupt in the chain), and
+    every later ``import numpy`` fails with "cannot load module more than once per
+    process".  With the interrupt recorded, :func:`main` knows that whatever error follows is
+    its consequence.  Only Python's default handler is replaced, in the main thread (a
+    program that set its own keeps it).
+    """
+    _Interrupts.received = False
+    previous = None
+    try:
+        if (
+            threading.current_thread() is threading.main_thread()
+            and signal.getsignal(signal.SIGINT) is signal.default_int_handler
+        ):
+            previous = signal.signal(signal.SIGINT, _on_interrupt)
+    except (ValueError, OSError):  # no signals here (an embedded interpreter)
+        previous = None
+    try:
+        yield
+    finally:
+        if previous is not None:
+            try:
+                signal.signal(signal.SIGINT, previous)
+            except (ValueError, OSError):
+                pass
+
+
 def main(argv=None):
     """Run the command line; returns the exit code (130 after Ctrl-C, silently)."""
+    try:
+        with watch_interrupts():
+            return _run_main(argv)
+    except KeyboardInterrupt:
+        return EXIT_INTERRUPTED
+
+
+def _run_main(argv):
     try:
         _safe_streams()
         if argv is None and _command_of(sys.argv[1:]) is not None:
             defer_unused_modules()  # a command will import NumPy; --help, --version do not
+            check_interrupted()
         return _main(sys.argv[1:] if argv is None else list(argv), own_process=argv is None)
     except KeyboardInterrupt:
         return EXIT_INTERRUPTED
@@ -290,15 +356,22 @@ def main(argv=None):
             pass
         return EXIT_BROKEN_PIPE
     except ModuleNotFoundError as exc:  # an optional package a command's module imports
+        if interrupted():
+            return EXIT_INTERRUPTED
         if _missing_dependency(exc) is None:
             raise
         print(_missing_line("granbounds: error:", exc), file=sys.stderr)
         return EXIT_INPUT
+    except Exception:
+        if interrupted():  # an error Ctrl-C caused (a module interrupted while it loaded)
+            return EXIT_INTERRUPTED
+        raise
 
 
 def _main(argv, own_process=False):
     command = _command_of(argv)
     parser = build_parser(load=[command] if command in COMMANDS else ())
+    check_interrupted()
     args = parser.parse_args(argv)
     if not getattr(args, "command", None):
         parser.print_help(sys.stderr)
@@ -307,7 +380,12 @@ def _main(argv, own_process=False):
     if own_process:  # the command line itself, not main() called from a Python program
         tune_malloc()
     try:
-        return int(args.run(args) or 0)
+        try:
+            return int(args.run(args) or 0)
+        except Exception:
+            if interrupted():  # not "not installed" when Ctrl-C stopped an import
+                raise KeyboardInterrupt from None
+            raise
     except GranboundsError as exc:
         print(f"{prefix} {_one_line(exc)}", file=sys.stderr)
         return EXIT_INPUT
