@@ -9,6 +9,7 @@ import os
 
 from ..analysis.moduli import analyze
 from ..core.files import atomic_write_bytes, atomic_write_text
+from ..core.limits import check_processes_memory
 from ..planar.packing import generate_packing
 from . import CommandError
 from ._inputs import check_output_directory
@@ -48,6 +49,7 @@ def add_parser(sub):
 
 def _check(args):
     check_packing_arguments(args)
+    check_processes_memory(args.n, 2, processes=0)
     if not (math.isfinite(args.lam) and args.lam >= 0):
         raise CommandError(f"--lambda must be >= 0, got {args.lam}")
     check_output_directory(args.out, OUTPUTS)

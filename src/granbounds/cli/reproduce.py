@@ -7,6 +7,14 @@ paper's findings against the measurements.  Resumable: rerun with the same ``--o
 
 from __future__ import annotations
 
+import math
+
+from ..core.limits import (
+    MAX_FINITE_SIZE_REALISATIONS,
+    MAX_FINITE_SIZES,
+    check_count,
+    check_processes_memory,
+)
 from ..study import report, sweep
 from . import CommandError
 from ._progress import reporter_from_args
@@ -68,11 +76,18 @@ def _finite_sizes(text, default):
         return ()
     values = parse_list(text, "finite-size")
     for v in values:
-        if v != int(v) or v < sweep.MIN_PARTICLES:
+        if not math.isfinite(v) or v != int(v) or v < sweep.MIN_PARTICLES:
             raise CommandError(
                 f"--finite-size must be integers >= {sweep.MIN_PARTICLES}, got {v:g}"
             )
+    check_count(len(values), "the number of --finite-size values", maximum=MAX_FINITE_SIZES)
     return tuple(int(v) for v in values)
+
+
+def _check_finite_size_memory(args, sizes, dim):
+    """The largest finite-size packing must fit, analysed in one process (or this one)."""
+    if sizes and not args.scheduler:
+        check_processes_memory(max(sizes), dim, 0 if args.workers == 0 else 1)
 
 
 def run(args):
@@ -90,6 +105,7 @@ def run(args):
     if not any(v > 0 for v in grid.lambdas):
         raise CommandError("--lambda needs at least one value > 0 (lower bounds, Figs. 6, 7)")
     finite = _finite_sizes(args.finite_size, preset["finite_size"])
+    _check_finite_size_memory(args, finite, 2)
     out = prepare(args.out, OUTPUTS)
     announce(args, grid, out, reporter_from_args(args))
     ctx = report.reproduce(
@@ -125,9 +141,10 @@ def run_3d(args):
     args.n = args.n if args.n is not None else preset["n"]
     k = args.finite_size_realisations
     k = preset["finite_size_realisations"] if k is None else k
-    if k < 1:
-        raise CommandError(f"--finite-size-realisations must be >= 1, got {k}")
+    check_count(k, "--finite-size-realisations", 1, MAX_FINITE_SIZE_REALISATIONS)
     grid = grid_from_args(args)
+    finite = _finite_sizes(args.finite_size, preset["finite_size"])
+    _check_finite_size_memory(args, finite, 3)
     out = prepare(args.out, OUTPUTS)
     announce(args, grid, out, reporter_from_args(args))
     ctx = report3d.reproduce_3d(
@@ -136,7 +153,7 @@ def run_3d(args):
         workers=args.workers,
         scheduler=args.scheduler,
         progress=reporter_from_args(args),
-        finite_size=_finite_sizes(args.finite_size, preset["finite_size"]),
+        finite_size=finite,
         finite_size_realisations=k,
     )
     lu = [c["L_u"] for c in ctx["correlations"] if c["L_u"] is not None]

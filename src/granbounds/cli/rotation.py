@@ -11,7 +11,7 @@ import os
 import numpy as np
 
 from ..core.files import atomic_write_bytes, atomic_write_text
-from ..core.limits import K_OMEGA_SCALED_MAX
+from ..core.limits import K_OMEGA_SCALED_MAX, MAX_ROTATION_POINTS, check_count
 from ..network.solve import METHODS
 from ..planar.rotation import couple_stiffness_scale, fig3_row, sweep_k_omega
 from . import CommandError
@@ -75,8 +75,9 @@ def _sweep_3d(assembly, ks, solver, progress):
 
 def run(args):
     resolve_positionals(args)
-    if args.points < 2:
-        raise CommandError(f"--points must be >= 2, got {args.points}")
+    check_count(
+        args.points, "--points", 2, MAX_ROTATION_POINTS, "each is one exact solve with its bounds"
+    )
     if not (args.kmin > 0 and args.kmax > args.kmin and math.isfinite(args.kmax)):
         raise CommandError(f"need 0 < --min < --max, got {args.kmin} and {args.kmax}")
     if args.kmax > K_OMEGA_SCALED_MAX:

@@ -11,6 +11,7 @@ import os
 import sys
 from pathlib import Path
 
+from ..core.limits import MAX_SWEEP_POINTS, check_count, check_processes_memory
 from ..network.solve import METHODS
 from ..study import sweep
 from . import CommandError
@@ -180,7 +181,7 @@ def grid_from_args(args):
             "--generator random_network makes only 2D networks: drop it for --dim 3"
         )
     try:
-        return sweep.Grid(
+        grid = sweep.Grid(
             dim=dim,
             gammas=parse_list(args.gamma, "gamma"),
             lambdas=parse_list(args.lam, "lambda"),
@@ -191,6 +192,15 @@ def grid_from_args(args):
         )
     except sweep.SweepError as exc:
         raise CommandError(str(exc)) from None
+    check_count(
+        grid.n_points,
+        "the number of points (Gamma values x lambda values x --realisations)",
+        maximum=MAX_SWEEP_POINTS,
+    )
+    if not getattr(args, "scheduler", None):  # a cluster's memory is its own
+        workers = args.workers if args.workers is not None else os.cpu_count() or 1
+        check_processes_memory(grid.n, grid.dim, min(workers, grid.n_points), option="--workers")
+    return grid
 
 
 #: the files a sweep writes at the top of its directory

@@ -1,10 +1,11 @@
-"""Limits on what a file or an argument may ask for: memory, JSON nesting, file kinds, the
-couple stiffness.
+"""Limits on what a file or an argument may ask for: memory, counts, JSON nesting, file kinds,
+the couple stiffness.
 
 Every reader checks what a file *declares* (sizes, shapes, nesting) against these limits
-before it allocates or parses, so a hostile or broken file ends in one line naming the
-estimate and the limit, never in an allocation that takes the machine down or a parser
-that recurses out of its stack.
+before it allocates or parses, and every command checks the counts it is given (particles,
+points, realisations, worker processes) before it starts, so a hostile or mistyped input
+ends in one line naming the estimate and the limit, never in an allocation that takes the
+machine down or a parser that recurses out of its stack.
 """
 
 from __future__ import annotations
@@ -105,6 +106,108 @@ def check_memory(estimate, what):
             f"{what} needs about {format_bytes(estimate)} of memory, more than the "
             f"{format_bytes(limit)} available"
         )
+
+
+class CountLimitError(GranboundsError, ValueError):
+    """A count (of points, realisations, sizes ...) outside the range a command accepts."""
+
+
+def check_count(value, name, minimum=1, maximum=None, why=None):
+    """Refuse a count that is not an integer in ``[minimum, maximum]``.
+
+    Parameters
+    ----------
+    value : int
+    name : str
+        How the caller named it (``"--points"``), for the message.
+    minimum, maximum : int, optional
+        ``maximum`` None: no upper limit.
+    why : str, optional
+        Why the upper limit is what it is, appended to the message.
+
+    Raises
+    ------
+    CountLimitError
+    """
+    if isinstance(value, bool) or int(value) != value:
+        raise CountLimitError(f"{name} must be an integer, got {value!r}")
+    if value < minimum:
+        raise CountLimitError(f"{name} must be >= {minimum}, got {value}")
+    if maximum is not None and value > maximum:
+        reason = f" ({why})" if why else ""
+        raise CountLimitError(f"{name} must be <= {maximum:,}{reason}, got {value:,}")
+    return int(value)
+
+
+#: most couple stiffnesses of one ``rotation`` sweep: each is an exact solve and the bounds
+#: of the whole assembly (Fig. 3 of the paper has 17)
+MAX_ROTATION_POINTS = 1000
+#: most points (Gamma x lambda x realisation) of one sweep; each is a full analysis and a
+#: point file (the paper's grid has 81)
+MAX_SWEEP_POINTS = 100_000
+#: most particle numbers of one finite-size study, and packings per number
+MAX_FINITE_SIZES = 100
+MAX_FINITE_SIZE_REALISATIONS = 1000
+
+#: memory of one worker process of a sweep before its analysis: the interpreter with NumPy,
+#: SciPy and granbounds loaded (measured: 140 MiB with a 2,000-disk analysis done)
+PROCESS_BYTES = 128 * 2**20
+#: peak memory of one analysis per particle, by dimension (measured: 4.1-4.5 kB a disk at
+#: 20,000-80,000 disks; 26-33 kB a sphere at 2,700-12,000 spheres, growing with the fill-in
+#: of the factorisation); more than the generation of the packing needs
+ANALYSIS_BYTES_PER_PARTICLE = {2: 5_000, 3: 40_000}
+
+
+def analysis_memory(n_particles, dim=2):
+    """Bytes the analysis of ``n_particles`` disks (``dim`` 2) or spheres (3) needs."""
+    return ANALYSIS_BYTES_PER_PARTICLE[3 if dim == 3 else 2] * int(n_particles)
+
+
+def check_processes_memory(n_particles, dim=2, processes=1, what=None, option=None):
+    """Refuse, before it starts, work whose analyses do not fit in the available memory.
+
+    Parameters
+    ----------
+    n_particles : int
+        Particles of one analysis.
+    dim : {2, 3}
+    processes : int
+        Analyses running at once: 0 for one in this process, else the worker processes
+        (each a new interpreter, :data:`PROCESS_BYTES`, plus its analysis).
+    what : str, optional
+        The work, for the message.
+    option : str, optional
+        The option that sets the number of processes (``"--workers"``), for the advice.
+
+    Raises
+    ------
+    MemoryLimitError
+        With the estimate, the memory available and, for several processes, how many fit.
+    """
+    one = analysis_memory(n_particles, dim)
+    processes = int(processes)
+    each = one if processes == 0 else PROCESS_BYTES + one
+    total = each * max(processes, 1)
+    limit = available_memory()
+    if limit is None or total <= limit:
+        return
+    kind = "spheres" if dim == 3 else "disks"
+    what = what or f"analysing {int(n_particles):,} {kind}"
+    if processes > 1:
+        what += f" in {processes:,} processes at once"
+        fit = int(limit // each)
+        if fit < 1:
+            hint = f"; one process needs {format_bytes(each)}"
+        else:
+            hint = f"; at most {fit:,} such process(es) fit"
+            if option:
+                hint += f": use {option} {fit}"
+    else:
+        hint = ""
+    raise MemoryLimitError(
+        f"{what} needs about {format_bytes(total)} of memory, more than the "
+        f"{format_bytes(limit)} available{hint}"
+    )
 
 
 def check_regular_file(path, kind="file"):
