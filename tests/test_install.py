@@ -128,7 +128,48 @@ def test_missing_distributed_names_the_extra(tmp_path, monkeypatch, capsys):
     assert code == 1 and "Traceback" not in err, err
     # (progress output aside) one error line, with the extra to install
     (line,) = [w for w in err.replace("\r", "\n").splitlines() if "error:" in w]
-    assert line.endswith("pip install 'granbounds[distributed]'")
+    assert "pip install '.[distributed]' in a checkout" in line
+    assert "pip install 'granbounds[distributed]' from a package index" in line
+
+
+def _boom(*args, **kwargs):
+    raise AssertionError("the work started before the optional package was checked")
+
+
+@pytest.mark.parametrize(
+    "module, argv, work",
+    [
+        ("meshio", ["convert", "{lattice}", "{tmp}/a.vtu"], "granbounds.cli.convert.load_input"),
+        (
+            "distributed",
+            ["sweep", "--out", "{tmp}/s", "--scheduler", "tcp://127.0.0.1:1"],
+            "granbounds.study.sweep.estimate",
+        ),
+        (
+            "sksparse",
+            ["analyze", "{lattice}", "--solver", "cholmod"],
+            "granbounds.cli.analyze.load_input",
+        ),
+        (
+            "sksparse",
+            ["sweep", "--out", "{tmp}/s", "--solver", "cholmod"],
+            "granbounds.study.sweep.estimate",
+        ),
+    ],
+)
+def test_missing_extra_is_named_before_the_work(tmp_path, monkeypatch, capsys, module, argv, work):
+    path = tmp_path / "a.npz"
+    gb.square_lattice(4, 4).save(path)
+    monkeypatch.setitem(sys.modules, module, None)
+    monkeypatch.setattr(work, _boom)
+    extra = {"meshio": "vtk", "distributed": "distributed", "sksparse": "cholmod"}[module]
+    code = main([w.format(lattice=path, tmp=tmp_path) for w in argv])
+    err = capsys.readouterr().err
+    assert code == 1 and err.count("\n") == 1 and "Traceback" not in err, err
+    assert f"optional package '{module}', which is not installed" in err
+    assert f"pip install '.[{extra}]' in a checkout of granbounds" in err
+    assert f"pip install 'granbounds[{extra}]' from a package index" in err
+    assert not (tmp_path / "s").exists()
 
 
 @pytest.mark.parametrize("module", ["numba", "matplotlib", "scipy"])

@@ -270,10 +270,55 @@ def _missing_dependency(exc):
     return EXTRAS.get(root)
 
 
+def install_hint(extra):
+    """How to install the optional ``extra``, in the README's words (checkout, then index)."""
+    system = "apt-get install libsuitesparse-dev, then " if extra == "cholmod" else ""
+    return (
+        f"{system}pip install '.[{extra}]' in a checkout of granbounds, or "
+        f"pip install 'granbounds[{extra}]' from a package index"
+    )
+
+
+#: extra -> the module it installs that a feature imports
+EXTRA_MODULES = {"vtk": "meshio", "distributed": "distributed", "cholmod": "sksparse.cholmod"}
+
+
+def _importable(module):
+    import importlib.util
+
+    try:
+        return importlib.util.find_spec(module) is not None
+    except (ImportError, ValueError):  # a parent package missing, or broken
+        return False
+
+
+def require_extra(extra, what):
+    """Refuse, before any work, a feature whose optional extra is not installed.
+
+    Parameters
+    ----------
+    extra : str
+        A key of :data:`EXTRA_MODULES` (``"vtk"``).
+    what : str
+        The feature, for the message (``"a .vtu output"``).
+
+    Raises
+    ------
+    CommandError
+        Naming the missing package and how to install it (:func:`install_hint`).
+    """
+    module = EXTRA_MODULES[extra]
+    if not _importable(module):
+        raise CommandError(
+            f"{what} needs the optional package '{module.split('.')[0]}', which is not "
+            f"installed: {install_hint(extra)}"
+        )
+
+
 def _missing_line(prefix, exc):
     return (
         f"{prefix} this needs the optional package '{exc.name}', which is not installed: "
-        f"pip install 'granbounds[{_missing_dependency(exc)}]'"
+        f"{install_hint(_missing_dependency(exc))}"
     )
 
 

@@ -120,6 +120,19 @@ def inputs_of(args, name="file"):
     return input_files(input_path(args, name), contacts=args.contacts)
 
 
+def check_solver(method):
+    """Refuse, before any work, a ``--solver`` whose back end is not installed."""
+    from . import require_extra
+
+    if method in ("auto", "superlu", "amg"):  # always there ("auto" takes what is)
+        return
+    if method == "cholmod":
+        require_extra("cholmod", "--solver cholmod")
+    from ..network.solve import resolve_method
+
+    resolve_method(method)
+
+
 def check_outputs(args, outputs, name="file"):
     """Refuse, before reading, any output that is one of the inputs or cannot be written.
 

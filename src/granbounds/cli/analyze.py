@@ -12,6 +12,7 @@ from . import CommandError, display_path
 from ._inputs import (
     add_input_arguments,
     check_outputs,
+    check_solver,
     load_input,
     resolve_positionals,
     stiffness_sources,
@@ -121,6 +122,7 @@ def input_report(loaded, sources):
 
 def run(args):
     resolve_positionals(args)
+    check_solver(args.solver)
     check_outputs(args, [args.json])
     loaded = load_input(args)
     assembly = loaded.assembly

@@ -7,7 +7,7 @@ import numpy as np
 from ..analysis.moduli import LOADINGS, solve_fields
 from ..errors import AssemblyError
 from ..exchange import EXTENSIONS, format_of, output_files, write_assembly
-from . import CommandError
+from . import CommandError, require_extra
 from ._inputs import (
     add_input_arguments,
     check_outputs,
@@ -106,6 +106,8 @@ def run(args):
     if args.forces and fmt_out not in ("vtk", "csv"):
         ext = ", ".join(e for e, f in EXTENSIONS.items() if f in ("vtk", "csv"))
         raise CommandError(f"--forces needs an output that holds forces ({ext})")
+    if fmt_out == "vtk":
+        require_extra("vtk", "a .vtu output")
     check_outputs(args, output_files(args.output), name="input")
     loaded = load_input(args, name="input")
     assembly = loaded.assembly

@@ -19,6 +19,7 @@ from ._inputs import (
     add_input_arguments,
     check_output_directory,
     check_outputs,
+    check_solver,
     load_input,
     resolve_positionals,
     stiffness_sources,
@@ -75,6 +76,7 @@ def _sweep_3d(assembly, ks, solver, progress):
 
 def run(args):
     resolve_positionals(args)
+    check_solver(args.solver)
     check_count(
         args.points, "--points", 2, MAX_ROTATION_POINTS, "each is one exact solve with its bounds"
     )

@@ -14,8 +14,8 @@ from pathlib import Path
 from ..core.limits import MAX_SWEEP_POINTS, check_count, check_processes_memory
 from ..network.solve import METHODS
 from ..study import sweep
-from . import CommandError
-from ._inputs import check_output_directory, check_output_paths
+from . import CommandError, require_extra
+from ._inputs import check_output_directory, check_output_paths, check_solver
 from ._progress import add_quiet_argument, duration, reporter_from_args
 
 #: below this many particles x points a sweep takes seconds: no calibration run for the plan
@@ -171,6 +171,9 @@ def grid_from_args(args):
     """The :class:`~granbounds.study.sweep.Grid` of the arguments; CommandError if unusable."""
     if args.workers is not None and args.workers < 0:
         raise CommandError(f"--workers must be >= 0, got {args.workers}")
+    if getattr(args, "scheduler", None):
+        require_extra("distributed", "--scheduler")
+    check_solver(getattr(args, "solver", "auto"))
     dim = getattr(args, "dim", 2)
     if args.gamma is None:
         args.gamma = ",".join(
