@@ -253,6 +253,34 @@ def test_every_default_is_in_the_help(command):
 
 
 @pytest.mark.parametrize("command", list(COMMANDS))
+def test_no_default_is_given_twice(command):
+    # neither "default" written twice, nor a value in parentheses that the formatter's
+    # "(default: X)" repeats: "number of k_omega values (17) (default: 17)"
+    sub = _subparsers()[command]
+    formatter = sub._get_formatter()
+    for action in sub._actions:
+        text = formatter._expand_help(action) if action.help else ""
+        assert text.count("default") <= 1, (command, action.option_strings, text)
+        if isinstance(action.default, (int, float)) and not isinstance(action.default, bool):
+            written = re.findall(r"\(([-+0-9.e]+)\)", action.help or "")
+            assert not [w for w in written if float(w) == action.default], (command, text)
+
+
+def test_help_says_spheres_where_dim_3_makes_them():
+    commands = _subparsers()
+    for command in ("generate", "sweep"):
+        sub = commands[command]
+        for action in sub._actions:
+            text = action.help or ""
+            if "disk" in text and action.dest != "dim":
+                assert "sphere" in text, (command, action.option_strings, text)
+        text = (sub.description or "") + (sub.format_help())
+        assert "sphere" in text
+    assert "spheres" in COMMANDS["generate"][1]
+    assert "2D" in commands["dem"].description
+
+
+@pytest.mark.parametrize("command", list(COMMANDS))
 def test_summary_in_top_level_help_is_the_commands_own(command):
     # ``granbounds --help`` shows the summaries of COMMANDS without importing the commands
     import argparse

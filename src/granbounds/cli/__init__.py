@@ -25,7 +25,10 @@ COMMANDS = {
         "analyze",
         "exact moduli and the uniform and local-adjustment bounds of an assembly",
     ),
-    "generate": ("generate", "generate an isotropic jammed packing of lognormal disks (.npz)"),
+    "generate": (
+        "generate",
+        "generate an isotropic jammed packing of lognormal disks or spheres (.npz)",
+    ),
     "demo": ("demo", "generate a 5,000-disk packing, analyse it and draw its force chains"),
     "convert": (
         "convert",
@@ -85,6 +88,12 @@ def display_path(path):
     return raw.decode("utf-8", "backslashreplace")
 
 
+def default_text(value):
+    """A default as the help shows it: ``1e-04``, ``10000``, ``0.5`` (``%`` escaped)."""
+    text = f"{value:g}" if isinstance(value, float) else str(value)
+    return text.replace("%", "%%")
+
+
 def _help_formatter():
     import argparse
 
@@ -107,7 +116,7 @@ def _help_formatter():
                 or action.nargs == 0  # a flag: its help says what it switches
             ):
                 return text
-            return f"{text} (default: %(default)s)"
+            return f"{text} (default: {default_text(default)})"
 
     return HelpFormatter
 

@@ -25,22 +25,23 @@ def add_parser(sub):
     p = sub.add_parser(
         "dem",
         help="moduli from an explicit DEM simulation (Cundall & Strack), vs the exact solve",
-        description="Impose small strains through the periodic cell, damp the bonded "
-        "assembly to its quasi-static state (FIRE), and report K and G = (G_pure + "
-        "G_simple)/2 from sigma = (1/A) sum f l^T next to the exact solve.",
+        description="For 2D assemblies (disks): impose small strains through the periodic "
+        "cell, damp the bonded assembly to its quasi-static state (FIRE), and report K and "
+        "G = (G_pure + G_simple)/2 from sigma = (1/A) sum f l^T next to the exact solve.",
     )
     add_input_arguments(p)
     p.add_argument(
         "--k-omega",
         dest="k_omega",
         type=float,
+        metavar="KW",
         help="couple stiffness of rotating particles (default: no rotation)",
     )
     p.add_argument(
         "--tol",
         type=float,
         default=1e-4,
-        help="unbalanced force / mean contact force to stop at (1e-4)",
+        help="unbalanced force / mean contact force to stop at",
     )
     p.add_argument("--max-steps", type=int, default=1_000_000, help="step limit per loading")
     p.add_argument("--kn", type=float, help="normal contact stiffness (default: file, else 1)")

@@ -32,12 +32,10 @@ def add_parser(sub):
         "under isotropic compression K and pure shear G_pure, width and colour by |f|).",
     )
     p.add_argument("--out", default=DEFAULT_DIR, metavar="DIR", help="output directory")
-    p.add_argument("--n", type=int, default=5000, help="number of disks (default 5000)")
-    p.add_argument("--gamma", type=float, default=5.0, help="coordination number (default 5)")
-    p.add_argument(
-        "--lambda", dest="lam", type=float, default=0.5, help="stiffness ratio kt/kn (0.5)"
-    )
-    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--n", type=int, default=5000, help="number of disks")
+    p.add_argument("--gamma", type=float, default=5.0, help="coordination number")
+    p.add_argument("--lambda", dest="lam", type=float, default=0.5, help="stiffness ratio kt/kn")
+    p.add_argument("--seed", type=int, default=0, help="random seed")
     p.add_argument(
         "--polygons",
         action="store_true",

@@ -14,13 +14,19 @@ from ._progress import add_quiet_argument, reporter_from_args
 def add_parser(sub):
     p = sub.add_parser(
         "generate",
-        help="generate an isotropic jammed packing of lognormal disks (.npz)",
-        description="Jam N frictionless lognormal disks in a periodic cell (FIRE energy "
-        "minimisation just above jamming), remove the rattlers and bond the network to "
-        "coordination number GAMMA (bridging near-contacts of the power triangulation to "
-        "raise it, unbonding the weakest contacts to lower it).",
+        help="generate an isotropic jammed packing of lognormal disks or spheres (.npz)",
+        description="Jam N frictionless lognormal disks in a periodic rectangle (with --dim "
+        "3: spheres in a periodic cube) by FIRE energy minimisation just above jamming, "
+        "remove the rattlers and bond the network to coordination number GAMMA (bridging "
+        "near-contacts of the power triangulation to raise it, unbonding the weakest contacts "
+        "to lower it).",
     )
-    p.add_argument("--n", type=int, required=True, help="number of disks placed (>= 10)")
+    p.add_argument(
+        "--n",
+        type=int,
+        required=True,
+        help="number of disks placed, >= 10 (spheres with --dim 3, >= 20)",
+    )
     p.add_argument(
         "--gamma",
         type=float,
@@ -31,17 +37,18 @@ def add_parser(sub):
         "--cv",
         type=float,
         default=DEFAULT_CV,
-        help=f"coefficient of variation of the lognormal radii (default {DEFAULT_CV})",
+        help="coefficient of variation of the lognormal radii",
     )
-    p.add_argument("--aspect", type=float, default=1.0, help="cell aspect ratio Lx/Ly")
+    p.add_argument(
+        "--aspect", type=float, default=1.0, help="cell aspect ratio Lx/Ly (2D; --dim 3: a cube)"
+    )
     p.add_argument(
         "--dim",
         type=int,
         default=2,
-        help="2: disks in a periodic rectangle; 3: spheres in a periodic cube, "
-        "--gamma in [4, 10] (default 2)",
+        help="2: disks in a periodic rectangle; 3: spheres in a periodic cube, --gamma in [4, 10]",
     )
-    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--seed", type=int, default=0, help="random seed")
     p.add_argument("-o", "--output", required=True, metavar="OUT.npz", help="output file")
     add_quiet_argument(p)
     p.set_defaults(run=run)

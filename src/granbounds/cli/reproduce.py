@@ -53,7 +53,7 @@ def add_parser(sub):
         type=int,
         metavar="K",
         help="--dim 3: packings (seeds) per size of the finite-size study, for the mean and "
-        "standard error of L_u per size (default 3)",
+        "standard error of L_u per size (default: 3)",
     )
     p.add_argument(
         "--dim",

@@ -38,13 +38,23 @@ def add_parser(sub):
         "and non-rotating limits.",
     )
     add_input_arguments(p)
-    p.add_argument("--out", default=".", help="output directory (default: .)")
-    p.add_argument("--points", type=int, default=17, help="number of k_omega values (17)")
+    p.add_argument("--out", default=".", metavar="DIR", help="output directory")
+    p.add_argument("--points", type=int, default=17, help="number of k_omega values, 2 to 1000")
     p.add_argument(
-        "--min", dest="kmin", type=float, default=1e-4, help="smallest k_omega/(kn R_avg^2) (1e-4)"
+        "--min",
+        dest="kmin",
+        type=float,
+        default=1e-4,
+        metavar="K",
+        help="smallest k_omega/(kn R_avg^2)",
     )
     p.add_argument(
-        "--max", dest="kmax", type=float, default=1e4, help="largest k_omega/(kn R_avg^2) (1e4)"
+        "--max",
+        dest="kmax",
+        type=float,
+        default=1e4,
+        metavar="K",
+        help="largest k_omega/(kn R_avg^2), at most 1e10 (k_omega = inf is added)",
     )
     p.add_argument("--kn", type=float, help="normal contact stiffness (default: file, else 1)")
     g = p.add_mutually_exclusive_group()
