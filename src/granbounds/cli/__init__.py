@@ -11,8 +11,11 @@ command's module, inside the handler that turns Ctrl-C into a quiet exit with st
 
 from __future__ import annotations
 
+import contextlib
 import os
+import signal
 import sys
+import threading
 
 from ..errors import GranboundsError
 
@@ -22,7 +25,10 @@ COMMANDS = {
         "analyze",
         "exact moduli and the uniform and local-adjustment bounds of an assembly",
     ),
-    "generate": ("generate", "generate an isotropic jammed packing of lognormal disks (.npz)"),
+    "generate": (
+        "generate",
+        "generate an isotropic jammed packing of lognormal disks or spheres (.npz)",
+    ),
     "demo": ("demo", "generate a 5,000-disk packing, analyse it and draw its force chains"),
     "convert": (
         "convert",
@@ -82,6 +88,12 @@ def display_path(path):
     return raw.decode("utf-8", "backslashreplace")
 
 
+def default_text(value):
+    """A default as the help shows it: ``1e-04``, ``10000``, ``0.5`` (``%`` escaped)."""
+    text = f"{value:g}" if isinstance(value, float) else str(value)
+    return text.replace("%", "%%")
+
+
 def _help_formatter():
     import argparse
 
@@ -104,7 +116,7 @@ def _help_formatter():
                 or action.nargs == 0  # a flag: its help says what it switches
             ):
                 return text
-            return f"{text} (default: %(default)s)"
+            return f"{text} (default: {default_text(default)})"
 
     return HelpFormatter
 
@@ -267,19 +279,127 @@ def _missing_dependency(exc):
     return EXTRAS.get(root)
 
 
+def install_hint(extra):
+    """How to install the optional ``extra``, in the README's words (checkout, then index)."""
+    system = "apt-get install libsuitesparse-dev, then " if extra == "cholmod" else ""
+    return (
+        f"{system}pip install '.[{extra}]' in a checkout of granbounds, or "
+        f"pip install 'granbounds[{extra}]' from a package index"
+    )
+
+
+#: extra -> the module it installs that a feature imports
+EXTRA_MODULES = {"vtk": "meshio", "distributed": "distributed", "cholmod": "sksparse.cholmod"}
+
+
+def _importable(module):
+    import importlib.util
+
+    try:
+        return importlib.util.find_spec(module) is not None
+    except (ImportError, ValueError):  # a parent package missing, or broken
+        return False
+
+
+def require_extra(extra, what):
+    """Refuse, before any work, a feature whose optional extra is not installed.
+
+    Parameters
+    ----------
+    extra : str
+        A key of :data:`EXTRA_MODULES` (``"vtk"``).
+    what : str
+        The feature, for the message (``"a .vtu output"``).
+
+    Raises
+    ------
+    CommandError
+        Naming the missing package and how to install it (:func:`install_hint`).
+    """
+    module = EXTRA_MODULES[extra]
+    if not _importable(module):
+        raise CommandError(
+            f"{what} needs the optional package '{module.split('.')[0]}', which is not "
+            f"installed: {install_hint(extra)}"
+        )
+
+
 def _missing_line(prefix, exc):
     return (
         f"{prefix} this needs the optional package '{exc.name}', which is not installed: "
-        f"pip install 'granbounds[{_missing_dependency(exc)}]'"
+        f"{install_hint(_missing_dependency(exc))}"
     )
+
+
+class _Interrupts:
+    """Whether Ctrl-C (SIGINT) reached :func:`main` (see :func:`watch_interrupts`)."""
+
+    received = False
+
+
+def _on_interrupt(signum, frame):
+    _Interrupts.received = True
+    raise KeyboardInterrupt
+
+
+def interrupted():
+    """Whether Ctrl-C arrived since :func:`main` started."""
+    return _Interrupts.received
+
+
+def check_interrupted():
+    """Raise KeyboardInterrupt if Ctrl-C arrived, even if an import swallowed it."""
+    if _Interrupts.received:
+        raise KeyboardInterrupt
+
+
+@contextlib.contextmanager
+def watch_interrupts():
+    """Record every Ctrl-C while the command runs, then restore the previous handler.
+
+    Ctrl-C still raises KeyboardInterrupt, but an extension module's import does not always
+    let it through: interrupted during NumPy's first import, the C extension turns it into an
+    ImportError (through ``PyCapsule_Import``, with no KeyboardInterrupt in the chain), and
+    every later ``import numpy`` fails with "cannot load module more than once per
+    process".  With the interrupt recorded, :func:`main` knows that whatever error follows is
+    its consequence.  Only Python's default handler is replaced, in the main thread (a
+    program that set its own keeps it).
+    """
+    _Interrupts.received = False
+    previous = None
+    try:
+        if (
+            threading.current_thread() is threading.main_thread()
+            and signal.getsignal(signal.SIGINT) is signal.default_int_handler
+        ):
+            previous = signal.signal(signal.SIGINT, _on_interrupt)
+    except (ValueError, OSError):  # no signals here (an embedded interpreter)
+        previous = None
+    try:
+        yield
+    finally:
+        if previous is not None:
+            try:
+                signal.signal(signal.SIGINT, previous)
+            except (ValueError, OSError):
+                pass
 
 
 def main(argv=None):
     """Run the command line; returns the exit code (130 after Ctrl-C, silently)."""
     try:
+        with watch_interrupts():
+            return _run_main(argv)
+    except KeyboardInterrupt:
+        return EXIT_INTERRUPTED
+
+
+def _run_main(argv):
+    try:
         _safe_streams()
         if argv is None and _command_of(sys.argv[1:]) is not None:
             defer_unused_modules()  # a command will import NumPy; --help, --version do not
+            check_interrupted()
         return _main(sys.argv[1:] if argv is None else list(argv), own_process=argv is None)
     except KeyboardInterrupt:
         return EXIT_INTERRUPTED
@@ -290,15 +410,22 @@ def main(argv=None):
             pass
         return EXIT_BROKEN_PIPE
     except ModuleNotFoundError as exc:  # an optional package a command's module imports
+        if interrupted():
+            return EXIT_INTERRUPTED
         if _missing_dependency(exc) is None:
             raise
         print(_missing_line("granbounds: error:", exc), file=sys.stderr)
         return EXIT_INPUT
+    except Exception:
+        if interrupted():  # an error Ctrl-C caused (a module interrupted while it loaded)
+            return EXIT_INTERRUPTED
+        raise
 
 
 def _main(argv, own_process=False):
     command = _command_of(argv)
     parser = build_parser(load=[command] if command in COMMANDS else ())
+    check_interrupted()
     args = parser.parse_args(argv)
     if not getattr(args, "command", None):
         parser.print_help(sys.stderr)
@@ -307,7 +434,12 @@ def _main(argv, own_process=False):
     if own_process:  # the command line itself, not main() called from a Python program
         tune_malloc()
     try:
-        return int(args.run(args) or 0)
+        try:
+            return int(args.run(args) or 0)
+        except Exception:
+            if interrupted():  # not "not installed" when Ctrl-C stopped an import
+                raise KeyboardInterrupt from None
+            raise
     except GranboundsError as exc:
         print(f"{prefix} {_one_line(exc)}", file=sys.stderr)
         return EXIT_INPUT

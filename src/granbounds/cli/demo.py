@@ -9,13 +9,17 @@ import os
 
 from ..analysis.moduli import analyze
 from ..core.files import atomic_write_bytes, atomic_write_text
+from ..core.limits import check_processes_memory
 from ..planar.packing import generate_packing
 from . import CommandError
+from ._inputs import check_output_directory
 from ._progress import add_quiet_argument, reporter_from_args
 from .analyze import format_table
 from .generate import check_packing_arguments, summary
 
 DEFAULT_DIR = "granbounds-demo"
+#: the files written in DIR
+OUTPUTS = ("assembly.npz", "analysis.json", "assembly.png")
 
 
 def add_parser(sub):
@@ -28,12 +32,10 @@ def add_parser(sub):
         "under isotropic compression K and pure shear G_pure, width and colour by |f|).",
     )
     p.add_argument("--out", default=DEFAULT_DIR, metavar="DIR", help="output directory")
-    p.add_argument("--n", type=int, default=5000, help="number of disks (default 5000)")
-    p.add_argument("--gamma", type=float, default=5.0, help="coordination number (default 5)")
-    p.add_argument(
-        "--lambda", dest="lam", type=float, default=0.5, help="stiffness ratio kt/kn (0.5)"
-    )
-    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--n", type=int, default=5000, help="number of disks")
+    p.add_argument("--gamma", type=float, default=5.0, help="coordination number")
+    p.add_argument("--lambda", dest="lam", type=float, default=0.5, help="stiffness ratio kt/kn")
+    p.add_argument("--seed", type=int, default=0, help="random seed")
     p.add_argument(
         "--polygons",
         action="store_true",
@@ -45,17 +47,15 @@ def add_parser(sub):
 
 def _check(args):
     check_packing_arguments(args)
+    check_processes_memory(args.n, 2, processes=0)
     if not (math.isfinite(args.lam) and args.lam >= 0):
         raise CommandError(f"--lambda must be >= 0, got {args.lam}")
-    if os.path.exists(args.out) and not os.path.isdir(args.out):
-        raise CommandError(f"--out {args.out} exists and is not a directory")
+    check_output_directory(args.out, OUTPUTS)
 
 
 def run(args):
     _check(args)
     os.makedirs(args.out, exist_ok=True)
-    if not os.access(args.out, os.W_OK):
-        raise CommandError(f"--out {args.out} is not writable")
     report = reporter_from_args(args)
     assembly = generate_packing(args.n, args.gamma, seed=args.seed, progress=report)
     assembly = assembly.with_stiffness(kn=1.0, kt=args.lam)

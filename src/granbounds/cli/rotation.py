@@ -12,12 +12,14 @@ import numpy as np
 
 from ..analysis.rotation import couple_stiffness_scale, fig3_row, sweep_k_omega
 from ..core.files import atomic_write_bytes, atomic_write_text
-from ..core.limits import K_OMEGA_SCALED_MAX
+from ..core.limits import K_OMEGA_SCALED_MAX, MAX_ROTATION_POINTS, check_count
 from ..network.solve import METHODS
 from . import CommandError
 from ._inputs import (
     add_input_arguments,
+    check_output_directory,
     check_outputs,
+    check_solver,
     load_input,
     resolve_positionals,
     stiffness_sources,
@@ -36,13 +38,23 @@ def add_parser(sub):
         "and non-rotating limits.",
     )
     add_input_arguments(p)
-    p.add_argument("--out", default=".", help="output directory (default: .)")
-    p.add_argument("--points", type=int, default=17, help="number of k_omega values (17)")
+    p.add_argument("--out", default=".", metavar="DIR", help="output directory")
+    p.add_argument("--points", type=int, default=17, help="number of k_omega values, 2 to 1000")
     p.add_argument(
-        "--min", dest="kmin", type=float, default=1e-4, help="smallest k_omega/(kn R_avg^2) (1e-4)"
+        "--min",
+        dest="kmin",
+        type=float,
+        default=1e-4,
+        metavar="K",
+        help="smallest k_omega/(kn R_avg^2)",
     )
     p.add_argument(
-        "--max", dest="kmax", type=float, default=1e4, help="largest k_omega/(kn R_avg^2) (1e4)"
+        "--max",
+        dest="kmax",
+        type=float,
+        default=1e4,
+        metavar="K",
+        help="largest k_omega/(kn R_avg^2), at most 1e10 (k_omega = inf is added)",
     )
     p.add_argument("--kn", type=float, help="normal contact stiffness (default: file, else 1)")
     g = p.add_mutually_exclusive_group()
@@ -74,8 +86,10 @@ def _sweep_3d(assembly, ks, solver, progress):
 
 def run(args):
     resolve_positionals(args)
-    if args.points < 2:
-        raise CommandError(f"--points must be >= 2, got {args.points}")
+    check_solver(args.solver)
+    check_count(
+        args.points, "--points", 2, MAX_ROTATION_POINTS, "each is one exact solve with its bounds"
+    )
     if not (args.kmin > 0 and args.kmax > args.kmin and math.isfinite(args.kmax)):
         raise CommandError(f"need 0 < --min < --max, got {args.kmin} and {args.kmax}")
     if args.kmax > K_OMEGA_SCALED_MAX:
@@ -83,11 +97,10 @@ def run(args):
             f"--max {args.kmax:g} is above {K_OMEGA_SCALED_MAX:g}, the largest finite "
             "k_omega/(kn R_avg^2) solved accurately; the sweep adds k_omega = inf itself"
         )
-    if os.path.exists(args.out) and not os.path.isdir(args.out):
-        raise CommandError(f"--out {args.out}: exists and is not a directory")
-    check_outputs(
-        args, [os.path.join(args.out, f"rotation.{ext}") for ext in ("json", "csv", "png")]
-    )
+    names = [f"rotation.{ext}" for ext in ("json", "csv", "png")]
+    check_output_directory(args.out, names)
+    if os.path.isdir(args.out):  # a new directory holds no input
+        check_outputs(args, [os.path.join(args.out, n) for n in names])
     loaded = load_input(args)
     assembly = loaded.assembly
     kn, kt = resolve_stiffness(args, assembly, loaded.has_kn, loaded.has_kt)

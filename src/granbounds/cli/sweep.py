@@ -11,9 +11,11 @@ import os
 import sys
 from pathlib import Path
 
+from ..core.limits import MAX_SWEEP_POINTS, check_count, check_processes_memory
 from ..network.solve import METHODS
 from ..study import sweep
-from . import CommandError
+from . import CommandError, require_extra
+from ._inputs import check_output_directory, check_output_paths, check_solver
 from ._progress import add_quiet_argument, duration, reporter_from_args
 
 #: below this many particles x points a sweep takes seconds: no calibration run for the plan
@@ -169,6 +171,9 @@ def grid_from_args(args):
     """The :class:`~granbounds.study.sweep.Grid` of the arguments; CommandError if unusable."""
     if args.workers is not None and args.workers < 0:
         raise CommandError(f"--workers must be >= 0, got {args.workers}")
+    if getattr(args, "scheduler", None):
+        require_extra("distributed", "--scheduler")
+    check_solver(getattr(args, "solver", "auto"))
     dim = getattr(args, "dim", 2)
     if args.gamma is None:
         args.gamma = ",".join(
@@ -179,7 +184,7 @@ def grid_from_args(args):
             "--generator random_network makes only 2D networks: drop it for --dim 3"
         )
     try:
-        return sweep.Grid(
+        grid = sweep.Grid(
             dim=dim,
             gammas=parse_list(args.gamma, "gamma"),
             lambdas=parse_list(args.lam, "lambda"),
@@ -190,13 +195,30 @@ def grid_from_args(args):
         )
     except sweep.SweepError as exc:
         raise CommandError(str(exc)) from None
+    check_count(
+        grid.n_points,
+        "the number of points (Gamma values x lambda values x --realisations)",
+        maximum=MAX_SWEEP_POINTS,
+    )
+    if not getattr(args, "scheduler", None):  # a cluster's memory is its own
+        workers = args.workers if args.workers is not None else os.cpu_count() or 1
+        check_processes_memory(grid.n, grid.dim, min(workers, grid.n_points), option="--workers")
+    return grid
 
 
-def prepare(out):
+#: the files a sweep writes at the top of its directory
+OUTPUTS = ("results.csv", "results.json")
+
+
+def prepare(out, outputs=OUTPUTS):
+    """Make the output directory; refuse it, or one of its ``outputs``, if not writable."""
+    check_output_directory(out, outputs)
     try:
-        return sweep.prepare_directory(out)
+        out = sweep.prepare_directory(out)
     except sweep.SweepError as exc:
         raise CommandError(str(exc)) from None
+    check_output_paths([out / name for name in outputs])
+    return out
 
 
 def run(args):
