@@ -757,3 +757,42 @@ def test_available_memory_respects_a_container_limit(tmp_path, monkeypatch):
     assert limits.available_memory() > 0
     monkeypatch.setattr(limits, "memory_limit", 12345)
     assert limits.available_memory() == 12345
+
+
+# -- round 3 (issue 20): broken files refused, bad lines found early -------------------------
+def _garbage_contacts(tmp, fmt, n_lines):
+    """A good particles file and a contacts file of one good line then ``n_lines`` of garbage.
+
+    Returns the particles file and the 1-based line of the first bad line.
+    """
+    files = write_assembly(
+        gb.square_lattice(4, 4), tmp / {"yade": "a.txt", "csv": "a.csv", "dump": "a.dump"}[fmt]
+    )
+    head = {
+        "yade": "0 1\n",
+        "csv": "p,q\n0,1\n",
+        "dump": "ITEM: TIMESTEP\n0\nITEM: NUMBER OF ENTRIES\n1\nITEM: BOX BOUNDS pp pp pp\n"
+        "0 4\n0 4\n-0.5 0.5\nITEM: ENTRIES batom1 batom2\n1 2\n",
+    }[fmt]
+    with open(files[1], "w") as f:  # two-letter lines: no string of them is shared
+        f.write(head + "ab\n" * n_lines)
+    return files[0], head.count("\n") + 1
+
+
+@pytest.mark.parametrize("fmt", ["yade", "csv", "dump"])
+def test_garbage_contacts_file_stops_at_its_first_bad_line_in_bounded_memory(tmp_path, fmt):
+    # the whole file was split into lines before any was parsed: 4 million lines of 'ab'
+    # (12 MB) took 240 MiB, and 10^8 of them more than 4 GiB; read in chunks, the first bad
+    # chunk ends the reading, whatever the length of the file
+    peaks = []
+    for n_lines in (10**6, 4 * 10**6):
+        path, bad = _garbage_contacts(tmp_path, fmt, n_lines)
+        tracemalloc.start()
+        try:
+            with pytest.raises(AssemblyFileError, match=f"line {bad}: "):
+                read_assembly(path)
+            peaks.append(tracemalloc.get_traced_memory()[1])
+        finally:
+            tracemalloc.stop()
+    assert max(peaks) < 24 * 2**20, peaks
+    assert peaks[1] < 1.5 * peaks[0] + 2**20, peaks  # not growing with the file

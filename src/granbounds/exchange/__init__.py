@@ -35,8 +35,10 @@ Stiffness.  Per-contact stiffnesses stored by the client program are kept: CSV `
 columns or ``# kn:`` lines, YADE interaction-list columns ``kn ks``, LAMMPS ``Bond Coeffs``
 (see :mod:`.lammps` for the styles read).  :func:`read_any` says where each came from.
 
-The details of each format are in its module: :mod:`.lammps`, :mod:`.yade`,
-:mod:`.csvfmt`, :mod:`.vtk`.
+The details of each format are in its module: :mod:`.lammps` (data files), :mod:`.dump`
+(dumps, local dumps, pair lists), :mod:`.yade`, :mod:`.csvfmt`, :mod:`.vtk`.  Every text
+file is read in chunks (:mod:`._text`): memory stays bounded by the numbers a file holds,
+and a bad line stops the reading where it is.
 """
 
 from __future__ import annotations
@@ -50,7 +52,7 @@ from ..core.assembly import Assembly
 from ..errors import AssemblyFileError, AssemblyWarning
 
 #: the format modules, imported on first use (a .npz file needs none of them)
-FORMAT_MODULES = ("csvfmt", "lammps", "vtk", "yade")
+FORMAT_MODULES = ("csvfmt", "dump", "lammps", "vtk", "yade")
 
 #: extension -> format name
 EXTENSIONS = {
@@ -165,9 +167,9 @@ def read_assembly(
             )
     kwargs = {"contacts": contacts, "box": box, "dim": dim, "sources": sources}
     if fmt == "dump":
-        from . import lammps
+        from . import dump
 
-        return lammps.read_dump(path, **kwargs)
+        return dump.read_dump(path, **kwargs)
     if fmt == "yade":
         from . import yade
 
@@ -346,7 +348,7 @@ def write_assembly(assembly, path, fmt=None, fields=None, contacts=None, polygon
         from . import vtk
 
         return vtk.write_vtu(assembly, path, fields=fields, polygons_file=polygons)
-    from . import csvfmt, lammps, yade
+    from . import csvfmt, dump, lammps, yade
 
     if fmt == "lammps":
         return lammps.write_data(assembly, path)
@@ -355,7 +357,7 @@ def write_assembly(assembly, path, fmt=None, fields=None, contacts=None, polygon
     if os.path.abspath(contacts) == os.path.abspath(os.fspath(path)):
         raise AssemblyFileError(f"{path}: the contacts file must differ from the particles file")
     if fmt == "dump":
-        return lammps.write_dump(assembly, path, contacts)
+        return dump.write_dump(assembly, path, contacts)
     if fmt == "yade":
         return yade.write_yade(assembly, path, contacts)
     return csvfmt.write_csv(assembly, path, contacts, fields=fields)

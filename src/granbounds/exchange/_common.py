@@ -1,16 +1,14 @@
-"""What every reader shares: tables of numbers with line numbers, and building the assembly.
+"""What every reader shares: building the assembly from what a file gives, and its checks.
 
-Readers parse a block of text lines with NumPy's C parser (:func:`numpy.loadtxt`); only when
-that fails, or a value is bad, are the lines scanned one by one to name the offending line,
-so the slow path runs on bad files only.  :func:`build_assembly` turns particle positions
-and contact pairs read from any format into an :class:`~granbounds.core.assembly.Assembly`:
-positions are wrapped into the cell and, when a file gives no image shifts, every contact
-gets the minimum image of ``q`` seen from ``p``.
+The text itself is read in chunks by :mod:`._text` (tables of numbers with their line
+numbers).  :func:`build_assembly` turns particle positions and contact pairs read from any
+format into an :class:`~granbounds.core.assembly.Assembly`: positions are wrapped into the
+cell, and when a file gives no image shifts every contact gets the minimum image of ``q``
+seen from ``p``.
 """
 
 from __future__ import annotations
 
-import csv
 import os
 import warnings
 
@@ -20,52 +18,12 @@ from ..core import assembly as assembly_module
 from ..core.assembly import BOND_TOLERANCE, MAX_CELLS_AWAY, Assembly, bond_spans, long_bond_text
 from ..core.cell import wrap
 from ..core.files import atomic_write_files
-from ..core.limits import (
-    JSONLimitError,
-    NotRegularFileError,
-    check_memory,
-    check_regular_file,
-    load_json,
-)
+from ..core.limits import JSONLimitError, load_json
 from ..errors import AssemblyError, AssemblyFileError, AssemblyWarning
+from ._text import Block, Lines, Table, TextFile, csv_fields  # noqa: F401  (the readers' API)
 
 #: a contact whose minimum-image branch vector is longer than this times r_p + r_q is rejected
 MAX_LENGTH_RATIO = 3.0
-
-
-#: bytes of memory needed per byte of a text file read into tables (the text, its lines,
-#: the parsed numbers), for the estimate checked before reading
-TEXT_MEMORY_FACTOR = 8
-#: the largest magnitude an integer field (id, index, shift) may have: every integer up to
-#: 2^53 is exact in the float64 the parser reads
-MAX_INTEGER = 2**53
-
-
-def read_text(path):
-    """The text of ``path``; a missing or unreadable file is an :class:`AssemblyFileError`.
-
-    Only a regular file is opened (a named pipe would block); its size is checked against
-    the memory available first, and a UTF-8 byte order mark (as spreadsheet programs write)
-    is dropped.
-    """
-    path = os.fspath(path)
-    try:
-        st = check_regular_file(path)
-        check_memory(TEXT_MEMORY_FACTOR * st.st_size, f"{path}: reading the file")
-        with open(path, encoding="utf-8-sig") as fh:
-            return fh.read()
-    except FileNotFoundError:
-        raise AssemblyFileError(f"{path}: no such file") from None
-    except IsADirectoryError:
-        raise AssemblyFileError(f"{path}: is a directory, not a file") from None
-    except NotRegularFileError as exc:
-        raise AssemblyFileError(str(exc)) from None
-    except PermissionError:
-        raise AssemblyFileError(f"{path}: permission denied") from None
-    except UnicodeDecodeError:
-        raise AssemblyFileError(f"{path}: not a text file") from None
-    except OSError as exc:
-        raise AssemblyFileError(f"{path}: cannot read ({exc.strerror or exc})") from None
 
 
 def parse_meta(text, path, line, what):
@@ -82,11 +40,6 @@ def parse_meta(text, path, line, what):
         return None
 
 
-def csv_fields(line):
-    """The fields of one CSV line, with standard quoting (``"x","y"``), each stripped."""
-    return [t.strip() for t in next(csv.reader([line], skipinitialspace=True), [])]
-
-
 def unique_names(names, path, line, what):
     """Refuse a column name given twice (the file would be read with one of them)."""
     seen = set()
@@ -96,138 +49,6 @@ def unique_names(names, path, line, what):
                 f"{path}: line {line}: column '{name}' appears twice in {what}"
             )
         seen.add(name)
-
-
-def _strip(line, comments):
-    if comments and comments in line:
-        line = line[: line.index(comments)]
-    return line.strip()
-
-
-class Table:
-    """Rows of numbers parsed from consecutive lines of a file, with their line numbers.
-
-    Parameters
-    ----------
-    path : str
-        The file, for messages.
-    lines : list of str
-        The lines of the block (blank and comment lines allowed).
-    first_line : int
-        1-based line number of ``lines[0]`` in the file.
-    what : str
-        What a row is ("atom", "bond", "particle", "contact"), for messages.
-    n_columns : int or sequence of int, optional
-        Allowed numbers of columns; default: whatever the first row has.
-    delimiter : str, optional
-        Column separator (``None``: white space).
-    names : list of str, optional
-        Column names (from a header line), for messages.
-    """
-
-    def __init__(self, path, lines, first_line, what, n_columns=None, delimiter=None, names=None):
-        self.path = os.fspath(path)
-        self.lines = lines
-        self.first_line = first_line
-        self.what = what
-        self.delimiter = delimiter
-        self.names = names
-        self.comments = "#"
-        allowed = None
-        if n_columns is not None:
-            allowed = (n_columns,) if np.ndim(n_columns) == 0 else tuple(n_columns)
-        try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")  # an empty block warns; it is checked below
-                data = np.loadtxt(
-                    lines,
-                    ndmin=2,
-                    delimiter=delimiter,
-                    comments=self.comments,
-                    dtype=float,
-                    quotechar='"' if delimiter == "," else None,
-                )
-        except ValueError:
-            self._diagnose(allowed)
-            raise AssemblyFileError(f"{self.path}: cannot read the {what} lines") from None
-        if data.size == 0:
-            data = np.zeros((0, allowed[0] if allowed else 0))
-        if allowed is not None and data.shape[1] not in allowed:
-            raise self.error(0, self._count_message(allowed, data.shape[1]))
-        bad = ~np.isfinite(data)
-        if bad.any():
-            k, c = (int(v) for v in np.argwhere(bad)[0])
-            raise self.error(k, f"non-finite value {data[k, c]} in {self._column(c)}")
-        self.data = data
-
-    @property
-    def n_rows(self):
-        return len(self.data)
-
-    def _column(self, c):
-        if self.names is not None and c < len(self.names):
-            return f"column '{self.names[c]}'"
-        return f"column {c + 1}"
-
-    def _count_message(self, allowed, got):
-        want = " or ".join(str(a) for a in allowed)
-        return f"expected {want} columns in a {self.what} line, got {got}"
-
-    def _data_lines(self):
-        """(line number, stripped text) of every data line: the slow path, for errors only."""
-        for i, line in enumerate(self.lines):
-            s = _strip(line, self.comments)
-            if s:
-                yield self.first_line + i, s
-
-    def _diagnose(self, allowed):
-        first = None
-        for number, s in self._data_lines():
-            tokens = csv_fields(s) if self.delimiter == "," else s.split(self.delimiter)
-            n = len(tokens)
-            if allowed is not None and n not in allowed:
-                raise AssemblyFileError(
-                    f"{self.path}: line {number}: {self._count_message(allowed, n)}"
-                )
-            if first is None:
-                first = n
-            elif n != first:
-                raise AssemblyFileError(
-                    f"{self.path}: line {number}: expected {first} columns in a {self.what} "
-                    f"line (as on the first one), got {n}"
-                )
-            for c, t in enumerate(tokens):
-                try:
-                    float(t)
-                except ValueError:
-                    raise AssemblyFileError(
-                        f"{self.path}: line {number}: {t.strip()!r} in {self._column(c)} is "
-                        "not a number"
-                    ) from None
-
-    def line(self, row):
-        """1-based file line number of data row ``row``."""
-        for k, (number, _) in enumerate(self._data_lines()):
-            if k == row:
-                return number
-        return self.first_line + len(self.lines)
-
-    def error(self, row, message):
-        """An :class:`AssemblyFileError` naming the file and the line of ``row``."""
-        return AssemblyFileError(f"{self.path}: line {self.line(row)}: {message}")
-
-    def integers(self, column, name):
-        """Column ``column`` as int64, every value a whole number."""
-        v = self.data[:, column]
-        frac = v != np.round(v)
-        if frac.any():
-            k = int(np.argmax(frac))
-            raise self.error(k, f"{name} must be a whole number, got {v[k]}")
-        big = np.abs(v) > MAX_INTEGER
-        if big.any():
-            k = int(np.argmax(big))
-            raise self.error(k, f"{name} {v[k]:.17g} is out of range (|{name}| <= 2^53)")
-        return v.astype(np.int64)
 
 
 def index_of_ids(ids, table, id_column_name):
@@ -455,8 +276,8 @@ def build_assembly(
 ):
     """An :class:`Assembly` from positions and contacts read from a file.
 
-    Positions (already relative to the cell origin) are wrapped into the cell;
-    given shifts are corrected for the wrapping, missing ones are the minimum image
+    Positions (already relative to the cell origin) are wrapped into the cell; given shifts
+    are corrected for the wrapping, missing ones are the minimum image
     (:func:`minimum_image_shifts`).  Any remaining inconsistency is reported as an
     :class:`AssemblyFileError` naming ``path``.
     """

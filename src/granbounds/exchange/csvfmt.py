@@ -33,38 +33,50 @@ import numpy as np
 
 from ..errors import AssemblyFileError
 from ._common import (
-    Table,
     build_assembly,
     check_box,
     check_pair,
     check_radii,
     choose_dimension,
     contact_forces,
-    csv_fields,
     float_text,
     index_of_ids,
     pair_id,
     parse_meta,
-    read_text,
     warn,
     write_pair,
 )
+from ._text import Block, Table, TextFile, csv_fields
 
-_BOX = re.compile(r"^#\s*(?:box|cell)\s*[:=]?\s*(.*)$", re.I)
-_VALUE = re.compile(r"^#\s*(kn|kt|meta|pair|particles)\s*[:=]\s*(.*)$", re.I)
+_BOX = re.compile(r"^[ \t]*#[ \t]*(?:box|cell)[ \t]*[:=]?[ \t]*([^\n]*)$", re.M | re.I)
+#: the other leading comments read: '# KEY: VALUE' (or 'KEY = VALUE')
+VALUE_KEYS = ("kn", "kt", "meta", "pair", "particles")
+_VALUES = {
+    key: re.compile(rf"^[ \t]*#[ \t]*{key}[ \t]*[:=][ \t]*([^\n]*?)[ \t]*$", re.M | re.I)
+    for key in VALUE_KEYS
+}
+_HEADER_LINE = re.compile(r"^[ \t]*[^#\s][^\n]*$", re.M)
 
 
-def _split_header(path, text, required, what):
-    """Leading comments, header names and the data lines of a CSV file."""
-    lines = text.splitlines()
-    comments = []
-    h = 0
-    while h < len(lines) and (not lines[h].strip() or lines[h].lstrip().startswith("#")):
-        comments.append((h + 1, lines[h].strip()))
-        h += 1
-    if h == len(lines):
+def _split_header(path, required, what):
+    """The leading comments read, the header's column names and the table of the rows.
+
+    Returns
+    -------
+    box : list of float or None
+        From a ``# box:`` comment.
+    values : dict
+        ``{key: (text, line)}`` of the ``# KEY: VALUE`` comments (:data:`VALUE_KEYS`).
+    col : dict
+        Column name -> index.
+    table : Table
+    """
+    tf = TextFile(path)
+    first = tf.find(_HEADER_LINE, limit=1)
+    if not first:
         raise AssemblyFileError(f"{path}: missing header line (expected {','.join(required)})")
-    names = [t.lower() for t in csv_fields(lines[h])]
+    h, header = first[0]
+    names = [t.lower() for t in csv_fields(header)]
     try:
         [float(t) for t in names]
         numeric = True
@@ -72,43 +84,34 @@ def _split_header(path, text, required, what):
         numeric = False
     if numeric:
         raise AssemblyFileError(
-            f"{path}: line {h + 1}: missing header line (expected column names such as "
+            f"{path}: line {h}: missing header line (expected column names such as "
             f"{','.join(required)}, got numbers)"
         )
     missing = [n for n in required if n not in names]
     if missing:
         raise AssemblyFileError(
-            f"{path}: line {h + 1}: the header has no '{missing[0]}' column (expected "
+            f"{path}: line {h}: the header has no '{missing[0]}' column (expected "
             f"{','.join(required)}, got {','.join(names)})"
         )
     repeated = [n for n in names if names.count(n) > 1]
     if repeated:
-        raise AssemblyFileError(f"{path}: line {h + 1}: column '{repeated[0]}' appears twice")
-    table = Table(
-        path, lines[h + 1 :], h + 2, what, n_columns=len(names), delimiter=",", names=names
-    )
-    return comments, {n: k for k, n in enumerate(names)}, table
-
-
-def _comment_values(comments, path):
-    box, values = None, {}
-    for number, c in comments:
-        m = _BOX.match(c)
-        if m and box is None:
-            try:
-                box = [float(t) for t in m.group(1).replace(",", " ").split()]
-            except ValueError:
-                box = []
-            if len(box) not in (2, 3):
-                raise AssemblyFileError(
-                    f"{path}: line {number}: '# box:' needs two lengths LX LY (three in 3D), "
-                    f"got {m.group(1)!r}"
-                )
-            continue
-        m = _VALUE.match(c)
-        if m:
-            values[m.group(1).lower()] = (m.group(2).strip(), number)
-    return box, values
+        raise AssemblyFileError(f"{path}: line {h}: column '{repeated[0]}' appears twice")
+    marks = tf.first_of({"box": _BOX, **_VALUES}, stop=h)
+    box = None
+    if "box" in marks:
+        number, m = marks["box"]
+        try:
+            box = [float(t) for t in m.group(1).replace(",", " ").split()]
+        except ValueError:
+            box = []
+        if len(box) not in (2, 3):
+            raise AssemblyFileError(
+                f"{path}: line {number}: '# box:' needs two lengths LX LY (three in 3D), "
+                f"got {m.group(1)!r}"
+            )
+    values = {k: (m.group(1), number) for k, (number, m) in marks.items() if k != "box"}
+    table = Table(Block(tf, h + 1), what, n_columns=len(names), delimiter=",", names=names)
+    return box, values, {n: k for k, n in enumerate(names)}, table
 
 
 def _scalar(values, key, path):
@@ -145,8 +148,7 @@ def read_csv(path, contacts=None, box=None, dim=None, sources=None):
     if contacts is None:
         contacts = companion(path)
     contacts = os.fspath(contacts)
-    comments, col, table = _split_header(path, read_text(path), ("x", "y", "r"), "particle")
-    file_box, values = _comment_values(comments, path)
+    file_box, values, col, table = _split_header(path, ("x", "y", "r"), "particle")
     if file_box is not None and box is None:
         file_box = check_box(file_box, path, "of the '# box:' comment")
     if box is None and file_box is None:
@@ -168,8 +170,7 @@ def read_csv(path, contacts=None, box=None, dim=None, sources=None):
         if meta is None:
             raise AssemblyFileError(f"{path}: line {number}: '# meta:' is not valid JSON")
 
-    ccomments, ccol, ctable = _split_header(contacts, read_text(contacts), ("p", "q"), "contact")
-    _, cvalues = _comment_values(ccomments, contacts)
+    _, cvalues, ccol, ctable = _split_header(contacts, ("p", "q"), "contact")
     pid = values.get("pair", (None,))[0]
     check_pair(path, pid, contacts, cvalues.get("pair", (None,))[0])
     if "particles" in cvalues:

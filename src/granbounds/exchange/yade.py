@@ -34,71 +34,66 @@ import numpy as np
 
 from ..errors import AssemblyFileError
 from ._common import (
-    Table,
     build_assembly,
+    check_box,
     check_pair,
+    check_radii,
     choose_dimension,
     collapse,
     float_text,
     index_of_ids,
     pair_id,
     parse_meta,
-    read_text,
     rows_text,
     unique_names,
     warn,
     write_pair,
 )
+from ._text import Block, Table, TextFile
 
-_FORMAT = re.compile(r"^[ \t]*#[ \t]*format[ \t]+(\S+)", re.M | re.I)
+_FORMAT = re.compile(r"^[ \t]*#[ \t]*format[ \t]+(\S+)[^\n]*$", re.M | re.I)
 _BOX = re.compile(
-    r"^[ \t]*#[ \t]*(?:periodic[ \t]+)?(?:box|cell)[ \t]*[:=]?[ \t]*(.*)$", re.M | re.I
+    r"^[ \t]*#[ \t]*(?:periodic[ \t]+)?(?:box|cell)[ \t]*[:=]?[ \t]*([^\n]*)$", re.M | re.I
 )
-_META = re.compile(r"^[ \t]*#[ \t]*meta[ \t]*:[ \t]*(\{.*\})[ \t]*$", re.M)
-_PAIR = re.compile(r"^[ \t]*#[ \t]*pair[ \t]*:[ \t]*(\S+)", re.M)
+_META = re.compile(r"^[ \t]*#[ \t]*meta[ \t]*:[ \t]*(\{[^\n]*\})[ \t]*$", re.M)
+_PAIR = re.compile(r"^[ \t]*#[ \t]*pair[ \t]*:[ \t]*(\S+)[^\n]*$", re.M)
+_DATA_LINE = re.compile(r"^[ \t]*[^#\s][^\n]*$", re.M)
+_ID_NAMES = re.compile(r"^[ \t]*#[ \t,]*id1[ \t,]+id2\b[^\n]*$", re.M | re.I)
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_.\[\]]*$")
 #: names of an interaction column holding kn, kt
 STIFFNESS_NAMES = {"kn": ("kn",), "kt": ("ks", "kt")}
 
 
-def _file_box(text, path):
-    m = _BOX.search(text)
-    if m is None:
+def _file_box(found, path):
+    if "box" not in found:
         return None
+    number, m = found["box"]
     try:
         values = [float(t) for t in m.group(1).replace(",", " ").split()]
     except ValueError:
         values = []
-    number = text.count("\n", 0, m.start()) + 1
     if len(values) not in (2, 3):
         raise AssemblyFileError(
             f"{path}: line {number}: '# box:' needs the cell lengths LX LY [LZ], got "
             f"{m.group(1).strip()!r}"
         )
-    return check_box_line(values, path, number)
-
-
-def check_box_line(values, path, number):
-    from ._common import check_box
-
     return check_box(values, path, f"on line {number}")
 
 
-def _column_names(lines):
-    """Names from the first comment line naming ``id1 id2 ...`` (None if there is none)."""
-    for line in lines:
-        s = line.strip()
-        if s and not s.startswith("#"):
-            return None
-        words = s.lstrip("#").replace(",", " ").split()
-        names = []
-        for w in words:
-            if not _NAME.match(w):
-                break
-            names.append(w.lower())
-        if names[:2] == ["id1", "id2"]:
-            return names
-    return None
+def _column_names(tf):
+    """Names from the comment naming ``id1 id2 ...`` before the first interaction line."""
+    first = tf.find(_DATA_LINE, limit=1)
+    stop = first[0][0] if first else None
+    found = tf.first_of({"names": _ID_NAMES}, stop=stop)
+    if not found:
+        return None
+    words = found["names"][1].group(0).strip().lstrip("#").replace(",", " ").split()
+    names = []
+    for w in words:
+        if not _NAME.match(w):
+            break
+        names.append(w.lower())
+    return names
 
 
 def _interaction_stiffness(ctable, names, sources):
@@ -154,21 +149,20 @@ def read_yade(path, contacts, box=None, dim=None, sources=None):
     Assembly
     """
     path = os.fspath(path)
-    text = read_text(path)
-    lines = text.splitlines()
-    fm = _FORMAT.search(text)
-    if fm:
+    tf = TextFile(path)
+    marks = tf.first_of({"format": _FORMAT, "box": _BOX, "meta": _META, "pair": _PAIR})
+    if "format" in marks:
+        number, fm = marks["format"]
         names = [n.lower() for n in fm.group(1).split("_")]
-        unique_names(names, path, text.count("\n", 0, fm.start()) + 1, "'#format'")
+        unique_names(names, path, number, "'#format'")
         missing = [n for n in ("x", "y", "r") if n not in names]
         if missing:
-            number = text.count("\n", 0, fm.start()) + 1
             raise AssemblyFileError(
                 f"{path}: line {number}: '#format {fm.group(1)}' has no '{missing[0]}' column"
             )
-        table = Table(path, lines, 1, "sphere", n_columns=len(names), names=names)
+        table = Table(Block(tf, 1), "sphere", n_columns=len(names), names=names)
     else:
-        table = Table(path, lines, 1, "sphere")
+        table = Table(Block(tf, 1), "sphere")
         if table.n_rows and table.data.shape[1] < 4:
             raise table.error(
                 0, f"expected at least 4 columns (x y z r), got {table.data.shape[1]}"
@@ -176,7 +170,7 @@ def read_yade(path, contacts, box=None, dim=None, sources=None):
         names = ["x", "y", "z", "r"] + [f"extra{k}" for k in range(table.data.shape[1] - 4)]
         table.names = names
     col = {n: k for k, n in enumerate(names)}
-    file_box = _file_box(text, path) if box is None else None
+    file_box = _file_box(marks, path) if box is None else None
     if box is None and file_box is None:
         raise AssemblyFileError(
             f"{path}: the periodic cell is unknown: give --box LX LY (LX LY LZ in 3D) or add "
@@ -184,8 +178,6 @@ def read_yade(path, contacts, box=None, dim=None, sources=None):
         )
     d = table.data
     r = d[:, col["r"]].copy()
-    from ._common import check_radii
-
     check_radii(r, table, "r")
     z = d[:, col["z"]].copy() if "z" in col else None
     box, x = choose_dimension(path, d[:, [col["x"], col["y"]]], z, r, file_box, None, box, dim)
@@ -197,10 +189,10 @@ def read_yade(path, contacts, box=None, dim=None, sources=None):
             f"{path}: a sphere file holds no contacts; give the interaction list"
         )
     contacts = os.fspath(contacts)
-    ctext = read_text(contacts)
-    check_pair(path, _pair_of(text), contacts, _pair_of(ctext))
-    clines = ctext.splitlines()
-    ctable = Table(contacts, clines, 1, "interaction")
+    ctf = TextFile(contacts)
+    cmarks = ctf.first_of({"pair": _PAIR})
+    check_pair(path, _pair_of(marks), contacts, _pair_of(cmarks))
+    ctable = Table(Block(ctf, 1), "interaction")
     if ctable.n_rows and ctable.data.shape[1] < 2:
         raise ctable.error(0, "an interaction line needs two body ids")
     if ctable.n_rows:
@@ -218,19 +210,17 @@ def read_yade(path, contacts, box=None, dim=None, sources=None):
             "ids too, yade.export.textExt(FILE, format='id_x_y_z_r')",
         )
     idx = lookup(pairs, ctable, "body id")
-    stiffness = _interaction_stiffness(ctable, _column_names(clines), sources)
+    stiffness = _interaction_stiffness(ctable, _column_names(ctf), sources)
     meta = {"source": os.path.basename(path), "format": "yade"}
-    mm = _META.search(text)
-    if mm:
-        number = text.count("\n", 0, mm.start()) + 1
+    if "meta" in marks:
+        number, mm = marks["meta"]
         parsed = parse_meta(mm.group(1), path, number, "'# meta:'")
         meta = meta if parsed is None else parsed
     return build_assembly(path, box, x, r, idx, ctable, meta=meta, **stiffness)
 
 
-def _pair_of(text):
-    m = _PAIR.search(text)
-    return m.group(1) if m else None
+def _pair_of(marks):
+    return marks["pair"][1].group(1) if "pair" in marks else None
 
 
 def write_yade(assembly, path, contacts_path):

@@ -1,0 +1,193 @@
+"""The atom styles and bond styles of LAMMPS data files: columns, sub-styles, stiffness.
+
+Used by :mod:`.lammps` (the module docstring there describes the rules): the ``Atoms``
+columns of each atom style (:func:`atom_columns`) and the contact stiffness of each bond
+type from a ``Bond Coeffs`` section (:func:`bond_stiffness`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import AssemblyFileError
+from ._common import warn
+from ._text import Block, Table
+
+#: extra Atoms columns of each sub-style of ``atom_style hybrid`` (after id type x y z)
+HYBRID_COLUMNS = {
+    "sphere": ("diameter", "density"),
+    "bond": ("molecule",),
+    "angle": ("molecule",),
+    "molecular": ("molecule",),
+    "charge": ("q",),
+    "full": ("molecule", "q"),
+    "bpm/sphere": ("molecule", "diameter", "density"),
+    "atomic": (),
+}
+
+#: Atoms columns of the plain styles that carry a diameter
+STYLE_COLUMNS = {
+    "sphere": ("id", "type", "diameter", "density", "x", "y", "z"),
+    "bpm/sphere": ("id", "molecule", "type", "diameter", "density", "x", "y", "z"),
+}
+
+
+def atom_columns(style, path, line):
+    """Names of the Atoms columns of ``style`` (without image flags)."""
+    words = style.split()
+    if not words:
+        raise AssemblyFileError(f"{path}: line {line}: empty atom style")
+    if words == ["hybrid"]:
+        raise AssemblyFileError(
+            f"{path}: line {line}: 'Atoms # hybrid' does not say which sub-styles (so which "
+            "columns): give the atom style, e.g. --atom-style 'hybrid sphere bond'"
+        )
+    if words[0] == "hybrid":
+        cols = ["id", "type", "x", "y", "z"]
+        for sub in words[1:]:
+            if sub not in HYBRID_COLUMNS:
+                raise AssemblyFileError(
+                    f"{path}: line {line}: unsupported hybrid sub-style '{sub}' (known: "
+                    f"{', '.join(HYBRID_COLUMNS)})"
+                )
+            cols += [c for c in HYBRID_COLUMNS[sub] if c not in cols]
+    elif words[0] in STYLE_COLUMNS and len(words) == 1:
+        cols = list(STYLE_COLUMNS[words[0]])
+    else:
+        raise AssemblyFileError(
+            f"{path}: line {line}: unsupported atom style '{style}' (use sphere, bpm/sphere "
+            "or hybrid with a sphere sub-style)"
+        )
+    if "diameter" not in cols:
+        raise AssemblyFileError(
+            f"{path}: line {line}: atom style '{style}' has no diameter column (give the "
+            "style with its sphere sub-style, e.g. --atom-style 'hybrid sphere bond')"
+        )
+    return cols
+
+
+#: Bond Coeffs columns -> (kn, kt) of each bond style read, with the fewest coefficients
+BOND_STYLES = {
+    "harmonic": (lambda c: 2.0 * c[:, 0], None, 2, "kn = 2K"),
+    "bpm/spring": (lambda c: c[:, 0], None, 1, "kn = k"),
+    "bpm/rotational": (lambda c: c[:, 0], lambda c: c[:, 1], 2, "kn = k_r, kt = k_s"),
+}
+
+
+def _hybrid_coeffs(tf, number, end):
+    """(types, sub-styles, coefficients, lines) of a ``Bond Coeffs # hybrid`` section.
+
+    One line per bond type (a handful), each naming its sub-style: read line by line.
+    """
+    types, styles, values, lines = [], [], [], []
+    for start, text in Block(tf, number + 1, end).chunks():
+        for i, raw in enumerate(text.splitlines()):
+            tokens = raw.split("#", 1)[0].split()
+            if not tokens:
+                continue
+            line = start + i
+            try:
+                types.append(int(tokens[0]))
+                values.append([float(v) for v in tokens[2:]])
+            except ValueError:
+                raise AssemblyFileError(
+                    f"{tf.path}: line {line}: cannot read the bond coefficients "
+                    f"{' '.join(tokens)!r}"
+                ) from None
+            styles.append(tokens[1].lower())
+            lines.append(line)
+    return np.array(types, np.int64), styles, values, lines
+
+
+def bond_stiffness(tf, section):
+    """Per-type stiffness from a ``Bond Coeffs`` section, or None (with a warning).
+
+    Returns
+    -------
+    types : (T,) int array, sorted
+    kn, kt : (T,) arrays (kt None when the style has none)
+    where : (str, str or None)
+        Where kn and kt come from, for the report.
+    """
+    if section is None:
+        return None
+    path = tf.path
+    comment, number, end = section
+    style = comment.split()[0].lower() if comment.split() else None
+    if style is None:
+        warn(
+            f"{path}: line {number}: 'Bond Coeffs' without a style comment (e.g. 'Bond "
+            "Coeffs # harmonic'): the bond stiffness is not read"
+        )
+        return None
+    if style == "hybrid":  # one sub-style per line: 'type style coeffs...'
+        types, subs, values, lines = _hybrid_coeffs(tf, number, end)
+    else:
+        if style not in BOND_STYLES:
+            _warn_unknown(path, number, style)
+            return None
+        table = Table(Block(tf, number + 1, end), "Bond Coeffs")
+        types = table.integers(0, "bond type") if table.n_rows else np.zeros(0, np.int64)
+        subs = [style] if table.n_rows else []  # the one style of every line
+        values = table.data[:, 1:]
+        lines = None
+    unknown = sorted(set(subs) - set(BOND_STYLES))
+    if unknown:
+        _warn_unknown(path, number, unknown[0])
+        return None
+
+    def line_of(k):
+        return lines[k] if lines is not None else table.line(k)
+
+    order = np.argsort(types, kind="stable")
+    n = len(types)
+    kn, kt = np.zeros(n), np.full(n, np.nan)
+    styles = sorted(set(subs))
+    for sub in styles:
+        get_kn, get_kt, need, _ = BOND_STYLES[sub]
+        if style == "hybrid":
+            rows = np.flatnonzero(np.asarray(subs, object) == sub)
+            short = [k for k in rows.tolist() if len(values[k]) < need]
+            if short:
+                k = short[0]
+                raise AssemblyFileError(
+                    f"{path}: line {line_of(k)}: bond style {sub} needs {need} coefficients, "
+                    f"got {len(values[k])}"
+                )
+            c = np.array([values[k][:need] for k in rows.tolist()], float).reshape(-1, need)
+        else:
+            rows = np.arange(n)
+            if values.shape[1] < need:
+                raise AssemblyFileError(
+                    f"{path}: line {line_of(0)}: bond style {sub} needs {need} coefficients, "
+                    f"got {values.shape[1]}"
+                )
+            c = values
+        kn[rows] = get_kn(c)
+        bad = ~np.isfinite(c).all(axis=1) | ~(kn[rows] > 0)
+        if get_kt is not None:
+            kt[rows] = get_kt(c)
+            bad |= ~(kt[rows] >= 0)
+        if bad.any():
+            k = int(rows[np.argmax(bad)])
+            raise AssemblyFileError(
+                f"{path}: line {line_of(k)}: bond type {types[k]} gives kn = {kn[k]:g}"
+                + ("" if get_kt is None else f", kt = {kt[k]:g}")
+                + ": kn must be > 0 and kt >= 0"
+            )
+    has_kt = not np.isnan(kt).any()
+    rule = "; ".join(BOND_STYLES[s][3] for s in styles)
+    where = f"file (Bond Coeffs, {'/'.join(styles)}: {rule})"
+    return (
+        types[order],
+        kn[order],
+        kt[order] if has_kt else None,
+        (where, where if has_kt else None),
+    )
+
+
+def _warn_unknown(path, number, style):
+    warn(
+        f"{path}: line {number}: bond style '{style}' is not read (known: "
+        f"{', '.join(BOND_STYLES)}): the bond stiffness is not taken from the file"
+    )

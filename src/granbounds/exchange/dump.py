@@ -1,0 +1,367 @@
+"""LAMMPS dump files, local dumps and pair lists: the particles and contacts of a run.
+
+Dump file (``.dump``)
+    Snapshots of ``ITEM: TIMESTEP``, ``ITEM: NUMBER OF ATOMS``, ``ITEM: BOX BOUNDS pp pp pp``
+    (three ``lo hi`` lines; x and y must be periodic, ``pp``) and ``ITEM: ATOMS <columns>``,
+    one snapshot per output step; the last snapshot is read (the final state of the run).
+    Columns are found by name: ``id`` (else the row number from 1), position ``x y`` or
+    scaled ``xs ys`` (also unwrapped ``xu yu`` / ``xsu ysu``), and ``radius`` or
+    ``diameter``; ``z`` (``zs``, ``zu``, ``zsu``) when present, for 3D.
+
+Contacts
+    come from a second file, either a local dump (``ITEM: NUMBER OF ENTRIES`` ... ``ITEM:
+    ENTRIES c_1[1] c_1[2] ...``; the atom ids are the columns named ``batom1 batom2`` or
+    ``patom1 patom2`` or ``id1 id2``, else the first two) or a plain pair list (``id1 id2
+    [more columns]`` per line, ``#`` comments); of a local dump the last snapshot is read.
+    Atom ids always refer to the ``atom-ID`` / ``id`` of the particles.  A contacts file
+    without entries gives an assembly without contacts and an
+    :class:`~granbounds.errors.AssemblyWarning`.
+
+Particles are numbered in the order of their atom ids (LAMMPS writes atoms in any order).
+Every file is read in chunks (:mod:`._text`): a dump of many snapshots is scanned for its
+``ITEM: TIMESTEP`` lines and only the snapshot read is parsed.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+
+import numpy as np
+
+from ..errors import AssemblyFileError
+from ._common import (
+    build_assembly,
+    check_radii,
+    choose_dimension,
+    float_text,
+    index_of_ids,
+    parse_meta,
+    rows_text,
+    unique_names,
+    warn,
+    write_pair,
+)
+from ._text import Block, Lines, Table, TextFile
+
+_ITEM = re.compile(r"^[ \t]*ITEM:[ \t]*([^\n]*?)[ \t]*$", re.M)
+_TIMESTEP = re.compile(r"^[ \t]*ITEM:[ \t]*TIMESTEP\b[^\n]*$", re.M)
+_CONTENT = re.compile(r"^[ \t]*[^ \t\n][^\n]*$", re.M)
+#: items of one snapshot (a handful; more cannot be a LAMMPS dump)
+MAX_ITEMS = 100
+
+
+def assemble(path, cell, x, r, ids, pairs, tables, title, fmt, stiffness=None):
+    """Particles in the order of their atom ids (LAMMPS writes them in any order)."""
+    perm = np.argsort(ids, kind="stable")
+    rank = np.empty_like(perm)
+    rank[perm] = np.arange(len(perm))
+    x, r = x[perm], r[perm]
+    contacts = rank[np.concatenate(pairs)]
+    table = tables[0] if len(tables) == 1 else _Concatenated(tables)
+    meta = {"source": os.path.basename(path), "format": fmt}
+    found = re.search(r"granbounds meta: (\{.*\})\s*$", title)
+    if found:
+        parsed = parse_meta(found.group(1), path, 1, "the granbounds meta of the title")
+        meta = meta if parsed is None else parsed
+    return build_assembly(path, cell, x, r, contacts, table, meta=meta, **(stiffness or {}))
+
+
+class _Concatenated:
+    """Rows of several tables in a row, for messages naming the right file and line."""
+
+    def __init__(self, tables):
+        self.tables = tables
+        self.what = tables[0].what
+        self.offsets = np.cumsum([0] + [t.n_rows for t in tables])
+
+    def error(self, row, message):
+        k = int(np.searchsorted(self.offsets, row, side="right") - 1)
+        return self.tables[k].error(row - int(self.offsets[k]), message)
+
+
+# -- snapshots ----------------------------------------------------------------------------------
+
+
+class Snapshots:
+    """The snapshots of a dump: the line of each ``ITEM: TIMESTEP`` and its timestep.
+
+    Parameters
+    ----------
+    tf : TextFile
+
+    Attributes
+    ----------
+    lines : (S,) int array
+        1-based line of each ``ITEM: TIMESTEP``.
+    timesteps : (S,) int array
+    """
+
+    def __init__(self, tf):
+        self.tf = tf
+        self.path = tf.path
+        heads = [n for n, _ in tf.find(_TIMESTEP)]
+        if not heads:
+            raise AssemblyFileError(
+                f"{self.path}: no 'ITEM: TIMESTEP' line: not a LAMMPS dump file"
+            )
+        values = tf.lines_at([n + 1 for n in heads])
+        steps = []
+        for n in heads:  # one per snapshot
+            text = values.get(n + 1, "")
+            try:
+                steps.append(int(text.split()[0]))
+            except (ValueError, IndexError):
+                raise AssemblyFileError(
+                    f"{self.path}: line {n + 1}: expected the timestep, got {text.strip()!r}"
+                ) from None
+        self.lines = np.array(heads, np.int64)
+        self.timesteps = np.array(steps, np.int64)
+
+    def __len__(self):
+        return len(self.lines)
+
+    def items(self, k, kinds):
+        """``{kind: (words after the kind, 1-based item line, end line)}`` of snapshot k."""
+        start = int(self.lines[k])
+        stop = int(self.lines[k + 1]) if k + 1 < len(self) else None
+        items = self.tf.find(_ITEM, start=start, stop=stop, limit=MAX_ITEMS)
+        found = {}
+        for j, (number, text) in enumerate(items):
+            name = _ITEM.match(text).group(1)
+            for kind in kinds:
+                if name.startswith(kind):
+                    end = items[j + 1][0] if j + 1 < len(items) else stop
+                    found[kind] = (name[len(kind) :].split(), number, end)
+        for kind in kinds:
+            if kind not in found:
+                raise AssemblyFileError(
+                    f"{self.path}: the timestep {self.timesteps[k]} snapshot (line {start}) "
+                    f"has no 'ITEM: {kind}'"
+                )
+        return found
+
+    def count(self, found, kind):
+        """The number after ``ITEM: kind`` and the line it is on."""
+        _, i, _ = found[kind]
+        text = self.tf.lines_at([i + 1]).get(i + 1)
+        if text is None:
+            raise AssemblyFileError(f"{self.path}: line {i}: 'ITEM: {kind}' without a value")
+        try:
+            return int(text.split()[0]), i + 1
+        except (ValueError, IndexError):
+            raise AssemblyFileError(
+                f"{self.path}: line {i + 1}: expected the number of "
+                f"{kind.split()[-1].lower()}, got {text.strip()!r}"
+            ) from None
+
+
+def _dump_box(snap, found):
+    """Origin (3,) and lengths of a dump's box: 3 when the third ``lo hi`` line is there."""
+    path = snap.path
+    flags, i, _ = found["BOX BOUNDS"]
+    tilted = flags[:3] == ["xy", "xz", "yz"]
+    bounds_flags = flags[3:] if tilted else flags
+    for k, axis in enumerate("xy"):
+        if k < len(bounds_flags) and bounds_flags[k] != "pp":
+            raise AssemblyFileError(
+                f"{path}: line {i}: the cell is not periodic in {axis} (boundary "
+                f"'{bounds_flags[k]}', expected 'pp')"
+            )
+    got = snap.tf.lines_at(range(i + 1, i + 4))
+    lines = [got[n] for n in range(i + 1, i + 4) if n in got]
+    lines = lines[: next((j for j, t in enumerate(lines) if "ITEM:" in t), len(lines))]
+    table = Table(Lines(path, lines, i + 1), "box bounds", n_columns=3 if tilted else 2)
+    if table.n_rows < 2:
+        raise AssemblyFileError(f"{path}: line {i}: 'ITEM: BOX BOUNDS' needs lo hi lines")
+    k = min(table.n_rows, 3)
+    lo, hi = table.data[:k, 0], table.data[:k, 1]
+    if tilted:
+        if (table.data[:k, 2] != 0.0).any():
+            raise table.error(0, "tilted (triclinic) cell; only rectangular cells are supported")
+    bad = ~(hi > lo)
+    if bad.any():
+        raise table.error(int(np.argmax(bad)), "box bounds need lo < hi")
+    z_periodic = len(bounds_flags) < 3 or bounds_flags[2] == "pp"
+    if k == 3 and not z_periodic:
+        k = 2  # a 2D cell in a slab: z is not a cell direction
+    origin = np.zeros(3)
+    origin[: len(lo)] = lo
+    return origin, (hi - lo)[:k]
+
+
+def read_dump(path, contacts=None, box=None, dim=None, sources=None):
+    """Read an assembly from the last snapshot of a LAMMPS dump file.
+
+    Parameters
+    ----------
+    path : str
+    contacts : str
+        Pair list or local dump of the contacts (atom ids of the dump's ``id`` column).
+    box : array of 2 or 3 lengths, optional
+        Cell side lengths overriding the dump's box bounds.
+    dim : {None, 2, 3}, optional
+        Dimension (default: see the module docstring).
+    sources : dict, optional
+        Unused (a dump holds no stiffness); for a uniform reader signature.
+
+    Returns
+    -------
+    Assembly
+    """
+    path = os.fspath(path)
+    snap = Snapshots(TextFile(path))
+    k = len(snap) - 1
+    found = snap.items(k, ("NUMBER OF ATOMS", "BOX BOUNDS", "ATOMS"))
+    n_atoms, count_line = snap.count(found, "NUMBER OF ATOMS")
+    origin, cell = _dump_box(snap, found)
+    names, i, end = found["ATOMS"]
+    unique_names(names, path, i, "'ITEM: ATOMS'")
+    col = {n: k for k, n in enumerate(names)}
+    table = Table(Block(snap.tf, i + 1, end), "atom", n_columns=len(names), names=names)
+    if table.n_rows != n_atoms:
+        raise AssemblyFileError(
+            f"{path}: line {count_line}: NUMBER OF ATOMS is {n_atoms}, the ATOMS item has "
+            f"{table.n_rows} lines"
+        )
+    d = table.data
+    x = z = None
+    for xn, yn, zn, scaled in (
+        ("x", "y", "z", False),
+        ("xu", "yu", "zu", False),
+        ("xs", "ys", "zs", True),
+        ("xsu", "ysu", "zsu", True),
+    ):
+        if xn in col and yn in col:
+            x = d[:, [col[xn], col[yn]]]
+            x = x * cell[:2] if scaled else x - origin[:2]
+            if zn in col:
+                z = d[:, col[zn]]
+                if scaled:
+                    z = z * cell[2] if len(cell) == 3 else None
+                else:
+                    z = z - origin[2]
+            break
+    if x is None:
+        raise AssemblyFileError(
+            f"{path}: line {i}: no position columns (x y, xs ys, xu yu or xsu ysu) in "
+            f"'ITEM: ATOMS {' '.join(names)}'"
+        )
+    if "radius" in col:
+        r = d[:, col["radius"]].copy()
+        check_radii(r, table, "radius")
+    elif "diameter" in col:
+        r = 0.5 * d[:, col["diameter"]]
+        check_radii(r, table, "diameter")
+    else:
+        raise AssemblyFileError(
+            f"{path}: line {i}: no 'radius' or 'diameter' column in 'ITEM: ATOMS "
+            f"{' '.join(names)}'"
+        )
+    box, x = choose_dimension(path, x, z, r, cell, None, box, dim)
+    ids = table.integers(col["id"], "id") if "id" in col else np.arange(1, len(d) + 1)
+    lookup = index_of_ids(ids, table, "id")
+    if contacts is None:
+        raise AssemblyFileError(
+            f"{path}: a dump file holds no contacts; give a pair list or local dump of them"
+        )
+    pairs = read_pairs(contacts)
+    idx = lookup(pairs.ids, pairs.table, "atom id")
+    return assemble(path, box, x, r, ids, [idx], [pairs.table], "", "lammps-dump")
+
+
+class Pairs:
+    """Atom ids of contacts read from a pair list or local dump, with their table."""
+
+    def __init__(self, ids, table):
+        self.ids = ids
+        self.table = table
+
+
+#: column-name pairs taken as the two atom ids of a local dump, in order of preference
+ID_COLUMNS = (("batom1", "batom2"), ("patom1", "patom2"), ("id1", "id2"))
+
+
+def read_pairs(path):
+    """Contact atom ids from a local dump (``ITEM: ENTRIES``, last snapshot) or a pair list."""
+    path = os.fspath(path)
+    tf = TextFile(path)
+    first = tf.find(_CONTENT, limit=1)
+    if first and _ITEM.match(first[0][1]):
+        snap = Snapshots(tf)
+        k = len(snap) - 1
+        found = snap.items(k, ("NUMBER OF ENTRIES", "ENTRIES"))
+        n, count_line = snap.count(found, "NUMBER OF ENTRIES")
+        names, i, end = found["ENTRIES"]
+        unique_names(names, path, i, "'ITEM: ENTRIES'")
+        if len(names) < 2:
+            raise AssemblyFileError(
+                f"{path}: line {i}: 'ITEM: ENTRIES' needs at least two columns (atom ids)"
+            )
+        table = Table(Block(tf, i + 1, end), "contact", n_columns=len(names), names=names)
+        if table.n_rows != n:
+            raise AssemblyFileError(
+                f"{path}: line {count_line}: NUMBER OF ENTRIES is {n}, the ENTRIES item has "
+                f"{table.n_rows} lines"
+            )
+        a, b = 0, 1
+        for first_name, second_name in ID_COLUMNS:
+            if first_name in names and second_name in names:
+                a, b = names.index(first_name), names.index(second_name)
+                break
+    else:
+        table = Table(Block(tf, 1), "contact")
+        if table.n_rows and table.data.shape[1] < 2:
+            raise table.error(0, "a pair line needs two atom ids")
+        a, b = 0, 1
+    if table.n_rows == 0:
+        warn(f"{path}: no entries: the assembly has 0 contacts")
+        return Pairs(np.zeros((0, 2), np.int64), table)
+    ids = np.stack([table.integers(a, "atom id"), table.integers(b, "atom id")], axis=1)
+    return Pairs(ids, table)
+
+
+# -- writer -------------------------------------------------------------------------------------
+
+
+def z_text(assembly):
+    """z column text and the ``zlo zhi`` of the cell: the box in 3D, a slab around 0 in 2D."""
+    n = assembly.n_particles
+    if len(assembly.box) == 3:
+        return float_text(assembly.x[:, 2]), (0.0, float(assembly.box[2]))
+    zr = float(assembly.r.max()) if n else 0.5
+    return np.full(n, "0"), (-zr, zr)
+
+
+def write_dump(assembly, path, contacts_path):
+    """Write a one-snapshot dump (``id type x y z radius``) and a local dump of the contacts.
+
+    The contacts go to ``contacts_path`` as ``ITEM: ENTRIES batom1 batom2``; the two files
+    are replaced together (:func:`granbounds.core.files.atomic_write_files`; a dump has no
+    comment lines, so no pair id).
+    """
+    n, m = assembly.n_particles, assembly.n_contacts
+    zs, (zlo, zhi) = z_text(assembly)
+    atoms = rows_text(
+        [
+            np.arange(1, n + 1).astype(str),
+            np.full(n, "1"),
+            float_text(assembly.x[:, 0]),
+            float_text(assembly.x[:, 1]),
+            zs,
+            float_text(assembly.r),
+        ]
+    )
+    box = f"0 {float(assembly.box[0])!r}\n0 {float(assembly.box[1])!r}\n{zlo!r} {zhi!r}\n"
+    text = (
+        f"ITEM: TIMESTEP\n0\nITEM: NUMBER OF ATOMS\n{n}\nITEM: BOX BOUNDS pp pp pp\n{box}"
+        f"ITEM: ATOMS id type x y z radius\n{atoms}"
+    )
+    pairs = rows_text(
+        [(assembly.contacts[:, 0] + 1).astype(str), (assembly.contacts[:, 1] + 1).astype(str)]
+    )
+    local = (
+        f"ITEM: TIMESTEP\n0\nITEM: NUMBER OF ENTRIES\n{m}\nITEM: BOX BOUNDS pp pp pp\n{box}"
+        f"ITEM: ENTRIES batom1 batom2\n{pairs}"
+    )
+    return write_pair(path, text, contacts_path, local)
