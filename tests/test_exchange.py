@@ -123,7 +123,8 @@ def test_csv_without_shifts_uses_minimum_image(tmp_path):
 
 def _assemblies():
     net = random_network(60, 4.5, seed=3)
-    # radii large enough that every Delaunay bond is shorter than 3 (r_p + r_q)
+    # radii large enough that every Delaunay bond is shorter than 3 (r_p + r_q); they overlap
+    # as no packing does, so reading it back needs allow_overlaps (--allow-overlaps)
     net = dataclasses.replace(net, r=3.0 * net.r)
     return {
         "random": net,
@@ -138,7 +139,7 @@ def _assemblies():
 def test_round_trip(tmp_path, name, ext):
     a = _assemblies()[name]
     write_assembly(a, tmp_path / f"a.{ext}")
-    b = read_assembly(tmp_path / f"a.{ext}")
+    b = read_assembly(tmp_path / f"a.{ext}", allow_overlaps=name == "random")
     for k in ARRAYS:
         np.testing.assert_array_equal(getattr(b, k), getattr(a, k), err_msg=k)
     write_assembly(b, tmp_path / "b.npz")
@@ -167,7 +168,7 @@ def test_csv_round_trip_per_contact_stiffness_and_normals(tmp_path):
         normal=np.column_stack([np.cos(angle), np.sin(angle)]),
     )
     write_assembly(a, tmp_path / "a.csv", fields=rng.standard_normal((m, 2)))
-    b = read_assembly(tmp_path / "a.csv")
+    b = read_assembly(tmp_path / "a.csv", allow_overlaps=True)
     for k in (*ARRAYS, "kn", "kt", "normal"):
         np.testing.assert_array_equal(getattr(b, k), getattr(a, k), err_msg=k)
 
@@ -479,10 +480,11 @@ def test_cli_convert_chain(tmp_path, capsys, monkeypatch):
     a.save("a.npz")
     assert main(["convert", "a.npz", "b.csv"]) == 0
     assert "wrote b.csv, b_contacts.csv" in capsys.readouterr().out
-    assert main(["convert", "b.csv", "c.data", "--kn", "2"]) == 0
-    assert main(["convert", "c.data", "d.dump"]) == 0
-    assert main(["convert", "d.dump", "e.txt"]) == 0
-    assert main(["convert", "e.txt", "f.npz", "--kn", "3", "--kt", "1"]) == 0
+    ok = "--allow-overlaps"  # a random network's radii are no packing
+    assert main(["convert", "b.csv", "c.data", "--kn", "2", ok]) == 0
+    assert main(["convert", "c.data", "d.dump", ok]) == 0
+    assert main(["convert", "d.dump", "e.txt", ok]) == 0
+    assert main(["convert", "e.txt", "f.npz", "--kn", "3", "--kt", "1", ok]) == 0
     f = Assembly.load("f.npz")
     for k in ARRAYS:
         np.testing.assert_array_equal(getattr(f, k), getattr(a, k), err_msg=k)
@@ -629,7 +631,7 @@ def test_minimum_image_recovers_shifts_of_displaced_particles(tmp_path_factory, 
     (d / "p.csv").write_text(f"# box: {a.box[0]:.17g} {a.box[1]:.17g}\nx,y,r\n{rows}\n")
     pairs = "\n".join(f"{p},{q}" for p, q in a.contacts)
     (d / "p_contacts.csv").write_text(f"p,q\n{pairs}\n")
-    b = read_assembly(d / "p.csv")
+    b = read_assembly(d / "p.csv", allow_overlaps=True)
     np.testing.assert_allclose(b.x, a.x, atol=1e-9)
     for c, (p, q) in enumerate(a.contacts):
         best = min(

@@ -451,7 +451,7 @@ def test_csv_with_bom_and_quoted_headers_is_read(tmp_path):
     fields = lines[k].split(",")
     lines[k] = ",".join([f'"{fields[0]}"'] + fields[1:])
     open(p, "w").write("\n".join(lines) + "\n")
-    b = read_assembly(p)
+    b = read_assembly(p, allow_overlaps=True)  # a random network's radii are no packing
     for name in ("box", "x", "r", "contacts", "shift"):
         np.testing.assert_array_equal(getattr(b, name), getattr(a, name))
 
@@ -760,6 +760,47 @@ def test_available_memory_respects_a_container_limit(tmp_path, monkeypatch):
 
 
 # -- round 3 (issue 20): broken files refused, bad lines found early -------------------------
+EXCHANGE = os.path.join(os.path.dirname(__file__), "data", "exchange")
+
+
+def _one_line(run_cli, *argv):
+    code, _, err = run_cli(*argv)
+    assert code != 0 and "Traceback" not in err and len(err.strip().splitlines()) == 1, err
+    return err
+
+
+@pytest.mark.parametrize("ext", ["data", "dump", "txt", "csv"])
+def test_cell_too_short_wraps_spheres_onto_each_other_and_is_refused(tmp_path, run_cli, ext):
+    # the 6 x 6 x 6 cubic lattice (spacing 1) read with half its height: the layers z = 3, 4,
+    # 5 wrap onto z = 0, 1, 2, every sphere on another (the moduli would double), while every
+    # bond is still a unit step
+    from granbounds.core.lattice import cubic_lattice
+
+    a = cubic_lattice(6)
+    files = write_assembly(a, tmp_path / f"a.{ext}")
+    kwargs = {"box": (6.0, 6.0, 3.0)}
+    if ext == "data":
+        text = open(files[0]).read()
+        assert "0.0 6.0 zlo zhi" in text
+        open(files[0], "w").write(text.replace("0.0 6.0 zlo zhi", "0.0 3.0 zlo zhi"))
+        kwargs = {}
+    with pytest.raises(AssemblyFileError) as info:
+        read_assembly(files[0], **kwargs)
+    message = str(info.value)
+    # 6 x 6 columns, three coincident pairs each; the worst overlaps by 2 radii (distance 0)
+    assert "108 pairs of particles overlap by more than 0.5 of the smaller radius" in message
+    ids = re.search(r"the worst, [a-zA-Z -]*?(\d+) and (\d+).*?, by 2 \(centres 0 apart", message)
+    assert ids, message
+    # the ids of the file: LAMMPS atom-IDs are index + 1, the other formats 0-based rows;
+    # the two are one column of the lattice (index 36 i + 6 j + k), three layers apart
+    assert abs(int(ids[1]) - int(ids[2])) == 3
+    argv = ["analyze", files[0]] + ([] if ext == "data" else ["--box", "6", "6", "3"])
+    assert "108 pairs of particles overlap" in _one_line(run_cli, *argv)
+    # a network whose radii are no packing is read when asked for
+    b = read_assembly(files[0], allow_overlaps=True, **kwargs)
+    assert b.n_particles == 216 and np.ptp(b.x[:, 2]) == 2.0
+
+
 def _garbage_contacts(tmp, fmt, n_lines):
     """A good particles file and a contacts file of one good line then ``n_lines`` of garbage.
 

@@ -1,8 +1,9 @@
 """What every command that takes an assembly shares: its arguments and how it reads them.
 
 :func:`add_input_arguments` adds the assembly file and ``--box``, ``--contacts``,
-``--atom-style``, ``--dim``; :func:`check_outputs` refuses an output that is one of the
-inputs before anything is read; :func:`load_input` reads the file of any format through
+``--atom-style``, ``--dim``, ``--allow-overlaps``;
+:func:`check_outputs` refuses an output that is one of the inputs before anything is read;
+:func:`load_input` reads the file of any format through
 :func:`granbounds.exchange.read_any` and prints the reader's warnings, one line each.
 """
 
@@ -46,6 +47,12 @@ def add_input_arguments(p, name="file", metavar=None, after=()):
         "--atom-style",
         metavar="STYLE",
         help="LAMMPS atom style when the data file does not name it, e.g. 'hybrid sphere bond'",
+    )
+    p.add_argument(
+        "--allow-overlaps",
+        action="store_true",
+        help="read particles that overlap by more than half the smaller radius (refused: the "
+        "mark of a cell too small); for networks whose radii are no packing",
     )
     p.add_argument(
         "--dim",
@@ -141,7 +148,12 @@ def load_input(args, name="file"):
     if format_of(path) == "npz" and (box is not None or args.contacts is not None):
         raise CommandError("--box and --contacts do not apply to a .npz input")
     loaded = read_any(
-        path, contacts=args.contacts, box=box, atom_style=args.atom_style, dim=args.dim
+        path,
+        contacts=args.contacts,
+        box=box,
+        atom_style=args.atom_style,
+        dim=args.dim,
+        allow_overlaps=getattr(args, "allow_overlaps", False),
     )
     for message in loaded.warnings:
         text = display_path(" ".join(message.split()))

@@ -98,7 +98,14 @@ def companion_path(path, fmt=None):
 
 
 def read_assembly(
-    path, fmt=None, contacts=None, box=None, atom_style=None, dim=None, sources=None
+    path,
+    fmt=None,
+    contacts=None,
+    box=None,
+    atom_style=None,
+    dim=None,
+    sources=None,
+    allow_overlaps=False,
 ):
     """Read an assembly from any supported file.
 
@@ -120,6 +127,11 @@ def read_assembly(
         Dimension of the assembly for files with z (default: see "Dimension" above).
     sources : dict, optional
         Filled with ``{"kn": where, "kt": where}`` for the stiffnesses the file gives.
+    allow_overlaps : bool
+        Read particles that overlap by more than half the smaller radius, as no packing
+        does (refused by default: the mark of a cell read too small; see
+        :func:`granbounds.exchange._common.check_overlaps`).  For networks whose radii are
+        not a packing, such as :func:`granbounds.random_network`.
 
     Returns
     -------
@@ -140,9 +152,9 @@ def read_assembly(
     if os.path.isdir(path):
         raise AssemblyFileError(f"{path}: is a directory, not an assembly file")
     fmt = format_of(path, fmt)
+    if fmt == "npz" and (contacts is not None or box is not None or atom_style is not None):
+        raise AssemblyFileError(f"{path}: a .npz file holds its own contacts and cell")
     if fmt == "npz":
-        if contacts is not None or box is not None or atom_style is not None:
-            raise AssemblyFileError(f"{path}: a .npz file holds its own contacts and cell")
         a = Assembly.load(path)
         if dim is not None and len(a.box) != dim:
             raise AssemblyFileError(f"{path}: a {len(a.box)}D assembly, not {dim}D (--dim)")
@@ -155,7 +167,13 @@ def read_assembly(
         from . import lammps
 
         return lammps.read_data(
-            path, contacts=contacts, box=box, atom_style=atom_style, dim=dim, sources=sources
+            path,
+            contacts=contacts,
+            box=box,
+            atom_style=atom_style,
+            dim=dim,
+            sources=sources,
+            allow_overlaps=allow_overlaps,
         )
     if contacts is None:
         contacts = companion_path(path, fmt)
@@ -165,7 +183,13 @@ def read_assembly(
             raise AssemblyFileError(
                 f"{path}: no contacts file given and {contacts} does not exist"
             )
-    kwargs = {"contacts": contacts, "box": box, "dim": dim, "sources": sources}
+    kwargs = {
+        "contacts": contacts,
+        "box": box,
+        "dim": dim,
+        "sources": sources,
+        "allow_overlaps": allow_overlaps,
+    }
     if fmt == "dump":
         from . import dump
 
@@ -280,7 +304,15 @@ def refuse_overwrite(inputs, outputs):
                 )
 
 
-def read_any(path, fmt=None, contacts=None, box=None, atom_style=None, dim=None):
+def read_any(
+    path,
+    fmt=None,
+    contacts=None,
+    box=None,
+    atom_style=None,
+    dim=None,
+    allow_overlaps=False,
+):
     """Read an assembly from any supported file and report what the reading found.
 
     The one reader of every command that takes an assembly; the arguments are those of
@@ -307,6 +339,7 @@ def read_any(path, fmt=None, contacts=None, box=None, atom_style=None, dim=None)
             atom_style=atom_style,
             dim=dim,
             sources=sources,
+            allow_overlaps=allow_overlaps,
         )
     found = [str(w.message) for w in caught if issubclass(w.category, AssemblyWarning)]
     for w in caught:  # anything else goes on as it came

@@ -3,8 +3,9 @@
 The text itself is read in chunks by :mod:`._text` (tables of numbers with their line
 numbers).  :func:`build_assembly` turns particle positions and contact pairs read from any
 format into an :class:`~granbounds.core.assembly.Assembly`: positions are wrapped into the
-cell, and when a file gives no image shifts every contact gets the minimum image of ``q``
-seen from ``p``.
+cell, when a file gives no image shifts every contact gets the minimum image of ``q`` seen
+from ``p``, and particles that overlap more than any packing does are refused
+(:func:`check_overlaps`).
 """
 
 from __future__ import annotations
@@ -24,6 +25,8 @@ from ._text import Block, Lines, Table, TextFile, csv_fields  # noqa: F401  (the
 
 #: a contact whose minimum-image branch vector is longer than this times r_p + r_q is rejected
 MAX_LENGTH_RATIO = 3.0
+#: two particles overlapping by more than this fraction of the smaller radius are refused
+MAX_OVERLAP = 0.5
 
 
 def parse_meta(text, path, line, what):
@@ -240,6 +243,85 @@ def minimum_image_shifts(x, box, r, contacts, table):
     return shift
 
 
+def overlapping_pairs(x, r, box):
+    """Pairs of particles overlapping by more than ``MAX_OVERLAP`` of the smaller radius.
+
+    Particles are grouped in radius classes (a factor 2 each) so that the periodic k-d tree
+    of each pair of classes is asked only for pairs that can overlap that much:
+    ``|l| < r_p + r_q - MAX_OVERLAP min(r_p, r_q)``.
+
+    Parameters
+    ----------
+    x : (N, d) array
+        Positions in the cell ``[0, L)``.
+    r : (N,) array
+    box : (d,) array
+
+    Returns
+    -------
+    pairs : (K, 2) int array
+    overlap : (K,) array
+        ``(r_p + r_q - |l|) / min(r_p, r_q)`` of each pair, > ``MAX_OVERLAP``.
+    distance : (K,) array
+        ``|l|``, the minimum-image distance of the centres.
+    """
+    from scipy.spatial import cKDTree
+
+    x = np.minimum(x, np.nextafter(box, 0.0))  # the tree wants [0, L) to the last bit
+    level = np.floor(np.log2(r / r.min())).astype(np.int64)
+    classes = [np.flatnonzero(level == c) for c in np.unique(level)]
+    trees = [cKDTree(x[k], boxsize=box) for k in classes]
+    pairs, distance = [], []
+    for a, ka in enumerate(classes):
+        for b in range(a, len(classes)):
+            kb = classes[b]
+            reach = r[ka].max() + r[kb].max() - MAX_OVERLAP * min(r[ka].min(), r[kb].min())
+            found = trees[a].sparse_distance_matrix(trees[b], reach, output_type="ndarray")
+            i, j = ka[found["i"]], kb[found["j"]]
+            keep = i < j if a == b else np.ones(len(i), bool)
+            pairs.append(np.column_stack([i[keep], j[keep]]))
+            distance.append(found["v"][keep])
+    pairs = np.concatenate(pairs).astype(np.int64)
+    distance = np.concatenate(distance)
+    p, q = pairs[:, 0], pairs[:, 1]
+    overlap = (r[p] + r[q] - distance) / np.minimum(r[p], r[q])
+    bad = overlap > MAX_OVERLAP
+    return pairs[bad], overlap[bad], distance[bad]
+
+
+def check_overlaps(path, x, r, box, ids, id_name="particles"):
+    """Refuse particles that overlap by more than ``MAX_OVERLAP`` of the smaller radius.
+
+    No packing does (contacts overlap by a few percent of a radius); it is the mark of a
+    cell read too small, e.g. a ``zlo zhi`` of half the height, which wraps particles onto
+    each other.  A solid fraction alone cannot tell: overlapping disks of radius 0.6 on a
+    unit square lattice fill 1.13 of the cell.  The message gives the count and the worst
+    pair, by the ids of the file (``ids``, e.g. LAMMPS atom-IDs; ``id_name`` says what they
+    are, or is a template ``"rows {} and {} (0-based)"``).
+    """
+    if len(r) < 2:
+        return
+    pairs, overlap, distance = overlapping_pairs(x, r, box)
+    if len(pairs) == 0:
+        return
+    k = int(np.argmax(overlap))
+    p, q = (int(v) for v in pairs[k])
+    if "{}" in id_name:
+        names = id_name.format(ids[p], ids[q])
+    else:
+        names = f"{id_name} {ids[p]} and {ids[q]}"
+    cell = " x ".join(f"{v:.6g}" for v in box)
+    raise AssemblyFileError(
+        f"{os.fspath(path)}: {len(pairs)} pair{'s' if len(pairs) > 1 else ''} of particles "
+        f"overlap by more than {MAX_OVERLAP:g} of the smaller radius, as no packing does; "
+        f"the worst, {names}, by {overlap[k]:.3g} (centres "
+        f"{distance[k]:.6g} apart, radii {r[p]:.6g} and {r[q]:.6g}): is the cell {cell} the "
+        "true one? (a 'zlo zhi' or --box too short wraps particles onto each other; "
+        "--allow-overlaps reads a network whose radii are no packing, e.g. a "
+        "granbounds.random_network)"
+    )
+
+
 def _check_repeated(contacts, shift, table):
     """Refuse a bond listed twice, also as ``(q, p, -shift)``, naming both lines."""
     if len(contacts) < 2:
@@ -273,12 +355,17 @@ def build_assembly(
     kn=None,
     kt=None,
     meta=None,
+    ids=None,
+    id_name="particles",
+    allow_overlaps=False,
 ):
     """An :class:`Assembly` from positions and contacts read from a file.
 
     Positions (already relative to the cell origin) are wrapped into the cell; given shifts
     are corrected for the wrapping, missing ones are the minimum image
-    (:func:`minimum_image_shifts`).  Any remaining inconsistency is reported as an
+    (:func:`minimum_image_shifts`); particles that overlap as no packing does are refused
+    unless ``allow_overlaps`` (:func:`check_overlaps`; ``ids``, the file's id of each
+    particle, and ``id_name`` name them).  Any remaining inconsistency is reported as an
     :class:`AssemblyFileError` naming ``path``.
     """
     x = np.asarray(x, float)
@@ -306,6 +393,8 @@ def build_assembly(
                 k, f"{contacts_table.what} {long_bond_text(given[k], span[k, axis], axis)}"
             )
     _check_repeated(contacts, shift, contacts_table)
+    if not allow_overlaps:
+        check_overlaps(path, x, r, box, np.arange(len(r)) if ids is None else ids, id_name)
     return _assembly(path, box, x, r, contacts, shift, normal, kn, kt, meta)
 
 

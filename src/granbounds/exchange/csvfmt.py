@@ -124,7 +124,7 @@ def _scalar(values, key, path):
         raise AssemblyFileError(f"{path}: line {number}: '# {key}:' needs a number") from None
 
 
-def read_csv(path, contacts=None, box=None, dim=None, sources=None):
+def read_csv(path, contacts=None, box=None, dim=None, sources=None, allow_overlaps=False):
     """Read an assembly from a CSV particles file and a CSV contacts file.
 
     Parameters
@@ -139,6 +139,9 @@ def read_csv(path, contacts=None, box=None, dim=None, sources=None):
         Dimension (default: see the module docstring).
     sources : dict, optional
         Filled with ``{"kn": where, "kt": where}`` for the stiffnesses the file gives.
+    allow_overlaps : bool
+        Read particles that overlap as no packing does (see
+        :func:`granbounds.exchange._common.check_overlaps`).
 
     Returns
     -------
@@ -218,7 +221,19 @@ def read_csv(path, contacts=None, box=None, dim=None, sources=None):
         if stiffness[key] is not None and sources is not None:
             sources[key] = where
     return build_assembly(
-        path, box, x, r, idx, ctable, shift=shift, normal=normal, meta=meta, **stiffness
+        path,
+        box,
+        x,
+        r,
+        idx,
+        ctable,
+        shift=shift,
+        normal=normal,
+        meta=meta,
+        ids=ids,
+        id_name="ids" if "id" in col else "rows {} and {} (0-based)",
+        allow_overlaps=allow_overlaps,
+        **stiffness,
     )
 
 

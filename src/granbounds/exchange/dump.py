@@ -51,7 +51,9 @@ _CONTENT = re.compile(r"^[ \t]*[^ \t\n][^\n]*$", re.M)
 MAX_ITEMS = 100
 
 
-def assemble(path, cell, x, r, ids, pairs, tables, title, fmt, stiffness=None):
+def assemble(
+    path, cell, x, r, ids, pairs, tables, title, fmt, stiffness=None, allow_overlaps=False
+):
     """Particles in the order of their atom ids (LAMMPS writes them in any order)."""
     perm = np.argsort(ids, kind="stable")
     rank = np.empty_like(perm)
@@ -64,7 +66,19 @@ def assemble(path, cell, x, r, ids, pairs, tables, title, fmt, stiffness=None):
     if found:
         parsed = parse_meta(found.group(1), path, 1, "the granbounds meta of the title")
         meta = meta if parsed is None else parsed
-    return build_assembly(path, cell, x, r, contacts, table, meta=meta, **(stiffness or {}))
+    return build_assembly(
+        path,
+        cell,
+        x,
+        r,
+        contacts,
+        table,
+        meta=meta,
+        ids=ids[perm],
+        id_name="atom-IDs",
+        allow_overlaps=allow_overlaps,
+        **(stiffness or {}),
+    )
 
 
 class _Concatenated:
@@ -190,7 +204,7 @@ def _dump_box(snap, found):
     return origin, (hi - lo)[:k]
 
 
-def read_dump(path, contacts=None, box=None, dim=None, sources=None):
+def read_dump(path, contacts=None, box=None, dim=None, sources=None, allow_overlaps=False):
     """Read an assembly from the last snapshot of a LAMMPS dump file.
 
     Parameters
@@ -204,6 +218,9 @@ def read_dump(path, contacts=None, box=None, dim=None, sources=None):
         Dimension (default: see the module docstring).
     sources : dict, optional
         Unused (a dump holds no stiffness); for a uniform reader signature.
+    allow_overlaps : bool
+        Read particles that overlap as no packing does (see
+        :func:`granbounds.exchange._common.check_overlaps`).
 
     Returns
     -------
@@ -267,7 +284,9 @@ def read_dump(path, contacts=None, box=None, dim=None, sources=None):
         )
     pairs = read_pairs(contacts)
     idx = lookup(pairs.ids, pairs.table, "atom id")
-    return assemble(path, box, x, r, ids, [idx], [pairs.table], "", "lammps-dump")
+    return assemble(
+        path, box, x, r, ids, [idx], [pairs.table], "", "lammps-dump", None, allow_overlaps
+    )
 
 
 class Pairs:

@@ -157,7 +157,9 @@ def _atom_style(tf, header_end, comment, given):
     return comment
 
 
-def read_data(path, contacts=None, box=None, atom_style=None, dim=None, sources=None):
+def read_data(
+    path, contacts=None, box=None, atom_style=None, dim=None, sources=None, allow_overlaps=False
+):
     """Read an assembly from a LAMMPS data file.
 
     Parameters
@@ -176,6 +178,9 @@ def read_data(path, contacts=None, box=None, atom_style=None, dim=None, sources=
         Dimension (default: see the module docstring).
     sources : dict, optional
         Filled with ``{"kn": where, "kt": where}`` for the stiffnesses the file gives.
+    allow_overlaps : bool
+        Read particles that overlap as no packing does (see
+        :func:`granbounds.exchange._common.check_overlaps`).
 
     Returns
     -------
@@ -288,7 +293,9 @@ def read_data(path, contacts=None, box=None, atom_style=None, dim=None, sources=
         stiffness["kt"] = collapse(0.5 * kn[0] if kt[0] is None else kt[0])
         if kt[0] is None and sources is not None:
             sources["kt"] = "default (lambda = 0.5 of the file's kn)"
-    return assemble(path, box, x, r, ids, pairs, tables, title, "lammps-data", stiffness)
+    return assemble(
+        path, box, x, r, ids, pairs, tables, title, "lammps-data", stiffness, allow_overlaps
+    )
 
 
 def _cell(header, path, box):

@@ -128,7 +128,7 @@ def _interaction_stiffness(ctable, names, sources):
     return out
 
 
-def read_yade(path, contacts, box=None, dim=None, sources=None):
+def read_yade(path, contacts, box=None, dim=None, sources=None, allow_overlaps=False):
     """Read an assembly from a YADE sphere file and an interaction list.
 
     Parameters
@@ -143,6 +143,9 @@ def read_yade(path, contacts, box=None, dim=None, sources=None):
         Dimension of the assembly (default: see the module docstring).
     sources : dict, optional
         Filled with ``{"kn": where, "kt": where}`` for the stiffnesses the files give.
+    allow_overlaps : bool
+        Read spheres that overlap as no packing does (see
+        :func:`granbounds.exchange._common.check_overlaps`).
 
     Returns
     -------
@@ -216,7 +219,19 @@ def read_yade(path, contacts, box=None, dim=None, sources=None):
         number, mm = marks["meta"]
         parsed = parse_meta(mm.group(1), path, number, "'# meta:'")
         meta = meta if parsed is None else parsed
-    return build_assembly(path, box, x, r, idx, ctable, meta=meta, **stiffness)
+    return build_assembly(
+        path,
+        box,
+        x,
+        r,
+        idx,
+        ctable,
+        meta=meta,
+        ids=ids,
+        id_name="body ids" if has_id else "bodies {} and {} (0-based, in file order)",
+        allow_overlaps=allow_overlaps,
+        **stiffness,
+    )
 
 
 def _pair_of(marks):
