@@ -668,3 +668,60 @@ def test_lammps_header_count_not_a_number_is_one_line(tmp_path, count):
     (tmp_path / "h.data").write_text(text)
     with pytest.raises(AssemblyFileError, match=f"line \\d+: header says (inf|nan) {key}"):
         read_assembly(tmp_path / "h.data")
+
+
+# -- round 3 (issue 21): files as LAMMPS and YADE write them ---------------------------------
+
+LAMMPS = Path(__file__).parent / "data" / "lammps"
+
+
+def _snapshot_positions(path):
+    """x y of every snapshot of a dump, parsed here from the text (a reference reader)."""
+    lines = path.read_text().splitlines()
+    out = []
+    for k, line in enumerate(lines):
+        if line.startswith("ITEM: ATOMS"):
+            n = int(lines[k - 5])
+            rows = np.array([[float(v) for v in t.split()] for t in lines[k + 1 : k + 1 + n]])
+            out.append(rows[np.argsort(rows[:, 0])][:, 2:4])
+    return out
+
+
+def test_dump_of_several_snapshots(tmp_path, capsys):
+    # snapshots.in dumps steps 0, 10, 20; step 0 is the lattice (x, y in 0.5, 1.5, 2.5)
+    path = LAMMPS / "snapshots.dump"
+    frames = _snapshot_positions(path)
+    sites = np.array([[i + 0.5, j + 0.5] for j in range(3) for i in range(3)])
+    np.testing.assert_array_equal(frames[0], sites)
+    with pytest.warns(AssemblyWarning, match=r"read timestep 20, frame 2 of the 3 snapshots"):
+        last = read_assembly(path)
+    np.testing.assert_array_equal(last.x, frames[2])  # the final state, not the first
+    assert not np.array_equal(last.x, sites)
+    for kwargs, k in [({"frame": 0}, 0), ({"frame": -2}, 1), ({"timestep": 10}, 1)]:
+        with pytest.warns(AssemblyWarning, match=f"read timestep {10 * k}, frame {k} "):
+            np.testing.assert_array_equal(read_assembly(path, **kwargs).x, frames[k])
+    code, out, err = run(capsys, "analyze", path, "--timestep", "0", "--json", "-", "-q")
+    assert code == 0 and "read timestep 0, frame 0 of the 3 snapshots" in err
+    assert json.loads(out)["diagnostics"]["input"]["warnings"][0].startswith(str(path))
+    for argv, words in [
+        (["--frame", "3"], "no frame 3: the file holds 3 snapshots"),
+        (
+            ["--timestep", "5"],
+            "no snapshot at timestep 5 (the file holds 3, at timesteps 0, 10, 20)",
+        ),
+    ]:
+        err = one_line_error(*run(capsys, "analyze", path, *argv)[::2], "analyze")
+        assert words in err
+    # the contacts are those of the same timestep: a local dump without it is refused
+    sparse = LAMMPS / "snapshots_every20_contacts.dump"
+    a = read_assembly(path, contacts=sparse, frame=0)
+    assert a.n_contacts == 18
+    err = one_line_error(
+        *run(capsys, "analyze", path, "--contacts", sparse, "--timestep", "10")[::2], "analyze"
+    )
+    assert "snapshots_every20_contacts.dump: no snapshot at timestep 10" in err
+    assert "holds timesteps 0, 20" in err
+    err = one_line_error(
+        *run(capsys, "analyze", DATA / "lattice_hybrid.data", "--frame", "0")[::2], "analyze"
+    )
+    assert "applies to LAMMPS dump files" in err

@@ -1,7 +1,7 @@
 """What every command that takes an assembly shares: its arguments and how it reads them.
 
 :func:`add_input_arguments` adds the assembly file and ``--box``, ``--contacts``,
-``--atom-style``, ``--dim``, ``--allow-overlaps``;
+``--atom-style``, ``--dim``, ``--frame``, ``--timestep``, ``--allow-overlaps``;
 :func:`check_outputs` refuses an output that is one of the inputs before anything is read;
 :func:`load_input` reads the file of any format through
 :func:`granbounds.exchange.read_any` and prints the reader's warnings, one line each.
@@ -47,6 +47,21 @@ def add_input_arguments(p, name="file", metavar=None, after=()):
         "--atom-style",
         metavar="STYLE",
         help="LAMMPS atom style when the data file does not name it, e.g. 'hybrid sphere bond'",
+    )
+    snapshot = p.add_mutually_exclusive_group()
+    snapshot.add_argument(
+        "--frame",
+        type=int,
+        metavar="N",
+        help="LAMMPS dump: the snapshot to read, 0-based, negative from the end (default -1, "
+        "the last)",
+    )
+    snapshot.add_argument(
+        "--timestep",
+        type=int,
+        metavar="T",
+        help="LAMMPS dump: read the snapshot of timestep T (the local dump of the contacts "
+        "is read at the same timestep)",
     )
     p.add_argument(
         "--allow-overlaps",
@@ -153,6 +168,8 @@ def load_input(args, name="file"):
         box=box,
         atom_style=args.atom_style,
         dim=args.dim,
+        frame=getattr(args, "frame", None),
+        timestep=getattr(args, "timestep", None),
         allow_overlaps=getattr(args, "allow_overlaps", False),
     )
     for message in loaded.warnings:

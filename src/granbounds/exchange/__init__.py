@@ -105,6 +105,8 @@ def read_assembly(
     atom_style=None,
     dim=None,
     sources=None,
+    frame=None,
+    timestep=None,
     allow_overlaps=False,
 ):
     """Read an assembly from any supported file.
@@ -127,6 +129,11 @@ def read_assembly(
         Dimension of the assembly for files with z (default: see "Dimension" above).
     sources : dict, optional
         Filled with ``{"kn": where, "kt": where}`` for the stiffnesses the file gives.
+    frame : int, optional
+        LAMMPS dump files: the snapshot to read, 0-based, negative from the end (default
+        -1, the last: the final state of the run).
+    timestep : int, optional
+        LAMMPS dump files: read the snapshot of this timestep instead.
     allow_overlaps : bool
         Read particles that overlap by more than half the smaller radius, as no packing
         does (refused by default: the mark of a cell read too small; see
@@ -154,6 +161,9 @@ def read_assembly(
     fmt = format_of(path, fmt)
     if fmt == "npz" and (contacts is not None or box is not None or atom_style is not None):
         raise AssemblyFileError(f"{path}: a .npz file holds its own contacts and cell")
+    if (frame is not None or timestep is not None) and fmt != "dump":
+        what = "a frame" if frame is not None else "a timestep"
+        raise AssemblyFileError(f"{path}: {what} applies to LAMMPS dump files (.dump) only")
     if fmt == "npz":
         a = Assembly.load(path)
         if dim is not None and len(a.box) != dim:
@@ -193,7 +203,7 @@ def read_assembly(
     if fmt == "dump":
         from . import dump
 
-        return dump.read_dump(path, **kwargs)
+        return dump.read_dump(path, frame=frame, timestep=timestep, **kwargs)
     if fmt == "yade":
         from . import yade
 
@@ -311,6 +321,8 @@ def read_any(
     box=None,
     atom_style=None,
     dim=None,
+    frame=None,
+    timestep=None,
     allow_overlaps=False,
 ):
     """Read an assembly from any supported file and report what the reading found.
@@ -339,6 +351,8 @@ def read_any(
             atom_style=atom_style,
             dim=dim,
             sources=sources,
+            frame=frame,
+            timestep=timestep,
             allow_overlaps=allow_overlaps,
         )
     found = [str(w.message) for w in caught if issubclass(w.category, AssemblyWarning)]

@@ -3,7 +3,10 @@
 Dump file (``.dump``)
     Snapshots of ``ITEM: TIMESTEP``, ``ITEM: NUMBER OF ATOMS``, ``ITEM: BOX BOUNDS pp pp pp``
     (three ``lo hi`` lines; x and y must be periodic, ``pp``) and ``ITEM: ATOMS <columns>``,
-    one snapshot per output step; the last snapshot is read (the final state of the run).
+    one snapshot per output step.  The last snapshot is read (the final state of the run)
+    unless ``frame`` (0-based, negative from the end, as in Python) or ``timestep`` (the
+    value after ``ITEM: TIMESTEP``) names another; a file of several snapshots says which
+    was read and how many it holds (:class:`~granbounds.errors.AssemblyWarning`).
     Columns are found by name: ``id`` (else the row number from 1), position ``x y`` or
     scaled ``xs ys`` (also unwrapped ``xu yu`` / ``xsu ysu``), and ``radius`` or
     ``diameter``; ``z`` (``zs``, ``zu``, ``zsu``) when present, for 3D.
@@ -12,9 +15,11 @@ Contacts
     come from a second file, either a local dump (``ITEM: NUMBER OF ENTRIES`` ... ``ITEM:
     ENTRIES c_1[1] c_1[2] ...``; the atom ids are the columns named ``batom1 batom2`` or
     ``patom1 patom2`` or ``id1 id2``, else the first two) or a plain pair list (``id1 id2
-    [more columns]`` per line, ``#`` comments); of a local dump the last snapshot is read.
-    Atom ids always refer to the ``atom-ID`` / ``id`` of the particles.  A contacts file
-    without entries gives an assembly without contacts and an
+    [more columns]`` per line, ``#`` comments).  The snapshot of a local dump is the one of
+    the same timestep as the particles (a dump's bonds may break or form during a run):
+    a local dump without it is refused.  With a data file, whose state has no timestep,
+    the last snapshot is read.  Atom ids always refer to the ``atom-ID`` / ``id`` of the
+    particles.  A contacts file without entries gives an assembly without contacts and an
     :class:`~granbounds.errors.AssemblyWarning`.
 
 Particles are numbered in the order of their atom ids (LAMMPS writes atoms in any order).
@@ -135,6 +140,32 @@ class Snapshots:
     def __len__(self):
         return len(self.lines)
 
+    def describe(self):
+        """The timesteps the file holds, shortened when there are many."""
+        t = self.timesteps.tolist()
+        if len(t) <= 6:
+            return ", ".join(str(v) for v in t)
+        return f"{t[0]}, {t[1]}, {t[2]}, ..., {t[-2]}, {t[-1]}"
+
+    def select(self, frame=None, timestep=None):
+        """Index of the snapshot named by ``frame`` or ``timestep`` (default the last)."""
+        n = len(self)
+        if timestep is not None:
+            hits = np.flatnonzero(self.timesteps == int(timestep))
+            if len(hits) == 0:
+                raise AssemblyFileError(
+                    f"{self.path}: no snapshot at timestep {timestep} (the file holds {n}, "
+                    f"at timesteps {self.describe()})"
+                )
+            return int(hits[-1])
+        k = -1 if frame is None else int(frame)
+        if not -n <= k < n:
+            raise AssemblyFileError(
+                f"{self.path}: no frame {frame}: the file holds {n} snapshot"
+                f"{'s' if n > 1 else ''} (frames 0 to {n - 1}, or -1 for the last)"
+            )
+        return k % n
+
     def items(self, k, kinds):
         """``{kind: (words after the kind, 1-based item line, end line)}`` of snapshot k."""
         start = int(self.lines[k])
@@ -168,6 +199,16 @@ class Snapshots:
                 f"{self.path}: line {i + 1}: expected the number of "
                 f"{kind.split()[-1].lower()}, got {text.strip()!r}"
             ) from None
+
+    def report(self, k):
+        """Say which snapshot of several was read (nothing for a one-snapshot file)."""
+        n = len(self)
+        if n > 1:
+            warn(
+                f"{self.path}: read timestep {self.timesteps[k]}, frame {k} of the {n} "
+                f"snapshots the file holds (timesteps {self.describe()}); --frame N or "
+                "--timestep T reads another"
+            )
 
 
 def _dump_box(snap, found):
@@ -204,20 +245,35 @@ def _dump_box(snap, found):
     return origin, (hi - lo)[:k]
 
 
-def read_dump(path, contacts=None, box=None, dim=None, sources=None, allow_overlaps=False):
-    """Read an assembly from the last snapshot of a LAMMPS dump file.
+def read_dump(
+    path,
+    contacts=None,
+    box=None,
+    dim=None,
+    sources=None,
+    frame=None,
+    timestep=None,
+    allow_overlaps=False,
+):
+    """Read an assembly from one snapshot of a LAMMPS dump file (default the last).
 
     Parameters
     ----------
     path : str
     contacts : str
-        Pair list or local dump of the contacts (atom ids of the dump's ``id`` column).
+        Pair list or local dump of the contacts (atom ids of the dump's ``id`` column); of
+        a local dump the snapshot at the same timestep is read.
     box : array of 2 or 3 lengths, optional
         Cell side lengths overriding the dump's box bounds.
     dim : {None, 2, 3}, optional
         Dimension (default: see the module docstring).
     sources : dict, optional
         Unused (a dump holds no stiffness); for a uniform reader signature.
+    frame : int, optional
+        Snapshot to read, 0-based; negative counts from the end (-1, the default, is the
+        last).
+    timestep : int, optional
+        Read the snapshot of this timestep instead (not with ``frame``).
     allow_overlaps : bool
         Read particles that overlap as no packing does (see
         :func:`granbounds.exchange._common.check_overlaps`).
@@ -225,10 +281,18 @@ def read_dump(path, contacts=None, box=None, dim=None, sources=None, allow_overl
     Returns
     -------
     Assembly
+
+    Warns
+    -----
+    AssemblyWarning
+        The file holds several snapshots: which was read.
     """
     path = os.fspath(path)
+    if frame is not None and timestep is not None:
+        raise AssemblyFileError(f"{path}: give a frame or a timestep, not both")
     snap = Snapshots(TextFile(path))
-    k = len(snap) - 1
+    k = snap.select(frame, timestep)
+    snap.report(k)
     found = snap.items(k, ("NUMBER OF ATOMS", "BOX BOUNDS", "ATOMS"))
     n_atoms, count_line = snap.count(found, "NUMBER OF ATOMS")
     origin, cell = _dump_box(snap, found)
@@ -282,7 +346,7 @@ def read_dump(path, contacts=None, box=None, dim=None, sources=None, allow_overl
         raise AssemblyFileError(
             f"{path}: a dump file holds no contacts; give a pair list or local dump of them"
         )
-    pairs = read_pairs(contacts)
+    pairs = read_pairs(contacts, timestep=int(snap.timesteps[k]), of=path)
     idx = lookup(pairs.ids, pairs.table, "atom id")
     return assemble(
         path, box, x, r, ids, [idx], [pairs.table], "", "lammps-dump", None, allow_overlaps
@@ -301,14 +365,34 @@ class Pairs:
 ID_COLUMNS = (("batom1", "batom2"), ("patom1", "patom2"), ("id1", "id2"))
 
 
-def read_pairs(path):
-    """Contact atom ids from a local dump (``ITEM: ENTRIES``, last snapshot) or a pair list."""
+def read_pairs(path, timestep=None, of=None):
+    """Contact atom ids from a local dump (``ITEM: ENTRIES``) or a plain pair list.
+
+    Parameters
+    ----------
+    path : str
+    timestep : int, optional
+        The timestep of the particles (``of``): the local dump's snapshot of that timestep
+        is read, and a local dump without one is refused.  Default: the last snapshot.
+    of : str, optional
+        The particles file, for messages.
+    """
     path = os.fspath(path)
     tf = TextFile(path)
     first = tf.find(_CONTENT, limit=1)
     if first and _ITEM.match(first[0][1]):
         snap = Snapshots(tf)
-        k = len(snap) - 1
+        if timestep is None:
+            k = snap.select()
+            snap.report(k)
+        elif not (snap.timesteps == timestep).any():
+            raise AssemblyFileError(
+                f"{path}: no snapshot at timestep {timestep}, the one read from {of} (this "
+                f"file holds timesteps {snap.describe()}): its contacts would be those of "
+                "another state; read a timestep both files hold (--timestep T)"
+            )
+        else:
+            k = snap.select(timestep=timestep)
         found = snap.items(k, ("NUMBER OF ENTRIES", "ENTRIES"))
         n, count_line = snap.count(found, "NUMBER OF ENTRIES")
         names, i, end = found["ENTRIES"]
