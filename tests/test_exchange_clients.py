@@ -7,6 +7,7 @@ two-file outputs change together.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import shutil
@@ -15,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from granbounds import Assembly, AssemblyFileError, analyze, square_lattice
+from granbounds import Assembly, AssemblyFileError, analyze, random_network, square_lattice
 from granbounds.cli import main
 from granbounds.errors import AssemblyWarning
 from granbounds.exchange import read_any, read_assembly, write_assembly
@@ -673,6 +674,95 @@ def test_lammps_header_count_not_a_number_is_one_line(tmp_path, count):
 # -- round 3 (issue 21): files as LAMMPS and YADE write them ---------------------------------
 
 LAMMPS = Path(__file__).parent / "data" / "lammps"
+MODULI_INPUTS = ("box", "x", "r", "contacts", "shift", "kn", "kt")
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_lammps_export_keeps_the_stiffness(tmp_path, capsys, dim):
+    # convert --kn --kt writes Bond Coeffs: analyze of the data file uses them, not the
+    # defaults kn = 1, kt = 0.5, and every input of the moduli comes back to the bit
+    if dim == 2:
+        a = random_network(80, 4.5, seed=5)  # lognormal radii, contacts across the cell
+        a = dataclasses.replace(a, r=3 * a.r)  # every bond shorter than 3 (r_p + r_q)
+    else:
+        from granbounds.core.lattice import random_network_3d
+
+        a = random_network_3d(64, 8.0, seed=2)
+    a.save(tmp_path / "a.npz")
+    code, _, err = run(
+        capsys, "convert", tmp_path / "a.npz", tmp_path / "a.data", "--kn", "1e5", "--kt", "2e4"
+    )
+    assert code == 0, err
+    assert "Bond Coeffs # bpm/rotational" in (tmp_path / "a.data").read_text()
+    b = read_any(tmp_path / "a.data", allow_overlaps=True).assembly
+    ref = a.with_stiffness(kn=1e5, kt=2e4)
+    for k in MODULI_INPUTS:
+        np.testing.assert_array_equal(getattr(b, k), getattr(ref, k), err_msg=k)
+    runs = [
+        ("analyze", tmp_path / "a.data", "--allow-overlaps"),
+        ("analyze", tmp_path / "a.npz", "--kn", "1e5", "--kt", "2e4"),
+    ]
+    docs = []
+    for argv in runs:
+        code, out, err = run(capsys, *argv, "--json", "-", "-q")
+        assert code == 0, err
+        docs.append(json.loads(out))
+    assert docs[0]["moduli"] == docs[1]["moduli"]
+    assert docs[0]["diagnostics"]["input"]["stiffness_from"]["kt"].startswith("file (Bond")
+
+
+def test_lammps_per_contact_stiffness_is_one_bond_type_per_pair(tmp_path):
+    a = square_lattice(4, 4)
+    rng = np.random.default_rng(3)
+    pairs = np.array([[1e5, 2e4], [1e5, 0.0], [3.5e4, 2e4]])
+    pick = rng.integers(0, 3, a.n_contacts)
+    a = a.with_stiffness(kn=pairs[pick, 0], kt=pairs[pick, 1])
+    write_assembly(a, tmp_path / "a.data")
+    text = (tmp_path / "a.data").read_text()
+    assert "3 bond types" in text
+    b = read_assembly(tmp_path / "a.data")
+    for k in MODULI_INPUTS:
+        np.testing.assert_array_equal(getattr(b, k), getattr(a, k), err_msg=k)
+
+
+@needs_3d
+def test_lammps_applies_the_written_stiffness_as_granbounds_reads_it():
+    # bpm_rotational.data is what write_data writes today (bpm_rotational.py); LAMMPS read
+    # it (bpm_rotational.in) and, with atom 14 displaced by u and everything else held,
+    # put on each atom the force -K u of linear springs kn n n + kt (I - n n)
+    from granbounds.exchange.lammps import write_data
+
+    a = read_assembly(LAMMPS / "bpm_rotational.data")
+    text = (LAMMPS / "bpm_rotational.data").read_text()
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as d:
+        write_data(a, Path(d) / "again.data")
+        assert (Path(d) / "again.data").read_text() == text
+    kn, kt = a.contact_stiffness()
+    assert sorted(set(zip(kn.tolist(), kt.tolist(), strict=True))) == [
+        (5e4, 1e4),
+        (1e5, 2e4),
+        (2e5, 5e4),
+    ]
+    lines = (LAMMPS / "bpm_rotational_forces.dump").read_text().splitlines()
+    start = len(lines) - lines[::-1].index("ITEM: ATOMS id x y z fx fy fz")
+    rows = np.array([[float(v) for v in t.split()] for t in lines[start:]])
+    force = rows[np.argsort(rows[:, 0]), 4:7]
+    u = np.zeros((27, 3))
+    u[13] = [1e-6, 2e-6, 3e-6]
+    expected = np.zeros((27, 3))
+    for c, (p, q) in enumerate(a.contacts):  # reference loop over the bonds
+        n = a.branch_vectors[c] / np.linalg.norm(a.branch_vectors[c])
+        k = kn[c] * np.outer(n, n) + kt[c] * (np.eye(3) - np.outer(n, n))
+        f = k @ (u[q] - u[p])
+        expected[p] += f
+        expected[q] -= f
+    np.testing.assert_allclose(force, expected, rtol=0, atol=1e-5 * np.abs(expected).max())
+    # LAMMPS's own write_data leaves the bpm Bond Coeffs out: said, not silently uniform
+    loaded = read_any(LAMMPS / "bpm_rotational_rewritten.data")
+    assert not loaded.has_kn
+    assert any("bonds of 3 types but no 'Bond Coeffs'" in w for w in loaded.warnings)
 
 
 def _snapshot_positions(path):

@@ -66,6 +66,17 @@ def atom_columns(style, path, line):
     return cols
 
 
+def warn_types_without_coeffs(path, line, bonds):
+    """Bonds of several types and no coefficients: the file's stiffness is lost."""
+    types = np.unique(bonds.data[:, 1]) if bonds.n_rows else []
+    if len(types) > 1:
+        warn(
+            f"{path}: line {line}: bonds of {len(types)} types but no 'Bond Coeffs' section "
+            "(LAMMPS write_data leaves it out for the bpm bond styles): every bond gets the "
+            "same kn and kt, from --kn/--kt or the defaults"
+        )
+
+
 #: Bond Coeffs columns -> (kn, kt) of each bond style read, with the fewest coefficients
 BOND_STYLES = {
     "harmonic": (lambda c: 2.0 * c[:, 0], None, 2, "kn = 2K"),

@@ -48,6 +48,16 @@ Bond Coeffs
     ==================  ======================================  ===========================
 
     Other styles are reported and ignored.  Without a file kt, kt = 0.5 kn.
+    Bonds of several types without a ``Bond Coeffs`` section (LAMMPS's ``write_data`` of a
+    bpm bond style) are read with a warning: every bond then gets the same stiffness.
+
+Writing
+    :func:`write_data` writes ``Atoms # bpm/sphere`` and the stiffness as ``Bond Coeffs #
+    bpm/rotational``, a LAMMPS bond style that carries both kn (``k_r``) and kt (``k_s``;
+    ``harmonic`` has no tangential stiffness): one bond type per distinct (kn, kt) pair,
+    bending and twisting stiffness 0, no damping, critical forces 1e300 (the bonds never
+    break).  Reading the file back gives the same positions, radii, contacts and stiffness,
+    to the bit.
 """
 
 from __future__ import annotations
@@ -72,6 +82,7 @@ from ._lammps_styles import (
     STYLE_COLUMNS,
     atom_columns,
     bond_stiffness,
+    warn_types_without_coeffs,
 )
 from ._text import Block, Table, TextFile
 from .dump import assemble, read_pairs, z_text
@@ -252,6 +263,8 @@ def read_data(
         pairs.append(lookup(atoms, bonds, "atom id"))
         tables.append(bonds)
         coeffs = bond_stiffness(tf, sections.get("Bond Coeffs"))
+        if "Bond Coeffs" not in sections:
+            warn_types_without_coeffs(path, bnumber, bonds)
         if coeffs is not None:
             types, kn_type, kt_type, where = coeffs
             btype = bonds.integers(1, "bond-type")
@@ -327,6 +340,10 @@ def _cell(header, path, box):
 
 # -- writer -------------------------------------------------------------------------------------
 
+#: bpm/rotational coefficients after k_r k_s: k_t k_b (no bending or twisting stiffness),
+#: critical f_r f_s tau_b tau_t (never reached: the bonds do not break), no damping
+_BPM_REST = "0 0 1e300 1e300 1e300 1e300 0 0 0 0"
+
 
 def _title(assembly):
     return "LAMMPS data file from granbounds; granbounds meta: " + json.dumps(
@@ -334,14 +351,41 @@ def _title(assembly):
     )
 
 
-def write_data(assembly, path, atom_style="hybrid sphere bond"):
-    """Write ``assembly`` as a LAMMPS data file with a ``Bonds`` section.
+def bond_types(assembly):
+    """One bond type per distinct (kn, kt) pair of the contacts.
 
-    ``atom_style`` is ``"hybrid sphere bond"`` (columns ``id type x y z diameter density
-    molecule``) or ``"bpm/sphere"``; atom ids are particle index + 1, the cell is
-    ``[0, Lx) x [0, Ly)`` and in 2D ``zlo zhi`` straddle 0 by the largest radius (in 3D
-    ``[0, Lz)``).  The image shifts are not stored (LAMMPS has none per bond): reading back
-    recovers them by minimum image.
+    Returns
+    -------
+    coeffs : (T, 2) array
+        ``(kn, kt)`` of types 1..T.
+    types : (M,) int array
+        The type of each contact, 1-based.
+    """
+    kn, kt = assembly.contact_stiffness()
+    coeffs, inverse = np.unique(np.column_stack([kn, kt]), axis=0, return_inverse=True)
+    return coeffs, inverse.reshape(-1) + 1
+
+
+def write_data(assembly, path, atom_style="bpm/sphere"):
+    """Write ``assembly`` as a LAMMPS data file with ``Bonds`` and ``Bond Coeffs``.
+
+    ``atom_style`` is ``"bpm/sphere"`` (columns ``id molecule type diameter density x y
+    z``; the style ``bpm/rotational`` bonds need) or ``"hybrid sphere bond"`` (``id type x
+    y z diameter density molecule``); atom ids are particle index + 1, the cell is ``[0,
+    Lx) x [0, Ly)`` and in 2D ``zlo zhi`` straddle 0 by the largest radius (in 3D ``[0,
+    Lz)``).  The stiffness goes to ``Bond Coeffs # bpm/rotational`` (see the module
+    docstring), one bond type per distinct (kn, kt).  The image shifts are not stored
+    (LAMMPS has none per bond): reading back recovers them by minimum image.
+
+    In LAMMPS (22Jul2025) a bpm bond style can only be set once a box exists, so read the
+    file into a box made first (``break no``: the bonds never break)::
+
+        atom_style bpm/sphere
+        comm_modify vel yes
+        region cell block 0 LX 0 LY ZLO ZHI   # the cell of the file
+        create_box 1 cell bond/types T extra/bond/per/atom 16
+        bond_style bpm/rotational break no smooth no
+        read_data FILE add merge
     """
     n, m = assembly.n_particles, assembly.n_contacts
     ids = np.arange(1, n + 1).astype(str)
@@ -357,19 +401,30 @@ def write_data(assembly, path, atom_style="hybrid sphere bond"):
         raise ValueError(
             f"atom_style must be 'hybrid sphere bond' or 'bpm/sphere', got {atom_style!r}"
         )
-    bond_ids = np.arange(1, m + 1).astype(str)
+    coeffs, types = bond_types(assembly)
+    t = len(coeffs)
+    coeff_lines = rows_text(
+        [
+            np.arange(1, t + 1).astype(str),
+            float_text(coeffs[:, 0]),
+            float_text(coeffs[:, 1]),
+            np.full(t, _BPM_REST),
+        ]
+    )
     bonds = rows_text(
         [
-            bond_ids,
-            np.full(m, "1"),
+            np.arange(1, m + 1).astype(str),
+            types.astype(str),
             (assembly.contacts[:, 0] + 1).astype(str),
             (assembly.contacts[:, 1] + 1).astype(str),
         ]
     )
+    coeff_section = f"Bond Coeffs # bpm/rotational\n\n{coeff_lines}\n" if t else ""
     text = (
-        f"{_title(assembly)}\n\n{n} atoms\n1 atom types\n{m} bonds\n1 bond types\n\n"
+        f"{_title(assembly)}\n\n{n} atoms\n1 atom types\n{m} bonds\n{max(t, 1)} bond types\n\n"
         f"0 {float(assembly.box[0])!r} xlo xhi\n0 {float(assembly.box[1])!r} ylo yhi\n"
-        f"{zlo!r} {zhi!r} zlo zhi\n\nAtoms # {atom_style}\n\n{atoms}\nBonds\n\n{bonds}"
+        f"{zlo!r} {zhi!r} zlo zhi\n\n{coeff_section}Atoms # {atom_style}\n\n{atoms}\n"
+        f"Bonds\n\n{bonds}"
     )
     atomic_write_text(path, text)
     return [os.fspath(path)]
