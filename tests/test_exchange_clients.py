@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
+import re
 import shutil
 from pathlib import Path
 
@@ -282,21 +283,24 @@ def test_box_of_three_lengths_is_never_the_usage_text(tmp_path, capsys):
         assert words in err
 
 
-def test_lammps_hybrid_without_sub_styles_points_to_atom_style(tmp_path, capsys):
+def test_lammps_hybrid_without_sub_styles_is_inferred_or_given(tmp_path, capsys):
     text = (DATA / "lattice_hybrid.data").read_text()
     bare = text.replace("Atoms # hybrid sphere bond", "Atoms # hybrid")
     (tmp_path / "h.data").write_text(bare)
-    err = one_line_error(*run(capsys, "analyze", tmp_path / "h.data")[::2], "analyze")
-    assert "--atom-style 'hybrid sphere bond'" in err and "line 17" in err
+    code, out, err = run(capsys, "analyze", tmp_path / "h.data")
+    assert code == 0, err
+    assert "line 17: 'Atoms # hybrid' names no sub-styles" in err
+    assert "read as 'hybrid sphere bond'" in err
     code, out, err = run(
         capsys, "analyze", tmp_path / "h.data", "--atom-style", "hybrid sphere bond"
     )
-    assert code == 0, err
+    assert code == 0 and "names no sub-styles" not in err, err
     # the style named in a header comment is used
     commented = bare.replace("9 atoms", "9 atoms  # atom_style hybrid sphere bond", 1)
     (tmp_path / "c.data").write_text(commented)
-    a = read_assembly(tmp_path / "c.data")
-    assert a.n_particles == 9 and a.n_contacts == 18
+    loaded = read_any(tmp_path / "c.data")
+    assert loaded.assembly.n_particles == 9 and loaded.assembly.n_contacts == 18
+    assert loaded.warnings == []
     err = one_line_error(
         *run(capsys, "analyze", tmp_path / "y.txt", "--atom-style", "sphere")[::2], "analyze"
     )
@@ -438,25 +442,23 @@ def test_pair_ids_are_reproducible_and_distinct(tmp_path):
 
 
 def test_real_lammps_write_data_of_hybrid_sphere_bond(capsys):
-    # write_data writes a bare 'Atoms # hybrid': the reader asks for the sub-styles
+    # write_data writes a bare 'Atoms # hybrid': the sub-styles are inferred, and said
     path = DATA / "lammps_lattice_hybrid.data"
-    err = one_line_error(*run(capsys, "analyze", path)[::2], "analyze")
-    assert "--atom-style 'hybrid sphere bond'" in err
-    loaded = read_any(path, atom_style="hybrid sphere bond")
+    loaded = read_any(path)
+    (inferred,) = loaded.warnings  # z = 0 everywhere: nothing else to say
+    assert "read as 'hybrid sphere bond'" in inferred
     a = loaded.assembly
     assert a.n_particles == 9 and a.n_contacts == 18
     np.testing.assert_allclose(a.r[4], 0.6)
+    np.testing.assert_array_equal(read_any(path, atom_style="hybrid sphere bond").assembly.r, a.r)
     # bond type 1 (K = 1.5) along x, type 2 (K = 4) along y: kn = 2 K
     kn, kt = a.contact_stiffness()
     along_x = np.abs(a.branch_vectors[:, 0]) > 0.5
     np.testing.assert_array_equal(kn[along_x], 3.0)
     np.testing.assert_array_equal(kn[~along_x], 8.0)
     np.testing.assert_array_equal(kt, 0.5 * kn)
-    assert loaded.warnings == []  # z = 0 everywhere
     # uniform strain is exact on the square lattice: K = (kn_x + kn_y) / 4
-    code, out, err = run(
-        capsys, "analyze", path, "--atom-style", "hybrid sphere bond", "--json", "-"
-    )
+    code, out, err = run(capsys, "analyze", path, "--json", "-")
     assert code == 0, err
     assert json.loads(out)["moduli"]["K"]["exact_strain"] == pytest.approx(11 / 4, rel=1e-12)
 
@@ -763,6 +765,34 @@ def test_lammps_applies_the_written_stiffness_as_granbounds_reads_it():
     loaded = read_any(LAMMPS / "bpm_rotational_rewritten.data")
     assert not loaded.has_kn
     assert any("bonds of 3 types but no 'Bond Coeffs'" in w for w in loaded.warnings)
+
+
+def test_lammps_bare_hybrid_sub_styles_are_inferred(tmp_path, capsys):
+    # LAMMPS 22Jul2025 write_data of 'atom_style hybrid ...' writes 'Atoms # hybrid'
+    cases = [
+        # file, style its input script ran, radius of atom 1, of atom 5
+        (DATA / "lammps_lattice_hybrid.data", "hybrid sphere bond", 0.5, 0.6),
+        (LAMMPS / "hybrid_bond_sphere.data", "hybrid bond sphere", 0.625, 0.5),
+    ]
+    for path, style, r1, r5 in cases:
+        loaded = read_any(path)
+        a = loaded.assembly
+        assert (a.r[0], a.r[4]) == (r1, r5)
+        assert any(f"read as '{style}'" in w for w in loaded.warnings), loaded.warnings
+        given = read_any(path, atom_style=style).assembly
+        np.testing.assert_array_equal(given.r, a.r)
+        code, out, err = run(capsys, "analyze", path, "-q")
+        assert code == 0 and f"read as '{style}'" in err, err
+    # diameters 2, densities 1, molecule-ID 3 fit sphere-first and bond-first, with other
+    # diameters: refused, the candidates named
+    text = (DATA / "lattice_hybrid.data").read_text().replace("# hybrid sphere bond", "# hybrid")
+    text = re.sub(r"(?m)^(\d+ \d \S+ \S+ \S+) \S+ 1\.0 1 ", r"\1 2 1 3 ", text)
+    (tmp_path / "two.data").write_text(text)
+    err = one_line_error(*run(capsys, "analyze", tmp_path / "two.data")[::2], "analyze")
+    assert "'hybrid sphere bond' (diameter in column 6)" in err
+    assert "'hybrid bond sphere' (diameter in column 7)" in err and "--atom-style" in err
+    b = read_assembly(tmp_path / "two.data", atom_style="hybrid bond sphere", allow_overlaps=True)
+    np.testing.assert_array_equal(b.r, 0.5)
 
 
 def _snapshot_positions(path):

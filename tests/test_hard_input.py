@@ -837,3 +837,23 @@ def test_garbage_contacts_file_stops_at_its_first_bad_line_in_bounded_memory(tmp
             tracemalloc.stop()
     assert max(peaks) < 24 * 2**20, peaks
     assert peaks[1] < 1.5 * peaks[0] + 2**20, peaks  # not growing with the file
+
+
+def test_atom_style_contradicting_the_file_is_refused(tmp_path, run_cli):
+    # the file says 'hybrid sphere bond' (diameter before molecule); read as 'hybrid bond
+    # sphere' the density column would give every radius 0.5, atom 5's 0.6 lost silently
+    path = os.path.join(EXCHANGE, "lattice_hybrid.data")
+    assert read_assembly(path).r[4] == 0.6
+    with pytest.raises(AssemblyFileError) as info:
+        read_assembly(path, atom_style="hybrid bond sphere")
+    message = str(info.value)
+    assert "line 17: the file says 'Atoms # hybrid sphere bond'" in message
+    assert "'hybrid bond sphere'" in message
+    err = _one_line(run_cli, "analyze", path, "--atom-style", "bpm/sphere")
+    assert "the file says 'Atoms # hybrid sphere bond'" in err
+    # the file's own style, spelt otherwise, and a bare 'Atoms # hybrid' completed: read
+    assert read_assembly(path, atom_style="hybrid  Sphere bond").r[4] == 0.6
+    bare = os.path.join(EXCHANGE, "lammps_lattice_hybrid.data")
+    assert read_assembly(bare, atom_style="hybrid sphere bond").r[4] == 0.6
+    with pytest.raises(AssemblyFileError, match="the file says 'Atoms # hybrid'"):
+        read_assembly(bare, atom_style="sphere")

@@ -46,7 +46,8 @@ def add_input_arguments(p, name="file", metavar=None, after=()):
     p.add_argument(
         "--atom-style",
         metavar="STYLE",
-        help="LAMMPS atom style when the data file does not name it, e.g. 'hybrid sphere bond'",
+        help="LAMMPS atom style when the data file does not name it, e.g. 'hybrid sphere bond' "
+        "(a bare 'Atoms # hybrid' is inferred when one common combination fits)",
     )
     snapshot = p.add_mutually_exclusive_group()
     snapshot.add_argument(

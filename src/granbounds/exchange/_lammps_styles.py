@@ -1,8 +1,9 @@
 """The atom styles and bond styles of LAMMPS data files: columns, sub-styles, stiffness.
 
 Used by :mod:`.lammps` (the module docstring there describes the rules): the ``Atoms``
-columns of each atom style (:func:`atom_columns`) and the contact stiffness of each bond
-type from a ``Bond Coeffs`` section (:func:`bond_stiffness`).
+columns of each atom style (:func:`atom_columns`), the sub-styles of a bare ``Atoms #
+hybrid`` inferred from its numbers (:func:`infer_hybrid`), and the contact stiffness of each
+bond type from a ``Bond Coeffs`` section (:func:`bond_stiffness`).
 """
 
 from __future__ import annotations
@@ -25,11 +26,34 @@ HYBRID_COLUMNS = {
     "atomic": (),
 }
 
+#: the sub-styles tried for a bare ``Atoms # hybrid``: the common combinations of a diameter
+#: and bonds (sphere with charge alone is not among them: LAMMPS allows it no bonds)
+HYBRID_GUESSES = (
+    "sphere",
+    "sphere bond",
+    "bond sphere",
+    "sphere molecular",
+    "molecular sphere",
+    "sphere angle",
+    "angle sphere",
+    "sphere full",
+    "full sphere",
+    "bpm/sphere",
+)
+
 #: Atoms columns of the plain styles that carry a diameter
 STYLE_COLUMNS = {
     "sphere": ("id", "type", "diameter", "density", "x", "y", "z"),
     "bpm/sphere": ("id", "molecule", "type", "diameter", "density", "x", "y", "z"),
 }
+
+#: Atoms columns that hold whole numbers
+INTEGER_COLUMNS = ("id", "type", "molecule", "ix", "iy", "iz")
+
+
+def normal_style(style):
+    """``style`` with single spaces and in lower case, for comparing two spellings."""
+    return " ".join(style.split()).lower()
 
 
 def atom_columns(style, path, line):
@@ -64,6 +88,72 @@ def atom_columns(style, path, line):
             "style with its sphere sub-style, e.g. --atom-style 'hybrid sphere bond')"
         )
     return cols
+
+
+def _fits(cols, data):
+    """Whether the Atoms numbers ``data`` can be of the columns ``cols`` (+ image flags)."""
+    n = data.shape[1]
+    if n not in (len(cols), len(cols) + 3):
+        return False
+    names = list(cols) + ["ix", "iy", "iz"][: n - len(cols)]
+    for k, name in enumerate(names):
+        v = data[:, k]
+        if name in INTEGER_COLUMNS and (v != np.round(v)).any():
+            return False
+        if name == "molecule" and (v < 0).any():
+            return False
+        if name in ("diameter", "density") and not (v > 0).all():
+            return False
+    return True
+
+
+def infer_hybrid(table, path, line):
+    """The sub-styles of a bare ``Atoms # hybrid`` section, from its numbers.
+
+    Parameters
+    ----------
+    table : Table
+        The Atoms section.
+    path : str
+    line : int
+        Line of the ``Atoms`` keyword, for messages.
+
+    Returns
+    -------
+    str
+        ``"hybrid S1 S2"``: the first of :data:`HYBRID_GUESSES` that fits; every other that
+        fits reads the same diameters.
+
+    Raises
+    ------
+    AssemblyFileError
+        No common combination fits, or two that fit read different diameters.
+    """
+    data = table.data
+    fitting = []
+    for guess in HYBRID_GUESSES:
+        cols = atom_columns(f"hybrid {guess}", path, line)
+        if _fits(cols, data):
+            fitting.append((guess, cols.index("diameter")))
+    n = data.shape[1]
+    if not fitting:
+        raise AssemblyFileError(
+            f"{path}: line {line}: 'Atoms # hybrid' names no sub-styles and no common "
+            f"combination ({', '.join(HYBRID_GUESSES)}) fits its {n} columns: give the atom "
+            "style, e.g. --atom-style 'hybrid sphere bond'"
+        )
+    first_column = fitting[0][1]
+    differ = [(g, c) for g, c in fitting if not np.array_equal(data[:, c], data[:, first_column])]
+    if differ:
+        options = "; ".join(
+            f"'hybrid {g}' (diameter in column {c + 1})" for g, c in [fitting[0], *differ]
+        )
+        raise AssemblyFileError(
+            f"{path}: line {line}: 'Atoms # hybrid' names no sub-styles and its {n} columns "
+            f"fit several with different diameters: {options}: give the one LAMMPS ran "
+            "with, --atom-style 'hybrid ...'"
+        )
+    return f"hybrid {fitting[0][0]}"
 
 
 def warn_types_without_coeffs(path, line, bonds):

@@ -21,13 +21,22 @@ Atom styles
     ============================  ==================================================
 
     Three optional integer image flags may end every atom line (ignored: positions are
-    wrapped).
+    wrapped).  A given ``atom_style`` that contradicts the file's own ``Atoms # STYLE``
+    comment is refused: LAMMPS wrote the comment from the style it ran with, and reading
+    the columns of another style would give wrong radii without any error.
 
-    Without a style comment a 7- or 10-column section is read as ``sphere``.
-    ``write_data`` of ``atom_style hybrid sphere bond`` writes only ``Atoms # hybrid``: the
-    sub-styles are then taken from an ``atom_style hybrid ...`` comment in the title or
-    header, else the reader asks for them (``atom_style="hybrid sphere bond"``, CLI
-    ``--atom-style``).
+    LAMMPS 22Jul2025 ``write_data`` of an ``atom_style hybrid`` writes ``Atoms # hybrid``
+    without the sub-styles.  They are then taken from an ``atom_style hybrid ...`` comment
+    in the title or header, else inferred from the columns
+    (:func:`._lammps_styles.infer_hybrid`): every common combination of a sphere sub-style
+    and a molecular one (:data:`._lammps_styles.HYBRID_GUESSES`; ``charge`` alone holds no
+    bonds, so it is not among them) whose column count fits and whose integer
+    columns (molecule-ID, image flags) hold whole numbers and whose diameter and density
+    are > 0 is a candidate; x y z are the same columns in all of them, so when every
+    candidate reads the same diameters the assembly is the same and the inferred style is
+    reported (:class:`~granbounds.errors.AssemblyWarning`), else the file is refused with
+    the candidates.  Without any style comment a 7- or 10-column section is read as
+    ``sphere``.
 
     Radius is half the diameter.  ``Bonds`` lines are ``bond-ID bond-type atom1 atom2``.
     The cell is ``[xlo, xhi) x [ylo, yhi) [x [zlo, zhi)]``, periodic (the ``boundary``
@@ -77,11 +86,14 @@ from ._common import (
     float_text,
     index_of_ids,
     rows_text,
+    warn,
 )
 from ._lammps_styles import (
     STYLE_COLUMNS,
     atom_columns,
     bond_stiffness,
+    infer_hybrid,
+    normal_style,
     warn_types_without_coeffs,
 )
 from ._text import Block, Table, TextFile
@@ -155,17 +167,36 @@ def _style_from_header(tf, header_end):
     for _, line in tf.find(_STYLE_LINE, stop=header_end, limit=MAX_SECTIONS):
         m = _STYLE_COMMENT.search(line)
         if m:
-            return " ".join(m.group(1).split()).lower()
+            return normal_style(m.group(1))
     return None
 
 
-def _atom_style(tf, header_end, comment, given):
-    """The atom style to read with: the given one, else the file's (None if it names none)."""
-    if given is not None or not comment:
-        return given
-    if comment.split() == ["hybrid"]:
-        return _style_from_header(tf, header_end) or comment
-    return comment
+def _atom_style(tf, header_end, comment, number, given):
+    """The atom style to read with: the given one, the file's, or None (to infer).
+
+    Returns
+    -------
+    style : str or None
+    hybrid_bare : bool
+        The file says only ``Atoms # hybrid`` (infer the sub-styles when style is None).
+    """
+    said = normal_style(comment) if comment else None
+    if given is not None:
+        given = normal_style(given)
+        bare = said == "hybrid" and given.split()[:1] == ["hybrid"]
+        if said is not None and said != given and not bare:
+            raise AssemblyFileError(
+                f"{tf.path}: line {number}: the file says 'Atoms # {comment}' and the atom "
+                f"style given is '{given}': LAMMPS wrote the style it ran with, and the "
+                "columns of another would be misread; give no atom style (or the file's)"
+            )
+        return given, False
+    if said == "hybrid":
+        header = _style_from_header(tf, header_end)
+        if header is not None and header.split()[0] == "hybrid" and len(header.split()) > 1:
+            return header, False
+        return None, True
+    return said, False
 
 
 def read_data(
@@ -184,7 +215,8 @@ def read_data(
         Cell side lengths overriding ``xlo xhi`` / ``ylo yhi`` [/ ``zlo zhi``].
     atom_style : str, optional
         Atom style when the ``Atoms`` line does not say (``"sphere"``, ``"hybrid sphere
-        bond"``, ...).
+        bond"``, ...); it must agree with the file's ``Atoms # STYLE`` comment when there is
+        one (a bare ``hybrid`` is completed by it).
     dim : {None, 2, 3}, optional
         Dimension (default: see the module docstring).
     sources : dict, optional
@@ -201,12 +233,14 @@ def read_data(
     ------
     AssemblyFileError
         Missing header line or section, wrong column count, non-numeric or non-finite value,
-        repeated or unknown atom id, diameter <= 0, inconsistent counts.
+        repeated or unknown atom id, diameter <= 0, inconsistent counts, an atom style that
+        contradicts the file's.
 
     Warns
     -----
     AssemblyWarning
-        z of a 2D read varies; ...
+        The sub-styles of a bare ``Atoms # hybrid`` were inferred; z of a 2D read varies;
+        ...
     """
     path = os.fspath(path)
     tf = TextFile(path)
@@ -216,11 +250,19 @@ def read_data(
         raise AssemblyFileError(f"{path}: no 'Atoms' section")
     comment, number, end = sections["Atoms"]
     title = tf.first_line()
-    style = _atom_style(tf, header_end, comment, atom_style)
+    style, bare = _atom_style(tf, header_end, comment, number, atom_style)
     body = Block(tf, number + 1, end)
     if style is None:
         table = Table(body, "atom")
-        if table.data.shape[1] not in (7, 10):
+        if bare:
+            style = infer_hybrid(table, path, number)
+            warn(
+                f"{path}: line {number}: 'Atoms # hybrid' names no sub-styles; its "
+                f"{table.data.shape[1]} columns are read as '{style}' (the only common "
+                "combination that fits; --atom-style to give another)"
+            )
+            names = atom_columns(style, path, number)
+        elif table.data.shape[1] not in (7, 10):
             raise AssemblyFileError(
                 f"{path}: line {number}: no atom style after 'Atoms' and "
                 f"{table.data.shape[1]} columns; write e.g. 'Atoms # sphere' or "
