@@ -445,8 +445,8 @@ def test_real_lammps_write_data_of_hybrid_sphere_bond(capsys):
     # write_data writes a bare 'Atoms # hybrid': the sub-styles are inferred, and said
     path = DATA / "lammps_lattice_hybrid.data"
     loaded = read_any(path)
-    (inferred,) = loaded.warnings  # z = 0 everywhere: nothing else to say
-    assert "read as 'hybrid sphere bond'" in inferred
+    inferred, central = loaded.warnings  # z = 0 everywhere: nothing else to say
+    assert "read as 'hybrid sphere bond'" in inferred and "harmonic" in central
     a = loaded.assembly
     assert a.n_particles == 9 and a.n_contacts == 18
     np.testing.assert_allclose(a.r[4], 0.6)
@@ -845,3 +845,22 @@ def test_dump_of_several_snapshots(tmp_path, capsys):
         *run(capsys, "analyze", DATA / "lattice_hybrid.data", "--frame", "0")[::2], "analyze"
     )
     assert "applies to LAMMPS dump files" in err
+
+
+def test_lammps_central_spring_bonds_say_kt_is_assumed(tmp_path, capsys):
+    # bond_style harmonic is central: its kt = 0.5 kn is granbounds' assumption, said
+    path = _with_bond_coeffs(tmp_path, "\nBond Coeffs # harmonic\n\n1 1.5 1.0\n")
+    loaded = read_any(path)
+    (said,) = loaded.warnings
+    assert "bond style harmonic is a central spring" in said and "kt = 0.5 kn" in said
+    # the 3x3 square lattice has Gamma = 4 = 2d: Maxwell's count is passed, not decided
+    assert "passes Maxwell's count (Gamma = 4 >= 4" in said
+    # a chain has Gamma = 2: floppy whatever its geometry
+    text = path.read_text()
+    start = text.index("Bonds\n\n") + len("Bonds\n\n")
+    chain = text[start:].splitlines()[:9]  # the three rows of the lattice, Gamma = 2
+    path.write_text(text[:start].replace("18 bonds", "9 bonds") + "\n".join(chain) + "\n")
+    (said,) = read_any(path).warnings
+    assert "is floppy by Maxwell's count (Gamma = 2 < 4" in said
+    code, out, err = run(capsys, "analyze", DATA / "lammps_lattice_hybrid.data", "--kt", "1")
+    assert code == 0 and "bond style harmonic is a central spring" in err

@@ -801,6 +801,39 @@ def test_cell_too_short_wraps_spheres_onto_each_other_and_is_refused(tmp_path, r
     assert b.n_particles == 216 and np.ptp(b.x[:, 2]) == 2.0
 
 
+def _with_bond_coeffs(tmp, section):
+    """The hand-written 3x3 lattice data file with a Bond Coeffs section before its Atoms.
+
+    Returns the path and the 1-based line of the section's first coefficient line.
+    """
+    text = open(os.path.join(EXCHANGE, "lattice_hybrid.data")).read()
+    at = text.index("Atoms # hybrid sphere bond")
+    path = tmp / "b.data"
+    path.write_text(text[:at] + section + "\n" + text[at:])
+    return path, text.count("\n", 0, at) + 3
+
+
+def test_bond_coeffs_twice_for_one_type_names_both_lines(tmp_path, run_cli):
+    path, first = _with_bond_coeffs(tmp_path, "Bond Coeffs # harmonic\n\n1 1.5 1\n1 9 1\n")
+    with pytest.raises(AssemblyFileError) as info:
+        read_assembly(path)
+    message = str(info.value)
+    assert message.startswith(f"{path}: line {first + 1}: ")
+    assert f"bond type 1 (the first is line {first})" in message
+    assert "second 'Bond Coeffs' line" in _one_line(run_cli, "analyze", path)
+
+
+def test_short_hybrid_bond_coeffs_line_is_one_clean_error(tmp_path, run_cli):
+    path, first = _with_bond_coeffs(tmp_path, "Bond Coeffs # hybrid\n\n1\n")
+    with pytest.raises(AssemblyFileError, match=f"b.data: line {first}: a 'Bond Coeffs # hybrid'"):
+        read_assembly(path)
+    err = _one_line(run_cli, "analyze", path)
+    assert f"line {first}" in err and "'type style coefficients...'" in err
+    path, first = _with_bond_coeffs(tmp_path, "Bond Coeffs # hybrid\n\n1 harmonic\n")
+    with pytest.raises(AssemblyFileError, match=f"line {first}: bond style harmonic needs 2"):
+        read_assembly(path)
+
+
 def _garbage_contacts(tmp, fmt, n_lines):
     """A good particles file and a contacts file of one good line then ``n_lines`` of garbage.
 

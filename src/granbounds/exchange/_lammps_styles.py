@@ -167,6 +167,27 @@ def warn_types_without_coeffs(path, line, bonds):
         )
 
 
+def warn_central(path, line, styles, dim, r, bonds):
+    """Say that a central-spring bond style gives no kt, and what kt = 0 would mean."""
+    gamma = 2.0 * len(bonds) / max(len(r), 1)
+    need = 2 * dim
+    if gamma < need:
+        zero = (
+            f"is floppy by Maxwell's count (Gamma = {gamma:.3g} < {need}, what a {dim}D "
+            "central-force network needs)"
+        )
+    else:
+        zero = (
+            f"passes Maxwell's count (Gamma = {gamma:.3g} >= {need}; necessary, not "
+            "sufficient: analyze --kt 0 says whether it is rigid)"
+        )
+    warn(
+        f"{path}: line {line}: bond style {'/'.join(styles)} is a central spring: the file "
+        "gives kn but no tangential stiffness, so kt = 0.5 kn unless --kt or --lambda says "
+        f"otherwise; the network LAMMPS simulates (kt = 0) {zero}"
+    )
+
+
 #: Bond Coeffs columns -> (kn, kt) of each bond style read, with the fewest coefficients
 BOND_STYLES = {
     "harmonic": (lambda c: 2.0 * c[:, 0], None, 2, "kn = 2K"),
@@ -187,6 +208,11 @@ def _hybrid_coeffs(tf, number, end):
             if not tokens:
                 continue
             line = start + i
+            if len(tokens) < 2:
+                raise AssemblyFileError(
+                    f"{tf.path}: line {line}: a 'Bond Coeffs # hybrid' line is 'type style "
+                    f"coefficients...', got {raw.strip()!r}"
+                )
             try:
                 types.append(int(tokens[0]))
                 values.append([float(v) for v in tokens[2:]])
@@ -209,6 +235,8 @@ def bond_stiffness(tf, section):
     kn, kt : (T,) arrays (kt None when the style has none)
     where : (str, str or None)
         Where kn and kt come from, for the report.
+    central : list of str
+        The central-spring styles (no kt) among those of the section.
     """
     if section is None:
         return None
@@ -241,6 +269,14 @@ def bond_stiffness(tf, section):
         return lines[k] if lines is not None else table.line(k)
 
     order = np.argsort(types, kind="stable")
+    same = np.flatnonzero(types[order][1:] == types[order][:-1])
+    if len(same):
+        a, b = sorted((int(order[same[0]]), int(order[same[0] + 1])))
+        raise AssemblyFileError(
+            f"{path}: line {line_of(b)}: a second 'Bond Coeffs' line for bond type "
+            f"{types[a]} (the first is line {line_of(a)}); LAMMPS refuses a data file with "
+            "two, and which one a simulation used is unknown"
+        )
     n = len(types)
     kn, kt = np.zeros(n), np.full(n, np.nan)
     styles = sorted(set(subs))
@@ -277,6 +313,7 @@ def bond_stiffness(tf, section):
                 + ": kn must be > 0 and kt >= 0"
             )
     has_kt = not np.isnan(kt).any()
+    central = [s for s in styles if BOND_STYLES[s][1] is None]
     rule = "; ".join(BOND_STYLES[s][3] for s in styles)
     where = f"file (Bond Coeffs, {'/'.join(styles)}: {rule})"
     return (
@@ -284,6 +321,7 @@ def bond_stiffness(tf, section):
         kn[order],
         kt[order] if has_kt else None,
         (where, where if has_kt else None),
+        central,
     )
 
 

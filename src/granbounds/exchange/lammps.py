@@ -56,7 +56,10 @@ Bond Coeffs
     ``bpm/rotational``  ``k_r k_s k_t k_b ...``                 kn = k_r, kt = k_s
     ==================  ======================================  ===========================
 
-    Other styles are reported and ignored.  Without a file kt, kt = 0.5 kn.
+    Other styles are reported and ignored.  ``harmonic`` and ``bpm/spring`` are central
+    springs: the file gives no kt, and kt = 0.5 kn unless the caller gives one; a warning
+    says so, with what kt = 0 (the network LAMMPS simulates) means by Maxwell's count.  A
+    bond type with two lines is refused with both line numbers (LAMMPS stops there too).
     Bonds of several types without a ``Bond Coeffs`` section (LAMMPS's ``write_data`` of a
     bpm bond style) are read with a warning: every bond then gets the same stiffness.
 
@@ -94,6 +97,7 @@ from ._lammps_styles import (
     bond_stiffness,
     infer_hybrid,
     normal_style,
+    warn_central,
     warn_types_without_coeffs,
 )
 from ._text import Block, Table, TextFile
@@ -234,13 +238,13 @@ def read_data(
     AssemblyFileError
         Missing header line or section, wrong column count, non-numeric or non-finite value,
         repeated or unknown atom id, diameter <= 0, inconsistent counts, an atom style that
-        contradicts the file's.
+        contradicts the file's, a bond type with two ``Bond Coeffs`` lines.
 
     Warns
     -----
     AssemblyWarning
-        The sub-styles of a bare ``Atoms # hybrid`` were inferred; z of a 2D read varies;
-        ...
+        The sub-styles of a bare ``Atoms # hybrid`` were inferred; the bond style is a
+        central spring (kt is not in the file); z of a 2D read varies; ...
     """
     path = os.fspath(path)
     tf = TextFile(path)
@@ -308,7 +312,7 @@ def read_data(
         if "Bond Coeffs" not in sections:
             warn_types_without_coeffs(path, bnumber, bonds)
         if coeffs is not None:
-            types, kn_type, kt_type, where = coeffs
+            types, kn_type, kt_type, where, central = coeffs
             btype = bonds.integers(1, "bond-type")
             if len(types) == 0 and len(btype):
                 raise bonds.error(0, f"bond type {btype[0]} has no line in 'Bond Coeffs'")
@@ -324,6 +328,8 @@ def read_data(
                 sources["kn"] = where[0]
                 if where[1]:
                     sources["kt"] = where[1]
+            if central:
+                warn_central(path, sections["Bond Coeffs"][1], central, len(box), r, atoms)
     elif header.get("bonds", ([0], None))[0][0]:
         raise AssemblyFileError(
             f"{path}: line {header['bonds'][1]}: header announces bonds but there is no "
