@@ -676,6 +676,7 @@ def test_lammps_header_count_not_a_number_is_one_line(tmp_path, count):
 # -- round 3 (issue 21): files as LAMMPS and YADE write them ---------------------------------
 
 LAMMPS = Path(__file__).parent / "data" / "lammps"
+YADE = Path(__file__).parent / "data" / "yade"
 MODULI_INPUTS = ("box", "x", "r", "contacts", "shift", "kn", "kt")
 
 
@@ -845,6 +846,42 @@ def test_dump_of_several_snapshots(tmp_path, capsys):
         *run(capsys, "analyze", DATA / "lattice_hybrid.data", "--frame", "0")[::2], "analyze"
     )
     assert "applies to LAMMPS dump files" in err
+
+
+def test_yade_advice_is_a_format_yade_accepts(tmp_path, capsys):
+    # YADE 2023.02a refuses textExt(FILE, format='id_x_y_z_r'); 'id_x_y_z_r_matId' works
+    from granbounds.exchange import yade
+
+    for text in (yade.__doc__,):
+        for m in re.finditer(r"id_x_y_z_r(?!_)", text):  # only ever named as refused
+            assert "refuse" in text[m.start() - 40 : m.start()], text[m.start() - 80 : m.end()]
+        assert "id_x_y_z_r_matId" in text
+    shutil.copy(DATA / "lattice_yade.txt", tmp_path / "w.txt")
+    (tmp_path / "w_contacts.txt").write_text("0 1\n1 12\n")
+    err = one_line_error(*run(capsys, "analyze", tmp_path / "w.txt")[::2], "analyze")
+    assert "format='id_x_y_z_r_matId'" in err
+
+
+@needs_3d
+def test_real_yade_packing_with_kn_ks_and_normal_force(capsys):
+    # packing.py, run by YADE 2023.02a: CohFrictMat young 1e6, poisson 0.25, whose contact
+    # stiffnesses are kn = 2 E R1 R2 / (R1 + R2), ks = poisson kn
+    loaded = read_any(YADE / "packing.txt")
+    a = loaded.assembly
+    assert a.n_particles == 27 and a.n_contacts == 81 and len(a.box) == 3
+    np.testing.assert_array_equal(a.box, [3.0, 3.0, 3.0])  # the '# box:' of O.cell.size
+    kn, kt = a.contact_stiffness()
+    r1, r2 = a.r[a.contacts[:, 0]], a.r[a.contacts[:, 1]]
+    np.testing.assert_allclose(kn, 2e6 * r1 * r2 / (r1 + r2), rtol=2e-6)  # radii to 6 digits
+    np.testing.assert_allclose(kt, 0.25 * kn, rtol=1e-15)
+    assert "column 'ks'" in loaded.stiffness_from["kt"]
+    gap = np.linalg.norm(a.branch_vectors, axis=1) - (r1 + r2)
+    assert (gap > 0).any() and (gap < 0).any()  # bonds with gaps and with overlaps
+    # the fn column (ignored by the reader) is kn times the overlap: > 0 in compression
+    fn = np.loadtxt(YADE / "packing_contacts.txt")[:, 4]
+    np.testing.assert_allclose(fn, -kn * gap, rtol=0, atol=1e-5 * kn.max())
+    code, out, err = run(capsys, "analyze", YADE / "packing.txt", "-q")
+    assert code == 0, err
 
 
 def test_lammps_central_spring_bonds_say_kt_is_assumed(tmp_path, capsys):

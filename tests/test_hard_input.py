@@ -872,6 +872,23 @@ def test_garbage_contacts_file_stops_at_its_first_bad_line_in_bounded_memory(tmp
     assert peaks[1] < 1.5 * peaks[0] + 2**20, peaks  # not growing with the file
 
 
+@pytest.mark.parametrize("fmt", ["yade", "csv"])
+def test_a_comment_about_a_box_is_not_the_box(tmp_path, fmt):
+    files = write_assembly(
+        gb.square_lattice(3, 3), tmp_path / f"a.{'txt' if fmt == 'yade' else 'csv'}"
+    )
+    text = open(files[0]).read()
+    assert "# box: 3.0 3.0\n" in text
+    open(files[0], "w").write(text.replace("# box: 3.0 3.0\n", "# box of glass beads, run 12\n"))
+    with pytest.raises(AssemblyFileError, match="the periodic cell is unknown"):
+        read_assembly(files[0])
+    # the comment next to a real '# box:' line, before it
+    open(files[0], "w").write(
+        text.replace("# box: 3.0 3.0\n", "# box of glass beads, run 12\n# box: 3.0 3.0\n")
+    )
+    np.testing.assert_array_equal(read_assembly(files[0]).box, [3.0, 3.0])
+
+
 def test_atom_style_contradicting_the_file_is_refused(tmp_path, run_cli):
     # the file says 'hybrid sphere bond' (diameter before molecule); read as 'hybrid bond
     # sphere' the density column would give every radius 0.5, atom 5's 0.6 lost silently

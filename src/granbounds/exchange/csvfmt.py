@@ -48,7 +48,8 @@ from ._common import (
 )
 from ._text import Block, Table, TextFile, csv_fields
 
-_BOX = re.compile(r"^[ \t]*#[ \t]*(?:box|cell)[ \t]*[:=]?[ \t]*([^\n]*)$", re.M | re.I)
+#: the cell comment: '# box:' (or '# cell:') exactly, not any comment starting with 'box'
+_BOX = re.compile(r"^[ \t]*#[ \t]*(?:box|cell)[ \t]*:[ \t]*([^\n]*)$", re.M | re.I)
 #: the other leading comments read: '# KEY: VALUE' (or 'KEY = VALUE')
 VALUE_KEYS = ("kn", "kt", "meta", "pair", "particles")
 _VALUES = {

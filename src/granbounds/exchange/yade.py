@@ -1,12 +1,15 @@
-"""YADE text exports: the sphere file of ``yade.export.text`` and an interaction list.
+"""YADE text exports: the sphere file of ``yade.export`` and an interaction list.
 
 Sphere file (``.txt``)
     One sphere per line, white-space separated, ``#`` starts a comment.  The columns are
     named by a ``#format`` comment, as ``yade.export.text`` / ``textExt`` write it
-    (``#format x_y_z_r``, ``#format x_y_z_r_matId``, ``#format id_x_y_z_r``); without one
-    they are ``x y z r`` followed by ignored extra columns.  The periodic cell is given by
-    the caller (``--box LX LY`` or ``--box LX LY LZ``, e.g. YADE's ``O.cell.size``) or by
-    a comment ``# box: LX LY [LZ]`` (also ``# cell: ...``).  z makes a 3D assembly when
+    (``#format x_y_z_r``, ``#format id_x_y_z_r_matId``); without one they are ``x y z r``
+    followed by ignored extra columns.  YADE 2023.02a's ``textExt`` takes
+    ``format="x_y_z_r"``, ``"x_y_z_r_matId"`` or ``"id_x_y_z_r_matId"`` (it refuses
+    ``"id_x_y_z_r"``); the last one keeps the body ids.  The periodic cell is given by the
+    caller (``--box LX LY LZ``: YADE's ``O.cell.size``; ``--box LX LY`` in 2D) or by a
+    comment ``# box: LX LY [LZ]`` (also ``# cell: ...``; a comment that only starts with
+    the word, such as ``# box of glass beads``, is not one).  z makes a 3D assembly when
     asked for (``dim=3``) or when the spheres clearly fill a 3D region; otherwise the
     assembly is 2D and a varying z is reported with an
     :class:`~granbounds.errors.AssemblyWarning` (see
@@ -15,10 +18,32 @@ Interaction list
     One contact per line, ``id1 id2`` optionally followed by more columns, ``#`` comments.
     A comment line naming the columns (``# id1 id2 kn ks``) gives per-contact stiffnesses:
     ``kn`` (YADE's ``phys.kn``) and ``ks`` (``phys.ks``, also spelt ``kt``); other
-    columns are ignored.  Ids are the sphere's ``id`` column when the format has one, else
-    the 0-based line order of the spheres (the body ids of a scene of spheres only, as
-    exported by ``yade.export.text``; a scene whose first bodies are walls needs the ``id``
-    column: ``textExt(..., format="id_x_y_z_r")``).  The image shift is the minimum image.
+    columns (such as ``fn``, the normal force) are ignored.  Ids are the sphere's ``id``
+    column when the format has one, else the 0-based line order of the spheres (the body
+    ids of a scene of spheres only; a scene whose first bodies are walls needs the ``id``
+    column: ``textExt(FILE, format="id_x_y_z_r_matId")``).  The image shift is the
+    minimum image.
+
+From YADE (2023.02a, ``tests/data/yade/packing.py``), after the scene is set up::
+
+    from yade import export
+    export.textExt("packing.txt", format="id_x_y_z_r_matId")
+    with open("packing.txt", "a") as f:
+        f.write("# box: {!r} {!r} {!r}\\n".format(*O.cell.size))  # or --box, O.cell.size
+    with open("packing_contacts.txt", "w") as f:
+        f.write("# id1 id2 kn ks fn\\n")
+        for i in O.interactions:
+            if i.isReal:
+                fn = i.phys.normalForce.dot(i.geom.normal)  # > 0 in compression
+                f.write(f"{i.id1} {i.id2} {i.phys.kn!r} {i.phys.ks!r} {fn!r}\\n")
+
+then ``granbounds analyze packing.txt``.  To compare moduli like with like: YADE's
+``Ig2_Sphere_Sphere_ScGeom(6D)`` has ``avoidGranularRatcheting=True`` by default, which
+scales the relative tangential displacement of a bond, so its shear stiffness, by
+``(R1 + R2)/|l|`` (below 1 for a gap, above for an overlap; measured in
+``tests/data/yade/ratcheting.py``).  Either run YADE with ``avoidGranularRatcheting=False``
+or write ``ks (R1 + R2)/|l|`` as the ``ks`` column; granbounds' kt acts on the relative
+displacement itself.
 
 Both files written here carry a ``# pair:`` comment with the same id; a sphere file and an
 interaction list with different pair ids are refused (one was replaced without the other).
@@ -52,9 +77,8 @@ from ._common import (
 from ._text import Block, Table, TextFile
 
 _FORMAT = re.compile(r"^[ \t]*#[ \t]*format[ \t]+(\S+)[^\n]*$", re.M | re.I)
-_BOX = re.compile(
-    r"^[ \t]*#[ \t]*(?:periodic[ \t]+)?(?:box|cell)[ \t]*[:=]?[ \t]*([^\n]*)$", re.M | re.I
-)
+#: the cell comment: '# box:' (or '# cell:') exactly, not any comment starting with 'box'
+_BOX = re.compile(r"^[ \t]*#[ \t]*(?:box|cell)[ \t]*:[ \t]*([^\n]*)$", re.M | re.I)
 _META = re.compile(r"^[ \t]*#[ \t]*meta[ \t]*:[ \t]*(\{[^\n]*\})[ \t]*$", re.M)
 _PAIR = re.compile(r"^[ \t]*#[ \t]*pair[ \t]*:[ \t]*(\S+)[^\n]*$", re.M)
 _DATA_LINE = re.compile(r"^[ \t]*[^#\s][^\n]*$", re.M)
@@ -176,8 +200,8 @@ def read_yade(path, contacts, box=None, dim=None, sources=None, allow_overlaps=F
     file_box = _file_box(marks, path) if box is None else None
     if box is None and file_box is None:
         raise AssemblyFileError(
-            f"{path}: the periodic cell is unknown: give --box LX LY (LX LY LZ in 3D) or add "
-            "a '# box: LX LY' comment"
+            f"{path}: the periodic cell is unknown: give --box LX LY (LX LY LZ in 3D, "
+            "O.cell.size) or add a '# box: LX LY' comment"
         )
     d = table.data
     r = d[:, col["r"]].copy()
@@ -210,7 +234,7 @@ def read_yade(path, contacts, box=None, dim=None, sources=None, allow_overlaps=F
             k,
             f"unknown body id {bad}: without an id column the spheres are bodies 0..."
             f"{len(d) - 1} in file order; if the scene has other bodies (walls) export the "
-            "ids too, yade.export.textExt(FILE, format='id_x_y_z_r')",
+            "ids too, yade.export.textExt(FILE, format='id_x_y_z_r_matId')",
         )
     idx = lookup(pairs, ctable, "body id")
     stiffness = _interaction_stiffness(ctable, _column_names(ctf), sources)
