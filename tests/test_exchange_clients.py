@@ -852,7 +852,9 @@ def test_yade_advice_is_a_format_yade_accepts(tmp_path, capsys):
     # YADE 2023.02a refuses textExt(FILE, format='id_x_y_z_r'); 'id_x_y_z_r_matId' works
     from granbounds.exchange import yade
 
-    for text in (yade.__doc__,):
+    readme = (Path(__file__).parent.parent / "README.md").read_text()
+    docs = (Path(__file__).parent.parent / "docs" / "guide" / "formats.rst").read_text()
+    for text in (yade.__doc__, readme, docs):
         for m in re.finditer(r"id_x_y_z_r(?!_)", text):  # only ever named as refused
             assert "refuse" in text[m.start() - 40 : m.start()], text[m.start() - 80 : m.end()]
         assert "id_x_y_z_r_matId" in text

@@ -18,7 +18,7 @@ WRITES = {"-o", "--output", "--json", "--out"}
 VALUED = {
     "--n", "--gamma", "--seed", "--cv", "--aspect", "--lambda", "--kn", "--kt", "--gap",
     "--solver", "--k-omega", "--forces", "--workers", "--scheduler", "--points", "--min",
-    "--max", "--realisations", "--atom-style", "--tol",
+    "--max", "--realisations", "--atom-style", "--tol", "--frame", "--timestep",
 } | READS | WRITES  # fmt: skip
 TWO_VALUES = {"--box"}
 
