@@ -7,15 +7,17 @@ two-file outputs change together.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
+import re
 import shutil
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from granbounds import Assembly, AssemblyFileError, analyze, square_lattice
+from granbounds import Assembly, AssemblyFileError, analyze, random_network, square_lattice
 from granbounds.cli import main
 from granbounds.errors import AssemblyWarning
 from granbounds.exchange import read_any, read_assembly, write_assembly
@@ -281,21 +283,24 @@ def test_box_of_three_lengths_is_never_the_usage_text(tmp_path, capsys):
         assert words in err
 
 
-def test_lammps_hybrid_without_sub_styles_points_to_atom_style(tmp_path, capsys):
+def test_lammps_hybrid_without_sub_styles_is_inferred_or_given(tmp_path, capsys):
     text = (DATA / "lattice_hybrid.data").read_text()
     bare = text.replace("Atoms # hybrid sphere bond", "Atoms # hybrid")
     (tmp_path / "h.data").write_text(bare)
-    err = one_line_error(*run(capsys, "analyze", tmp_path / "h.data")[::2], "analyze")
-    assert "--atom-style 'hybrid sphere bond'" in err and "line 17" in err
+    code, out, err = run(capsys, "analyze", tmp_path / "h.data")
+    assert code == 0, err
+    assert "line 17: 'Atoms # hybrid' names no sub-styles" in err
+    assert "read as 'hybrid sphere bond'" in err
     code, out, err = run(
         capsys, "analyze", tmp_path / "h.data", "--atom-style", "hybrid sphere bond"
     )
-    assert code == 0, err
+    assert code == 0 and "names no sub-styles" not in err, err
     # the style named in a header comment is used
     commented = bare.replace("9 atoms", "9 atoms  # atom_style hybrid sphere bond", 1)
     (tmp_path / "c.data").write_text(commented)
-    a = read_assembly(tmp_path / "c.data")
-    assert a.n_particles == 9 and a.n_contacts == 18
+    loaded = read_any(tmp_path / "c.data")
+    assert loaded.assembly.n_particles == 9 and loaded.assembly.n_contacts == 18
+    assert loaded.warnings == []
     err = one_line_error(
         *run(capsys, "analyze", tmp_path / "y.txt", "--atom-style", "sphere")[::2], "analyze"
     )
@@ -437,25 +442,23 @@ def test_pair_ids_are_reproducible_and_distinct(tmp_path):
 
 
 def test_real_lammps_write_data_of_hybrid_sphere_bond(capsys):
-    # write_data writes a bare 'Atoms # hybrid': the reader asks for the sub-styles
+    # write_data writes a bare 'Atoms # hybrid': the sub-styles are inferred, and said
     path = DATA / "lammps_lattice_hybrid.data"
-    err = one_line_error(*run(capsys, "analyze", path)[::2], "analyze")
-    assert "--atom-style 'hybrid sphere bond'" in err
-    loaded = read_any(path, atom_style="hybrid sphere bond")
+    loaded = read_any(path)
+    inferred, central = loaded.warnings  # z = 0 everywhere: nothing else to say
+    assert "read as 'hybrid sphere bond'" in inferred and "harmonic" in central
     a = loaded.assembly
     assert a.n_particles == 9 and a.n_contacts == 18
     np.testing.assert_allclose(a.r[4], 0.6)
+    np.testing.assert_array_equal(read_any(path, atom_style="hybrid sphere bond").assembly.r, a.r)
     # bond type 1 (K = 1.5) along x, type 2 (K = 4) along y: kn = 2 K
     kn, kt = a.contact_stiffness()
     along_x = np.abs(a.branch_vectors[:, 0]) > 0.5
     np.testing.assert_array_equal(kn[along_x], 3.0)
     np.testing.assert_array_equal(kn[~along_x], 8.0)
     np.testing.assert_array_equal(kt, 0.5 * kn)
-    assert loaded.warnings == []  # z = 0 everywhere
     # uniform strain is exact on the square lattice: K = (kn_x + kn_y) / 4
-    code, out, err = run(
-        capsys, "analyze", path, "--atom-style", "hybrid sphere bond", "--json", "-"
-    )
+    code, out, err = run(capsys, "analyze", path, "--json", "-")
     assert code == 0, err
     assert json.loads(out)["moduli"]["K"]["exact_strain"] == pytest.approx(11 / 4, rel=1e-12)
 
@@ -668,3 +671,235 @@ def test_lammps_header_count_not_a_number_is_one_line(tmp_path, count):
     (tmp_path / "h.data").write_text(text)
     with pytest.raises(AssemblyFileError, match=f"line \\d+: header says (inf|nan) {key}"):
         read_assembly(tmp_path / "h.data")
+
+
+# -- round 3 (issue 21): files as LAMMPS and YADE write them ---------------------------------
+
+LAMMPS = Path(__file__).parent / "data" / "lammps"
+YADE = Path(__file__).parent / "data" / "yade"
+MODULI_INPUTS = ("box", "x", "r", "contacts", "shift", "kn", "kt")
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_lammps_export_keeps_the_stiffness(tmp_path, capsys, dim):
+    # convert --kn --kt writes Bond Coeffs: analyze of the data file uses them, not the
+    # defaults kn = 1, kt = 0.5, and every input of the moduli comes back to the bit
+    if dim == 2:
+        a = random_network(80, 4.5, seed=5)  # lognormal radii, contacts across the cell
+        a = dataclasses.replace(a, r=3 * a.r)  # every bond shorter than 3 (r_p + r_q)
+    else:
+        from granbounds.core.lattice import random_network_3d
+
+        a = random_network_3d(64, 8.0, seed=2)
+    a.save(tmp_path / "a.npz")
+    code, _, err = run(
+        capsys, "convert", tmp_path / "a.npz", tmp_path / "a.data", "--kn", "1e5", "--kt", "2e4"
+    )
+    assert code == 0, err
+    assert "Bond Coeffs # bpm/rotational" in (tmp_path / "a.data").read_text()
+    b = read_any(tmp_path / "a.data", allow_overlaps=True).assembly
+    ref = a.with_stiffness(kn=1e5, kt=2e4)
+    for k in MODULI_INPUTS:
+        np.testing.assert_array_equal(getattr(b, k), getattr(ref, k), err_msg=k)
+    runs = [
+        ("analyze", tmp_path / "a.data", "--allow-overlaps"),
+        ("analyze", tmp_path / "a.npz", "--kn", "1e5", "--kt", "2e4"),
+    ]
+    docs = []
+    for argv in runs:
+        code, out, err = run(capsys, *argv, "--json", "-", "-q")
+        assert code == 0, err
+        docs.append(json.loads(out))
+    assert docs[0]["moduli"] == docs[1]["moduli"]
+    assert docs[0]["diagnostics"]["input"]["stiffness_from"]["kt"].startswith("file (Bond")
+
+
+def test_lammps_per_contact_stiffness_is_one_bond_type_per_pair(tmp_path):
+    a = square_lattice(4, 4)
+    rng = np.random.default_rng(3)
+    pairs = np.array([[1e5, 2e4], [1e5, 0.0], [3.5e4, 2e4]])
+    pick = rng.integers(0, 3, a.n_contacts)
+    a = a.with_stiffness(kn=pairs[pick, 0], kt=pairs[pick, 1])
+    write_assembly(a, tmp_path / "a.data")
+    text = (tmp_path / "a.data").read_text()
+    assert "3 bond types" in text
+    b = read_assembly(tmp_path / "a.data")
+    for k in MODULI_INPUTS:
+        np.testing.assert_array_equal(getattr(b, k), getattr(a, k), err_msg=k)
+
+
+@needs_3d
+def test_lammps_applies_the_written_stiffness_as_granbounds_reads_it():
+    # bpm_rotational.data is what write_data writes today (bpm_rotational.py); LAMMPS read
+    # it (bpm_rotational.in) and, with atom 14 displaced by u and everything else held,
+    # put on each atom the force -K u of linear springs kn n n + kt (I - n n)
+    from granbounds.exchange.lammps import write_data
+
+    a = read_assembly(LAMMPS / "bpm_rotational.data")
+    text = (LAMMPS / "bpm_rotational.data").read_text()
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as d:
+        write_data(a, Path(d) / "again.data")
+        assert (Path(d) / "again.data").read_text() == text
+    kn, kt = a.contact_stiffness()
+    assert sorted(set(zip(kn.tolist(), kt.tolist(), strict=True))) == [
+        (5e4, 1e4),
+        (1e5, 2e4),
+        (2e5, 5e4),
+    ]
+    lines = (LAMMPS / "bpm_rotational_forces.dump").read_text().splitlines()
+    start = len(lines) - lines[::-1].index("ITEM: ATOMS id x y z fx fy fz")
+    rows = np.array([[float(v) for v in t.split()] for t in lines[start:]])
+    force = rows[np.argsort(rows[:, 0]), 4:7]
+    u = np.zeros((27, 3))
+    u[13] = [1e-6, 2e-6, 3e-6]
+    expected = np.zeros((27, 3))
+    for c, (p, q) in enumerate(a.contacts):  # reference loop over the bonds
+        n = a.branch_vectors[c] / np.linalg.norm(a.branch_vectors[c])
+        k = kn[c] * np.outer(n, n) + kt[c] * (np.eye(3) - np.outer(n, n))
+        f = k @ (u[q] - u[p])
+        expected[p] += f
+        expected[q] -= f
+    np.testing.assert_allclose(force, expected, rtol=0, atol=1e-5 * np.abs(expected).max())
+    # LAMMPS's own write_data leaves the bpm Bond Coeffs out: said, not silently uniform
+    loaded = read_any(LAMMPS / "bpm_rotational_rewritten.data")
+    assert not loaded.has_kn
+    assert any("bonds of 3 types but no 'Bond Coeffs'" in w for w in loaded.warnings)
+
+
+def test_lammps_bare_hybrid_sub_styles_are_inferred(tmp_path, capsys):
+    # LAMMPS 22Jul2025 write_data of 'atom_style hybrid ...' writes 'Atoms # hybrid'
+    cases = [
+        # file, style its input script ran, radius of atom 1, of atom 5
+        (DATA / "lammps_lattice_hybrid.data", "hybrid sphere bond", 0.5, 0.6),
+        (LAMMPS / "hybrid_bond_sphere.data", "hybrid bond sphere", 0.625, 0.5),
+    ]
+    for path, style, r1, r5 in cases:
+        loaded = read_any(path)
+        a = loaded.assembly
+        assert (a.r[0], a.r[4]) == (r1, r5)
+        assert any(f"read as '{style}'" in w for w in loaded.warnings), loaded.warnings
+        given = read_any(path, atom_style=style).assembly
+        np.testing.assert_array_equal(given.r, a.r)
+        code, out, err = run(capsys, "analyze", path, "-q")
+        assert code == 0 and f"read as '{style}'" in err, err
+    # diameters 2, densities 1, molecule-ID 3 fit sphere-first and bond-first, with other
+    # diameters: refused, the candidates named
+    text = (DATA / "lattice_hybrid.data").read_text().replace("# hybrid sphere bond", "# hybrid")
+    text = re.sub(r"(?m)^(\d+ \d \S+ \S+ \S+) \S+ 1\.0 1 ", r"\1 2 1 3 ", text)
+    (tmp_path / "two.data").write_text(text)
+    err = one_line_error(*run(capsys, "analyze", tmp_path / "two.data")[::2], "analyze")
+    assert "'hybrid sphere bond' (diameter in column 6)" in err
+    assert "'hybrid bond sphere' (diameter in column 7)" in err and "--atom-style" in err
+    b = read_assembly(tmp_path / "two.data", atom_style="hybrid bond sphere", allow_overlaps=True)
+    np.testing.assert_array_equal(b.r, 0.5)
+
+
+def _snapshot_positions(path):
+    """x y of every snapshot of a dump, parsed here from the text (a reference reader)."""
+    lines = path.read_text().splitlines()
+    out = []
+    for k, line in enumerate(lines):
+        if line.startswith("ITEM: ATOMS"):
+            n = int(lines[k - 5])
+            rows = np.array([[float(v) for v in t.split()] for t in lines[k + 1 : k + 1 + n]])
+            out.append(rows[np.argsort(rows[:, 0])][:, 2:4])
+    return out
+
+
+def test_dump_of_several_snapshots(tmp_path, capsys):
+    # snapshots.in dumps steps 0, 10, 20; step 0 is the lattice (x, y in 0.5, 1.5, 2.5)
+    path = LAMMPS / "snapshots.dump"
+    frames = _snapshot_positions(path)
+    sites = np.array([[i + 0.5, j + 0.5] for j in range(3) for i in range(3)])
+    np.testing.assert_array_equal(frames[0], sites)
+    with pytest.warns(AssemblyWarning, match=r"read timestep 20, frame 2 of the 3 snapshots"):
+        last = read_assembly(path)
+    np.testing.assert_array_equal(last.x, frames[2])  # the final state, not the first
+    assert not np.array_equal(last.x, sites)
+    for kwargs, k in [({"frame": 0}, 0), ({"frame": -2}, 1), ({"timestep": 10}, 1)]:
+        with pytest.warns(AssemblyWarning, match=f"read timestep {10 * k}, frame {k} "):
+            np.testing.assert_array_equal(read_assembly(path, **kwargs).x, frames[k])
+    code, out, err = run(capsys, "analyze", path, "--timestep", "0", "--json", "-", "-q")
+    assert code == 0 and "read timestep 0, frame 0 of the 3 snapshots" in err
+    assert json.loads(out)["diagnostics"]["input"]["warnings"][0].startswith(str(path))
+    for argv, words in [
+        (["--frame", "3"], "no frame 3: the file holds 3 snapshots"),
+        (
+            ["--timestep", "5"],
+            "no snapshot at timestep 5 (the file holds 3, at timesteps 0, 10, 20)",
+        ),
+    ]:
+        err = one_line_error(*run(capsys, "analyze", path, *argv)[::2], "analyze")
+        assert words in err
+    # the contacts are those of the same timestep: a local dump without it is refused
+    sparse = LAMMPS / "snapshots_every20_contacts.dump"
+    a = read_assembly(path, contacts=sparse, frame=0)
+    assert a.n_contacts == 18
+    err = one_line_error(
+        *run(capsys, "analyze", path, "--contacts", sparse, "--timestep", "10")[::2], "analyze"
+    )
+    assert "snapshots_every20_contacts.dump: no snapshot at timestep 10" in err
+    assert "holds timesteps 0, 20" in err
+    err = one_line_error(
+        *run(capsys, "analyze", DATA / "lattice_hybrid.data", "--frame", "0")[::2], "analyze"
+    )
+    assert "applies to LAMMPS dump files" in err
+
+
+def test_yade_advice_is_a_format_yade_accepts(tmp_path, capsys):
+    # YADE 2023.02a refuses textExt(FILE, format='id_x_y_z_r'); 'id_x_y_z_r_matId' works
+    from granbounds.exchange import yade
+
+    readme = (Path(__file__).parent.parent / "README.md").read_text()
+    docs = (Path(__file__).parent.parent / "docs" / "guide" / "formats.rst").read_text()
+    for text in (yade.__doc__, readme, docs):
+        for m in re.finditer(r"id_x_y_z_r(?!_)", text):  # only ever named as refused
+            assert "refuse" in text[m.start() - 40 : m.start()], text[m.start() - 80 : m.end()]
+        assert "id_x_y_z_r_matId" in text
+    shutil.copy(DATA / "lattice_yade.txt", tmp_path / "w.txt")
+    (tmp_path / "w_contacts.txt").write_text("0 1\n1 12\n")
+    err = one_line_error(*run(capsys, "analyze", tmp_path / "w.txt")[::2], "analyze")
+    assert "format='id_x_y_z_r_matId'" in err
+
+
+@needs_3d
+def test_real_yade_packing_with_kn_ks_and_normal_force(capsys):
+    # packing.py, run by YADE 2023.02a: CohFrictMat young 1e6, poisson 0.25, whose contact
+    # stiffnesses are kn = 2 E R1 R2 / (R1 + R2), ks = poisson kn
+    loaded = read_any(YADE / "packing.txt")
+    a = loaded.assembly
+    assert a.n_particles == 27 and a.n_contacts == 81 and len(a.box) == 3
+    np.testing.assert_array_equal(a.box, [3.0, 3.0, 3.0])  # the '# box:' of O.cell.size
+    kn, kt = a.contact_stiffness()
+    r1, r2 = a.r[a.contacts[:, 0]], a.r[a.contacts[:, 1]]
+    np.testing.assert_allclose(kn, 2e6 * r1 * r2 / (r1 + r2), rtol=2e-6)  # radii to 6 digits
+    np.testing.assert_allclose(kt, 0.25 * kn, rtol=1e-15)
+    assert "column 'ks'" in loaded.stiffness_from["kt"]
+    gap = np.linalg.norm(a.branch_vectors, axis=1) - (r1 + r2)
+    assert (gap > 0).any() and (gap < 0).any()  # bonds with gaps and with overlaps
+    # the fn column (ignored by the reader) is kn times the overlap: > 0 in compression
+    fn = np.loadtxt(YADE / "packing_contacts.txt")[:, 4]
+    np.testing.assert_allclose(fn, -kn * gap, rtol=0, atol=1e-5 * kn.max())
+    code, out, err = run(capsys, "analyze", YADE / "packing.txt", "-q")
+    assert code == 0, err
+
+
+def test_lammps_central_spring_bonds_say_kt_is_assumed(tmp_path, capsys):
+    # bond_style harmonic is central: its kt = 0.5 kn is granbounds' assumption, said
+    path = _with_bond_coeffs(tmp_path, "\nBond Coeffs # harmonic\n\n1 1.5 1.0\n")
+    loaded = read_any(path)
+    (said,) = loaded.warnings
+    assert "bond style harmonic is a central spring" in said and "kt = 0.5 kn" in said
+    # the 3x3 square lattice has Gamma = 4 = 2d: Maxwell's count is passed, not decided
+    assert "passes Maxwell's count (Gamma = 4 >= 4" in said
+    # a chain has Gamma = 2: floppy whatever its geometry
+    text = path.read_text()
+    start = text.index("Bonds\n\n") + len("Bonds\n\n")
+    chain = text[start:].splitlines()[:9]  # the three rows of the lattice, Gamma = 2
+    path.write_text(text[:start].replace("18 bonds", "9 bonds") + "\n".join(chain) + "\n")
+    (said,) = read_any(path).warnings
+    assert "is floppy by Maxwell's count (Gamma = 2 < 4" in said
+    code, out, err = run(capsys, "analyze", DATA / "lammps_lattice_hybrid.data", "--kt", "1")
+    assert code == 0 and "bond style harmonic is a central spring" in err

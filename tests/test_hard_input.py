@@ -451,7 +451,7 @@ def test_csv_with_bom_and_quoted_headers_is_read(tmp_path):
     fields = lines[k].split(",")
     lines[k] = ",".join([f'"{fields[0]}"'] + fields[1:])
     open(p, "w").write("\n".join(lines) + "\n")
-    b = read_assembly(p)
+    b = read_assembly(p, allow_overlaps=True)  # a random network's radii are no packing
     for name in ("box", "x", "r", "contacts", "shift"):
         np.testing.assert_array_equal(getattr(b, name), getattr(a, name))
 
@@ -757,3 +757,153 @@ def test_available_memory_respects_a_container_limit(tmp_path, monkeypatch):
     assert limits.available_memory() > 0
     monkeypatch.setattr(limits, "memory_limit", 12345)
     assert limits.available_memory() == 12345
+
+
+# -- round 3 (issue 20): broken files refused, bad lines found early -------------------------
+EXCHANGE = os.path.join(os.path.dirname(__file__), "data", "exchange")
+
+
+def _one_line(run_cli, *argv):
+    code, _, err = run_cli(*argv)
+    assert code != 0 and "Traceback" not in err and len(err.strip().splitlines()) == 1, err
+    return err
+
+
+@pytest.mark.parametrize("ext", ["data", "dump", "txt", "csv"])
+def test_cell_too_short_wraps_spheres_onto_each_other_and_is_refused(tmp_path, run_cli, ext):
+    # the 6 x 6 x 6 cubic lattice (spacing 1) read with half its height: the layers z = 3, 4,
+    # 5 wrap onto z = 0, 1, 2, every sphere on another (the moduli would double), while every
+    # bond is still a unit step
+    from granbounds.core.lattice import cubic_lattice
+
+    a = cubic_lattice(6)
+    files = write_assembly(a, tmp_path / f"a.{ext}")
+    kwargs = {"box": (6.0, 6.0, 3.0)}
+    if ext == "data":
+        text = open(files[0]).read()
+        assert "0.0 6.0 zlo zhi" in text
+        open(files[0], "w").write(text.replace("0.0 6.0 zlo zhi", "0.0 3.0 zlo zhi"))
+        kwargs = {}
+    with pytest.raises(AssemblyFileError) as info:
+        read_assembly(files[0], **kwargs)
+    message = str(info.value)
+    # 6 x 6 columns, three coincident pairs each; the worst overlaps by 2 radii (distance 0)
+    assert "108 pairs of particles overlap by more than 0.5 of the smaller radius" in message
+    ids = re.search(r"the worst, [a-zA-Z -]*?(\d+) and (\d+).*?, by 2 \(centres 0 apart", message)
+    assert ids, message
+    # the ids of the file: LAMMPS atom-IDs are index + 1, the other formats 0-based rows;
+    # the two are one column of the lattice (index 36 i + 6 j + k), three layers apart
+    assert abs(int(ids[1]) - int(ids[2])) == 3
+    argv = ["analyze", files[0]] + ([] if ext == "data" else ["--box", "6", "6", "3"])
+    assert "108 pairs of particles overlap" in _one_line(run_cli, *argv)
+    # a network whose radii are no packing is read when asked for
+    b = read_assembly(files[0], allow_overlaps=True, **kwargs)
+    assert b.n_particles == 216 and np.ptp(b.x[:, 2]) == 2.0
+
+
+def _with_bond_coeffs(tmp, section):
+    """The hand-written 3x3 lattice data file with a Bond Coeffs section before its Atoms.
+
+    Returns the path and the 1-based line of the section's first coefficient line.
+    """
+    text = open(os.path.join(EXCHANGE, "lattice_hybrid.data")).read()
+    at = text.index("Atoms # hybrid sphere bond")
+    path = tmp / "b.data"
+    path.write_text(text[:at] + section + "\n" + text[at:])
+    return path, text.count("\n", 0, at) + 3
+
+
+def test_bond_coeffs_twice_for_one_type_names_both_lines(tmp_path, run_cli):
+    path, first = _with_bond_coeffs(tmp_path, "Bond Coeffs # harmonic\n\n1 1.5 1\n1 9 1\n")
+    with pytest.raises(AssemblyFileError) as info:
+        read_assembly(path)
+    message = str(info.value)
+    assert message.startswith(f"{path}: line {first + 1}: ")
+    assert f"bond type 1 (the first is line {first})" in message
+    assert "second 'Bond Coeffs' line" in _one_line(run_cli, "analyze", path)
+
+
+def test_short_hybrid_bond_coeffs_line_is_one_clean_error(tmp_path, run_cli):
+    path, first = _with_bond_coeffs(tmp_path, "Bond Coeffs # hybrid\n\n1\n")
+    with pytest.raises(AssemblyFileError, match=f"b.data: line {first}: a 'Bond Coeffs # hybrid'"):
+        read_assembly(path)
+    err = _one_line(run_cli, "analyze", path)
+    assert f"line {first}" in err and "'type style coefficients...'" in err
+    path, first = _with_bond_coeffs(tmp_path, "Bond Coeffs # hybrid\n\n1 harmonic\n")
+    with pytest.raises(AssemblyFileError, match=f"line {first}: bond style harmonic needs 2"):
+        read_assembly(path)
+
+
+def _garbage_contacts(tmp, fmt, n_lines):
+    """A good particles file and a contacts file of one good line then ``n_lines`` of garbage.
+
+    Returns the particles file and the 1-based line of the first bad line.
+    """
+    files = write_assembly(
+        gb.square_lattice(4, 4), tmp / {"yade": "a.txt", "csv": "a.csv", "dump": "a.dump"}[fmt]
+    )
+    head = {
+        "yade": "0 1\n",
+        "csv": "p,q\n0,1\n",
+        "dump": "ITEM: TIMESTEP\n0\nITEM: NUMBER OF ENTRIES\n1\nITEM: BOX BOUNDS pp pp pp\n"
+        "0 4\n0 4\n-0.5 0.5\nITEM: ENTRIES batom1 batom2\n1 2\n",
+    }[fmt]
+    with open(files[1], "w") as f:  # two-letter lines: no string of them is shared
+        f.write(head + "ab\n" * n_lines)
+    return files[0], head.count("\n") + 1
+
+
+@pytest.mark.parametrize("fmt", ["yade", "csv", "dump"])
+def test_garbage_contacts_file_stops_at_its_first_bad_line_in_bounded_memory(tmp_path, fmt):
+    # the whole file was split into lines before any was parsed: 4 million lines of 'ab'
+    # (12 MB) took 240 MiB, and 10^8 of them more than 4 GiB; read in chunks, the first bad
+    # chunk ends the reading, whatever the length of the file
+    peaks = []
+    for n_lines in (10**6, 4 * 10**6):
+        path, bad = _garbage_contacts(tmp_path, fmt, n_lines)
+        tracemalloc.start()
+        try:
+            with pytest.raises(AssemblyFileError, match=f"line {bad}: "):
+                read_assembly(path)
+            peaks.append(tracemalloc.get_traced_memory()[1])
+        finally:
+            tracemalloc.stop()
+    assert max(peaks) < 24 * 2**20, peaks
+    assert peaks[1] < 1.5 * peaks[0] + 2**20, peaks  # not growing with the file
+
+
+@pytest.mark.parametrize("fmt", ["yade", "csv"])
+def test_a_comment_about_a_box_is_not_the_box(tmp_path, fmt):
+    files = write_assembly(
+        gb.square_lattice(3, 3), tmp_path / f"a.{'txt' if fmt == 'yade' else 'csv'}"
+    )
+    text = open(files[0]).read()
+    assert "# box: 3.0 3.0\n" in text
+    open(files[0], "w").write(text.replace("# box: 3.0 3.0\n", "# box of glass beads, run 12\n"))
+    with pytest.raises(AssemblyFileError, match="the periodic cell is unknown"):
+        read_assembly(files[0])
+    # the comment next to a real '# box:' line, before it
+    open(files[0], "w").write(
+        text.replace("# box: 3.0 3.0\n", "# box of glass beads, run 12\n# box: 3.0 3.0\n")
+    )
+    np.testing.assert_array_equal(read_assembly(files[0]).box, [3.0, 3.0])
+
+
+def test_atom_style_contradicting_the_file_is_refused(tmp_path, run_cli):
+    # the file says 'hybrid sphere bond' (diameter before molecule); read as 'hybrid bond
+    # sphere' the density column would give every radius 0.5, atom 5's 0.6 lost silently
+    path = os.path.join(EXCHANGE, "lattice_hybrid.data")
+    assert read_assembly(path).r[4] == 0.6
+    with pytest.raises(AssemblyFileError) as info:
+        read_assembly(path, atom_style="hybrid bond sphere")
+    message = str(info.value)
+    assert "line 17: the file says 'Atoms # hybrid sphere bond'" in message
+    assert "'hybrid bond sphere'" in message
+    err = _one_line(run_cli, "analyze", path, "--atom-style", "bpm/sphere")
+    assert "the file says 'Atoms # hybrid sphere bond'" in err
+    # the file's own style, spelt otherwise, and a bare 'Atoms # hybrid' completed: read
+    assert read_assembly(path, atom_style="hybrid  Sphere bond").r[4] == 0.6
+    bare = os.path.join(EXCHANGE, "lammps_lattice_hybrid.data")
+    assert read_assembly(bare, atom_style="hybrid sphere bond").r[4] == 0.6
+    with pytest.raises(AssemblyFileError, match="the file says 'Atoms # hybrid'"):
+        read_assembly(bare, atom_style="sphere")

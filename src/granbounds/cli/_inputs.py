@@ -1,9 +1,10 @@
 """What every command that takes an assembly shares: its arguments and how it reads them.
 
 :func:`add_input_arguments` adds the assembly file and ``--box``, ``--contacts``,
-``--atom-style``, ``--dim``; :func:`check_outputs` refuses, before anything is read, an
-output that is one of the inputs or cannot be written (:func:`check_output_paths`,
-:func:`check_output_directory`); :func:`load_input` reads the file of any format through
+``--atom-style``, ``--dim``, ``--frame``, ``--timestep``, ``--allow-overlaps``;
+:func:`check_outputs` refuses, before anything is read, an output that is one of the inputs
+or cannot be written (:func:`check_output_paths`, :func:`check_output_directory`);
+:func:`load_input` reads the file of any format through
 :func:`granbounds.exchange.read_any` and prints the reader's warnings, one line each.
 """
 
@@ -46,7 +47,29 @@ def add_input_arguments(p, name="file", metavar=None, after=()):
     p.add_argument(
         "--atom-style",
         metavar="STYLE",
-        help="LAMMPS atom style when the data file does not name it, e.g. 'hybrid sphere bond'",
+        help="LAMMPS atom style when the data file does not name it, e.g. 'hybrid sphere bond' "
+        "(a bare 'Atoms # hybrid' is inferred when one common combination fits)",
+    )
+    snapshot = p.add_mutually_exclusive_group()
+    snapshot.add_argument(
+        "--frame",
+        type=int,
+        metavar="N",
+        help="LAMMPS dump: the snapshot to read, 0-based, negative from the end (default -1, "
+        "the last)",
+    )
+    snapshot.add_argument(
+        "--timestep",
+        type=int,
+        metavar="T",
+        help="LAMMPS dump: read the snapshot of timestep T (the local dump of the contacts "
+        "is read at the same timestep)",
+    )
+    p.add_argument(
+        "--allow-overlaps",
+        action="store_true",
+        help="read particles that overlap by more than half the smaller radius (refused: the "
+        "mark of a cell too small); for networks whose radii are no packing",
     )
     p.add_argument(
         "--dim",
@@ -220,7 +243,14 @@ def load_input(args, name="file"):
     if format_of(path) == "npz" and (box is not None or args.contacts is not None):
         raise CommandError("--box and --contacts do not apply to a .npz input")
     loaded = read_any(
-        path, contacts=args.contacts, box=box, atom_style=args.atom_style, dim=args.dim
+        path,
+        contacts=args.contacts,
+        box=box,
+        atom_style=args.atom_style,
+        dim=args.dim,
+        frame=getattr(args, "frame", None),
+        timestep=getattr(args, "timestep", None),
+        allow_overlaps=getattr(args, "allow_overlaps", False),
     )
     for message in loaded.warnings:
         text = display_path(" ".join(message.split()))

@@ -35,8 +35,10 @@ Stiffness.  Per-contact stiffnesses stored by the client program are kept: CSV `
 columns or ``# kn:`` lines, YADE interaction-list columns ``kn ks``, LAMMPS ``Bond Coeffs``
 (see :mod:`.lammps` for the styles read).  :func:`read_any` says where each came from.
 
-The details of each format are in its module: :mod:`.lammps`, :mod:`.yade`,
-:mod:`.csvfmt`, :mod:`.vtk`.
+The details of each format are in its module: :mod:`.lammps` (data files), :mod:`.dump`
+(dumps, local dumps, pair lists), :mod:`.yade`, :mod:`.csvfmt`, :mod:`.vtk`.  Every text
+file is read in chunks (:mod:`._text`): memory stays bounded by the numbers a file holds,
+and a bad line stops the reading where it is.
 """
 
 from __future__ import annotations
@@ -50,7 +52,7 @@ from ..core.assembly import Assembly
 from ..errors import AssemblyFileError, AssemblyWarning
 
 #: the format modules, imported on first use (a .npz file needs none of them)
-FORMAT_MODULES = ("csvfmt", "lammps", "vtk", "yade")
+FORMAT_MODULES = ("csvfmt", "dump", "lammps", "vtk", "yade")
 
 #: extension -> format name
 EXTENSIONS = {
@@ -96,7 +98,16 @@ def companion_path(path, fmt=None):
 
 
 def read_assembly(
-    path, fmt=None, contacts=None, box=None, atom_style=None, dim=None, sources=None
+    path,
+    fmt=None,
+    contacts=None,
+    box=None,
+    atom_style=None,
+    dim=None,
+    sources=None,
+    frame=None,
+    timestep=None,
+    allow_overlaps=False,
 ):
     """Read an assembly from any supported file.
 
@@ -118,6 +129,16 @@ def read_assembly(
         Dimension of the assembly for files with z (default: see "Dimension" above).
     sources : dict, optional
         Filled with ``{"kn": where, "kt": where}`` for the stiffnesses the file gives.
+    frame : int, optional
+        LAMMPS dump files: the snapshot to read, 0-based, negative from the end (default
+        -1, the last: the final state of the run).
+    timestep : int, optional
+        LAMMPS dump files: read the snapshot of this timestep instead.
+    allow_overlaps : bool
+        Read particles that overlap by more than half the smaller radius, as no packing
+        does (refused by default: the mark of a cell read too small; see
+        :func:`granbounds.exchange._common.check_overlaps`).  For networks whose radii are
+        not a packing, such as :func:`granbounds.random_network`.
 
     Returns
     -------
@@ -138,9 +159,12 @@ def read_assembly(
     if os.path.isdir(path):
         raise AssemblyFileError(f"{path}: is a directory, not an assembly file")
     fmt = format_of(path, fmt)
+    if fmt == "npz" and (contacts is not None or box is not None or atom_style is not None):
+        raise AssemblyFileError(f"{path}: a .npz file holds its own contacts and cell")
+    if (frame is not None or timestep is not None) and fmt != "dump":
+        what = "a frame" if frame is not None else "a timestep"
+        raise AssemblyFileError(f"{path}: {what} applies to LAMMPS dump files (.dump) only")
     if fmt == "npz":
-        if contacts is not None or box is not None or atom_style is not None:
-            raise AssemblyFileError(f"{path}: a .npz file holds its own contacts and cell")
         a = Assembly.load(path)
         if dim is not None and len(a.box) != dim:
             raise AssemblyFileError(f"{path}: a {len(a.box)}D assembly, not {dim}D (--dim)")
@@ -153,7 +177,13 @@ def read_assembly(
         from . import lammps
 
         return lammps.read_data(
-            path, contacts=contacts, box=box, atom_style=atom_style, dim=dim, sources=sources
+            path,
+            contacts=contacts,
+            box=box,
+            atom_style=atom_style,
+            dim=dim,
+            sources=sources,
+            allow_overlaps=allow_overlaps,
         )
     if contacts is None:
         contacts = companion_path(path, fmt)
@@ -163,11 +193,17 @@ def read_assembly(
             raise AssemblyFileError(
                 f"{path}: no contacts file given and {contacts} does not exist"
             )
-    kwargs = {"contacts": contacts, "box": box, "dim": dim, "sources": sources}
+    kwargs = {
+        "contacts": contacts,
+        "box": box,
+        "dim": dim,
+        "sources": sources,
+        "allow_overlaps": allow_overlaps,
+    }
     if fmt == "dump":
-        from . import lammps
+        from . import dump
 
-        return lammps.read_dump(path, **kwargs)
+        return dump.read_dump(path, frame=frame, timestep=timestep, **kwargs)
     if fmt == "yade":
         from . import yade
 
@@ -278,7 +314,17 @@ def refuse_overwrite(inputs, outputs):
                 )
 
 
-def read_any(path, fmt=None, contacts=None, box=None, atom_style=None, dim=None):
+def read_any(
+    path,
+    fmt=None,
+    contacts=None,
+    box=None,
+    atom_style=None,
+    dim=None,
+    frame=None,
+    timestep=None,
+    allow_overlaps=False,
+):
     """Read an assembly from any supported file and report what the reading found.
 
     The one reader of every command that takes an assembly; the arguments are those of
@@ -305,6 +351,9 @@ def read_any(path, fmt=None, contacts=None, box=None, atom_style=None, dim=None)
             atom_style=atom_style,
             dim=dim,
             sources=sources,
+            frame=frame,
+            timestep=timestep,
+            allow_overlaps=allow_overlaps,
         )
     found = [str(w.message) for w in caught if issubclass(w.category, AssemblyWarning)]
     for w in caught:  # anything else goes on as it came
@@ -346,7 +395,7 @@ def write_assembly(assembly, path, fmt=None, fields=None, contacts=None, polygon
         from . import vtk
 
         return vtk.write_vtu(assembly, path, fields=fields, polygons_file=polygons)
-    from . import csvfmt, lammps, yade
+    from . import csvfmt, dump, lammps, yade
 
     if fmt == "lammps":
         return lammps.write_data(assembly, path)
@@ -355,7 +404,7 @@ def write_assembly(assembly, path, fmt=None, fields=None, contacts=None, polygon
     if os.path.abspath(contacts) == os.path.abspath(os.fspath(path)):
         raise AssemblyFileError(f"{path}: the contacts file must differ from the particles file")
     if fmt == "dump":
-        return lammps.write_dump(assembly, path, contacts)
+        return dump.write_dump(assembly, path, contacts)
     if fmt == "yade":
         return yade.write_yade(assembly, path, contacts)
     return csvfmt.write_csv(assembly, path, contacts, fields=fields)

@@ -1,11 +1,14 @@
-"""LAMMPS data files (``read_data`` / ``write_data``), dump files and pair lists.
+"""LAMMPS data files (``read_data`` / ``write_data``).
 
-Data file (``.data``, ``.lmp``)
-    A title line, then header lines (``N atoms``, ``M bonds``, ``xlo xhi``, ``ylo yhi``,
-    ``zlo zhi``, ``xy xz yz``), then sections headed by a capitalised keyword line
-    (``Atoms``, ``Bonds``, ``Masses``, ``Velocities``, ...).  The columns of the ``Atoms``
-    section depend on the atom style, read from the comment after the keyword
-    (``Atoms # sphere``, as ``write_data`` writes it) or passed as ``atom_style``:
+A data file is a title line, then header lines (``N atoms``, ``M bonds``, ``xlo xhi``,
+``ylo yhi``, ``zlo zhi``, ``xy xz yz``), then sections headed by a capitalised keyword line
+(``Atoms``, ``Bonds``, ``Bond Coeffs``, ``Masses``, ``Velocities``, ...).  Dump files and
+pair lists are read by :mod:`.dump`.
+
+Atom styles
+    The columns of the ``Atoms`` section depend on the atom style, read from the comment
+    after the keyword (``Atoms # sphere``, as ``write_data`` writes it) or passed as
+    ``atom_style`` (CLI ``--atom-style``):
 
     ============================  ==================================================
     ``sphere``                    ``atom-ID atom-type diameter density x y z``
@@ -18,20 +21,33 @@ Data file (``.data``, ``.lmp``)
     ============================  ==================================================
 
     Three optional integer image flags may end every atom line (ignored: positions are
-    wrapped).  Without a style comment a 7- or 10-column section is read as ``sphere``.
-    ``write_data`` of ``atom_style hybrid sphere bond`` writes only ``Atoms # hybrid``: the
-    sub-styles are then taken from an ``atom_style hybrid ...`` comment in the title or
-    header, else the reader asks for them (``atom_style="hybrid sphere bond"``, CLI
-    ``--atom-style``).  Radius is half the diameter.  ``Bonds`` lines are ``bond-ID
-    bond-type atom1 atom2``.  The cell is ``[xlo, xhi) x [ylo, yhi) [x [zlo, zhi)]``,
-    periodic (the ``boundary`` command is not part of a data file); a tilted cell is
-    refused.  The assembly is 3D when asked for (``dim=3``) or when the
-    atoms clearly fill a 3D region, else 2D (z dropped, with a warning when it varies):
-    see :func:`granbounds.exchange._common.choose_dimension`.
+    wrapped).  A given ``atom_style`` that contradicts the file's own ``Atoms # STYLE``
+    comment is refused: LAMMPS wrote the comment from the style it ran with, and reading
+    the columns of another style would give wrong radii without any error.
 
-    ``Bond Coeffs`` give the contact stiffness of each bond type when their style is named
-    (``Bond Coeffs # harmonic``, as ``write_data`` writes it; ``hybrid`` lines name their
-    sub-style):
+    LAMMPS 22Jul2025 ``write_data`` of an ``atom_style hybrid`` writes ``Atoms # hybrid``
+    without the sub-styles.  They are then taken from an ``atom_style hybrid ...`` comment
+    in the title or header, else inferred from the columns
+    (:func:`._lammps_styles.infer_hybrid`): every common combination of a sphere sub-style
+    and a molecular one (:data:`._lammps_styles.HYBRID_GUESSES`; ``charge`` alone holds no
+    bonds, so it is not among them) whose column count fits and whose integer
+    columns (molecule-ID, image flags) hold whole numbers and whose diameter and density
+    are > 0 is a candidate; x y z are the same columns in all of them, so when every
+    candidate reads the same diameters the assembly is the same and the inferred style is
+    reported (:class:`~granbounds.errors.AssemblyWarning`), else the file is refused with
+    the candidates.  Without any style comment a 7- or 10-column section is read as
+    ``sphere``.
+
+    Radius is half the diameter.  ``Bonds`` lines are ``bond-ID bond-type atom1 atom2``.
+    The cell is ``[xlo, xhi) x [ylo, yhi) [x [zlo, zhi)]``, periodic (the ``boundary``
+    command is not part of a data file); a tilted cell is refused.  The assembly is 3D when
+    asked for (``dim=3``) or when the atoms clearly fill a 3D region, else 2D (z dropped,
+    with a warning when it varies): see
+    :func:`granbounds.exchange._common.choose_dimension`.
+
+Bond Coeffs
+    give the contact stiffness of each bond type when their style is named (``Bond Coeffs
+    # harmonic``, as ``write_data`` writes it; ``hybrid`` lines name their sub-style):
 
     ==================  ======================================  ===========================
     ``harmonic``        ``K r0``, E = K (r - r0)^2              kn = 2 K
@@ -40,23 +56,20 @@ Data file (``.data``, ``.lmp``)
     ``bpm/rotational``  ``k_r k_s k_t k_b ...``                 kn = k_r, kt = k_s
     ==================  ======================================  ===========================
 
-    Other styles are reported and ignored.  Without a file kt, kt = 0.5 kn.
+    Other styles are reported and ignored.  ``harmonic`` and ``bpm/spring`` are central
+    springs: the file gives no kt, and kt = 0.5 kn unless the caller gives one; a warning
+    says so, with what kt = 0 (the network LAMMPS simulates) means by Maxwell's count.  A
+    bond type with two lines is refused with both line numbers (LAMMPS stops there too).
+    Bonds of several types without a ``Bond Coeffs`` section (LAMMPS's ``write_data`` of a
+    bpm bond style) are read with a warning: every bond then gets the same stiffness.
 
-Dump file (``.dump``)
-    Snapshots of ``ITEM: TIMESTEP``, ``ITEM: NUMBER OF ATOMS``, ``ITEM: BOX BOUNDS pp pp pp``
-    (three ``lo hi`` lines; x and y must be periodic, ``pp``) and ``ITEM: ATOMS <columns>``;
-    the last snapshot is read.  Columns are found by name: ``id`` (else the row number from
-    1), position ``x y`` or scaled ``xs ys`` (also unwrapped ``xu yu`` / ``xsu ysu``), and
-    ``radius`` or ``diameter``; ``z`` (``zs``, ``zu``, ``zsu``) when present, for 3D.
-
-Particles are numbered in the order of their atom ids (LAMMPS writes atoms in any order).
-Contacts of a dump (or extra bonds of a data file) come from a second file, either a local
-dump (``ITEM: NUMBER OF ENTRIES`` ... ``ITEM: ENTRIES c_1[1] c_1[2] ...``, last snapshot; the
-atom ids are the columns named ``batom1 batom2`` or ``patom1 patom2`` or ``id1 id2``, else the
-first two) or a plain pair list (``id1 id2 [more columns]`` per line, ``#`` comments).  Atom
-ids always refer to the ``atom-ID`` / ``id`` of the particles.  A contacts file without
-entries gives an assembly without contacts and an
-:class:`~granbounds.errors.AssemblyWarning`.
+Writing
+    :func:`write_data` writes ``Atoms # bpm/sphere`` and the stiffness as ``Bond Coeffs #
+    bpm/rotational``, a LAMMPS bond style that carries both kn (``k_r``) and kt (``k_s``;
+    ``harmonic`` has no tangential stiffness): one bond type per distinct (kn, kt) pair,
+    bending and twisting stiffness 0, no damping, critical forces 1e300 (the bonds never
+    break).  Reading the file back gives the same positions, radii, contacts and stiffness,
+    to the bit.
 """
 
 from __future__ import annotations
@@ -70,104 +83,30 @@ import numpy as np
 from ..core.files import atomic_write_text
 from ..errors import AssemblyFileError
 from ._common import (
-    Table,
-    build_assembly,
     check_radii,
     choose_dimension,
     collapse,
     float_text,
     index_of_ids,
-    parse_meta,
-    read_text,
     rows_text,
-    unique_names,
     warn,
-    write_pair,
 )
-
-#: extra Atoms columns of each sub-style of ``atom_style hybrid`` (after id type x y z)
-HYBRID_COLUMNS = {
-    "sphere": ("diameter", "density"),
-    "bond": ("molecule",),
-    "angle": ("molecule",),
-    "molecular": ("molecule",),
-    "charge": ("q",),
-    "full": ("molecule", "q"),
-    "bpm/sphere": ("molecule", "diameter", "density"),
-    "atomic": (),
-}
-
-#: Atoms columns of the plain styles that carry a diameter
-STYLE_COLUMNS = {
-    "sphere": ("id", "type", "diameter", "density", "x", "y", "z"),
-    "bpm/sphere": ("id", "molecule", "type", "diameter", "density", "x", "y", "z"),
-}
+from ._lammps_styles import (
+    STYLE_COLUMNS,
+    atom_columns,
+    bond_stiffness,
+    infer_hybrid,
+    normal_style,
+    warn_central,
+    warn_types_without_coeffs,
+)
+from ._text import Block, Table, TextFile
+from .dump import assemble, read_pairs, z_text
 
 _STYLE_COMMENT = re.compile(r"atom_style[ \t]+(hybrid(?:[ \t]+[a-z/]+)+|[a-z/]+)", re.I)
 _SECTION = re.compile(r"^[ \t]*([A-Z][A-Za-z]*(?:[ \t]+[A-Z][A-Za-z0-9]*)*)[ \t]*(#.*)?$", re.M)
-_ITEM = re.compile(r"^[ \t]*ITEM:[ \t]*(.*?)[ \t]*$", re.M)
-
-
-def _line_index(text):
-    """Function from a character offset to its 0-based line index."""
-    codes = np.frombuffer(text.encode("utf-32-le"), np.uint32)
-    newlines = np.flatnonzero(codes == 10)
-    return lambda offset: int(np.searchsorted(newlines, offset, side="right"))
-
-
-def atom_columns(style, path, line):
-    """Names of the Atoms columns of ``style`` (without image flags)."""
-    words = style.split()
-    if not words:
-        raise AssemblyFileError(f"{path}: line {line}: empty atom style")
-    if words == ["hybrid"]:
-        raise AssemblyFileError(
-            f"{path}: line {line}: 'Atoms # hybrid' does not say which sub-styles (so which "
-            "columns): give the atom style, e.g. --atom-style 'hybrid sphere bond'"
-        )
-    if words[0] == "hybrid":
-        cols = ["id", "type", "x", "y", "z"]
-        for sub in words[1:]:
-            if sub not in HYBRID_COLUMNS:
-                raise AssemblyFileError(
-                    f"{path}: line {line}: unsupported hybrid sub-style '{sub}' (known: "
-                    f"{', '.join(HYBRID_COLUMNS)})"
-                )
-            cols += [c for c in HYBRID_COLUMNS[sub] if c not in cols]
-    elif words[0] in STYLE_COLUMNS and len(words) == 1:
-        cols = list(STYLE_COLUMNS[words[0]])
-    else:
-        raise AssemblyFileError(
-            f"{path}: line {line}: unsupported atom style '{style}' (use sphere, bpm/sphere "
-            "or hybrid with a sphere sub-style)"
-        )
-    if "diameter" not in cols:
-        raise AssemblyFileError(
-            f"{path}: line {line}: atom style '{style}' has no diameter column (give the "
-            "style with its sphere sub-style, e.g. --atom-style 'hybrid sphere bond')"
-        )
-    return cols
-
-
-def _sections(text, path):
-    """Header lines and ``{keyword: (comment, 1-based keyword line, body lines)}``."""
-    lines = text.splitlines()
-    line_of = _line_index(text)
-    heads = [
-        (line_of(m.start()), m.group(1).split(), (m.group(2) or "")[1:].strip())
-        for m in _SECTION.finditer(text)
-    ]
-    heads = [h for h in heads if h[0] > 0]  # the first line is the title
-    sections = {}
-    for k, (i, words, comment) in enumerate(heads):
-        end = heads[k + 1][0] if k + 1 < len(heads) else len(lines)
-        name = " ".join(words)
-        if name in sections:
-            raise AssemblyFileError(f"{path}: line {i + 1}: second '{name}' section")
-        sections[name] = (comment, i + 1, lines[i + 1 : end])
-    header_end = heads[0][0] if heads else len(lines)
-    return lines[1:header_end], sections
-
+#: a data file has a score of section keywords; more keyword lines cannot be one
+MAX_SECTIONS = 100
 
 _HEADER = {
     "atoms": 1,
@@ -177,18 +116,42 @@ _HEADER = {
     "zlo zhi": 2,
     "xy xz yz": 3,
 }
+_HEADER_LINE = re.compile(
+    r"^[^#\n]*?(?:atoms|bonds|xlo[ \t]+xhi|ylo[ \t]+yhi|zlo[ \t]+zhi|xy[ \t]+xz[ \t]+yz)"
+    r"[ \t]*(?:#[^\n]*)?$",
+    re.M,
+)
+_STYLE_LINE = re.compile(r"^[^\n]*atom_style[^\n]*$", re.M | re.I)
 
 
-def _parse_header(header_lines, path):
+def _sections(tf):
+    """End of the header and ``{keyword: (comment, keyword line, end line)}`` of a data file."""
+    heads = tf.find(_SECTION, start=2, limit=MAX_SECTIONS + 1)
+    if len(heads) > MAX_SECTIONS:
+        raise AssemblyFileError(
+            f"{tf.path}: line {heads[-1][0]}: more than {MAX_SECTIONS} section keyword lines: "
+            "not a LAMMPS data file"
+        )
+    sections = {}
+    for k, (number, text) in enumerate(heads):
+        m = _SECTION.match(text)
+        name = " ".join(m.group(1).split())
+        comment = (m.group(2) or "")[1:].strip()
+        if name in sections:
+            raise AssemblyFileError(f"{tf.path}: line {number}: second '{name}' section")
+        end = heads[k + 1][0] if k + 1 < len(heads) else None
+        sections[name] = (comment, number, end)
+    header_end = heads[0][0] if heads else None
+    return header_end, sections
+
+
+def _parse_header(tf, header_end):
     out = {}
-    for i, raw in enumerate(header_lines):
+    for number, raw in tf.find(_HEADER_LINE, start=2, stop=header_end, limit=MAX_SECTIONS):
         s = raw.split("#", 1)[0].strip()
-        if not s:
-            continue
-        number = i + 2
+        tokens = s.split()
         for key, n in _HEADER.items():
             kw = key.split()
-            tokens = s.split()
             if tokens[-len(kw) :] == kw:
                 try:
                     values = [float(t) for t in tokens[: -len(kw)]]
@@ -196,23 +159,53 @@ def _parse_header(header_lines, path):
                         raise ValueError
                 except ValueError:
                     raise AssemblyFileError(
-                        f"{path}: line {number}: '{s}' needs {n} number(s) before '{key}'"
+                        f"{tf.path}: line {number}: '{s}' needs {n} number(s) before '{key}'"
                     ) from None
                 out[key] = (values, number)
                 break
     return out
 
 
-def _style_from_header(title, header_lines):
+def _style_from_header(tf, header_end):
     """``atom_style ...`` named in a comment of the title or header (None if none)."""
-    for line in [title, *header_lines]:
+    for _, line in tf.find(_STYLE_LINE, stop=header_end, limit=MAX_SECTIONS):
         m = _STYLE_COMMENT.search(line)
         if m:
-            return " ".join(m.group(1).split()).lower()
+            return normal_style(m.group(1))
     return None
 
 
-def read_data(path, contacts=None, box=None, atom_style=None, dim=None, sources=None):
+def _atom_style(tf, header_end, comment, number, given):
+    """The atom style to read with: the given one, the file's, or None (to infer).
+
+    Returns
+    -------
+    style : str or None
+    hybrid_bare : bool
+        The file says only ``Atoms # hybrid`` (infer the sub-styles when style is None).
+    """
+    said = normal_style(comment) if comment else None
+    if given is not None:
+        given = normal_style(given)
+        bare = said == "hybrid" and given.split()[:1] == ["hybrid"]
+        if said is not None and said != given and not bare:
+            raise AssemblyFileError(
+                f"{tf.path}: line {number}: the file says 'Atoms # {comment}' and the atom "
+                f"style given is '{given}': LAMMPS wrote the style it ran with, and the "
+                "columns of another would be misread; give no atom style (or the file's)"
+            )
+        return given, False
+    if said == "hybrid":
+        header = _style_from_header(tf, header_end)
+        if header is not None and header.split()[0] == "hybrid" and len(header.split()) > 1:
+            return header, False
+        return None, True
+    return said, False
+
+
+def read_data(
+    path, contacts=None, box=None, atom_style=None, dim=None, sources=None, allow_overlaps=False
+):
     """Read an assembly from a LAMMPS data file.
 
     Parameters
@@ -226,11 +219,15 @@ def read_data(path, contacts=None, box=None, atom_style=None, dim=None, sources=
         Cell side lengths overriding ``xlo xhi`` / ``ylo yhi`` [/ ``zlo zhi``].
     atom_style : str, optional
         Atom style when the ``Atoms`` line does not say (``"sphere"``, ``"hybrid sphere
-        bond"``, ...).
+        bond"``, ...); it must agree with the file's ``Atoms # STYLE`` comment when there is
+        one (a bare ``hybrid`` is completed by it).
     dim : {None, 2, 3}, optional
         Dimension (default: see the module docstring).
     sources : dict, optional
         Filled with ``{"kn": where, "kt": where}`` for the stiffnesses the file gives.
+    allow_overlaps : bool
+        Read particles that overlap as no packing does (see
+        :func:`granbounds.exchange._common.check_overlaps`).
 
     Returns
     -------
@@ -240,34 +237,46 @@ def read_data(path, contacts=None, box=None, atom_style=None, dim=None, sources=
     ------
     AssemblyFileError
         Missing header line or section, wrong column count, non-numeric or non-finite value,
-        repeated or unknown atom id, diameter <= 0, inconsistent counts.
+        repeated or unknown atom id, diameter <= 0, inconsistent counts, an atom style that
+        contradicts the file's, a bond type with two ``Bond Coeffs`` lines.
+
+    Warns
+    -----
+    AssemblyWarning
+        The sub-styles of a bare ``Atoms # hybrid`` were inferred; the bond style is a
+        central spring (kt is not in the file); z of a 2D read varies; ...
     """
     path = os.fspath(path)
-    text = read_text(path)
-    header_lines, sections = _sections(text, path)
-    header = _parse_header(header_lines, path)
+    tf = TextFile(path)
+    header_end, sections = _sections(tf)
+    header = _parse_header(tf, header_end)
     if "Atoms" not in sections:
         raise AssemblyFileError(f"{path}: no 'Atoms' section")
-    comment, number, body = sections["Atoms"]
-    title = text.split("\n", 1)[0]
-    if atom_style is None and comment:
-        atom_style = comment
-        if comment.split() == ["hybrid"]:
-            atom_style = _style_from_header(title, header_lines) or comment
-    if atom_style is None:
-        table = Table(path, body, number + 1, "atom")
-        if table.data.shape[1] not in (7, 10):
+    comment, number, end = sections["Atoms"]
+    title = tf.first_line()
+    style, bare = _atom_style(tf, header_end, comment, number, atom_style)
+    body = Block(tf, number + 1, end)
+    if style is None:
+        table = Table(body, "atom")
+        if bare:
+            style = infer_hybrid(table, path, number)
+            warn(
+                f"{path}: line {number}: 'Atoms # hybrid' names no sub-styles; its "
+                f"{table.data.shape[1]} columns are read as '{style}' (the only common "
+                "combination that fits; --atom-style to give another)"
+            )
+            names = atom_columns(style, path, number)
+        elif table.data.shape[1] not in (7, 10):
             raise AssemblyFileError(
                 f"{path}: line {number}: no atom style after 'Atoms' and "
                 f"{table.data.shape[1]} columns; write e.g. 'Atoms # sphere' or "
                 "'Atoms # hybrid sphere bond', or give --atom-style"
             )
-        names = list(STYLE_COLUMNS["sphere"])
+        else:
+            names = list(STYLE_COLUMNS["sphere"])
     else:
-        names = atom_columns(atom_style, path, number)
-        table = Table(
-            path, body, number + 1, "atom", n_columns=(len(names), len(names) + 3), names=names
-        )
+        names = atom_columns(style, path, number)
+        table = Table(body, "atom", n_columns=(len(names), len(names) + 3), names=names)
     names = names + ["ix", "iy", "iz"][: table.data.shape[1] - len(names)]
     table.names = names
     col = {n: i for i, n in enumerate(names)}
@@ -287,9 +296,9 @@ def read_data(path, contacts=None, box=None, atom_style=None, dim=None, sources=
 
     pairs, tables, kn, kt = [], [], [], []
     if "Bonds" in sections:
-        _, bnumber, bbody = sections["Bonds"]
+        _, bnumber, bend = sections["Bonds"]
         bond_columns = ["bond-ID", "bond-type", "atom1", "atom2"]
-        bonds = Table(path, bbody, bnumber + 1, "bond", n_columns=4, names=bond_columns)
+        bonds = Table(Block(tf, bnumber + 1, bend), "bond", n_columns=4, names=bond_columns)
         n_bonds = header.get("bonds", ([None], None))[0][0]
         if n_bonds is not None and n_bonds != bonds.n_rows:
             raise AssemblyFileError(
@@ -299,10 +308,14 @@ def read_data(path, contacts=None, box=None, atom_style=None, dim=None, sources=
         atoms = np.stack([bonds.integers(2, "atom1"), bonds.integers(3, "atom2")], axis=1)
         pairs.append(lookup(atoms, bonds, "atom id"))
         tables.append(bonds)
-        coeffs = _bond_stiffness(path, sections.get("Bond Coeffs"))
+        coeffs = bond_stiffness(tf, sections.get("Bond Coeffs"))
+        if "Bond Coeffs" not in sections:
+            warn_types_without_coeffs(path, bnumber, bonds)
         if coeffs is not None:
-            types, kn_type, kt_type, where = coeffs
+            types, kn_type, kt_type, where, central = coeffs
             btype = bonds.integers(1, "bond-type")
+            if len(types) == 0 and len(btype):
+                raise bonds.error(0, f"bond type {btype[0]} has no line in 'Bond Coeffs'")
             pos = np.searchsorted(types, btype)
             pos_c = np.minimum(pos, len(types) - 1)
             missing = types[pos_c] != btype
@@ -315,6 +328,8 @@ def read_data(path, contacts=None, box=None, atom_style=None, dim=None, sources=
                 sources["kn"] = where[0]
                 if where[1]:
                     sources["kt"] = where[1]
+            if central:
+                warn_central(path, sections["Bond Coeffs"][1], central, len(box), r, atoms)
     elif header.get("bonds", ([0], None))[0][0]:
         raise AssemblyFileError(
             f"{path}: line {header['bonds'][1]}: header announces bonds but there is no "
@@ -339,82 +354,8 @@ def read_data(path, contacts=None, box=None, atom_style=None, dim=None, sources=
         stiffness["kt"] = collapse(0.5 * kn[0] if kt[0] is None else kt[0])
         if kt[0] is None and sources is not None:
             sources["kt"] = "default (lambda = 0.5 of the file's kn)"
-    return _assemble(path, box, x, r, ids, pairs, tables, title, "lammps-data", stiffness)
-
-
-#: Bond Coeffs columns -> (kn, kt) of each bond style read
-BOND_STYLES = {
-    "harmonic": (lambda c: 2.0 * c[:, 0], None, 2, "kn = 2K"),
-    "bpm/spring": (lambda c: c[:, 0], None, 1, "kn = k"),
-    "bpm/rotational": (lambda c: c[:, 0], lambda c: c[:, 1], 2, "kn = k_r, kt = k_s"),
-}
-
-
-def _bond_stiffness(path, section):
-    """Per-type stiffness from a ``Bond Coeffs`` section, or None (with a warning)."""
-    if section is None:
-        return None
-    comment, number, body = section
-    style = comment.split()[0].lower() if comment.split() else None
-    if style is None:
-        warn(
-            f"{path}: line {number}: 'Bond Coeffs' without a style comment (e.g. 'Bond "
-            "Coeffs # harmonic'): the bond stiffness is not read"
-        )
-        return None
-    rows = [(i, line.split("#", 1)[0].split()) for i, line in enumerate(body)]
-    rows = [(i, t) for i, t in rows if t]
-    if style == "hybrid":  # one sub-style per line: 'type style coeffs...'
-        styles = {t[1].lower() for _, t in rows if len(t) > 1}
-    else:
-        styles = {style}
-    unknown = sorted(styles - set(BOND_STYLES))
-    if unknown:
-        warn(
-            f"{path}: line {number}: bond style '{unknown[0]}' is not read (known: "
-            f"{', '.join(BOND_STYLES)}): the bond stiffness is not taken from the file"
-        )
-        return None
-    n = len(rows)
-    types = np.zeros(n, np.int64)
-    kn, kt = np.zeros(n), np.full(n, np.nan)
-    has_kt = True
-    for k, (i, tokens) in enumerate(rows):  # one line per bond type, not per bond
-        line = number + 1 + i
-        sub = tokens[1].lower() if style == "hybrid" else style
-        values = tokens[2:] if style == "hybrid" else tokens[1:]
-        get_kn, get_kt, need, _ = BOND_STYLES[sub]
-        try:
-            types[k] = int(tokens[0])
-            c = np.array([float(v) for v in values], float)[None, :]
-        except ValueError:
-            raise AssemblyFileError(
-                f"{path}: line {line}: cannot read the bond coefficients {' '.join(tokens)!r}"
-            ) from None
-        if c.shape[1] < need or not np.isfinite(c).all():
-            raise AssemblyFileError(
-                f"{path}: line {line}: bond style {sub} needs {need} finite coefficients, got "
-                f"{' '.join(values)!r}"
-            )
-        kn[k] = get_kn(c)[0]
-        if get_kt is None:
-            has_kt = False
-        else:
-            kt[k] = get_kt(c)[0]
-        if not kn[k] > 0 or (get_kt is not None and kt[k] < 0):
-            raise AssemblyFileError(
-                f"{path}: line {line}: bond type {types[k]} gives kn = {kn[k]:g}"
-                + ("" if get_kt is None else f", kt = {kt[k]:g}")
-                + ": kn must be > 0 and kt >= 0"
-            )
-    order = np.argsort(types)
-    rule = "; ".join(BOND_STYLES[s][3] for s in sorted(styles))
-    where = f"file (Bond Coeffs, {'/'.join(sorted(styles))}: {rule})"
-    return (
-        types[order],
-        kn[order],
-        kt[order] if has_kt else None,
-        (where, where if has_kt else None),
+    return assemble(
+        path, box, x, r, ids, pairs, tables, title, "lammps-data", stiffness, allow_overlaps
     )
 
 
@@ -445,239 +386,11 @@ def _cell(header, path, box):
     return lo, lengths if np.isfinite(lengths[2]) else lengths[:2]
 
 
-def _assemble(path, cell, x, r, ids, pairs, tables, title, fmt, stiffness=None):
-    """Particles in the order of their atom ids (LAMMPS writes them in any order)."""
-    perm = np.argsort(ids, kind="stable")
-    rank = np.empty_like(perm)
-    rank[perm] = np.arange(len(perm))
-    x, r = x[perm], r[perm]
-    contacts = rank[np.concatenate(pairs)]
-    table = tables[0] if len(tables) == 1 else _Concatenated(tables)
-    meta = {"source": os.path.basename(path), "format": fmt}
-    found = re.search(r"granbounds meta: (\{.*\})\s*$", title)
-    if found:
-        parsed = parse_meta(found.group(1), path, 1, "the granbounds meta of the title")
-        meta = meta if parsed is None else parsed
-    return build_assembly(path, cell, x, r, contacts, table, meta=meta, **(stiffness or {}))
+# -- writer -------------------------------------------------------------------------------------
 
-
-class _Concatenated:
-    """Rows of several tables in a row, for messages naming the right file and line."""
-
-    def __init__(self, tables):
-        self.tables = tables
-        self.what = tables[0].what
-        self.offsets = np.cumsum([0] + [t.n_rows for t in tables])
-
-    def error(self, row, message):
-        k = int(np.searchsorted(self.offsets, row, side="right") - 1)
-        return self.tables[k].error(row - int(self.offsets[k]), message)
-
-
-# -- dump files ---------------------------------------------------------------------------------
-
-
-def _items(text):
-    """[(name, 0-based line index)] of every ``ITEM:`` line."""
-    line_of = _line_index(text)
-    return [(m.group(1), line_of(m.start())) for m in _ITEM.finditer(text)]
-
-
-def _last_snapshot(items, path, kinds):
-    starts = [k for k, (name, _) in enumerate(items) if name.startswith("TIMESTEP")]
-    if not starts:
-        raise AssemblyFileError(f"{path}: no 'ITEM: TIMESTEP' line: not a LAMMPS dump file")
-    snap = items[starts[-1] :]
-    found = {}
-    for k, (name, i) in enumerate(snap):
-        for kind in kinds:
-            if name.startswith(kind):
-                end = snap[k + 1][1] if k + 1 < len(snap) else None
-                found[kind] = (name[len(kind) :].split(), i, end)
-    for kind in kinds:
-        if kind not in found:
-            raise AssemblyFileError(
-                f"{path}: the last snapshot (line {snap[0][1] + 1}) has no 'ITEM: {kind}'"
-            )
-    return found
-
-
-def _dump_count(found, kind, lines, path):
-    _, i, _ = found[kind]
-    if i + 1 >= len(lines):
-        raise AssemblyFileError(f"{path}: line {i + 1}: 'ITEM: {kind}' without a value")
-    try:
-        return int(lines[i + 1].split()[0]), i + 2
-    except (ValueError, IndexError):
-        raise AssemblyFileError(
-            f"{path}: line {i + 2}: expected the number of {kind.split()[-1].lower()}, got "
-            f"{lines[i + 1].strip()!r}"
-        ) from None
-
-
-def _dump_box(found, lines, path):
-    """Origin (3,) and lengths of a dump's box: 3 when the third ``lo hi`` line is there."""
-    flags, i, _ = found["BOX BOUNDS"]
-    tilted = flags[:3] == ["xy", "xz", "yz"]
-    bounds_flags = flags[3:] if tilted else flags
-    for k, axis in enumerate("xy"):
-        if k < len(bounds_flags) and bounds_flags[k] != "pp":
-            raise AssemblyFileError(
-                f"{path}: line {i + 1}: the cell is not periodic in {axis} (boundary "
-                f"'{bounds_flags[k]}', expected 'pp')"
-            )
-    table = Table(path, lines[i + 1 : i + 4], i + 2, "box bounds", n_columns=3 if tilted else 2)
-    if table.n_rows < 2:
-        raise AssemblyFileError(f"{path}: line {i + 1}: 'ITEM: BOX BOUNDS' needs lo hi lines")
-    k = min(table.n_rows, 3)
-    lo, hi = table.data[:k, 0], table.data[:k, 1]
-    if tilted:
-        if (table.data[:k, 2] != 0.0).any():
-            raise table.error(0, "tilted (triclinic) cell; only rectangular cells are supported")
-    bad = ~(hi > lo)
-    if bad.any():
-        raise table.error(int(np.argmax(bad)), "box bounds need lo < hi")
-    z_periodic = len(bounds_flags) < 3 or bounds_flags[2] == "pp"
-    if k == 3 and not z_periodic:
-        k = 2  # a 2D cell in a slab: z is not a cell direction
-    origin = np.zeros(3)
-    origin[: len(lo)] = lo
-    return origin, (hi - lo)[:k]
-
-
-def read_dump(path, contacts=None, box=None, dim=None, sources=None):
-    """Read an assembly from the last snapshot of a LAMMPS dump file.
-
-    Parameters
-    ----------
-    path : str
-    contacts : str
-        Pair list or local dump of the contacts (atom ids of the dump's ``id`` column).
-    box : array of 2 or 3 lengths, optional
-        Cell side lengths overriding the dump's box bounds.
-    dim : {None, 2, 3}, optional
-        Dimension (default: see the module docstring).
-    sources : dict, optional
-        Unused (a dump holds no stiffness); for a uniform reader signature.
-
-    Returns
-    -------
-    Assembly
-    """
-    path = os.fspath(path)
-    text = read_text(path)
-    lines = text.splitlines()
-    found = _last_snapshot(_items(text), path, ("NUMBER OF ATOMS", "BOX BOUNDS", "ATOMS"))
-    n_atoms, _ = _dump_count(found, "NUMBER OF ATOMS", lines, path)
-    origin, cell = _dump_box(found, lines, path)
-    names, i, end = found["ATOMS"]
-    unique_names(names, path, i + 1, "'ITEM: ATOMS'")
-    col = {n: k for k, n in enumerate(names)}
-    table = Table(path, lines[i + 1 : end], i + 2, "atom", n_columns=len(names), names=names)
-    if table.n_rows != n_atoms:
-        raise AssemblyFileError(
-            f"{path}: line {found['NUMBER OF ATOMS'][1] + 2}: NUMBER OF ATOMS is {n_atoms}, "
-            f"the ATOMS item has {table.n_rows} lines"
-        )
-    d = table.data
-    x = z = None
-    for xn, yn, zn, scaled in (
-        ("x", "y", "z", False),
-        ("xu", "yu", "zu", False),
-        ("xs", "ys", "zs", True),
-        ("xsu", "ysu", "zsu", True),
-    ):
-        if xn in col and yn in col:
-            x = d[:, [col[xn], col[yn]]]
-            x = x * cell[:2] if scaled else x - origin[:2]
-            if zn in col:
-                z = d[:, col[zn]]
-                if scaled:
-                    z = z * cell[2] if len(cell) == 3 else None
-                else:
-                    z = z - origin[2]
-            break
-    if x is None:
-        raise AssemblyFileError(
-            f"{path}: line {i + 1}: no position columns (x y, xs ys, xu yu or xsu ysu) in "
-            f"'ITEM: ATOMS {' '.join(names)}'"
-        )
-    if "radius" in col:
-        r = d[:, col["radius"]].copy()
-        check_radii(r, table, "radius")
-    elif "diameter" in col:
-        r = 0.5 * d[:, col["diameter"]]
-        check_radii(r, table, "diameter")
-    else:
-        raise AssemblyFileError(
-            f"{path}: line {i + 1}: no 'radius' or 'diameter' column in 'ITEM: ATOMS "
-            f"{' '.join(names)}'"
-        )
-    box, x = choose_dimension(path, x, z, r, cell, None, box, dim)
-    ids = table.integers(col["id"], "id") if "id" in col else np.arange(1, len(d) + 1)
-    lookup = index_of_ids(ids, table, "id")
-    if contacts is None:
-        raise AssemblyFileError(
-            f"{path}: a dump file holds no contacts; give a pair list or local dump of them"
-        )
-    pairs = read_pairs(contacts)
-    idx = lookup(pairs.ids, pairs.table, "atom id")
-    return _assemble(path, box, x, r, ids, [idx], [pairs.table], "", "lammps-dump")
-
-
-class Pairs:
-    """Atom ids of contacts read from a pair list or local dump, with their table."""
-
-    def __init__(self, ids, table):
-        self.ids = ids
-        self.table = table
-
-
-#: column-name pairs taken as the two atom ids of a local dump, in order of preference
-ID_COLUMNS = (("batom1", "batom2"), ("patom1", "patom2"), ("id1", "id2"))
-
-
-def read_pairs(path):
-    """Contact atom ids from a local dump (``ITEM: ENTRIES``) or a plain pair list."""
-    path = os.fspath(path)
-    text = read_text(path)
-    lines = text.splitlines()
-    items = _items(text)
-    if items:
-        found = _last_snapshot(items, path, ("NUMBER OF ENTRIES", "ENTRIES"))
-        n, _ = _dump_count(found, "NUMBER OF ENTRIES", lines, path)
-        names, i, end = found["ENTRIES"]
-        unique_names(names, path, i + 1, "'ITEM: ENTRIES'")
-        if len(names) < 2:
-            raise AssemblyFileError(
-                f"{path}: line {i + 1}: 'ITEM: ENTRIES' needs at least two columns (atom ids)"
-            )
-        table = Table(
-            path, lines[i + 1 : end], i + 2, "contact", n_columns=len(names), names=names
-        )
-        if table.n_rows != n:
-            raise AssemblyFileError(
-                f"{path}: line {found['NUMBER OF ENTRIES'][1] + 2}: NUMBER OF ENTRIES is {n}, "
-                f"the ENTRIES item has {table.n_rows} lines"
-            )
-        a, b = 0, 1
-        for first, second in ID_COLUMNS:
-            if first in names and second in names:
-                a, b = names.index(first), names.index(second)
-                break
-    else:
-        table = Table(path, lines, 1, "contact")
-        if table.n_rows and table.data.shape[1] < 2:
-            raise table.error(0, "a pair line needs two atom ids")
-        a, b = 0, 1
-    if table.n_rows == 0:
-        warn(f"{path}: no entries: the assembly has 0 contacts")
-        return Pairs(np.zeros((0, 2), np.int64), table)
-    ids = np.stack([table.integers(a, "atom id"), table.integers(b, "atom id")], axis=1)
-    return Pairs(ids, table)
-
-
-# -- writers ------------------------------------------------------------------------------------
+#: bpm/rotational coefficients after k_r k_s: k_t k_b (no bending or twisting stiffness),
+#: critical f_r f_s tau_b tau_t (never reached: the bonds do not break), no damping
+_BPM_REST = "0 0 1e300 1e300 1e300 1e300 0 0 0 0"
 
 
 def _title(assembly):
@@ -686,29 +399,47 @@ def _title(assembly):
     )
 
 
-def _z_text(assembly):
-    """z column text and the ``zlo zhi`` of the cell: the box in 3D, a slab around 0 in 2D."""
-    n = assembly.n_particles
-    if len(assembly.box) == 3:
-        return float_text(assembly.x[:, 2]), (0.0, float(assembly.box[2]))
-    zr = float(assembly.r.max()) if n else 0.5
-    return np.full(n, "0"), (-zr, zr)
+def bond_types(assembly):
+    """One bond type per distinct (kn, kt) pair of the contacts.
+
+    Returns
+    -------
+    coeffs : (T, 2) array
+        ``(kn, kt)`` of types 1..T.
+    types : (M,) int array
+        The type of each contact, 1-based.
+    """
+    kn, kt = assembly.contact_stiffness()
+    coeffs, inverse = np.unique(np.column_stack([kn, kt]), axis=0, return_inverse=True)
+    return coeffs, inverse.reshape(-1) + 1
 
 
-def write_data(assembly, path, atom_style="hybrid sphere bond"):
-    """Write ``assembly`` as a LAMMPS data file with a ``Bonds`` section.
+def write_data(assembly, path, atom_style="bpm/sphere"):
+    """Write ``assembly`` as a LAMMPS data file with ``Bonds`` and ``Bond Coeffs``.
 
-    ``atom_style`` is ``"hybrid sphere bond"`` (columns ``id type x y z diameter density
-    molecule``) or ``"bpm/sphere"``; atom ids are particle index + 1, the cell is
-    ``[0, Lx) x [0, Ly)`` and in 2D ``zlo zhi`` straddle 0 by the largest radius (in 3D
-    ``[0, Lz)``).  The image shifts are not stored (LAMMPS has none per bond): reading back
-    recovers them by minimum image.
+    ``atom_style`` is ``"bpm/sphere"`` (columns ``id molecule type diameter density x y
+    z``; the style ``bpm/rotational`` bonds need) or ``"hybrid sphere bond"`` (``id type x
+    y z diameter density molecule``); atom ids are particle index + 1, the cell is ``[0,
+    Lx) x [0, Ly)`` and in 2D ``zlo zhi`` straddle 0 by the largest radius (in 3D ``[0,
+    Lz)``).  The stiffness goes to ``Bond Coeffs # bpm/rotational`` (see the module
+    docstring), one bond type per distinct (kn, kt).  The image shifts are not stored
+    (LAMMPS has none per bond): reading back recovers them by minimum image.
+
+    In LAMMPS (22Jul2025) a bpm bond style can only be set once a box exists, so read the
+    file into a box made first (``break no``: the bonds never break)::
+
+        atom_style bpm/sphere
+        comm_modify vel yes
+        region cell block 0 LX 0 LY ZLO ZHI   # the cell of the file
+        create_box 1 cell bond/types T extra/bond/per/atom 16
+        bond_style bpm/rotational break no smooth no
+        read_data FILE add merge
     """
     n, m = assembly.n_particles, assembly.n_contacts
     ids = np.arange(1, n + 1).astype(str)
     ones = np.full(n, "1")
     xs, ys = float_text(assembly.x[:, 0]), float_text(assembly.x[:, 1])
-    zs, (zlo, zhi) = _z_text(assembly)
+    zs, (zlo, zhi) = z_text(assembly)
     diameter = float_text(2.0 * assembly.r)
     if atom_style == "hybrid sphere bond":
         atoms = rows_text([ids, ones, xs, ys, zs, diameter, ones, ones])
@@ -718,53 +449,39 @@ def write_data(assembly, path, atom_style="hybrid sphere bond"):
         raise ValueError(
             f"atom_style must be 'hybrid sphere bond' or 'bpm/sphere', got {atom_style!r}"
         )
-    bond_ids = np.arange(1, m + 1).astype(str)
+    coeffs, types = bond_types(assembly)
+    t = len(coeffs)
+    coeff_lines = rows_text(
+        [
+            np.arange(1, t + 1).astype(str),
+            float_text(coeffs[:, 0]),
+            float_text(coeffs[:, 1]),
+            np.full(t, _BPM_REST),
+        ]
+    )
     bonds = rows_text(
         [
-            bond_ids,
-            np.full(m, "1"),
+            np.arange(1, m + 1).astype(str),
+            types.astype(str),
             (assembly.contacts[:, 0] + 1).astype(str),
             (assembly.contacts[:, 1] + 1).astype(str),
         ]
     )
+    coeff_section = f"Bond Coeffs # bpm/rotational\n\n{coeff_lines}\n" if t else ""
     text = (
-        f"{_title(assembly)}\n\n{n} atoms\n1 atom types\n{m} bonds\n1 bond types\n\n"
+        f"{_title(assembly)}\n\n{n} atoms\n1 atom types\n{m} bonds\n{max(t, 1)} bond types\n\n"
         f"0 {float(assembly.box[0])!r} xlo xhi\n0 {float(assembly.box[1])!r} ylo yhi\n"
-        f"{zlo!r} {zhi!r} zlo zhi\n\nAtoms # {atom_style}\n\n{atoms}\nBonds\n\n{bonds}"
+        f"{zlo!r} {zhi!r} zlo zhi\n\n{coeff_section}Atoms # {atom_style}\n\n{atoms}\n"
+        f"Bonds\n\n{bonds}"
     )
     atomic_write_text(path, text)
     return [os.fspath(path)]
 
 
-def write_dump(assembly, path, contacts_path):
-    """Write a one-snapshot dump (``id type x y z radius``) and a local dump of the contacts.
+def __getattr__(name):
+    # the dump readers lived here before .dump: keep ``lammps.read_dump`` working
+    if name in ("read_dump", "read_pairs", "write_dump", "Pairs"):
+        from . import dump
 
-    The contacts go to ``contacts_path`` as ``ITEM: ENTRIES batom1 batom2``; the two files
-    are replaced together (:func:`granbounds.core.files.atomic_write_files`; a dump has no
-    comment lines, so no pair id).
-    """
-    n, m = assembly.n_particles, assembly.n_contacts
-    zs, (zlo, zhi) = _z_text(assembly)
-    atoms = rows_text(
-        [
-            np.arange(1, n + 1).astype(str),
-            np.full(n, "1"),
-            float_text(assembly.x[:, 0]),
-            float_text(assembly.x[:, 1]),
-            zs,
-            float_text(assembly.r),
-        ]
-    )
-    box = f"0 {float(assembly.box[0])!r}\n0 {float(assembly.box[1])!r}\n{zlo!r} {zhi!r}\n"
-    text = (
-        f"ITEM: TIMESTEP\n0\nITEM: NUMBER OF ATOMS\n{n}\nITEM: BOX BOUNDS pp pp pp\n{box}"
-        f"ITEM: ATOMS id type x y z radius\n{atoms}"
-    )
-    pairs = rows_text(
-        [(assembly.contacts[:, 0] + 1).astype(str), (assembly.contacts[:, 1] + 1).astype(str)]
-    )
-    local = (
-        f"ITEM: TIMESTEP\n0\nITEM: NUMBER OF ENTRIES\n{m}\nITEM: BOX BOUNDS pp pp pp\n{box}"
-        f"ITEM: ENTRIES batom1 batom2\n{pairs}"
-    )
-    return write_pair(path, text, contacts_path, local)
+        return getattr(dump, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
