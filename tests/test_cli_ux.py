@@ -370,8 +370,12 @@ def test_sigint_at_any_moment_of_the_first_numpy_import_exits_quietly(tmp_path):
         proc.send_signal(signal.SIGINT)
         _, err = proc.communicate(timeout=60)
         err = err.decode(errors="replace")
-        assert proc.returncode in (0, 130), (delay, proc.returncode, err)
-        assert "Traceback" not in err, (delay, err)
+        # a signal that lands before main() is entered (between the print and the call)
+        # is Python's own KeyboardInterrupt in <string>: nothing of granbounds can catch it
+        # (seen under load); one inside granbounds must be exit 130 without a traceback
+        before_main = proc.returncode == -2 and "granbounds" not in err and "main(" not in err
+        assert proc.returncode in (0, 130) or before_main, (delay, proc.returncode, err)
+        assert before_main or "Traceback" not in err, (delay, err)
 
 
 @pytest.fixture(scope="module")
