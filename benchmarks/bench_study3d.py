@@ -2,7 +2,7 @@
 
 1. one sweep point (packing + ``analyze_point``) in 3D and in 2D at the same N: the ratio;
 2. ``reproduce --dim 3 --quick`` end to end (target: well under a minute on 2 cores);
-3. the 3D displacement correlation (:func:`granbounds.study.report3d.displacement_correlation`)
+3. the 3D displacement correlation (:func:`granbounds.study.report.displacement_correlation`)
    at a few N, with its pair count;
 4. the 3D group averages (:func:`granbounds.analysis.stats.group_averages`, Fig. 6 in 3D) at
    the same N, against the correlation run.
@@ -24,7 +24,7 @@ import time
 from granbounds.analysis.stats import group_averages
 from granbounds.cli import main
 from granbounds.study import sweep
-from granbounds.study.report3d import displacement_correlation
+from granbounds.study.report import displacement_correlation
 
 
 def timed(fn, *args, **kwargs):

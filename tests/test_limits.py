@@ -101,7 +101,7 @@ def test_reproduce_counts_are_bounded_before_the_work(
     tmp_path, run_cli, monkeypatch, one_gib, argv, words
 ):
     monkeypatch.setattr("granbounds.study.report.reproduce", _boom)
-    monkeypatch.setattr("granbounds.study.report3d.reproduce_3d", _boom)
+    monkeypatch.setattr("granbounds.study.report.reproduce", _boom)
     monkeypatch.setattr("granbounds.study.sweep.estimate", _boom)
     code, _, err = run_cli("reproduce", "--out", tmp_path / "r", "--quick", *argv, "-q")
     assert code == 1 and err.count("\n") == 1 and words in err, err

@@ -347,7 +347,7 @@ def test_finite_size_summary_means_and_standard_errors():
 
 
 def test_self_consistent_size_meets_the_rule():
-    from granbounds.study.report3d import self_consistent_size
+    from granbounds.study.report import self_consistent_size
 
     trend = {"slope": 0.5, "log_prefactor": math.log(0.5)}
     sc = self_consistent_size(trend)

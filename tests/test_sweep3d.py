@@ -247,7 +247,7 @@ def test_reproduce_dim3_quick_writes_the_report(tmp_path, capsys):
 
 
 def test_statistics_cache_recomputes_on_other_parameters_or_damage(tmp_path):
-    from granbounds.study.report3d import _cached_json
+    from granbounds.study.report import _cached_json
 
     calls = []
 
@@ -274,7 +274,7 @@ def test_reproduce_2d_refuses_finite_size_realisations(tmp_path, capsys):
 def test_pair_correlation_of_a_plane_wave_is_sinc():
     """u = e_x cos(k x): over pairs at distance r, <u_p . u_q> averages cos(k . dr) / 2 over
     directions, sin(k r) / (2 k r); with <|u|^2> = 1/2, rho(r) = sin(k r) / (k r)."""
-    from granbounds.study.report3d import pair_correlation_3d
+    from granbounds.study.report import pair_correlation_3d
 
     rng = np.random.default_rng(1)
     L = 20.0

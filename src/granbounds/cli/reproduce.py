@@ -127,9 +127,7 @@ def run(args):
 
 
 def run_3d(args):
-    from ..study import report3d
-
-    preset = report3d.QUICK_3D if args.quick else report3d.FULL_3D
+    preset = report.QUICK_3D if args.quick else report.FULL_3D
     if args.generator == "random_network":
         raise CommandError(
             "--generator random_network makes only 2D networks: drop it for --dim 3"
@@ -147,7 +145,7 @@ def run_3d(args):
     _check_finite_size_memory(args, finite, 3)
     out = prepare(args.out, OUTPUTS)
     announce(args, grid, out, reporter_from_args(args))
-    ctx = report3d.reproduce_3d(
+    ctx = report.reproduce(
         out,
         grid,
         workers=args.workers,
