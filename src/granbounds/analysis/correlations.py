@@ -131,28 +131,7 @@ def pair_correlation(
     -------
     PairCorrelation
     """
-    box = np.asarray(box, float)
-    x = np.asarray(points, float)
-    v = np.asarray(values, float)
-    if v.ndim == 1:
-        v = v[:, None]
-    if x.ndim != 2 or x.shape[1] != 2 or v.ndim != 2 or len(v) != len(x):
-        raise StatisticsError(
-            f"points must be (n, 2) and values (n,) or (n, k) with the same n, got "
-            f"{x.shape} and {np.shape(values)}"
-        )
-    if len(x) < 2:
-        raise StatisticsError(f"need at least two points, got {len(x)}")
-    if not (np.isfinite(x).all() and np.isfinite(v).all()):
-        raise StatisticsError("points and values must be finite")
-    r_max = float(r_max)
-    if not 0 < r_max <= 0.5 * box.min() * (1 + 1e-12):
-        raise StatisticsError(
-            f"r_max = {r_max} must lie in (0, {0.5 * box.min()}] (half the smaller cell side)"
-        )
-    n_bins = int(n_bins)
-    if n_bins < 1:
-        raise StatisticsError(f"n_bins must be a positive integer, got {n_bins}")
+    box, x, v, r_max, n_bins = _checked_pair_input(points, values, box, r_max, n_bins)
     x, _ = wrap(x, box)
     edges = np.linspace(0.0, r_max, n_bins + 1)
     self_sum = (v * v).sum(axis=0)  # (k,)
@@ -196,6 +175,33 @@ def pair_correlation(
         method=method,
         grid_spacing=h,
     )
+
+
+def _checked_pair_input(points, values, box, r_max, n_bins):
+    """The arguments of :func:`pair_correlation` as arrays, or StatisticsError."""
+    box = np.asarray(box, float)
+    x = np.asarray(points, float)
+    v = np.asarray(values, float)
+    if v.ndim == 1:
+        v = v[:, None]
+    if x.ndim != 2 or x.shape[1] != 2 or v.ndim != 2 or len(v) != len(x):
+        raise StatisticsError(
+            f"points must be (n, 2) and values (n,) or (n, k) with the same n, got "
+            f"{x.shape} and {np.shape(values)}"
+        )
+    if len(x) < 2:
+        raise StatisticsError(f"need at least two points, got {len(x)}")
+    if not (np.isfinite(x).all() and np.isfinite(v).all()):
+        raise StatisticsError("points and values must be finite")
+    r_max = float(r_max)
+    if not 0 < r_max <= 0.5 * box.min() * (1 + 1e-12):
+        raise StatisticsError(
+            f"r_max = {r_max} must lie in (0, {0.5 * box.min()}] (half the smaller cell side)"
+        )
+    n_bins = int(n_bins)
+    if n_bins < 1:
+        raise StatisticsError(f"n_bins must be a positive integer, got {n_bins}")
+    return box, x, v, r_max, n_bins
 
 
 def _pairs_fft(x, v, box, edges, grid_spacing):
@@ -483,6 +489,29 @@ class Correlations:
 VANISHING = 1e-10
 
 
+def _estimate(what, points, w, fields, box, kw, vanishing):
+    """:func:`pair_correlation` of the fluctuation ``w``, or None (named in ``vanishing``)
+    where it is round-off: the uniform field is exact, as on a Bravais network."""
+    size = np.sqrt(np.mean((fields.values["exact"] - fields.values["uniform"]) ** 2))
+    if not size > VANISHING * np.sqrt(np.mean(fields.values["uniform"] ** 2)):
+        vanishing.append(what)
+        return None
+    return pair_correlation(points, w, box, **kw)
+
+
+def _with_origin(p, n_r):
+    """``rho``, its components, distances and pair counts of a :class:`PairCorrelation` with
+    the trivial ``rho(0) = 1`` in front (NaN where the fluctuation vanished)."""
+    if p is None:
+        nan = np.full(n_r, np.nan)
+        return nan, np.stack([nan, nan]), nan, np.zeros(n_r, np.int64)
+    rho = np.concatenate([[1.0], p.rho])
+    comps = np.concatenate([np.ones((p.rho_components.shape[0], 1)), p.rho_components], 1)
+    rr = np.concatenate([[0.0], p.r])
+    npairs = np.concatenate([[p.n_points], p.n_pairs])
+    return rho, comps, rr, npairs
+
+
 def correlations(
     assembly,
     loading="K",
@@ -560,31 +589,11 @@ def correlations(
         "seed": seed,
     }
     vanishing = []
-
-    def estimate(what, points, w, fields):
-        # a fluctuation that is round-off (the uniform field is exact, as on a Bravais
-        # network) has no correlation function
-        size = np.sqrt(np.mean((fields.values["exact"] - fields.values["uniform"]) ** 2))
-        if not size > VANISHING * np.sqrt(np.mean(fields.values["uniform"] ** 2)):
-            vanishing.append(what)
-            return None
-        return pair_correlation(points, w, box, **kw)
-
-    pu = estimate("u", pruned.x / R_avg, u, prim)
-    pp = estimate("phi", faces.centres / R_avg, phi, dual)
+    pu = _estimate("u", pruned.x / R_avg, u, prim, box, kw, vanishing)
+    pp = _estimate("phi", faces.centres / R_avg, phi, dual, box, kw, vanishing)
     edges = np.linspace(0.0, r_max, int(n_bins) + 1)
     r = np.concatenate([[0.0], 0.5 * (edges[1:] + edges[:-1])])
-
-    def with_zero(p):
-        if p is None:
-            nan = np.full(len(r), np.nan)
-            return nan, np.stack([nan, nan]), nan, np.zeros(len(r), np.int64)
-        rho = np.concatenate([[1.0], p.rho])
-        comps = np.concatenate([np.ones((p.rho_components.shape[0], 1)), p.rho_components], 1)
-        rr = np.concatenate([[0.0], p.r])
-        npairs = np.concatenate([[p.n_points], p.n_pairs])
-        return rho, comps, rr, npairs
-
+    with_zero = lambda p: _with_origin(p, len(r))  # noqa: E731
     rho_u, cu, r_u, nu = with_zero(pu)
     rho_phi, cp, r_phi, nphi = with_zero(pp)
     lu = correlation_length(r_u, rho_u, fit_start, fit_floor)

@@ -294,6 +294,35 @@ def read_data(
     box, x = choose_dimension(path, xyz[:, :2], xyz[:, 2], r, cell, None, box, dim)
     lookup = index_of_ids(ids, table, "atom-ID")
 
+    pairs, tables, kn, kt = _bonds(tf, sections, header, lookup, sources, (path, box, r))
+    if contacts is not None:
+        extra = read_pairs(contacts)
+        pairs.append(lookup(extra.ids, extra.table, "atom id"))
+        tables.append(extra.table)
+        if kn:  # contacts added to bonds with known stiffness: refuse to guess theirs
+            raise AssemblyFileError(
+                f"{contacts}: extra contacts for a data file whose Bond Coeffs give the "
+                "bonds' stiffness: their stiffness is unknown (add them as bonds instead)"
+            )
+    if not pairs:
+        raise AssemblyFileError(
+            f"{path}: no 'Bonds' section and no contacts file: the assembly has no contacts"
+        )
+    stiffness = {}
+    if kn:
+        stiffness["kn"] = collapse(kn[0])
+        stiffness["kt"] = collapse(0.5 * kn[0] if kt[0] is None else kt[0])
+        if kt[0] is None and sources is not None:
+            sources["kt"] = "default (lambda = 0.5 of the file's kn)"
+    return assemble(
+        path, box, x, r, ids, pairs, tables, title, "lammps-data", stiffness, allow_overlaps
+    )
+
+
+def _bonds(tf, sections, header, lookup, sources, where):
+    """The ``Bonds`` section: ``(pairs, tables, kn, kt)`` lists (empty without one), the
+    stiffness of each bond from its type's ``Bond Coeffs`` line where there is one."""
+    path, box, r = where
     pairs, tables, kn, kt = [], [], [], []
     if "Bonds" in sections:
         _, bnumber, bend = sections["Bonds"]
@@ -335,28 +364,7 @@ def read_data(
             f"{path}: line {header['bonds'][1]}: header announces bonds but there is no "
             "'Bonds' section"
         )
-    if contacts is not None:
-        extra = read_pairs(contacts)
-        pairs.append(lookup(extra.ids, extra.table, "atom id"))
-        tables.append(extra.table)
-        if kn:  # contacts added to bonds with known stiffness: refuse to guess theirs
-            raise AssemblyFileError(
-                f"{contacts}: extra contacts for a data file whose Bond Coeffs give the "
-                "bonds' stiffness: their stiffness is unknown (add them as bonds instead)"
-            )
-    if not pairs:
-        raise AssemblyFileError(
-            f"{path}: no 'Bonds' section and no contacts file: the assembly has no contacts"
-        )
-    stiffness = {}
-    if kn:
-        stiffness["kn"] = collapse(kn[0])
-        stiffness["kt"] = collapse(0.5 * kn[0] if kt[0] is None else kt[0])
-        if kt[0] is None and sources is not None:
-            sources["kt"] = "default (lambda = 0.5 of the file's kn)"
-    return assemble(
-        path, box, x, r, ids, pairs, tables, title, "lammps-data", stiffness, allow_overlaps
-    )
+    return pairs, tables, kn, kt
 
 
 def _cell(header, path, box):

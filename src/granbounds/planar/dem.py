@@ -200,8 +200,6 @@ def run_dem(
     SolverError
         ``max_steps`` reached before the unbalanced force fell below ``tol``.
     """
-    from . import _dem_kernels as kernels
-
     E = _loading(loading)
     if k_omega is not None:
         k_omega = float(k_omega)
@@ -244,47 +242,9 @@ def run_dem(
     f_floor = 1e-6 * float(np.mean(np.hypot(f_affine[:, 0], f_affine[:, 1]))) if len(p) else 0.0
     # start FIRE below the critical step and let it grow up to it
     state = np.array([0.1 * dt, 0.1, 0.0, np.inf])
-    steps = 0
     name = loading if isinstance(loading, str) else "strain"
-    bar = as_reporter(progress).task(f"dem {name}", unit="steps")
-    try:
-        while steps < max_steps:
-            chunk = min(CHUNK, max_steps - steps)
-            done = kernels.fire_chunk(
-                u,
-                w,
-                v,
-                vw,
-                m,
-                inertia,
-                pruned.r,
-                free,
-                El,
-                p,
-                q,
-                nrm,
-                tng,
-                kn,
-                kt,
-                Rp,
-                Rq,
-                kw,
-                F,
-                T,
-                fc,
-                state,
-                chunk,
-                tol,
-                dt,
-                f_floor,
-            )
-            steps += done
-            bar.set_status(f"unbalanced force {state[3]:.1e} (stop at {tol:g})")
-            bar.update(done)
-            if done < chunk:
-                break
-    finally:
-        bar.close()
+    arrays = (u, w, v, vw, m, inertia, pruned.r, free, El, p, q, nrm, tng, kn, kt, Rp, Rq, kw)
+    steps = _fire(arrays, (F, T, fc), state, max_steps, tol, dt, f_floor, name, progress)
     unbalanced = float(state[3])
     converged = unbalanced < tol
     if not converged:
@@ -308,6 +268,27 @@ def run_dem(
         omega=None if k_omega is None else w / strain,
         k_omega=k_omega,
     )
+
+
+def _fire(arrays, outputs, state, max_steps, tol, dt, f_floor, name, progress):
+    """FIRE steps in compiled chunks until the unbalanced force is below ``tol`` (or
+    ``max_steps``), with the progress of each chunk; the steps taken."""
+    from . import _dem_kernels as kernels  # numba loads here, not on import
+
+    steps = 0
+    bar = as_reporter(progress).task(f"dem {name}", unit="steps")
+    try:
+        while steps < max_steps:
+            chunk = min(CHUNK, max_steps - steps)
+            done = kernels.fire_chunk(*arrays, *outputs, state, chunk, tol, dt, f_floor)
+            steps += done
+            bar.set_status(f"unbalanced force {state[3]:.1e} (stop at {tol:g})")
+            bar.update(done)
+            if done < chunk:
+                break
+    finally:
+        bar.close()
+    return steps
 
 
 def dem_moduli(assembly, k_omega=None, tol=1e-4, max_steps=1_000_000, progress=None):

@@ -186,10 +186,6 @@ def plot_assembly(
     matplotlib Axes
         ``ax.force_mappable`` is the force line collection (for a shared colour bar), or None.
     """
-    from matplotlib.collections import EllipseCollection, LineCollection
-    from matplotlib.lines import Line2D
-    from matplotlib.patches import Patch, PathPatch
-
     ax = _axes(ax)
     if polygons is None:
         polygons = faces is not None
@@ -201,91 +197,25 @@ def plot_assembly(
     l = assembly.branch_vectors
     start = x[assembly.contacts[:, 0]]
     segs, idx = periodic_copies(np.stack([start, start + l], axis=1), box)
-    handles = []
-    if polygons:
-        colours = _polygon_colours()
-        for n_sides, path in polygon_paths(assembly).items():
-            ax.add_patch(PathPatch(path, facecolor=colours[n_sides], edgecolor="none", zorder=0))
-        if legend:
-            handles += [
-                Patch(
-                    facecolor=colours[n],
-                    label=f"{n} sides" if n < MAX_SIDES else f"{n}+ sides",
-                )
-                for n in range(3, MAX_SIDES + 1)
-            ]
+    handles = _draw_polygons(ax, assembly) if polygons else []
+    if not legend:
+        handles = []
     if network is None:
         network = forces is None or not polygons
     if network:
+        from matplotlib.collections import LineCollection
+
         # the contact network itself, under the forces
         ax.add_collection(LineCollection(segs, colors="0.8", linewidths=0.3, zorder=1))
     if disks:
-        r = assembly.r[:, None]
-        copies, di = periodic_copies(np.stack([x - r, x + r], axis=1), box)
-        widths = 2.0 * assembly.r[di]
-        ax.add_collection(
-            EllipseCollection(
-                widths,
-                widths,
-                np.zeros_like(widths),
-                units="xy",
-                offsets=copies.mean(axis=1),
-                offset_transform=ax.transData,
-                facecolors="none",
-                edgecolors="0.7",
-                linewidths=0.3,
-                zorder=1,
-            )
-        )
+        _draw_disks(ax, assembly, box)
     ax.force_mappable = None
     if forces is not None:
-        f = np.asarray(forces, float)
-        f = np.abs(f) if f.ndim == 1 else np.hypot(f[:, 0], f[:, 1])
-        mean = float(f.mean()) if f.size else 0.0
-        unit = force_scale if force_scale else (mean if mean > 0 else 1.0)
-        rel = f / unit
-        if vmax is None:
-            vmax = float(np.percentile(rel, 99.5)) if rel.size else 1.0
-        vmax = vmax if vmax > 0 else 1.0
-        if max_width is None:
-            width_pt = ax.figure.get_size_inches()[0] * ax.get_position().width * 72.0
-            max_width = 0.7 * width_pt / box[0] * float(np.mean(assembly.r))
-        order = np.argsort(rel[idx], kind="stable")  # strong chains on top
-        s, v = segs[order], np.minimum(rel[idx][order], vmax)
-        lines = LineCollection(
-            s,
-            linewidths=max_width * v / vmax,
-            capstyle="round",
-            zorder=2,
-        )
-        if force_color is None:
-            lines.set_array(v)
-            lines.set_cmap(cmap)
-            lines.set_clim(0.0, vmax)
-        else:
-            lines.set_color(force_color)
-        ax.add_collection(lines)
-        ax.force_mappable = lines
-        if legend:
-            marks = _round_marks(vmax)
-            colour = None
-            for m in marks:
-                if force_color is None:
-                    colour = lines.cmap(lines.norm(m))
-                handles.append(
-                    Line2D(
-                        [],
-                        [],
-                        color=force_color or colour,
-                        linewidth=max_width * m / vmax,
-                        solid_capstyle="round",
-                        label=f"|f| = {m:g} <|f|>",
-                    )
-                )
-        if colorbar and force_color is None:
-            cb = ax.figure.colorbar(lines, ax=ax, shrink=0.8, pad=0.02, extend="max")
-            cb.set_label("|f| / mean |f|")
+        style = (max_width, force_color, cmap, force_scale, vmax, legend, colorbar)
+        handles += _draw_forces(ax, assembly, forces, segs, idx, box, style)
     if disks and legend:
+        from matplotlib.lines import Line2D
+
         handles.append(
             Line2D(
                 [],
@@ -312,6 +242,93 @@ def plot_assembly(
             frameon=False,
         )
     return ax
+
+
+def _draw_polygons(ax, assembly):
+    """Fill the polygons by number of sides; the legend handles."""
+    from matplotlib.patches import Patch, PathPatch
+
+    colours = _polygon_colours()
+    for n_sides, path in polygon_paths(assembly).items():
+        ax.add_patch(PathPatch(path, facecolor=colours[n_sides], edgecolor="none", zorder=0))
+    return [
+        Patch(facecolor=colours[n], label=f"{n} sides" if n < MAX_SIDES else f"{n}+ sides")
+        for n in range(3, MAX_SIDES + 1)
+    ]
+
+
+def _draw_disks(ax, assembly, box):
+    """Outline every disk (its periodic copies that reach into the cell)."""
+    from matplotlib.collections import EllipseCollection
+
+    x = assembly.x
+    r = assembly.r[:, None]
+    copies, di = periodic_copies(np.stack([x - r, x + r], axis=1), box)
+    widths = 2.0 * assembly.r[di]
+    ax.add_collection(
+        EllipseCollection(
+            widths,
+            widths,
+            np.zeros_like(widths),
+            units="xy",
+            offsets=copies.mean(axis=1),
+            offset_transform=ax.transData,
+            facecolors="none",
+            edgecolors="0.7",
+            linewidths=0.3,
+            zorder=1,
+        )
+    )
+
+
+def _draw_forces(ax, assembly, forces, segs, idx, box, style):
+    """The force lines (width and colour by ``|f| / force_scale``); the legend handles."""
+    from matplotlib.collections import LineCollection
+    from matplotlib.lines import Line2D
+
+    max_width, force_color, cmap, force_scale, vmax, legend, colorbar = style
+    f = np.asarray(forces, float)
+    f = np.abs(f) if f.ndim == 1 else np.hypot(f[:, 0], f[:, 1])
+    mean = float(f.mean()) if f.size else 0.0
+    unit = force_scale if force_scale else (mean if mean > 0 else 1.0)
+    rel = f / unit
+    if vmax is None:
+        vmax = float(np.percentile(rel, 99.5)) if rel.size else 1.0
+    vmax = vmax if vmax > 0 else 1.0
+    if max_width is None:
+        width_pt = ax.figure.get_size_inches()[0] * ax.get_position().width * 72.0
+        max_width = 0.7 * width_pt / box[0] * float(np.mean(assembly.r))
+    order = np.argsort(rel[idx], kind="stable")  # strong chains on top
+    s, v = segs[order], np.minimum(rel[idx][order], vmax)
+    lines = LineCollection(s, linewidths=max_width * v / vmax, capstyle="round", zorder=2)
+    if force_color is None:
+        lines.set_array(v)
+        lines.set_cmap(cmap)
+        lines.set_clim(0.0, vmax)
+    else:
+        lines.set_color(force_color)
+    ax.add_collection(lines)
+    ax.force_mappable = lines
+    handles = []
+    if legend:
+        colour = None
+        for m in _round_marks(vmax):
+            if force_color is None:
+                colour = lines.cmap(lines.norm(m))
+            handles.append(
+                Line2D(
+                    [],
+                    [],
+                    color=force_color or colour,
+                    linewidth=max_width * m / vmax,
+                    solid_capstyle="round",
+                    label=f"|f| = {m:g} <|f|>",
+                )
+            )
+    if colorbar and force_color is None:
+        cb = ax.figure.colorbar(lines, ax=ax, shrink=0.8, pad=0.02, extend="max")
+        cb.set_label("|f| / mean |f|")
+    return handles
 
 
 def _round_marks(vmax):

@@ -106,6 +106,13 @@ def findings(points, correlation=None, finite_size=None, n=None):
         ``finding``, ``stated``, ``measured``, ``agrees`` (``"yes"``, ``"no"`` or ``"not
         measured"``) and ``explanation`` (the criterion and the numbers behind it).
     """
+    out = _bracket_findings(points)
+    out += _length_findings(correlation, finite_size)
+    return out
+
+
+def _bracket_findings(points):
+    """Findings 1-4 (sec. 6.1): the bracket of the local-adjustment bounds."""
     out = []
     g = {m: gaps(points, m) for m in ("K", "G")}
 
@@ -198,6 +205,12 @@ def findings(points, correlation=None, finite_size=None, n=None):
             )
         )
 
+    return out
+
+
+def _length_findings(correlation, finite_size):
+    """Findings 5-9 (sec. 6.3): correlation lengths, the cell and the particles needed."""
+    out = []
     # 5.-8. correlation lengths (sec. 6.3), in units of R_avg
     if correlation is None:
         for f in ("L_u ~ 6 R_avg", "L_phi ~ 29 R_avg", "L_phi > L_u"):
