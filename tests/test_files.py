@@ -328,14 +328,14 @@ from unittest import mock
 import granbounds.cli as cli
 def boom(*args, **kwargs):
     raise AssertionError("the work started before the outputs were checked")
-with mock.patch({work!r}, boom), mock.patch("granbounds.study.sweep.estimate", boom):
+with mock.patch({work!r}, boom), mock.patch("granbounds.study.plan.estimate", boom):
     sys.exit(cli.main({words!r}))
 """
         done = in_read_only_mount(mount, code)
         code, err = done.returncode, done.stderr
     else:
         monkeypatch.setattr(work, _boom)
-        monkeypatch.setattr("granbounds.study.sweep.estimate", _boom)
+        monkeypatch.setattr("granbounds.study.plan.estimate", _boom)
         code, _, err = run_cli(*words)
     assert code == 1, err
     assert "Traceback" not in err and len(err.splitlines()) == 1, err

@@ -143,7 +143,7 @@ def _boom(*args, **kwargs):
         (
             "distributed",
             ["sweep", "--out", "{tmp}/s", "--scheduler", "tcp://127.0.0.1:1"],
-            "granbounds.study.sweep.estimate",
+            "granbounds.study.plan.estimate",
         ),
         (
             "sksparse",
@@ -153,7 +153,7 @@ def _boom(*args, **kwargs):
         (
             "sksparse",
             ["sweep", "--out", "{tmp}/s", "--solver", "cholmod"],
-            "granbounds.study.sweep.estimate",
+            "granbounds.study.plan.estimate",
         ),
     ],
 )

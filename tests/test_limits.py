@@ -76,14 +76,14 @@ def test_sweep_counts_are_bounded_before_the_work(
     tmp_path, run_cli, monkeypatch, one_gib, argv, words
 ):
     monkeypatch.setattr("granbounds.study.sweep.run_sweep", _boom)
-    monkeypatch.setattr("granbounds.study.sweep.estimate", _boom)
+    monkeypatch.setattr("granbounds.study.plan.estimate", _boom)
     code, _, err = run_cli("sweep", "--out", tmp_path / "s", *argv, "-q")
     assert code == 1 and err.count("\n") == 1 and words in err, err
 
 
 def test_sweep_on_a_cluster_is_not_bounded_by_local_memory(tmp_path, run_cli, monkeypatch):
     monkeypatch.setattr(limits, "memory_limit", 2**20)
-    monkeypatch.setattr("granbounds.study.sweep.estimate", _boom)
+    monkeypatch.setattr("granbounds.study.plan.estimate", _boom)
     with pytest.raises(AssertionError, match="the work started"):  # reached the plan
         run_cli("sweep", "--out", tmp_path / "s", "--n", 10**5, "--scheduler", "tcp://x:1")
 
@@ -102,7 +102,7 @@ def test_reproduce_counts_are_bounded_before_the_work(
 ):
     monkeypatch.setattr("granbounds.study.report.reproduce", _boom)
     monkeypatch.setattr("granbounds.study.report.reproduce", _boom)
-    monkeypatch.setattr("granbounds.study.sweep.estimate", _boom)
+    monkeypatch.setattr("granbounds.study.plan.estimate", _boom)
     code, _, err = run_cli("reproduce", "--out", tmp_path / "r", "--quick", *argv, "-q")
     assert code == 1 and err.count("\n") == 1 and words in err, err
 

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import pytest
 
+import granbounds.study.plan as study_plan
 import granbounds.study.sweep as sweep
 from granbounds import random_network
 from granbounds.cli import build_parser, main
@@ -265,14 +266,14 @@ def test_sweep_says_what_it_will_do_then_shows_progress_in_a_log(tmp_path, capsy
 
 def test_sweep_estimate_comes_from_a_measured_rate(tmp_path):
     grid = sweep.Grid(gammas=(4.0, 5.0), lambdas=(0.2, 0.6), n=400)
-    plan = sweep.estimate(grid, tmp_path, workers=0, generator=GEN)
+    plan = study_plan.estimate(grid, tmp_path, workers=0, generator=GEN)
     assert plan.n_todo == 4 and plan.n_packings == 2 and plan.workers == 1
     assert "made and analysed here" in plan.basis
     assert plan.seconds == pytest.approx(2 * plan.seconds_packing + 4 * plan.seconds_point)
     assert 0 < plan.seconds < 60
     sweep.run_sweep(grid, tmp_path, workers=0, generator=GEN)
     bigger = sweep.Grid(gammas=(4.0, 5.0, 6.0), lambdas=(0.2, 0.6), n=400)
-    again = sweep.estimate(bigger, tmp_path, generator=GEN)
+    again = study_plan.estimate(bigger, tmp_path, generator=GEN)
     assert again.n_todo == 2 and again.n_packings == 1
     assert again.basis.startswith("4 point(s) already computed")
 

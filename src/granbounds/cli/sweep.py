@@ -13,6 +13,7 @@ from pathlib import Path
 
 from ..core.limits import MAX_SWEEP_POINTS, check_count, check_processes_memory
 from ..network.solve import METHODS
+from ..study import plan as plan_module
 from ..study import sweep
 from . import CommandError, require_extra
 from ._inputs import check_output_directory, check_output_paths, check_solver
@@ -152,10 +153,10 @@ def announce(args, grid, out, report):
         backend = "this process"
     else:
         backend = f"{args.workers or os.cpu_count() or 1} local process(es)"
-    plan = sweep.estimate(grid, out, args.workers, generator, calibrate=False)
+    plan = plan_module.estimate(grid, out, args.workers, generator, calibrate=False)
     if plan.n_todo and plan.basis == "no estimate" and grid.n * plan.n_todo >= CALIBRATE_ABOVE:
         report.note("measuring the rate of this machine (one small packing)...")
-        plan = sweep.estimate(
+        plan = plan_module.estimate(
             grid, out, args.workers, generator, solver=getattr(args, "solver", "auto")
         )
     text = plan_text(grid, out, plan, generator, backend)
