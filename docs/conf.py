@@ -128,40 +128,72 @@ _patch_autosummary_summary()
 PIPELINE = [
     "core",
     "cell",
+    "crossings",
     "assembly",
+    "npzfile",
+    "files",
+    "tensors",
     "lattice",
+    "limits",
     "exchange",
     "network",
     "form",
-    "statics",
+    "springs",
+    "blocks",
+    "particles",
+    "exact",
     "solve",
-    "rigidity",
     "weak",
+    "rigidity",
+    "cg",
+    "statics",
+    "wrenches",
+    "multigrid",
     "planar",
     "faces",
+    "potentials",
     "triangulation",
     "packing",
-    "rotation",
-    "rotation_statics",
     "dem",
     "spatial",
     "packing3d",
-    "moduli3d",
-    "bounds3d",
-    "rotation3d",
-    "bounds_rotating3d",
     "analysis",
     "moduli",
+    "problem",
+    "pipeline",
+    "upper",
+    "lower",
+    "results",
+    "rotation",
     "bounds",
+    "sides",
+    "certificates",
     "stats",
+    "groups",
+    "correlations",
+    "finite_size",
     "study",
     "sweep",
+    "records",
+    "backends",
+    "plan",
     "report",
-    "report3d",
+    "run",
+    "document",
+    "findings",
+    "tables",
+    "statistics3d",
     "progress",
     "plot",
     "errors",
 ]
+
+
+def _deprecated(name):
+    import importlib
+
+    doc = importlib.import_module(name).__doc__ or ""
+    return doc.startswith("Deprecated path.")
 
 
 def _public_modules():
@@ -171,6 +203,8 @@ def _public_modules():
     for info in pkgutil.walk_packages(granbounds.__path__, "granbounds."):
         parts = info.name.split(".")[1:]
         if any(p.startswith("_") for p in parts) or parts[0] == "cli":
+            continue
+        if _deprecated(info.name):  # old paths of moved names: no page of their own
             continue
         names.append(info.name)
 

@@ -1,6 +1,6 @@
 """The one network form behind both variational principles (docs/theory/network.rst).
 
-An edge ``c`` from node ``tail[c]`` to node ``head[c]`` carries the value
+An edge ``c`` from node ``tail[c]`` to node ``head[c]`` carries the value::
 
     d_c = (A v_c, s_c . A v_c) + G_c [x_tail; x_head]
     W   = 1/2 sum_c d_c[:d] . M_c . d_c[:d] + (weight / 2) sum_c |d_c[d:]|^2
@@ -138,11 +138,12 @@ class Network:
         and energies are then taken from the two springs where their ratio is extreme
         (:mod:`granbounds.network.springs`), and ill-conditioned 2x2 node blocks are solved
         from them (:meth:`local_adjustment`).
-    gradient : (M, d + r, 2b) array, optional
-        ``G_c`` on ``[x_tail; x_head]``; None is the incidence (``b = d``, ``r = 0``).
-    moment_vectors : (M, r, d) array, optional
-        ``s_c`` of the rotational part of the uniform field, ``s_c . (A v_c)`` (the polygon
-        network with moment potentials); None is zero.
+    gradient : array, optional
+        (M, d + r, 2b) ``G_c`` on ``[x_tail; x_head]``; None is the incidence (``b = d``,
+        ``r = 0``).
+    moment_vectors : array, optional
+        (M, r, d) ``s_c`` of the rotational part of the uniform field, ``s_c . (A v_c)`` (the
+        polygon network with moment potentials); None is zero.
     null_components : tuple of int, optional
         The unknowns of a node that carry a constant null mode of the operator (pinned at
         node 0 by the exact solve): the ``d`` translations by default.
@@ -457,7 +458,8 @@ class Network:
         Parameters
         ----------
         rhs : (b n, k) array
-        springs : (normals, c_normal, c_tangential), optional
+        springs : tuple, optional
+            ``(normals, c_normal, c_tangential)``.
             The two springs of every edge (default: the network's own).  Given, the 2x2
             blocks whose two eigenvalues are far apart (a degree-one particle at
             ``kt << kn``: ``kn nn^T + kt tt^T``) are solved from the springs

@@ -3,8 +3,8 @@
 :mod:`.faces` (the polygons of a planar contact network), :mod:`.potentials` (force and
 moment potentials on them: the polygon networks of the lower side), :mod:`.triangulation`
 (random periodic networks), :mod:`.packing` (jammed disk packings), :mod:`.dem` (explicit
-dynamics of bonded disks).  :mod:`.rotation` and :mod:`.rotation_statics` are deprecated
-paths (their names moved to :mod:`granbounds.analysis.rotation` and :mod:`.potentials`).
+dynamics of bonded disks).  ``rotation`` and ``rotation_statics`` are deprecated paths
+(their names moved to :mod:`granbounds.analysis.rotation` and :mod:`.potentials`).
 """
 
 from .._lazy import lazy_submodules

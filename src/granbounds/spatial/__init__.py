@@ -1,8 +1,8 @@
 """Three dimensions: jammed sphere packings.
 
 :mod:`.packing3d` (jammed sphere packings).  The 3D analyses are the one pipeline of
-:mod:`granbounds.analysis`; :mod:`.moduli3d`, :mod:`.bounds3d`, :mod:`.rotation3d`,
-:mod:`.bounds_rotating3d` and :mod:`.rotation_statics3d` are deprecated paths to them.
+:mod:`granbounds.analysis`; ``moduli3d``, ``bounds3d``, ``rotation3d``, ``bounds_rotating3d``
+and ``rotation_statics3d`` are deprecated paths to them.
 """
 
 from .._lazy import lazy_submodules

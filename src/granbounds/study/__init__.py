@@ -2,7 +2,7 @@
 
 :mod:`.sweep` (local or distributed, resumable; its point records and tables in
 :mod:`.records`, its workers in :mod:`.backends`), :mod:`.report` (the whole study of a grid
-and its ``report.md``, 2D or 3D).  :mod:`.report3d` is a deprecated path.
+and its ``report.md``, 2D or 3D).  ``report3d`` is a deprecated path.
 """
 
 from .._lazy import lazy_submodules

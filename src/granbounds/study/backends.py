@@ -61,6 +61,7 @@ class Serial(cf.Executor):
     """Runs every task at once in this process (``workers=0``; tests and debugging)."""
 
     def submit(self, fn, /, *args, **kwargs):
+        """Run ``fn`` now; a finished future with its result or exception."""
         fut = cf.Future()
         try:
             fut.set_result(fn(*args, **kwargs))

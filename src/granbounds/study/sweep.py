@@ -517,7 +517,7 @@ def run_sweep(
     Parameters
     ----------
     grid : Grid
-    out : path
+    out : str or path-like
         Output directory (created); packings go to ``out/assemblies/``, points to
         ``out/points/``.
     workers : int, optional

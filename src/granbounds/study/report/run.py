@@ -137,7 +137,7 @@ def reproduce(
 
     Parameters
     ----------
-    out : path
+    out : str or path-like
     grid : Grid
         :class:`granbounds.study.sweep.Grid` (its ``dim`` chooses the study).
     finite_size : tuple of int
