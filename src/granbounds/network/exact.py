@@ -24,6 +24,7 @@ With rotation, rigid couples (:func:`solve_rigid_couples`, ``k_omega = inf``)
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
@@ -419,14 +420,7 @@ def exact_solution(
     if floppy:
         ex = exact_fluctuations_split(net, loadings, *net.springs, what)
         return ExactSolution(
-            w=ex.w,
-            residual=ex.residual,
-            method=ex.method,
-            factor_seconds=ex.factor_seconds,
-            solve_seconds=ex.solve_seconds,
-            operator_seconds=ex.operator_seconds,
-            values=ex.values,
-            duals=ex.duals,
+            **{f.name: getattr(ex, f.name) for f in dataclasses.fields(ex)},
             stiff_floppy=int(floppy),
             n_unknowns=net.n_dofs,
         )

@@ -36,9 +36,6 @@ import scipy.sparse.linalg as spla
 
 from ..errors import FloppyNetworkError
 from .springs import (
-    STORED_MATRICES_RATIO,
-    accurate_duals,
-    spring_ratio,
     tangent_bases,
 )
 
@@ -104,30 +101,6 @@ def _refine(A, lu, rhs, max_steps=30, tol=4 * 2.0**-52):
             break
         last = size
     return np.asarray(x, dtype=np.float64)
-
-
-def edge_duals(network, values, normals, c_normal, c_tangential):
-    """``M_c d_c``: from the stored matrices, or from the two springs at extreme ratios."""
-    if spring_ratio(c_normal, c_tangential) <= STORED_MATRICES_RATIO:
-        return network.edge_duals(values)
-    return accurate_duals(values, normals, c_normal, c_tangential)
-
-
-def spring_rhs(network, loadings, normals, c_normal, c_tangential):
-    """(d n, k) right-hand sides ``b = -D^T M (A v)`` with ``M (A v)`` from :func:`edge_duals`.
-
-    The same as :meth:`~granbounds.network.form.Network.rhs` up to
-    :data:`STORED_MATRICES_RATIO`; beyond it each contact's weak spring keeps its own digits.
-    """
-    y = edge_duals(network, network.uniform_values(loadings), normals, c_normal, c_tangential)
-    k, n, d = len(loadings), network.n_nodes, network.dim
-    b = np.zeros((k, n, d))
-    for kk in range(k):
-        for comp in range(d):
-            b[kk, :, comp] = np.bincount(
-                network.tail, weights=y[kk, :, comp], minlength=n
-            ) - np.bincount(network.head, weights=y[kk, :, comp], minlength=n)
-    return b.reshape(k, -1).T
 
 
 def energy_and_flux(values, duals, vectors, area):

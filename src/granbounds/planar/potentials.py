@@ -102,6 +102,8 @@ is taken from the stiffness tensor (duality).
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import scipy.sparse as sp
 
@@ -158,14 +160,8 @@ def rotating_polygon_network(assembly, faces):
     G[:, 2, :2] = -rot90(b_left)  # b x phi = rot90(b) . phi
     G[:, 2, 3:5] = rot90(b_right)
     G[:, 2, 2], G[:, 2, 5] = -1.0, 1.0
-    return Network(
-        n_nodes=faces.n_polygons,
-        tail=faces.left,
-        head=faces.right,
-        vectors=faces.polygon_vectors,
-        matrices=contact_matrices(assembly.normals, 1.0 / kn, 1.0 / kt),
-        area=assembly.area,
-        springs=(assembly.normals, 1.0 / kn, 1.0 / kt),
+    return dataclasses.replace(
+        polygon_network(assembly, faces),
         gradient=G,
         # m x (sigma h) = rot90(m) . sigma h
         moment_vectors=rot90(0.5 * (b_left + b_right))[:, None, :],
