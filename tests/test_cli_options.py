@@ -85,3 +85,24 @@ def test_bad_options_one_line(network_file, capsys, argv, words):
     assert code != 0
     assert len(err.strip().splitlines()) == 1
     assert words in err
+
+
+@pytest.mark.parametrize("k_omega", ["0.3", "inf"])
+def test_rotating_table_names_the_rotating_networks(network_file, capsys, k_omega):
+    code = main(["analyze", str(network_file), "--k-omega", k_omega])
+    out = capsys.readouterr().out
+    assert code == 0
+    assert f"k_omega {float(k_omega):g} (k_omega/(kn R_avg^2) = " in out
+    # one line a network, named as rotating, and the duality of the rotating networks is
+    # C D = P_sym (the compliance inverts the stiffness on symmetric tensors only)
+    assert out.count("rotating particle network:") == 1
+    assert "\n  particle network:" not in out
+    assert out.count("rotating polygon network:") == 1
+    assert "duality |C D - P_sym|" in out and "|C D - I|" not in out
+
+
+def test_plain_table_names_the_plain_networks(network_file, capsys):
+    assert main(["analyze", str(network_file)]) == 0
+    out = capsys.readouterr().out
+    assert "\n  particle network:" in out and "rotating" not in out
+    assert "duality |C D - I|" in out

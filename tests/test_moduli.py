@@ -857,3 +857,21 @@ def test_zero_mode_count_is_deterministic_and_survives_no_convergence(monkeypatc
     with pytest.raises(FloppyNetworkError) as info:
         gb.analyze(gb.square_lattice(15, 15, kt=0.0))
     assert info.value.n_floppy == 28
+
+
+@pytest.mark.parametrize(
+    "make, kwargs",
+    [
+        (lambda: gb.random_network(150, 5.0, seed=3), {}),
+        (lambda: gb.random_network(150, 5.0, seed=3), {"k_omega": 0.5}),
+        (lambda: gb.random_network_3d(150, seed=3), {}),
+    ],
+)
+def test_reported_step_times_add_up_to_at_most_the_total(make, kwargs):
+    # every step is timed once: the parts (assembly, factor, solve, tensors, lower side,
+    # topology) are disjoint stretches of the run, so their sum cannot exceed the total
+    analyze = gb.analyze_3d if "3d" in str(make.__code__.co_names) else gb.analyze
+    t = analyze(make(), **kwargs).diagnostics["seconds"]
+    parts = ("primal_assembly", "primal_factor", "primal_solve", "primal_tensors", "topology")
+    assert all(t[p] >= 0 for p in parts)
+    assert sum(t[p] for p in parts) + t["lower_side"] <= t["total"] * 1.001 + 1e-4

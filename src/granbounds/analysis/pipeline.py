@@ -426,11 +426,11 @@ def _result(problem, k_omega, E, ED, Cb, Db, refused, diagnostics, times, t0):
     trial.update({k: to_unit(ED[k]) / f for k in ("local_lower", "uniform_stress") if k in ED})
     Cfull = f * _to_unit(problem, Cb)
     Dfull = _to_unit(problem, Db) / f if problem.rigid_tangent else None
-    # the preparation (units, rattlers, topology) is shared by every k_omega of a sweep
+    # the preparation (units, rattlers, topology) is shared by every k_omega of a sweep:
+    # it counts in the first run of a problem and is 0 in the later ones
     times["topology"] = problem.setup_seconds
-    times["total"] = time.perf_counter() - t0
-    if not problem.rotating:
-        times["total"] += problem.setup_seconds
+    problem.setup_seconds = 0.0
+    times["total"] = time.perf_counter() - t0 + times["topology"]
     diagnostics["seconds"] = times
     n_polygons = None if problem.faces is None else problem.faces.n_polygons
     result = make_analysis(

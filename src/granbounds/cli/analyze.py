@@ -170,8 +170,6 @@ def run(args):
             return 0
         atomic_write_text(args.json, text + "\n")
     print(format_table(result, args.file, certified=certified, stiffness_from=sources))
-    if args.k_omega is not None and assembly.dim == 2:
-        print(_rotating_lines(result))
     return 0
 
 
@@ -189,24 +187,6 @@ def json_document(args, result, loaded, sources, certified=None):
                 doc["moduli"][name].update(values)
         doc["certified"] = {k: v for k, v in cj.items() if k != "moduli"}
     return doc
-
-
-def _rotating_lines(result):
-    """Solver and duality lines of a rotating analysis (both rotating networks)."""
-    d = result.diagnostics
-    rot = d["primal"]
-    lines = [
-        f"  k_omega {d['k_omega']} (k_omega/(kn R_avg^2) = {d['k_omega_scaled']}), contact "
-        f"point {d['contact_point']}",
-        f"  rotating particle network: {rot['solver']}, residual {rot['residual']:.1e}",
-    ]
-    if "dual" in d:
-        pol = d["dual"]
-        lines.append(
-            f"  rotating polygon network: {pol['solver']}, residual {pol['residual']:.1e}, "
-            f"duality |C D - P_sym| {d['duality_error']:.1e}"
-        )
-    return "\n".join(lines)
 
 
 def cg_progress(task):
@@ -351,9 +331,17 @@ def format_table(result, name="", certified=None, stiffness_from=None):
         "  bound chain uniform_stress <= local_lower <= exact_stress <= exact_strain <= "
         f"local_upper <= uniform_strain: {'holds' if chain['holds'] else 'VIOLATED'}"
     )
+    rotating = "k_omega" in d
+    if rotating:
+        lines.append(
+            f"  k_omega {float(d['k_omega']):g} (k_omega/(kn R_avg^2) = "
+            f"{float(d['k_omega_scaled']):.4g}), "
+            f"contact point {d.get('contact_point', 'mid-gap')}"
+        )
+    prefix = "rotating " if rotating else ""
     pr = d.get("primal")
     if pr:
-        lines.append(f"  particle network: {pr['solver']}, residual {pr['residual']:.1e}")
+        lines.append(f"  {prefix}particle network: {pr['solver']}, residual {pr['residual']:.1e}")
     st = d.get("statics")
     if st and "moment_residual" in st:
         lines.append(
@@ -367,9 +355,10 @@ def format_table(result, name="", certified=None, stiffness_from=None):
         )
     if "dual" in d:
         du = d["dual"]
+        identity = "P_sym" if rotating else "I"
         lines.append(
-            f"  polygon network:  {du['solver']}, residual {du['residual']:.1e}, "
-            f"duality |C D - I| {d['duality_error']:.1e}"
+            f"  {prefix}polygon network:  {du['solver']}, residual {du['residual']:.1e}, "
+            f"duality |C D - {identity}| {d['duality_error']:.1e}"
         )
     if "exact_stress_from" in d:
         lines.append(f"  exact_stress from the {d['exact_stress_from']}")

@@ -427,7 +427,6 @@ def exact_solution(
     t = time.perf_counter()
     if rhs is None:
         rhs = net.rhs(loadings)
+    rhs_seconds = time.perf_counter() - t
     ex = exact_fluctuations(net, rhs, method=method, check_floppy=check_floppy, what=what)
-    return ExactSolution(
-        **{**ex.__dict__, "operator_seconds": ex.operator_seconds + time.perf_counter() - t}
-    )
+    return ExactSolution(**{**ex.__dict__, "operator_seconds": ex.operator_seconds + rhs_seconds})
