@@ -2,9 +2,9 @@
 
 The file format (docs/guide/formats.rst) holds the arrays ``box`` (d,), ``x`` (N, d), ``r`` (N,),
 ``contacts`` (M, 2) int, ``shift`` (M, d) int and, optionally, ``normal`` (M, d), ``kn`` and
-``kt`` (scalar or (M,)) and ``meta`` (a JSON string).  The dimension ``d`` (2: disks in a
-rectangular cell, 3: spheres in a rectangular box) is the length of ``box``.  Every command
-reads and writes it.
+``kt`` (scalar or (M,)), ``fn`` (M,) and ``meta`` (a JSON string).  The dimension ``d`` (2:
+disks in a rectangular cell, 3: spheres in a rectangular box) is the length of ``box``.
+Every command reads and writes it.
 """
 
 from __future__ import annotations
@@ -253,6 +253,9 @@ class Assembly:
         Normal and tangential contact stiffness (eq. 4), ``kn > 0``, ``kt >= 0``.
     meta : dict
         Free-form description (generator, seed, parameters).
+    fn : (M,) array, optional
+        Normal contact force, compressive positive (a packing under load); None when the
+        assembly carries no forces.
     """
 
     box: np.ndarray
@@ -264,6 +267,7 @@ class Assembly:
     kn: np.ndarray | float = 1.0
     kt: np.ndarray | float = 0.5
     meta: dict = field(default_factory=dict)
+    fn: np.ndarray | None = None
 
     def __post_init__(self):
         set_ = object.__setattr__
@@ -322,6 +326,8 @@ class Assembly:
             raise AssemblyError(f"contact {c} has a zero branch vector (coincident centres)")
         set_(self, "kn", _stiffness("kn", self.kn, m, allow_zero=False))
         set_(self, "kt", _stiffness("kt", self.kt, m, allow_zero=True))
+        if self.fn is not None:
+            set_(self, "fn", _float_array("fn", self.fn, (m,), "M", " (one per contact)"))
         meta = self.meta
         if isinstance(meta, str | bytes):
             try:
@@ -542,6 +548,9 @@ class Assembly:
             for name in ("kn", "kt"):
                 value = np.ldexp(np.asarray(getattr(self, name), dtype=float), j)
                 object.__setattr__(scaled, name, float(value) if value.ndim == 0 else value)
+        if self.fn is not None:
+            # a force is a stiffness times a length (kn delta): it scales with both
+            object.__setattr__(scaled, "fn", np.ldexp(self.fn, k + j))
         return scaled, k, j
 
     def with_stiffness(self, kn=None, kt=None):
@@ -576,6 +585,7 @@ class Assembly:
             kn=per_contact(self.kn),
             kt=per_contact(self.kt),
             meta=self.meta,
+            fn=None if self.fn is None else self.fn[keep_c],
         )
         if self.__dict__.get("_planar", False):
             sub.__dict__["_planar"] = True  # part of a planar drawing is planar
@@ -670,6 +680,8 @@ class Assembly:
         }
         if self.normal is not None:
             arrays["normal"] = self.normal
+        if self.fn is not None:
+            arrays["fn"] = self.fn
         return arrays
 
     def save(self, path):
@@ -713,7 +725,7 @@ class Assembly:
         if missing:
             raise AssemblyFileError(f"{path}: missing array '{missing[0]}'")
         kwargs = {k: arrays[k] for k in REQUIRED_ARRAYS}
-        for k in ("normal", "kn", "kt"):
+        for k in ("normal", "kn", "kt", "fn"):
             if k in arrays:
                 kwargs[k] = arrays[k]
         if "meta" in arrays:

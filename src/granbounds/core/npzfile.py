@@ -25,7 +25,7 @@ from .limits import (
 )
 
 REQUIRED_ARRAYS = ("box", "x", "r", "contacts", "shift")
-OPTIONAL_ARRAYS = ("normal", "kn", "kt", "meta")
+OPTIONAL_ARRAYS = ("normal", "kn", "kt", "fn", "meta")
 
 
 #: zip compression methods a ``.npz`` member may use (numpy writes stored or deflate)
@@ -148,7 +148,7 @@ def _check_declared_shapes(headers, path):
     shapes = {name: h[0] for name, h in headers.items()}
     for group, names in (
         ("particle", ("x", "r")),
-        ("contact", ("contacts", "shift", "normal", "kn", "kt")),
+        ("contact", ("contacts", "shift", "normal", "kn", "kt", "fn")),
     ):
         given = [n for n in names if len(shapes.get(n, ())) > 0]
         for name in given[1:]:
