@@ -60,6 +60,28 @@ class FloppyNetworkError(GranboundsError, ValueError):
         self.at_least = bool(at_least)
 
 
+class UnstableError(GranboundsError, ValueError):
+    """A prestressed network has negative-energy modes: the packing is mechanically unstable.
+
+    Attributes
+    ----------
+    n_negative : int
+        Negative eigenvalues of the stiffness (Hessian) of the fluctuations.
+    """
+
+    def __init__(self, message, n_negative):
+        super().__init__(message)
+        self.n_negative = int(n_negative)
+
+
+class UnbalancedError(GranboundsError, ValueError):
+    """The contact forces of an assembly are not in equilibrium."""
+
+
+class PrestressError(GranboundsError, ValueError):
+    """Contact forces that the analysis cannot take into account."""
+
+
 class SolverError(GranboundsError, RuntimeError):
     """A linear solve failed or did not reach its tolerance."""
 

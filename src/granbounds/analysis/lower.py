@@ -55,6 +55,23 @@ REFUSED_K_OMEGA = (
     "to positive values as k_omega -> 0+)"
 )
 
+REFUSED_PRESTRESS_ROTATING = (
+    "contact forces with rotating particles: the geometric stiffness acts on the centres' "
+    "relative displacement, not on the contact point's, so the contact blocks of the "
+    "springs and the prestress have no common compliance, and no admissible field is known "
+    "to bound the stiffness from below"
+)
+
+
+def refused_prestress(n_indefinite, n_contacts):
+    """Why the lower bounds are refused where contact forces make contact blocks indefinite."""
+    return (
+        f"the contact forces make {n_indefinite} of {n_contacts} contact stiffnesses "
+        "indefinite (kt - fn/|l| <= 0): the complementary energy (eq. 8) needs the compliance "
+        "of kn nn + (kt - fn/|l|)(I - nn), positive definite on every contact (never so "
+        "for frictionless contacts)"
+    )
+
 
 @dataclass
 class LowerSide:

@@ -106,6 +106,8 @@ def analyze(
     dual_exact=None,
     k_omega=None,
     lower_side=None,
+    prestress=True,
+    allow_unbalanced=False,
 ):
     """Exact moduli and the four bounds of an assembly (module docstring).
 
@@ -132,35 +134,54 @@ def analyze(
     lower_side : {"polygons", "projection"}, optional
         The source of the admissible fields (:mod:`granbounds.analysis.lower`); default the
         polygons in 2D, the projection in 3D.
+    prestress : bool
+        Where the assembly carries contact forces (``fn``), include their geometric
+        stiffness (:mod:`granbounds.core.prestress`): the moduli are then those of
+        ``C = (1/V) d^2 U/dE^2`` at ``F = I + E`` with the particles relaxed, and
+        ``diagnostics["prestress"]`` holds the stress, the wave moduli and the stability
+        (:mod:`granbounds.analysis.prestress`).  False: the springs alone.
+    allow_unbalanced : bool
+        Analyse contact forces out of balance by more than
+        :data:`~granbounds.core.prestress.IMBALANCE_REFUSE` of the mean force.
 
     Returns
     -------
     Analysis
-        With ``kt = 0`` on some contact (or ``k_omega = 0``) the two lower bounds are None
-        with the reason in ``refused``.
+        With ``kt = 0`` on some contact (or ``k_omega = 0``, or contact forces that make a
+        contact block indefinite) the two lower bounds are None with the reason in
+        ``refused``.
 
     Raises
     ------
     TopologyError, FloppyNetworkError, BoundChainError, SolverError
+    UnstableError
+        The prestressed network has negative-energy modes (an unstable packing).
+    UnbalancedError, PrestressError
+        Contact forces out of balance, or on non-spherical particles.
     GranboundsError
         ``k_omega`` negative or not a number.
     """
     rotating = k_omega is not None
     if rotating:
         k_omega = check_k_omega(k_omega)
-    problem = Problem(assembly, kn, kt, check_planar, rotating, solver, lower_side)
+    problem = Problem(
+        assembly, kn, kt, check_planar, rotating, solver, lower_side, prestress, allow_unbalanced
+    )
     if dual_exact is None:
         dual_exact = problem.pruned.n_particles <= DUAL_EXACT_MAX_PARTICLES
     return problem.analyze(k_omega, dual_exact)
 
 
-def analyze_3d(assembly, kn=None, kt=None, solver="auto"):
+def analyze_3d(assembly, kn=None, kt=None, solver="auto", prestress=True, allow_unbalanced=False):
     """:func:`analyze` with the lower side from the equilibrium projection, in any dimension.
 
     The 3D analysis; on a 2D assembly a polygon-free cross-check of :func:`analyze` (its
     lower bounds from the projection, not from the polygon network).
     """
-    return analyze(assembly, kn=kn, kt=kt, solver=solver, lower_side="projection")
+    return analyze(
+        assembly, kn=kn, kt=kt, solver=solver, lower_side="projection", prestress=prestress,
+        allow_unbalanced=allow_unbalanced,
+    )  # fmt: skip
 
 
 @dataclass(frozen=True, eq=False)

@@ -12,6 +12,13 @@ in any dimension, with or without rotation:
    solve where it is solved and accurate, else by duality from the stiffness tensor;
 4. **moduli** as the energies of their own loadings' fields, the tensors, the bound chain
    checked, the diagnostics, and everything scaled back to the units of the input.
+
+Under contact forces (a prestressed problem) the same steps run on the springs with the
+geometric stiffness (:mod:`granbounds.core.prestress`); the exact and upper estimates hold
+while the network's stiffness is positive semi-definite (a factorisation that fails is
+told apart by its inertia: UnstableError), the lower ones need every contact block positive
+definite and are refused, with the count, where one is not; the wave (stress-strain) moduli
+and the stability of the relaxed stiffness are reported (:func:`_prestress_diagnostics`).
 """
 
 from __future__ import annotations
@@ -25,7 +32,14 @@ import numpy as np
 from ..errors import SolverError
 from ..network.exact import exact_solution
 from ..network.weak import stiff_part_floppy
-from .lower import REFUSED_K_OMEGA, REFUSED_K_OMEGA_2D, REFUSED_KT, combine
+from .lower import (
+    REFUSED_K_OMEGA,
+    REFUSED_K_OMEGA_2D,
+    REFUSED_KT,
+    REFUSED_PRESTRESS_ROTATING,
+    combine,
+    refused_prestress,
+)
 from .results import (
     LOWER,
     UPPER,
@@ -60,10 +74,13 @@ def _exact_side(problem, weight, rhs):
     net, Lb, c = problem.primal, problem.basis, problem.in_basis
     d = problem.dim
     what = "rotating particle network" if problem.rotating else "particle network"
-    check = not problem.rotating and not problem.rigid_tangent
+    # the pebble game counts the floppy modes of the springs; under contact forces a mode
+    # the springs do not resist may be held or destabilised by them: the factor decides
+    check = not problem.rotating and not problem.rigid_tangent and not problem.prestressed
     ex = exact_solution(
-        net, Lb, weight, method=problem.solver, check_floppy=check, what=what, rhs=rhs
-    )
+        net, Lb, weight, method=problem.solver, check_floppy=check, what=what, rhs=rhs,
+        indefinite=problem.prestressed,
+    )  # fmt: skip
     if ex.values is not None:  # the split solve: its accurate values and products
         values, duals = combine(c, ex.values), combine(c, ex.duals)
         E = values.reshape(len(values), -1) @ duals.reshape(len(duals), -1).T / net.area
@@ -207,6 +224,10 @@ def _lower_side(problem, k_omega, weight, Cb, dual_exact, fields, rhs):
     reason = None
     if not problem.lower_bounds_requested:
         reason = "not requested (lower_bounds=False)"
+    elif problem.prestressed and problem.rotating:
+        reason = REFUSED_PRESTRESS_ROTATING
+    elif problem.prestressed and problem.forces["indefinite_contacts"]:
+        reason = refused_prestress(problem.forces["indefinite_contacts"], problem.kn.size)
     elif not problem.rigid_tangent:
         reason = REFUSED_KT
     elif problem.rotating and k_omega == 0:
@@ -261,7 +282,15 @@ def _lower_side(problem, k_omega, weight, Cb, dual_exact, fields, rhs):
     else:
         refused = {"local_lower": reason, "uniform_stress": reason}
     null = None
-    if Db is None:
+    unstable = _unstable_modes(problem, Cb) if Db is None else 0
+    if unstable:
+        # a stiffness with a negative eigenvalue: no stress-controlled state to invert
+        refused["exact_stress"] = (
+            f"the relaxed stiffness tensor has {unstable} negative eigenvalue(s) on the "
+            "symmetric strains: the packing is unstable to a deformation of its cell and has "
+            "no stress-controlled modulus"
+        )
+    elif Db is None:
         Db, null = _duality_compliance(problem, Cb, symmetric_only)
         ED["exact_stress"] = _extend(Db, c)
         if null is not None:
@@ -286,10 +315,22 @@ def _lower_side(problem, k_omega, weight, Cb, dual_exact, fields, rhs):
     return ED, Db, refused, diag
 
 
+def _unstable_modes(problem, Cb):
+    """Negative eigenvalues of the exact stiffness on the symmetric strains (prestressed
+    problems only: without forces the stiffness is positive semi-definite)."""
+    if not problem.prestressed:
+        return 0
+    from .prestress import negative_modes
+
+    return negative_modes(_to_unit(problem, Cb))
+
+
 def _weak_spring_note(problem):
     """Say when the network is rigid only through its weaker springs (or None)."""
     from ..network.springs import spring_ratio
 
+    if problem.prestressed:  # kt - fn/|l| is no spring of its own
+        return None
     kn_c, kt_c = problem.kn, problem.kt
     ratio = spring_ratio(kn_c, kt_c)
     if not (np.isfinite(ratio) and ratio > WEAK_NOTE_RATIO):
@@ -425,7 +466,13 @@ def _result(problem, k_omega, E, ED, Cb, Db, refused, diagnostics, times, t0):
     trial = {k: f * to_unit(E[k]) for k in ("uniform_strain", "local_upper")}
     trial.update({k: to_unit(ED[k]) / f for k in ("local_lower", "uniform_stress") if k in ED})
     Cfull = f * _to_unit(problem, Cb)
-    Dfull = _to_unit(problem, Db) / f if problem.rigid_tangent else None
+    Dfull = _to_unit(problem, Db) / f if problem.rigid_tangent and Db is not None else None
+    if problem.prestressed:
+        from .prestress import prestress_diagnostics
+
+        diagnostics["prestress"] = prestress_diagnostics(
+            problem.forces, moduli, Cfull, problem.dim, f
+        )
     # the preparation (units, rattlers, topology) is shared by every k_omega of a sweep:
     # it counts in the first run of a problem and is 0 in the later ones
     times["topology"] = problem.setup_seconds
@@ -434,12 +481,12 @@ def _result(problem, k_omega, E, ED, Cb, Db, refused, diagnostics, times, t0):
     diagnostics["seconds"] = times
     n_polygons = None if problem.faces is None else problem.faces.n_polygons
     result = make_analysis(
-        problem.pruned, problem.removal, moduli, (trial, Cfull, Dfull), refused,
+        problem.loaded, problem.removal, moduli, (trial, Cfull, Dfull), refused,
         diagnostics, n_polygons,
     )  # fmt: skip
     if problem.stiffness_exponent:
-        kn = stiffness_summary(problem.input_stiffness(problem.pruned.kn))
-        kt = stiffness_summary(problem.input_stiffness(problem.pruned.kt))
+        kn = stiffness_summary(problem.input_stiffness(problem.loaded.kn))
+        kt = stiffness_summary(problem.input_stiffness(problem.loaded.kt))
         result = dataclasses.replace(result, kn=kn, kt=kt)
     return result
 

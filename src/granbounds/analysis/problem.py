@@ -14,7 +14,10 @@ every case:
    (:func:`granbounds.planar.faces.polygons`; not planar or not spanning: TopologyError); in
    3D particles that central springs alone cannot hold removed
    (:func:`granbounds.network.rigidity.prune_floppy`) and the spanning checked;
-5. the particle network (:func:`granbounds.network.particles.particle_network`, with
+5. the contact forces, where the assembly carries them (:mod:`granbounds.core.prestress`):
+   their balance checked, their stress, and their geometric stiffness in the springs
+   (``kt - fn/|l|`` without rotation; the centre part of the network with rotation);
+6. the particle network (:func:`granbounds.network.particles.particle_network`, with
    rotations where particles rotate) and the loadings of the moduli
    (:func:`granbounds.core.tensors.energy_loadings`).
 """
@@ -26,6 +29,7 @@ import time
 
 import numpy as np
 
+from ..core import prestress as forces
 from ..core.limits import check_k_omega_range, couple_stiffness_unit
 from ..core.tensors import energy_loadings
 from ..errors import GranboundsError
@@ -62,12 +66,26 @@ class Problem:
     lower_side : {"polygons", "projection", None}
         The source of the admissible fields (:mod:`granbounds.analysis.lower`); None: the
         polygons in 2D, the projection in 3D.
+    prestress : bool
+        Include the geometric stiffness of the contact forces (``assembly.fn``) where there
+        are any; False analyses the springs alone.
+    allow_unbalanced : bool
+        Analyse forces out of balance by more than
+        :data:`~granbounds.core.prestress.IMBALANCE_REFUSE` (else UnbalancedError).
 
     Attributes
     ----------
+    loaded : Assembly
+        The analysed assembly with its springs and forces, in the units of the analysis.
     pruned : Assembly
-        The analysed assembly, in the units of the analysis (:meth:`unscaled` for the
-        summary figures).
+        What the networks are built from: :attr:`loaded`, with the tangential springs
+        ``kt - fn/|l|`` of the prestress where particles do not rotate.
+    prestressed : bool
+        The geometric stiffness of contact forces is in the analysis.
+    forces : dict
+        With forces: ``stress`` (d, d, tension positive) and ``pressure`` in the units of
+        the analysis, the ``imbalance`` and its ``warning``, the count of
+        ``indefinite_contacts`` (``kt - fn/|l| <= 0``).
     removal : Removal
     faces : Polygons or None
     floppy : (k,) int array
@@ -79,7 +97,7 @@ class Problem:
 
     def __init__(
         self, assembly, kn=None, kt=None, check_planar=True, rotating=False, solver="auto",
-        lower_side=None,
+        lower_side=None, prestress=True, allow_unbalanced=False,
     ):  # fmt: skip
         from ..planar.faces import polygons
 
@@ -108,6 +126,7 @@ class Problem:
         if lower_side == "polygons" and d != 2:
             raise GranboundsError("the polygon lower side exists in 2D only")
         self.lower_side = lower_side
+        self._take_forces(prestress, allow_unbalanced)
         self.kn, self.kt = self.pruned.contact_stiffness()
         self.rigid_tangent = bool((self.kt > 0).all())
         self.primal = particle_network(self.pruned, rotating=self.rotating)
@@ -123,6 +142,29 @@ class Problem:
         self._statics = None
         self.lower_bounds_requested = True
         self.setup_seconds = time.perf_counter() - t0
+
+    def _take_forces(self, prestress, allow_unbalanced):
+        """:attr:`loaded`, :attr:`pruned`, :attr:`prestressed` and :attr:`forces`."""
+        loaded = self.pruned
+        self.prestressed = bool(prestress) and forces.has_forces(loaded)
+        self.forces = {}
+        if not self.prestressed:
+            if loaded.fn is not None:  # forces dropped (prestress=False) or all zero
+                loaded = forces.without_forces(loaded)
+            self.loaded = self.pruned = loaded
+            return
+        forces.check_geometry(loaded)
+        imbalance, warning = forces.check_balance(loaded, allow_unbalanced)
+        kt_eff = loaded.contact_stiffness()[1] - forces.geometric_stiffness(loaded)
+        self.forces = {
+            "stress": forces.force_stress(loaded),
+            "pressure": forces.pressure(loaded),
+            "imbalance": imbalance,
+            "warning": warning,
+            "indefinite_contacts": int((kt_eff <= 0).sum()),
+        }
+        self.loaded = loaded
+        self.pruned = loaded if self.rotating else forces.tangent_assembly(loaded)
 
     # -- units -----------------------------------------------------------------------------
     def input_stiffness(self, k):

@@ -82,6 +82,20 @@ def add_parser(sub):
         "estimates only); with --k-omega KW > 0 (2D or 3D) the bounds of the rotating "
         "particles",
     )
+    p.add_argument(
+        "--no-prestress",
+        dest="prestress",
+        action="store_false",
+        help="leave the geometric stiffness of the file's contact forces (fn) out: the "
+        "springs alone, as for an unloaded assembly (default: included where there are "
+        "forces)",
+    )
+    p.add_argument(
+        "--allow-unbalanced",
+        action="store_true",
+        help="analyse contact forces out of balance by more than 1e-3 of the mean force "
+        "(default: refused; moduli of a state out of equilibrium are not defined)",
+    )
     add_quiet_argument(p)
     p.set_defaults(run=run)
 
@@ -144,8 +158,9 @@ def run(args):
     if args.k_omega is not None and dual_exact is None:
         dual_exact = True
     result = analyze(
-        assembly, kn=kn, kt=kt, solver=args.solver, dual_exact=dual_exact, k_omega=args.k_omega
-    )
+        assembly, kn=kn, kt=kt, solver=args.solver, dual_exact=dual_exact, k_omega=args.k_omega,
+        prestress=args.prestress, allow_unbalanced=args.allow_unbalanced,
+    )  # fmt: skip
     task.close()
     if args.gap is not None:
         from ..analysis.bounds import certified_bounds
@@ -245,9 +260,60 @@ def number_format(values):
     return ".6e"
 
 
+def _prestress_lines(ps):
+    """The contact forces of a prestressed analysis: pressure, balance, wave moduli,
+    stability."""
+    lines = [
+        f"  contact forces: pressure {ps['pressure']:.4g} (compression +), out of balance by "
+        f"{ps['force_imbalance']:.1e} of the mean force; their geometric stiffness "
+        "-fn/|l| (I - nn) is in the moduli (--no-prestress: the springs alone)",
+        f"  wave moduli (stress-strain, rho v^2): K_wave {ps['K_wave']:.6g}   G_wave "
+        f"{ps['G_wave']:.6g}",
+    ]
+    if ps.get("warning"):
+        lines.append(f"  warning: {ps['warning']}")
+    if ps["unstable"]:
+        lines.append(f"  UNSTABLE: {ps['note'].removeprefix('the packing is unstable: ')}")
+    return lines
+
+
 def _cell(value, missing, fmt):
     """One number of the table, right-aligned in its column, always after a space."""
     return f" {missing:>{COLUMN - 1}}" if value is None else f" {value:>{COLUMN - 1}{fmt}}"
+
+
+def _certified_lines(result, certified, fmt):
+    """The certified rows of the table and the lines that say how they were reached."""
+    lines = [""]
+    for est in CERTIFIED_ROWS:
+        row = f"  {est:<16}"
+        for key in result.moduli:
+            row += _cell(certified.moduli.get(key, {}).get(est), "-", fmt)
+        lines.append(row)
+    gaps = "   ".join(
+        f"{k} {certified.moduli[k]['gap']:.3g}"
+        + ("" if certified.diagnostics["target_met"][k] else " (target NOT met)")
+        for k in result.moduli
+        if k in certified.moduli
+    )
+    state = "reached" if certified.converged else "NOT reached"
+    lines.append(
+        f"  certified gap (target {certified.gap_target:g}, {state} after "
+        f"{certified.iterations} CG iterations): {gaps}"
+    )
+    cd = certified.diagnostics
+    if "moment_residual" in cd:
+        lines.append(
+            f"  certified lower side: admissible wrenches ({cd['lower_evaluations']} "
+            f"projections, {cd['projection_solver']}), equilibrium residual forces "
+            f"{cd['force_residual']:.1e}, moments {cd['moment_residual']:.1e}"
+        )
+    elif cd.get("projection") == "not needed":
+        lines.append(
+            "  certified lower side: the polygon network's potentials alone (on course "
+            "for the target: no projection)"
+        )
+    return lines
 
 
 def format_table(result, name="", certified=None, stiffness_from=None):
@@ -274,6 +340,8 @@ def format_table(result, name="", certified=None, stiffness_from=None):
     ]
     if stiffness_from:
         lines.append(f"  kn from {stiffness_from['kn']}; kt from {stiffness_from['kt']}")
+    if "prestress" in d:
+        lines.extend(_prestress_lines(d["prestress"]))
     rem = result.removed
     if rem.n_removed:
         lines.append(
@@ -294,35 +362,7 @@ def format_table(result, name="", certified=None, stiffness_from=None):
             row += _cell(getattr(m, est), "refused", fmt)
         lines.append(row)
     if certified is not None:
-        lines.append("")
-        for est in CERTIFIED_ROWS:
-            row = f"  {est:<16}"
-            for key in result.moduli:
-                row += _cell(certified.moduli.get(key, {}).get(est), "-", fmt)
-            lines.append(row)
-        gaps = "   ".join(
-            f"{k} {certified.moduli[k]['gap']:.3g}"
-            + ("" if certified.diagnostics["target_met"][k] else " (target NOT met)")
-            for k in result.moduli
-            if k in certified.moduli
-        )
-        state = "reached" if certified.converged else "NOT reached"
-        lines.append(
-            f"  certified gap (target {certified.gap_target:g}, {state} after "
-            f"{certified.iterations} CG iterations): {gaps}"
-        )
-        cd = certified.diagnostics
-        if "moment_residual" in cd:
-            lines.append(
-                f"  certified lower side: admissible wrenches ({cd['lower_evaluations']} "
-                f"projections, {cd['projection_solver']}), equilibrium residual forces "
-                f"{cd['force_residual']:.1e}, moments {cd['moment_residual']:.1e}"
-            )
-        elif cd.get("projection") == "not needed":
-            lines.append(
-                "  certified lower side: the polygon network's potentials alone (on course "
-                "for the target: no projection)"
-            )
+        lines.extend(_certified_lines(result, certified, fmt))
     lines.append("")
     lines.extend(UNITS_NOTE[3 if result.n_polygons is None else d.get("dim", 2)])
     lines.append("")

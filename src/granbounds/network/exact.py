@@ -32,13 +32,15 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse.linalg as spla
 
-from ..errors import FloppyNetworkError, SolverError
-from .solve import Factor, count_zero_modes, resolve_method
+from ..errors import FloppyNetworkError, SolverError, UnstableError
+from .solve import Factor, count_zero_modes, inertia, resolve_method
 
 #: Relative size of the regularisation of the rotation unknowns at zero-energy modes.
 REGULARISATION = 1e-10
 
 COUNT_MODES_MAX_UNKNOWNS = 20_000
+
+NO_ROTATION = " that involve no particle rotation"
 
 
 def _count_floppy(Kp, d):
@@ -48,6 +50,19 @@ def _count_floppy(Kp, d):
         if n_zero:
             return n_zero, at_least
     return 1, True
+
+
+def _refuse_unstable(Kp, what):
+    """Raise UnstableError if the pinned operator ``Kp`` has a negative eigenvalue."""
+    n_negative, n_zero = inertia(Kp)
+    if n_negative:
+        zeros = f" and {n_zero} zero one(s)" if n_zero else ""
+        raise UnstableError(
+            f"the {what} with the contact forces' geometric stiffness has {n_negative} "
+            f"negative eigenvalue(s){zeros} besides the rigid translations: the packing is "
+            "mechanically unstable (a state of no energy minimum has no moduli)",
+            n_negative,
+        )
 
 
 @dataclass(frozen=True)
@@ -73,7 +88,9 @@ class ExactSolution:
     n_unknowns: int = 0
 
 
-def exact_fluctuations(network, rhs, method="auto", check_floppy=False, what="network"):
+def exact_fluctuations(
+    network, rhs, method="auto", check_floppy=False, what="network", indefinite=False
+):
     """Minimise the network energy: solve ``K w = b`` with one node pinned.
 
     Parameters
@@ -87,11 +104,16 @@ def exact_fluctuations(network, rhs, method="auto", check_floppy=False, what="ne
         when some edge matrices are singular, e.g. ``kt = 0``).
     what : str
         Name of the network in error messages.
+    indefinite : bool
+        The operator may have negative eigenvalues (a prestressed network): where the
+        factorisation fails, its inertia tells an unstable network from a floppy one.
 
     Raises
     ------
     FloppyNetworkError
         The pinned operator is singular: the network has zero-energy modes.
+    UnstableError
+        ``indefinite`` and the pinned operator has negative eigenvalues.
     """
     t_start = time.perf_counter()
     K = network.operator
@@ -121,6 +143,8 @@ def exact_fluctuations(network, rhs, method="auto", check_floppy=False, what="ne
         if check_floppy and factor.near_singular():
             raise SolverError("a pivot of the factor vanishes to round-off")
     except SolverError:
+        if indefinite:
+            _refuse_unstable(Kp, what)
         n_zero, at_least = _count_floppy(Kp, d)
         more = "at least " if at_least else ""
         raise FloppyNetworkError(
@@ -189,12 +213,15 @@ def count_zero_modes_factored(K, factor, max_modes=256):
         k *= 4
 
 
-def factor_or_floppy(A, solver, block, d, what, detail=""):
+def factor_or_floppy(A, solver, block, d, what, detail="", indefinite=False):
     """A :class:`~granbounds.network.solve.Factor` of ``A``, or FloppyNetworkError with the
-    zero modes counted when the factorisation fails."""
+    zero modes counted when the factorisation fails (UnstableError if ``indefinite`` and
+    ``A`` has a negative eigenvalue)."""
     try:
         return Factor(A, method=solver, block=block, ordering="metis" if d == 3 else "amd")
     except SolverError:
+        if indefinite:
+            _refuse_unstable(A, what)
         n_zero, at_least = count_zero_modes(A, block=block)
         more = "at least " if at_least else ""
         raise FloppyNetworkError(
@@ -205,7 +232,9 @@ def factor_or_floppy(A, solver, block, d, what, detail=""):
         ) from None
 
 
-def solve_with_rotations(net, weight, rhs, solver="auto", count_modes=True, what="network"):
+def solve_with_rotations(
+    net, weight, rhs, solver="auto", count_modes=True, what="network", indefinite=False
+):
     """Exact fields of a network with rotation at a finite couple ``weight`` (module
     docstring).
 
@@ -244,9 +273,9 @@ def solve_with_rotations(net, weight, rhs, solver="auto", count_modes=True, what
         rot = is_rot & ~free_spin
         eps = REGULARISATION * float(np.median(diag[rot])) if rot.any() else 0.0
         reg = net.assemble(weight, diagonal=pin + np.where(rot, eps, 0.0))
-        factor = factor_or_floppy(reg, solver, b, d, what, " that involve no particle rotation")
+        factor = factor_or_floppy(reg, solver, b, d, what, NO_ROTATION, indefinite)
     else:
-        factor = factor_or_floppy(K, solver, b, d, what, " that involve no particle rotation")
+        factor = factor_or_floppy(K, solver, b, d, what, NO_ROTATION, indefinite)
     t1 = time.perf_counter()
     bk = np.ascontiguousarray(rhs.T)
     bk[:, free_spin] = 0.0
@@ -280,7 +309,7 @@ def solve_with_rotations(net, weight, rhs, solver="auto", count_modes=True, what
     )
 
 
-def solve_rigid_couples(net, rhs, solver="auto", what="network"):
+def solve_rigid_couples(net, rhs, solver="auto", what="network", indefinite=False):
     """Exact fields at ``k_omega = inf``: translations and ``r`` global rotations ``Omega``.
 
     The rotations are all equal to ``Omega`` (no couple resists a common rotation, every
@@ -308,7 +337,7 @@ def solve_rigid_couples(net, rhs, solver="auto", what="network"):
     bu = bT[:, pinned]
     bO = np.column_stack([bT[:, ra].sum(axis=1) for ra in rot])
     kt = net.springs[2] if net.springs is not None else None
-    if kt is not None and (np.asarray(kt) == 0).any() and len(pinned):
+    if kt is not None and (np.asarray(kt) == 0).any() and len(pinned) and not indefinite:
         n_zero, at_least = count_zero_modes(Kuu, block=d)
         if n_zero:
             raise FloppyNetworkError(
@@ -318,7 +347,7 @@ def solve_rigid_couples(net, rhs, solver="auto", what="network"):
                 at_least,
             )
     t0 = time.perf_counter()
-    factor = factor_or_floppy(Kuu, solver, d, d, f"non-rotating {what}")
+    factor = factor_or_floppy(Kuu, solver, d, d, f"non-rotating {what}", "", indefinite)
     t1 = time.perf_counter()
     sol = factor.solve(np.ascontiguousarray(np.column_stack([bu.T, k_col]))).T
     y, z = sol[:k], sol[k:]  # K^-1 b_u (k, n), K^-1 k (r, n)
@@ -379,6 +408,7 @@ def exact_solution(
     what="network",
     count_modes=True,
     rhs=None,
+    indefinite=False,
 ):
     """The exact field of ``net`` for ``loadings`` (k, d, d), robust at any spring ratio.
 
@@ -399,6 +429,10 @@ def exact_solution(
         Count the zero modes of a network with rotation at weight 0.
     rhs : (b n, k) array, optional
         ``net.rhs(loadings, weight)`` if already built.
+    indefinite : bool
+        Edge matrices may be indefinite (the geometric stiffness of contact forces): no
+        split solve, and a factorisation that fails is told apart by the inertia
+        (UnstableError where the operator has a negative eigenvalue).
 
     Returns
     -------
@@ -411,10 +445,11 @@ def exact_solution(
         if rhs is None:
             rhs = net.rhs(loadings, weight if math.isfinite(weight) else 0.0)
         if not math.isfinite(weight):
-            return solve_rigid_couples(net, rhs, method, what)
-        return solve_with_rotations(net, weight, rhs, method, count_modes, what)
+            return solve_rigid_couples(net, rhs, method, what, indefinite)
+        return solve_with_rotations(net, weight, rhs, method, count_modes, what, indefinite)
     floppy = 0
-    if net.springs is not None and math.isfinite(net.ratio) and net.ratio > SPLIT_RATIO:
+    split = not indefinite and net.springs is not None and math.isfinite(net.ratio)
+    if split and net.ratio > SPLIT_RATIO:
         normals, cn, ct = net.springs
         floppy = stiff_part_floppy(net.n_nodes, net.tail, net.head, normals, cn, ct)
     if floppy:
@@ -428,5 +463,5 @@ def exact_solution(
     if rhs is None:
         rhs = net.rhs(loadings)
     rhs_seconds = time.perf_counter() - t
-    ex = exact_fluctuations(net, rhs, method=method, check_floppy=check_floppy, what=what)
+    ex = exact_fluctuations(net, rhs, method, check_floppy, what, indefinite)
     return ExactSolution(**{**ex.__dict__, "operator_seconds": ex.operator_seconds + rhs_seconds})

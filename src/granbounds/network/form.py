@@ -3,7 +3,7 @@
 An edge ``c`` from node ``tail[c]`` to node ``head[c]`` carries the value::
 
     d_c = (A v_c, s_c . A v_c) + G_c [x_tail; x_head]
-    W   = 1/2 sum_c d_c[:d] . M_c . d_c[:d] + (weight / 2) sum_c |d_c[d:]|^2
+    W   = 1/2 sum_c d_c[:d] . M_c . d_c[:d] + (weight / 2) sum_c |d_c[d:d+r]|^2
 
 For the particle network (primal) nodes are particles, ``v`` branch vectors, ``M`` contact
 stiffnesses, ``A`` the displacement gradient, ``x`` displacement fluctuations (and rotations)
@@ -20,6 +20,14 @@ rotations (1 in 2D, 3 in 3D), and the edge values have ``d + r`` components: the
 with the ``d x d`` matrices ``M_c``, the rotational part with one scalar ``weight`` for all
 edges (``k_omega`` on particles, ``1/k_omega`` on polygons), given per call so that one network
 serves every couple stiffness.
+
+A prestressed network with rotation (``prestress`` given) has a third part, the relative
+displacement of the node centres ``Delta_c = A v_c + u_head - u_tail`` (the last ``d``
+components of ``d_c``, rows of ``G_c`` like the incidence), with the geometric stiffness
+``P_c = -(fn/|l|)(I - nn)`` of the contact force: ``W`` gains ``1/2 sum_c Delta_c . P_c .
+Delta_c`` (docs/theory/prestress.rst).  Without rotation ``Delta_c`` is the vector part
+itself and the prestress is part of ``M_c`` (:func:`granbounds.core.prestress.
+tangent_assembly`).
 
 Nothing here depends on the dimension: a loading is a ``d x d`` matrix, flattened row by row
 (components 11, 12, 21, 22 in 2D; 11, 12, 13, 21, ..., 33 in 3D).  Node fields are arrays
@@ -92,8 +100,10 @@ def cross_matrix(l):
     )
 
 
-def particle_gradient(l, arm):
-    """(M, d + r, 2b) ``G_c`` of the particle network with rotation (eq. 6).
+def particle_gradient(l, arm, centre=False):
+    """(M, d + r, 2b) ``G_c`` of the particle network with rotation (eq. 6); with
+    ``centre``, (M, 2d + r, 2b): ``d`` more rows for the relative displacement of the
+    centres ``u_q - u_p`` (the centre part of a prestressed network).
 
     ``x = (u, omega)`` per particle (``b = d + r``), ``d_c = (delta_c, omega_q - omega_p)``
     with, at the shared contact point ``x_c = x_p + a l_c`` (arms ``a l`` and
@@ -113,8 +123,13 @@ def particle_gradient(l, arm):
     G[:, :d, b : b + d] = eye
     G[:, :d, d:b] = arm[:, None, None] * X
     G[:, :d, b + d :] = (1.0 - arm)[:, None, None] * X
-    G[:, d:, d:b] = -np.eye(r)
-    G[:, d:, b + d :] = np.eye(r)
+    G[:, d : d + r, d:b] = -np.eye(r)
+    G[:, d : d + r, b + d :] = np.eye(r)
+    if centre:
+        C = np.zeros((m, d, 2 * b))
+        C[:, :, :d] = -eye
+        C[:, :, b : b + d] = eye
+        G = np.concatenate([G, C], axis=1)
     return G
 
 
@@ -147,6 +162,9 @@ class Network:
     null_components : tuple of int, optional
         The unknowns of a node that carry a constant null mode of the operator (pinned at
         node 0 by the exact solve): the ``d`` translations by default.
+    prestress : array, optional
+        (M, d, d) geometric stiffnesses ``P_c`` of the centre part (networks with rotation
+        under contact forces; module docstring); ``gradient`` then has ``2d + r`` rows.
     """
 
     n_nodes: int
@@ -159,6 +177,7 @@ class Network:
     gradient: np.ndarray | None = None
     moment_vectors: np.ndarray | None = None
     null_components: tuple | None = None
+    prestress: np.ndarray | None = None
 
     # -- sizes -----------------------------------------------------------------------------
     @property
@@ -173,7 +192,19 @@ class Network:
     @property
     def n_rotations(self):
         """Rotational components ``r`` of an edge value (0 without rotation)."""
-        return 0 if self.gradient is None else self.gradient.shape[1] - self.dim
+        if self.gradient is None:
+            return 0
+        return self.gradient.shape[1] - self.dim * (1 if self.prestress is None else 2)
+
+    @property
+    def _rot(self):
+        """Slice of the rotational part of an edge value."""
+        return slice(self.dim, self.dim + self.n_rotations)
+
+    @property
+    def _centre(self):
+        """Slice of the centre part of an edge value (empty without prestress)."""
+        return slice(self.dim + self.n_rotations, None)
 
     @property
     def width(self):
@@ -214,7 +245,8 @@ class Network:
             s = self.moment_vectors
             for j in range(r):
                 rot[..., j] = sum(out[..., a] * s[:, j, a] for a in range(self.dim))
-        return np.concatenate([out, rot], axis=-1)
+        parts = [out, rot] + ([] if self.prestress is None else [out])
+        return np.concatenate(parts, axis=-1)
 
     def edge_values(self, loadings, w):
         """(k, M, d + r) ``d_c`` of node fields ``w`` (k, n, b), plus the uniform part of
@@ -245,11 +277,14 @@ class Network:
         out = np.empty_like(values)
         out[..., :d] = self._vector_duals(values[..., :d])
         w = weight if math.isfinite(weight) else 0.0
-        out[..., d:] = w * values[..., d:]
+        out[..., self._rot] = w * values[..., self._rot]
+        if self.prestress is not None:
+            out[..., self._centre] = apply_blocks(self.prestress, values[..., self._centre])
         return out
 
     def energy(self, values, weight=0.0, other=None):
-        """Energy tensor ``(1/A) sum_c d_i . diag(M_c, weight) . d_j`` (k, k) of edge values.
+        """Energy tensor ``(1/A) sum_c d_i . diag(M_c, weight, P_c) . d_j`` (k, k) of edge
+        values (``P_c`` the geometric stiffness of a prestressed network with rotation).
 
         With ``springs``, the vector part comes from the projections of ``d`` on the two
         springs (:func:`~granbounds.network.springs.spring_energy`, accurate at any ratio);
@@ -257,16 +292,19 @@ class Network:
         ``other`` (k2, M, d + r) gives the cross form ``d_i . M . other_j`` instead.
         """
         d = self.dim
+        o = values if other is None else other
         if other is None and self.springs is not None:
             T = spring_energy(values[..., :d], *self.springs, self.area)
         else:
-            o = values if other is None else other
             y = apply_blocks(self.matrices, o[..., :d])
             T = values[..., :d].reshape(len(values), -1) @ y.reshape(len(o), -1).T / self.area
         if self.n_rotations and weight > 0 and math.isfinite(weight):
-            o = values if other is None else other
-            rot = values[..., d:].reshape(len(values), -1) @ o[..., d:].reshape(len(o), -1).T
-            T = T + weight * rot / self.area
+            a, b = values[..., self._rot], o[..., self._rot]
+            T = T + weight * (a.reshape(len(a), -1) @ b.reshape(len(b), -1).T) / self.area
+        if self.prestress is not None:
+            a, b = values[..., self._centre], o[..., self._centre]
+            y = apply_blocks(self.prestress, b)
+            T = T + a.reshape(len(a), -1) @ y.reshape(len(b), -1).T / self.area
         return T
 
     def energy_tensor(self, values):
@@ -288,7 +326,9 @@ class Network:
         y = self.edge_duals(values, weight)
         t = y[..., :d]
         if self.n_rotations and self.moment_vectors is not None:
-            t = t + np.einsum("kmj,mja->kma", y[..., d:], self.moment_vectors)
+            t = t + np.einsum("kmj,mja->kma", y[..., self._rot], self.moment_vectors)
+        if self.prestress is not None:
+            t = t + y[..., self._centre]
         flux = np.einsum("kmi,mj->kij", t, self.vectors)
         return flux.reshape(len(values), d * d) / self.area
 
@@ -331,15 +371,19 @@ class Network:
     def _vector_data(self):
         """Blocks of ``sum_c G_v^T M_c G_v`` (the vector rows of ``G``)."""
         d = self.dim
-        G, M = self.gradient[:, :d], self.matrices
-        MG = sum(M[:, :, a, None] * G[:, None, a, :] for a in range(d))
-        Ke = sum(G[:, a, :, None] * MG[:, a, None, :] for a in range(d))
+        parts = [(self.gradient[:, :d], self.matrices)]
+        if self.prestress is not None:
+            parts.append((self.gradient[:, self._centre], self.prestress))
+        Ke = 0.0
+        for G, M in parts:
+            MG = sum(M[:, :, a, None] * G[:, None, a, :] for a in range(d))
+            Ke = Ke + sum(G[:, a, :, None] * MG[:, a, None, :] for a in range(d))
         return self._pattern.data(self.tail, self.head, Ke)
 
     @cached_property
     def _rotation_data(self):
         """Blocks of ``sum_c G_r^T G_r`` (the rotational rows of ``G``)."""
-        g = self.gradient[:, self.dim :]
+        g = self.gradient[:, self._rot]
         Ke = np.matmul(g.transpose(0, 2, 1), g)
         return self._pattern.data(self.tail, self.head, Ke)
 

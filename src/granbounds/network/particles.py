@@ -39,7 +39,7 @@ def contact_fraction(assembly):
     return assembly.r[p] / (assembly.r[p] + assembly.r[q])
 
 
-def particle_network(assembly, rotating=False):
+def particle_network(assembly, rotating=False, prestress=True):
     """The primal network of ``assembly`` (sec. 4.1): particles, branch vectors, stiffnesses.
 
     Parameters
@@ -48,23 +48,41 @@ def particle_network(assembly, rotating=False):
     rotating : bool
         Give every particle its rotation too (module docstring); the couple stiffness is the
         ``weight`` of the network's methods.
+    prestress : bool
+        Include the geometric stiffness of the contact forces ``assembly.fn`` where there are
+        any: without rotation as the tangential springs ``kt - fn/|l|``, with rotation as the
+        centre part of the network (:mod:`granbounds.core.prestress`).
 
     Returns
     -------
     Network
         With the springs ``(normals, kn, kt)`` of every contact.
     """
+    from ..core.prestress import geometric_stiffness, has_forces, tangent_assembly
+
+    loaded = prestress and has_forces(assembly)
+    if loaded and not rotating:
+        assembly = tangent_assembly(assembly)
     kn, kt = assembly.contact_stiffness()
     l = assembly.branch_vectors
+    n = assembly.normals
+    geometric = None
+    if loaded and rotating:
+        geometric = contact_matrices(n, 0.0, -geometric_stiffness(assembly))
     return Network(
         n_nodes=assembly.n_particles,
         tail=assembly.contacts[:, 0],
         head=assembly.contacts[:, 1],
         vectors=l,
-        matrices=contact_matrices(assembly.normals, kn, kt),
+        matrices=contact_matrices(n, kn, kt),
         area=assembly.area,
-        springs=(assembly.normals, kn, kt),
-        gradient=particle_gradient(l, contact_fraction(assembly)) if rotating else None,
+        springs=(n, kn, kt),
+        gradient=(
+            particle_gradient(l, contact_fraction(assembly), centre=geometric is not None)
+            if rotating
+            else None
+        ),
+        prestress=geometric,
     )
 
 

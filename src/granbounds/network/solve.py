@@ -355,3 +355,39 @@ def count_zero_modes(A, max_modes=256, block=2):
         if zero < k or k >= max_modes or k >= n - 2:
             return zero, zero == k
         k *= 4
+
+
+def inertia(A, rtol=1e-10):
+    """``(n_negative, n_zero)``: eigenvalues of the symmetric matrix ``A`` below zero and
+    zero to round-off (relative to its largest row sum), by Sylvester's law of inertia.
+
+    ``A`` is factorised as ``P A P^T = L D L^T``: SuperLU's LU with the diagonal pivots of
+    a symmetric fill-reducing order (threshold 0, symmetric mode), whose ``U`` has ``D`` on
+    its diagonal, so the signs of the pivots are those of the eigenvalues.  Where SuperLU had
+    to leave the diagonal (a zero pivot), or below :data:`DENSE_ZERO_MODES_MAX` unknowns,
+    the eigenvalues are computed densely instead.
+    """
+    A = sp.csr_matrix(A)
+    n = A.shape[0]
+    scale = max(float(abs(A).sum(axis=1).max()), 1e-300)
+
+    def dense():
+        w = np.linalg.eigvalsh(A.toarray())
+        return int((w < -rtol * scale).sum()), int((np.abs(w) <= rtol * scale).sum())
+
+    if n <= 400:
+        return dense()
+    try:
+        lu = spla.splu(
+            A.tocsc(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+            options={"SymmetricMode": True},
+        )  # fmt: skip
+        symmetric = np.array_equal(lu.perm_r, lu.perm_c)
+    except RuntimeError:  # an exactly zero pivot
+        symmetric = False
+    if not symmetric:
+        if n <= DENSE_ZERO_MODES_MAX:
+            return dense()
+        raise SolverError("the inertia of the operator could not be determined (zero pivot)")
+    pivots = lu.U.diagonal()
+    return int((pivots < -rtol * scale).sum()), int((np.abs(pivots) <= rtol * scale).sum())

@@ -31,9 +31,10 @@ def contact_matrices(normals, k_normal, k_tangential):
 
 
 def spring_ratio(c_normal, c_tangential):
-    """Largest ratio of the two spring coefficients of any contact (inf if one is 0)."""
-    cn = np.atleast_1d(np.asarray(c_normal, dtype=np.float64))
-    ct = np.atleast_1d(np.asarray(c_tangential, dtype=np.float64))
+    """Largest ratio of the magnitudes of the two spring coefficients of any contact (inf if
+    one is 0; a negative coefficient is that of a prestressed contact)."""
+    cn = np.abs(np.atleast_1d(np.asarray(c_normal, dtype=np.float64)))
+    ct = np.abs(np.atleast_1d(np.asarray(c_tangential, dtype=np.float64)))
     hi = np.maximum(cn, ct)
     lo = np.minimum(cn, ct)
     with np.errstate(divide="ignore"):
