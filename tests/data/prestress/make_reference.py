@@ -46,7 +46,7 @@ What it does, deterministically from the seeds in PACKINGS:
      equivalently the minor-symmetrised part of A_ijkl = (1/V0) d^2 U_relaxed / dF_ij dF_kl.
      The derivatives in x: `space.transform` has a custom JVP, so jax.grad with respect to the
      fractional coordinates gives real-space forces; H and the mixed term are real-space.
-     Defaults are tether 1e-10, cg_tol 1e-7, which limit the agreement to ~1e-7 .. 1e-5; this
+     Defaults are tether 1e-10, cg_tol 1e-7, good to only 1e-8 .. 8e-8 (measured); this
      script uses tether_strength = 0 (translations are orthogonal to the right-hand sides) and
      cg_tol = 1e-14, and records what CG reached.
    * `C_hessian`: an independent numpy implementation from the energy (does not use jax or
