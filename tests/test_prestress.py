@@ -423,3 +423,122 @@ def test_triangular_lattice_under_compression_and_its_threshold(g):
         ps = res.diagnostics["prestress"]
         assert ps["pressure"] == pytest.approx(math.sqrt(3) * g, rel=1e-12)
         assert ps["G_wave"] == pytest.approx(math.sqrt(3) / 4 * (1 - 3 * g), rel=1e-9, abs=1e-12)
+
+
+# -- jax-md's athermal moduli (tests/data/prestress, made with jax-md; see its README) -----
+
+DATA = __import__("pathlib").Path(__file__).parent / "data" / "prestress"
+REFERENCE = sorted(DATA.glob("*.npz"))
+
+
+def reference(path):
+    z = np.load(path, allow_pickle=False)
+    return gb.Assembly.load(path), z
+
+
+@pytest.mark.parametrize("path", REFERENCE, ids=lambda p: p.stem)
+def test_moduli_equal_jax_md_with_and_without_prestress(path):
+    a, z = reference(path)
+    d = a.dim
+    res = gb.analyze(a)
+    assert res.removed.n_removed == 0  # the files hold no rattler
+    assert rel(sym_part(res.stiffness_tensor), z["C_jaxmd"].reshape(d * d, -1)) < 1e-12
+    assert res.moduli["K"].exact_strain == pytest.approx(float(z["K"]), rel=1e-12)
+    assert res.moduli["G"].exact_strain == pytest.approx(float(z["G"]), rel=1e-9, abs=1e-14)
+    plain = gb.analyze(a, prestress=False)
+    assert rel(sym_part(plain.stiffness_tensor), z["C_noprestress"].reshape(d * d, -1)) < 1e-12
+    ps = res.diagnostics["prestress"]
+    assert ps["pressure"] == pytest.approx(float(z["pressure"]), rel=1e-11)
+    assert rel(ps["wave_tensor"], z["B_wave"].reshape(d * d, -1)) < 1e-12
+    # stable at fixed cell (the files' Hessians have no negative eigenvalue); the relaxed
+    # stiffness's own verdict on the cell's shape agrees with the eigenvalues of B_wave
+    negative_b = int(json_meta(z)["B_wave_mandel_min_eig"] < 0)
+    assert (ps["negative_modes_at_pressure"] > 0) == bool(negative_b)
+    assert ps["unstable"] == (bool(negative_b) or float(z["G_wave"]) < 0)
+    # frictionless contacts: no lower bound
+    assert "indefinite" in res.refused["local_lower"]
+
+
+def json_meta(z):
+    import json
+
+    return json.loads(str(z["meta"]))
+
+
+@pytest.mark.parametrize(
+    "path", [p for p in REFERENCE if "fd_dstress" in np.load(p).files], ids=lambda p: p.stem
+)
+def test_wave_tensor_is_the_finite_difference_of_the_relaxed_stress(path):
+    # F = I +- 1e-6 E applied to the cell, particles relaxed by Newton, Cauchy stress
+    # differenced (compression positive, jax-md's sign): d stress = -B : E to O(eps^2)
+    a, z = reference(path)
+    d = a.dim
+    B = np.array(gb.analyze(a).diagnostics["prestress"]["wave_tensor"])
+    E = z["fd_strains"].reshape(len(z["fd_strains"]), -1)
+    predicted = -(E @ B.T)
+    measured = z["fd_dstress"].reshape(len(E), -1)
+    assert rel(predicted, measured) < 3e-8
+    # the stiffness alone, without the stress terms of B, misses by percents
+    C = sym_part(gb.analyze(a).stiffness_tensor)
+    assert rel(-(E @ C.T), measured) > 1e-2
+    assert d in (2, 3)
+
+
+def test_table_says_unstable_for_a_packing_unstable_to_shear(capsys):
+    from granbounds.cli import main
+
+    path = DATA / "h2d_n64_p1e-04.npz"
+    assert main(["analyze", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert "UNSTABLE" in out and "G_wave is negative" in out
+    assert main(["analyze", str(path), "--json", "-"]) == 0
+    doc = __import__("json").loads(capsys.readouterr().out)
+    assert doc["diagnostics"]["prestress"]["unstable"] is True
+    assert doc["diagnostics"]["prestress"]["G_wave"] < 0
+
+
+# -- certified bounds ----------------------------------------------------------------------
+
+
+def test_certified_bounds_with_prestress_bracket_the_exact_moduli(loaded_2d, loaded_3d):
+    for a in (loaded_2d, loaded_3d):
+        exact = gb.analyze(a)
+        cert = gb.certified_bounds(a, gap=1e-4, rings=())
+        for name in ("K", "G"):
+            m = cert.moduli[name]
+            assert m["certified_lower"] <= exact.moduli[name].exact_strain * (1 + 1e-12)
+            assert exact.moduli[name].exact_strain <= m["certified_upper"] * (1 + 1e-12)
+            assert m["gap"] < 1e-4
+        plain = gb.certified_bounds(a, gap=1e-4, rings=(), prestress=False)
+        g = plain.moduli["G"]["certified_upper"]
+        assert cert.moduli["G"]["certified_upper"] < g  # the compression softens the shear
+
+
+def test_certified_bounds_refused_without_a_lower_bound(loaded_2d):
+    from granbounds.analysis.certificates import CertificationError
+
+    frictionless = with_forces(loaded_2d, 0.1 * loaded_2d.fn, kt=0.0)
+    with pytest.raises(CertificationError, match="indefinite"):
+        gb.certified_bounds(frictionless, gap=1e-3)
+    for k_omega in (0.3, np.inf):
+        with pytest.raises(CertificationError, match="rotating particles"):
+            gb.certified_bounds(loaded_2d, gap=1e-3, k_omega=k_omega)
+    gb.certified_bounds(loaded_2d, gap=1e-2, k_omega=0.3, prestress=False, rings=())
+
+
+def test_every_entry_point_takes_the_forces(loaded_2d, loaded_3d):
+    from granbounds.analysis.rotation import exact_moduli, sweep_k_omega
+
+    G = gb.analyze(loaded_2d).moduli["G"].exact_strain
+    assert exact_moduli(loaded_2d)["G"] == pytest.approx(G, rel=1e-12)
+    assert exact_moduli(loaded_2d, prestress=False)["G"] != pytest.approx(G, rel=1e-6)
+    rot = gb.analyze(loaded_2d, k_omega=0.5).moduli["G"].exact_strain
+    assert exact_moduli(loaded_2d, k_omega=0.5)["G"] == pytest.approx(rot, rel=1e-12)
+    assert gb.analyze_rotating(loaded_2d, 0.5).moduli["G"].exact_strain == rot
+    swept = sweep_k_omega(loaded_2d, [0.5, 2.0])
+    assert swept[0].moduli["G"].exact_strain == pytest.approx(rot, rel=1e-14)
+    r3 = gb.analyze_rotating_3d(loaded_3d, 0.5)
+    assert "prestress" in r3.diagnostics
+    assert gb.analyze_rotating_3d(loaded_3d, 0.5, prestress=False).moduli["G"].exact_strain != (
+        r3.moduli["G"].exact_strain
+    )

@@ -55,6 +55,7 @@ import time
 
 import numpy as np
 
+from ..core.prestress import has_forces
 from ..core.tensors import (
     antisymmetric_basis,
     strain_moduli,
@@ -83,6 +84,7 @@ from .certificates import (
     require_tangential_stiffness,
     stress_bounds,
 )
+from .lower import REFUSED_PRESTRESS_ROTATING, refused_prestress
 from .problem import Problem, check_k_omega
 from .sides import CGSide, Combined, Projection
 
@@ -123,6 +125,8 @@ def certified_bounds(
     project=True,
     solver="auto",
     projection_solver=None,
+    prestress=True,
+    allow_unbalanced=False,
 ):
     """Bounds on the effective moduli certified to a relative gap (module docstring).
 
@@ -164,6 +168,10 @@ def certified_bounds(
     projection_solver : str, optional
         Back end of the force projection's Laplacian (default: direct up to
         ``PROJECTION_DIRECT_MAX`` particles, else ``"amg"``).
+    prestress, allow_unbalanced : bool
+        The contact forces, as in :func:`~granbounds.analysis.moduli.analyze`: certified
+        bounds need every prestressed contact block positive definite (``kt > fn/|l|``) and
+        particles that do not rotate.
 
     Returns
     -------
@@ -182,10 +190,12 @@ def certified_bounds(
     if rotating:
         k_omega = _check_couple(k_omega)
         rings = ()
+        if prestress and has_forces(assembly):
+            raise CertificationError(f"no certified lower bound: {REFUSED_PRESTRESS_ROTATING}")
         if k_omega == math.inf:
             return _relaxed(
                 assembly, gap, kn, kt, max_iter, callback, converge_on, check_planar,
-                check_every,
+                check_every, allow_unbalanced,
             )  # fmt: skip
     t_start = time.perf_counter()
     rings = check_arguments(gap, precondition, rings)
@@ -199,7 +209,16 @@ def certified_bounds(
     if kn is not None or kt is not None:
         assembly = assembly.with_stiffness(kn=kn, kt=kt)
     _, kt_given = assembly.contact_stiffness()
-    problem = Problem(assembly, check_planar=check_planar, rotating=rotating, solver=solver)
+    problem = Problem(
+        assembly, check_planar=check_planar, rotating=rotating, solver=solver,
+        prestress=prestress, allow_unbalanced=allow_unbalanced,
+    )  # fmt: skip
+    if problem.prestressed and problem.forces["indefinite_contacts"]:
+        reason = refused_prestress(problem.forces["indefinite_contacts"], problem.kt.size)
+        raise CertificationError(
+            f"no certified lower bound: {reason}; the exact moduli and the upper bounds "
+            "come from analyze()"
+        )
     require_tangential_stiffness(
         problem.kt, "admissible wrench field" if rotating else "equilibrated force field"
     )
@@ -471,12 +490,16 @@ def _rescaled(cert, f, seconds):
     )  # fmt: skip
 
 
-def _relaxed(assembly, gap, kn, kt, max_iter, callback, converge_on, check_planar, check_every):
+def _relaxed(
+    assembly, gap, kn, kt, max_iter, callback, converge_on, check_planar, check_every,
+    allow_unbalanced,
+):  # fmt: skip
     """``k_omega = inf``: the non-rotating bounds with the common rotations relaxed (module
-    docstring)."""
+    docstring); never with prestress (refused before)."""
     cert = certified_bounds(
         assembly, gap=gap, kn=kn, kt=kt, rings=(), max_iter=max_iter, callback=callback,
         converge_on=converge_on, check_planar=check_planar, check_every=check_every,
+        prestress=False, allow_unbalanced=allow_unbalanced,
     )  # fmt: skip
     d = assembly.dim
     C, D = cert.tensor_bounds.C_trial, cert.tensor_bounds.D_trial

@@ -21,6 +21,7 @@ import time
 import numpy as np
 
 from ..core.limits import couple_stiffness_unit
+from ..core.prestress import has_forces
 from ..core.tensors import named_loadings, strain_moduli
 from ..network.exact import exact_solution
 from ..network.particles import particle_network
@@ -30,23 +31,29 @@ from .problem import Problem, check_k_omega
 
 
 def analyze_rotating(
-    assembly, k_omega, kn=None, kt=None, solver="auto", check_planar=True, dual_exact=True
-):
+    assembly, k_omega, kn=None, kt=None, solver="auto", check_planar=True, dual_exact=True,
+    prestress=True, allow_unbalanced=False,
+):  # fmt: skip
     """Exact moduli and the four bounds of an assembly of rotating particles (eq. 6).
 
     :func:`granbounds.analysis.moduli.analyze` with ``k_omega``; ``dual_exact`` (2D) solves
     the rotating polygon network exactly (``exact_stress`` and the duality check
     ``|Cfull Dfull - P_sym|``); if False ``exact_stress`` is the pseudo-inverse of the
     stiffness tensor.  At ``k_omega = 0`` or with ``kt = 0`` the two lower bounds are
-    refused (reason in ``refused``).
+    refused (reason in ``refused``), as with contact forces (``prestress``: exact and upper
+    estimates only, :mod:`granbounds.analysis.prestress`).
     """
     return analyze(
         assembly, kn=kn, kt=kt, solver=solver, check_planar=check_planar,
-        dual_exact=dual_exact, k_omega=check_k_omega(k_omega),
+        dual_exact=dual_exact, k_omega=check_k_omega(k_omega), prestress=prestress,
+        allow_unbalanced=allow_unbalanced,
     )  # fmt: skip
 
 
-def analyze_rotating_3d(assembly, k_omega, kn=None, kt=None, solver="auto", lower_bounds=True):
+def analyze_rotating_3d(
+    assembly, k_omega, kn=None, kt=None, solver="auto", lower_bounds=True, prestress=True,
+    allow_unbalanced=False,
+):  # fmt: skip
     """:func:`analyze_rotating` of a 3D assembly; ``lower_bounds=False`` refuses the two
     lower bounds ("not requested") and saves the wrench projection's factorisation."""
     from ..errors import GranboundsError
@@ -54,15 +61,19 @@ def analyze_rotating_3d(assembly, k_omega, kn=None, kt=None, solver="auto", lowe
     if assembly.dim != 3:
         raise GranboundsError("analyze_rotating_3d needs a 3D assembly")
     k_omega = check_k_omega(k_omega)
-    problem = Problem(assembly, kn, kt, rotating=True, solver=solver)
+    problem = Problem(
+        assembly, kn, kt, rotating=True, solver=solver, prestress=prestress,
+        allow_unbalanced=allow_unbalanced,
+    )  # fmt: skip
     if not lower_bounds:
         problem.lower_bounds_requested = False
     return problem.analyze(k_omega)
 
 
 def sweep_k_omega(
-    assembly, k_omegas, kn=None, kt=None, solver="auto", check_planar=True, progress=None
-):
+    assembly, k_omegas, kn=None, kt=None, solver="auto", check_planar=True, progress=None,
+    prestress=True, allow_unbalanced=False,
+):  # fmt: skip
     """:func:`analyze_rotating` at several couple stiffnesses, sharing the geometry.
 
     The pruned assembly, its polygons and both networks are built once (and the uniform
@@ -75,7 +86,10 @@ def sweep_k_omega(
     list of Analysis
     """
     ks = [check_k_omega(k) for k in k_omegas]
-    problem = Problem(assembly, kn, kt, check_planar, rotating=True, solver=solver)
+    problem = Problem(
+        assembly, kn, kt, check_planar, rotating=True, solver=solver, prestress=prestress,
+        allow_unbalanced=allow_unbalanced,
+    )  # fmt: skip
     results = []
     with as_reporter(progress).task("k_omega values", total=len(ks), unit="solves") as task:
         for k in ks:  # one factorisation of each network each
@@ -107,7 +121,7 @@ def couple_stiffness_scale(assembly):
     return couple_stiffness_unit(assembly.without_rattlers()[0])
 
 
-def exact_moduli(assembly, k_omega=None, solver="auto", count_modes=False):
+def exact_moduli(assembly, k_omega=None, solver="auto", count_modes=False, prestress=True):
     """Exact strain-controlled moduli only (no bounds, no polygons).
 
     ``k_omega=None`` gives the non-rotating particles of
@@ -115,7 +129,9 @@ def exact_moduli(assembly, k_omega=None, solver="auto", count_modes=False):
     ``np.inf`` the non-rotating network with the global rotation relaxed.
 
     ``count_modes`` counts the zero-energy modes at ``k_omega = 0`` (a shift-invert Lanczos
-    run, slower than the solve itself); the moduli do not need it.
+    run, slower than the solve itself); the moduli do not need it.  ``prestress`` includes
+    the geometric stiffness of the contact forces (as :func:`analyze`, without its checks of
+    the forces' balance).
 
     Returns
     -------
@@ -128,15 +144,19 @@ def exact_moduli(assembly, k_omega=None, solver="auto", count_modes=False):
     d = pruned.dim
     f = math.ldexp(1.0, -j - (2 - d) * k_len)
     rotating = k_omega is not None
-    net = particle_network(scaled, rotating=rotating)
+    net = particle_network(scaled, rotating=rotating, prestress=prestress)
+    loaded = prestress and has_forces(scaled)
     U = np.eye(d * d).reshape(d * d, d, d)
     if rotating:
         k = check_k_omega(k_omega)
         weight = math.ldexp(k, j + 2 * k_len) if math.isfinite(k) and k > 0 else k
     else:
         weight = 0.0
-    check = not rotating and not bool((scaled.contact_stiffness()[1] > 0).all())
-    ex = exact_solution(net, U, weight, method=solver, check_floppy=check, count_modes=count_modes)
+    check = not rotating and not loaded and not bool((scaled.contact_stiffness()[1] > 0).all())
+    ex = exact_solution(
+        net, U, weight, method=solver, check_floppy=check, count_modes=count_modes,
+        indefinite=loaded,
+    )  # fmt: skip
     values = net.edge_values(U, ex.w) if ex.values is None else ex.values
     C = net.energy(values, weight)
     out = {name: f * v for name, v in strain_moduli(C, d).items()}

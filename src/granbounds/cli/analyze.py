@@ -175,7 +175,8 @@ def run(args):
         with report.task(f"certifying to gap {args.gap:g}", unit="CG iterations") as cg:
             certified = certified_bounds(
                 assembly, gap=args.gap, kn=kn, kt=kt, rings=rings, callback=cg_progress(cg),
-                k_omega=args.k_omega, solver=args.solver,
+                k_omega=args.k_omega, solver=args.solver, prestress=args.prestress,
+                allow_unbalanced=args.allow_unbalanced,
             )  # fmt: skip
     task.close()
     if args.json:
