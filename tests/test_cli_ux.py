@@ -503,3 +503,26 @@ def test_command_line_defers_unused_numpy_modules(tmp_path, module, inner, attri
         .split()
     )
     assert out == ["0", "False", "True", "True"]
+
+
+def test_ctrl_c_inside_an_import_lock_callback_is_deferred_not_printed():
+    # a KeyboardInterrupt raised in importlib's module-lock weakref callback would be
+    # "ignored" with a traceback on standard error (seen once in the sweep above): the
+    # handler records it there and lets check_interrupted() raise it
+    import types
+
+    from granbounds import cli
+
+    def frame(name, filename):
+        code = types.SimpleNamespace(co_name=name, co_filename=filename)
+        return types.SimpleNamespace(f_code=code)
+
+    cli._Interrupts.received = False
+    cli._on_interrupt(2, frame("cb", "<frozen importlib._bootstrap>"))
+    assert cli.interrupted()
+    with pytest.raises(KeyboardInterrupt):
+        cli.check_interrupted()
+    cli._Interrupts.received = False
+    with pytest.raises(KeyboardInterrupt):
+        cli._on_interrupt(2, frame("cb", "/home/user/analysis.py"))
+    cli._Interrupts.received = False

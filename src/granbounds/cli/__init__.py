@@ -339,6 +339,13 @@ class _Interrupts:
 
 def _on_interrupt(signum, frame):
     _Interrupts.received = True
+    if frame is not None and frame.f_code.co_name == "cb" and "importlib" in (
+        frame.f_code.co_filename
+    ):
+        # importlib's module-lock weakref callback: an exception raised there is "ignored"
+        # with a traceback printed and the import goes on; the recorded interrupt is
+        # raised by the next check_interrupted() instead
+        return
     raise KeyboardInterrupt
 
 
@@ -435,7 +442,9 @@ def _main(argv, own_process=False):
         tune_malloc()
     try:
         try:
-            return int(args.run(args) or 0)
+            code = int(args.run(args) or 0)
+            check_interrupted()  # a Ctrl-C an import's callback deferred (_on_interrupt)
+            return code
         except Exception:
             if interrupted():  # not "not installed" when Ctrl-C stopped an import
                 raise KeyboardInterrupt from None

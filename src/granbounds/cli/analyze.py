@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import json
+import math
 import sys
 
 from ..analysis.moduli import ESTIMATES, analyze
+from ..core.contact_laws import LAWS
 from ..core.files import atomic_write_text
 from ..network.solve import METHODS
 from . import CommandError, display_path
@@ -17,6 +19,7 @@ from ._inputs import (
     resolve_positionals,
     stiffness_sources,
 )
+from ._laws import add_law_arguments, check_law_arguments
 from ._progress import add_quiet_argument, reporter_from_args
 
 DEFAULT_KN = 1.0
@@ -90,6 +93,18 @@ def add_parser(sub):
         "springs alone, as for an unloaded assembly (default: included where there are "
         "forces)",
     )
+    law = add_law_arguments(
+        p, LAWS, "contact laws (stiffness and force from the overlaps of the file)",
+        "compute kn, kt and fn of every contact from its overlap r_p + r_q - |l|: harmonic "
+        "soft spheres, frictionless hertz, hertz-mindlin (3D, Mindlin's no-slip kt), or "
+        "linear (the file's springs; the default, unless the file's meta names a law)",
+    )  # fmt: skip
+    law.add_argument(
+        "--density",
+        type=float,
+        metavar="RHO",
+        help="grain density: also print the wave speeds Vp, Vs (bulk density phi RHO)",
+    )
     p.add_argument(
         "--allow-unbalanced",
         action="store_true",
@@ -124,6 +139,45 @@ def resolve_stiffness(args, assembly, file_has_kn, file_has_kt):
     return kn, kt
 
 
+def resolve_law(args, assembly):
+    """The contact law to apply: ``--contact-law``, else the one the file's meta names
+    (unless ``--kn``, ``--kt`` or ``--lambda`` set the springs); None for the file's own
+    springs (``linear``)."""
+    from ..core.contact_laws import ContactLawError, contact_law, law_from_meta
+
+    name, params = check_law_arguments(args, assembly.dim)
+    springs_given = any(getattr(args, k) is not None for k in ("kn", "kt", "lam"))
+    if name is not None and name != "linear":
+        if springs_given:
+            raise CommandError(
+                f"--contact-law {name} sets kn and kt from the overlaps: drop --kn, --kt "
+                "and --lambda"
+            )
+        return contact_law(name, **params)
+    if name == "linear" or springs_given:
+        return None
+    try:
+        law = law_from_meta(assembly.meta)
+    except ContactLawError as exc:
+        raise CommandError(f"the file's meta: {exc}") from None
+    return None if law is None or law.name == "linear" else law
+
+
+def apply_law_to_input(law, assembly):
+    """The assembly with the law's springs and forces, and where they came from."""
+    from ..core.contact_laws import apply_law
+
+    law.check_dimension(assembly.dim)
+    out, state = apply_law(assembly, law)
+    params = ", ".join(f"{k} {v:g}" for k, v in law.parameters().items())
+    note = f"contact law {law.name} ({params}) on the overlaps"
+    if state.n_open:
+        note += f"; {state.n_open} open contact(s) (no overlap) dropped"
+    if out.n_contacts == 0:
+        raise CommandError(f"no contact of the file overlaps: the {law.name} law gives none")
+    return out, note
+
+
 def input_report(loaded, sources):
     """The ``diagnostics.input`` entry of the JSON: files read, stiffness origins, warnings."""
     return {
@@ -140,8 +194,16 @@ def run(args):
     check_outputs(args, [args.json])
     loaded = load_input(args)
     assembly = loaded.assembly
-    kn, kt = resolve_stiffness(args, assembly, loaded.has_kn, loaded.has_kt)
-    sources = stiffness_sources(args, loaded)
+    law = resolve_law(args, assembly)
+    if law is None:
+        kn, kt = resolve_stiffness(args, assembly, loaded.has_kn, loaded.has_kt)
+        sources = stiffness_sources(args, loaded)
+    else:
+        assembly, law_note = apply_law_to_input(law, assembly)
+        kn = kt = None
+        sources = {"kn": law_note, "kt": law_note}
+    if args.density is not None and not (math.isfinite(args.density) and args.density > 0):
+        raise CommandError(f"--density must be > 0, got {args.density}")
     if args.k_omega is not None and not args.k_omega >= 0:
         raise CommandError(f"--k-omega must be >= 0 (or inf), got {args.k_omega}")
     if args.gap is not None and not 0 < args.gap < 1:
@@ -162,6 +224,15 @@ def run(args):
         prestress=args.prestress, allow_unbalanced=args.allow_unbalanced,
     )  # fmt: skip
     task.close()
+    if law is not None:
+        from ..analysis.effective_medium import medium_report
+
+        radius = float(assembly.r.mean())
+        medium = medium_report(result, law, radius, args.density, assembly.solid_fraction)
+        if medium is not None:
+            result.diagnostics["effective_medium"] = medium
+    elif args.density is not None:
+        raise CommandError("--density goes with a Hertz contact law (--contact-law hertz...)")
     if args.gap is not None:
         from ..analysis.bounds import certified_bounds
 
@@ -278,6 +349,28 @@ def _prestress_lines(ps):
     return lines
 
 
+def _medium_lines(m):
+    """Walton/Digby next to the exact moduli, and the wave speeds."""
+    lines = [
+        f"  effective-medium theory ({m['theory']}; z {m['z']:.3f}, phi {m['phi']:.4f}, mean "
+        f"force {m['mean_force']:.4g}): K {m['K']:.4g}, G {m['G_no_slip']:.4g} (no slip), "
+        f"{m['G_frictionless']:.4g} (frictionless); exact / EMT: K "
+        f"{m['exact_over_emt']['K']:.3f}, G {m['exact_over_emt']['G']:.3f}"
+    ]
+    if "exact_speeds" in m:
+
+        def speeds(v):
+            return "   ".join(
+                f"{k} {'-' if x is None else format(x, '.5g')}" for k, x in v.items()
+            )
+
+        lines.append(
+            f"  wave speeds (bulk density {m['bulk_density']:.5g}): exact (wave moduli) "
+            f"{speeds(m['exact_speeds'])};  EMT {speeds(m['emt_speeds'])}"
+        )
+    return lines
+
+
 def _cell(value, missing, fmt):
     """One number of the table, right-aligned in its column, always after a space."""
     return f" {missing:>{COLUMN - 1}}" if value is None else f" {value:>{COLUMN - 1}{fmt}}"
@@ -339,10 +432,14 @@ def format_table(result, name="", certified=None, stiffness_from=None):
         f"{result.coordination_number:.4f}   eta {result.solid_fraction:.4f}",
         f"  kn {kn:g}   kt {kt:g}   lambda {kt / kn:g}",
     ]
-    if stiffness_from:
+    if stiffness_from and stiffness_from["kn"] == stiffness_from["kt"]:
+        lines.append(f"  kn, kt from {stiffness_from['kn']}")
+    elif stiffness_from:
         lines.append(f"  kn from {stiffness_from['kn']}; kt from {stiffness_from['kt']}")
     if "prestress" in d:
         lines.extend(_prestress_lines(d["prestress"]))
+    if "effective_medium" in d:
+        lines.extend(_medium_lines(d["effective_medium"]))
     rem = result.removed
     if rem.n_removed:
         lines.append(

@@ -427,3 +427,45 @@ def contact_law(name, **params):
     if missing:
         raise ContactLawError(f"{name}: parameter '{missing[0]}' is required")
     return cls(**params)
+
+
+def law_from_meta(meta):
+    """The contact law named by an assembly's ``meta["contact_law"]`` (as written by
+    :meth:`ContactLaw.to_dict`), or None."""
+    entry = meta.get("contact_law") if isinstance(meta, dict) else None
+    if entry is None:
+        return None
+    if not isinstance(entry, dict) or not isinstance(entry.get("name"), str):
+        raise ContactLawError(f"meta 'contact_law' must be an object with a 'name', got {entry!r}")
+    params = {k: v for k, v in entry.items() if k not in ("name", "units")}
+    return contact_law(entry["name"], **params)
+
+
+def apply_law(assembly, law):
+    """``assembly`` with the contact stiffnesses and forces of ``law``.
+
+    Parameters
+    ----------
+    assembly : Assembly
+    law : ContactLaw
+
+    Returns
+    -------
+    Assembly, ContactState
+        The assembly with per-contact ``kn``, ``kt``, ``fn`` of the law and
+        ``meta["contact_law"]``; a force law's open contacts (``delta <= 0``: no force, no
+        stiffness) are dropped, and counted in the state's ``n_open``.
+    """
+    import dataclasses
+
+    state = law.state(assembly)
+    keep = state.kn > 0
+    fn = state.fn if (law.force_law or state.fn_source == "file") else None
+    meta = {**assembly.meta, "contact_law": law.to_dict()}
+    changes = {"kn": state.kn[keep], "kt": state.kt[keep], "meta": meta}
+    changes["fn"] = None if fn is None else fn[keep]
+    if not keep.all():
+        changes.update(contacts=assembly.contacts[keep], shift=assembly.shift[keep])
+        if assembly.normal is not None:
+            changes["normal"] = assembly.normal[keep]
+    return dataclasses.replace(assembly, **changes), state

@@ -369,9 +369,9 @@ def atomic_write_files(items):
 
     Parameters
     ----------
-    items : list of (path, bytes)
-        Written in this order; the last one is the file that names the set (the particles
-        file), renamed last.
+    items : list of tuple
+        ``(path, bytes)`` pairs, written in this order; the last one is the file that names
+        the set (the particles file), renamed last.
     """
     moves = []
     try:
