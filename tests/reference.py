@@ -281,3 +281,64 @@ def network_inputs(assembly, dual, normals=None):
         return len(geo["walks"]), geo["left"], geo["right"], geo["h"], mats
     mats = np.array([contact_matrix(normals[c], kn[c], kt[c]) for c in range(assembly.n_contacts)])
     return assembly.n_particles, assembly.contacts[:, 0], assembly.contacts[:, 1], l, mats
+
+
+# -- dense stiffness from the energy, contact by contact (2D or 3D, rotation, forces) --------
+
+
+def cross_matrix(l):
+    """``X`` with ``X w = l x w`` (2D: ``w`` about the normal of the plane)."""
+    if len(l) == 2:
+        return np.array([[l[1]], [-l[0]]])  # l x (w e_z) = w (l_y, -l_x)
+    return np.array([[0, -l[2], l[1]], [l[2], 0, -l[0]], [-l[1], l[0], 0]])
+
+
+def dense_stiffness(a, k_omega=None, prestress=True):
+    """(d^2, d^2) ``(D - Xi^T H^+ Xi) / V`` built contact by contact from the energy.
+
+    Unknowns ``z = [u_1 (w_1), ..., u_N (w_N), E]``; per contact the relative displacement
+    at the contact point, the rotation jump and the centres' relative displacement, with
+    the springs, the couple and the geometric stiffness ``-(fn/r)(I - nn)``.
+    """
+    d, n = a.dim, a.n_particles
+    r_ = d * (d - 1) // 2 if k_omega is not None else 0
+    b = d + r_
+    size = b * n + d * d
+    Q = np.zeros((size, size))
+    kn, kt = a.contact_stiffness()
+    fn = a.fn if (a.fn is not None and prestress) else np.zeros(a.n_contacts)
+    for c, (p, q) in enumerate(a.contacts):
+        l = a.branch_vectors[c]
+        r = np.linalg.norm(l)
+        nv = l / r
+        P_perp = np.eye(d) - np.outer(nv, nv)
+        S = kn[c] * np.outer(nv, nv) + kt[c] * P_perp
+        G = -(fn[c] / r) * P_perp
+        El = np.zeros((d, d * d))  # E l as a linear map of flattened E
+        for i in range(d):
+            El[i, i * d : i * d + d] = l
+        centre = np.zeros((d, size))
+        centre[:, b * q : b * q + d] += np.eye(d)
+        centre[:, b * p : b * p + d] -= np.eye(d)
+        centre[:, b * n :] = El
+        if k_omega is None:
+            Q += centre.T @ (S + G) @ centre
+            continue
+        arm = a.r[p] / (a.r[p] + a.r[q])
+        X = cross_matrix(l)
+        point = centre.copy()
+        point[:, b * p + d : b * p + b] += arm * X
+        point[:, b * q + d : b * q + b] += (1 - arm) * X
+        jump = np.zeros((r_, size))
+        jump[:, b * q + d : b * q + b] += np.eye(r_)
+        jump[:, b * p + d : b * p + b] -= np.eye(r_)
+        Q += point.T @ S @ point + k_omega * jump.T @ jump + centre.T @ G @ centre
+    H, Xi, D = Q[: b * n, : b * n], Q[: b * n, b * n :], Q[b * n :, b * n :]
+    return (D - Xi.T @ np.linalg.pinv(H, rcond=1e-12) @ Xi) / a.volume
+
+
+def sym_part(C):
+    d = int(round(math.sqrt(len(C))))
+    T = np.asarray(C).reshape(d, d, d, d)
+    S = 0.25 * (T + T.transpose(1, 0, 2, 3) + T.transpose(0, 1, 3, 2) + T.transpose(1, 0, 3, 2))
+    return S.reshape(d * d, d * d)

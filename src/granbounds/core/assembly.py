@@ -22,7 +22,18 @@ from functools import cached_property
 import numpy as np
 
 from ..errors import AssemblyError, AssemblyFileError, TopologyError
-from .cell import branch_vectors, cluster_windings, rot90, wrap
+from .cell import (
+    branch_vectors,
+    cell_lengths,
+    cell_matrix,
+    cell_volume,
+    cluster_windings,
+    fractional,
+    images,
+    is_matrix,
+    rot90,
+    wrap,
+)
 from .files import atomic_write_bytes
 from .limits import JSONLimitError, load_json
 from .npzfile import REQUIRED_ARRAYS, read_npz
@@ -128,16 +139,16 @@ def _into_cell(x, box, contacts, shift):
     Parameters
     ----------
     x : (N, d) array
-    box : (d,) array
+    box : (d,) or (d, d) array
     contacts, shift : (M, 2), (M, d) int arrays
 
     Returns
     -------
-    x : (N, d) array in ``[0, L)``
+    x : (N, d) array in the cell (fractional coordinates in ``[0, 1)``)
     shift : (M, d) int array, the same branch vectors
     """
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-        cells = np.abs(x / box)
+        cells = np.abs(fractional(x, box))
     far = ~(cells <= MAX_CELLS_AWAY)
     if far.any():
         i, k = (int(v) for v in np.argwhere(far)[0])
@@ -166,7 +177,7 @@ def bond_spans(x, image, box, contacts, shift):
         Positions in the cell.
     image : (N, d) int array
         Whole cells removed from each position by :func:`~granbounds.core.cell.wrap`.
-    box : (d,) array
+    box : (d,) or (d, d) array
     contacts, shift : (M, 2), (M, d) int arrays
         Shifts as given (for the unwrapped positions).
 
@@ -175,16 +186,18 @@ def bond_spans(x, image, box, contacts, shift):
     shift : (M, d) int array
         ``shift + image[q] - image[p]`` (the same branch vectors).
     span : (M, d) array
-        ``|l_k| / L_k``; a bond spans at most one cell length (``<= 1``).
+        ``|H^-1 l|``, the branch vector in cell vectors (``|l_k| / L_k`` in a rectangular
+        cell); a bond spans at most one cell along each (``<= 1``).
     """
     p, q = contacts[:, 0], contacts[:, 1]
-    images = image[q] - image[p]
+    moved = image[q] - image[p]
     with np.errstate(over="ignore", invalid="ignore"):
-        span = np.abs(branch_vectors(x, box, contacts, shift.astype(float) + images)) / box
+        l = branch_vectors(x, box, contacts, shift.astype(float) + moved)
+        span = np.abs(fractional(l, box))
     # a clipped shift is still far longer than a cell (refused all the same): the integer
     # correction for the wrapping cannot overflow
     limit = 4 * MAX_CELLS_AWAY
-    return np.clip(shift, -limit, limit) + images, span
+    return np.clip(shift, -limit, limit) + moved, span
 
 
 def long_bond_text(shift, span, k):
@@ -232,13 +245,15 @@ class Removal:
 class Assembly:
     """Particles and bonded contacts in a periodic rectangular cell (docs/theory/cell.rst).
 
-    Disks in a rectangle (``d = 2``) or spheres in a rectangular box (``d = 3``); the
+    Disks in a periodic cell (``d = 2``) or spheres in a periodic box (``d = 3``); the
     dimension is the length of ``box``.
 
     Parameters
     ----------
-    box : (d,) array
-        Cell side lengths ``(Lx, Ly)`` or ``(Lx, Ly, Lz)``, all > 0.
+    box : (d,) or (d, d) array
+        Cell side lengths ``(Lx, Ly)`` or ``(Lx, Ly, Lz)``, all > 0 (a rectangular cell); or
+        a sheared (triclinic) cell as the (d, d) matrix ``H`` whose columns are the cell
+        vectors, right-handed (``det H > 0``).  A diagonal ``H`` is stored as its diagonal.
     x : (N, d) array
         Particle centres.
     r : (N,) array
@@ -246,7 +261,8 @@ class Assembly:
     contacts : (M, 2) int array
         Particle pairs ``(p, q)``.
     shift : (M, d) int array
-        Periodic image of ``q`` seen from ``p``: ``l = x[q] + shift * box - x[p]``.
+        Periodic image of ``q`` seen from ``p``: ``l = x[q] + H shift - x[p]``
+        (``x[q] + shift * box - x[p]`` in a rectangular cell).
     normal : (M, d) array, optional
         Unit contact normals (for non-disk shapes); default ``l / |l|``.
     kn, kt : float or (M,) array
@@ -271,13 +287,9 @@ class Assembly:
 
     def __post_init__(self):
         set_ = object.__setattr__
-        box = np.asarray(self.box)
-        dim = box.shape[0] if box.ndim == 1 and box.shape[0] in DIMENSIONS else 2
-        box = _float_array("box", box, (dim,), why=" (2D) or (3,) (3D)" if dim == 2 else "")
-        if (box <= 0).any():
-            raise AssemblyError(f"array 'box' must be > 0, got {box.tolist()}")
+        box, dim = _cell("box", self.box)
         # the dimension is the length of box: name it when another array disagrees
-        why = f" to match 'box' of shape ({dim},)"
+        why = f" to match 'box' of shape {box.shape}"
         x = _float_array("x", self.x, (None, dim), why=why)
         n = len(x)
         if n == 0:
@@ -358,8 +370,8 @@ class Assembly:
             Radii, > 0.
         pairs : (M, 2) int array
             Bonded particle pairs.
-        box : (d,) array
-            Cell side lengths ``(Lx, Ly[, Lz])``.
+        box : (d,) or (d, d) array
+            Cell side lengths ``(Lx, Ly[, Lz])``, or the cell matrix (as :class:`Assembly`).
         kn, kt : float or (M,) array
             Contact stiffnesses (eq. 4).
         normal : (M, d) array, optional
@@ -372,12 +384,8 @@ class Assembly:
             Bad arrays (as :class:`Assembly`), or a pair whose nearest image is ambiguous:
             its shortest branch vector is not shorter than half the cell along an axis.
         """
-        box = np.asarray(box, float)
-        dim = box.shape[0] if box.ndim == 1 and box.shape[0] in DIMENSIONS else 2
-        box = _float_array("box", box, (dim,))
-        x = _float_array("x", x, (None, dim), why=f" to match 'box' of shape ({dim},)")
-        if (box <= 0).any():
-            raise AssemblyError(f"array 'box' must be > 0, got {box.tolist()}")
+        box, dim = _cell("box", box)
+        x = _float_array("x", x, (None, dim), why=f" to match 'box' of shape {box.shape}")
         pairs = _int_array("pairs", pairs, (None, 2))
         out = (pairs < 0) | (pairs >= len(x))
         if out.any():
@@ -386,9 +394,9 @@ class Assembly:
                 f"array 'pairs' index {pairs[c, k]} at pair {c} is out of range for "
                 f"{len(x)} particles"
             )
-        d = x[pairs[:, 1]] - x[pairs[:, 0]]
-        shift = -np.round(d / box).astype(np.int64)
-        reach = np.abs(d + shift * box) / box  # per axis, at most 1/2
+        d = fractional(x[pairs[:, 1]] - x[pairs[:, 0]], box)
+        shift = -np.round(d).astype(np.int64)
+        reach = np.abs(d + shift)  # per cell vector, at most 1/2
         ambiguous = (reach >= 0.5 - 1e-9).any(axis=1)
         if ambiguous.any():
             c = int(np.argmax(ambiguous))
@@ -416,7 +424,10 @@ class Assembly:
             stiffness.append(
                 f"{name}={float(v):g}" if np.ndim(v) == 0 else f"{name}=[{v.min():g}..{v.max():g}]"
             )
-        box = " x ".join(f"{v:g}" for v in self.box)
+        if self.is_sheared:
+            box = "[" + ", ".join(" ".join(f"{v:g}" for v in col) for col in self.cell.T) + "]"
+        else:
+            box = " x ".join(f"{v:g}" for v in self.box)
         return (
             f"Assembly({self.dim}D, {self.n_particles} particles, {self.n_contacts} contacts, "
             f"box {box}, Gamma {self.coordination_number:.4g}, {', '.join(stiffness)})"
@@ -437,9 +448,19 @@ class Assembly:
         return len(self.box)
 
     @property
+    def is_sheared(self):
+        """True for a sheared (triclinic) cell, given as a (d, d) matrix."""
+        return is_matrix(self.box)
+
+    @property
+    def cell(self):
+        """(d, d) matrix ``H`` of the cell vectors (columns; ``diag(box)`` if rectangular)."""
+        return cell_matrix(self.box)
+
+    @property
     def area(self):
         """Measure of the cell: its area in 2D, its volume in 3D (what tensors are per)."""
-        return float(np.prod(self.box))
+        return cell_volume(self.box)
 
     @property
     def volume(self):
@@ -532,7 +553,7 @@ class Assembly:
             The copy (``self`` when no scaling is needed; not validated again), the length
             exponent ``k`` and the stiffness exponent ``j``.
         """
-        k = 1 - int(np.frexp(self.box.max())[1])
+        k = 1 - int(np.frexp(cell_lengths(self.box).max())[1])
         j = 0
         if stiffness:
             top = float(np.max(self.kn))
@@ -745,6 +766,35 @@ def _lengths(v):
     if v.shape[1] == 2:
         return np.hypot(v[:, 0], v[:, 1])
     return np.sqrt(np.einsum("ij,ij->i", v, v))
+
+
+def _cell(name, value):
+    """``(box, d)``: side lengths (d,) > 0, or a right-handed (d, d) cell matrix that is not
+    degenerate (a diagonal one becomes its diagonal), validated."""
+    box = np.asarray(value)
+    if box.ndim == 2 and box.shape[0] in DIMENSIONS:
+        dim = box.shape[0]
+        box = _float_array(name, box, (dim, dim), why=" (a matrix of cell vectors)")
+        if not (box - np.diag(np.diag(box))).any():
+            box = np.diag(box).copy()
+        else:
+            lengths = cell_lengths(box)
+            det = float(np.linalg.det(box / lengths))  # of the unit cell vectors
+            if not det > 1e-9:
+                what = "left-handed" if det < -1e-9 else "degenerate"
+                raise AssemblyError(
+                    f"array '{name}' must hold right-handed cell vectors (columns, det > 0), "
+                    f"got a {what} cell (det of the unit vectors {det:.3g})"
+                )
+            if not (lengths > 0).all():
+                raise AssemblyError(f"array '{name}' has a zero cell vector")
+            return box, dim
+    else:
+        dim = box.shape[0] if box.ndim == 1 and box.shape[0] in DIMENSIONS else 2
+        box = _float_array(name, box, (dim,), why=" (2D) or (3,) (3D)" if dim == 2 else "")
+    if (box <= 0).any():
+        raise AssemblyError(f"array '{name}' must be > 0, got {box.tolist()}")
+    return box, dim
 
 
 def _check_duplicates(contacts, shift):

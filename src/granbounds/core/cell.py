@@ -1,25 +1,75 @@
-"""Periodic rectangular cell (2D) or box (3D): all image arithmetic lives here.
+"""The periodic cell: all image arithmetic lives here.
 
-Every function works in ``d = 2`` or ``3`` dimensions, the dimension being the length of
-``box`` (only :func:`rot90` is planar).
+A cell is given either by its side lengths ``box`` (d,) (a rectangle, or a rectangular box in
+3D), or by a (d, d) matrix ``H`` whose **columns** are the cell vectors ``a, b[, c]`` (a
+sheared, triclinic cell: LAMMPS ``xy xz yz`` tilts, YADE's ``O.cell.hSize``).  Every function
+here takes either form as ``box``; a rectangular cell is ``H = diag(box)``.  The dimension
+``d`` (2 or 3) is ``len(box)`` (only :func:`rot90` is planar).
 
-A contact joins particle ``p`` to the image of particle ``q`` displaced by ``shift * box``;
-nothing is ever guessed by minimum image, except in statistics over pairs of points
-(:func:`minimum_image`), where it is what is meant.
+A contact joins particle ``p`` to the image of particle ``q`` displaced by ``H s`` for its
+integer shift ``s``; nothing is ever guessed by minimum image, except in statistics over pairs
+of points (:func:`minimum_image`), where it is what is meant.  Fractional coordinates
+``xi = H^-1 x`` map the cell onto the unit square or cube: an orientation-preserving linear
+map keeps which segments cross, the cyclic order of the contacts around a particle and the
+windings of cycles, so the topology of a network is computed there
+(:func:`fractional`).
 """
 
 import numpy as np
 
 
+def is_matrix(box):
+    """True if ``box`` is a (d, d) cell matrix rather than (d,) side lengths."""
+    return np.ndim(box) == 2
+
+
+def cell_matrix(box):
+    """(d, d) matrix ``H`` of cell vectors (columns) of ``box`` (side lengths or a matrix)."""
+    box = np.asarray(box, dtype=float)
+    return box if box.ndim == 2 else np.diag(box)
+
+
+def cell_volume(box):
+    """Area (2D) or volume (3D) of the cell: ``prod(box)`` or ``|det H|``."""
+    if is_matrix(box):
+        return float(abs(np.linalg.det(box)))
+    return float(np.prod(box))
+
+
+def cell_lengths(box):
+    """(d,) lengths of the cell vectors (the side lengths of a rectangular cell)."""
+    if is_matrix(box):
+        return np.sqrt(np.einsum("ij,ij->j", box, box))
+    return np.asarray(box, dtype=float)
+
+
+def images(shift, box):
+    """(M, d) displacements ``H s`` of the integer (or real) image shifts ``s`` (M, d)."""
+    if is_matrix(box):
+        return shift @ np.asarray(box).T
+    return shift * box
+
+
+def fractional(x, box):
+    """Coordinates ``H^-1 x`` of positions or vectors ``x`` (..., d): the cell becomes the
+    unit square or cube."""
+    if is_matrix(box):
+        return np.linalg.solve(np.asarray(box), np.asarray(x).reshape(-1, len(box)).T).T.reshape(
+            np.shape(x)
+        )
+    return x / box
+
+
 def branch_vectors(x, box, contacts, shift):
-    """Branch vectors ``l_c = x[q] + s_c * box - x[p]`` (section 2 of the paper).
+    """Branch vectors ``l_c = x[q] + H s_c - x[p]`` (section 2 of the paper).
 
     Parameters
     ----------
     x : (N, d) float array
         Particle centres.
-    box : (d,) float array
-        Cell side lengths ``(Lx, Ly[, Lz])``.
+    box : (d,) or (d, d) float array
+        Cell side lengths ``(Lx, Ly[, Lz])``, or the cell matrix ``H`` (columns the cell
+        vectors).
     contacts : (M, 2) int array
         Particle indices ``(p, q)`` of each contact.
     shift : (M, d) int array
@@ -29,30 +79,38 @@ def branch_vectors(x, box, contacts, shift):
     -------
     (M, d) float array
     """
-    return x[contacts[:, 1]] + shift * box - x[contacts[:, 0]]
+    return x[contacts[:, 1]] + images(shift, box) - x[contacts[:, 0]]
 
 
 def wrap(x, box):
-    """Positions brought into ``[0, Lx) x [0, Ly) [x [0, Lz)]`` and the integer images removed.
+    """Positions brought into the cell (fractional coordinates in ``[0, 1)``) and the integer
+    images removed.
 
     Returns
     -------
     wrapped : (N, d) float array
     image : (N, d) int array
-        ``x = wrapped + image * box``.
+        ``x = wrapped + H image``.
     """
-    image = np.floor(x / box).astype(np.int64)
-    wrapped = x - image * box
-    # floor can leave a value equal to L by round-off
-    over = wrapped >= box
-    wrapped = np.where(over, wrapped - box, wrapped)
-    image = image + over
-    return wrapped, image
+    if not is_matrix(box):
+        image = np.floor(x / box).astype(np.int64)
+        wrapped = x - image * box
+        # floor can leave a value equal to L by round-off
+        over = wrapped >= box
+        wrapped = np.where(over, wrapped - box, wrapped)
+        return wrapped, image + over
+    xi = fractional(x, box)
+    image = np.floor(xi).astype(np.int64)
+    wrapped = x - images(image, box)
+    # round-off can leave a fractional coordinate at 1 (or just below 0)
+    rest = np.floor(fractional(wrapped, box)).astype(np.int64)
+    return wrapped - images(rest, box), image + rest
 
 
 def minimum_image(d, box):
-    """Separation vectors brought to their nearest periodic image."""
-    return d - box * np.round(d / box)
+    """Separation vectors brought to their nearest periodic image (nearest in fractional
+    coordinates: the nearest in distance for a rectangular cell)."""
+    return d - images(np.round(fractional(d, box)), box)
 
 
 def rot90(v):

@@ -430,13 +430,15 @@ def contact_law(name, **params):
 
 
 def law_from_meta(meta):
-    """The contact law named by an assembly's ``meta["contact_law"]`` (as written by
-    :meth:`ContactLaw.to_dict`), or None."""
+    """The contact law recorded in an assembly's ``meta["contact_law"]`` by
+    :meth:`ContactLaw.to_dict` (an object with the law's ``name`` and parameters), or None.
+
+    Any other entry (a bare name written by another program) records no parameters: it is
+    not taken as a law, and the file's own springs and forces are used.
+    """
     entry = meta.get("contact_law") if isinstance(meta, dict) else None
-    if entry is None:
-        return None
     if not isinstance(entry, dict) or not isinstance(entry.get("name"), str):
-        raise ContactLawError(f"meta 'contact_law' must be an object with a 'name', got {entry!r}")
+        return None
     params = {k: v for k, v in entry.items() if k not in ("name", "units")}
     return contact_law(entry["name"], **params)
 

@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import TopologyError
-from .cell import wrap
+from .cell import fractional, wrap
 
 #: Up to this many contacts the crossing test runs in NumPy (memory ~0.5 kB a contact);
 #: above, in a compiled kernel, whose one-off cost (importing numba, about 0.4 s) is small
@@ -33,17 +33,19 @@ def check_no_crossings(assembly):
     the cell holding their crossing point, in the same image: only pairs within a cell are
     tested.  The two contacts named are the crossing pair with the smallest indices.  Large
     networks, or ones whose long contacts would fill the grid, go to a compiled cell walk
-    instead (it names some crossing pair).  Both work in units of the cell (a positive
-    scaling of the axes keeps every crossing), so the test means the same for a cell of
-    size 1e-160 or 1e155.
+    instead (it names some crossing pair).  Both work in fractional coordinates (a linear
+    map of the plane keeps every crossing), so the test means the same for a cell of size
+    1e-160 or 1e155, rectangular or sheared.
     """
     l = assembly.branch_vectors
     if len(l) < 2:
         return
-    # in units of the cell: positions already wrapped into it, bonds at most one cell long
+    # in fractional coordinates (units of the cell; a sheared cell becomes the unit square,
+    # and a linear map keeps every crossing): positions already wrapped into it, bonds at
+    # most one cell long
     box = assembly.box
-    start = assembly.x[assembly.contacts[:, 0]] / box
-    l = l / box
+    start = fractional(assembly.x[assembly.contacts[:, 0]], box)
+    l = fractional(l, box)
     unit = np.ones(2)
     m = len(l)
     if m <= NUMPY_CROSSING_MAX_CONTACTS and _grid_entries(l) <= NUMPY_CROSSING_MAX_ENTRIES * m:

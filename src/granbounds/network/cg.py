@@ -31,6 +31,7 @@ from functools import cached_property
 import numpy as np
 import scipy.sparse as sp
 
+from ..core.cell import cell_lengths, fractional, is_matrix
 from ..core.tensors import unit_loadings
 from .blocks import block_energy, invert_blocks, invert_spd_blocks
 
@@ -173,7 +174,7 @@ def spatially_ordered(network, points, box, strip=8.0):
     network : Network
     points : (n, d) array
         Node positions (particle centres, or polygon centres).
-    box : (d,) array
+    box : (d,) or (d, d) array
     strip : float
         Strip height in mean node spacings (in 3D: strips of square cross-section, ordered
         row by row within layers, both boustrophedon).
@@ -181,6 +182,10 @@ def spatially_ordered(network, points, box, strip=8.0):
     n = network.n_nodes
     if n < 2:
         return network
+    if is_matrix(box):  # a sheared cell: strips along its cell vectors (only the order
+        # matters here)
+        lengths = cell_lengths(box)
+        points, box = fractional(points, box) * lengths, lengths
     d = len(box)
     if d == 2:
         h = strip * np.sqrt(box[0] * box[1] / n)

@@ -16,7 +16,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
-from ..core.cell import rot90, wrap
+from ..core.cell import fractional, images, rot90, wrap
 from ..errors import TopologyError
 
 
@@ -174,7 +174,8 @@ def face_walks(assembly):
         )
         / w.sizes[:, None]
     )
-    vertices -= (np.floor(centre / assembly.box) * assembly.box)[w.face]
+    box = assembly.box
+    vertices -= images(np.floor(fractional(centre, box)), box)[w.face]
     return order, w.face[order], vertices[order], w.origin[order], w.sizes
 
 
@@ -209,7 +210,7 @@ def polygons(assembly, check_planar=True):
     origin, vec, face, root, sizes = walk.origin, walk.vectors, walk.face, walk.root, walk.sizes
     n_faces, prefix = len(sizes), walk.prefix
     total = walk.total
-    winding = np.round(total / assembly.box).astype(np.int64)
+    winding = np.round(fractional(total, assembly.box)).astype(np.int64)
     wraps = (winding != 0).any(axis=1)
     if wraps.any():
         f = int(np.argmax(wraps))
@@ -226,9 +227,10 @@ def polygons(assembly, check_planar=True):
     # the faces must tile the cell once: signed areas (shoelace on the unwrapped walks) add
     # up to the cell area, none negative.  This also refuses non-planar drawings whose
     # angular order happens to have N - M + F = 0 but cover the torus zero or many times.
-    # in units of the cell (scale-free: a cell of size 1e-160 has areas below the normal
-    # floating-point range, one of size 1e155 overflows)
-    pu, vu = prefix / assembly.box, vec / assembly.box
+    # in fractional coordinates (scale-free: a cell of size 1e-160 has areas below the
+    # normal floating-point range, one of size 1e155 overflows; a sheared cell becomes the
+    # unit square, and every area keeps its ratio to the cell's)
+    pu, vu = fractional(prefix, assembly.box), fractional(vec, assembly.box)
     twice_area = np.bincount(
         face, weights=pu[:, 0] * vu[:, 1] - pu[:, 1] * vu[:, 0], minlength=n_faces
     )
