@@ -293,12 +293,13 @@ def cross_matrix(l):
     return np.array([[0, -l[2], l[1]], [l[2], 0, -l[0]], [-l[1], l[0], 0]])
 
 
-def dense_stiffness(a, k_omega=None, prestress=True):
+def dense_stiffness(a, k_omega=None, prestress=True, vectors=None, volume=None):
     """(d^2, d^2) ``(D - Xi^T H^+ Xi) / V`` built contact by contact from the energy.
 
     Unknowns ``z = [u_1 (w_1), ..., u_N (w_N), E]``; per contact the relative displacement
     at the contact point, the rotation jump and the centres' relative displacement, with
-    the springs, the couple and the geometric stiffness ``-(fn/r)(I - nn)``.
+    the springs, the couple and the geometric stiffness ``-(fn/r)(I - nn)``.  ``vectors``
+    (M, d) and ``volume`` replace the assembly's branch vectors and cell measure.
     """
     d, n = a.dim, a.n_particles
     r_ = d * (d - 1) // 2 if k_omega is not None else 0
@@ -308,7 +309,7 @@ def dense_stiffness(a, k_omega=None, prestress=True):
     kn, kt = a.contact_stiffness()
     fn = a.fn if (a.fn is not None and prestress) else np.zeros(a.n_contacts)
     for c, (p, q) in enumerate(a.contacts):
-        l = a.branch_vectors[c]
+        l = (a.branch_vectors if vectors is None else vectors)[c]
         r = np.linalg.norm(l)
         nv = l / r
         P_perp = np.eye(d) - np.outer(nv, nv)
@@ -334,7 +335,8 @@ def dense_stiffness(a, k_omega=None, prestress=True):
         jump[:, b * p + d : b * p + b] -= np.eye(r_)
         Q += point.T @ S @ point + k_omega * jump.T @ jump + centre.T @ G @ centre
     H, Xi, D = Q[: b * n, : b * n], Q[: b * n, b * n :], Q[b * n :, b * n :]
-    return (D - Xi.T @ np.linalg.pinv(H, rcond=1e-12) @ Xi) / a.volume
+    V = a.volume if volume is None else volume
+    return (D - Xi.T @ np.linalg.pinv(H, rcond=1e-12) @ Xi) / V
 
 
 def sym_part(C):

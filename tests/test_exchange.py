@@ -584,13 +584,27 @@ def test_dump_variants_diameter_unwrapped_and_tilt(tmp_path):
     a = read_assembly(tmp_path / "u.dump", contacts=DATA / "lattice_pairs.txt")
     assert_lattice(a, atol=1e-14)
     assert len(rows) == 9
-    tilted = text.replace(
+    # the same lattice sheared by F = [[1, 1/3], [0, 1]]: cell vectors (3, 0), (1, 3), tilt
+    # xy = 1; a triclinic dump gives the bounding box, xhi_bound = xhi + max(0, xy)
+    F = np.array([[1.0, 1.0 / 3.0], [0.0, 1.0]])
+    xs = x @ F.T + np.array([-1.0, 2.0])
+    body = [f"{k + 1} 1 {xs[k, 0]:.17g} {xs[k, 1]:.17g} 0.0 {2 * r[k]:.17g}" for k in range(9)]
+    tilted = "\n".join(head[:8] + ["ITEM: ATOMS id type x y z diameter"] + body) + "\n"
+    tilted = tilted.replace(
         "BOX BOUNDS pp pp pp\n-1.0 2.0\n2.0 5.0\n-0.5 0.5",
-        "BOX BOUNDS xy xz yz pp pp pp\n-1.0 2.0 0.5\n2.0 5.0 0\n-0.5 0.5 0",
+        "BOX BOUNDS xy xz yz pp pp pp\n-1.0 3.0 1.0\n2.0 5.0 0\n-0.5 0.5 0",
     )
     (tmp_path / "t.dump").write_text(tilted)
-    with pytest.raises(AssemblyFileError, match=r"t.dump: line 6: tilted"):
-        read_assembly(tmp_path / "t.dump", contacts=DATA / "lattice_pairs.txt")
+    t = read_assembly(tmp_path / "t.dump", contacts=DATA / "lattice_pairs.txt")
+    assert t.is_sheared
+    np.testing.assert_allclose(t.cell, [[3.0, 1.0], [0.0, 3.0]], rtol=0, atol=1e-15)
+    _, _, _, contacts, shift = lattice_expected()
+    np.testing.assert_array_equal(t.contacts, contacts)
+    l0 = x[contacts[:, 1]] + shift * box - x[contacts[:, 0]]
+    np.testing.assert_allclose(t.branch_vectors, l0 @ F.T, rtol=0, atol=1e-14)
+    # a --box with a tilted cell is refused
+    with pytest.raises(AssemblyFileError, match="tilted"):
+        read_assembly(tmp_path / "t.dump", contacts=DATA / "lattice_pairs.txt", box=[3, 3])
 
 
 def test_hybrid_sub_style_order_and_yade_id_column(tmp_path):

@@ -274,7 +274,8 @@ def test_box_of_three_lengths_is_never_the_usage_text(tmp_path, capsys):
     for bad, words in [
         (["3", "3", "x"], "got 'x'"),
         (["3"], "got 1"),
-        (["3", "3", "3", "3"], "got 4"),
+        (["3", "3", "3", "3", "3"], "got 5"),
+        (["3", "3", "3", "3"], "det"),  # a cell matrix, degenerate
         (["3", "-1"], "lengths > 0"),
     ]:
         err = one_line_error(

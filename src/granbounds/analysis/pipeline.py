@@ -353,6 +353,8 @@ def _weak_spring_note(problem):
 def _topology_diagnostics(problem):
     pruned = problem.pruned
     diag = {"dim": problem.dim, "degree_one_particles": int((pruned.degree == 1).sum())}
+    if pruned.is_sheared:  # the cell vectors (columns), in the units of the input
+        diag["cell"] = problem.input_length(pruned.cell).T.tolist()
     if problem.faces is not None:
         faces = problem.faces
         diag["euler_characteristic"] = pruned.n_particles - pruned.n_contacts + faces.n_polygons

@@ -339,8 +339,10 @@ class _Interrupts:
 
 def _on_interrupt(signum, frame):
     _Interrupts.received = True
-    if frame is not None and frame.f_code.co_name == "cb" and "importlib" in (
-        frame.f_code.co_filename
+    if (
+        frame is not None
+        and frame.f_code.co_name == "cb"
+        and "importlib" in (frame.f_code.co_filename)
     ):
         # importlib's module-lock weakref callback: an exception raised there is "ignored"
         # with a traceback printed and the import goes on; the recorded interrupt is

@@ -16,10 +16,12 @@ import sys
 
 from . import CommandError, display_path
 
-#: --box: two lengths (2D) or three (3D, e.g. YADE's O.cell.size)
+#: --box: two lengths (2D) or three (3D, e.g. YADE's O.cell.size), or a cell matrix
 BOX_HELP = (
-    "periodic cell lengths LX LY (2D) or LX LY LZ (3D, e.g. YADE's O.cell.size), for files "
-    "without a cell (YADE, CSV); overrides the cell of the others"
+    "periodic cell lengths LX LY (2D) or LX LY LZ (3D, e.g. YADE's O.cell.size), or a "
+    "sheared cell as its matrix row by row (4 or 9 numbers: YADE's O.cell.hSize, whose "
+    "columns are the cell vectors), for files without a cell (YADE, CSV); overrides the "
+    "cell of the others"
 )
 
 
@@ -81,7 +83,7 @@ def add_input_arguments(p, name="file", metavar=None, after=()):
 
 
 def resolve_positionals(args):
-    """Positional arguments given after ``--box`` (which takes two or three numbers).
+    """Positional arguments given after ``--box`` (which takes 2, 3, 4 or 9 numbers).
 
     ``granbounds analyze --box 3 3 pack.txt`` puts ``pack.txt`` among the ``--box`` values
     (argparse cannot stop at the numbers); the trailing values that are not numbers are
@@ -123,9 +125,14 @@ def parse_box(values):
                 f"--box takes two lengths LX LY (three in 3D), got {v!r} (put the file name "
                 "before --box)"
             ) from None
+    if len(out) in (4, 9):  # a sheared cell: the matrix of cell vectors, row by row
+        if not all(math.isfinite(v) for v in out):
+            raise CommandError(f"--box: the cell matrix must be finite, got {' '.join(values)}")
+        return out
     if len(out) not in (2, 3):
         raise CommandError(
-            f"--box takes two lengths LX LY (2D) or three LX LY LZ (3D), got {len(out)}"
+            f"--box takes two lengths LX LY (2D), three LX LY LZ (3D), or a sheared cell's "
+            f"matrix row by row (4 or 9 numbers), got {len(out)}"
         )
     if not all(math.isfinite(v) and v > 0 for v in out):
         raise CommandError(f"--box needs two lengths > 0 (three in 3D), got {' '.join(values)}")

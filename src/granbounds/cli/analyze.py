@@ -432,6 +432,11 @@ def format_table(result, name="", certified=None, stiffness_from=None):
         f"{result.coordination_number:.4f}   eta {result.solid_fraction:.4f}",
         f"  kn {kn:g}   kt {kt:g}   lambda {kt / kn:g}",
     ]
+    if "cell" in d:
+        vectors = ", ".join(
+            f"{'abc'[k]} ({' '.join(f'{v:.6g}' for v in vec)})" for k, vec in enumerate(d["cell"])
+        )
+        lines.insert(2, f"  sheared cell: {vectors}")
     if stiffness_from and stiffness_from["kn"] == stiffness_from["kt"]:
         lines.append(f"  kn, kt from {stiffness_from['kn']}")
     elif stiffness_from:

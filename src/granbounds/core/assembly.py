@@ -29,7 +29,6 @@ from .cell import (
     cell_volume,
     cluster_windings,
     fractional,
-    images,
     is_matrix,
     rot90,
     wrap,
@@ -574,6 +573,16 @@ class Assembly:
             object.__setattr__(scaled, "fn", np.ldexp(self.fn, k + j))
         return scaled, k, j
 
+    def deformed(self, F):
+        """The assembly carried by the homogeneous deformation ``F`` (d, d), ``det F > 0``:
+        centres ``F x`` and cell ``F H``, the same contacts and image shifts, so every branch
+        vector becomes ``F l``; radii, stiffnesses and forces are kept.  A rectangular cell
+        becomes a sheared one unless ``F`` is diagonal."""
+        F = np.asarray(F, dtype=float)
+        if F.shape != (self.dim, self.dim):
+            raise AssemblyError(f"F must be a {self.dim}x{self.dim} matrix, got {F.shape}")
+        return dataclasses.replace(self, box=F @ self.cell, x=self.x @ F.T)
+
     def with_stiffness(self, kn=None, kt=None):
         """A copy with ``kn`` and/or ``kt`` replaced (scalars or (M,) arrays)."""
         return dataclasses.replace(
@@ -775,20 +784,19 @@ def _cell(name, value):
     if box.ndim == 2 and box.shape[0] in DIMENSIONS:
         dim = box.shape[0]
         box = _float_array(name, box, (dim, dim), why=" (a matrix of cell vectors)")
-        if not (box - np.diag(np.diag(box))).any():
-            box = np.diag(box).copy()
-        else:
-            lengths = cell_lengths(box)
-            det = float(np.linalg.det(box / lengths))  # of the unit cell vectors
-            if not det > 1e-9:
-                what = "left-handed" if det < -1e-9 else "degenerate"
-                raise AssemblyError(
-                    f"array '{name}' must hold right-handed cell vectors (columns, det > 0), "
-                    f"got a {what} cell (det of the unit vectors {det:.3g})"
-                )
-            if not (lengths > 0).all():
-                raise AssemblyError(f"array '{name}' has a zero cell vector")
+        lengths = cell_lengths(box)
+        if not (lengths > 0).all():
+            raise AssemblyError(f"array '{name}' has a zero cell vector")
+        det = float(np.linalg.det(box / lengths))  # of the unit cell vectors
+        if not det > 1e-9:
+            what = "left-handed" if det < -1e-9 else "degenerate"
+            raise AssemblyError(
+                f"array '{name}' must hold right-handed cell vectors (columns, det > 0), "
+                f"got a {what} cell (det of the unit vectors {det:.3g})"
+            )
+        if (box - np.diag(np.diag(box))).any():
             return box, dim
+        box = np.diag(box).copy()
     else:
         dim = box.shape[0] if box.ndim == 1 and box.shape[0] in DIMENSIONS else 2
         box = _float_array(name, box, (dim,), why=" (2D) or (3,) (3D)" if dim == 2 else "")

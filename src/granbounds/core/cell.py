@@ -113,6 +113,60 @@ def minimum_image(d, box):
     return d - images(np.round(fractional(d, box)), box)
 
 
+def cell_widths(box):
+    """(d,) distances between the opposite faces of the cell (its side lengths if
+    rectangular): a vector shorter than half the smallest is its own nearest image."""
+    if not is_matrix(box):
+        return np.asarray(box, dtype=float)
+    H = np.asarray(box, dtype=float)
+    # the rows of H^-1 are normal to the faces, of length 1 / width
+    return 1.0 / np.sqrt(np.einsum("ij,ij->i", np.linalg.inv(H), np.linalg.inv(H)))
+
+
+def close_pairs(x, box, reach):
+    """Pairs of points closer than ``reach`` in the periodic cell, by their nearest images.
+
+    Parameters
+    ----------
+    x : (N, d) array
+        Positions in the cell (:func:`wrap`).
+    box : (d,) or (d, d) array
+    reach : float
+        Less than half the smallest :func:`cell_widths` (so each pair has one image).
+
+    Returns
+    -------
+    i, j : (K,) int arrays
+        ``i < j``.
+    distance : (K,) array
+    """
+    from scipy.spatial import cKDTree
+
+    if not is_matrix(box):
+        x = np.minimum(x, np.nextafter(box, 0.0))  # the tree wants [0, L) to the last bit
+        found = cKDTree(x, boxsize=box).sparse_distance_matrix(
+            cKDTree(x, boxsize=box), reach, output_type="ndarray"
+        )
+        keep = found["i"] < found["j"]
+        return found["i"][keep], found["j"][keep], found["v"][keep]
+    # a sheared cell: the images of the points within reach of a face, added explicitly
+    d = len(box)
+    xi = fractional(x, box)
+    margin = reach / cell_widths(box)
+    offsets = np.array(np.meshgrid(*[[-1, 0, 1]] * d, indexing="ij")).reshape(d, -1).T
+    points, owner = [x], [np.arange(len(x))]
+    for o in offsets[(offsets != 0).any(axis=1)]:
+        shifted = xi + o
+        near = ((shifted > -margin) & (shifted < 1 + margin)).all(axis=1)
+        points.append(x[near] + images(o[None, :], box))
+        owner.append(np.flatnonzero(near))
+    points, owner = np.concatenate(points), np.concatenate(owner)
+    found = cKDTree(x).sparse_distance_matrix(cKDTree(points), reach, output_type="ndarray")
+    i, j = found["i"], owner[found["j"]]
+    keep = i < j
+    return i[keep], j[keep], found["v"][keep]
+
+
 def rot90(v):
     """Counter-clockwise rotation by 90 degrees of the last axis: ``(a, b) -> (-b, a)``."""
     return np.stack([-v[..., 1], v[..., 0]], axis=-1)

@@ -17,7 +17,15 @@ import numpy as np
 
 from ..core import assembly as assembly_module
 from ..core.assembly import BOND_TOLERANCE, MAX_CELLS_AWAY, Assembly, bond_spans, long_bond_text
-from ..core.cell import wrap
+from ..core.cell import (
+    cell_lengths,
+    cell_widths,
+    close_pairs,
+    fractional,
+    images,
+    is_matrix,
+    wrap,
+)
 from ..core.files import atomic_write_files
 from ..core.limits import JSONLimitError, load_json
 from ..errors import AssemblyError, AssemblyFileError, AssemblyWarning
@@ -87,8 +95,25 @@ def check_radii(r, table, name="radius"):
 
 
 def check_box(box, path, source, lengths=(2, 3)):
-    """``box`` as a float array of 2 (2D) or 3 (3D) lengths > 0 (``lengths``: allowed sizes)."""
+    """``box`` as a float array of 2 (2D) or 3 (3D) lengths > 0 (``lengths``: allowed sizes),
+    or, from 4 or 9 numbers (or a (d, d) array), a sheared cell: the matrix of cell vectors
+    row by row (YADE's ``O.cell.hSize`` as printed; its columns are the cell vectors)."""
     box = np.asarray(box, float)
+    if box.size in (4, 9) and box.ndim in (1, 2):
+        d = 2 if box.size == 4 else 3
+        H = box.reshape(d, d)
+        if d not in lengths or not np.isfinite(H).all():
+            raise AssemblyFileError(
+                f"{path}: the cell {source} must be a finite {d}x{d} matrix of a "
+                f"{'2D' if d == 2 else '3D'} cell, got {box.tolist()}"
+            )
+        det = float(np.linalg.det(H))
+        if not det > 0:
+            raise AssemblyFileError(
+                f"{path}: the cell matrix {source} must have right-handed cell vectors (its "
+                f"columns; det > 0), got det {det:.6g}"
+            )
+        return H if (H - np.diag(np.diag(H))).any() else np.diag(H).copy()
     if box.ndim != 1 or len(box) not in lengths or not np.isfinite(box).all() or (box <= 0).any():
         want = " or ".join({2: "two", 3: "three"}[k] for k in lengths)
         raise AssemblyFileError(
@@ -141,6 +166,11 @@ def choose_dimension(path, xy, z, r, cell, z_cell, box=None, dim=None):
     """
     if box is not None:
         box = check_box(box, path, "given with --box")
+    if cell is not None and np.size(cell) in (4, 9):
+        cell = check_box(cell, path, "of the file")
+    given = box if box is not None else cell
+    if given is not None and is_matrix(given):  # a sheared cell fixes the dimension
+        return _in_sheared_cell(path, xy, z, given, dim)
     spread = float(np.ptp(z)) if z is not None and len(z) else 0.0
     why = "--dim 2" if dim == 2 else "the particles lie in one layer; give --dim 3 for 3D"
     if dim is None:
@@ -187,6 +217,20 @@ def choose_dimension(path, xy, z, r, cell, z_cell, box=None, dim=None):
     return box, np.asarray(xy, float)
 
 
+def _in_sheared_cell(path, xy, z, H, dim):
+    """:func:`choose_dimension` for a sheared cell ``H``: its size is the dimension."""
+    d = len(H)
+    if dim is not None and dim != d:
+        raise AssemblyFileError(f"{path}: --dim {dim} with a {d}x{d} cell matrix")
+    if d == 2:
+        if z is not None and np.ptp(z) > 0:
+            warn(f"{path}: the 2D cell drops z (the centres projected on the x-y plane)")
+        return H, np.asarray(xy, float)
+    if z is None:
+        raise AssemblyFileError(f"{path}: a 3D assembly needs a z coordinate per particle")
+    return H, np.column_stack([xy, z])
+
+
 def minimum_image_shifts(x, box, r, contacts, table):
     """Integer shifts of the image of ``q`` nearest to ``p``, with the contacts checked.
 
@@ -194,7 +238,7 @@ def minimum_image_shifts(x, box, r, contacts, table):
     ----------
     x : (N, d) array
         Positions in the cell.
-    box : (d,) array
+    box : (d,) or (d, d) array
     r : (N,) array
     contacts : (M, 2) int array
     table : Table
@@ -203,7 +247,7 @@ def minimum_image_shifts(x, box, r, contacts, table):
     Returns
     -------
     (M, d) int array
-        ``s`` with ``l = x[q] + s * box - x[p]`` the shortest branch vector.
+        ``s`` with ``l = x[q] + H s - x[p]`` the shortest branch vector.
 
     Raises
     ------
@@ -214,10 +258,11 @@ def minimum_image_shifts(x, box, r, contacts, table):
     """
     p, q = contacts[:, 0], contacts[:, 1]
     d = x[q] - x[p]
-    shift = -np.round(d / box).astype(np.int64)
-    l = d + shift * box
+    shift = -np.round(fractional(d, box)).astype(np.int64)
+    l = d + images(shift, box)
     length = np.sqrt(np.einsum("ij,ij->i", l, l))
-    half = 0.5 * float(box.min())
+    # shorter than half the distance between opposite faces: the nearest image, uniquely
+    half = 0.5 * float(cell_widths(box).min())
     self_bond = p == q
     if self_bond.any():
         k = int(np.argmax(self_bond))
@@ -253,9 +298,9 @@ def overlapping_pairs(x, r, box):
     Parameters
     ----------
     x : (N, d) array
-        Positions in the cell ``[0, L)``.
+        Positions in the cell.
     r : (N,) array
-    box : (d,) array
+    box : (d,) or (d, d) array
 
     Returns
     -------
@@ -267,11 +312,18 @@ def overlapping_pairs(x, r, box):
     """
     from scipy.spatial import cKDTree
 
-    x = np.minimum(x, np.nextafter(box, 0.0))  # the tree wants [0, L) to the last bit
     level = np.floor(np.log2(r / r.min())).astype(np.int64)
     classes = [np.flatnonzero(level == c) for c in np.unique(level)]
-    trees = [cKDTree(x[k], boxsize=box) for k in classes]
     pairs, distance = [], []
+    if is_matrix(box):  # a sheared cell: one search at the largest reach
+        reach = 2 * r.max() - MAX_OVERLAP * r.min()
+        i, j, v = close_pairs(x, box, min(reach, 0.49 * float(cell_widths(box).min())))
+        classes = []
+        pairs.append(np.column_stack([i, j]))
+        distance.append(v)
+    else:
+        x = np.minimum(x, np.nextafter(box, 0.0))  # the tree wants [0, L) to the last bit
+    trees = [cKDTree(x[k], boxsize=box) for k in classes]
     for a, ka in enumerate(classes):
         for b in range(a, len(classes)):
             kb = classes[b]
@@ -310,7 +362,9 @@ def check_overlaps(path, x, r, box, ids, id_name="particles"):
         names = id_name.format(ids[p], ids[q])
     else:
         names = f"{id_name} {ids[p]} and {ids[q]}"
-    cell = " x ".join(f"{v:.6g}" for v in box)
+    cell = " x ".join(f"{v:.6g}" for v in cell_lengths(box))
+    if is_matrix(box):
+        cell = "with cell vectors of lengths " + cell
     raise AssemblyFileError(
         f"{os.fspath(path)}: {len(pairs)} pair{'s' if len(pairs) > 1 else ''} of particles "
         f"overlap by more than {MAX_OVERLAP:g} of the smaller radius, as no packing does; "
@@ -370,7 +424,7 @@ def build_assembly(
     """
     x = np.asarray(x, float)
     with np.errstate(over="ignore", invalid="ignore"):
-        far = ~(np.abs(x / box) <= MAX_CELLS_AWAY)
+        far = ~(np.abs(fractional(x, box)) <= MAX_CELLS_AWAY)
     if far.any():
         i, k = (int(v) for v in np.argwhere(far)[0])
         raise AssemblyFileError(
@@ -499,3 +553,31 @@ def write_pair(path, text, companion, companion_text):
     """
     atomic_write_files([(companion, companion_text.encode("utf-8")), (path, text.encode("utf-8"))])
     return [os.fspath(path), os.fspath(companion)]
+
+
+def tilted_cell(box, tilt, where):
+    """LAMMPS's restricted triclinic cell from side lengths and tilt factors.
+
+    The cell vectors are ``a = (lx, 0, 0)``, ``b = (xy, ly, 0)``, ``c = (xz, yz, lz)`` (the
+    columns of the returned ``H``); ``box`` itself when every tilt is 0.
+
+    Parameters
+    ----------
+    box : (d,) array
+        ``lx ly [lz]``.
+    tilt : sequence of 3 floats
+        ``xy xz yz``.
+    where : str
+        The file and line, for the message of a 2D cell tilted out of its plane.
+    """
+    xy, xz, yz = (float(t) for t in tilt)
+    if is_matrix(box) or not (xy or xz or yz):
+        return box
+    if len(box) == 2:
+        if xz or yz:
+            raise AssemblyFileError(
+                f"{where}: the cell is tilted out of the plane (xz {xz:g}, yz {yz:g}) and "
+                "the assembly is 2D: a 2D cell has the tilt xy only"
+            )
+        return np.array([[box[0], xy], [0.0, box[1]]])
+    return np.array([[box[0], xy, xz], [0.0, box[1], yz], [0.0, 0.0, box[2]]])

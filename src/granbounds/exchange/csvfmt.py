@@ -105,10 +105,10 @@ def _split_header(path, required, what):
             box = [float(t) for t in m.group(1).replace(",", " ").split()]
         except ValueError:
             box = []
-        if len(box) not in (2, 3):
+        if len(box) not in (2, 3, 4, 9):
             raise AssemblyFileError(
-                f"{path}: line {number}: '# box:' needs two lengths LX LY (three in 3D), "
-                f"got {m.group(1)!r}"
+                f"{path}: line {number}: '# box:' needs two lengths LX LY (three in 3D; or "
+                f"the cell matrix row by row, 4 or 9 numbers), got {m.group(1)!r}"
             )
     values = {k: (m.group(1), number) for k, (number, m) in marks.items() if k != "box"}
     table = Table(Block(tf, h + 1), what, n_columns=len(names), delimiter=",", names=names)

@@ -43,6 +43,7 @@ from ._common import (
     index_of_ids,
     parse_meta,
     rows_text,
+    tilted_cell,
     unique_names,
     warn,
     write_pair,
@@ -212,7 +213,14 @@ class Snapshots:
 
 
 def _dump_box(snap, found):
-    """Origin (3,) and lengths of a dump's box: 3 when the third ``lo hi`` line is there."""
+    """Origin (3,), lengths of a dump's box (3 when the third ``lo hi`` line is there) and
+    the tilt factors ``xy xz yz`` (zeros for an orthogonal box).
+
+    A triclinic dump gives the bounding box of the cell, ``xlo_bound = xlo + min(0, xy, xz,
+    xy + xz)``, ``xhi_bound = xhi + max(0, xy, xz, xy + xz)``, ``ylo_bound = ylo + min(0,
+    yz)``, ``yhi_bound = yhi + max(0, yz)`` (LAMMPS Howto triclinic): the cell is recovered
+    from them.
+    """
     path = snap.path
     flags, i, _ = found["BOX BOUNDS"]
     tilted = flags[:3] == ["xy", "xz", "yz"]
@@ -230,10 +238,15 @@ def _dump_box(snap, found):
     if table.n_rows < 2:
         raise AssemblyFileError(f"{path}: line {i}: 'ITEM: BOX BOUNDS' needs lo hi lines")
     k = min(table.n_rows, 3)
-    lo, hi = table.data[:k, 0], table.data[:k, 1]
+    lo, hi = table.data[:k, 0].copy(), table.data[:k, 1].copy()
+    tilt = np.zeros(3)
     if tilted:
-        if (table.data[:k, 2] != 0.0).any():
-            raise table.error(0, "tilted (triclinic) cell; only rectangular cells are supported")
+        tilt[:k] = table.data[:k, 2]  # the lines carry xy, xz, yz in this order
+        xy, xz, yz = tilt
+        lo[0] -= min(0.0, xy, xz, xy + xz)
+        hi[0] -= max(0.0, xy, xz, xy + xz)
+        lo[1] -= min(0.0, yz)
+        hi[1] -= max(0.0, yz)
     bad = ~(hi > lo)
     if bad.any():
         raise table.error(int(np.argmax(bad)), "box bounds need lo < hi")
@@ -242,7 +255,7 @@ def _dump_box(snap, found):
         k = 2  # a 2D cell in a slab: z is not a cell direction
     origin = np.zeros(3)
     origin[: len(lo)] = lo
-    return origin, (hi - lo)[:k]
+    return origin, (hi - lo)[:k], tilt
 
 
 def read_dump(
@@ -295,7 +308,7 @@ def read_dump(
     snap.report(k)
     found = snap.items(k, ("NUMBER OF ATOMS", "BOX BOUNDS", "ATOMS"))
     n_atoms, count_line = snap.count(found, "NUMBER OF ATOMS")
-    origin, cell = _dump_box(snap, found)
+    origin, cell, tilt = _dump_box(snap, found)
     names, i, end = found["ATOMS"]
     unique_names(names, path, i, "'ITEM: ATOMS'")
     col = {n: k for k, n in enumerate(names)}
@@ -315,13 +328,16 @@ def read_dump(
     ):
         if xn in col and yn in col:
             x = d[:, [col[xn], col[yn]]]
-            x = x * cell[:2] if scaled else x - origin[:2]
-            if zn in col:
-                z = d[:, col[zn]]
-                if scaled:
-                    z = z * cell[2] if len(cell) == 3 else None
-                else:
-                    z = z - origin[2]
+            z = d[:, col[zn]] if zn in col else None
+            if scaled:  # fractional coordinates of the (tilted) cell
+                s = np.column_stack([x, np.zeros(len(x)) if z is None else z])
+                H = tilted_cell(np.append(cell, [1.0] * (3 - len(cell))), tilt, path)
+                xyz = s @ np.asarray(H if np.ndim(H) == 2 else np.diag(H)).T
+                x = xyz[:, :2]
+                z = xyz[:, 2] if (z is not None and len(cell) == 3) else None
+            else:
+                x = x - origin[:2]
+                z = None if z is None else z - origin[2]
             break
     if x is None:
         raise AssemblyFileError(
@@ -339,7 +355,13 @@ def read_dump(
             f"{path}: line {i}: no 'radius' or 'diameter' column in 'ITEM: ATOMS "
             f"{' '.join(names)}'"
         )
+    if tilt.any() and box is not None:
+        raise AssemblyFileError(
+            f"{path}: a tilted (triclinic) cell and a --box: give the cell matrix as --box "
+            "(4 or 9 numbers, row by row) or drop --box"
+        )
     box, x = choose_dimension(path, x, z, r, cell, None, box, dim)
+    box = tilted_cell(box, tilt, f"{path}: line {found['BOX BOUNDS'][1]}")
     ids = table.integers(col["id"], "id") if "id" in col else np.arange(1, len(d) + 1)
     lookup = index_of_ids(ids, table, "id")
     if contacts is None:
@@ -431,7 +453,7 @@ def z_text(assembly):
     """z column text and the ``zlo zhi`` of the cell: the box in 3D, a slab around 0 in 2D."""
     n = assembly.n_particles
     if len(assembly.box) == 3:
-        return float_text(assembly.x[:, 2]), (0.0, float(assembly.box[2]))
+        return float_text(assembly.x[:, 2]), (0.0, float(assembly.cell[2, 2]))
     zr = float(assembly.r.max()) if n else 0.5
     return np.full(n, "0"), (-zr, zr)
 
@@ -455,16 +477,33 @@ def write_dump(assembly, path, contacts_path):
             float_text(assembly.r),
         ]
     )
-    box = f"0 {float(assembly.box[0])!r}\n0 {float(assembly.box[1])!r}\n{zlo!r} {zhi!r}\n"
+    flags, box = _box_bounds(assembly, zlo, zhi)
     text = (
-        f"ITEM: TIMESTEP\n0\nITEM: NUMBER OF ATOMS\n{n}\nITEM: BOX BOUNDS pp pp pp\n{box}"
+        f"ITEM: TIMESTEP\n0\nITEM: NUMBER OF ATOMS\n{n}\nITEM: BOX BOUNDS {flags}\n{box}"
         f"ITEM: ATOMS id type x y z radius\n{atoms}"
     )
     pairs = rows_text(
         [(assembly.contacts[:, 0] + 1).astype(str), (assembly.contacts[:, 1] + 1).astype(str)]
     )
     local = (
-        f"ITEM: TIMESTEP\n0\nITEM: NUMBER OF ENTRIES\n{m}\nITEM: BOX BOUNDS pp pp pp\n{box}"
+        f"ITEM: TIMESTEP\n0\nITEM: NUMBER OF ENTRIES\n{m}\nITEM: BOX BOUNDS {flags}\n{box}"
         f"ITEM: ENTRIES batom1 batom2\n{pairs}"
     )
     return write_pair(path, text, contacts_path, local)
+
+
+def _box_bounds(assembly, zlo, zhi):
+    """The flags and the three lines of a dump's ``ITEM: BOX BOUNDS``: ``lo hi`` of each
+    axis, and for a sheared cell (restricted triclinic) the bounding box with the tilt
+    factors, ``xlo_bound = xlo + min(0, xy, xz, xy + xz)`` etc. (:func:`_dump_box`)."""
+    if not assembly.is_sheared:
+        lx, ly = (float(v) for v in assembly.box[:2])
+        return "pp pp pp", f"0 {lx!r}\n0 {ly!r}\n{zlo!r} {zhi!r}\n"
+    from .lammps import restricted_tilt
+
+    xy, xz, yz = restricted_tilt(assembly)
+    lx, ly = (float(v) for v in np.diag(assembly.cell)[:2])
+    xlo, xhi = min(0.0, xy, xz, xy + xz), lx + max(0.0, xy, xz, xy + xz)
+    ylo, yhi = min(0.0, yz), ly + max(0.0, yz)
+    lines = f"{xlo!r} {xhi!r} {xy!r}\n{ylo!r} {yhi!r} {xz!r}\n{zlo!r} {zhi!r} {yz!r}\n"
+    return "xy xz yz pp pp pp", lines

@@ -89,6 +89,7 @@ from ._common import (
     float_text,
     index_of_ids,
     rows_text,
+    tilted_cell,
     warn,
 )
 from ._lammps_styles import (
@@ -292,6 +293,7 @@ def read_data(
     origin, cell = _cell(header, path, box)
     xyz = table.data[:, [col["x"], col["y"], col["z"]]] - origin
     box, x = choose_dimension(path, xyz[:, :2], xyz[:, 2], r, cell, None, box, dim)
+    box = _tilted(header, path, box)
     lookup = index_of_ids(ids, table, "atom-ID")
 
     pairs, tables, kn, kt = _bonds(tf, sections, header, lookup, sources, (path, box, r))
@@ -382,16 +384,46 @@ def _cell(header, path, box):
             raise AssemblyFileError(
                 f"{path}: no '{key}' line in the header and no box given: the cell is unknown"
             )
-    if "xy xz yz" in header:
-        (xy, xz, yz), number = header["xy xz yz"]
-        if xy != 0.0 or xz != 0.0 or yz != 0.0:
-            raise AssemblyFileError(
-                f"{path}: line {number}: tilted (triclinic) cell, xy xz yz = {xy} {xz} {yz}; "
-                "only rectangular cells are supported"
-            )
     if box is not None:
+        tilt = header.get("xy xz yz", ((0.0, 0.0, 0.0), None))
+        if any(tilt[0]):
+            raise AssemblyFileError(
+                f"{path}: line {tilt[1]}: a tilted (triclinic) cell and a --box: give the "
+                "cell matrix as --box (4 or 9 numbers, row by row) or drop --box"
+            )
         return lo, None
     return lo, lengths if np.isfinite(lengths[2]) else lengths[:2]
+
+
+def _tilted(header, path, box):
+    """The cell with the header's tilt factors ``xy xz yz`` (:func:`tilted_cell`)."""
+    if "xy xz yz" not in header:
+        return box
+    tilt, number = header["xy xz yz"]
+    return tilted_cell(box, tilt, f"{path}: line {number}")
+
+
+def restricted_tilt(assembly):
+    """``(xy, xz, yz)`` of a sheared assembly's cell in LAMMPS's restricted triclinic form
+    (``a`` along x, ``b`` in the xy plane: an upper-triangular cell matrix), else
+    AssemblyFileError."""
+    H = assembly.cell
+    if H[np.tril_indices(len(H), -1)].any():
+        raise AssemblyFileError(
+            "a LAMMPS file holds a restricted triclinic cell (a along x, b in the xy plane: "
+            "an upper-triangular cell matrix); this cell is not one (rotate the assembly so "
+            "that it is, or write another format)"
+        )
+    xz, yz = (float(H[0, 2]), float(H[1, 2])) if len(H) == 3 else (0.0, 0.0)
+    return float(H[0, 1]), xz, yz
+
+
+def _tilt_line(assembly):
+    """The header line ``xy xz yz`` of a sheared assembly ("" for a rectangular one)."""
+    if not assembly.is_sheared:
+        return ""
+    xy, xz, yz = restricted_tilt(assembly)
+    return f"{xy!r} {xz!r} {yz!r} xy xz yz\n"
 
 
 # -- writer -------------------------------------------------------------------------------------
@@ -444,6 +476,7 @@ def write_data(assembly, path, atom_style="bpm/sphere"):
         read_data FILE add merge
     """
     n, m = assembly.n_particles, assembly.n_contacts
+    lengths = np.diag(assembly.cell)
     ids = np.arange(1, n + 1).astype(str)
     ones = np.full(n, "1")
     xs, ys = float_text(assembly.x[:, 0]), float_text(assembly.x[:, 1])
@@ -478,8 +511,9 @@ def write_data(assembly, path, atom_style="bpm/sphere"):
     coeff_section = f"Bond Coeffs # bpm/rotational\n\n{coeff_lines}\n" if t else ""
     text = (
         f"{_title(assembly)}\n\n{n} atoms\n1 atom types\n{m} bonds\n{max(t, 1)} bond types\n\n"
-        f"0 {float(assembly.box[0])!r} xlo xhi\n0 {float(assembly.box[1])!r} ylo yhi\n"
-        f"{zlo!r} {zhi!r} zlo zhi\n\n{coeff_section}Atoms # {atom_style}\n\n{atoms}\n"
+        f"0 {float(lengths[0])!r} xlo xhi\n0 {float(lengths[1])!r} ylo yhi\n"
+        f"{zlo!r} {zhi!r} zlo zhi\n{_tilt_line(assembly)}\n{coeff_section}Atoms # "
+        f"{atom_style}\n\n{atoms}\n"
         f"Bonds\n\n{bonds}"
     )
     atomic_write_text(path, text)

@@ -32,6 +32,7 @@ import os
 
 import numpy as np
 
+from ..core.cell import images as cell_images
 from ..core.files import _unlink_quietly, replace_together, temporary_path
 from ..errors import TopologyError
 from ._common import contact_forces
@@ -107,7 +108,7 @@ def contact_mesh(assembly, fields=None):
     p, q = a.contacts[:, 0], a.contacts[:, 1]
     across = (a.shift != 0).any(axis=1)
     k = int(across.sum())
-    images = a.x[q[across]] + a.shift[across] * a.box  # the bonded image of q, outside the cell
+    images = a.x[q[across]] + cell_images(a.shift[across], a.box)  # q's bonded image, outside
     points = _points(np.vstack([a.x, images]))
     end = q.copy()
     end[across] = n + np.arange(k)
@@ -127,7 +128,7 @@ def contact_mesh(assembly, fields=None):
     if fields is not None:
         f = contact_forces(a, fields)
         cell_data["normal_force"] = np.einsum("ij,ij->i", f, a.normals)
-        if len(a.box) == 2:
+        if a.dim == 2:
             cell_data["tangential_force"] = np.einsum("ij,ij->i", f, a.tangents)
         cell_data["force"] = _points(f)
     cells = [("line", np.column_stack([p, end]).astype(np.int64))]

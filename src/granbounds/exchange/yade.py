@@ -96,10 +96,10 @@ def _file_box(found, path):
         values = [float(t) for t in m.group(1).replace(",", " ").split()]
     except ValueError:
         values = []
-    if len(values) not in (2, 3):
+    if len(values) not in (2, 3, 4, 9):
         raise AssemblyFileError(
-            f"{path}: line {number}: '# box:' needs the cell lengths LX LY [LZ], got "
-            f"{m.group(1).strip()!r}"
+            f"{path}: line {number}: '# box:' needs the cell lengths LX LY [LZ] (or the "
+            f"cell matrix row by row, 4 or 9 numbers), got {m.group(1).strip()!r}"
         )
     return check_box(values, path, f"on line {number}")
 
@@ -272,7 +272,7 @@ def write_yade(assembly, path, contacts_path):
     """
     a = assembly
     n = a.n_particles
-    dim = len(a.box)
+    dim = a.dim
     z = float_text(a.x[:, 2]) if dim == 3 else np.full(n, "0")
     spheres = rows_text([float_text(a.x[:, 0]), float_text(a.x[:, 1]), z, float_text(a.r)])
     kn, kt = a.contact_stiffness()
@@ -287,7 +287,7 @@ def write_yade(assembly, path, contacts_path):
     pid = pair_id(spheres, body)
     head = (
         "#format x_y_z_r\n"
-        f"# box: {' '.join(repr(float(v)) for v in a.box)}\n"
+        f"# box: {' '.join(repr(float(v)) for v in np.ravel(a.box))}\n"
         f"# meta: {json.dumps(a.meta, sort_keys=True)}\n"
         f"# pair: {pid}\n"
     )

@@ -12,6 +12,7 @@ import numpy as np
 from scipy.spatial import ConvexHull, Delaunay
 
 from ..core.assembly import Assembly
+from ..core.cell import cell_volume, cell_widths, fractional, images
 from ..errors import TopologyError
 
 
@@ -21,8 +22,9 @@ def periodic_triangulation(x, box, radii=None, margin=None):
     Parameters
     ----------
     x : (N, 2) array
-        Points in ``[0, Lx) x [0, Ly)``.
-    box : (2,) array
+        Points in the cell.
+    box : (2,) or (2, 2) array
+        Side lengths, or the matrix of a sheared cell (columns the cell vectors).
     radii : (N,) array, optional
         Weights ``r^2`` of the power triangulation; Delaunay if omitted.
     margin : float, optional
@@ -38,26 +40,26 @@ def periodic_triangulation(x, box, radii=None, margin=None):
     x = np.asarray(x, float)
     box = np.asarray(box, float)
     n = len(x)
-    full = margin is not None and margin >= box.max()
+    widths = cell_widths(box)
+    full = margin is not None and margin >= widths.max()
     if margin is None:
-        margin = 6.0 * np.sqrt(box[0] * box[1] / n)
+        margin = 6.0 * np.sqrt(cell_volume(box) / n)
     if not full:
-        margin = min(margin, 0.5 * box.min())
+        margin = min(margin, 0.5 * widths.min())
+    # the band of images is taken in fractional coordinates: margin / width of the cell
+    # along each cell vector
+    xi, band = fractional(x, box), margin / widths
     pts, idx, shifts = [x], [np.arange(n)], [np.zeros((n, 2), np.int64)]
     for sx in (-1, 0, 1):
         for sy in (-1, 0, 1):
             if sx == 0 and sy == 0:
                 continue
-            y = x + np.array([sx, sy]) * box
-            keep = (
-                (y[:, 0] > -margin)
-                & (y[:, 0] < box[0] + margin)
-                & (y[:, 1] > -margin)
-                & (y[:, 1] < box[1] + margin)
-            )
-            pts.append(y[keep])
+            s = np.array([sx, sy])
+            eta = xi + s
+            keep = ((eta > -band) & (eta < 1 + band)).all(axis=1)
+            pts.append(x[keep] + images(s[None, :], box))
             idx.append(np.flatnonzero(keep))
-            shifts.append(np.tile([sx, sy], (int(keep.sum()), 1)))
+            shifts.append(np.tile(s, (int(keep.sum()), 1)))
     pts = np.concatenate(pts)
     idx = np.concatenate(idx)
     shifts = np.concatenate(shifts)
@@ -87,7 +89,7 @@ def periodic_triangulation(x, box, radii=None, margin=None):
     contacts, shift = key[:, :2], key[:, 2:]
     if len(contacts) != 3 * n and not full:
         # a band too thin for a few points (small N): the whole 3x3 tiling settles it
-        return periodic_triangulation(x, box, radii, margin=float(box.max()))
+        return periodic_triangulation(x, box, radii, margin=float(widths.max()))
     if len(contacts) != 3 * n:
         raise TopologyError(
             f"periodic triangulation has {len(contacts)} edges, expected 3N = {3 * n} "
@@ -103,12 +105,15 @@ def random_network(n, gamma=4.5, box=None, seed=0, kn=1.0, kt=0.5, radius_cv=0.3
     (Gamma = 6); random edges are then removed, never leaving a particle with fewer than
     three contacts, until ``Gamma`` is reached.  Radii are lognormal but play no part in the
     mechanics.  Meant for tests and examples, not as a packing (see :mod:`.packing`).
+    ``box`` (default a square of side ``sqrt(n)``) may be the (2, 2) matrix of a sheared
+    cell (columns the cell vectors): the points are then uniform in it.
     """
     rng = np.random.default_rng(seed)
     if box is None:
         box = np.array([1.0, 1.0]) * np.sqrt(n)
     box = np.asarray(box, float)
-    x = rng.random((n, 2)) * box
+    x = rng.random((n, 2))
+    x = x @ box.T if box.ndim == 2 else x * box
     contacts, shift = periodic_triangulation(x, box)
     target = int(round(gamma * n / 2))
     keep = np.ones(len(contacts), bool)

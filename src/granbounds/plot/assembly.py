@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..core.cell import cell_matrix, images, is_matrix
+
 #: polygons with this many sides or more share the last colour of the legend
 MAX_SIDES = 8
 #: loading -> panel title (the unit displacement gradients of eq. 25)
@@ -31,8 +33,23 @@ def _axes(ax):
     return ax
 
 
+def view(box):
+    """``(lo, hi)`` (2,) of the region drawn: the cell, or the bounding box of a sheared one."""
+    H = cell_matrix(box)
+    corners = np.array([[0, 0], [1, 0], [0, 1], [1, 1]]) @ H.T
+    return corners.min(axis=0), corners.max(axis=0)
+
+
+def image_offsets(box):
+    """(K, 2) translations of the periodic images that may reach into the :func:`view`."""
+    reach = (-1, 0, 1) if not is_matrix(box) else (-2, -1, 0, 1, 2)
+    shifts = np.array([(sx, sy) for sx in reach for sy in reach if sx or sy])
+    return images(shifts, box)
+
+
 def periodic_copies(coords, box):
-    """``coords`` (K, V, 2) and the images of those reaching out of the cell, moved back in.
+    """``coords`` (K, V, 2) and the images of those reaching out of the cell, moved back in
+    (into the :func:`view` of a sheared cell).
 
     Returns
     -------
@@ -42,17 +59,14 @@ def periodic_copies(coords, box):
     coords = np.asarray(coords, float)
     lo = coords.min(axis=1)
     hi = coords.max(axis=1)
+    v_lo, v_hi = view(box)
     out, index = [coords], [np.arange(len(coords))]
-    for sx in (-1, 0, 1):
-        for sy in (-1, 0, 1):
-            if sx == 0 and sy == 0:
-                continue
-            d = np.array([sx, sy]) * box
-            # the copy moved by d overlaps the cell
-            hit = ((lo + d < box) & (hi + d > 0)).all(axis=1)
-            if hit.any():
-                out.append(coords[hit] + d)
-                index.append(np.flatnonzero(hit))
+    for d in image_offsets(box):
+        # the copy moved by d overlaps the view
+        hit = ((lo + d < v_hi) & (hi + d > v_lo)).all(axis=1)
+        if hit.any():
+            out.append(coords[hit] + d)
+            index.append(np.flatnonzero(hit))
     return np.concatenate(out), np.concatenate(index)
 
 
@@ -80,18 +94,15 @@ def polygon_paths(assembly, max_sides=MAX_SIDES):
     hi = np.stack([np.maximum.reduceat(vertices[:, k], start) for k in range(2)], axis=1)
     verts, faces_of, copy = [vertices], [face], [face]
     block = 0
-    for sx in (-1, 0, 1):
-        for sy in (-1, 0, 1):
-            if sx == 0 and sy == 0:
-                continue
-            d = np.array([sx, sy]) * box
-            hit = ((lo + d < box) & (hi + d > 0)).all(axis=1)
-            if hit.any():
-                block += 1
-                keep = hit[face]
-                verts.append(vertices[keep] + d)
-                faces_of.append(face[keep])
-                copy.append(face[keep] + block * n_faces)
+    v_lo, v_hi = view(box)
+    for d in image_offsets(box):
+        hit = ((lo + d < v_hi) & (hi + d > v_lo)).all(axis=1)
+        if hit.any():
+            block += 1
+            keep = hit[face]
+            verts.append(vertices[keep] + d)
+            faces_of.append(face[keep])
+            copy.append(face[keep] + block * n_faces)
     # every copy of a polygon is a contiguous run of its vertices in walk order
     verts, faces_of, copy = map(np.concatenate, (verts, faces_of, copy))
     cls = np.minimum(sizes, max_sides)[faces_of]
@@ -190,7 +201,7 @@ def plot_assembly(
     if polygons is None:
         polygons = faces is not None
     box = np.asarray(assembly.box, float)
-    scale = float(np.mean(assembly.r)) if units == "mean radius" else float(box[0])
+    scale = float(np.mean(assembly.r)) if units == "mean radius" else float(cell_matrix(box)[0, 0])
     if units not in ("mean radius", "box"):
         raise ValueError(f"units must be 'mean radius' or 'box', got {units!r}")
     x = assembly.x
@@ -228,10 +239,14 @@ def plot_assembly(
                 label="disk outline",
             )
         )
-    ax.set_xlim(0, box[0])
-    ax.set_ylim(0, box[1])
+    v_lo, v_hi = view(box)
+    ax.set_xlim(v_lo[0], v_hi[0])
+    ax.set_ylim(v_lo[1], v_hi[1])
     ax.set_aspect("equal")
-    _unit_ticks(ax, box, scale, "R_avg" if units == "mean radius" else "L_x")
+    if is_matrix(box):  # the cell itself, inside the region drawn
+        corners = np.array([[0, 0], [1, 0], [1, 1], [0, 1], [0, 0]]) @ cell_matrix(box).T
+        ax.plot(*corners.T, color="0.3", linewidth=0.8, linestyle="--", zorder=4)
+    _unit_ticks(ax, (v_lo, v_hi), scale, "R_avg" if units == "mean radius" else "L_x")
     ax.legend_handles_ = handles
     if handles and legend != "collect":
         ax.legend(
@@ -297,7 +312,8 @@ def _draw_forces(ax, assembly, forces, segs, idx, box, style):
     vmax = vmax if vmax > 0 else 1.0
     if max_width is None:
         width_pt = ax.figure.get_size_inches()[0] * ax.get_position().width * 72.0
-        max_width = 0.7 * width_pt / box[0] * float(np.mean(assembly.r))
+        v_lo, v_hi = view(box)
+        max_width = 0.7 * width_pt / (v_hi[0] - v_lo[0]) * float(np.mean(assembly.r))
     order = np.argsort(rel[idx], kind="stable")  # strong chains on top
     s, v = segs[order], np.minimum(rel[idx][order], vmax)
     lines = LineCollection(s, linewidths=max_width * v / vmax, capstyle="round", zorder=2)
@@ -337,13 +353,16 @@ def _round_marks(vmax):
     return marks[-4:] or [float(vmax)]
 
 
-def _unit_ticks(ax, box, scale, name):
-    """Ticks in units of ``scale`` (``x / R_avg``), at round numbers."""
+def _unit_ticks(ax, region, scale, name):
+    """Ticks in units of ``scale`` (``x / R_avg``), at round numbers, over ``region``
+    ``(lo, hi)``."""
     from matplotlib.ticker import FuncFormatter, MaxNLocator
 
-    for axis, length in ((ax.xaxis, box[0]), (ax.yaxis, box[1])):
-        ticks = MaxNLocator(nbins=6, steps=[1, 2, 2.5, 5, 10]).tick_values(0, length / scale)
-        ticks = ticks[(ticks >= 0) & (ticks <= length / scale + 1e-9)]
+    lo, hi = region
+    for axis, a, b in ((ax.xaxis, lo[0], hi[0]), (ax.yaxis, lo[1], hi[1])):
+        locator = MaxNLocator(nbins=6, steps=[1, 2, 2.5, 5, 10])
+        ticks = locator.tick_values(a / scale, b / scale)
+        ticks = ticks[(ticks >= a / scale - 1e-9) & (ticks <= b / scale + 1e-9)]
         axis.set_ticks(ticks * scale)
         axis.set_major_formatter(FuncFormatter(lambda v, _pos: f"{v / scale:.4g}"))
     ax.set_xlabel(f"x / {name}")
@@ -400,7 +419,8 @@ def plot_force_chains(
         rel[name] = f / (f.mean() if f.mean() > 0 else 1.0)
     vmax = float(np.percentile(np.concatenate(list(rel.values())), 99.5))
     n = len(loadings)
-    aspect = pruned.box[1] / pruned.box[0]
+    v_lo, v_hi = view(pruned.box)
+    aspect = (v_hi[1] - v_lo[1]) / (v_hi[0] - v_lo[0])
     fig, axes = plt.subplots(
         1,
         n,
