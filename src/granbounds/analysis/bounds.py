@@ -213,12 +213,7 @@ def certified_bounds(
         assembly, check_planar=check_planar, rotating=rotating, solver=solver,
         prestress=prestress, allow_unbalanced=allow_unbalanced,
     )  # fmt: skip
-    if problem.prestressed and problem.forces["indefinite_contacts"]:
-        reason = refused_prestress(problem.forces["indefinite_contacts"], problem.kt.size)
-        raise CertificationError(
-            f"no certified lower bound: {reason}; the exact moduli and the upper bounds "
-            "come from analyze()"
-        )
+    _refuse_indefinite(problem)
     require_tangential_stiffness(
         problem.kt, "admissible wrench field" if rotating else "equilibrated force field"
     )
@@ -234,6 +229,17 @@ def certified_bounds(
     cert.diagnostics.update(_case_diagnostics(problem, k_omega, weight))
     cert.diagnostics["seconds"]["total"] = time.perf_counter() - t_start
     return _rescaled(cert, problem.modulus_scale, time.perf_counter() - t_start)
+
+
+def _refuse_indefinite(problem):
+    """CertificationError where contact forces make a contact block indefinite (no lower
+    bound)."""
+    if problem.prestressed and problem.forces["indefinite_contacts"]:
+        reason = refused_prestress(problem.forces["indefinite_contacts"], problem.kt.size)
+        raise CertificationError(
+            f"no certified lower bound: {reason}; the exact moduli and the upper bounds "
+            "come from analyze()"
+        )
 
 
 def _check_couple(k_omega):

@@ -15,7 +15,6 @@ import numpy as np
 import scipy.fft
 
 from ..core.cell import wrap
-from ..errors import GranboundsError
 from .moduli import solve_fields
 from .statistics_common import (
     StatisticsError,
@@ -513,16 +512,6 @@ def _with_origin(p, n_r):
     return rho, comps, rr, npairs
 
 
-def require_rectangular(assembly, what):
-    """Refuse a sheared cell where statistics over pairs of points need a rectangular one
-    (periodic k-d trees and FFT grids of its axes)."""
-    if assembly.is_sheared:
-        raise GranboundsError(
-            f"{what} need a rectangular cell (pairs of points are found on its axes); this "
-            "assembly's cell is sheared"
-        )
-
-
 def correlations(
     assembly,
     loading="K",
@@ -579,8 +568,7 @@ def correlations(
     Correlations
     """
     name, E = _loading(loading)
-    require_rectangular(assembly, "the correlation functions")
-    pruned, removal, faces = _prepare(assembly)
+    pruned, removal, faces = _prepare(assembly, pairs=True)
     R_avg = float(pruned.r.mean())
     if not R_avg > 0:
         raise StatisticsError(f"the mean particle radius must be positive, got {R_avg}")

@@ -61,8 +61,21 @@ def _loading(loading, dim=2):
     return "custom", E
 
 
-def _prepare(assembly):
-    """Pruned assembly and its polygons; the polygon network needs ``kt > 0``."""
+def require_rectangular(assembly, what):
+    """Refuse a sheared cell where statistics over pairs of points need a rectangular one
+    (periodic k-d trees and FFT grids of its axes)."""
+    if assembly.is_sheared:
+        raise StatisticsError(
+            f"{what} need a rectangular cell (pairs of points are found on its axes); this "
+            "assembly's cell is sheared"
+        )
+
+
+def _prepare(assembly, pairs=False):
+    """Pruned assembly and its polygons; the polygon network needs ``kt > 0``; ``pairs``:
+    statistics over pairs of points, which need a rectangular cell."""
+    if pairs:
+        require_rectangular(assembly, "the correlation functions")
     pruned, removal = assembly.without_rattlers()
     kt = pruned.contact_stiffness()[1]
     if not (kt > 0).all():

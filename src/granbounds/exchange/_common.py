@@ -15,8 +15,9 @@ import warnings
 
 import numpy as np
 
-from ..core import assembly as assembly_module
-from ..core.assembly import BOND_TOLERANCE, MAX_CELLS_AWAY, Assembly, bond_spans, long_bond_text
+from ..core import arrays as assembly_module
+from ..core.arrays import BOND_TOLERANCE, MAX_CELLS_AWAY, bond_spans, long_bond_text
+from ..core.assembly import Assembly
 from ..core.cell import (
     cell_lengths,
     cell_widths,
@@ -581,3 +582,18 @@ def tilted_cell(box, tilt, where):
             )
         return np.array([[box[0], xy], [0.0, box[1]]])
     return np.array([[box[0], xy, xz], [0.0, box[1], yz], [0.0, 0.0, box[2]]])
+
+
+def restricted_tilt(assembly):
+    """``(xy, xz, yz)`` of a sheared assembly's cell in LAMMPS's restricted triclinic form
+    (``a`` along x, ``b`` in the xy plane: an upper-triangular cell matrix), else
+    AssemblyFileError."""
+    H = assembly.cell
+    if H[np.tril_indices(len(H), -1)].any():
+        raise AssemblyFileError(
+            "a LAMMPS file holds a restricted triclinic cell (a along x, b in the xy plane: "
+            "an upper-triangular cell matrix); this cell is not one (rotate the assembly so "
+            "that it is, or write another format)"
+        )
+    xz, yz = (float(H[0, 2]), float(H[1, 2])) if len(H) == 3 else (0.0, 0.0)
+    return float(H[0, 1]), xz, yz

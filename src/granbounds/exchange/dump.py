@@ -42,6 +42,7 @@ from ._common import (
     float_text,
     index_of_ids,
     parse_meta,
+    restricted_tilt,
     rows_text,
     tilted_cell,
     unique_names,
@@ -499,8 +500,6 @@ def _box_bounds(assembly, zlo, zhi):
     if not assembly.is_sheared:
         lx, ly = (float(v) for v in assembly.box[:2])
         return "pp pp pp", f"0 {lx!r}\n0 {ly!r}\n{zlo!r} {zhi!r}\n"
-    from .lammps import restricted_tilt
-
     xy, xz, yz = restricted_tilt(assembly)
     lx, ly = (float(v) for v in np.diag(assembly.cell)[:2])
     xlo, xhi = min(0.0, xy, xz, xy + xz), lx + max(0.0, xy, xz, xy + xz)

@@ -88,6 +88,7 @@ from ._common import (
     collapse,
     float_text,
     index_of_ids,
+    restricted_tilt,
     rows_text,
     tilted_cell,
     warn,
@@ -401,21 +402,6 @@ def _tilted(header, path, box):
         return box
     tilt, number = header["xy xz yz"]
     return tilted_cell(box, tilt, f"{path}: line {number}")
-
-
-def restricted_tilt(assembly):
-    """``(xy, xz, yz)`` of a sheared assembly's cell in LAMMPS's restricted triclinic form
-    (``a`` along x, ``b`` in the xy plane: an upper-triangular cell matrix), else
-    AssemblyFileError."""
-    H = assembly.cell
-    if H[np.tril_indices(len(H), -1)].any():
-        raise AssemblyFileError(
-            "a LAMMPS file holds a restricted triclinic cell (a along x, b in the xy plane: "
-            "an upper-triangular cell matrix); this cell is not one (rotate the assembly so "
-            "that it is, or write another format)"
-        )
-    xz, yz = (float(H[0, 2]), float(H[1, 2])) if len(H) == 3 else (0.0, 0.0)
-    return float(H[0, 1]), xz, yz
 
 
 def _tilt_line(assembly):

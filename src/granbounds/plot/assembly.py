@@ -239,14 +239,7 @@ def plot_assembly(
                 label="disk outline",
             )
         )
-    v_lo, v_hi = view(box)
-    ax.set_xlim(v_lo[0], v_hi[0])
-    ax.set_ylim(v_lo[1], v_hi[1])
-    ax.set_aspect("equal")
-    if is_matrix(box):  # the cell itself, inside the region drawn
-        corners = np.array([[0, 0], [1, 0], [1, 1], [0, 1], [0, 0]]) @ cell_matrix(box).T
-        ax.plot(*corners.T, color="0.3", linewidth=0.8, linestyle="--", zorder=4)
-    _unit_ticks(ax, (v_lo, v_hi), scale, "R_avg" if units == "mean radius" else "L_x")
+    _frame(ax, box, scale, "R_avg" if units == "mean radius" else "L_x")
     ax.legend_handles_ = handles
     if handles and legend != "collect":
         ax.legend(
@@ -351,6 +344,18 @@ def _round_marks(vmax):
     """Up to four round values up to ``vmax`` for the line-width legend."""
     marks = [m for m in (0.25, 0.5, 1.0, 1.5, 2.0, 3.0, 4.0, 6.0, 8.0) if m <= vmax * (1 + 1e-9)]
     return marks[-4:] or [float(vmax)]
+
+
+def _frame(ax, box, scale, name):
+    """Limits (the :func:`view`), equal axes, the outline of a sheared cell, unit ticks."""
+    v_lo, v_hi = view(box)
+    ax.set_xlim(v_lo[0], v_hi[0])
+    ax.set_ylim(v_lo[1], v_hi[1])
+    ax.set_aspect("equal")
+    if is_matrix(box):  # the cell itself, inside the region drawn
+        corners = np.array([[0, 0], [1, 0], [1, 1], [0, 1], [0, 0]]) @ cell_matrix(box).T
+        ax.plot(*corners.T, color="0.3", linewidth=0.8, linestyle="--", zorder=4)
+    _unit_ticks(ax, (v_lo, v_hi), scale, name)
 
 
 def _unit_ticks(ax, region, scale, name):

@@ -40,7 +40,7 @@ def displacement_correlation(assembly, kn=1.0, kt=0.5, n_bins=30, r_max=None, so
         ``reached_r_max``, ``L_box`` (cube side / R_avg), ``R_avg``, ``n_particles``,
         ``n_pairs``, ``n_required_3d`` (:func:`granbounds.analysis.stats.required_particles`).
     """
-    from ...analysis.correlations import require_rectangular
+    from ...analysis.statistics_common import require_rectangular
     from ...analysis.stats import correlation_length, required_particles
     from ...core.tensors import unit_loadings
     from ...network.exact import exact_fluctuations
