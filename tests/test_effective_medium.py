@@ -132,7 +132,7 @@ def test_cli_contact_law_gives_forces_moduli_and_the_effective_medium(tmp_path, 
         (["--contact-law", "hertz", "--young", "1e9", "--poisson", "0.7"], "--poisson"),
         (["--contact-law", "harmonic", "--kn", "2"], "drop --kn"),
         (["--contact-law", "harmonic", "--young", "1"], "not harmonic"),
-        (["--density", "2500"], "--density goes with a Hertz contact law"),
+        (["--density", "2500"], "--density goes with a packing of Hertz spheres"),
     ],
 )
 def test_cli_contact_law_arguments_refused_in_one_line(tmp_path, capsys, extra, message):

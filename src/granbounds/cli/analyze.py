@@ -141,8 +141,8 @@ def resolve_stiffness(args, assembly, file_has_kn, file_has_kt):
 
 def resolve_law(args, assembly):
     """The contact law to apply: ``--contact-law``, else the one the file's meta names
-    (unless ``--kn``, ``--kt`` or ``--lambda`` set the springs); None for the file's own
-    springs (``linear``)."""
+    (unless ``--kn``, ``--kt`` or ``--lambda`` set the springs, or the file holds forces);
+    None for the file's own springs and forces (``linear``)."""
     from ..core.contact_laws import ContactLawError, contact_law, law_from_meta
 
     name, params = check_law_arguments(args, assembly.dim)
@@ -154,13 +154,25 @@ def resolve_law(args, assembly):
                 "and --lambda"
             )
         return contact_law(name, **params)
-    if name == "linear" or springs_given:
+    if name == "linear" or springs_given or assembly.fn is not None:
+        # a file with forces holds the state its law gave (granbounds generate --pressure
+        # stores kn, kt and fn balanced to round-off): the meta law is its record
         return None
     try:
         law = law_from_meta(assembly.meta)
     except ContactLawError as exc:
         raise CommandError(f"the file's meta: {exc}") from None
     return None if law is None or law.name == "linear" else law
+
+
+def _recorded_law(assembly):
+    """The law a file's meta records (None if none, or not a granbounds record)."""
+    from ..core.contact_laws import ContactLawError, law_from_meta
+
+    try:
+        return law_from_meta(assembly.meta)
+    except ContactLawError:
+        return None
 
 
 def apply_law_to_input(law, assembly):
@@ -224,15 +236,19 @@ def run(args):
         prestress=args.prestress, allow_unbalanced=args.allow_unbalanced,
     )  # fmt: skip
     task.close()
-    if law is not None:
+    medium_law = law if law is not None else _recorded_law(assembly)
+    if medium_law is not None:
         from ..analysis.effective_medium import medium_report
 
         radius = float(assembly.r.mean())
-        medium = medium_report(result, law, radius, args.density, assembly.solid_fraction)
+        medium = medium_report(result, medium_law, radius, args.density, assembly.solid_fraction)
         if medium is not None:
             result.diagnostics["effective_medium"] = medium
-    elif args.density is not None:
-        raise CommandError("--density goes with a Hertz contact law (--contact-law hertz...)")
+    if args.density is not None and "effective_medium" not in result.diagnostics:
+        raise CommandError(
+            "--density goes with a packing of Hertz spheres under load (--contact-law "
+            "hertz or hertz-mindlin, or a file that records one)"
+        )
     if args.gap is not None:
         from ..analysis.bounds import certified_bounds
 
