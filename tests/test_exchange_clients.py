@@ -641,8 +641,9 @@ def test_convert_3d_forces(tmp_path, capsys):
     head = next(k for k, line in enumerate(lines) if line.startswith("p,q"))
     names = lines[head].split(",")
     rows = np.array([[float(v) for v in line.split(",")] for line in lines[head + 1 :]])
-    f = rows[:, [names.index(n) for n in ("fx", "fy", "fz")]]
-    np.testing.assert_allclose(rows[:, names.index("fn")], 2.0, rtol=1e-12)
+    f = rows[:, [names.index(n) for n in ("load_fx", "load_fy", "load_fz")]]
+    np.testing.assert_allclose(rows[:, names.index("load_fn")], 2.0, rtol=1e-12)
+    assert "fn" not in names  # the assembly itself carries no forces
     np.testing.assert_allclose(f, 2.0 * b.branch_vectors, atol=1e-12)
     err = one_line_error(
         *run(
@@ -880,11 +881,19 @@ def test_real_yade_packing_with_kn_ks_and_normal_force(capsys):
     assert "column 'ks'" in loaded.stiffness_from["kt"]
     gap = np.linalg.norm(a.branch_vectors, axis=1) - (r1 + r2)
     assert (gap > 0).any() and (gap < 0).any()  # bonds with gaps and with overlaps
-    # the fn column (ignored by the reader) is kn times the overlap: > 0 in compression
+    # the fn column is kn times the overlap (> 0 in compression), read as the contact forces
     fn = np.loadtxt(YADE / "packing_contacts.txt")[:, 4]
+    np.testing.assert_array_equal(a.fn, fn)
     np.testing.assert_allclose(fn, -kn * gap, rtol=0, atol=1e-5 * kn.max())
-    code, out, err = run(capsys, "analyze", YADE / "packing.txt", "-q")
+    # one step of a cohesive law from a jittered lattice is no equilibrium: the analysis
+    # with these forces is refused in one line; the springs alone, or allowed, it runs
+    err = one_line_error(*run(capsys, "analyze", YADE / "packing.txt", "-q")[::2], "analyze")
+    assert "out of balance" in err and "--allow-unbalanced" in err
+    code, out, err = run(capsys, "analyze", YADE / "packing.txt", "-q", "--no-prestress")
     assert code == 0, err
+    code, out, err = run(capsys, "analyze", YADE / "packing.txt", "-q", "--allow-unbalanced")
+    assert code == 0, err
+    assert "warning: the contact forces are out of balance" in out
 
 
 def test_lammps_central_spring_bonds_say_kt_is_assumed(tmp_path, capsys):

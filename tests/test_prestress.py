@@ -485,3 +485,32 @@ def test_every_entry_point_takes_the_forces(loaded_2d, loaded_3d):
     assert gb.analyze_rotating_3d(loaded_3d, 0.5, prestress=False).moduli["G"].exact_strain != (
         r3.moduli["G"].exact_strain
     )
+
+
+# -- forces in the files of the clients ----------------------------------------------------
+
+
+@pytest.mark.parametrize("suffix", [".csv", ".txt", ".dump", ".npz"])
+def test_contact_forces_through_every_format_that_holds_them(tmp_path, suffix):
+    from granbounds.core.lattice import triangular_lattice
+    from granbounds.exchange import read_assembly, write_assembly
+
+    # a lattice under compression: equal forces balance; f varies a little, balanced too
+    # (the same on each of the three directions)
+    lat = triangular_lattice(6, 4, kt=1.0)
+    angle = np.round(np.degrees(np.arctan2(*lat.normals.T[::-1])) % 180).astype(int)
+    loaded_2d = with_forces(lat, np.select([angle == 0, angle == 60], [0.011, 0.012], 0.013))
+    path = tmp_path / f"a{suffix}"
+    written = write_assembly(loaded_2d, path)
+    contacts = written[1] if len(written) > 1 else None
+    if suffix == ".dump":  # a local dump names its force column fn (dump_modify colname)
+        item = "ITEM: ENTRIES batom1 batom2"
+        head, body = open(contacts).read().split(item + "\n")
+        forces = [float(f) for f in loaded_2d.fn]
+        rows = [f"{ln} {f!r}" for ln, f in zip(body.splitlines(), forces, strict=True)]
+        open(contacts, "w").write(head + item + " fn\n" + "\n".join(rows) + "\n")
+    b = read_assembly(path, contacts=contacts, allow_overlaps=True)
+    np.testing.assert_array_equal(b.fn, loaded_2d.fn)
+    # (a dump holds no stiffness: kn = 1, kt = 0.5 kn by default)
+    r1, r2 = gb.analyze(b), gb.analyze(with_forces(loaded_2d, b.fn, kt=b.kt, kn=b.kn))
+    assert r1.moduli["G"].exact_strain == pytest.approx(r2.moduli["G"].exact_strain, rel=1e-12)

@@ -413,8 +413,10 @@ def build_assembly(
     ids=None,
     id_name="particles",
     allow_overlaps=False,
+    fn=None,
 ):
-    """An :class:`Assembly` from positions and contacts read from a file.
+    """An :class:`Assembly` from positions and contacts read from a file (``fn``: the normal
+    contact forces the file gives, compressive positive).
 
     Positions (already relative to the cell origin) are wrapped into the cell; given shifts
     are corrected for the wrapping, missing ones are the minimum image
@@ -450,11 +452,11 @@ def build_assembly(
     _check_repeated(contacts, shift, contacts_table)
     if not allow_overlaps:
         check_overlaps(path, x, r, box, np.arange(len(r)) if ids is None else ids, id_name)
-    return _assembly(path, box, x, r, contacts, shift, normal, kn, kt, meta)
+    return _assembly(path, box, x, r, contacts, shift, normal, kn, kt, meta, fn)
 
 
-def _assembly(path, box, x, r, contacts, shift, normal, kn, kt, meta):
-    kwargs = {}
+def _assembly(path, box, x, r, contacts, shift, normal, kn, kt, meta, fn=None):
+    kwargs = {} if fn is None else {"fn": fn}
     if kn is not None:
         kwargs["kn"] = kn
     if kt is not None:
@@ -597,3 +599,17 @@ def restricted_tilt(assembly):
         )
     xz, yz = (float(H[0, 2]), float(H[1, 2])) if len(H) == 3 else (0.0, 0.0)
     return float(H[0, 1]), xz, yz
+
+
+def contact_force_column(table, col, name="fn"):
+    """The column ``name`` of a contacts table: the normal force of each contact,
+    compressive positive (None without the column); finite, else an error naming the
+    line."""
+    if name not in col:
+        return None
+    fn = table.data[:, col[name]].copy()
+    bad = ~np.isfinite(fn)
+    if bad.any():
+        k = int(np.argmax(bad))
+        raise table.error(k, f"{name} (the normal contact force) must be finite, got {fn[k]}")
+    return fn

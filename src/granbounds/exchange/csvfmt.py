@@ -12,9 +12,11 @@ Contacts file
     Optional comment lines (``# kn: VALUE`` and ``# kt: VALUE`` give scalar stiffnesses), a
     header with ``p,q`` and optionally ``sx,sy`` (integer image shift of q seen from p;
     ``sx,sy,sz`` in 3D), ``nx,ny`` (unit normal; ``nx,ny,nz``), ``kn``, ``kt`` (per-contact
-    stiffness); other columns (such as the forces ``fx,fy,fn,ft`` that :func:`write_csv`
-    adds) are ignored.  ``p`` and ``q`` are particle ids when the particles file has an
-    ``id`` column, else 0-based row numbers; particles keep the order of their rows.
+    stiffness), ``fn`` (the normal contact force, compressive positive: a packing under
+    load); other columns (such as the forces ``load_fx,load_fy,load_fn,load_ft`` of a
+    loading that :func:`write_csv` adds) are ignored.  ``p`` and ``q`` are particle ids
+    when the particles file has an ``id`` column, else 0-based row numbers; particles keep
+    the order of their rows.
     Without ``sx,sy`` the shift is the minimum image.
 The pair
     :func:`write_csv` writes ``# pair: ID`` in both files and ``# particles: N`` in the
@@ -38,6 +40,7 @@ from ._common import (
     check_pair,
     check_radii,
     choose_dimension,
+    contact_force_column,
     contact_forces,
     float_text,
     index_of_ids,
@@ -221,6 +224,7 @@ def read_csv(path, contacts=None, box=None, dim=None, sources=None, allow_overla
             where = f"file ({os.path.basename(contacts)}, '# {key}:' line)"
         if stiffness[key] is not None and sources is not None:
             sources[key] = where
+    fn = contact_force_column(ctable, ccol)
     return build_assembly(
         path,
         box,
@@ -234,6 +238,7 @@ def read_csv(path, contacts=None, box=None, dim=None, sources=None, allow_overla
         ids=ids,
         id_name="ids" if "id" in col else "rows {} and {} (0-based)",
         allow_overlaps=allow_overlaps,
+        fn=fn,
         **stiffness,
     )
 
@@ -267,12 +272,15 @@ def _join(columns):
 
 
 def write_csv(assembly, path, contacts_path=None, fields=None):
-    """Write the particles (``x,y[,z],r``) and contacts (``p,q,sx,sy[,sz][,nx,...][,kn,kt]``).
+    """Write the particles (``x,y[,z],r``) and contacts
+    (``p,q,sx,sy[,sz][,nx,...][,kn,kt][,fn]``).
 
     Scalar stiffnesses go in ``# kn:`` / ``# kt:`` comments of the contacts file, per-contact
-    ones in columns.  ``fields``, contact forces (M, d) in cell axes, add columns
-    ``fx,fy[,fz],fn`` and in 2D ``ft`` (``fn = f . n``, ``ft = f . t``), which the reader
-    ignores.  The two files carry the same ``# pair:`` id and are replaced together.
+    ones in columns; the assembly's contact forces (a packing under load) in ``fn``.
+    ``fields``, the contact forces (M, d) in cell axes of a loading, add columns
+    ``load_fx,load_fy[,load_fz],load_fn`` and in 2D ``load_ft`` (``f . n``, ``f . t``), which
+    the reader ignores.  The two files carry the same ``# pair:`` id and are replaced
+    together.
 
     Returns
     -------
@@ -298,13 +306,16 @@ def write_csv(assembly, path, contacts_path=None, fields=None):
         else:
             names.append(key)
             cols.append(float_text(v))
+    if a.fn is not None:
+        names.append("fn")
+        cols.append(float_text(a.fn))
     if fields is not None:
         f = contact_forces(a, fields)
-        names += ["f" + c for c in axes] + ["fn"]
+        names += ["load_f" + c for c in axes] + ["load_fn"]
         cols += [float_text(f[:, k]) for k in range(dim)]
         cols.append(float_text(np.einsum("ij,ij->i", f, a.normals)))
         if dim == 2:
-            names.append("ft")
+            names.append("load_ft")
             cols.append(float_text(np.einsum("ij,ij->i", f, a.tangents)))
     body = ",".join(names) + "\n" + (_join(cols) if a.n_contacts else "")
     pid = pair_id(particles, chead + body)

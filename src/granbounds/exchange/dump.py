@@ -19,8 +19,10 @@ Contacts
     the same timestep as the particles (a dump's bonds may break or form during a run):
     a local dump without it is refused.  With a data file, whose state has no timestep,
     the last snapshot is read.  Atom ids always refer to the ``atom-ID`` / ``id`` of the
-    particles.  A contacts file without entries gives an assembly without contacts and an
-    :class:`~granbounds.errors.AssemblyWarning`.
+    particles.  A column named ``fn`` of a local dump is the normal force of each contact,
+    compressive positive (name it so with ``dump_modify ... colname``; LAMMPS's own force
+    columns differ in sign and meaning between computes).  A contacts file without entries
+    gives an assembly without contacts and an :class:`~granbounds.errors.AssemblyWarning`.
 
 Particles are numbered in the order of their atom ids (LAMMPS writes atoms in any order).
 Every file is read in chunks (:mod:`._text`): a dump of many snapshots is scanned for its
@@ -39,6 +41,7 @@ from ._common import (
     build_assembly,
     check_radii,
     choose_dimension,
+    contact_force_column,
     float_text,
     index_of_ids,
     parse_meta,
@@ -59,9 +62,11 @@ MAX_ITEMS = 100
 
 
 def assemble(
-    path, cell, x, r, ids, pairs, tables, title, fmt, stiffness=None, allow_overlaps=False
-):
-    """Particles in the order of their atom ids (LAMMPS writes them in any order)."""
+    path, cell, x, r, ids, pairs, tables, title, fmt, stiffness=None, allow_overlaps=False,
+    fn=None,
+):  # fmt: skip
+    """Particles in the order of their atom ids (LAMMPS writes them in any order); ``fn``
+    the contacts' normal forces, where the file gives them."""
     perm = np.argsort(ids, kind="stable")
     rank = np.empty_like(perm)
     rank[perm] = np.arange(len(perm))
@@ -84,6 +89,7 @@ def assemble(
         ids=ids[perm],
         id_name="atom-IDs",
         allow_overlaps=allow_overlaps,
+        fn=fn,
         **(stiffness or {}),
     )
 
@@ -371,9 +377,12 @@ def read_dump(
         )
     pairs = read_pairs(contacts, timestep=int(snap.timesteps[k]), of=path)
     idx = lookup(pairs.ids, pairs.table, "atom id")
+    names = getattr(pairs.table, "names", None) or []
+    fn = contact_force_column(pairs.table, {n: c for c, n in enumerate(names)})
     return assemble(
-        path, box, x, r, ids, [idx], [pairs.table], "", "lammps-dump", None, allow_overlaps
-    )
+        path, box, x, r, ids, [idx], [pairs.table], "", "lammps-dump", None, allow_overlaps,
+        fn,
+    )  # fmt: skip
 
 
 class Pairs:

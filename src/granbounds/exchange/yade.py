@@ -65,6 +65,7 @@ from ._common import (
     check_radii,
     choose_dimension,
     collapse,
+    contact_force_column,
     float_text,
     index_of_ids,
     pair_id,
@@ -237,7 +238,12 @@ def read_yade(path, contacts, box=None, dim=None, sources=None, allow_overlaps=F
             "ids too, yade.export.textExt(FILE, format='id_x_y_z_r_matId')",
         )
     idx = lookup(pairs, ctable, "body id")
-    stiffness = _interaction_stiffness(ctable, _column_names(ctf), sources)
+    names = _column_names(ctf)
+    stiffness = _interaction_stiffness(ctable, names, sources)
+    fn = None
+    if names and "fn" in names:
+        col = {n: k for k, n in enumerate(names) if k < ctable.data.shape[1]}
+        fn = contact_force_column(ctable, col)
     meta = {"source": os.path.basename(path), "format": "yade"}
     if "meta" in marks:
         number, mm = marks["meta"]
@@ -254,6 +260,7 @@ def read_yade(path, contacts, box=None, dim=None, sources=None, allow_overlaps=F
         ids=ids,
         id_name="body ids" if has_id else "bodies {} and {} (0-based, in file order)",
         allow_overlaps=allow_overlaps,
+        fn=fn,
         **stiffness,
     )
 
@@ -276,14 +283,11 @@ def write_yade(assembly, path, contacts_path):
     z = float_text(a.x[:, 2]) if dim == 3 else np.full(n, "0")
     spheres = rows_text([float_text(a.x[:, 0]), float_text(a.x[:, 1]), z, float_text(a.r)])
     kn, kt = a.contact_stiffness()
-    body = rows_text(
-        [
-            a.contacts[:, 0].astype(str),
-            a.contacts[:, 1].astype(str),
-            float_text(kn),
-            float_text(kt),
-        ]
-    )
+    columns = [a.contacts[:, 0].astype(str), a.contacts[:, 1].astype(str)]
+    columns += [float_text(kn), float_text(kt)]
+    if a.fn is not None:
+        columns.append(float_text(a.fn))
+    body = rows_text(columns)
     pid = pair_id(spheres, body)
     head = (
         "#format x_y_z_r\n"
@@ -291,5 +295,6 @@ def write_yade(assembly, path, contacts_path):
         f"# meta: {json.dumps(a.meta, sort_keys=True)}\n"
         f"# pair: {pid}\n"
     )
-    pairs = f"# id1 id2 kn ks\n# pair: {pid}\n" + body
+    names = "# id1 id2 kn ks fn" if a.fn is not None else "# id1 id2 kn ks"
+    pairs = f"{names}\n# pair: {pid}\n" + body
     return write_pair(path, head + spheres, contacts_path, pairs)
