@@ -745,7 +745,9 @@ def test_3d_interpenetrating_networks_are_not_called_crossing():
         shift=np.vstack([a.shift, a.shift]),
     )
     pruned, removal = two.without_rattlers()
-    assert pruned.n_particles == n and removal.n_clusters == 1
+    # both span the cell: both carry load, neither is a detached cluster (issue 20, item 4)
+    assert pruned.n_particles == 2 * n and removal.n_clusters == 0
+    assert removal.spanning_clusters == 2
 
 
 def test_available_memory_respects_a_container_limit(tmp_path, monkeypatch):

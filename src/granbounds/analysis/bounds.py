@@ -84,7 +84,7 @@ from .certificates import (
     require_tangential_stiffness,
     stress_bounds,
 )
-from .lower import REFUSED_PRESTRESS_ROTATING, refused_prestress
+from .lower import REFUSED_PRESTRESS_ROTATING, refused_prestress, refused_rotating_networks
 from .problem import Problem, check_k_omega
 from .sides import CGSide, Combined, Projection
 
@@ -213,15 +213,7 @@ def certified_bounds(
         assembly, check_planar=check_planar, rotating=rotating, solver=solver,
         prestress=prestress, allow_unbalanced=allow_unbalanced,
     )  # fmt: skip
-    if problem.prestressed and problem.forces["indefinite_contacts"]:
-        reason = refused_prestress(problem.forces["indefinite_contacts"], problem.kt.size)
-        raise CertificationError(
-            f"no certified lower bound: {reason}; the exact moduli and the upper bounds "
-            "come from analyze()"
-        )
-    require_tangential_stiffness(
-        problem.kt, "admissible wrench field" if rotating else "equilibrated force field"
-    )
+    _check_lower_side(problem)
     if rotating:
         problem.check_k_omega(k_omega)
     weight = problem.couple_stiffness(k_omega) if rotating else 0.0
@@ -234,6 +226,23 @@ def certified_bounds(
     cert.diagnostics.update(_case_diagnostics(problem, k_omega, weight))
     cert.diagnostics["seconds"]["total"] = time.perf_counter() - t_start
     return _rescaled(cert, problem.modulus_scale, time.perf_counter() - t_start)
+
+
+def _check_lower_side(problem):
+    """CertificationError where no admissible field has a finite complementary energy."""
+    reason = None
+    if problem.prestressed and problem.forces["indefinite_contacts"]:
+        reason = refused_prestress(problem.forces["indefinite_contacts"], problem.kt.size)
+    elif problem.rotating and problem.n_networks > 1:
+        reason = refused_rotating_networks(problem.n_networks)
+    if reason is not None:
+        raise CertificationError(
+            f"no certified lower bound: {reason}; the exact moduli and the upper bounds "
+            "come from analyze()"
+        )
+    require_tangential_stiffness(
+        problem.kt, "admissible wrench field" if problem.rotating else "equilibrated force field"
+    )
 
 
 def _check_couple(k_omega):

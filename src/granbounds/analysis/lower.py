@@ -55,6 +55,17 @@ REFUSED_K_OMEGA = (
     "to positive values as k_omega -> 0+)"
 )
 
+
+def refused_rotating_networks(n_networks):
+    """Why the lower bounds with rotation are refused on interpenetrating networks."""
+    return (
+        f"{n_networks} interpenetrating networks with rotating particles: the exact "
+        "correction of the wrench projection balances the moments along one spanning tree, "
+        "and is not written for a forest of them (the exact and upper estimates are the "
+        "sums over the networks)"
+    )
+
+
 REFUSED_PRESTRESS_ROTATING = (
     "contact forces with rotating particles: the geometric stiffness acts on the centres' "
     "relative displacement, not on the contact point's, so the contact blocks of the "

@@ -39,6 +39,7 @@ from .lower import (
     REFUSED_PRESTRESS_ROTATING,
     combine,
     refused_prestress,
+    refused_rotating_networks,
 )
 from .results import (
     LOWER,
@@ -232,6 +233,8 @@ def _lower_side(problem, k_omega, weight, Cb, dual_exact, fields, rhs):
         reason = REFUSED_KT
     elif problem.rotating and k_omega == 0:
         reason = REFUSED_K_OMEGA_2D if problem.lower_side == "polygons" else REFUSED_K_OMEGA
+    elif problem.rotating and problem.n_networks > 1:
+        reason = refused_rotating_networks(problem.n_networks)
     ED, Db = {}, None
     if reason is None:
         statics = problem.statics()

@@ -87,6 +87,9 @@ class Problem:
         the analysis, the ``imbalance`` and its ``warning``, the count of
         ``indefinite_contacts`` (``kt - fn/|l| <= 0``).
     removal : Removal
+    n_networks : int
+        Connected networks analysed together (more than one: interpenetrating 3D networks,
+        each spanning the cell; :mod:`granbounds.core.clusters`).
     faces : Polygons or None
     floppy : (k,) int array
         3D: particles removed as floppy (indices of the assembly without rattlers).
@@ -130,6 +133,8 @@ class Problem:
         self.kn, self.kt = self.pruned.contact_stiffness()
         self.rigid_tangent = bool((self.kt > 0).all())
         self.primal = particle_network(self.pruned, rotating=self.rotating)
+        # interpenetrating 3D networks (core.clusters): every one spans the cell
+        self.n_networks = len(self.primal.component_roots)
         L, spec = energy_loadings(d)
         self.loadings, self.spec = L, spec
         Lb = L[spec["basis"]]

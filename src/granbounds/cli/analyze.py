@@ -446,6 +446,11 @@ def format_table(result, name="", certified=None, stiffness_from=None):
             f"  removed: {len(rem.rattlers)} rattler(s), {len(rem.cluster_particles)} "
             f"particle(s) in {rem.n_clusters} detached cluster(s)"
         )
+    if rem.spanning_clusters > 1:
+        lines.append(
+            f"  kept: {rem.spanning_clusters} interpenetrating networks, each spanning the "
+            "cell, with no contact between them: the moduli are their sum"
+        )
     lines.append("")
     values = [getattr(m, est) for m in result.moduli.values() for est in ESTIMATES]
     if certified is not None:

@@ -21,8 +21,9 @@ from functools import cached_property
 
 import numpy as np
 
-from ..errors import AssemblyError, AssemblyFileError, TopologyError
-from .cell import branch_vectors, cluster_windings, rot90, wrap
+from ..errors import AssemblyError, AssemblyFileError
+from .cell import branch_vectors, rot90, wrap
+from .clusters import load_bearing_clusters
 from .files import atomic_write_bytes
 from .limits import JSONLimitError, load_json
 from .npzfile import REQUIRED_ARRAYS, read_npz
@@ -207,6 +208,8 @@ class Removal:
     cluster_particles: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
     cluster_contacts: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
     n_clusters: int = 0
+    #: clusters kept that span the cell (more than one: interpenetrating 3D networks)
+    spanning_clusters: int = 1
 
     @property
     def n_removed(self):
@@ -224,6 +227,13 @@ class Removal:
                 "reason": "groups of bonded particles not joined to the load-bearing network",
                 "particles": self.cluster_particles.tolist(),
                 "contacts": self.cluster_contacts.tolist(),
+            },
+            "kept": {
+                "spanning_clusters": int(self.spanning_clusters),
+                "reason": (
+                    "every cluster that spans the cell in every direction carries load; "
+                    "interpenetrating networks share no contact, so their moduli add"
+                ),
             },
         }
 
@@ -607,12 +617,13 @@ class Assembly:
             self.__dict__["_planar"] = True
 
     def without_rattlers(self, check_planar=True):
-        """Remove particles without contacts and clusters not joined to the main network.
+        """Remove particles without contacts and clusters not joined to a spanning network.
 
-        The load-bearing network is the cluster of bonded particles that spans the cell in
-        every direction (the largest such cluster; the largest one if none does);
-        particles with no contact (rattlers) and every other cluster are removed and
-        reported, never silently.
+        The load-bearing network is every cluster of bonded particles that spans the cell
+        in every direction (in 3D several networks can interpenetrate without a contact:
+        all are kept, and their moduli add; :mod:`granbounds.core.clusters`), or the
+        largest cluster if none does; particles with no contact (rattlers) and every other
+        cluster are removed and reported, never silently.
 
         Parameters
         ----------
@@ -632,36 +643,19 @@ class Assembly:
         """
         if check_planar:
             self.check_planar()
-        labels, spans, winds = cluster_windings(
-            self.n_particles, self.contacts, self.shift, return_winds=True
-        )
+        clusters = load_bearing_clusters(self.n_particles, self.contacts, self.shift)
+        keep, labels = clusters.keep, clusters.labels
         rattler = self.degree == 0
-        sizes = np.bincount(labels, weights=~rattler, minlength=len(spans))
-        # the cluster that spans the cell (at most one can, in a planar network; in 3D the
-        # largest of those that do); if none does, the largest, which the analysis then
-        # refuses with the reason
-        main = int(np.argmax(np.where(spans, sizes, -1))) if spans.any() else int(np.argmax(sizes))
-        if len(self.box) == 2 and spans.any() and winds.sum() > 1:
-            # the faces of a spanning planar network are discs: no other cluster can wind
-            # around the cell without crossing (or lying on) its contacts (in 3D two
-            # interpenetrating networks can)
-            other = int(np.flatnonzero(winds & (np.arange(len(winds)) != main))[0])
-            a, b = (int(np.argmax(labels == c)) for c in (main, other))
-            raise TopologyError(
-                f"the clusters of particles {a} and {b} both wind around the cell: in a "
-                "planar network only one can, so their contacts cross or overlap (a second "
-                "network laid over the first?)"
-            )
-        keep = labels == main
         others = ~keep & ~rattler
         if keep.all():
-            return self, Removal()
+            return self, Removal(spanning_clusters=clusters.n_spanning)
         sub, keep_c = self.subset(keep)
         removal = Removal(
             rattlers=np.flatnonzero(rattler),
             cluster_particles=np.flatnonzero(others),
             cluster_contacts=np.flatnonzero(~keep_c),
             n_clusters=int(len(np.unique(labels[others]))),
+            spanning_clusters=clusters.n_spanning,
         )
         return sub, removal
 

@@ -119,8 +119,10 @@ def exact_fluctuations(
     K = network.operator
     n2 = K.shape[0]
     d = network.dim
-    # pin node 0: removes the d translations, the pinned operator is positive definite
-    Kp = K[d:, d:]
+    # pin node 0 (the root of every component: interpenetrating networks): removes the d
+    # translations, the pinned operator is positive definite
+    free = _free(network)
+    Kp = K[d:, d:] if free is None else K[free][:, free]
     if check_floppy and n2 > d:
         # the pebble game certifies floppy modes in near-linear time (granbounds.network.rigidity);
         # a zero count is not proof of rigidity (non-generic geometry), the factor checks
@@ -155,7 +157,9 @@ def exact_fluctuations(
         ) from None
     t1 = time.perf_counter()
     x = np.zeros_like(rhs)
-    if n2 > d:
+    if free is not None:
+        x[free] = factor.solve(rhs[free])
+    elif n2 > d:
         x[d:] = factor.solve(rhs[d:])
     t2 = time.perf_counter()
     r = K @ x - rhs
@@ -177,6 +181,14 @@ def exact_fluctuations(
         operator_seconds=t_operator,
         n_unknowns=d * network.n_nodes,
     )
+
+
+def _free(network):
+    """The unknowns left after pinning the translations of every component root, or None
+    for a connected network (node 0 pinned: the first ``d`` unknowns)."""
+    if len(network.component_roots) == 1:
+        return None
+    return network.free_dofs()
 
 
 def backward_error(K, x, b):
@@ -262,7 +274,7 @@ def solve_with_rotations(
     # a rotation unknown no spring or couple touches: exactly decoupled, fix it at zero
     free_spin = is_rot & (diag <= 1e-14 * scale)
     pin = np.zeros(n)
-    pin[list(net.pinned_components)] = scale
+    pin[net.pinned_dofs] = scale
     pin[free_spin] = scale
     K = net.assemble(weight, diagonal=pin)
     zero_modes = {"free_spins": int(free_spin.sum()), "rolling_and_gear": 0}
@@ -314,7 +326,8 @@ def solve_rigid_couples(net, rhs, solver="auto", what="network", indefinite=Fals
 
     The rotations are all equal to ``Omega`` (no couple resists a common rotation, every
     other one is infinitely stiff): the operator of the vector rows bordered by the ``r``
-    columns of the common rotations, solved through the Schur complement.  A direction of
+    columns of the common rotations, solved through the Schur complement.  Networks that
+    share no contact (interpenetrating ones) rotate apart: ``r`` rotations each.  A direction of
     ``Omega`` that no spring resists (``kt = 0``) is left at zero and counted as a free spin.
 
     Returns
@@ -328,11 +341,21 @@ def solve_rigid_couples(net, rhs, solver="auto", what="network", indefinite=Fals
     r = b - d
     k = rhs.shape[1]
     bT = rhs.T
-    u_dofs = np.flatnonzero(np.arange(n) % b < d)
-    pinned = u_dofs[d:]
-    rot = [np.arange(d + a, n, b) for a in range(r)]
-    Kuu = Kf[pinned][:, pinned].tocsr()
-    k_col = np.column_stack([np.asarray(Kf[pinned][:, ra].sum(axis=1)).ravel() for ra in rot])
+    labels, roots = net.components
+    component = np.repeat(labels, b)  # of every unknown
+    comp_index = np.arange(n) % b
+    kept = comp_index < d
+    kept[(b * roots[:, None] + np.arange(d)).ravel()] = False
+    pinned = np.flatnonzero(kept)  # the translations left once each component root is pinned
+    # every component has its own r common rotations (interpenetrating networks)
+    rot = [
+        np.flatnonzero((comp_index == d + a) & (component == c))
+        for c in range(len(roots))
+        for a in range(r)
+    ]
+    rows = Kf[pinned]
+    Kuu = rows[:, pinned].tocsr()
+    k_col = np.column_stack([np.asarray(rows[:, ra].sum(axis=1)).ravel() for ra in rot])
     kappa = np.array([[float(Kf[ra][:, rb].sum()) for rb in rot] for ra in rot])
     bu = bT[:, pinned]
     bO = np.column_stack([bT[:, ra].sum(axis=1) for ra in rot])
@@ -371,8 +394,8 @@ def solve_rigid_couples(net, rhs, solver="auto", what="network", indefinite=Fals
     t2 = time.perf_counter()
     x = np.zeros((k, n))
     x[:, pinned] = u
-    for a in range(r):
-        x[:, rot[a]] = omega[:, a : a + 1]
+    for a, ra in enumerate(rot):
+        x[:, ra] = omega[:, a : a + 1]
     held = np.zeros((k, n))
     held[:, pinned] = y
     # residual of the bordered system [[Kuu, k], [k^T, kappa]] [u; Omega] = [b_u; b_Omega]
@@ -395,7 +418,7 @@ def solve_rigid_couples(net, rhs, solver="auto", what="network", indefinite=Fals
         operator_seconds=t0 - t_start,
         zero_modes=zero_modes,
         held=held.reshape(k, net.n_nodes, b),
-        n_unknowns=int(len(pinned) + d + r),
+        n_unknowns=int(len(pinned) + len(roots) * (d + r)),
     )
 
 

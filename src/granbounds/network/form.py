@@ -54,6 +54,7 @@ from .blocks import (
     invert_spd_blocks,
     solve_blocks_from_springs,
 )
+from .rigidity import components
 from .springs import (
     STORED_MATRICES_RATIO,
     accurate_duals,
@@ -217,10 +218,38 @@ class Network:
 
     @property
     def pinned_components(self):
-        """The node-0 unknowns the exact solve pins (:attr:`null_components`)."""
+        """The unknowns of a node the exact solve pins (:attr:`null_components`), at the root
+        of every connected component (:attr:`pinned_dofs`)."""
         if self.null_components is None:
             return tuple(range(self.dim))
         return tuple(self.null_components)
+
+    @cached_property
+    def components(self):
+        """Connected components ``(labels (N,), roots (c,))``
+        (:func:`~granbounds.network.rigidity.components`).  Interpenetrating 3D networks share
+        no edge (:mod:`granbounds.core.clusters`): each has its own null modes, pinned at its
+        root by the exact solves."""
+        return components(self.n_nodes, self.tail, self.head)
+
+    @property
+    def component_roots(self):
+        """(c,) int array: the first node of every connected component (``[0]`` when the
+        network is connected)."""
+        return self.components[1]
+
+    @cached_property
+    def pinned_dofs(self):
+        """(c p,) int array: the unknowns the exact solves pin, :attr:`pinned_components` of
+        every component root (the ``d`` translations of node 0 for a connected network)."""
+        comps = np.asarray(self.pinned_components, dtype=np.int64)
+        return (self.width * self.component_roots[:, None] + comps[None, :]).ravel()
+
+    def free_dofs(self):
+        """(n_dofs,) bool: the unknowns that are not pinned (:attr:`pinned_dofs`)."""
+        free = np.ones(self.n_dofs, bool)
+        free[self.pinned_dofs] = False
+        return free
 
     @cached_property
     def ratio(self):

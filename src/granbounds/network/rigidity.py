@@ -31,8 +31,27 @@ def edge_ranks(matrices, rtol=1e-12):
     return ((w > rtol * np.where(top > 0, top, 1.0)) & (top > 0)).sum(axis=1)
 
 
+def components(n_nodes, tail, head):
+    """Connected components of a network: ``(labels, roots)``.
+
+    ``labels`` (N,) is the component of every node, ``roots`` (c,) the smallest node of
+    every component, in the order of the labels (``[0]`` for a connected network; a node
+    without edges is a component of its own).
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    tail = np.asarray(tail, dtype=np.int64)
+    head = np.asarray(head, dtype=np.int64)
+    graph = coo_matrix((np.ones(len(tail)), (tail, head)), shape=(n_nodes, n_nodes))
+    _, labels = connected_components(graph, directed=False)
+    roots = np.unique(labels, return_index=True)[1].astype(np.int64)
+    return labels.astype(np.int64), roots
+
+
 def floppy_lower_bound(n_nodes, tail, head, ranks, d):
-    """Lower bound on the zero modes of a network besides its ``d`` translations.
+    """Lower bound on the zero modes of a network besides the ``d`` translations of each of
+    its connected components.
 
     Parameters
     ----------
@@ -54,13 +73,12 @@ def floppy_lower_bound(n_nodes, tail, head, ranks, d):
     h = np.repeat(np.asarray(head, dtype=np.int64), ranks)
     if n_nodes <= 1:
         return 0
+    # every component keeps d pebbles: its own translations (interpenetrating networks)
+    rigid = d * len(components(n_nodes, t, h)[1])
     # the counting argument alone settles under-constrained networks
-    if len(t) < d * n_nodes - d:
-        quick = d * n_nodes - d - len(t)
-    else:
-        quick = 0
+    quick = max(d * n_nodes - rigid - len(t), 0)
     _, free = pebble_game(int(n_nodes), t, h, int(d))
-    return max(int(free) - d, quick, 0)
+    return max(int(free) - rigid, quick, 0)
 
 
 def network_floppy_lower_bound(network, rtol=1e-12):

@@ -99,20 +99,27 @@ class _Tree:
     sweeps: list  # per level, deepest first: (nodes sorted by parent, run starts, parents)
 
 
-def _spanning_tree(n, tail, head):
-    from scipy.sparse.csgraph import breadth_first_order, connected_components
+def _spanning_tree(n, tail, head, forest=False):
+    """A spanning tree of the contact graph from node 0 (with ``forest``, one tree per
+    connected component, from its smallest node: interpenetrating networks)."""
+    from scipy.sparse.csgraph import breadth_first_order
+
+    from .rigidity import components
 
     m = len(tail)
-    graph = sp.coo_matrix((np.ones(m), (tail, head)), shape=(n, n)).tocsr()
-    n_comp, _ = connected_components(graph, directed=False)
-    if n_comp != 1:
+    labels, roots = components(n, tail, head)
+    if len(roots) != 1 and not forest:
         raise TopologyError(
-            f"the contact network has {n_comp} connected clusters: remove the detached ones "
-            "first (Assembly.without_rattlers)"
+            f"the contact network has {len(roots)} connected clusters: remove the detached "
+            "ones first (Assembly.without_rattlers)"
         )
-    order, parent = breadth_first_order(graph, 0, directed=False, return_predecessors=True)
-    parent = parent.astype(np.int64)
-    parent[0] = -1
+    # one breadth-first search from a virtual node n joined to every root
+    rows = np.concatenate([tail, np.full(len(roots), n)])
+    cols = np.concatenate([head, roots])
+    graph = sp.coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(n + 1, n + 1)).tocsr()
+    _, parent = breadth_first_order(graph, n, directed=False, return_predecessors=True)
+    parent = parent[:n].astype(np.int64)
+    parent[roots] = -1
     child = np.arange(n)
     nonroot = parent >= 0
     # one contact joining each node to its parent (either orientation)
@@ -128,13 +135,13 @@ def _spanning_tree(n, tail, head):
     sign[nonroot] = sgn[at]  # +1: contact parent -> node, the node is its head
     # depth by pointer jumping (log of the depth steps)
     depth = nonroot.astype(np.int64)
-    anc = np.where(nonroot, parent, 0)
+    anc = np.where(nonroot, parent, child)
     while True:
-        more = anc != 0
+        more = parent[anc] >= 0
         if not more.any():
             break
         depth[more] += depth[anc[more]]
-        anc = np.where(more, anc[anc], 0)
+        anc = np.where(more, anc[anc], anc)
     srt = np.argsort(depth, kind="stable")
     bounds = np.searchsorted(depth[srt], np.arange(1, depth.max() + 2))
     levels = [srt[bounds[i] : bounds[i + 1]] for i in range(len(bounds) - 1)]
@@ -153,7 +160,8 @@ class EquilibriumProjector:
     Parameters
     ----------
     n_nodes : int
-        Number of particles (one connected network spanning the cell).
+        Number of particles (a connected network spanning the cell, or several that
+        interpenetrate: each spans it).
     tail, head : (M,) int arrays
         Contact ``c`` joins ``tail[c] = p`` to ``head[c] = q``.
     branch : (M, d) array
@@ -217,7 +225,8 @@ class EquilibriumProjector:
         self.solve_info = []
         if solver in ("cg", "amg") and not self.scalar:
             solver = "auto"
-        self._tree = _spanning_tree(self.n, self.tail, self.head)
+        # one tree per connected component: interpenetrating networks (core.clusters)
+        self._tree = _spanning_tree(self.n, self.tail, self.head, forest=True)
         self._build_factor(solver)
         self.seconds = {"factor": time.perf_counter() - t0}
         t1 = time.perf_counter()
@@ -285,8 +294,16 @@ class EquilibriumProjector:
 
                 self._amg = BlockAMG(self._operator)
             return
-        self._pinned = self._operator[b:, b:].tocsc()
-        if n > 1:
+        # pin the root of every tree (node 0 of a connected network)
+        roots = np.flatnonzero(self._tree.parent < 0)
+        free = np.ones(n * b, bool)
+        free[(b * roots[:, None] + np.arange(b)).ravel()] = False
+        self._free = free
+        if len(roots) == 1:
+            self._pinned = self._operator[b:, b:].tocsc()
+        else:
+            self._pinned = self._operator[free][:, free].tocsc()
+        if free.any():
             try:
                 self._factor = Factor(
                     self._pinned,
@@ -318,17 +335,18 @@ class EquilibriumProjector:
             return x.reshape(n, k, d).transpose(1, 0, 2)
         if self._factor is None:
             return u
+        free = self._free
         if self._block == 1:
-            cols = R.transpose(1, 0, 2).reshape(n, k * d)
-            x = self._factor.solve(np.ascontiguousarray(cols[1:]))
+            cols = R.transpose(1, 0, 2).reshape(n, k * d)[free]
+            x = self._factor.solve(np.ascontiguousarray(cols))
             # one step of iterative refinement
-            x += self._factor.solve(np.ascontiguousarray(cols[1:] - self._pinned @ x))
-            u[:, 1:] = x.reshape(n - 1, k, d).transpose(1, 0, 2)
+            x += self._factor.solve(np.ascontiguousarray(cols - self._pinned @ x))
+            u[:, free] = x.reshape(-1, k, d).transpose(1, 0, 2)
         else:
-            cols = R.reshape(k, n * d).T
-            x = self._factor.solve(np.ascontiguousarray(cols[d:]))
-            x += self._factor.solve(np.ascontiguousarray(cols[d:] - self._pinned @ x))
-            u[:, 1:] = x.T.reshape(k, n - 1, d)
+            cols = R.reshape(k, n * d).T[free]
+            x = self._factor.solve(np.ascontiguousarray(cols))
+            x += self._factor.solve(np.ascontiguousarray(cols - self._pinned @ x))
+            u.reshape(k, n * d)[:, free] = x.T
         return u
 
     # -- projections ----------------------------------------------------------------------

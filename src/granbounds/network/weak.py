@@ -184,10 +184,11 @@ def exact_fluctuations_split(network, loadings, normals, c_normal, c_tangential,
     Da = sp.csr_matrix((vals, (rows, cols)), shape=(R, d * n))
     uniform = soft_net.uniform_values(loadings)  # (k, M, d): A v_c
     ea = np.einsum("krd,rd->kr", uniform[:, row_edge], row_dir)  # (k, R)
-    A = sp.bmat(
-        [[K_soft[d:, d:], Da[:, d:].T], [Da[:, d:], sp.diags(-mu / row_coef)]], format="csc"
-    )
-    rhs = np.concatenate([b_soft[d:], -ea.T], axis=0)
+    # pin the translations of node 0 (of every component root: interpenetrating networks)
+    free = network.free_dofs()
+    Ks, Df = K_soft[free][:, free], Da[:, free]
+    A = sp.bmat([[Ks, Df.T], [Df, sp.diags(-mu / row_coef)]], format="csc")
+    rhs = np.concatenate([b_soft[free], -ea.T], axis=0)
     t0 = time.perf_counter()
     try:
         lu = spla.splu(A, permc_spec="COLAMD")
@@ -209,10 +210,11 @@ def exact_fluctuations_split(network, loadings, normals, c_normal, c_tangential,
         raise FloppyNetworkError(
             f"the {what} is singular even with its stiff springs split off", 0, True
         )
+    n_free = int(free.sum())
     w = np.zeros((k, n * d))
-    w[:, d:] = x[: d * n - d].T
+    w[:, free] = x[:n_free].T
     w = w.reshape(k, n, d)
-    z = x[d * n - d :].T  # (k, R)
+    z = x[n_free:].T  # (k, R)
     values = network.edge_values(loadings, w)
     # replace the stiff components by their accurate values mu z / s
     current = np.einsum("krd,rd->kr", values[:, row_edge], row_dir)
