@@ -9,11 +9,13 @@ bonds.
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
 import granbounds as gb
-from granbounds.errors import FloppyNetworkError
+from granbounds.errors import AssemblyError, FloppyNetworkError
 
 ESTIMATES = (
     "uniform_strain", "local_upper", "exact_strain", "exact_stress", "local_lower",
@@ -128,3 +130,89 @@ def test_cli_says_both_networks_are_kept(tmp_path, run_cli, network):
     code, out, err = run_cli("analyze", path, "-q")
     assert code == 0, err
     assert "kept: 2 interpenetrating networks" in out and "detached" not in out
+
+
+# -- item 9: bonds a cell long in 3D -------------------------------------------------------------
+def _lattice_with_long_bond(kind):
+    """The 4 x 4 x 4 simple cubic lattice (spacing 1, radius 1/2, bonds 2 r long) with one bond
+    a cell long: sphere 5 bonded to its own image along x, or contact 0 (0 -> 16, one step
+    along x) sent to the far image of its partner (three steps back)."""
+    a = gb.cubic_lattice(4)
+    if kind == "own image":
+        return gb.Assembly(
+            box=a.box, x=a.x, r=a.r, contacts=np.vstack([a.contacts, [[5, 5]]]),
+            shift=np.vstack([a.shift, [[1, 0, 0]]]),
+        )  # fmt: skip
+    shift = a.shift.copy()
+    assert np.allclose(a.branch_vectors[0], [1.0, 0.0, 0.0])
+    shift[0] = [-1, 0, 0]
+    return gb.Assembly(box=a.box, x=a.x, r=a.r, contacts=a.contacts, shift=shift)
+
+
+@pytest.mark.parametrize("kind", ["own image", "far image"])
+def test_bond_a_cell_long_is_refused_with_count_and_worst(kind):
+    a = _lattice_with_long_bond(kind)
+    # |l| = 4 and 3 lattice spacings against r_p + r_q = 1: both within |l_k| <= L_k = 4
+    with pytest.raises(AssemblyError, match=r"1 of \d+ bonds are longer than 2 \(r_p \+ r_q\)"):
+        gb.analyze(a)
+    with pytest.raises(AssemblyError, match="contact 0 .*shift \\[-1, 0, 0\\].* 3 \\(r_p"):
+        gb.certified_bounds(_lattice_with_long_bond("far image"), gap=1e-2)
+    # allowed, the bond is analysed: under E = I every bond of the uniform field stretches by
+    # its own length, so K = w / 9 with w = sum kn l^2 / V: the lattice's 1/3 (192 unit bonds,
+    # V = 64), plus 16/576 for the bond to the own image (which also stays in balance: the
+    # uniform field remains exact), plus (9 - 1)/576 for contact 0 sent three steps back
+    K = gb.analyze(a, allow_long_bonds=True).moduli["K"]
+    if kind == "own image":
+        assert K.exact_strain == pytest.approx(1.0 / 3.0 + 16.0 / 576.0, rel=1e-12)
+    else:
+        assert K.uniform_strain == pytest.approx(1.0 / 3.0 + 8.0 / 576.0, rel=1e-12)
+        assert 1.0 / 3.0 < K.exact_strain < K.uniform_strain
+
+
+def test_existing_3d_data_pass_the_bond_length_rule():
+    import glob
+    import os
+
+    from granbounds.core.bond_lengths import bond_length_ratios, check_bond_lengths
+
+    data = os.path.join(os.path.dirname(__file__), "data")
+    checked = []
+    for path in sorted(glob.glob(os.path.join(data, "**", "*.*"), recursive=True)):
+        try:
+            a = gb.read_any(path).assembly
+        except (gb.GranboundsError, ValueError):  # not an assembly file on its own
+            continue
+        if a.dim == 3:
+            check_bond_lengths(a)
+            checked.append(os.path.basename(path))
+    assert len(checked) >= 12 and "packing.txt" in checked and "bpm_rotational.data" in checked
+    for a in (gb.cubic_lattice(1), gb.cubic_lattice(3), gb.fcc_lattice(1), gb.fcc_lattice(2)):
+        assert bond_length_ratios(a).max() == pytest.approx(1.0)  # touching spheres
+        check_bond_lengths(a)
+    # a sphere bonded to its own image is a lattice when the cell is one diameter
+    assert gb.cubic_lattice(1).contacts.tolist() == [[0, 0]] * 3
+    # random_network_3d declares its long bonds (up to 1.8 spacings, radii down to 0.2)
+    r = gb.random_network_3d(216, 8.0, seed=3)
+    assert bond_length_ratios(r).max() > 2.0 and r.meta["allow_long_bonds"] is True
+    gb.analyze(r)
+
+
+@pytest.mark.parametrize("ext", ["npz", "csv"])
+def test_cli_long_bond_is_one_line_and_the_flag_allows_it(tmp_path, run_cli, ext):
+    from granbounds.exchange import write_assembly
+
+    a = _lattice_with_long_bond("far image")
+    path = tmp_path / f"far.{ext}"
+    if ext == "npz":
+        a.save(path)
+        box = ()
+    else:
+        write_assembly(a, path)
+        box = ("--box", "4", "4", "4")
+    code, out, err = run_cli("analyze", path, *box, "-q")
+    assert code == 1 and "Traceback" not in err and len(err.strip().splitlines()) == 1, err
+    assert "1 of 192 bonds are longer than 2 (r_p + r_q)" in err and "--allow-long-bonds" in err
+    code, out, err = run_cli("analyze", path, *box, "-q", "--allow-long-bonds", "--json", "-")
+    assert code == 0, err
+    K = json.loads(out)["moduli"]["K"]["uniform_strain"]
+    assert K == pytest.approx(1.0 / 3.0 + 8.0 / 576.0, rel=1e-12)

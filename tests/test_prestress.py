@@ -24,7 +24,7 @@ def with_forces(a, fn, kt=None, kn=None):
     return Assembly(
         box=a.box, x=a.x, r=a.r, contacts=a.contacts, shift=a.shift,
         kn=a.kn if kn is None else kn, kt=a.kt if kt is None else kt,
-        fn=np.broadcast_to(np.asarray(fn, dtype=float), (m,)).copy(),
+        fn=np.broadcast_to(np.asarray(fn, dtype=float), (m,)).copy(), meta=a.meta,
     )  # fmt: skip
 
 

@@ -127,6 +127,7 @@ def certified_bounds(
     projection_solver=None,
     prestress=True,
     allow_unbalanced=False,
+    allow_long_bonds=False,
 ):
     """Bounds on the effective moduli certified to a relative gap (module docstring).
 
@@ -172,6 +173,8 @@ def certified_bounds(
         The contact forces, as in :func:`~granbounds.analysis.moduli.analyze`: certified
         bounds need every prestressed contact block positive definite (``kt > fn/|l|``) and
         particles that do not rotate.
+    allow_long_bonds : bool
+        3D: analyse bonds longer than twice the sum of their radii (refused otherwise).
 
     Returns
     -------
@@ -195,7 +198,7 @@ def certified_bounds(
         if k_omega == math.inf:
             return _relaxed(
                 assembly, gap, kn, kt, max_iter, callback, converge_on, check_planar,
-                check_every, allow_unbalanced,
+                check_every, allow_unbalanced, allow_long_bonds,
             )  # fmt: skip
     t_start = time.perf_counter()
     rings = check_arguments(gap, precondition, rings)
@@ -206,12 +209,10 @@ def certified_bounds(
     unknown = [c for c in converge_on if c not in names]
     if unknown:
         raise CertificationError(f"unknown loading(s) in converge_on: {unknown}")
-    if kn is not None or kt is not None:
-        assembly = assembly.with_stiffness(kn=kn, kt=kt)
-    _, kt_given = assembly.contact_stiffness()
     problem = Problem(
-        assembly, check_planar=check_planar, rotating=rotating, solver=solver,
+        assembly, kn, kt, check_planar=check_planar, rotating=rotating, solver=solver,
         prestress=prestress, allow_unbalanced=allow_unbalanced,
+        allow_long_bonds=allow_long_bonds,
     )  # fmt: skip
     _check_lower_side(problem)
     if rotating:
@@ -501,14 +502,14 @@ def _rescaled(cert, f, seconds):
 
 def _relaxed(
     assembly, gap, kn, kt, max_iter, callback, converge_on, check_planar, check_every,
-    allow_unbalanced,
+    allow_unbalanced, allow_long_bonds,
 ):  # fmt: skip
     """``k_omega = inf``: the non-rotating bounds with the common rotations relaxed (module
     docstring); never with prestress (refused before)."""
     cert = certified_bounds(
         assembly, gap=gap, kn=kn, kt=kt, rings=(), max_iter=max_iter, callback=callback,
         converge_on=converge_on, check_planar=check_planar, check_every=check_every,
-        prestress=False, allow_unbalanced=allow_unbalanced,
+        prestress=False, allow_unbalanced=allow_unbalanced, allow_long_bonds=allow_long_bonds,
     )  # fmt: skip
     d = assembly.dim
     C, D = cert.tensor_bounds.C_trial, cert.tensor_bounds.D_trial

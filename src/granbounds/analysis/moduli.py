@@ -108,6 +108,7 @@ def analyze(
     lower_side=None,
     prestress=True,
     allow_unbalanced=False,
+    allow_long_bonds=False,
 ):
     """Exact moduli and the four bounds of an assembly (module docstring).
 
@@ -143,6 +144,10 @@ def analyze(
     allow_unbalanced : bool
         Analyse contact forces out of balance by more than
         :data:`~granbounds.core.prestress.IMBALANCE_REFUSE` of the mean force.
+    allow_long_bonds : bool
+        3D: analyse bonds longer than twice the sum of their radii (refused otherwise: a
+        sphere bonded to its own image or to a far image of its partner;
+        :mod:`granbounds.core.bond_lengths`).
 
     Returns
     -------
@@ -154,6 +159,8 @@ def analyze(
     Raises
     ------
     TopologyError, FloppyNetworkError, BoundChainError, SolverError
+    AssemblyError
+        A 3D bond too long for its radii (without ``allow_long_bonds``).
     UnstableError
         The prestressed network has negative-energy modes (an unstable packing).
     UnbalancedError, PrestressError
@@ -165,8 +172,9 @@ def analyze(
     if rotating:
         k_omega = check_k_omega(k_omega)
     problem = Problem(
-        assembly, kn, kt, check_planar, rotating, solver, lower_side, prestress, allow_unbalanced
-    )
+        assembly, kn, kt, check_planar, rotating, solver, lower_side, prestress, allow_unbalanced,
+        allow_long_bonds,
+    )  # fmt: skip
     if dual_exact is None:
         dual_exact = problem.pruned.n_particles <= DUAL_EXACT_MAX_PARTICLES
     return problem.analyze(k_omega, dual_exact)

@@ -72,6 +72,9 @@ class Problem:
     allow_unbalanced : bool
         Analyse forces out of balance by more than
         :data:`~granbounds.core.prestress.IMBALANCE_REFUSE` (else UnbalancedError).
+    allow_long_bonds : bool
+        3D: analyse bonds longer than twice the sum of their radii (else AssemblyError;
+        :mod:`granbounds.core.bond_lengths`).
 
     Attributes
     ----------
@@ -100,7 +103,7 @@ class Problem:
 
     def __init__(
         self, assembly, kn=None, kt=None, check_planar=True, rotating=False, solver="auto",
-        lower_side=None, prestress=True, allow_unbalanced=False,
+        lower_side=None, prestress=True, allow_unbalanced=False, allow_long_bonds=False,
     ):  # fmt: skip
         from ..planar.faces import polygons
 
@@ -114,7 +117,7 @@ class Problem:
         scaled, k, j = assembly.in_units()
         self.length_exponent, self.stiffness_exponent = k, j
         self.modulus_scale = math.ldexp(1.0, -j - (2 - d) * k)
-        self.pruned, self.removal = scaled.without_rattlers(check_planar=check_planar)
+        self.pruned, self.removal = scaled.without_rattlers(check_planar, allow_long_bonds)
         self.floppy = np.zeros(0, np.int64)
         if d == 3:
             self.pruned, self.floppy = prune_floppy(self.pruned)

@@ -1,7 +1,8 @@
 """What every command that takes an assembly shares: its arguments and how it reads them.
 
 :func:`add_input_arguments` adds the assembly file and ``--box``, ``--contacts``,
-``--atom-style``, ``--dim``, ``--frame``, ``--timestep``, ``--allow-overlaps``;
+``--atom-style``, ``--dim``, ``--frame``, ``--timestep``, ``--allow-overlaps``,
+``--allow-long-bonds``;
 :func:`check_outputs` refuses, before anything is read, an output that is one of the inputs
 or cannot be written (:func:`check_output_paths`, :func:`check_output_directory`);
 :func:`load_input` reads the file of any format through
@@ -10,6 +11,7 @@ or cannot be written (:func:`check_output_paths`, :func:`check_output_directory`
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import sys
@@ -70,6 +72,13 @@ def add_input_arguments(p, name="file", metavar=None, after=()):
         action="store_true",
         help="read particles that overlap by more than half the smaller radius (refused: the "
         "mark of a cell too small); for networks whose radii are no packing",
+    )
+    p.add_argument(
+        "--allow-long-bonds",
+        action="store_true",
+        help="3D: analyse bonds longer than twice the sum of their radii (refused: a sphere "
+        "bonded to its own image or to a far image of its partner); for networks that "
+        "really have long bonds",
     )
     p.add_argument(
         "--dim",
@@ -255,6 +264,14 @@ def load_input(args, name="file"):
     for message in loaded.warnings:
         text = display_path(" ".join(message.split()))
         print(f"granbounds {args.command}: warning: {text}", file=sys.stderr)
+    if getattr(args, "allow_long_bonds", False):
+        # every analysis of the command honours the assembly's own declaration
+        from ..core.bond_lengths import ALLOW_LONG_BONDS
+
+        meta = {**loaded.assembly.meta, ALLOW_LONG_BONDS: True}
+        loaded = dataclasses.replace(
+            loaded, assembly=dataclasses.replace(loaded.assembly, meta=meta)
+        )
     return loaded
 
 

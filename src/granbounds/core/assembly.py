@@ -22,6 +22,7 @@ from functools import cached_property
 import numpy as np
 
 from ..errors import AssemblyError, AssemblyFileError
+from .bond_lengths import check_bond_lengths
 from .cell import branch_vectors, rot90, wrap
 from .clusters import load_bearing_clusters
 from .files import atomic_write_bytes
@@ -616,7 +617,7 @@ class Assembly:
             check_no_crossings(self)
             self.__dict__["_planar"] = True
 
-    def without_rattlers(self, check_planar=True):
+    def without_rattlers(self, check_planar=True, allow_long_bonds=False):
         """Remove particles without contacts and clusters not joined to a spanning network.
 
         The load-bearing network is every cluster of bonded particles that spans the cell
@@ -631,6 +632,9 @@ class Assembly:
             First refuse crossing contacts anywhere in the assembly (:meth:`check_planar`):
             a second network overlaid on the first, or a cluster laid across it, is a
             broken assembly, not a detached cluster to drop.
+        allow_long_bonds : bool
+            3D: accept bonds longer than twice the sum of their radii (refused otherwise,
+            :mod:`granbounds.core.bond_lengths`).
 
         Returns
         -------
@@ -640,9 +644,12 @@ class Assembly:
         ------
         TopologyError
             Two contacts cross (with ``check_planar``).
+        AssemblyError
+            A 3D bond is too long for its radii (without ``allow_long_bonds``).
         """
         if check_planar:
             self.check_planar()
+        check_bond_lengths(self, allow_long_bonds)
         clusters = load_bearing_clusters(self.n_particles, self.contacts, self.shift)
         keep, labels = clusters.keep, clusters.labels
         rattler = self.degree == 0

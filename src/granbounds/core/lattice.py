@@ -7,6 +7,7 @@ small built-in examples.
 import numpy as np
 
 from .assembly import Assembly
+from .bond_lengths import ALLOW_LONG_BONDS
 
 
 def _from_unit_cell(basis, cell, bonds, nx, ny, radius, kn, kt, name):
@@ -173,8 +174,10 @@ def random_network_3d(n=1000, gamma=8.0, seed=0, jitter=0.3, kn=1.0, kt=0.5):
     to ``jitter`` in each coordinate, bonded to near neighbours (within 1.8 spacings): the
     candidate pairs are ranked by distance times a random factor in [1, 1.5] and the first
     ``gamma N / 2`` kept, so short bonds are preferred and the contact directions are
-    isotropic on average.  Radii are half the shortest bond of each particle.  Meant for
-    tests and benchmarks, not as a packing.
+    isotropic on average.  Radii are half the shortest bond of each particle, so bonds are
+    up to several times the sum of their radii long: ``meta["allow_long_bonds"]`` says so
+    (:mod:`granbounds.core.bond_lengths`).  Meant for tests and benchmarks, not as a
+    packing.
     """
     from scipy.spatial import cKDTree
 
@@ -203,5 +206,12 @@ def random_network_3d(n=1000, gamma=8.0, seed=0, jitter=0.3, kn=1.0, kt=0.5):
         shift=shift,
         kn=kn,
         kt=kt,
-        meta={"generator": "random_network_3d", "n": int(n), "gamma": gamma, "seed": seed},
+        meta={
+            "generator": "random_network_3d",
+            "n": int(n),
+            "gamma": gamma,
+            "seed": seed,
+            # bonds up to 1.8 spacings between spheres of radius half the shortest bond
+            ALLOW_LONG_BONDS: True,
+        },
     )

@@ -124,7 +124,7 @@ def prune_floppy(assembly):
             "every particle is floppy (fewer than d central contacts)", int(n) * d
         )
     sub, _ = assembly.subset(keep)
-    sub, removal = sub.without_rattlers()
+    sub, removal = sub.without_rattlers(allow_long_bonds=True)  # checked before pruning
     if removal.n_removed:
         kept = np.flatnonzero(keep)
         extra = np.concatenate([removal.rattlers, removal.cluster_particles])
