@@ -216,3 +216,68 @@ def test_cli_long_bond_is_one_line_and_the_flag_allows_it(tmp_path, run_cli, ext
     assert code == 0, err
     K = json.loads(out)["moduli"]["K"]["uniform_strain"]
     assert K == pytest.approx(1.0 / 3.0 + 8.0 / 576.0, rel=1e-12)
+
+
+# -- item 15: --k-omega 0 --kt 0 ---------------------------------------------------------------
+@pytest.fixture(scope="module")
+def sparse_3d():
+    """A Gamma 3.5 3D network: floppy on central springs alone (Maxwell: 3N - 3 > M)."""
+    return gb.random_network_3d(216, 3.5, seed=1)
+
+
+@pytest.mark.parametrize("k_omega", [None, 0.0, 1.0])
+def test_gamma_3_5_at_kt_0_is_floppy_not_unspanning(sparse_3d, k_omega):
+    # central springs only: the centres have 3N - 3 - M zero modes at least (Maxwell's
+    # count), with or without rotation (a normal spring does not feel a rotation)
+    pruned, _ = sparse_3d.without_rattlers()
+    maxwell = 3 * pruned.n_particles - 3 - pruned.n_contacts
+    assert maxwell > 0
+    with pytest.raises(FloppyNetworkError, match="floppy") as info:
+        gb.analyze(sparse_3d, kt=0.0, k_omega=k_omega)
+    assert "does not span" not in str(info.value)
+    assert info.value.n_floppy >= maxwell
+
+
+def test_gamma_3_5_at_k_omega_0_is_floppy(sparse_3d):
+    # free rotations: 6 unknowns a particle, 3 constraints a contact, 6N - 3 - 3M > 0 zero
+    # modes; the regularised solve cannot resolve the moduli (energy against stress 1.0)
+    pruned, _ = sparse_3d.without_rattlers()
+    maxwell = 6 * pruned.n_particles - 3 - 3 * pruned.n_contacts
+    assert maxwell > 0
+    with pytest.raises(FloppyNetworkError, match="floppy") as info:
+        gb.analyze(sparse_3d, k_omega=0.0)
+    assert info.value.n_floppy >= maxwell
+    assert "stiffness ratio" not in str(info.value)
+
+
+def test_cli_k_omega_0_kt_0_is_quiet_and_says_floppy(tmp_path, run_cli, sparse_3d):
+    path = tmp_path / "sparse.npz"
+    sparse_3d.save(path)
+    code, out, err = run_cli("analyze", path, "--k-omega", "0", "--kt", "0", "-q")
+    assert code == 1 and len(err.strip().splitlines()) == 1, err
+    assert "floppy" in err and "does not span" not in err and "Warning" not in err
+    rigid = tmp_path / "rigid.npz"
+    gb.random_network_3d(216, 8.0, seed=3).save(rigid)
+    code, out, err = run_cli("analyze", rigid, "--k-omega", "0", "--kt", "0", "-q")
+    assert code == 0 and err == "", err
+
+
+def test_cli_rotation_sweep_at_kt_0_writes_refused_bounds_as_empty(tmp_path, run_cli):
+    import csv
+
+    path = tmp_path / "fcc.npz"
+    gb.fcc_lattice(2).save(path)
+    out_dir = tmp_path / "rot"
+    argv = ("rotation", path, "--kt", "0", "--points", "3", "--out", out_dir, "--no-plot", "-q")
+    code, out, err = run_cli(*argv)
+    assert code == 0 and "Traceback" not in err and "Warning" not in err, err
+    rows = list(csv.DictReader(open(out_dir / "rotation.csv")))
+    assert len(rows) == 3 and all(r["K_local_lower"] == "" for r in rows)
+    # at kt = 0 no spring feels a rotation, and on a Bravais lattice the uniform field is
+    # exact: the exact K equals the uniform bound at every k_omega
+    assert all(
+        float(r["K_exact_strain"]) == pytest.approx(float(r["K_uniform_strain"])) for r in rows
+    )
+    doc = json.loads(open(out_dir / "rotation.json").read())
+    assert "kt = 0" in doc["refused_at_finite_k_omega"]["local_lower"]
+    assert "no duality error" in out

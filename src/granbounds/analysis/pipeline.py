@@ -29,7 +29,7 @@ import time
 
 import numpy as np
 
-from ..errors import SolverError
+from ..errors import FloppyNetworkError, SolverError
 from ..network.exact import exact_solution
 from ..network.weak import stiff_part_floppy
 from .lower import (
@@ -104,9 +104,22 @@ def _exact_side(problem, weight, rhs):
     return E, stress_b, ex, diagnostics
 
 
-def _check_accuracy(problem, diag, k_omega):
+def _check_accuracy(problem, diag, k_omega, zero_modes):
     consistency = diag["energy_vs_stress_tensor"]
     if consistency > ACCURACY_LIMIT:
+        mechanisms = (zero_modes or {}).get("rolling_and_gear") or 0
+        if problem.rotating and mechanisms:
+            # the zero modes of free rotations (k_omega = 0 or kt = 0) that the regularised
+            # solve cannot tell from the field: a floppy network, not a stiffness ratio
+            more = "at least " if zero_modes.get("rolling_and_gear_at_least") else ""
+            raise FloppyNetworkError(
+                f"the rotating particle network has {more}{mechanisms} zero-energy mode(s) "
+                f"besides the rigid translations at k_omega = {k_omega:g} (rolling and gear "
+                "mechanisms, some moving the particle centres): it is floppy, and its exact "
+                f"solve resolves the moduli only to {consistency:.1e} (energy against stress)",
+                mechanisms,
+                bool(more),
+            )
         where = f"kt/kn = {float(np.min(problem.kt / problem.kn)):.3g}"
         if k_omega is not None and math.isfinite(k_omega):
             where += f", k_omega/(kn R_avg^2) = {k_omega / problem.couple_unit():.3g}"
@@ -415,7 +428,7 @@ def run(problem, k_omega=None, dual_exact=True):
     times["primal_assembly"] += ex.operator_seconds
     times["primal_factor"] = ex.factor_seconds
     times["primal_solve"] = ex.solve_seconds
-    _check_accuracy(problem, primal_diag, k_omega)
+    _check_accuracy(problem, primal_diag, k_omega, ex.zero_modes)
     t = time.perf_counter()
     E, E_ritz, upper_diag, fields = _upper_side(problem, weight, rhs, E_exact)
     Cb = 0.5 * (stress_b + stress_b.T)

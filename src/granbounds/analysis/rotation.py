@@ -101,16 +101,23 @@ def sweep_k_omega(
 
 def fig3_row(k_scaled, k_omega, analysis):
     """One row of the Fig. 3 table: every estimate of every modulus, the relative width of
-    the local bracket ``(local_upper - local_lower) / exact_strain`` and the duality error."""
+    the local bracket ``(local_upper - local_lower) / exact_strain`` and the duality error
+    (None where the lower bounds are refused, as at ``kt = 0``)."""
     row = {"k_omega_scaled": k_scaled, "k_omega": k_omega}
     # the strain side first, as before the lower bounds existed (CSV column order)
     order = ("exact_strain", "local_upper", "uniform_strain")
     order += ("exact_stress", "local_lower", "uniform_stress")
+
+    def bracket(upper, lower, exact):
+        return None if lower is None else (upper - lower) / exact
+
     for name, m in analysis.moduli.items():
         for est in order:
             row[f"{name}_{est}"] = getattr(m, est)
-        row[f"{name}_bracket"] = (m.local_upper - m.local_lower) / m.exact_strain
-        row[f"{name}_uniform_bracket"] = (m.uniform_strain - m.uniform_stress) / m.exact_strain
+        row[f"{name}_bracket"] = bracket(m.local_upper, m.local_lower, m.exact_strain)
+        row[f"{name}_uniform_bracket"] = bracket(
+            m.uniform_strain, m.uniform_stress, m.exact_strain
+        )
     row["duality_error"] = analysis.diagnostics.get("duality_error")
     return row
 

@@ -84,6 +84,46 @@ def _sweep_3d(assembly, ks, solver, progress):
     return results
 
 
+def _csv(table):
+    """The Fig. 3 table as CSV: full precision, an empty field where an estimate is refused."""
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=list(table[0]), lineterminator="\n")
+    writer.writeheader()
+    for row in table:
+        writer.writerow({k: "" if v is None else repr(float(v)) for k, v in row.items()})
+    return buf.getvalue()
+
+
+def _number(value, width=9):
+    return f"{'-':>{width}}" if value is None else f"{value:>{width}.5f}"
+
+
+def _print_table(unit, zero, table, inf, non_rot):
+    """K and G at every k_omega, the limits and the largest duality error, on stdout."""
+    print(f"k_omega unit kn R_avg^2 = {unit:.6g}")
+    cols = ("uniform_stress", "local_lower", "exact_stress", "exact_strain", "local_upper")
+    cols += ("uniform_strain",)
+    short = ("unif_lo", "local_lo", "ex_stress", "ex_strain", "local_up", "unif_up")
+    for name in ("K", "G"):
+        print(f"{name}: {'k_omega/(kn R^2)':>16} " + " ".join(f"{c:>9}" for c in short))
+        m = zero.moduli[name]
+        print(
+            f"   {'0':>16} {'-':>9} {'-':>9} {_number(m.exact_stress)} {_number(m.exact_strain)}"
+        )
+        for row in table:
+            vals = " ".join(_number(row[f"{name}_{c}"]) for c in cols)
+            print(f"   {row['k_omega_scaled']:>16.3g} {vals}")
+        vals = " ".join(_number(getattr(inf.moduli[name], c)) for c in cols)
+        print(f"   {'inf':>16} {vals}")
+    errors = [r["duality_error"] for r in table if r["duality_error"] is not None]
+    duality = (
+        f"largest duality error {max(errors):.1e}"
+        if errors
+        else "no duality error (the lower bounds are refused)"
+    )
+    print(f"non-rotating exact_strain: K {non_rot['K']:.6f}   G {non_rot['G']:.6f}; {duality}")
+
+
 def run(args):
     resolve_positionals(args)
     check_solver(args.solver)
@@ -158,14 +198,10 @@ def run(args):
             "couples); uniform_stress with the best moment potentials"
         ),
         "refused": zero.refused,
+        "refused_at_finite_k_omega": middle[0].refused,
     }
     atomic_write_text(os.path.join(args.out, "rotation.json"), json.dumps(doc, indent=2) + "\n")
-    buf = io.StringIO()
-    writer = csv.DictWriter(buf, fieldnames=list(table[0]), lineterminator="\n")
-    writer.writeheader()
-    for row in table:
-        writer.writerow({k: repr(float(v)) for k, v in row.items()})
-    atomic_write_text(os.path.join(args.out, "rotation.csv"), buf.getvalue())
+    atomic_write_text(os.path.join(args.out, "rotation.csv"), _csv(table))
     if not args.no_plot:
         from ..plot.rotation import plot_rotation
 
@@ -176,25 +212,7 @@ def run(args):
 
         plt.close(ax.figure)
         atomic_write_bytes(os.path.join(args.out, "rotation.png"), png.getvalue())
-    print(f"k_omega unit kn R_avg^2 = {unit:.6g}")
-    cols = ("uniform_stress", "local_lower", "exact_stress", "exact_strain", "local_upper")
-    cols += ("uniform_strain",)
-    short = ("unif_lo", "local_lo", "ex_stress", "ex_strain", "local_up", "unif_up")
-    for name in ("K", "G"):
-        print(f"{name}: {'k_omega/(kn R^2)':>16} " + " ".join(f"{c:>9}" for c in short))
-        print(
-            f"   {'0':>16} {'-':>9} {'-':>9} {zero.moduli[name].exact_stress:>9.5f} "
-            f"{zero.moduli[name].exact_strain:>9.5f}"
-        )
-        for row in table:
-            vals = " ".join(f"{row[f'{name}_{c}']:>9.5f}" for c in cols)
-            print(f"   {row['k_omega_scaled']:>16.3g} {vals}")
-        vals = " ".join(f"{getattr(inf.moduli[name], c):>9.5f}" for c in cols)
-        print(f"   {'inf':>16} {vals}")
-    print(
-        f"non-rotating exact_strain: K {non_rot['K']:.6f}   G {non_rot['G']:.6f}; "
-        f"largest duality error {max(r['duality_error'] for r in table):.1e}"
-    )
+    _print_table(unit, zero, table, inf, non_rot)
     print(
         f"wrote {args.out}/rotation.csv, rotation.json"
         + ("" if args.no_plot else ", rotation.png")

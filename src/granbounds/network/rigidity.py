@@ -120,16 +120,37 @@ def prune_floppy(assembly):
     if not len(removed):
         return assembly, removed
     if not keep.any():
-        raise FloppyNetworkError(
-            "every particle is floppy (fewer than d central contacts)", int(n) * d
-        )
+        _refuse_floppy(assembly, kt, "every particle")
     sub, _ = assembly.subset(keep)
     sub, removal = sub.without_rattlers(allow_long_bonds=True)  # checked before pruning
+    if (
+        not removal.spanning_clusters
+        and cluster_windings(n, assembly.contacts, assembly.shift)[1].any()
+    ):
+        # the network spanned the cell: what carried the load was floppy
+        _refuse_floppy(assembly, kt, f"{len(removed)} of {n} particles")
     if removal.n_removed:
         kept = np.flatnonzero(keep)
         extra = np.concatenate([removal.rattlers, removal.cluster_particles])
         removed = np.sort(np.concatenate([removed, kept[extra]]))
     return sub, removed
+
+
+def _refuse_floppy(assembly, kt, which):
+    """FloppyNetworkError for a 3D network whose load path :func:`prune_floppy` removed,
+    with the pebble-game count of its floppy modes (a rigorous lower bound)."""
+    d = assembly.dim
+    ranks = np.where(kt > 0, d, 1)
+    p, q = assembly.contacts.T
+    n_floppy = floppy_lower_bound(assembly.n_particles, p, q, ranks, d)
+    raise FloppyNetworkError(
+        f"the particle network is floppy: {which} are held by fewer than {d} central "
+        f"contacts (kt = 0) and, removed one after another, leave no network that spans the "
+        f"cell; it has at least {n_floppy} zero-energy (floppy) mode(s) besides the rigid "
+        "translations (pebble-game count)",
+        n_floppy,
+        True,
+    )
 
 
 def check_spanning(assembly):

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import matplotlib
 
 matplotlib.use("Agg")
@@ -35,7 +37,10 @@ def plot_rotation(table, limits, ax=None, moduli=("K", "G")):
         c = COLOURS.get(name, None)
 
         def col(est, name=name):
-            return [row[f"{name}_{est}"] for row in table]
+            # a refused estimate (None, e.g. the lower bounds at kt = 0) is left out
+            return [
+                math.nan if row[f"{name}_{est}"] is None else row[f"{name}_{est}"] for row in table
+            ]
 
         ax.plot(k, col("exact_strain"), "o-", color=c, ms=3, label=f"{name} exact")
         ax.fill_between(k, col("local_lower"), col("local_upper"), color=c, alpha=0.15, lw=0)
