@@ -281,3 +281,54 @@ def test_cli_rotation_sweep_at_kt_0_writes_refused_bounds_as_empty(tmp_path, run
     doc = json.loads(open(out_dir / "rotation.json").read())
     assert "kt = 0" in doc["refused_at_finite_k_omega"]["local_lower"]
     assert "no duality error" in out
+
+
+# -- item 5: a resumed sweep over NaN and Infinity ------------------------------------------------
+@pytest.mark.parametrize("bad", ["NaN", "Infinity", "-Infinity"])
+def test_resumed_sweep_recomputes_a_point_file_with_non_finite_moduli(tmp_path, bad):
+    import csv
+
+    import granbounds.study.sweep as sweep
+
+    gen, n = "random_network", 200
+    grid = sweep.Grid(gammas=(4.0,), lambdas=(0.2, 0.6), n=n)
+    first = sweep.run_sweep(grid, tmp_path, workers=0, generator=gen)
+    path = sweep.point_path(tmp_path, gen, n, 4.0, 0, 0.6)
+    record = json.loads(path.read_text())
+    good = record["moduli"]["K"]["exact_strain"]
+    # Python's json reads and writes NaN and Infinity: a file damaged into them parses
+    text = path.read_text().replace(repr(good), bad, 1)
+    assert bad in text and json.loads(text)["moduli"]["K"]["exact_strain"] != good
+    path.write_text(text)
+    notes = []
+    res = sweep.run_sweep(grid, tmp_path, workers=0, generator=gen, progress=notes.append)
+    assert len(res.damaged) == 1 and res.n_reused == 1
+    assert f"K exact_strain is {float(bad)!r}, not a finite modulus" in res.damaged[0]
+    assert any("recomputing" in e.name for e in notes if e.kind == "note")
+    rows = list(csv.DictReader(open(tmp_path / "results.csv")))
+    values = [float(v) for r in rows for k, v in r.items() if k.startswith("K_") and v]
+    assert values and all(np.isfinite(values))
+    again = [r for r in res.rows if r["lambda"] == 0.6][0]["moduli"]["K"]["exact_strain"]
+    assert (
+        again
+        == good
+        == [r for r in first.rows if r["lambda"] == 0.6][0]["moduli"]["K"]["exact_strain"]
+    )
+
+
+def test_cli_resume_over_a_nan_point_file(tmp_path, run_cli):
+    import granbounds.study.sweep as sweep
+
+    args = ["sweep", "--gamma", "4", "--lambda", "0.2,0.6", "--n", "200", "--out", tmp_path]
+    args += ["--workers", "0", "--generator", "random_network"]
+    assert run_cli(*args)[0] == 0
+    path = sweep.point_path(tmp_path, "random_network", 200, 4.0, 0, 0.2)
+    record = json.loads(path.read_text())
+    record["moduli"]["G"]["local_lower"] = float("nan")
+    path.write_text(json.dumps(record))  # json.dumps writes NaN
+    code, out, err = run_cli(*args)
+    assert code == 0 and "Traceback" not in err
+    assert f"point file {path}: G local_lower is nan, not a finite modulus: recomputing it" in err
+    assert "1 damaged point file(s) recomputed" in out
+    text = (tmp_path / "results.csv").read_text()
+    assert "nan" not in text.lower() and "inf" not in text.lower()

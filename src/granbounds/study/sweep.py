@@ -338,6 +338,11 @@ def point_problem(record, generator, n, gamma, seed, lam, gap=None, dim=2):
         for e in ESTIMATES:
             if e not in block or not (block[e] is None or isinstance(block[e], int | float)):
                 return f"{m} {e} is missing or not a number"
+        # a sweep never writes NaN or Infinity (a modulus that is not finite is refused, or
+        # None): one read back means the file was damaged (JSON parsers accept both)
+        for e, v in block.items():
+            if isinstance(v, float) and not math.isfinite(v):
+                return f"{m} {e} is {v!r}, not a finite modulus"
     return None
 
 
