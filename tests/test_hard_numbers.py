@@ -132,7 +132,7 @@ def test_cli_says_both_networks_are_kept(tmp_path, run_cli, network):
     assert "kept: 2 interpenetrating networks" in out and "detached" not in out
 
 
-# -- item 9: bonds a cell long in 3D -------------------------------------------------------------
+# -- item 9: bonds a cell long in 3D -----------------------------------------------------------
 def _lattice_with_long_bond(kind):
     """The 4 x 4 x 4 simple cubic lattice (spacing 1, radius 1/2, bonds 2 r long) with one bond
     a cell long: sphere 5 bonded to its own image along x, or contact 0 (0 -> 16, one step
@@ -283,7 +283,7 @@ def test_cli_rotation_sweep_at_kt_0_writes_refused_bounds_as_empty(tmp_path, run
     assert "no duality error" in out
 
 
-# -- item 5: a resumed sweep over NaN and Infinity ------------------------------------------------
+# -- item 5: a resumed sweep over NaN and Infinity ---------------------------------------------
 @pytest.mark.parametrize("bad", ["NaN", "Infinity", "-Infinity"])
 def test_resumed_sweep_recomputes_a_point_file_with_non_finite_moduli(tmp_path, bad):
     import csv
@@ -332,3 +332,41 @@ def test_cli_resume_over_a_nan_point_file(tmp_path, run_cli):
     assert "1 damaged point file(s) recomputed" in out
     text = (tmp_path / "results.csv").read_text()
     assert "nan" not in text.lower() and "inf" not in text.lower()
+
+
+# -- item 6: k_omega above 1e10 kn R^2 ---------------------------------------------------------
+@pytest.mark.parametrize("dim", [2, 3])
+def test_k_omega_beyond_1e10_is_answered_by_the_rigid_couple_solution(dim):
+    from granbounds.core.limits import couple_stiffness_unit
+
+    a = gb.random_network(300, 4.5, seed=1) if dim == 2 else gb.random_network_3d(125, 7.0, seed=2)
+    unit = couple_stiffness_unit(a.without_rattlers()[0])
+    at_inf = gb.analyze(a, k_omega=np.inf)
+    # the moduli approach their k_omega = inf values like M(k) = M_inf - b / k: Richardson
+    # extrapolation of two finite solves gives M_inf independently of the rigid-couple solve
+    m6, m8 = gb.analyze(a, k_omega=1e6 * unit), gb.analyze(a, k_omega=1e8 * unit)
+    for scaled in (1e12, 1e200):
+        res = gb.analyze(a, k_omega=scaled * unit)
+        assert _values(res) == _values(at_inf)  # all six estimates, bit for bit
+        note = res.diagnostics["k_omega_as_inf"]
+        assert note["solved_at"] == "inf" and note["k_omega_scaled"] == pytest.approx(scaled)
+        assert res.diagnostics["k_omega"] == scaled * unit
+        assert "those of k_omega = inf" in note["note"]
+        assert note["relative_difference"] == pytest.approx(0.75 / scaled)
+    for name in at_inf.moduli:
+        for est in ("exact_strain", "local_upper", "uniform_strain", "local_lower"):
+            v6, v8 = getattr(m6.moduli[name], est), getattr(m8.moduli[name], est)
+            extrapolated = v8 + (v8 - v6) / 99.0
+            assert getattr(at_inf.moduli[name], est) == pytest.approx(extrapolated, rel=2e-9)
+            # and the 1/k law with c <= 0.75 that the note states
+            assert abs(v8 / getattr(at_inf.moduli[name], est) - 1) <= 0.75e-8
+
+
+def test_cli_k_omega_beyond_1e10_prints_the_note(tmp_path, run_cli):
+    path = tmp_path / "a.npz"
+    gb.random_network(300, 4.5, seed=1).save(path)
+    code, out, err = run_cli("analyze", path, "--k-omega", "1e15", "-q")
+    assert code == 0, err
+    assert "note: k_omega = 1e+15 is" in out and "those of k_omega = inf" in out
+    code, out, err = run_cli("analyze", path, "--k-omega", "1e15", "-q", "--json", "-")
+    assert json.loads(out)["diagnostics"]["k_omega_as_inf"]["solved_at"] == "inf"

@@ -224,21 +224,22 @@ def test_block_inverse_keeps_the_displacements_of_stiff_rotation_blocks():
         )
 
 
-def test_couple_stiffness_beyond_the_accurate_range_is_refused(assembly, tmp_path, capsys):
+def test_couple_stiffness_beyond_the_accurate_range_is_solved_at_inf(assembly, tmp_path, capsys):
     from granbounds.cli import main
     from granbounds.core.limits import K_OMEGA_SCALED_MAX
     from granbounds.errors import GranboundsError
 
     k_omega = 10 * K_OMEGA_SCALED_MAX * couple_stiffness_scale(assembly)
-    with pytest.raises(GranboundsError, match="use k_omega = inf"):
-        analyze_rotating(assembly, k_omega)
+    # answered with the k_omega = inf solution, said so (issue 20, item 6)
+    beyond = analyze_rotating(assembly, k_omega)
+    assert "k_omega_as_inf" in beyond.diagnostics
+    # certified bounds stay refused: the lower bound at inf does not bound the modulus at k
     with pytest.raises(GranboundsError, match="use k_omega = inf"):
         certified_bounds_rotating(assembly, k_omega, gap=1e-3)
     path = tmp_path / "a.npz"
     assembly.save(path)
-    assert main(["analyze", str(path), "--k-omega", f"{k_omega:g}"]) == 1
-    err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "kn R_avg^2" in err
+    assert main(["analyze", str(path), "--k-omega", f"{k_omega:g}"]) == 0
+    assert "those of k_omega = inf" in capsys.readouterr().out
     assert main(["rotation", str(path), "--max", "1e12", "--out", str(tmp_path / "r")]) == 1
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "--max" in err
@@ -246,6 +247,7 @@ def test_couple_stiffness_beyond_the_accurate_range_is_refused(assembly, tmp_pat
     at = analyze_rotating(assembly, K_OMEGA_SCALED_MAX * couple_stiffness_scale(assembly))
     inf = analyze_rotating(assembly, np.inf)
     for name in ("K", "G"):
+        assert beyond.moduli[name].as_dict() == inf.moduli[name].as_dict()
         assert at.moduli[name].exact_strain == pytest.approx(
             inf.moduli[name].exact_strain, rel=1e-8
         )

@@ -29,6 +29,7 @@ import time
 
 import numpy as np
 
+from ..core.limits import K_OMEGA_INF_CONSTANT, K_OMEGA_SCALED_MAX, scaled_couple_stiffness
 from ..errors import FloppyNetworkError, SolverError
 from ..network.exact import exact_solution
 from ..network.weak import stiff_part_floppy
@@ -411,12 +412,39 @@ def _basis_of(problem, T):
     return T if problem.in_basis is None else T[np.ix_(basis, basis)]
 
 
+def _couple_solved(problem, k_omega):
+    """The couple stiffness solved for: ``inf`` for a finite ``k_omega`` above
+    :data:`~granbounds.core.limits.K_OMEGA_SCALED_MAX` ``kn R_avg^2`` (beyond double
+    precision, and within ``c kn R_avg^2 / k_omega`` of the moduli at ``inf``), with the note
+    saying so; else ``k_omega`` and None."""
+    if not 0 < k_omega < math.inf:
+        return k_omega, None
+    scaled = scaled_couple_stiffness(problem.pruned, problem.couple_stiffness(k_omega))
+    if scaled <= K_OMEGA_SCALED_MAX:
+        return k_omega, None
+    bound = K_OMEGA_INF_CONSTANT / scaled
+    return math.inf, {
+        "k_omega": k_omega,
+        "k_omega_scaled": scaled,
+        "solved_at": "inf",
+        "relative_difference": bound,
+        "note": (
+            f"k_omega = {k_omega:g} is {scaled:.3g} kn R_avg^2, above the "
+            f"{K_OMEGA_SCALED_MAX:g} up to which finite couple stiffnesses are solved: all six "
+            "estimates are those of k_omega = inf, from which the moduli at this k_omega "
+            f"differ by c kn R_avg^2 / k_omega relative (c <= {K_OMEGA_INF_CONSTANT:g} "
+            f"measured: here below {bound:.1e})"
+        ),
+    }
+
+
 def run(problem, k_omega=None, dual_exact=True):
     """The analysis of ``problem`` at couple stiffness ``k_omega`` (module docstring)."""
     t0 = time.perf_counter()
     times = {}
+    as_inf = None
     if problem.rotating:
-        problem.check_k_omega(k_omega)
+        k_omega, as_inf = _couple_solved(problem, k_omega)
         weight = problem.couple_stiffness(k_omega)
     else:
         weight = 0.0
@@ -449,6 +477,9 @@ def run(problem, k_omega=None, dual_exact=True):
     diagnostics.update(upper_diag)
     if problem.rotating:
         diagnostics.update(_rotation_diagnostics(problem, k_omega, ex, E_ritz))
+        if as_inf is not None:  # the k_omega asked for, solved at inf
+            diagnostics.update(k_omega=as_inf["k_omega"], k_omega_scaled=as_inf["k_omega_scaled"])
+            diagnostics["k_omega_as_inf"] = as_inf
     else:
         diagnostics["zero_modes"] = ex.zero_modes or {"free_spins": 0, "rolling_and_gear": 0}
         weak = _weak_spring_note(problem)

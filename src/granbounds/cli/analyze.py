@@ -515,6 +515,8 @@ def format_table(result, name="", certified=None, stiffness_from=None):
         )
     if "weak_springs" in d:
         lines.append(f"  note: {d['weak_springs']['note']}")
+    if "k_omega_as_inf" in d:
+        lines.append(f"  note: {d['k_omega_as_inf']['note']}")
     for est, why in result.refused.items():
         lines.append(f"  {est} refused: {why}")
     lines.append(f"  time {d['seconds']['total']:.2f} s")

@@ -306,9 +306,15 @@ def load_json(text, max_depth=None, max_bytes=None):
 #: accuracy like ``eps k_omega / (kn R^2)`` (the exact solves' energy against their stress
 #: tensor: 5e-9 at 1e10 in 2D, 1e-7 in 3D; 5e-7 at 1e12, where the 3D local adjustment
 #: loses its displacements and the factorisation fails beyond 1e15), while the moduli differ
-#: from those at ``k_omega = inf`` by an amount of order ``kn R^2 / k_omega`` (2.5e-12 at
-#: 1e10 on 1,860 disks): beyond it, ``inf`` is the answer.
+#: from those at ``k_omega = inf`` by ``c kn R^2 / k_omega`` relative (2.5e-12 at 1e10 on
+#: 1,860 disks; :data:`K_OMEGA_INF_CONSTANT`): beyond it, ``inf`` is the answer.
 K_OMEGA_SCALED_MAX = 1e10
+
+#: The largest ``c`` measured in ``|M(k_omega) / M(inf) - 1| = c kn R_avg^2 / k_omega`` over
+#: the six estimates, at ``k_omega / (kn R_avg^2)`` from 1e2 to 1e8 (constant to 4 digits from
+#: 1e4): 0.75 (exact moduli) and 0.28 (bounds) on 1,000 random disks at Gamma 4.5, 0.27 and
+#: 0.27 on 512 random spheres at Gamma 7, 0.094 and 0.059 on a 500-disk packing at Gamma 4.
+K_OMEGA_INF_CONSTANT = 0.75
 
 
 def couple_stiffness_unit(pruned):
@@ -316,6 +322,11 @@ def couple_stiffness_unit(pruned):
     ``k_omega`` in Fig. 3 and in :data:`K_OMEGA_SCALED_MAX`."""
     kn, _ = pruned.contact_stiffness()
     return float(np.mean(kn)) * float(np.mean(pruned.r)) ** 2
+
+
+def scaled_couple_stiffness(pruned, k_omega):
+    """``k_omega / (kn R_avg^2)`` (:func:`couple_stiffness_unit`)."""
+    return k_omega / couple_stiffness_unit(pruned)
 
 
 def check_k_omega_range(pruned, k_omega):
@@ -334,7 +345,7 @@ def check_k_omega_range(pruned, k_omega):
     """
     if not math.isfinite(k_omega) or k_omega == 0:
         return
-    scaled = k_omega / couple_stiffness_unit(pruned)
+    scaled = scaled_couple_stiffness(pruned, k_omega)
     if scaled > K_OMEGA_SCALED_MAX:
         raise GranboundsError(
             f"k_omega = {k_omega:g} is {scaled:.3g} kn R_avg^2, above the "
