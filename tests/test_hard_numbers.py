@@ -370,3 +370,95 @@ def test_cli_k_omega_beyond_1e10_prints_the_note(tmp_path, run_cli):
     assert "note: k_omega = 1e+15 is" in out and "those of k_omega = inf" in out
     code, out, err = run_cli("analyze", path, "--k-omega", "1e15", "-q", "--json", "-")
     assert json.loads(out)["diagnostics"]["k_omega_as_inf"]["solved_at"] == "inf"
+
+
+# -- item 3: 3D networks rigid only through kt -------------------------------------------------
+def _leading_order_stiffness(a):
+    """``C1`` (9 x 9, unit loadings) of ``C = kt C1 + O(kt^2 / kn)``, dense and independent of
+    the library's solvers: as ``kt / kn -> 0`` the normal springs become constraints
+    ``n_c . Delta_c = 0`` (the network is floppy without kt: they can all be met) and the
+    tangential energy is minimised on the null space of the normal-stretch matrix."""
+    from scipy.linalg import null_space
+
+    p, q = a.contacts.T
+    n, m = a.n_particles, a.n_contacts
+    l = a.branch_vectors
+    nrm = l / np.linalg.norm(l, axis=1)[:, None]
+    D = np.zeros((3 * m, 3 * n))  # relative displacements u_q - u_p, contact by contact
+    for c in range(m):
+        D[3 * c : 3 * c + 3, 3 * q[c] : 3 * q[c] + 3] += np.eye(3)
+        D[3 * c : 3 * c + 3, 3 * p[c] : 3 * p[c] + 3] -= np.eye(3)
+    N = np.einsum("ci,cij->cj", nrm, D.reshape(m, 3, 3 * n))  # the normal-stretch matrix
+    T = np.zeros((3 * m, 3 * m))
+    for c in range(m):
+        T[3 * c : 3 * c + 3, 3 * c : 3 * c + 3] = np.eye(3) - np.outer(nrm[c], nrm[c])
+    Z = null_space(N)
+    fields = []
+    for i in range(9):
+        Bl = l @ np.eye(9)[i].reshape(3, 3).T  # B_i l_c
+        u0 = np.linalg.lstsq(N, -(nrm * Bl).sum(axis=1), rcond=None)[0]
+        assert np.abs(N @ u0 + (nrm * Bl).sum(axis=1)).max() < 1e-12  # constraints met
+        r0 = T @ (Bl.ravel() + D @ u0)
+        y = np.linalg.lstsq(T @ D @ Z, -r0, rcond=None)[0]
+        fields.append(r0 + T @ D @ Z @ y)
+    F = np.array(fields)
+    return F @ F.T / np.prod(a.box)
+
+
+@pytest.fixture(scope="module")
+def weak_3d():
+    """Gamma 4.5 spheres: floppy on central springs (3N - 3 > M), rigid only through kt."""
+    a = gb.random_network_3d(64, 4.5, seed=2)
+    return a, _leading_order_stiffness(a)
+
+
+def test_leading_order_reference_is_approached_like_kt(weak_3d):
+    a, C1 = weak_3d
+    kt = 1e-6  # a Cholesky solve: C / kt = C1 + O(kt), the reference is not the answer itself
+    err = np.abs(gb.analyze(a, kt=kt).stiffness_tensor / kt - C1).max() / np.abs(C1).max()
+    assert 1e-7 < err < 1e-4
+
+
+@pytest.mark.parametrize("kt", [1e-15, 1e-16, 1e-30])
+def test_3d_network_rigid_only_through_kt_is_accurate(weak_3d, kt):
+    # measured 5.7e-14, 5.7e-15, 6.9e-16: the O(kt) term, as at kt = 1e-6
+    a, C1 = weak_3d
+    res = gb.analyze(a, kt=kt)
+    err = np.abs(res.stiffness_tensor / kt - C1).max() / np.abs(C1).max()
+    assert err < 1e-12
+    assert res.diagnostics["primal"]["solver"] == "split-superlu"
+    assert res.diagnostics["weak_springs"]["rigid_only_through"] == "kt"
+    assert res.diagnostics["accuracy"] < 1e-12 and res.diagnostics["bound_chain"]["holds"]
+
+
+@pytest.mark.parametrize("k_omega", [0.3, np.inf, 0.0])
+@pytest.mark.parametrize("kt", [1e-16, 0.0])
+def test_rotating_network_with_kt_lost_is_refused_by_the_pebble_game(weak_3d, kt, k_omega):
+    # kt <= eps kn vanishes next to kn in kn nn + kt (I - nn): the central network's floppy
+    # modes (Maxwell: at least 3N - 3 - M) are counted before any factorisation
+    a, _ = weak_3d
+    with pytest.raises(FloppyNetworkError, match="pebble-game count") as info:
+        gb.analyze(a, kt=kt, k_omega=k_omega)
+    assert "involve no particle rotation" in str(info.value) and info.value.at_least
+    if kt > 0:  # nothing pruned: the whole network's Maxwell count
+        assert info.value.n_floppy >= 3 * a.n_particles - 3 - a.n_contacts
+
+
+@pytest.mark.parametrize("k_omega", [0.3, np.inf])
+def test_rotating_network_at_kt_1e_15_is_refused_by_the_accuracy_gate(weak_3d, k_omega):
+    from granbounds.errors import SolverError
+
+    a, _ = weak_3d
+    with pytest.raises(SolverError, match="accurate only to .* at kt/kn = 1e-15"):
+        gb.analyze(a, kt=1e-15, k_omega=k_omega)
+
+
+def test_cli_3d_rigid_only_through_kt(tmp_path, run_cli, weak_3d):
+    path = tmp_path / "weak.npz"
+    weak_3d[0].save(path)
+    code, out, err = run_cli("analyze", path, "--kt", "1e-15", "-q")
+    assert code == 0 and "rigid only through kt" in out, err
+    code, out, err = run_cli("analyze", path, "--kt", "1e-16", "--k-omega", "1", "-q")
+    assert code == 1 and len(err.strip().splitlines()) == 1 and "pebble-game count" in err
+    code, out, err = run_cli("analyze", path, "--kt", "0", "--k-omega", "inf", "-q")
+    assert code == 1 and "non-rotating rotating" not in err

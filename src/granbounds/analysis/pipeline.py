@@ -32,7 +32,7 @@ import numpy as np
 from ..core.limits import K_OMEGA_INF_CONSTANT, K_OMEGA_SCALED_MAX, scaled_couple_stiffness
 from ..errors import FloppyNetworkError, SolverError
 from ..network.exact import exact_solution
-from ..network.weak import stiff_part_floppy
+from ..network.weak import SPLIT_RATIO, stiff_part_floppy
 from .lower import (
     REFUSED_K_OMEGA,
     REFUSED_K_OMEGA_2D,
@@ -109,7 +109,8 @@ def _check_accuracy(problem, diag, k_omega, zero_modes):
     consistency = diag["energy_vs_stress_tensor"]
     if consistency > ACCURACY_LIMIT:
         mechanisms = (zero_modes or {}).get("rolling_and_gear") or 0
-        if problem.rotating and mechanisms:
+        # (at extreme kt/kn the modes counted to 1e-9 include those kt resists)
+        if problem.rotating and mechanisms and problem.primal.ratio <= SPLIT_RATIO:
             # the zero modes of free rotations (k_omega = 0 or kt = 0) that the regularised
             # solve cannot tell from the field: a floppy network, not a stiffness ratio
             more = "at least " if zero_modes.get("rolling_and_gear_at_least") else ""

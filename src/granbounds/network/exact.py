@@ -244,6 +244,16 @@ def factor_or_floppy(A, solver, block, d, what, detail="", indefinite=False):
         ) from None
 
 
+def _tangent_lost(net):
+    """Some tangential spring is zero or below the round-off of its normal one."""
+    if net.springs is None:
+        return False
+    from .rigidity import LOST_SPRING
+
+    _, cn, ct = net.springs
+    return bool((np.abs(np.asarray(ct)) <= LOST_SPRING * np.abs(np.asarray(cn))).any())
+
+
 def solve_with_rotations(
     net, weight, rhs, solver="auto", count_modes=True, what="network", indefinite=False
 ):
@@ -278,8 +288,7 @@ def solve_with_rotations(
     pin[free_spin] = scale
     K = net.assemble(weight, diagonal=pin)
     zero_modes = {"free_spins": int(free_spin.sum()), "rolling_and_gear": 0}
-    kt = net.springs[2] if net.springs is not None else None
-    singular = weight == 0 or (kt is not None and bool((np.asarray(kt) == 0).any()))
+    singular = weight == 0 or _tangent_lost(net)
     t0 = time.perf_counter()
     if singular:
         rot = is_rot & ~free_spin
@@ -359,8 +368,7 @@ def solve_rigid_couples(net, rhs, solver="auto", what="network", indefinite=Fals
     kappa = np.array([[float(Kf[ra][:, rb].sum()) for rb in rot] for ra in rot])
     bu = bT[:, pinned]
     bO = np.column_stack([bT[:, ra].sum(axis=1) for ra in rot])
-    kt = net.springs[2] if net.springs is not None else None
-    if kt is not None and (np.asarray(kt) == 0).any() and len(pinned) and not indefinite:
+    if _tangent_lost(net) and len(pinned) and not indefinite:
         n_zero, at_least = count_zero_modes(Kuu, block=d)
         if n_zero:
             raise FloppyNetworkError(
@@ -370,7 +378,8 @@ def solve_rigid_couples(net, rhs, solver="auto", what="network", indefinite=Fals
                 at_least,
             )
     t0 = time.perf_counter()
-    factor = factor_or_floppy(Kuu, solver, d, d, f"non-rotating {what}", "", indefinite)
+    plain = what.removeprefix("rotating ")  # the network without its rotations
+    factor = factor_or_floppy(Kuu, solver, d, d, f"non-rotating {plain}", "", indefinite)
     t1 = time.perf_counter()
     sol = factor.solve(np.ascontiguousarray(np.column_stack([bu.T, k_col]))).T
     y, z = sol[:k], sol[k:]  # K^-1 b_u (k, n), K^-1 k (r, n)
@@ -422,6 +431,23 @@ def solve_rigid_couples(net, rhs, solver="auto", what="network", indefinite=Fals
     )
 
 
+def _refuse_central_floppy(net, what):
+    """FloppyNetworkError before any factorisation where the springs with ``kt`` zero or lost
+    to round-off leave translations free (:func:`~granbounds.network.rigidity.
+    central_floppy_lower_bound`): as fast at ``kt = 1e-16 kn`` as at ``kt = 0``."""
+    from .rigidity import central_floppy_lower_bound
+
+    n_zero = central_floppy_lower_bound(net)
+    if n_zero:
+        raise FloppyNetworkError(
+            f"the {what} has at least {n_zero} zero-energy (floppy) mode(s) besides the rigid "
+            f"translations{NO_ROTATION} (pebble-game count: its contacts with kt = 0, or with kt "
+            "below the round-off of kn, act as central springs); its moduli are not determined",
+            n_zero,
+            True,
+        )
+
+
 def exact_solution(
     net,
     loadings,
@@ -465,6 +491,8 @@ def exact_solution(
     from .weak import SPLIT_RATIO, exact_fluctuations_split, stiff_part_floppy
 
     if net.gradient is not None:
+        if not indefinite:
+            _refuse_central_floppy(net, what)
         if rhs is None:
             rhs = net.rhs(loadings, weight if math.isfinite(weight) else 0.0)
         if not math.isfinite(weight):

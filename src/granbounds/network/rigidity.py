@@ -81,6 +81,34 @@ def floppy_lower_bound(n_nodes, tail, head, ranks, d):
     return max(int(free) - rigid, quick, 0)
 
 
+#: A tangential spring at most this fraction of the normal one is lost to round-off next to
+#: it in ``kn nn + kt (I - nn)`` (the machine epsilon): the contact acts as a central spring.
+LOST_SPRING = float(np.finfo(float).eps)
+
+
+def central_floppy_lower_bound(network):
+    """:func:`floppy_lower_bound` of the translations of a network with rotation where its
+    tangential springs are zero or lost to round-off (``kt <= eps kn``), else 0.
+
+    A normal spring does not feel the rotations (the contact point lies on the line of
+    centres), so the translations of the central network's floppy modes, with every rotation
+    at zero, are zero modes of the whole operator: the pebble game counts them without a
+    factorisation (the count a failed factor would cost an eigen-solver to make).
+    """
+    if network.springs is None:
+        return 0
+    _, cn, ct = network.springs
+    m = network.n_edges
+    cn = np.broadcast_to(np.abs(np.asarray(cn, dtype=float)), (m,))
+    ct = np.broadcast_to(np.abs(np.asarray(ct, dtype=float)), (m,))
+    central = ct <= LOST_SPRING * cn
+    if not central.any():
+        return 0
+    d = network.dim
+    ranks = np.where(central, 1, d)
+    return floppy_lower_bound(network.n_nodes, network.tail, network.head, ranks, d)
+
+
 def network_floppy_lower_bound(network, rtol=1e-12):
     """:func:`floppy_lower_bound` of a :class:`~granbounds.network.form.Network`."""
     d = network.vectors.shape[1]
