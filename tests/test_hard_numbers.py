@@ -462,3 +462,114 @@ def test_cli_3d_rigid_only_through_kt(tmp_path, run_cli, weak_3d):
     assert code == 1 and len(err.strip().splitlines()) == 1 and "pebble-game count" in err
     code, out, err = run_cli("analyze", path, "--kt", "0", "--k-omega", "inf", "-q")
     assert code == 1 and "non-rotating rotating" not in err
+
+
+# -- item 2: 3D lower bounds in any units ------------------------------------------------------
+def _ritz_inputs(a, kn):
+    """What the 3D lower side projects, at the stiffness ``kn`` (kt = kn / 2): the
+    minimum-norm fields of the unit stresses, the local-adjustment forces and the compliances."""
+    from granbounds.core.tensors import unit_loadings
+    from granbounds.network.particles import particle_network
+    from granbounds.network.springs import contact_matrices
+    from granbounds.network.statics import EquilibriumProjector
+
+    a = a.with_stiffness(kn=kn, kt=0.5 * kn)
+    net = particle_network(a)
+    U = unit_loadings(3)
+    forces = net.edge_duals(net.edge_values(U, net.local_adjustment(net.rhs(U))))
+    p, q = a.contacts.T
+    weights = np.full(a.n_contacts, kn)
+    proj = EquilibriumProjector(a.n_particles, p, q, a.branch_vectors, a.volume, weights=weights)
+    compliance = contact_matrices(a.normals, 1.0 / kn, 2.0 / kn)
+    return proj.particular, proj.self_equilibrated_part(forces), forces, compliance
+
+
+@pytest.mark.parametrize("kn", [1e-5, 1e5, 1e-200])
+def test_ritz_lower_bound_does_not_depend_on_the_units(network, kn):
+    # the same fields in other units: forces of the strain fields scale with kn, the
+    # compliances with 1/kn, the fields of the unit stresses not at all; the best
+    # equilibrated field is the same and its energy scales with 1/kn
+    from granbounds.network.statics import field_energies, ritz_lower
+
+    base, dirs, forces, comp = _ritz_inputs(network, 1.0)
+    fields, T = ritz_lower(
+        base, dirs, comp, network.volume, reference=field_energies(forces, comp, network.volume)
+    )
+    base_c, dirs_c, forces_c, comp_c = _ritz_inputs(network, kn)
+    ref_c = field_energies(forces_c, comp_c, network.volume)
+    fields_c, T_c = ritz_lower(base_c, dirs_c, comp_c, network.volume, reference=ref_c)
+    np.testing.assert_allclose(fields_c, fields, rtol=0, atol=1e-12 * np.abs(fields).max())
+    np.testing.assert_allclose(T_c * kn, T, rtol=1e-12)
+    # and the Ritz step helps: below the minimum-norm fields' energy (the uniform_stress one)
+    base_T = np.einsum("kca,cab,lcb->kl", base, comp, base) / network.volume
+    assert np.trace(T) < 0.99 * np.trace(base_T)
+    # directions of any size span the same fields (the default reference: the base's)
+    for s in (1e-20, 1e20):
+        fields_s, _ = ritz_lower(
+            base,
+            s * dirs,
+            comp,
+            network.volume,
+            reference=s * s * field_energies(forces, comp, network.volume),
+        )
+        np.testing.assert_allclose(fields_s, fields, rtol=0, atol=1e-12 * np.abs(fields).max())
+
+
+def _scaled(a, s):
+    return gb.Assembly(
+        box=a.box * s, x=a.x * s, r=a.r * s, contacts=a.contacts, shift=a.shift, kn=a.kn,
+        kt=a.kt, meta=a.meta,
+    )  # fmt: skip
+
+
+@pytest.mark.parametrize("k_omega", [None, 0.3, np.inf])
+def test_3d_moduli_scale_exactly_with_lengths_and_stiffnesses(network, k_omega):
+    # moduli (force per area) x 1/s for lengths x s, x c for kn and kt x c; the couple
+    # stiffness scales as kn L^2 (k_omega x c s^2); every estimate, to 1e-12
+    ref = _values(gb.analyze(network, kn=1.0, kt=0.5, k_omega=k_omega))
+    for s in (1e-150, 1e-100, 1e-20, 1e4, 1e100, 1e150):
+        kw = None if k_omega is None else k_omega * s * s
+        res = gb.analyze(_scaled(network, s), kn=1.0, kt=0.5, k_omega=kw)
+        assert _worst(_values(res), ref, 1.0 / s) < 1e-12, s
+    for c in (1e-300, 1e-5, 1e306):
+        kw = None if k_omega is None else k_omega * c
+        res = gb.analyze(network, kn=c, kt=0.5 * c, k_omega=kw)
+        assert _worst(_values(res), ref, c) < 1e-12, c
+    if k_omega is None:  # the local-adjustment lower bound stays above the uniform one
+        res = gb.analyze(network, kn=1e-5, kt=5e-6)
+        assert res.moduli["G"].local_lower > 1.01 * res.moduli["G"].uniform_stress
+
+
+@pytest.mark.parametrize("k_omega", [None, 0.3])
+def test_certified_bounds_at_kn_1e_5_reach_their_gap(network, k_omega):
+    one = gb.certified_bounds(network, gap=1e-3, kn=1.0, kt=0.5, k_omega=k_omega)
+    small = gb.certified_bounds(
+        network, gap=1e-3, kn=1e-5, kt=5e-6, k_omega=None if k_omega is None else 1e-5 * k_omega
+    )
+    assert small.converged and one.converged
+    for name in ("K", "G"):
+        assert small.moduli[name]["gap"] <= 1e-3
+        for side in ("certified_lower", "certified_upper"):
+            assert small.moduli[name][side] == pytest.approx(
+                1e-5 * one.moduli[name][side], rel=1e-9
+            )
+
+
+def test_moduli_outside_the_floating_point_range_are_refused(network):
+    # kn / L = 1e-450 or 1e456: no double holds the moduli; a clear refusal, not 0 or inf
+    from granbounds.errors import GranboundsError
+
+    for s, c in ((1e150, 1e-300), (1e-150, 1e306)):
+        with pytest.raises(GranboundsError, match="floating-point range"):
+            gb.analyze(_scaled(network, s), kn=c, kt=0.5 * c)
+
+
+def test_cli_scaled_3d_file_gives_the_scaled_moduli(tmp_path, run_cli, network):
+    ref = gb.analyze(network, kn=1.0, kt=0.5).moduli["G"].local_lower
+    for s in (1e-150, 1e150):
+        path = tmp_path / f"s{s:g}.npz"
+        _scaled(network, s).save(path)
+        code, out, err = run_cli("analyze", path, "--kn", "1e-5", "--kt", "5e-6", "--json", "-")
+        assert code == 0, err
+        G = json.loads(out)["moduli"]["G"]["local_lower"]
+        assert G == pytest.approx(ref * 1e-5 / s, rel=1e-12)

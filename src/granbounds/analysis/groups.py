@@ -487,7 +487,7 @@ def contact_fields_3d(assembly, E, solver="auto"):
     from ..network.particles import particle_network
     from ..network.rigidity import check_spanning as _check_spanning
     from ..network.springs import contact_matrices
-    from ..network.statics import EquilibriumProjector, ritz_lower
+    from ..network.statics import EquilibriumProjector, field_energies, ritz_lower
 
     pruned, removal = assembly.without_rattlers()
     kn, kt = pruned.contact_stiffness()
@@ -523,9 +523,11 @@ def contact_fields_3d(assembly, E, solver="auto"):
     )
     U = unit_loadings(3)
     local_U = net.edge_values(U, net.local_adjustment(net.rhs(U)))
-    directions = proj.self_equilibrated_part(net.edge_duals(local_U))
+    sources = net.edge_duals(local_U)
+    directions = proj.self_equilibrated_part(sources)
     compliance = contact_matrices(pruned.normals, 1.0 / kn, 1.0 / kt)
-    fields_ll, _ = ritz_lower(proj.particular, directions, compliance, V)
+    reference = field_energies(sources, compliance, V)
+    fields_ll, _ = ritz_lower(proj.particular, directions, compliance, V, reference=reference)
     s = sigma.ravel()
     f = {
         "uniform": np.einsum("i,icx->cx", s, proj.particular),

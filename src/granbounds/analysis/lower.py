@@ -314,7 +314,12 @@ class ProjectedStatics:
         -------
         LowerSide
         """
-        from ..network.statics import EquilibriumProjector, mean_stress, ritz_lower
+        from ..network.statics import (
+            EquilibriumProjector,
+            field_energies,
+            mean_stress,
+            ritz_lower,
+        )
 
         t = time.perf_counter()
         pruned = self.pruned
@@ -335,7 +340,7 @@ class ProjectedStatics:
             base = np.einsum("ki,icx->kcx", flat, proj.particular)  # fields of the stresses Lb
             forces = primal.edge_duals(primal.edge_values(Lb, local_fields))
             directions = proj.self_equilibrated_part(forces)
-            compliance = self.compliance
+            compliance, sources = self.compliance, forces
             k_energy = None
             residual = (proj.residual(base),)
             weights = "kn (W_c = I / kn_c)"
@@ -350,10 +355,11 @@ class ProjectedStatics:
             x = local_fields.reshape(kb, -1)
             wr = contact_wrenches(net, x, k_omega, Lb)
             directions = proj.project(wr, np.zeros((kb, d * d)))
-            compliance = wrench_compliances(net, self.compliance, k_omega)
+            compliance, sources = wrench_compliances(net, self.compliance, k_omega), wr
             k_energy = k_omega
             weights = "W_c = blockdiag(I / kn_c, I / k_omega): the rotating network with kt = kn"
-        fields_ll, _ = ritz_lower(base, directions, compliance, V)
+        reference = field_energies(sources, compliance, V)  # what the directions come from
+        fields_ll, _ = ritz_lower(base, directions, compliance, V, reference=reference)
         E = {
             "uniform_stress": self._energy(combine(c, base), k_energy),
             "local_lower": self._energy(combine(c, fields_ll), k_energy),

@@ -30,7 +30,7 @@ import time
 import numpy as np
 
 from ..core.limits import K_OMEGA_INF_CONSTANT, K_OMEGA_SCALED_MAX, scaled_couple_stiffness
-from ..errors import FloppyNetworkError, SolverError
+from ..errors import FloppyNetworkError, GranboundsError, SolverError
 from ..network.exact import exact_solution
 from ..network.weak import SPLIT_RATIO, stiff_part_floppy
 from .lower import (
@@ -493,11 +493,27 @@ def run(problem, k_omega=None, dual_exact=True):
     return _result(problem, k_omega, E, ED, Cb, Db, refused, diagnostics, times, t0)
 
 
+def _check_range(moduli, f):
+    """GranboundsError where a modulus in the units of the input would underflow or overflow
+    (``f`` times its value in the units of the analysis is 0 or inf)."""
+    for m in moduli.values():
+        for est, v in m.items():
+            if v is not None and v != 0 and math.isfinite(v):
+                scaled = f * v
+                if scaled == 0 or not math.isfinite(scaled):
+                    raise GranboundsError(
+                        f"{m.loading} {est} is {v:.3g} x {f:.3g} in the units of the input, "
+                        "outside the floating-point range: give the lengths or the "
+                        "stiffnesses in other units"
+                    )
+
+
 def _result(problem, k_omega, E, ED, Cb, Db, refused, diagnostics, times, t0):
     """Moduli, tensors, the bound chain, and the units of the input."""
     f = problem.modulus_scale
     moduli = moduli_from_energies(E, ED, problem.loadings, problem.spec, problem.dim)
     if f != 1.0:
+        _check_range(moduli, f)
         moduli = {
             name: type(m)(m.loading, **{k: None if v is None else f * v for k, v in m.items()})
             for name, m in moduli.items()

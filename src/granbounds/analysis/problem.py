@@ -48,6 +48,32 @@ def check_k_omega(k_omega):
     return k
 
 
+def modulus_scale(d, k, j):
+    """``2^(-j - (2 - d) k)``: a modulus of the input per one in the units of the analysis
+    (lengths ``x 2^k``, stiffnesses ``x 2^j``), or GranboundsError where it is outside the
+    range of doubles (``kn / L^(d-2)`` beyond about 1e+-308: no double holds the moduli)."""
+    e = -j - (2 - d) * k
+    if not -1022 <= e <= 1023:
+        raise GranboundsError(
+            f"the moduli scale as kn / L^{d - 2} = 2^{e} (about 1e{e * math.log10(2):+.0f}), "
+            "outside the floating-point range: give the lengths or the stiffnesses in other "
+            "units"
+        )
+    return math.ldexp(1.0, e)
+
+
+def couple_in_units(k_omega, k, j):
+    """A couple stiffness (``kn L^2``) in units where lengths are ``x 2^k`` and stiffnesses
+    ``x 2^j``: ``2^(j + 2k) k_omega`` (0 and inf unchanged; beyond the doubles: inf, which
+    is answered at ``k_omega = inf``)."""
+    if not math.isfinite(k_omega) or k_omega == 0:
+        return k_omega
+    try:
+        return math.ldexp(k_omega, j + 2 * k)
+    except OverflowError:
+        return math.inf
+
+
 class Problem:
     """An assembly prepared for analysis (module docstring), shared between couple
     stiffnesses.
@@ -116,7 +142,7 @@ class Problem:
         self.rotating = bool(rotating)
         scaled, k, j = assembly.in_units()
         self.length_exponent, self.stiffness_exponent = k, j
-        self.modulus_scale = math.ldexp(1.0, -j - (2 - d) * k)
+        self.modulus_scale = modulus_scale(d, k, j)
         self.pruned, self.removal = scaled.without_rattlers(check_planar, allow_long_bonds)
         self.floppy = np.zeros(0, np.int64)
         if d == 3:
@@ -185,9 +211,7 @@ class Problem:
 
     def couple_stiffness(self, k_omega):
         """``k_omega`` of the input in the units of the analysis (``2^(j + 2k)`` times)."""
-        if not math.isfinite(k_omega) or k_omega == 0:
-            return k_omega
-        return math.ldexp(k_omega, self.stiffness_exponent + 2 * self.length_exponent)
+        return couple_in_units(k_omega, self.length_exponent, self.stiffness_exponent)
 
     def couple_unit(self):
         """``kn R_avg^2`` in the units of the analysis."""

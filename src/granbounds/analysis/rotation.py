@@ -15,7 +15,6 @@ are refused (a couple has infinite compliance).
 
 from __future__ import annotations
 
-import math
 import time
 
 import numpy as np
@@ -27,7 +26,7 @@ from ..network.exact import exact_solution
 from ..network.particles import particle_network
 from ..progress import as_reporter
 from .moduli import analyze
-from .problem import Problem, check_k_omega
+from .problem import Problem, check_k_omega, couple_in_units, modulus_scale
 
 
 def analyze_rotating(
@@ -149,14 +148,14 @@ def exact_moduli(assembly, k_omega=None, solver="auto", count_modes=False, prest
     pruned, _ = assembly.without_rattlers()
     scaled, k_len, j = pruned.in_units()
     d = pruned.dim
-    f = math.ldexp(1.0, -j - (2 - d) * k_len)
+    f = modulus_scale(d, k_len, j)
     rotating = k_omega is not None
     net = particle_network(scaled, rotating=rotating, prestress=prestress)
     loaded = prestress and has_forces(scaled)
     U = np.eye(d * d).reshape(d * d, d, d)
     if rotating:
         k = check_k_omega(k_omega)
-        weight = math.ldexp(k, j + 2 * k_len) if math.isfinite(k) and k > 0 else k
+        weight = couple_in_units(k, k_len, j)
     else:
         weight = 0.0
     check = not rotating and not loaded and not bool((scaled.contact_stiffness()[1] > 0).all())

@@ -133,14 +133,15 @@ class Projection:
         return self.proj.method
 
     def directions(self, X):
-        """The self-equilibrated parts of the contact forces (wrenches) of the iterate ``X``."""
+        """The self-equilibrated parts of the contact forces (wrenches) of the iterate ``X``,
+        and the forces (wrenches) themselves."""
         net = self.net
         if self.rotating:
             from ..network.wrenches import contact_wrenches
 
             x = np.ascontiguousarray(X.T)
             w = contact_wrenches(self.particles, x, self.weight, self.space_up.loadings)
-            return self.proj.project(w, np.zeros((len(w), net.dim**2)))
+            return self.proj.project(w, np.zeros((len(w), net.dim**2))), w
         from ..network.blocks import apply_blocks
 
         dim = net.dim
@@ -149,18 +150,23 @@ class Projection:
         d = W[:, net.head] - W[:, net.tail]
         for i in range(k):  # loading (a, b) = divmod(i, d): (B_i l)_a = l_b
             d[i, :, i // dim] += net.vectors[:, i % dim]
-        return self.proj.self_equilibrated_part(apply_blocks(net.matrices, d))
+        forces = apply_blocks(net.matrices, d)
+        return self.proj.self_equilibrated_part(forces), forces
 
     def lower(self, X, extra=()):
         """Trial compliance of the best admissible fields in the span of the minimum-norm
-        ones, the projected forces of ``X`` and the admissible ``extra`` directions."""
-        from ..network.statics import ritz_lower
+        ones, the projected forces of ``X`` and the admissible ``extra`` directions
+        (differences of fields of the unit stresses: round-off measured against those)."""
+        from ..network.statics import field_energies, ritz_lower
 
-        directions = self.directions(X)
+        directions, sources = self.directions(X)
+        reference = field_energies(sources, self.compliance, self.volume)
         if len(extra):
             directions = np.concatenate([directions, *extra])
+            scale = float(np.abs(np.diag(self.base_energy)).max())
+            reference = np.concatenate([reference, np.full(sum(map(len, extra)), scale)])
         fields, D = ritz_lower(
-            self.base, directions, self.compliance, self.volume, self.base_energy
+            self.base, directions, self.compliance, self.volume, self.base_energy, reference
         )
         self.best = fields
         self.residuals.append(self.proj.residual(fields))

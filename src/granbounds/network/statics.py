@@ -470,7 +470,12 @@ def _jacobi_cg(A, B, iterations):
     return X - X.mean(axis=0)
 
 
-def ritz_lower(base, directions, compliances, volume, base_energy=None):
+def field_energies(fields, compliances, volume):
+    """(k,) complementary energies ``(1/V) sum_c f_c . C_c . f_c`` of fields (k, M, w)."""
+    return np.einsum("kca,cab,kcb->k", fields, compliances, fields) / volume
+
+
+def ritz_lower(base, directions, compliances, volume, base_energy=None, reference=None):
     """Best equilibrated fields ``base + directions . Gamma`` (Loewner-least energy tensor).
 
     ``base`` (k, M, d) are equilibrated fields of the k unit stresses, ``directions``
@@ -479,8 +484,28 @@ def ritz_lower(base, directions, compliances, volume, base_energy=None):
     ``Gamma = -(G^T C G)^+ G^T C F`` minimises the whole k x k energy tensor in the Loewner
     sense, so the result is below both ``base`` and ``base + directions`` (any ``Gamma``).
 
-    ``base_energy``, the complementary energy tensor of ``base`` if already known, saves
-    its evaluation.
+    Both cuts are scale-free (ratios of energies of the same kind, whatever the units of the
+    forces and compliances).  A direction is only as admissible as the round-off of what it
+    was made from: the projection of forces ``F`` is self-equilibrated to ``eps |F|``, a
+    difference of two fields of the unit stresses to ``eps |base|``; so a direction whose
+    energy is below ``1e-10`` of ``reference`` (the energy of its source) is round-off and
+    dropped.  Of the others, the combinations with an energy below ``1e-10`` of the largest
+    eigenvalue of ``H_dd`` are dropped: the Gram matrix is accurate to round-off of its
+    largest entries only (with ``kt << kn`` a direction's normal part is far below its
+    tangential one).
+
+    Parameters
+    ----------
+    base : (k, M, w) array
+    directions : (m, M, w) array
+    compliances : (M, w, w) array
+    volume : float
+    base_energy : (k, k) array, optional
+        The complementary energy tensor of ``base`` if already known.
+    reference : (m,) array, optional
+        The energy of the source of each direction (:func:`field_energies` of the forces it
+        was projected from); default the largest diagonal entry of ``base_energy``, for
+        directions that are differences of fields of the unit stresses.
 
     Returns
     -------
@@ -490,13 +515,15 @@ def ritz_lower(base, directions, compliances, volume, base_energy=None):
     """
     H_dd = complementary_energy_tensor(directions, compliances, volume)
     H_db = block_energy(directions, compliances, base) / volume
-    if base_energy is None:
-        base_energy = complementary_energy_tensor(base, compliances, volume)
-    lam, V = np.linalg.eigh(H_dd)
-    # directions of (round-off) zero energy are dropped, measured against the base fields:
-    # when the base is already optimal the directions are round-off themselves
-    scale = max(float(np.abs(lam).max(initial=0.0)), float(np.abs(np.diag(base_energy)).max()))
-    keep = lam > 1e-10 * max(scale, 1e-300)
-    gamma = -(V[:, keep] / lam[keep]) @ (V[:, keep].T @ H_db)
+    if reference is None:
+        if base_energy is None:
+            base_energy = complementary_energy_tensor(base, compliances, volume)
+        reference = np.full(len(directions), float(np.abs(np.diag(base_energy)).max()))
+    live = np.diag(H_dd) > 1e-10 * np.asarray(reference, dtype=float)
+    gamma = np.zeros((len(directions), len(base)))
+    if live.any():
+        lam, V = np.linalg.eigh(H_dd[np.ix_(live, live)])
+        keep = lam > 1e-10 * lam.max()
+        gamma[live] = -(V[:, keep] / lam[keep]) @ (V[:, keep].T @ H_db[live])
     fields = base + np.einsum("jcx,jk->kcx", directions, gamma)
     return fields, complementary_energy_tensor(fields, compliances, volume)
