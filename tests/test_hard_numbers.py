@@ -134,10 +134,10 @@ def test_cli_says_both_networks_are_kept(tmp_path, run_cli, network):
 
 # -- item 9: bonds a cell long in 3D -----------------------------------------------------------
 def _lattice_with_long_bond(kind):
-    """The 4 x 4 x 4 simple cubic lattice (spacing 1, radius 1/2, bonds 2 r long) with one bond
-    a cell long: sphere 5 bonded to its own image along x, or contact 0 (0 -> 16, one step
-    along x) sent to the far image of its partner (three steps back)."""
-    a = gb.cubic_lattice(4)
+    """The 5 x 5 x 5 simple cubic lattice (spacing 1, radius 1/2, bonds 2 r long) with one bond
+    a cell long: sphere 5 bonded to its own image along x, or contact 0 (0 -> 25, one step
+    along x) sent to the far image of its partner (four steps back)."""
+    a = gb.cubic_lattice(5)
     if kind == "own image":
         return gb.Assembly(
             box=a.box, x=a.x, r=a.r, contacts=np.vstack([a.contacts, [[5, 5]]]),
@@ -152,21 +152,40 @@ def _lattice_with_long_bond(kind):
 @pytest.mark.parametrize("kind", ["own image", "far image"])
 def test_bond_a_cell_long_is_refused_with_count_and_worst(kind):
     a = _lattice_with_long_bond(kind)
-    # |l| = 4 and 3 lattice spacings against r_p + r_q = 1: both within |l_k| <= L_k = 4
-    with pytest.raises(AssemblyError, match=r"1 of \d+ bonds are longer than 2 \(r_p \+ r_q\)"):
+    # |l| = 5 and 4 lattice spacings against r_p + r_q = 1: both within |l_k| <= L_k = 5
+    with pytest.raises(AssemblyError, match=r"1 of \d+ bonds are longer than 3 \(r_p \+ r_q\)"):
         gb.analyze(a)
-    with pytest.raises(AssemblyError, match="contact 0 .*shift \\[-1, 0, 0\\].* 3 \\(r_p"):
+    with pytest.raises(AssemblyError, match="contact 0 .*shift \\[-1, 0, 0\\].* 4 \\(r_p"):
         gb.certified_bounds(_lattice_with_long_bond("far image"), gap=1e-2)
     # allowed, the bond is analysed: under E = I every bond of the uniform field stretches by
-    # its own length, so K = w / 9 with w = sum kn l^2 / V: the lattice's 1/3 (192 unit bonds,
-    # V = 64), plus 16/576 for the bond to the own image (which also stays in balance: the
-    # uniform field remains exact), plus (9 - 1)/576 for contact 0 sent three steps back
+    # its own length, so K = w / 9 with w = sum kn l^2 / V: the lattice's 1/3 (375 unit bonds,
+    # V = 125), plus 25/1125 for the bond to the own image (which also stays in balance: the
+    # uniform field remains exact), plus (16 - 1)/1125 for contact 0 sent four steps back
     K = gb.analyze(a, allow_long_bonds=True).moduli["K"]
     if kind == "own image":
-        assert K.exact_strain == pytest.approx(1.0 / 3.0 + 16.0 / 576.0, rel=1e-12)
+        assert K.exact_strain == pytest.approx(1.0 / 3.0 + 25.0 / 1125.0, rel=1e-12)
     else:
-        assert K.uniform_strain == pytest.approx(1.0 / 3.0 + 8.0 / 576.0, rel=1e-12)
+        assert K.uniform_strain == pytest.approx(1.0 / 3.0 + 15.0 / 1125.0, rel=1e-12)
         assert 1.0 / 3.0 < K.exact_strain < K.uniform_strain
+
+
+def test_bond_of_three_radii_sums_is_accepted_and_the_readers_agree(tmp_path):
+    from granbounds.exchange import read_any, write_assembly
+
+    # a bond 3 (r_p + r_q) long is at the limit of the rule (accepted), as the readers of the
+    # formats without image shifts accept it: the same rule for every format
+    a = _lattice_with_long_bond("far image")
+    a = gb.Assembly(box=a.box, x=a.x, r=a.r * 4.0 / 3.0, contacts=a.contacts, shift=a.shift)
+    gb.analyze(a, kt=0.5)
+    longer = gb.Assembly(box=a.box, x=a.x, r=a.r * 0.99, contacts=a.contacts, shift=a.shift)
+    with pytest.raises(AssemblyError, match="longer than 3"):
+        gb.analyze(longer)
+    # minimum image: the far image is the near one in a LAMMPS file; with a radius too small
+    # for even the near one, the reader refuses at the same ratio
+    small = gb.Assembly(box=a.box, x=a.x, r=a.r * 0.2, contacts=a.contacts, shift=a.shift)
+    files = write_assembly(small, tmp_path / "small.data")
+    with pytest.raises(gb.AssemblyFileError, match="more than 3 \\(r_p \\+ r_q\\)"):
+        read_any(files[0], allow_overlaps=True)
 
 
 def test_existing_3d_data_pass_the_bond_length_rule():
@@ -192,9 +211,12 @@ def test_existing_3d_data_pass_the_bond_length_rule():
     # a sphere bonded to its own image is a lattice when the cell is one diameter
     assert gb.cubic_lattice(1).contacts.tolist() == [[0, 0]] * 3
     # random_network_3d declares its long bonds (up to 1.8 spacings, radii down to 0.2)
-    r = gb.random_network_3d(216, 8.0, seed=3)
-    assert bond_length_ratios(r).max() > 2.0 and r.meta["allow_long_bonds"] is True
-    gb.analyze(r)
+    r = gb.random_network_3d(1000, 12.0, seed=3)
+    assert bond_length_ratios(r).max() > 3.0 and r.meta["allow_long_bonds"] is True
+    check_bond_lengths(r)
+    undeclared = gb.Assembly(box=r.box, x=r.x, r=r.r, contacts=r.contacts, shift=r.shift)
+    with pytest.raises(AssemblyError, match="longer than 3"):
+        check_bond_lengths(undeclared)
 
 
 @pytest.mark.parametrize("ext", ["npz", "csv"])
@@ -208,14 +230,14 @@ def test_cli_long_bond_is_one_line_and_the_flag_allows_it(tmp_path, run_cli, ext
         box = ()
     else:
         write_assembly(a, path)
-        box = ("--box", "4", "4", "4")
+        box = ("--box", "5", "5", "5")
     code, out, err = run_cli("analyze", path, *box, "-q")
     assert code == 1 and "Traceback" not in err and len(err.strip().splitlines()) == 1, err
-    assert "1 of 192 bonds are longer than 2 (r_p + r_q)" in err and "--allow-long-bonds" in err
+    assert "1 of 375 bonds are longer than 3 (r_p + r_q)" in err and "--allow-long-bonds" in err
     code, out, err = run_cli("analyze", path, *box, "-q", "--allow-long-bonds", "--json", "-")
     assert code == 0, err
     K = json.loads(out)["moduli"]["K"]["uniform_strain"]
-    assert K == pytest.approx(1.0 / 3.0 + 8.0 / 576.0, rel=1e-12)
+    assert K == pytest.approx(1.0 / 3.0 + 15.0 / 1125.0, rel=1e-12)
 
 
 # -- item 15: --k-omega 0 --kt 0 ---------------------------------------------------------------

@@ -174,7 +174,7 @@ def certified_bounds(
         bounds need every prestressed contact block positive definite (``kt > fn/|l|``) and
         particles that do not rotate.
     allow_long_bonds : bool
-        3D: analyse bonds longer than twice the sum of their radii (refused otherwise).
+        3D: analyse bonds longer than 3 times the sum of their radii (refused otherwise).
 
     Returns
     -------

@@ -145,7 +145,7 @@ def analyze(
         Analyse contact forces out of balance by more than
         :data:`~granbounds.core.prestress.IMBALANCE_REFUSE` of the mean force.
     allow_long_bonds : bool
-        3D: analyse bonds longer than twice the sum of their radii (refused otherwise: a
+        3D: analyse bonds longer than 3 times the sum of their radii (refused otherwise: a
         sphere bonded to its own image or to a far image of its partner;
         :mod:`granbounds.core.bond_lengths`).
 

@@ -99,7 +99,7 @@ class Problem:
         Analyse forces out of balance by more than
         :data:`~granbounds.core.prestress.IMBALANCE_REFUSE` (else UnbalancedError).
     allow_long_bonds : bool
-        3D: analyse bonds longer than twice the sum of their radii (else AssemblyError;
+        3D: analyse bonds longer than 3 times the sum of their radii (else AssemblyError;
         :mod:`granbounds.core.bond_lengths`).
 
     Attributes

@@ -76,7 +76,7 @@ def add_input_arguments(p, name="file", metavar=None, after=()):
     p.add_argument(
         "--allow-long-bonds",
         action="store_true",
-        help="3D: analyse bonds longer than twice the sum of their radii (refused: a sphere "
+        help="3D: analyse bonds longer than 3 times the sum of their radii (refused: a sphere "
         "bonded to its own image or to a far image of its partner); for networks that "
         "really have long bonds",
     )

@@ -633,7 +633,7 @@ class Assembly:
             a second network overlaid on the first, or a cluster laid across it, is a
             broken assembly, not a detached cluster to drop.
         allow_long_bonds : bool
-            3D: accept bonds longer than twice the sum of their radii (refused otherwise,
+            3D: accept bonds longer than 3 times the sum of their radii (refused otherwise,
             :mod:`granbounds.core.bond_lengths`).
 
         Returns

@@ -5,8 +5,9 @@ other contacts and the crossing test refuses it (:mod:`granbounds.core.crossings
 bonds never cross, and the cell rule ``|l_k| <= L_k`` (:mod:`granbounds.core.assembly`)
 still accepts a sphere bonded to its own image a cell away, or to a second, far image of its
 partner, which changes the moduli by percents.  So in 3D a bond is also measured against
-the radii it joins: longer than :data:`LONG_BOND_RATIO` ``(r_p + r_q)`` (a gap wider than
-the two spheres together) it is refused, in every format (explicit shifts included), unless
+the radii it joins: longer than :data:`LONG_BOND_RATIO` ``(r_p + r_q)`` (a gap twice as wide
+as the two spheres together; the readers of formats without image shifts refuse the same,
+:mod:`granbounds.exchange`) it is refused, in every format (explicit shifts included), unless
 the caller says the network really has long bonds (``allow_long_bonds``, or
 ``meta["allow_long_bonds"]`` of the assembly, as :func:`~granbounds.core.lattice.
 random_network_3d` sets: its bonds reach 1.8 lattice spacings between spheres of radius
@@ -20,7 +21,7 @@ import numpy as np
 from ..errors import AssemblyError
 
 #: A 3D bond longer than this many times the sum of its spheres' radii is refused.
-LONG_BOND_RATIO = 2.0
+LONG_BOND_RATIO = 3.0
 
 #: The ``meta`` key by which an assembly declares bonds longer than that on purpose.
 ALLOW_LONG_BONDS = "allow_long_bonds"
@@ -54,7 +55,7 @@ def check_bond_lengths(assembly, allow_long_bonds=False):
     if not assembly.n_contacts:
         return
     ratio = bond_length_ratios(assembly)
-    long = ratio > LONG_BOND_RATIO * (1.0 + 1e-9)  # a bond of exactly twice is accepted
+    long = ratio > LONG_BOND_RATIO * (1.0 + 1e-9)  # a bond of exactly the limit is accepted
     if not long.any():
         return
     c = int(np.argmax(ratio))

@@ -17,14 +17,16 @@ import numpy as np
 
 from ..core import assembly as assembly_module
 from ..core.assembly import BOND_TOLERANCE, MAX_CELLS_AWAY, Assembly, bond_spans, long_bond_text
+from ..core.bond_lengths import LONG_BOND_RATIO
 from ..core.cell import wrap
 from ..core.files import atomic_write_files
 from ..core.limits import JSONLimitError, load_json
 from ..errors import AssemblyError, AssemblyFileError, AssemblyWarning
 from ._text import Block, Lines, Table, TextFile, csv_fields  # noqa: F401  (the readers' API)
 
-#: a contact whose minimum-image branch vector is longer than this times r_p + r_q is rejected
-MAX_LENGTH_RATIO = 3.0
+#: a contact whose minimum-image branch vector is longer than this times r_p + r_q is
+#: rejected: the rule every 3D analysis applies to bonds (granbounds.core.bond_lengths)
+MAX_LENGTH_RATIO = LONG_BOND_RATIO
 #: two particles overlapping by more than this fraction of the smaller radius are refused
 MAX_OVERLAP = 0.5
 
