@@ -471,7 +471,7 @@ def _jacobi_cg(A, B, iterations):
 
 
 def field_energies(fields, compliances, volume):
-    """(k,) complementary energies ``(1/V) sum_c f_c . C_c . f_c`` of fields (k, M, w)."""
+    """(k,) complementary energies ``(1/V) sum_c f_c . C_c . f_c`` of fields (k, M, d)."""
     return np.einsum("kca,cab,kcb->k", fields, compliances, fields) / volume
 
 
@@ -496,9 +496,9 @@ def ritz_lower(base, directions, compliances, volume, base_energy=None, referenc
 
     Parameters
     ----------
-    base : (k, M, w) array
-    directions : (m, M, w) array
-    compliances : (M, w, w) array
+    base : (k, M, d) array
+    directions : (m, M, d) array
+    compliances : (M, d, d) array
     volume : float
     base_energy : (k, k) array, optional
         The complementary energy tensor of ``base`` if already known.
