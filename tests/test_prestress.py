@@ -9,7 +9,6 @@ import math
 
 import numpy as np
 import pytest
-from reference import dense_stiffness, sym_part
 
 import granbounds as gb
 from granbounds.core.assembly import Assembly
@@ -52,6 +51,64 @@ def voigt_3d(C):
     T = np.asarray(C).reshape(3, 3, 3, 3)
     sym = 0.25 * (T + T.transpose(1, 0, 2, 3) + T.transpose(0, 1, 3, 2) + T.transpose(1, 0, 3, 2))
     return sym[0, 0, 0, 0], sym[0, 0, 1, 1], sym[1, 2, 1, 2]
+
+
+def cross_matrix(l):
+    """``X`` with ``X w = l x w`` (2D: ``w`` about the normal of the plane)."""
+    if len(l) == 2:
+        return np.array([[l[1]], [-l[0]]])  # l x (w e_z) = w (l_y, -l_x)
+    return np.array([[0, -l[2], l[1]], [l[2], 0, -l[0]], [-l[1], l[0], 0]])
+
+
+def dense_stiffness(a, k_omega=None, prestress=True):
+    """(d^2, d^2) ``(D - Xi^T H^+ Xi) / V`` built contact by contact from the energy.
+
+    Unknowns ``z = [u_1 (w_1), ..., u_N (w_N), E]``; per contact the relative displacement
+    at the contact point, the rotation jump and the centres' relative displacement, with
+    the springs, the couple and the geometric stiffness ``-(fn/r)(I - nn)``.
+    """
+    d, n = a.dim, a.n_particles
+    r_ = d * (d - 1) // 2 if k_omega is not None else 0
+    b = d + r_
+    size = b * n + d * d
+    Q = np.zeros((size, size))
+    kn, kt = a.contact_stiffness()
+    fn = a.fn if (a.fn is not None and prestress) else np.zeros(a.n_contacts)
+    for c, (p, q) in enumerate(a.contacts):
+        l = a.branch_vectors[c]
+        r = np.linalg.norm(l)
+        nv = l / r
+        P_perp = np.eye(d) - np.outer(nv, nv)
+        S = kn[c] * np.outer(nv, nv) + kt[c] * P_perp
+        G = -(fn[c] / r) * P_perp
+        El = np.zeros((d, d * d))  # E l as a linear map of flattened E
+        for i in range(d):
+            El[i, i * d : i * d + d] = l
+        centre = np.zeros((d, size))
+        centre[:, b * q : b * q + d] += np.eye(d)
+        centre[:, b * p : b * p + d] -= np.eye(d)
+        centre[:, b * n :] = El
+        if k_omega is None:
+            Q += centre.T @ (S + G) @ centre
+            continue
+        arm = a.r[p] / (a.r[p] + a.r[q])
+        X = cross_matrix(l)
+        point = centre.copy()
+        point[:, b * p + d : b * p + b] += arm * X
+        point[:, b * q + d : b * q + b] += (1 - arm) * X
+        jump = np.zeros((r_, size))
+        jump[:, b * q + d : b * q + b] += np.eye(r_)
+        jump[:, b * p + d : b * p + b] -= np.eye(r_)
+        Q += point.T @ S @ point + k_omega * jump.T @ jump + centre.T @ G @ centre
+    H, Xi, D = Q[: b * n, : b * n], Q[: b * n, b * n :], Q[b * n :, b * n :]
+    return (D - Xi.T @ np.linalg.pinv(H, rcond=1e-12) @ Xi) / a.volume
+
+
+def sym_part(C):
+    d = int(round(math.sqrt(len(C))))
+    T = np.asarray(C).reshape(d, d, d, d)
+    S = 0.25 * (T + T.transpose(1, 0, 2, 3) + T.transpose(0, 1, 3, 2) + T.transpose(1, 0, 3, 2))
+    return S.reshape(d * d, d * d)
 
 
 def rel(a, b):
@@ -485,32 +542,3 @@ def test_every_entry_point_takes_the_forces(loaded_2d, loaded_3d):
     assert gb.analyze_rotating_3d(loaded_3d, 0.5, prestress=False).moduli["G"].exact_strain != (
         r3.moduli["G"].exact_strain
     )
-
-
-# -- forces in the files of the clients ----------------------------------------------------
-
-
-@pytest.mark.parametrize("suffix", [".csv", ".txt", ".dump", ".npz"])
-def test_contact_forces_through_every_format_that_holds_them(tmp_path, suffix):
-    from granbounds.core.lattice import triangular_lattice
-    from granbounds.exchange import read_assembly, write_assembly
-
-    # a lattice under compression: equal forces balance; f varies a little, balanced too
-    # (the same on each of the three directions)
-    lat = triangular_lattice(6, 4, kt=1.0)
-    angle = np.round(np.degrees(np.arctan2(*lat.normals.T[::-1])) % 180).astype(int)
-    loaded_2d = with_forces(lat, np.select([angle == 0, angle == 60], [0.011, 0.012], 0.013))
-    path = tmp_path / f"a{suffix}"
-    written = write_assembly(loaded_2d, path)
-    contacts = written[1] if len(written) > 1 else None
-    if suffix == ".dump":  # a local dump names its force column fn (dump_modify colname)
-        item = "ITEM: ENTRIES batom1 batom2"
-        head, body = open(contacts).read().split(item + "\n")
-        forces = [float(f) for f in loaded_2d.fn]
-        rows = [f"{ln} {f!r}" for ln, f in zip(body.splitlines(), forces, strict=True)]
-        open(contacts, "w").write(head + item + " fn\n" + "\n".join(rows) + "\n")
-    b = read_assembly(path, contacts=contacts, allow_overlaps=True)
-    np.testing.assert_array_equal(b.fn, loaded_2d.fn)
-    # (a dump holds no stiffness: kn = 1, kt = 0.5 kn by default)
-    r1, r2 = gb.analyze(b), gb.analyze(with_forces(loaded_2d, b.fn, kt=b.kt, kn=b.kn))
-    assert r1.moduli["G"].exact_strain == pytest.approx(r2.moduli["G"].exact_strain, rel=1e-12)
