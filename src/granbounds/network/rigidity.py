@@ -148,7 +148,7 @@ def prune_floppy(assembly):
     if not len(removed):
         return assembly, removed
     if not keep.any():
-        _refuse_floppy(assembly, kt, "every particle")
+        _refuse_floppy(assembly, kt, f"all {n} particles")
     sub, _ = assembly.subset(keep)
     sub, removal = sub.without_rattlers(allow_long_bonds=True)  # checked before pruning
     if (
