@@ -595,3 +595,19 @@ def test_cli_scaled_3d_file_gives_the_scaled_moduli(tmp_path, run_cli, network):
         assert code == 0, err
         G = json.loads(out)["moduli"]["G"]["local_lower"]
         assert G == pytest.approx(ref * 1e-5 / s, rel=1e-12)
+
+
+@pytest.mark.parametrize("kn", [1e-5, 1e5])
+def test_3d_statistics_local_lower_forces_scale_with_kn(network, kn):
+    # the statistics work in the units of the input: the force fields of a strain scale with
+    # kn, the local-adjustment lower one too (it was the minimum-norm field at kn = 1e-5, 26 %
+    # off, before the Ritz cut was scale-free)
+    from granbounds.analysis.groups import contact_fields_3d
+
+    E = np.diag([1.0, -1.0, 0.0])
+    ref = contact_fields_3d(network.with_stiffness(kn=1.0, kt=0.5), E)["f"]
+    f = contact_fields_3d(network.with_stiffness(kn=kn, kt=0.5 * kn), E)["f"]
+    for kind in ("uniform", "exact", "local"):
+        np.testing.assert_allclose(
+            f[kind] / kn, ref[kind], rtol=0, atol=1e-12 * np.abs(ref[kind]).max()
+        )
