@@ -84,7 +84,7 @@ from .certificates import (
     require_tangential_stiffness,
     stress_bounds,
 )
-from .lower import REFUSED_PRESTRESS_ROTATING, refused_prestress
+from .lower import REFUSED_PRESTRESS_ROTATING, refused_prestress, refused_rotating_networks
 from .problem import Problem, check_k_omega
 from .sides import CGSide, Combined, Projection
 
@@ -127,6 +127,7 @@ def certified_bounds(
     projection_solver=None,
     prestress=True,
     allow_unbalanced=False,
+    allow_long_bonds=False,
 ):
     """Bounds on the effective moduli certified to a relative gap (module docstring).
 
@@ -172,6 +173,8 @@ def certified_bounds(
         The contact forces, as in :func:`~granbounds.analysis.moduli.analyze`: certified
         bounds need every prestressed contact block positive definite (``kt > fn/|l|``) and
         particles that do not rotate.
+    allow_long_bonds : bool
+        3D: analyse bonds longer than 3 times the sum of their radii (refused otherwise).
 
     Returns
     -------
@@ -195,7 +198,7 @@ def certified_bounds(
         if k_omega == math.inf:
             return _relaxed(
                 assembly, gap, kn, kt, max_iter, callback, converge_on, check_planar,
-                check_every, allow_unbalanced,
+                check_every, allow_unbalanced, allow_long_bonds,
             )  # fmt: skip
     t_start = time.perf_counter()
     rings = check_arguments(gap, precondition, rings)
@@ -206,17 +209,12 @@ def certified_bounds(
     unknown = [c for c in converge_on if c not in names]
     if unknown:
         raise CertificationError(f"unknown loading(s) in converge_on: {unknown}")
-    if kn is not None or kt is not None:
-        assembly = assembly.with_stiffness(kn=kn, kt=kt)
-    _, kt_given = assembly.contact_stiffness()
     problem = Problem(
-        assembly, check_planar=check_planar, rotating=rotating, solver=solver,
+        assembly, kn, kt, check_planar=check_planar, rotating=rotating, solver=solver,
         prestress=prestress, allow_unbalanced=allow_unbalanced,
+        allow_long_bonds=allow_long_bonds,
     )  # fmt: skip
-    _refuse_indefinite(problem)
-    require_tangential_stiffness(
-        problem.kt, "admissible wrench field" if rotating else "equilibrated force field"
-    )
+    _check_lower_side(problem)
     if rotating:
         problem.check_k_omega(k_omega)
     weight = problem.couple_stiffness(k_omega) if rotating else 0.0
@@ -231,15 +229,21 @@ def certified_bounds(
     return _rescaled(cert, problem.modulus_scale, time.perf_counter() - t_start)
 
 
-def _refuse_indefinite(problem):
-    """CertificationError where contact forces make a contact block indefinite (no lower
-    bound)."""
+def _check_lower_side(problem):
+    """CertificationError where no admissible field has a finite complementary energy."""
+    reason = None
     if problem.prestressed and problem.forces["indefinite_contacts"]:
         reason = refused_prestress(problem.forces["indefinite_contacts"], problem.kt.size)
+    elif problem.rotating and problem.n_networks > 1:
+        reason = refused_rotating_networks(problem.n_networks)
+    if reason is not None:
         raise CertificationError(
             f"no certified lower bound: {reason}; the exact moduli and the upper bounds "
             "come from analyze()"
         )
+    require_tangential_stiffness(
+        problem.kt, "admissible wrench field" if problem.rotating else "equilibrated force field"
+    )
 
 
 def _check_couple(k_omega):
@@ -498,14 +502,14 @@ def _rescaled(cert, f, seconds):
 
 def _relaxed(
     assembly, gap, kn, kt, max_iter, callback, converge_on, check_planar, check_every,
-    allow_unbalanced,
+    allow_unbalanced, allow_long_bonds,
 ):  # fmt: skip
     """``k_omega = inf``: the non-rotating bounds with the common rotations relaxed (module
     docstring); never with prestress (refused before)."""
     cert = certified_bounds(
         assembly, gap=gap, kn=kn, kt=kt, rings=(), max_iter=max_iter, callback=callback,
         converge_on=converge_on, check_planar=check_planar, check_every=check_every,
-        prestress=False, allow_unbalanced=allow_unbalanced,
+        prestress=False, allow_unbalanced=allow_unbalanced, allow_long_bonds=allow_long_bonds,
     )  # fmt: skip
     d = assembly.dim
     C, D = cert.tensor_bounds.C_trial, cert.tensor_bounds.D_trial

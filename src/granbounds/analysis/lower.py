@@ -55,6 +55,17 @@ REFUSED_K_OMEGA = (
     "to positive values as k_omega -> 0+)"
 )
 
+
+def refused_rotating_networks(n_networks):
+    """Why the lower bounds with rotation are refused on interpenetrating networks."""
+    return (
+        f"{n_networks} interpenetrating networks with rotating particles: the exact "
+        "correction of the wrench projection balances the moments along one spanning tree, "
+        "and is not written for a forest of them (the exact and upper estimates are the "
+        "sums over the networks)"
+    )
+
+
 REFUSED_PRESTRESS_ROTATING = (
     "contact forces with rotating particles: the geometric stiffness acts on the centres' "
     "relative displacement, not on the contact point's, so the contact blocks of the "
@@ -303,7 +314,12 @@ class ProjectedStatics:
         -------
         LowerSide
         """
-        from ..network.statics import EquilibriumProjector, mean_stress, ritz_lower
+        from ..network.statics import (
+            EquilibriumProjector,
+            field_energies,
+            mean_stress,
+            ritz_lower,
+        )
 
         t = time.perf_counter()
         pruned = self.pruned
@@ -324,7 +340,7 @@ class ProjectedStatics:
             base = np.einsum("ki,icx->kcx", flat, proj.particular)  # fields of the stresses Lb
             forces = primal.edge_duals(primal.edge_values(Lb, local_fields))
             directions = proj.self_equilibrated_part(forces)
-            compliance = self.compliance
+            compliance, sources = self.compliance, forces
             k_energy = None
             residual = (proj.residual(base),)
             weights = "kn (W_c = I / kn_c)"
@@ -339,10 +355,11 @@ class ProjectedStatics:
             x = local_fields.reshape(kb, -1)
             wr = contact_wrenches(net, x, k_omega, Lb)
             directions = proj.project(wr, np.zeros((kb, d * d)))
-            compliance = wrench_compliances(net, self.compliance, k_omega)
+            compliance, sources = wrench_compliances(net, self.compliance, k_omega), wr
             k_energy = k_omega
             weights = "W_c = blockdiag(I / kn_c, I / k_omega): the rotating network with kt = kn"
-        fields_ll, _ = ritz_lower(base, directions, compliance, V)
+        reference = field_energies(sources, compliance, V)  # what the directions come from
+        fields_ll, _ = ritz_lower(base, directions, compliance, V, reference=reference)
         E = {
             "uniform_stress": self._energy(combine(c, base), k_energy),
             "local_lower": self._energy(combine(c, fields_ll), k_energy),

@@ -29,9 +29,10 @@ import time
 
 import numpy as np
 
-from ..errors import SolverError
+from ..core.limits import K_OMEGA_INF_CONSTANT, K_OMEGA_SCALED_MAX, scaled_couple_stiffness
+from ..errors import FloppyNetworkError, GranboundsError, SolverError
 from ..network.exact import exact_solution
-from ..network.weak import stiff_part_floppy
+from ..network.weak import SPLIT_RATIO, stiff_part_floppy
 from .lower import (
     REFUSED_K_OMEGA,
     REFUSED_K_OMEGA_2D,
@@ -39,6 +40,7 @@ from .lower import (
     REFUSED_PRESTRESS_ROTATING,
     combine,
     refused_prestress,
+    refused_rotating_networks,
 )
 from .results import (
     LOWER,
@@ -103,9 +105,23 @@ def _exact_side(problem, weight, rhs):
     return E, stress_b, ex, diagnostics
 
 
-def _check_accuracy(problem, diag, k_omega):
+def _check_accuracy(problem, diag, k_omega, zero_modes):
     consistency = diag["energy_vs_stress_tensor"]
     if consistency > ACCURACY_LIMIT:
+        mechanisms = (zero_modes or {}).get("rolling_and_gear") or 0
+        # (at extreme kt/kn the modes counted to 1e-9 include those kt resists)
+        if problem.rotating and mechanisms and problem.primal.ratio <= SPLIT_RATIO:
+            # the zero modes of free rotations (k_omega = 0 or kt = 0) that the regularised
+            # solve cannot tell from the field: a floppy network, not a stiffness ratio
+            more = "at least " if zero_modes.get("rolling_and_gear_at_least") else ""
+            raise FloppyNetworkError(
+                f"the rotating particle network has {more}{mechanisms} zero-energy mode(s) "
+                f"besides the rigid translations at k_omega = {k_omega:g} (rolling and gear "
+                "mechanisms, some moving the particle centres): it is floppy, and its exact "
+                f"solve resolves the moduli only to {consistency:.1e} (energy against stress)",
+                mechanisms,
+                bool(more),
+            )
         where = f"kt/kn = {float(np.min(problem.kt / problem.kn)):.3g}"
         if k_omega is not None and math.isfinite(k_omega):
             where += f", k_omega/(kn R_avg^2) = {k_omega / problem.couple_unit():.3g}"
@@ -232,6 +248,8 @@ def _lower_side(problem, k_omega, weight, Cb, dual_exact, fields, rhs):
         reason = REFUSED_KT
     elif problem.rotating and k_omega == 0:
         reason = REFUSED_K_OMEGA_2D if problem.lower_side == "polygons" else REFUSED_K_OMEGA
+    elif problem.rotating and problem.n_networks > 1:
+        reason = refused_rotating_networks(problem.n_networks)
     ED, Db = {}, None
     if reason is None:
         statics = problem.statics()
@@ -397,12 +415,39 @@ def _basis_of(problem, T):
     return T if problem.in_basis is None else T[np.ix_(basis, basis)]
 
 
+def _couple_solved(problem, k_omega):
+    """The couple stiffness solved for: ``inf`` for a finite ``k_omega`` above
+    :data:`~granbounds.core.limits.K_OMEGA_SCALED_MAX` ``kn R_avg^2`` (beyond double
+    precision, and within ``c kn R_avg^2 / k_omega`` of the moduli at ``inf``), with the note
+    saying so; else ``k_omega`` and None."""
+    if not 0 < k_omega < math.inf:
+        return k_omega, None
+    scaled = scaled_couple_stiffness(problem.pruned, problem.couple_stiffness(k_omega))
+    if scaled <= K_OMEGA_SCALED_MAX:
+        return k_omega, None
+    bound = K_OMEGA_INF_CONSTANT / scaled
+    return math.inf, {
+        "k_omega": k_omega,
+        "k_omega_scaled": scaled,
+        "solved_at": "inf",
+        "relative_difference": bound,
+        "note": (
+            f"k_omega = {k_omega:g} is {scaled:.3g} kn R_avg^2, above the "
+            f"{K_OMEGA_SCALED_MAX:g} up to which finite couple stiffnesses are solved: all six "
+            "estimates are those of k_omega = inf, from which the moduli at this k_omega "
+            f"differ by c kn R_avg^2 / k_omega relative (c <= {K_OMEGA_INF_CONSTANT:g} "
+            f"measured: here below {bound:.1e})"
+        ),
+    }
+
+
 def run(problem, k_omega=None, dual_exact=True):
     """The analysis of ``problem`` at couple stiffness ``k_omega`` (module docstring)."""
     t0 = time.perf_counter()
     times = {}
+    as_inf = None
     if problem.rotating:
-        problem.check_k_omega(k_omega)
+        k_omega, as_inf = _couple_solved(problem, k_omega)
         weight = problem.couple_stiffness(k_omega)
     else:
         weight = 0.0
@@ -414,7 +459,7 @@ def run(problem, k_omega=None, dual_exact=True):
     times["primal_assembly"] += ex.operator_seconds
     times["primal_factor"] = ex.factor_seconds
     times["primal_solve"] = ex.solve_seconds
-    _check_accuracy(problem, primal_diag, k_omega)
+    _check_accuracy(problem, primal_diag, k_omega, ex.zero_modes)
     t = time.perf_counter()
     E, E_ritz, upper_diag, fields = _upper_side(problem, weight, rhs, E_exact)
     Cb = 0.5 * (stress_b + stress_b.T)
@@ -435,6 +480,9 @@ def run(problem, k_omega=None, dual_exact=True):
     diagnostics.update(upper_diag)
     if problem.rotating:
         diagnostics.update(_rotation_diagnostics(problem, k_omega, ex, E_ritz))
+        if as_inf is not None:  # the k_omega asked for, solved at inf
+            diagnostics.update(k_omega=as_inf["k_omega"], k_omega_scaled=as_inf["k_omega_scaled"])
+            diagnostics["k_omega_as_inf"] = as_inf
     else:
         diagnostics["zero_modes"] = ex.zero_modes or {"free_spins": 0, "rolling_and_gear": 0}
         weak = _weak_spring_note(problem)
@@ -447,11 +495,27 @@ def run(problem, k_omega=None, dual_exact=True):
     return _result(problem, k_omega, E, ED, Cb, Db, refused, diagnostics, times, t0)
 
 
+def _check_range(moduli, f):
+    """GranboundsError where a modulus in the units of the input would underflow or overflow
+    (``f`` times its value in the units of the analysis is 0 or inf)."""
+    for m in moduli.values():
+        for est, v in m.items():
+            if v is not None and v != 0 and math.isfinite(v):
+                scaled = f * v
+                if scaled == 0 or not math.isfinite(scaled):
+                    raise GranboundsError(
+                        f"{m.loading} {est} is {v:.3g} x {f:.3g} in the units of the input, "
+                        "outside the floating-point range: give the lengths or the "
+                        "stiffnesses in other units"
+                    )
+
+
 def _result(problem, k_omega, E, ED, Cb, Db, refused, diagnostics, times, t0):
     """Moduli, tensors, the bound chain, and the units of the input."""
     f = problem.modulus_scale
     moduli = moduli_from_energies(E, ED, problem.loadings, problem.spec, problem.dim)
     if f != 1.0:
+        _check_range(moduli, f)
         moduli = {
             name: type(m)(m.loading, **{k: None if v is None else f * v for k, v in m.items()})
             for name, m in moduli.items()

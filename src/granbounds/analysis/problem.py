@@ -48,6 +48,32 @@ def check_k_omega(k_omega):
     return k
 
 
+def modulus_scale(d, k, j):
+    """``2^(-j - (2 - d) k)``: a modulus of the input per one in the units of the analysis
+    (lengths ``x 2^k``, stiffnesses ``x 2^j``), or GranboundsError where it is outside the
+    range of doubles (``kn / L^(d-2)`` beyond about 1e+-308: no double holds the moduli)."""
+    e = -j - (2 - d) * k
+    if not -1022 <= e <= 1023:
+        raise GranboundsError(
+            f"the moduli scale as kn / L^{d - 2} = 2^{e} (about 1e{e * math.log10(2):+.0f}), "
+            "outside the floating-point range: give the lengths or the stiffnesses in other "
+            "units"
+        )
+    return math.ldexp(1.0, e)
+
+
+def couple_in_units(k_omega, k, j):
+    """A couple stiffness (``kn L^2``) in units where lengths are ``x 2^k`` and stiffnesses
+    ``x 2^j``: ``2^(j + 2k) k_omega`` (0 and inf unchanged; beyond the doubles: inf, which
+    is answered at ``k_omega = inf``)."""
+    if not math.isfinite(k_omega) or k_omega == 0:
+        return k_omega
+    try:
+        return math.ldexp(k_omega, j + 2 * k)
+    except OverflowError:
+        return math.inf
+
+
 class Problem:
     """An assembly prepared for analysis (module docstring), shared between couple
     stiffnesses.
@@ -72,6 +98,9 @@ class Problem:
     allow_unbalanced : bool
         Analyse forces out of balance by more than
         :data:`~granbounds.core.prestress.IMBALANCE_REFUSE` (else UnbalancedError).
+    allow_long_bonds : bool
+        3D: analyse bonds longer than 3 times the sum of their radii (else AssemblyError;
+        :mod:`granbounds.core.bond_lengths`).
 
     Attributes
     ----------
@@ -87,6 +116,9 @@ class Problem:
         the analysis, the ``imbalance`` and its ``warning``, the count of
         ``indefinite_contacts`` (``kt - fn/|l| <= 0``).
     removal : Removal
+    n_networks : int
+        Connected networks analysed together (more than one: interpenetrating 3D networks,
+        each spanning the cell; :mod:`granbounds.core.clusters`).
     faces : Polygons or None
     floppy : (k,) int array
         3D: particles removed as floppy (indices of the assembly without rattlers).
@@ -97,7 +129,7 @@ class Problem:
 
     def __init__(
         self, assembly, kn=None, kt=None, check_planar=True, rotating=False, solver="auto",
-        lower_side=None, prestress=True, allow_unbalanced=False,
+        lower_side=None, prestress=True, allow_unbalanced=False, allow_long_bonds=False,
     ):  # fmt: skip
         from ..planar.faces import polygons
 
@@ -110,8 +142,8 @@ class Problem:
         self.rotating = bool(rotating)
         scaled, k, j = assembly.in_units()
         self.length_exponent, self.stiffness_exponent = k, j
-        self.modulus_scale = math.ldexp(1.0, -j - (2 - d) * k)
-        self.pruned, self.removal = scaled.without_rattlers(check_planar=check_planar)
+        self.modulus_scale = modulus_scale(d, k, j)
+        self.pruned, self.removal = scaled.without_rattlers(check_planar, allow_long_bonds)
         self.floppy = np.zeros(0, np.int64)
         if d == 3:
             self.pruned, self.floppy = prune_floppy(self.pruned)
@@ -130,6 +162,8 @@ class Problem:
         self.kn, self.kt = self.pruned.contact_stiffness()
         self.rigid_tangent = bool((self.kt > 0).all())
         self.primal = particle_network(self.pruned, rotating=self.rotating)
+        # interpenetrating 3D networks (core.clusters): every one spans the cell
+        self.n_networks = len(self.primal.component_roots)
         L, spec = energy_loadings(d)
         self.loadings, self.spec = L, spec
         Lb = L[spec["basis"]]
@@ -177,9 +211,7 @@ class Problem:
 
     def couple_stiffness(self, k_omega):
         """``k_omega`` of the input in the units of the analysis (``2^(j + 2k)`` times)."""
-        if not math.isfinite(k_omega) or k_omega == 0:
-            return k_omega
-        return math.ldexp(k_omega, self.stiffness_exponent + 2 * self.length_exponent)
+        return couple_in_units(k_omega, self.length_exponent, self.stiffness_exponent)
 
     def couple_unit(self):
         """``kn R_avg^2`` in the units of the analysis."""

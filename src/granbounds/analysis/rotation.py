@@ -15,7 +15,6 @@ are refused (a couple has infinite compliance).
 
 from __future__ import annotations
 
-import math
 import time
 
 import numpy as np
@@ -27,7 +26,7 @@ from ..network.exact import exact_solution
 from ..network.particles import particle_network
 from ..progress import as_reporter
 from .moduli import analyze
-from .problem import Problem, check_k_omega
+from .problem import Problem, check_k_omega, couple_in_units, modulus_scale
 
 
 def analyze_rotating(
@@ -101,16 +100,23 @@ def sweep_k_omega(
 
 def fig3_row(k_scaled, k_omega, analysis):
     """One row of the Fig. 3 table: every estimate of every modulus, the relative width of
-    the local bracket ``(local_upper - local_lower) / exact_strain`` and the duality error."""
+    the local bracket ``(local_upper - local_lower) / exact_strain`` and the duality error
+    (None where the lower bounds are refused, as at ``kt = 0``)."""
     row = {"k_omega_scaled": k_scaled, "k_omega": k_omega}
     # the strain side first, as before the lower bounds existed (CSV column order)
     order = ("exact_strain", "local_upper", "uniform_strain")
     order += ("exact_stress", "local_lower", "uniform_stress")
+
+    def bracket(upper, lower, exact):
+        return None if lower is None else (upper - lower) / exact
+
     for name, m in analysis.moduli.items():
         for est in order:
             row[f"{name}_{est}"] = getattr(m, est)
-        row[f"{name}_bracket"] = (m.local_upper - m.local_lower) / m.exact_strain
-        row[f"{name}_uniform_bracket"] = (m.uniform_strain - m.uniform_stress) / m.exact_strain
+        row[f"{name}_bracket"] = bracket(m.local_upper, m.local_lower, m.exact_strain)
+        row[f"{name}_uniform_bracket"] = bracket(
+            m.uniform_strain, m.uniform_stress, m.exact_strain
+        )
     row["duality_error"] = analysis.diagnostics.get("duality_error")
     return row
 
@@ -142,14 +148,14 @@ def exact_moduli(assembly, k_omega=None, solver="auto", count_modes=False, prest
     pruned, _ = assembly.without_rattlers()
     scaled, k_len, j = pruned.in_units()
     d = pruned.dim
-    f = math.ldexp(1.0, -j - (2 - d) * k_len)
+    f = modulus_scale(d, k_len, j)
     rotating = k_omega is not None
     net = particle_network(scaled, rotating=rotating, prestress=prestress)
     loaded = prestress and has_forces(scaled)
     U = np.eye(d * d).reshape(d * d, d, d)
     if rotating:
         k = check_k_omega(k_omega)
-        weight = math.ldexp(k, j + 2 * k_len) if math.isfinite(k) and k > 0 else k
+        weight = couple_in_units(k, k_len, j)
     else:
         weight = 0.0
     check = not rotating and not loaded and not bool((scaled.contact_stiffness()[1] > 0).all())

@@ -467,6 +467,11 @@ def format_table(result, name="", certified=None, stiffness_from=None):
             f"  removed: {len(rem.rattlers)} rattler(s), {len(rem.cluster_particles)} "
             f"particle(s) in {rem.n_clusters} detached cluster(s)"
         )
+    if rem.spanning_clusters > 1:
+        lines.append(
+            f"  kept: {rem.spanning_clusters} interpenetrating networks, each spanning the "
+            "cell, with no contact between them: the moduli are their sum"
+        )
     lines.append("")
     values = [getattr(m, est) for m in result.moduli.values() for est in ESTIMATES]
     if certified is not None:
@@ -531,6 +536,8 @@ def format_table(result, name="", certified=None, stiffness_from=None):
         )
     if "weak_springs" in d:
         lines.append(f"  note: {d['weak_springs']['note']}")
+    if "k_omega_as_inf" in d:
+        lines.append(f"  note: {d['k_omega_as_inf']['note']}")
     for est, why in result.refused.items():
         lines.append(f"  {est} refused: {why}")
     lines.append(f"  time {d['seconds']['total']:.2f} s")

@@ -31,8 +31,27 @@ def edge_ranks(matrices, rtol=1e-12):
     return ((w > rtol * np.where(top > 0, top, 1.0)) & (top > 0)).sum(axis=1)
 
 
+def components(n_nodes, tail, head):
+    """Connected components of a network: ``(labels, roots)``.
+
+    ``labels`` (N,) is the component of every node, ``roots`` (c,) the smallest node of
+    every component, in the order of the labels (``[0]`` for a connected network; a node
+    without edges is a component of its own).
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    tail = np.asarray(tail, dtype=np.int64)
+    head = np.asarray(head, dtype=np.int64)
+    graph = coo_matrix((np.ones(len(tail)), (tail, head)), shape=(n_nodes, n_nodes))
+    _, labels = connected_components(graph, directed=False)
+    roots = np.unique(labels, return_index=True)[1].astype(np.int64)
+    return labels.astype(np.int64), roots
+
+
 def floppy_lower_bound(n_nodes, tail, head, ranks, d):
-    """Lower bound on the zero modes of a network besides its ``d`` translations.
+    """Lower bound on the zero modes of a network besides the ``d`` translations of each of
+    its connected components.
 
     Parameters
     ----------
@@ -54,13 +73,40 @@ def floppy_lower_bound(n_nodes, tail, head, ranks, d):
     h = np.repeat(np.asarray(head, dtype=np.int64), ranks)
     if n_nodes <= 1:
         return 0
+    # every component keeps d pebbles: its own translations (interpenetrating networks)
+    rigid = d * len(components(n_nodes, t, h)[1])
     # the counting argument alone settles under-constrained networks
-    if len(t) < d * n_nodes - d:
-        quick = d * n_nodes - d - len(t)
-    else:
-        quick = 0
+    quick = max(d * n_nodes - rigid - len(t), 0)
     _, free = pebble_game(int(n_nodes), t, h, int(d))
-    return max(int(free) - d, quick, 0)
+    return max(int(free) - rigid, quick, 0)
+
+
+#: A tangential spring at most this fraction of the normal one is lost to round-off next to
+#: it in ``kn nn + kt (I - nn)`` (the machine epsilon): the contact acts as a central spring.
+LOST_SPRING = float(np.finfo(float).eps)
+
+
+def central_floppy_lower_bound(network):
+    """:func:`floppy_lower_bound` of the translations of a network with rotation where its
+    tangential springs are zero or lost to round-off (``kt <= eps kn``), else 0.
+
+    A normal spring does not feel the rotations (the contact point lies on the line of
+    centres), so the translations of the central network's floppy modes, with every rotation
+    at zero, are zero modes of the whole operator: the pebble game counts them without a
+    factorisation (the count a failed factor would cost an eigen-solver to make).
+    """
+    if network.springs is None:
+        return 0
+    _, cn, ct = network.springs
+    m = network.n_edges
+    cn = np.broadcast_to(np.abs(np.asarray(cn, dtype=float)), (m,))
+    ct = np.broadcast_to(np.abs(np.asarray(ct, dtype=float)), (m,))
+    central = ct <= LOST_SPRING * cn
+    if not central.any():
+        return 0
+    d = network.dim
+    ranks = np.where(central, 1, d)
+    return floppy_lower_bound(network.n_nodes, network.tail, network.head, ranks, d)
 
 
 def network_floppy_lower_bound(network, rtol=1e-12):
@@ -102,16 +148,37 @@ def prune_floppy(assembly):
     if not len(removed):
         return assembly, removed
     if not keep.any():
-        raise FloppyNetworkError(
-            "every particle is floppy (fewer than d central contacts)", int(n) * d
-        )
+        _refuse_floppy(assembly, kt, f"all {n} particles")
     sub, _ = assembly.subset(keep)
-    sub, removal = sub.without_rattlers()
+    sub, removal = sub.without_rattlers(allow_long_bonds=True)  # checked before pruning
+    if (
+        not removal.spanning_clusters
+        and cluster_windings(n, assembly.contacts, assembly.shift)[1].any()
+    ):
+        # the network spanned the cell: what carried the load was floppy
+        _refuse_floppy(assembly, kt, f"{len(removed)} of {n} particles")
     if removal.n_removed:
         kept = np.flatnonzero(keep)
         extra = np.concatenate([removal.rattlers, removal.cluster_particles])
         removed = np.sort(np.concatenate([removed, kept[extra]]))
     return sub, removed
+
+
+def _refuse_floppy(assembly, kt, which):
+    """FloppyNetworkError for a 3D network whose load path :func:`prune_floppy` removed,
+    with the pebble-game count of its floppy modes (a rigorous lower bound)."""
+    d = assembly.dim
+    ranks = np.where(kt > 0, d, 1)
+    p, q = assembly.contacts.T
+    n_floppy = floppy_lower_bound(assembly.n_particles, p, q, ranks, d)
+    raise FloppyNetworkError(
+        f"the particle network is floppy: {which} are held by fewer than {d} central "
+        f"contacts (kt = 0) and, removed one after another, leave no network that spans the "
+        f"cell; it has at least {n_floppy} zero-energy (floppy) mode(s) besides the rigid "
+        "translations (pebble-game count)",
+        n_floppy,
+        True,
+    )
 
 
 def check_spanning(assembly):

@@ -99,20 +99,27 @@ class _Tree:
     sweeps: list  # per level, deepest first: (nodes sorted by parent, run starts, parents)
 
 
-def _spanning_tree(n, tail, head):
-    from scipy.sparse.csgraph import breadth_first_order, connected_components
+def _spanning_tree(n, tail, head, forest=False):
+    """A spanning tree of the contact graph from node 0 (with ``forest``, one tree per
+    connected component, from its smallest node: interpenetrating networks)."""
+    from scipy.sparse.csgraph import breadth_first_order
+
+    from .rigidity import components
 
     m = len(tail)
-    graph = sp.coo_matrix((np.ones(m), (tail, head)), shape=(n, n)).tocsr()
-    n_comp, _ = connected_components(graph, directed=False)
-    if n_comp != 1:
+    labels, roots = components(n, tail, head)
+    if len(roots) != 1 and not forest:
         raise TopologyError(
-            f"the contact network has {n_comp} connected clusters: remove the detached ones "
-            "first (Assembly.without_rattlers)"
+            f"the contact network has {len(roots)} connected clusters: remove the detached "
+            "ones first (Assembly.without_rattlers)"
         )
-    order, parent = breadth_first_order(graph, 0, directed=False, return_predecessors=True)
-    parent = parent.astype(np.int64)
-    parent[0] = -1
+    # one breadth-first search from a virtual node n joined to every root
+    rows = np.concatenate([tail, np.full(len(roots), n)])
+    cols = np.concatenate([head, roots])
+    graph = sp.coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(n + 1, n + 1)).tocsr()
+    _, parent = breadth_first_order(graph, n, directed=False, return_predecessors=True)
+    parent = parent[:n].astype(np.int64)
+    parent[roots] = -1
     child = np.arange(n)
     nonroot = parent >= 0
     # one contact joining each node to its parent (either orientation)
@@ -128,13 +135,13 @@ def _spanning_tree(n, tail, head):
     sign[nonroot] = sgn[at]  # +1: contact parent -> node, the node is its head
     # depth by pointer jumping (log of the depth steps)
     depth = nonroot.astype(np.int64)
-    anc = np.where(nonroot, parent, 0)
+    anc = np.where(nonroot, parent, child)
     while True:
-        more = anc != 0
+        more = parent[anc] >= 0
         if not more.any():
             break
         depth[more] += depth[anc[more]]
-        anc = np.where(more, anc[anc], 0)
+        anc = np.where(more, anc[anc], anc)
     srt = np.argsort(depth, kind="stable")
     bounds = np.searchsorted(depth[srt], np.arange(1, depth.max() + 2))
     levels = [srt[bounds[i] : bounds[i + 1]] for i in range(len(bounds) - 1)]
@@ -153,7 +160,8 @@ class EquilibriumProjector:
     Parameters
     ----------
     n_nodes : int
-        Number of particles (one connected network spanning the cell).
+        Number of particles (a connected network spanning the cell, or several that
+        interpenetrate: each spans it).
     tail, head : (M,) int arrays
         Contact ``c`` joins ``tail[c] = p`` to ``head[c] = q``.
     branch : (M, d) array
@@ -217,7 +225,8 @@ class EquilibriumProjector:
         self.solve_info = []
         if solver in ("cg", "amg") and not self.scalar:
             solver = "auto"
-        self._tree = _spanning_tree(self.n, self.tail, self.head)
+        # one tree per connected component: interpenetrating networks (core.clusters)
+        self._tree = _spanning_tree(self.n, self.tail, self.head, forest=True)
         self._build_factor(solver)
         self.seconds = {"factor": time.perf_counter() - t0}
         t1 = time.perf_counter()
@@ -285,8 +294,16 @@ class EquilibriumProjector:
 
                 self._amg = BlockAMG(self._operator)
             return
-        self._pinned = self._operator[b:, b:].tocsc()
-        if n > 1:
+        # pin the root of every tree (node 0 of a connected network)
+        roots = np.flatnonzero(self._tree.parent < 0)
+        free = np.ones(n * b, bool)
+        free[(b * roots[:, None] + np.arange(b)).ravel()] = False
+        self._free = free
+        if len(roots) == 1:
+            self._pinned = self._operator[b:, b:].tocsc()
+        else:
+            self._pinned = self._operator[free][:, free].tocsc()
+        if free.any():
             try:
                 self._factor = Factor(
                     self._pinned,
@@ -318,17 +335,18 @@ class EquilibriumProjector:
             return x.reshape(n, k, d).transpose(1, 0, 2)
         if self._factor is None:
             return u
+        free = self._free
         if self._block == 1:
-            cols = R.transpose(1, 0, 2).reshape(n, k * d)
-            x = self._factor.solve(np.ascontiguousarray(cols[1:]))
+            cols = R.transpose(1, 0, 2).reshape(n, k * d)[free]
+            x = self._factor.solve(np.ascontiguousarray(cols))
             # one step of iterative refinement
-            x += self._factor.solve(np.ascontiguousarray(cols[1:] - self._pinned @ x))
-            u[:, 1:] = x.reshape(n - 1, k, d).transpose(1, 0, 2)
+            x += self._factor.solve(np.ascontiguousarray(cols - self._pinned @ x))
+            u[:, free] = x.reshape(-1, k, d).transpose(1, 0, 2)
         else:
-            cols = R.reshape(k, n * d).T
-            x = self._factor.solve(np.ascontiguousarray(cols[d:]))
-            x += self._factor.solve(np.ascontiguousarray(cols[d:] - self._pinned @ x))
-            u[:, 1:] = x.T.reshape(k, n - 1, d)
+            cols = R.reshape(k, n * d).T[free]
+            x = self._factor.solve(np.ascontiguousarray(cols))
+            x += self._factor.solve(np.ascontiguousarray(cols - self._pinned @ x))
+            u.reshape(k, n * d)[:, free] = x.T
         return u
 
     # -- projections ----------------------------------------------------------------------
@@ -452,7 +470,12 @@ def _jacobi_cg(A, B, iterations):
     return X - X.mean(axis=0)
 
 
-def ritz_lower(base, directions, compliances, volume, base_energy=None):
+def field_energies(fields, compliances, volume):
+    """(k,) complementary energies ``(1/V) sum_c f_c . C_c . f_c`` of fields (k, M, d)."""
+    return np.einsum("kca,cab,kcb->k", fields, compliances, fields) / volume
+
+
+def ritz_lower(base, directions, compliances, volume, base_energy=None, reference=None):
     """Best equilibrated fields ``base + directions . Gamma`` (Loewner-least energy tensor).
 
     ``base`` (k, M, d) are equilibrated fields of the k unit stresses, ``directions``
@@ -461,8 +484,28 @@ def ritz_lower(base, directions, compliances, volume, base_energy=None):
     ``Gamma = -(G^T C G)^+ G^T C F`` minimises the whole k x k energy tensor in the Loewner
     sense, so the result is below both ``base`` and ``base + directions`` (any ``Gamma``).
 
-    ``base_energy``, the complementary energy tensor of ``base`` if already known, saves
-    its evaluation.
+    Both cuts are scale-free (ratios of energies of the same kind, whatever the units of the
+    forces and compliances).  A direction is only as admissible as the round-off of what it
+    was made from: the projection of forces ``F`` is self-equilibrated to ``eps |F|``, a
+    difference of two fields of the unit stresses to ``eps |base|``; so a direction whose
+    energy is below ``1e-10`` of ``reference`` (the energy of its source) is round-off and
+    dropped.  Of the others, the combinations with an energy below ``1e-10`` of the largest
+    eigenvalue of ``H_dd`` are dropped: the Gram matrix is accurate to round-off of its
+    largest entries only (with ``kt << kn`` a direction's normal part is far below its
+    tangential one).
+
+    Parameters
+    ----------
+    base : (k, M, d) array
+    directions : (m, M, d) array
+    compliances : (M, d, d) array
+    volume : float
+    base_energy : (k, k) array, optional
+        The complementary energy tensor of ``base`` if already known.
+    reference : (m,) array, optional
+        The energy of the source of each direction (:func:`field_energies` of the forces it
+        was projected from); default the largest diagonal entry of ``base_energy``, for
+        directions that are differences of fields of the unit stresses.
 
     Returns
     -------
@@ -472,13 +515,15 @@ def ritz_lower(base, directions, compliances, volume, base_energy=None):
     """
     H_dd = complementary_energy_tensor(directions, compliances, volume)
     H_db = block_energy(directions, compliances, base) / volume
-    if base_energy is None:
-        base_energy = complementary_energy_tensor(base, compliances, volume)
-    lam, V = np.linalg.eigh(H_dd)
-    # directions of (round-off) zero energy are dropped, measured against the base fields:
-    # when the base is already optimal the directions are round-off themselves
-    scale = max(float(np.abs(lam).max(initial=0.0)), float(np.abs(np.diag(base_energy)).max()))
-    keep = lam > 1e-10 * max(scale, 1e-300)
-    gamma = -(V[:, keep] / lam[keep]) @ (V[:, keep].T @ H_db)
+    if reference is None:
+        if base_energy is None:
+            base_energy = complementary_energy_tensor(base, compliances, volume)
+        reference = np.full(len(directions), float(np.abs(np.diag(base_energy)).max()))
+    live = np.diag(H_dd) > 1e-10 * np.asarray(reference, dtype=float)
+    gamma = np.zeros((len(directions), len(base)))
+    if live.any():
+        lam, V = np.linalg.eigh(H_dd[np.ix_(live, live)])
+        keep = lam > 1e-10 * lam.max()
+        gamma[live] = -(V[:, keep] / lam[keep]) @ (V[:, keep].T @ H_db[live])
     fields = base + np.einsum("jcx,jk->kcx", directions, gamma)
     return fields, complementary_energy_tensor(fields, compliances, volume)
