@@ -129,3 +129,37 @@ def test_cli_dem_json_contract(tmp_path, network, reference, capsys):
     assert "G_simple" in out.out and "steps" in out.out
     assert main(["dem", str(path), "--k-omega", "-2"]) == 1
     assert "--k-omega" in capsys.readouterr().err
+
+
+def test_dem_at_the_mid_gap_point_matches_the_exact_solve_there(network):
+    # the DEM's rotations act about the same shared point as the exact solve
+    k_omega = 0.05
+    exact = analyze_rotating(network, k_omega, contact_point="mid-gap").moduli
+    other = analyze_rotating(network, k_omega, contact_point="radius-ratio").moduli
+    out = dem_moduli(network, k_omega, tol=1e-5, contact_point="mid-gap")
+    for name in ("K", "G"):
+        assert out["moduli"][name] == pytest.approx(exact[name].exact_strain, rel=1e-4)
+    # across this network's gaps the two points give moduli further apart than that
+    assert abs(out["moduli"]["G"] / other["G"].exact_strain - 1) > 5e-4
+
+
+def test_dem_refuses_a_3d_assembly_up_front(tmp_path, capsys):
+    spheres = gb.random_network_3d(27, 6.0, seed=1)
+    with pytest.raises(GranboundsError, match=r"2D assemblies \(disks\) only"):
+        dem_moduli(spheres)
+    with pytest.raises(GranboundsError, match=r"2D assemblies \(disks\) only"):
+        run_dem(spheres, "K")
+    path = tmp_path / "spheres.npz"
+    spheres.save(path)
+    assert main(["dem", str(path), "-q"]) == 1
+    out = capsys.readouterr()
+    (line,) = out.err.strip().splitlines()  # one line, no traceback
+    assert "is a 3D assembly" in line and "2D assemblies (disks) only" in line
+    assert out.out == ""
+    # the command's scope is in its help and in the list of commands
+    with pytest.raises(SystemExit):
+        main(["dem", "--help"])
+    assert "2D assemblies (disks) only" in " ".join(capsys.readouterr().out.split())
+    with pytest.raises(SystemExit):
+        main(["--help"])
+    assert "moduli of a 2D assembly (disks)" in " ".join(capsys.readouterr().out.split())

@@ -65,6 +65,7 @@ from ..core.tensors import (
 from ..network.cg import (
     spatially_ordered,
 )
+from ..network.particles import CONTACT_POINTS
 from .certificates import (
     CERTIFIED,
     CONVERGE_ON,
@@ -127,6 +128,7 @@ def certified_bounds(
     projection_solver=None,
     prestress=True,
     allow_unbalanced=False,
+    contact_point="radius-ratio",
 ):
     """Bounds on the effective moduli certified to a relative gap (module docstring).
 
@@ -172,6 +174,10 @@ def certified_bounds(
         The contact forces, as in :func:`~granbounds.analysis.moduli.analyze`: certified
         bounds need every prestressed contact block positive definite (``kt > fn/|l|``) and
         particles that do not rotate.
+    contact_point : {"radius-ratio", "mid-gap"}
+        With rotation, the shared contact point of both sides (the particle network, the
+        moment potentials and the wrench projection), as in
+        :func:`~granbounds.analysis.moduli.analyze`; at ``k_omega = inf`` it does not enter.
 
     Returns
     -------
@@ -186,6 +192,7 @@ def certified_bounds(
     TopologyError
         The contact network is not planar (2D) or does not span the cell.
     """
+    converge_on = _check_settings(converge_on, assembly.dim, contact_point)
     rotating = k_omega is not None
     if rotating:
         k_omega = _check_couple(k_omega)
@@ -199,19 +206,12 @@ def certified_bounds(
             )  # fmt: skip
     t_start = time.perf_counter()
     rings = check_arguments(gap, precondition, rings)
-    dim = assembly.dim
-    if converge_on is None:
-        converge_on = default_converge_on(dim)
-    names = list(strain_moduli(np.eye(dim * dim), dim))
-    unknown = [c for c in converge_on if c not in names]
-    if unknown:
-        raise CertificationError(f"unknown loading(s) in converge_on: {unknown}")
     if kn is not None or kt is not None:
         assembly = assembly.with_stiffness(kn=kn, kt=kt)
     _, kt_given = assembly.contact_stiffness()
     problem = Problem(
         assembly, check_planar=check_planar, rotating=rotating, solver=solver,
-        prestress=prestress, allow_unbalanced=allow_unbalanced,
+        prestress=prestress, allow_unbalanced=allow_unbalanced, contact_point=contact_point,
     )  # fmt: skip
     if problem.prestressed and problem.forces["indefinite_contacts"]:
         reason = refused_prestress(problem.forces["indefinite_contacts"], problem.kt.size)
@@ -234,6 +234,22 @@ def certified_bounds(
     cert.diagnostics.update(_case_diagnostics(problem, k_omega, weight))
     cert.diagnostics["seconds"]["total"] = time.perf_counter() - t_start
     return _rescaled(cert, problem.modulus_scale, time.perf_counter() - t_start)
+
+
+def _check_settings(converge_on, dim, contact_point):
+    """``converge_on`` (its default for ``dim`` if None), and ``contact_point`` checked."""
+    if contact_point not in CONTACT_POINTS:
+        raise CertificationError(
+            f"contact_point must be one of {', '.join(map(repr, CONTACT_POINTS))}, got "
+            f"{contact_point!r}"
+        )
+    if converge_on is None:
+        return default_converge_on(dim)
+    names = list(strain_moduli(np.eye(dim * dim), dim))
+    unknown = [c for c in converge_on if c not in names]
+    if unknown:
+        raise CertificationError(f"unknown loading(s) in converge_on: {unknown}")
+    return converge_on
 
 
 def _check_couple(k_omega):
@@ -284,7 +300,7 @@ def _polygon_sides(problem, primal, space_up, weight, settings, solvers, times):
         # start from the local adjustment about the uniform stress with the best moment
         # potentials
         w = 1.0 / weight
-        dual = rotating_polygon_network(pruned, faces)
+        dual = rotating_polygon_network(pruned, faces, problem.contact_point)
         dual = spatially_ordered(dual, faces.centres, pruned.box)
         L = space_lo.loadings
         uniform = uniform_moment_potentials(dual, L, solver)
@@ -307,7 +323,9 @@ def _polygon_sides(problem, primal, space_up, weight, settings, solvers, times):
         return max(rec[name]["gap"] for name in converge_on) / gap
 
     def make():
-        return Projection(pruned, primal, space_up, weight, True, solver, space_lo)
+        return Projection(
+            pruned, primal, space_up, weight, True, solver, space_lo, problem.contact_point
+        )
 
     combined = Combined(make, polygon, upper, gap_of, check_every)
     return upper, polygon, combined, space_lo, dict(polygon.local)
@@ -324,8 +342,9 @@ def _projected_sides(problem, primal, space_up, weight, settings, solvers, times
         projection_solver = solver if rotating else ("auto" if direct else "amg")
     t = time.perf_counter()
     projection = Projection(
-        pruned, primal, space_up, weight, rotating, projection_solver, space_lo
-    )
+        pruned, primal, space_up, weight, rotating, projection_solver, space_lo,
+        problem.contact_point,
+    )  # fmt: skip
     times["projection_setup"] = time.perf_counter() - t
     local_lo = {}
 
@@ -453,6 +472,8 @@ def _case_diagnostics(problem, k_omega, weight):
         "n_polygons": None if problem.faces is None else problem.faces.n_polygons,
         "removed": problem.removal.to_dict(),
     }
+    if problem.rotating:
+        out["contact_point"] = problem.contact_point
     if problem.dim == 3:
         out["floppy_particles_removed"] = problem.floppy.tolist()
     if problem.rotating:
@@ -535,13 +556,14 @@ def certified_bounds_rotating(
     solver="auto",
     check_every=25,
     project=True,
+    contact_point="radius-ratio",
 ):
     """:func:`certified_bounds` of rotating particles (eq. 6) at couple stiffness
-    ``k_omega``, ``0 < k_omega <= inf`` (2D or 3D)."""
+    ``k_omega``, ``0 < k_omega <= inf`` (2D or 3D), bonds acting at ``contact_point``."""
     return certified_bounds(
         assembly, gap=gap, kn=kn, kt=kt, max_iter=max_iter, callback=callback,
         converge_on=converge_on, check_planar=check_planar, k_omega=k_omega,
-        check_every=check_every, project=project, solver=solver,
+        check_every=check_every, project=project, solver=solver, contact_point=contact_point,
     )  # fmt: skip
 
 
@@ -577,11 +599,14 @@ def certified_bounds_rotating_3d(
     converge_on=("K", "G"),
     check_every=25,
     solver="auto",
+    contact_point="radius-ratio",
 ):
-    """:func:`certified_bounds` of rotating spheres (3D) at ``0 < k_omega <= inf``."""
+    """:func:`certified_bounds` of rotating spheres (3D) at ``0 < k_omega <= inf``, bonds
+    acting at ``contact_point``."""
     if assembly.dim != 3:
         raise CertificationError("certified_bounds_rotating_3d needs a 3D assembly")
     return certified_bounds(
         assembly, gap=gap, kn=kn, kt=kt, max_iter=max_iter, callback=callback,
         converge_on=converge_on, k_omega=k_omega, check_every=check_every, solver=solver,
+        contact_point=contact_point,
     )  # fmt: skip

@@ -131,17 +131,20 @@ class PolygonStatics:
     faces : Polygons
     rotating : bool
     solver : str
+    contact_point : {"radius-ratio", "mid-gap"}
+        Where both particles of a rotating bond act
+        (:func:`granbounds.network.particles.contact_fraction`).
     """
 
     name = "polygons"
 
-    def __init__(self, pruned, faces, rotating, solver="auto"):
+    def __init__(self, pruned, faces, rotating, solver="auto", contact_point="radius-ratio"):
         from ..planar.potentials import polygon_network, rotating_polygon_network
 
         self.solver = solver
         self.rotating = rotating
         self.dual = polygon_network(pruned, faces)
-        self.moment = rotating_polygon_network(pruned, faces) if rotating else None
+        self.moment = rotating_polygon_network(pruned, faces, contact_point) if rotating else None
         self._uniform = {}
 
     def estimates(self, Lb, c, k_omega=None, exact=True):
@@ -263,14 +266,18 @@ class ProjectedStatics:
         Pruned, connected, spanning, ``kt > 0`` on every contact.
     rotating : bool
     solver : str
+    contact_point : {"radius-ratio", "mid-gap"}
+        Where both particles of a rotating bond act
+        (:func:`granbounds.network.particles.contact_fraction`).
     """
 
     name = "projection"
 
-    def __init__(self, pruned, rotating, solver="auto"):
+    def __init__(self, pruned, rotating, solver="auto", contact_point="radius-ratio"):
         self.pruned = pruned
         self.rotating = rotating
         self.solver = solver
+        self.contact_point = contact_point
         kn, kt = pruned.contact_stiffness()
         self.compliance = contact_matrices(pruned.normals, 1.0 / kn, 1.0 / kt)
         self.springs = (pruned.normals, 1.0 / kn, 1.0 / kt)
@@ -332,7 +339,7 @@ class ProjectedStatics:
             from ..network.particles import RotatingParticles
             from ..network.wrenches import WrenchProjector, contact_wrenches, wrench_compliances
 
-            net = RotatingParticles.from_assembly(pruned)
+            net = RotatingParticles.from_assembly(pruned, self.contact_point)
             proj = WrenchProjector(net, k_omega, solver=self.solver)
             sym = symmetric_part(Lb).reshape(kb, -1)
             base = proj.minimum_norm(sym)

@@ -108,6 +108,7 @@ def analyze(
     lower_side=None,
     prestress=True,
     allow_unbalanced=False,
+    contact_point="radius-ratio",
 ):
     """Exact moduli and the four bounds of an assembly (module docstring).
 
@@ -143,6 +144,13 @@ def analyze(
     allow_unbalanced : bool
         Analyse contact forces out of balance by more than
         :data:`~granbounds.core.prestress.IMBALANCE_REFUSE` of the mean force.
+    contact_point : {"radius-ratio", "mid-gap"}
+        With rotation, the one point where both particles of a bond act, in the kinematics,
+        the statics and every bound (:func:`granbounds.network.particles.contact_fraction`,
+        docs/theory/rotation.rst): ``"radius-ratio"`` ``x_p + R_p/(R_p + R_q) l``, or
+        ``"mid-gap"`` ``x_p + (R_p - delta/2) n`` (YADE's ScGeom, ``delta = R_p + R_q -
+        |l|``).  The two differ only across gaps and overlaps of unequal particles; without
+        rotation, and at ``k_omega = inf``, the point does not enter.
 
     Returns
     -------
@@ -159,13 +167,22 @@ def analyze(
     UnbalancedError, PrestressError
         Contact forces out of balance, or on non-spherical particles.
     GranboundsError
-        ``k_omega`` negative or not a number.
+        ``k_omega`` negative or not a number, or an unknown ``contact_point``.
     """
     rotating = k_omega is not None
     if rotating:
         k_omega = check_k_omega(k_omega)
     problem = Problem(
-        assembly, kn, kt, check_planar, rotating, solver, lower_side, prestress, allow_unbalanced
+        assembly,
+        kn,
+        kt,
+        check_planar,
+        rotating,
+        solver,
+        lower_side,
+        prestress,
+        allow_unbalanced,
+        contact_point=contact_point,
     )
     if dual_exact is None:
         dual_exact = problem.pruned.n_particles <= DUAL_EXACT_MAX_PARTICLES

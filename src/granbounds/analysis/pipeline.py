@@ -31,6 +31,7 @@ import numpy as np
 
 from ..errors import SolverError
 from ..network.exact import exact_solution
+from ..network.particles import CONTACT_POINT_FORMULAS
 from ..network.weak import stiff_part_floppy
 from .lower import (
     REFUSED_K_OMEGA,
@@ -373,7 +374,8 @@ def _rotation_diagnostics(problem, k_omega, ex, E_ritz):
         "k_omega": k_omega if math.isfinite(k_omega) else "inf",
         "k_omega_scaled": weight / unit if math.isfinite(k_omega) else "inf",
         "R_avg": float(problem.input_length(np.mean(problem.pruned.r))),
-        "contact_point": "x_p + a l, a = R_p / (R_p + R_q)",
+        "contact_point": problem.contact_point,
+        "contact_point_formula": CONTACT_POINT_FORMULAS[problem.contact_point],
         "zero_modes": ex.zero_modes,
     }
     f = problem.modulus_scale

@@ -33,7 +33,7 @@ from ..core import prestress as forces
 from ..core.limits import check_k_omega_range, couple_stiffness_unit
 from ..core.tensors import energy_loadings
 from ..errors import GranboundsError
-from ..network.particles import particle_network
+from ..network.particles import check_contact_point, particle_network
 from ..network.rigidity import check_spanning, prune_floppy
 
 
@@ -72,6 +72,9 @@ class Problem:
     allow_unbalanced : bool
         Analyse forces out of balance by more than
         :data:`~granbounds.core.prestress.IMBALANCE_REFUSE` (else UnbalancedError).
+    contact_point : {"radius-ratio", "mid-gap"}
+        With rotation, the shared contact point of every network and field
+        (:func:`granbounds.network.particles.contact_fraction`).
 
     Attributes
     ----------
@@ -97,7 +100,7 @@ class Problem:
 
     def __init__(
         self, assembly, kn=None, kt=None, check_planar=True, rotating=False, solver="auto",
-        lower_side=None, prestress=True, allow_unbalanced=False,
+        lower_side=None, prestress=True, allow_unbalanced=False, contact_point="radius-ratio",
     ):  # fmt: skip
         from ..planar.faces import polygons
 
@@ -108,6 +111,7 @@ class Problem:
         self.dim = d
         self.solver = solver
         self.rotating = bool(rotating)
+        self.contact_point = check_contact_point(contact_point)
         scaled, k, j = assembly.in_units()
         self.length_exponent, self.stiffness_exponent = k, j
         self.modulus_scale = math.ldexp(1.0, -j - (2 - d) * k)
@@ -129,7 +133,9 @@ class Problem:
         self._take_forces(prestress, allow_unbalanced)
         self.kn, self.kt = self.pruned.contact_stiffness()
         self.rigid_tangent = bool((self.kt > 0).all())
-        self.primal = particle_network(self.pruned, rotating=self.rotating)
+        self.primal = particle_network(
+            self.pruned, rotating=self.rotating, contact_point=self.contact_point
+        )
         L, spec = energy_loadings(d)
         self.loadings, self.spec = L, spec
         Lb = L[spec["basis"]]
@@ -195,9 +201,13 @@ class Problem:
 
         if self._statics is None:
             if self.lower_side == "polygons":
-                self._statics = PolygonStatics(self.pruned, self.faces, self.rotating, self.solver)
+                self._statics = PolygonStatics(
+                    self.pruned, self.faces, self.rotating, self.solver, self.contact_point
+                )
             else:
-                self._statics = ProjectedStatics(self.pruned, self.rotating, self.solver)
+                self._statics = ProjectedStatics(
+                    self.pruned, self.rotating, self.solver, self.contact_point
+                )
         return self._statics
 
     def analyze(self, k_omega=None, dual_exact=True):

@@ -32,7 +32,7 @@ from .problem import Problem, check_k_omega
 
 def analyze_rotating(
     assembly, k_omega, kn=None, kt=None, solver="auto", check_planar=True, dual_exact=True,
-    prestress=True, allow_unbalanced=False,
+    prestress=True, allow_unbalanced=False, contact_point="radius-ratio",
 ):  # fmt: skip
     """Exact moduli and the four bounds of an assembly of rotating particles (eq. 6).
 
@@ -41,21 +41,24 @@ def analyze_rotating(
     ``|Cfull Dfull - P_sym|``); if False ``exact_stress`` is the pseudo-inverse of the
     stiffness tensor.  At ``k_omega = 0`` or with ``kt = 0`` the two lower bounds are
     refused (reason in ``refused``), as with contact forces (``prestress``: exact and upper
-    estimates only, :mod:`granbounds.analysis.prestress`).
+    estimates only, :mod:`granbounds.analysis.prestress`).  ``contact_point``
+    (``"radius-ratio"`` or YADE's ``"mid-gap"``) places the point where both particles of a
+    bond act (:func:`granbounds.network.particles.contact_fraction`).
     """
     return analyze(
         assembly, kn=kn, kt=kt, solver=solver, check_planar=check_planar,
         dual_exact=dual_exact, k_omega=check_k_omega(k_omega), prestress=prestress,
-        allow_unbalanced=allow_unbalanced,
+        allow_unbalanced=allow_unbalanced, contact_point=contact_point,
     )  # fmt: skip
 
 
 def analyze_rotating_3d(
     assembly, k_omega, kn=None, kt=None, solver="auto", lower_bounds=True, prestress=True,
-    allow_unbalanced=False,
+    allow_unbalanced=False, contact_point="radius-ratio",
 ):  # fmt: skip
     """:func:`analyze_rotating` of a 3D assembly; ``lower_bounds=False`` refuses the two
-    lower bounds ("not requested") and saves the wrench projection's factorisation."""
+    lower bounds ("not requested") and saves the wrench projection's factorisation;
+    ``contact_point`` as there."""
     from ..errors import GranboundsError
 
     if assembly.dim != 3:
@@ -63,7 +66,7 @@ def analyze_rotating_3d(
     k_omega = check_k_omega(k_omega)
     problem = Problem(
         assembly, kn, kt, rotating=True, solver=solver, prestress=prestress,
-        allow_unbalanced=allow_unbalanced,
+        allow_unbalanced=allow_unbalanced, contact_point=contact_point,
     )  # fmt: skip
     if not lower_bounds:
         problem.lower_bounds_requested = False
@@ -72,14 +75,15 @@ def analyze_rotating_3d(
 
 def sweep_k_omega(
     assembly, k_omegas, kn=None, kt=None, solver="auto", check_planar=True, progress=None,
-    prestress=True, allow_unbalanced=False,
+    prestress=True, allow_unbalanced=False, contact_point="radius-ratio",
 ):  # fmt: skip
     """:func:`analyze_rotating` at several couple stiffnesses, sharing the geometry.
 
     The pruned assembly, its polygons and both networks are built once (and the uniform
     moment potentials of the polygon side, which do not depend on ``k_omega``); the
     operators are refactored for every ``k_omega`` (Fig. 3 of the paper).  ``progress``
-    (:mod:`granbounds.progress`) receives one unit per ``k_omega``.
+    (:mod:`granbounds.progress`) receives one unit per ``k_omega``; ``contact_point`` as in
+    :func:`analyze_rotating`.
 
     Returns
     -------
@@ -88,7 +92,7 @@ def sweep_k_omega(
     ks = [check_k_omega(k) for k in k_omegas]
     problem = Problem(
         assembly, kn, kt, check_planar, rotating=True, solver=solver, prestress=prestress,
-        allow_unbalanced=allow_unbalanced,
+        allow_unbalanced=allow_unbalanced, contact_point=contact_point,
     )  # fmt: skip
     results = []
     with as_reporter(progress).task("k_omega values", total=len(ks), unit="solves") as task:
@@ -121,7 +125,10 @@ def couple_stiffness_scale(assembly):
     return couple_stiffness_unit(assembly.without_rattlers()[0])
 
 
-def exact_moduli(assembly, k_omega=None, solver="auto", count_modes=False, prestress=True):
+def exact_moduli(
+    assembly, k_omega=None, solver="auto", count_modes=False, prestress=True,
+    contact_point="radius-ratio",
+):  # fmt: skip
     """Exact strain-controlled moduli only (no bounds, no polygons).
 
     ``k_omega=None`` gives the non-rotating particles of
@@ -131,7 +138,7 @@ def exact_moduli(assembly, k_omega=None, solver="auto", count_modes=False, prest
     ``count_modes`` counts the zero-energy modes at ``k_omega = 0`` (a shift-invert Lanczos
     run, slower than the solve itself); the moduli do not need it.  ``prestress`` includes
     the geometric stiffness of the contact forces (as :func:`analyze`, without its checks of
-    the forces' balance).
+    the forces' balance); ``contact_point`` as in :func:`analyze_rotating`.
 
     Returns
     -------
@@ -144,7 +151,9 @@ def exact_moduli(assembly, k_omega=None, solver="auto", count_modes=False, prest
     d = pruned.dim
     f = math.ldexp(1.0, -j - (2 - d) * k_len)
     rotating = k_omega is not None
-    net = particle_network(scaled, rotating=rotating, prestress=prestress)
+    net = particle_network(
+        scaled, rotating=rotating, prestress=prestress, contact_point=contact_point
+    )
     loaded = prestress and has_forces(scaled)
     U = np.eye(d * d).reshape(d * d, d, d)
     if rotating:

@@ -96,7 +96,9 @@ class Projection:
     """The projected lower side: ``lower(X)`` of the upper side's iterates ``X`` (columns for
     the loadings of the upper side's space), trial compliances on the lower ``space``."""
 
-    def __init__(self, pruned, net, space_up, weight, rotating, solver, space):
+    def __init__(
+        self, pruned, net, space_up, weight, rotating, solver, space, contact_point="radius-ratio"
+    ):
         import dataclasses
 
         from ..network.springs import contact_matrices
@@ -113,7 +115,9 @@ class Projection:
 
             # numbered as the upper side's (spatially ordered) network
             self.particles = dataclasses.replace(
-                RotatingParticles.from_assembly(pruned), tail=net.tail, head=net.head
+                RotatingParticles.from_assembly(pruned, contact_point),
+                tail=net.tail,
+                head=net.head,
             )
             self.proj = WrenchProjector(self.particles, weight, solver=solver)
             self.compliance = wrench_compliances(self.particles, compliance, weight)

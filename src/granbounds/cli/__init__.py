@@ -40,7 +40,7 @@ COMMANDS = {
     ),
     "dem": (
         "dem",
-        "moduli from an explicit DEM simulation (Cundall & Strack), vs the exact solve",
+        "moduli of a 2D assembly (disks) from an explicit DEM simulation, vs the exact solve",
     ),
     "sweep": (
         "sweep",

@@ -76,6 +76,7 @@ def add_parser(sub):
         help="couple stiffness of rotating particles (eq. 6; 'inf' = non-rotating with the "
         "global rotation free); absent: non-rotating particles",
     )
+    add_contact_point_argument(p)
     p.add_argument(
         "--gap",
         type=float,
@@ -113,6 +114,22 @@ def add_parser(sub):
     )
     add_quiet_argument(p)
     p.set_defaults(run=run)
+
+
+def add_contact_point_argument(p):
+    """``--contact-point``, for the commands that take a couple stiffness."""
+    from ..network.particles import CONTACT_POINTS
+
+    p.add_argument(
+        "--contact-point",
+        dest="contact_point",
+        choices=CONTACT_POINTS,
+        default=CONTACT_POINTS[0],
+        help="with rotating particles, the one point where both particles of a bond act: "
+        "radius-ratio x_p + R_p/(R_p + R_q) l, or mid-gap x_p + (R_p - delta/2) n, the "
+        "middle of the gap or overlap delta (YADE's ScGeom; use it to reproduce YADE); "
+        "the same for touching particles",
+    )
 
 
 def resolve_stiffness(args, assembly, file_has_kn, file_has_kt):
@@ -222,6 +239,7 @@ def run(args):
     result = analyze(
         assembly, kn=kn, kt=kt, solver=args.solver, dual_exact=dual_exact, k_omega=args.k_omega,
         prestress=args.prestress, allow_unbalanced=args.allow_unbalanced,
+        contact_point=args.contact_point,
     )  # fmt: skip
     task.close()
     if law is not None:
@@ -247,7 +265,7 @@ def run(args):
             certified = certified_bounds(
                 assembly, gap=args.gap, kn=kn, kt=kt, rings=rings, callback=cg_progress(cg),
                 k_omega=args.k_omega, solver=args.solver, prestress=args.prestress,
-                allow_unbalanced=args.allow_unbalanced,
+                allow_unbalanced=args.allow_unbalanced, contact_point=args.contact_point,
             )  # fmt: skip
     task.close()
     if args.json:
@@ -474,7 +492,7 @@ def format_table(result, name="", certified=None, stiffness_from=None):
         lines.append(
             f"  k_omega {float(d['k_omega']):g} (k_omega/(kn R_avg^2) = "
             f"{float(d['k_omega_scaled']):.4g}), "
-            f"contact point {d.get('contact_point', 'mid-gap')}"
+            f"contact point {d['contact_point']} ({d['contact_point_formula']})"
         )
     prefix = "rotating " if rotating else ""
     pr = d.get("primal")

@@ -8,8 +8,8 @@ import sys
 
 from ..analysis.rotation import exact_moduli
 from ..core.files import atomic_write_text
-from ..planar.dem import dem_moduli
-from . import CommandError
+from ..planar.dem import DEM_SCOPE, dem_moduli
+from . import CommandError, display_path
 from ._inputs import (
     add_input_arguments,
     check_outputs,
@@ -18,16 +18,18 @@ from ._inputs import (
     stiffness_sources,
 )
 from ._progress import add_quiet_argument, reporter_from_args
-from .analyze import resolve_stiffness
+from .analyze import add_contact_point_argument, resolve_stiffness
 
 
 def add_parser(sub):
     p = sub.add_parser(
         "dem",
-        help="moduli from an explicit DEM simulation (Cundall & Strack), vs the exact solve",
-        description="For 2D assemblies (disks): impose small strains through the periodic "
-        "cell, damp the bonded assembly to its quasi-static state (FIRE), and report K and "
-        "G = (G_pure + G_simple)/2 from sigma = (1/A) sum f l^T next to the exact solve.",
+        help="moduli of a 2D assembly (disks) from an explicit DEM simulation, vs the exact solve",
+        description="For 2D assemblies (disks) only, a cross-check of the exact solve: impose "
+        "small strains through the periodic cell, damp the bonded assembly to its "
+        "quasi-static state (FIRE), and report K and G = (G_pure + G_simple)/2 from "
+        "sigma = (1/A) sum f l^T next to the exact solve.  A 3D file is refused: for "
+        "spheres use analyze (its exact moduli were checked against YADE).",
     )
     add_input_arguments(p)
     p.add_argument(
@@ -37,6 +39,7 @@ def add_parser(sub):
         metavar="KW",
         help="couple stiffness of rotating particles (default: no rotation)",
     )
+    add_contact_point_argument(p)
     p.add_argument(
         "--tol",
         type=float,
@@ -68,17 +71,23 @@ def run(args):
     check_outputs(args, [args.json])
     loaded = load_input(args)
     assembly = loaded.assembly
+    if assembly.dim != 2:
+        raise CommandError(f"{display_path(args.file)} is a 3D assembly: {DEM_SCOPE}")
     kn, kt = resolve_stiffness(args, assembly, loaded.has_kn, loaded.has_kt)
     assembly = assembly.with_stiffness(kn=kn, kt=kt)
     report = reporter_from_args(args)
-    dem = dem_moduli(assembly, args.k_omega, args.tol, args.max_steps, progress=report)
+    dem = dem_moduli(
+        assembly, args.k_omega, args.tol, args.max_steps, progress=report,
+        contact_point=args.contact_point,
+    )  # fmt: skip
     with report.task("exact solve"):
-        exact = exact_moduli(assembly, args.k_omega)
+        exact = exact_moduli(assembly, args.k_omega, contact_point=args.contact_point)
     names = ("K", "G", "G_pure", "G_simple")
     doc = {
         "file": str(args.file),
         "k_omega": args.k_omega,
         "rotation": args.k_omega is not None,
+        "contact_point": args.contact_point if args.k_omega is not None else None,
         "moduli": {
             n: {
                 "dem": dem["moduli"][n],
@@ -102,7 +111,11 @@ def run(args):
         return 0
     if args.json:
         atomic_write_text(args.json, text + "\n")
-    rot = "no rotation" if args.k_omega is None else f"k_omega {args.k_omega:g}"
+    rot = (
+        "no rotation"
+        if args.k_omega is None
+        else f"k_omega {args.k_omega:g}, contact point {args.contact_point}"
+    )
     print(f"assembly {args.file}   {rot}   tol {args.tol:g}")
     print(f"  {'modulus':<10}{'dem':>12}{'exact':>12}{'rel. error':>12}")
     for n in names:

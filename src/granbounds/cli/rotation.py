@@ -25,7 +25,7 @@ from ._inputs import (
     stiffness_sources,
 )
 from ._progress import add_quiet_argument, reporter_from_args
-from .analyze import resolve_stiffness
+from .analyze import add_contact_point_argument, resolve_stiffness
 
 
 def add_parser(sub):
@@ -65,12 +65,13 @@ def add_parser(sub):
         "--lambda", dest="lam", type=float, help="stiffness ratio kt/kn (default: file, else 0.5)"
     )
     p.add_argument("--solver", choices=METHODS, default="auto", help="sparse solver back end")
+    add_contact_point_argument(p)
     p.add_argument("--no-plot", action="store_true", help="skip rotation.png")
     add_quiet_argument(p)
     p.set_defaults(run=run)
 
 
-def _sweep_3d(assembly, ks, solver, progress):
+def _sweep_3d(assembly, ks, solver, progress, contact_point):
     """:func:`granbounds.analysis.rotation.analyze_rotating_3d` at every ``k_omega``."""
     from ..analysis.rotation import analyze_rotating_3d
     from ..progress import as_reporter
@@ -78,7 +79,9 @@ def _sweep_3d(assembly, ks, solver, progress):
     results = []
     with as_reporter(progress).task("k_omega values", total=len(ks), unit="solves") as task:
         for k in ks:
-            results.append(analyze_rotating_3d(assembly, k, solver=solver))
+            results.append(
+                analyze_rotating_3d(assembly, k, solver=solver, contact_point=contact_point)
+            )
             task.set_status(f"k_omega {k:.3g} done")
             task.update()
     return results
@@ -111,9 +114,11 @@ def run(args):
     ks = [0.0, *(unit * scaled), math.inf]
     progress = reporter_from_args(args)
     if assembly.dim == 3:
-        results = _sweep_3d(assembly, ks, args.solver, progress)
+        results = _sweep_3d(assembly, ks, args.solver, progress, args.contact_point)
     else:
-        results = sweep_k_omega(assembly, ks, solver=args.solver, progress=progress)
+        results = sweep_k_omega(
+            assembly, ks, solver=args.solver, progress=progress, contact_point=args.contact_point
+        )
     zero, *middle, inf = results
     table = [
         fig3_row(float(s), float(k), r) for s, k, r in zip(scaled, ks[1:-1], middle, strict=True)
@@ -138,6 +143,7 @@ def run(args):
         "file": str(args.file),
         "k_omega_unit": unit,
         "k_omega_unit_is": "kn * R_avg^2 (mean kn, mean radius)",
+        "contact_point": args.contact_point,
         "kn": zero.kn,
         "kt": zero.kt,
         "stiffness_from": stiffness_sources(args, loaded),
@@ -176,7 +182,7 @@ def run(args):
 
         plt.close(ax.figure)
         atomic_write_bytes(os.path.join(args.out, "rotation.png"), png.getvalue())
-    print(f"k_omega unit kn R_avg^2 = {unit:.6g}")
+    print(f"k_omega unit kn R_avg^2 = {unit:.6g}; contact point {args.contact_point}")
     cols = ("uniform_stress", "local_lower", "exact_stress", "exact_strain", "local_upper")
     cols += ("uniform_strain",)
     short = ("unif_lo", "local_lo", "ex_stress", "ex_strain", "local_up", "unif_up")

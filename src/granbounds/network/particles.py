@@ -10,11 +10,14 @@ jump (eq. 6):
     rho_c   = omega_q - omega_p,
 
 with the force ``f_c = S_c delta_c`` and the couple ``kappa_c = k_omega rho_c``.  Both
-particles of a bond act on each other at one shared contact point ``x_c = x_p + a l_c``,
-``a = R_p / (R_p + R_q)`` (arms ``a l`` and ``-(1 - a) l``; for touching particles the point
-where they touch), so a bond is in moment balance by itself, which the statics of rotating
-particles need; a rigid rotation (``E`` antisymmetric, every particle turning with it) makes
-``delta = 0`` because the two arms add up to ``l``.
+particles of a bond act on each other at one shared contact point ``x_c = x_p + a l_c``
+(arms ``a l`` and ``-(1 - a) l``; for touching particles the point where they touch), so a
+bond is in moment balance by itself, which the statics of rotating particles need; a rigid
+rotation (``E`` antisymmetric, every particle turning with it) makes ``delta = 0`` because
+the two arms add up to ``l``.  Two conventions place the point across a gap or an overlap
+(:func:`contact_fraction`, docs/theory/rotation.rst): ``"radius-ratio"`` (the default,
+``a = R_p / (R_p + R_q)``) and ``"mid-gap"`` (YADE's ScGeom, the middle of the gap or the
+overlap).
 """
 
 from __future__ import annotations
@@ -24,22 +27,65 @@ from functools import cached_property
 
 import numpy as np
 
+from ..errors import GranboundsError
 from .form import Network, particle_gradient
 from .springs import contact_matrices
 
+#: The conventions for the shared contact point of rotating particles (:func:`contact_fraction`).
+CONTACT_POINTS = ("radius-ratio", "mid-gap")
+#: Each convention's ``x_c``, as the results state it.
+CONTACT_POINT_FORMULAS = {
+    "radius-ratio": "x_p + a l, a = R_p / (R_p + R_q)",
+    "mid-gap": "x_p + (R_p - delta/2) n, delta = R_p + R_q - |l| (YADE's ScGeom)",
+}
 
-def contact_fraction(assembly):
-    """(M,) ``a = R_p / (R_p + R_q)``: the shared contact point is ``x_c = x_p + a l_c``.
+
+def check_contact_point(contact_point):
+    """``contact_point`` if it is one of :data:`CONTACT_POINTS`, else GranboundsError."""
+    if contact_point not in CONTACT_POINTS:
+        raise GranboundsError(
+            f"contact_point must be one of {', '.join(map(repr, CONTACT_POINTS))}, got "
+            f"{contact_point!r}"
+        )
+    return contact_point
+
+
+def contact_fraction(assembly, contact_point="radius-ratio"):
+    """(M,) ``a``: the shared contact point of every bond is ``x_c = x_p + a l_c``.
 
     Both particles of a bond act on each other at this one point (arms ``r_pq = a l`` and
-    ``r_qp = -(1 - a) l``), so a bond is in moment balance by itself; for touching disks
-    (``|l| = R_p + R_q``, ``n = l/|l|``) it is the usual ``x_p + R_p n``.
+    ``r_qp = -(1 - a) l``, which add up to ``l`` whatever ``a``), so a bond is in moment
+    balance by itself (docs/theory/rotation.rst).
+
+    Parameters
+    ----------
+    assembly : Assembly
+    contact_point : {"radius-ratio", "mid-gap"}
+        ``"radius-ratio"``: ``a = R_p / (R_p + R_q)``, the gap or overlap divided in the ratio
+        of the radii.  ``"mid-gap"``: YADE's ScGeom point ``x_p + (R_p - delta/2) n`` in the
+        middle of the overlap or gap, ``delta = R_p + R_q - |l|`` (> 0 an overlap), so::
+
+            a = (R_p - delta/2) / |l| = 1/2 + (R_p - R_q) / (2 |l|),
+            1 - a = (R_q - delta/2) / |l| .
+
+        For touching particles (``|l| = R_p + R_q``, ``n = l/|l|``) both give the usual
+        ``x_p + R_p n``, and for equal radii both give the middle of the bond.
+
+    Returns
+    -------
+    (M,) array
     """
+    check_contact_point(contact_point)
     p, q = assembly.contacts.T
-    return assembly.r[p] / (assembly.r[p] + assembly.r[q])
+    rp, rq = assembly.r[p], assembly.r[q]
+    if contact_point == "radius-ratio":
+        return rp / (rp + rq)
+    length = np.sqrt(np.einsum("ij,ij->i", assembly.branch_vectors, assembly.branch_vectors))
+    delta = rp + rq - length
+    return (rp - 0.5 * delta) / length
 
 
-def particle_network(assembly, rotating=False, prestress=True):
+def particle_network(assembly, rotating=False, prestress=True, contact_point="radius-ratio"):
     """The primal network of ``assembly`` (sec. 4.1): particles, branch vectors, stiffnesses.
 
     Parameters
@@ -52,6 +98,8 @@ def particle_network(assembly, rotating=False, prestress=True):
         Include the geometric stiffness of the contact forces ``assembly.fn`` where there are
         any: without rotation as the tangential springs ``kt - fn/|l|``, with rotation as the
         centre part of the network (:mod:`granbounds.core.prestress`).
+    contact_point : {"radius-ratio", "mid-gap"}
+        With rotation, where both particles of a bond act (:func:`contact_fraction`).
 
     Returns
     -------
@@ -60,6 +108,7 @@ def particle_network(assembly, rotating=False, prestress=True):
     """
     from ..core.prestress import geometric_stiffness, has_forces, tangent_assembly
 
+    check_contact_point(contact_point)
     loaded = prestress and has_forces(assembly)
     if loaded and not rotating:
         assembly = tangent_assembly(assembly)
@@ -78,7 +127,9 @@ def particle_network(assembly, rotating=False, prestress=True):
         area=assembly.area,
         springs=(n, kn, kt),
         gradient=(
-            particle_gradient(l, contact_fraction(assembly), centre=geometric is not None)
+            particle_gradient(
+                l, contact_fraction(assembly, contact_point), centre=geometric is not None
+            )
             if rotating
             else None
         ),
@@ -103,13 +154,15 @@ class RotatingParticles:
     branch: np.ndarray  # (M, d)
     normals: np.ndarray  # (M, d)
     stiffness: np.ndarray  # (M, d, d)
-    arm: np.ndarray  # (M,) a = R_p / (R_p + R_q)
+    arm: np.ndarray  # (M,) a of the shared contact point x_p + a l (contact_fraction)
     volume: float  # the cell's area (2D) or volume (3D)
     kn: np.ndarray
     kt: np.ndarray
 
     @classmethod
-    def from_assembly(cls, assembly):
+    def from_assembly(cls, assembly, contact_point="radius-ratio"):
+        """The network of ``assembly``, its bonds acting at ``contact_point``
+        (:func:`contact_fraction`)."""
         kn, kt = assembly.contact_stiffness()
         p, q = assembly.contacts.T
         return cls(
@@ -119,7 +172,7 @@ class RotatingParticles:
             branch=assembly.branch_vectors,
             normals=assembly.normals,
             stiffness=contact_matrices(assembly.normals, kn, kt),
-            arm=contact_fraction(assembly),
+            arm=contact_fraction(assembly, contact_point),
             volume=assembly.volume,
             kn=kn,
             kt=kt,

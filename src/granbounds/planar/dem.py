@@ -4,10 +4,12 @@ A small homogeneous strain ``E`` deforms the periodic cell; the particles move i
 fluctuation field relative to it (``x_p = (I + E) X_p + u_p``), so the relative displacement
 at a contact is that of :mod:`granbounds.network.particles` (eq. 6, or eq. 2 without rotation),
 
-    delta_c = E l_c + u_q - u_p - (R_p omega_p + R_q omega_q) t_c,
+    delta_c = E l_c + u_q - u_p - (a omega_p + (1 - a) omega_q) rot90(l_c),
 
-linear in the displacements (small strain: the contact frames are those of the reference
-configuration).  The fluctuations follow Newton's equations with disk masses
+with the shared contact point ``x_p + a l_c`` of the chosen convention
+(:func:`granbounds.network.particles.contact_fraction`; ``(R_p omega_p + R_q omega_q) t_c``
+for touching disks), linear in the displacements (small strain: the contact frames are those
+of the reference configuration).  The fluctuations follow Newton's equations with disk masses
 ``m = rho pi r^2`` and rotational inertia ``I = m r^2 / 2``, integrated explicitly by
 velocity Verlet.  The time step is the critical one ``2 / omega_max`` of the undamped
 system, ``omega_max`` bounded from above by Gershgorin's theorem on the mass-scaled
@@ -51,6 +53,11 @@ from ..progress import as_reporter
 SAFETY = 0.9
 #: Steps per call of the compiled kernel (between progress updates).
 CHUNK = 500
+#: What the DEM covers, as a refusal of anything else says it.
+DEM_SCOPE = (
+    "the DEM cross-check is for 2D assemblies (disks) only; for spheres the exact moduli and "
+    "their bounds come from analyze (checked against YADE), or run a 3D DEM code"
+)
 
 
 @dataclass(frozen=True, eq=False)
@@ -122,6 +129,26 @@ def _loading(loading):
     return E
 
 
+def _check_arguments(assembly, k_omega, tol, safety, contact_point):
+    """``k_omega`` as a float (or None), the other arguments checked (GranboundsError)."""
+    from ..network.particles import check_contact_point
+
+    if assembly.dim != 2:
+        raise GranboundsError(DEM_SCOPE)
+    check_contact_point(contact_point)
+    if k_omega is not None:
+        k_omega = float(k_omega)
+        if not (k_omega >= 0 and math.isfinite(k_omega)):
+            raise GranboundsError(
+                f"k_omega must be finite and >= 0 for the DEM (None: no rotation), got {k_omega}"
+            )
+    if not (tol > 0):
+        raise GranboundsError(f"tol must be > 0, got {tol}")
+    if not (0 < safety < 1):
+        raise GranboundsError(f"safety must be in (0, 1), got {safety}")
+    return k_omega
+
+
 def _stiffness(n, t, kn, kt):
     return (
         kn[:, None, None] * n[:, :, None] * n[:, None, :]
@@ -129,7 +156,7 @@ def _stiffness(n, t, kn, kt):
     )
 
 
-def critical_time_step(assembly, k_omega=None, density=1.0):
+def critical_time_step(assembly, k_omega=None, density=1.0, contact_point="radius-ratio"):
     """``2 / omega_max`` of the undamped system, ``omega_max^2`` bounded by Gershgorin.
 
     Every row ``i`` of the mass-scaled stiffness ``M^-1/2 K M^-1/2`` contributes
@@ -137,7 +164,7 @@ def critical_time_step(assembly, k_omega=None, density=1.0):
     """
     from ..network.particles import particle_network
 
-    net = particle_network(assembly, rotating=True)
+    net = particle_network(assembly, rotating=True, contact_point=contact_point)
     rotating = k_omega is not None
     K = net.assemble(k_omega) if rotating else net.assemble(0.0)
     m = density * np.pi * assembly.r**2
@@ -165,6 +192,7 @@ def run_dem(
     strain=1e-4,
     density=1.0,
     safety=SAFETY,
+    contact_point="radius-ratio",
 ):
     """Quasi-static response to a small strain imposed through the periodic cell.
 
@@ -190,6 +218,9 @@ def run_dem(
         depend on it.
     safety : float
         Factor on the critical time step (< 1).
+    contact_point : {"radius-ratio", "mid-gap"}
+        With rotation, where both particles of a bond act
+        (:func:`granbounds.network.particles.contact_fraction`).
 
     Returns
     -------
@@ -199,18 +230,13 @@ def run_dem(
     ------
     SolverError
         ``max_steps`` reached before the unbalanced force fell below ``tol``.
+    GranboundsError
+        A 3D assembly (the DEM is for disks), or a bad parameter.
     """
+    from ..network.particles import contact_fraction
+
     E = _loading(loading)
-    if k_omega is not None:
-        k_omega = float(k_omega)
-        if not (k_omega >= 0 and math.isfinite(k_omega)):
-            raise GranboundsError(
-                f"k_omega must be finite and >= 0 for the DEM (None: no rotation), got {k_omega}"
-            )
-    if not (tol > 0):
-        raise GranboundsError(f"tol must be > 0, got {tol}")
-    if not (0 < safety < 1):
-        raise GranboundsError(f"safety must be in (0, 1), got {safety}")
+    k_omega = _check_arguments(assembly, k_omega, tol, safety, contact_point)
     t0 = time.perf_counter()
     pruned, _ = assembly.without_rattlers()
     n_part = pruned.n_particles
@@ -221,12 +247,12 @@ def run_dem(
     kn, kt = pruned.contact_stiffness()
     El = np.ascontiguousarray(strain * pruned.branch_vectors @ E.T)
     # rotations act about the contact point x_p + a l shared by both particles
-    frac = (pruned.r[p] / (pruned.r[p] + pruned.r[q]))[:, None]
+    frac = contact_fraction(pruned, contact_point)[:, None]
     jl = np.stack([-pruned.branch_vectors[:, 1], pruned.branch_vectors[:, 0]], axis=1)
     Rp, Rq = np.ascontiguousarray(frac * jl), np.ascontiguousarray((1.0 - frac) * jl)
     m = density * np.pi * pruned.r**2
     inertia = 0.5 * m * pruned.r**2
-    dt = safety * critical_time_step(pruned, k_omega, density)
+    dt = safety * critical_time_step(pruned, k_omega, density, contact_point)
     u = np.zeros((n_part, 2))
     w = np.zeros(n_part)
     v = np.zeros((n_part, 2))
@@ -291,8 +317,12 @@ def _fire(arrays, outputs, state, max_steps, tol, dt, f_floor, name, progress):
     return steps
 
 
-def dem_moduli(assembly, k_omega=None, tol=1e-4, max_steps=1_000_000, progress=None):
-    """K, G_pure, G_simple and G = (G_pure + G_simple)/2 from three DEM runs.
+def dem_moduli(
+    assembly, k_omega=None, tol=1e-4, max_steps=1_000_000, progress=None,
+    contact_point="radius-ratio",
+):  # fmt: skip
+    """K, G_pure, G_simple and G = (G_pure + G_simple)/2 from three DEM runs (disks only:
+    :data:`DEM_SCOPE`); ``contact_point`` as in :func:`run_dem`.
 
     Returns
     -------
@@ -300,8 +330,12 @@ def dem_moduli(assembly, k_omega=None, tol=1e-4, max_steps=1_000_000, progress=N
         ``moduli`` name -> value, ``runs`` loading -> :class:`DemResult`, ``steps`` (total),
         ``unbalanced_force`` (largest), ``seconds`` (total).
     """
+    if assembly.dim != 2:
+        raise GranboundsError(DEM_SCOPE)
     runs = {
-        name: run_dem(assembly, name, k_omega, tol, max_steps, progress)
+        name: run_dem(
+            assembly, name, k_omega, tol, max_steps, progress, contact_point=contact_point
+        )
         for name in ("K", "G_pure", "G_simple")
     }
     moduli = {name: r.modulus for name, r in runs.items()}

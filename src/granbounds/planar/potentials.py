@@ -131,7 +131,7 @@ def polygon_network(assembly, faces):
     )
 
 
-def rotating_polygon_network(assembly, faces):
+def rotating_polygon_network(assembly, faces, contact_point="radius-ratio"):
     """The polygon network with force and moment potentials (module docstring).
 
     Parameters
@@ -140,6 +140,9 @@ def rotating_polygon_network(assembly, faces):
         Pruned (no rattlers), ``kt > 0`` on every contact.
     faces : Polygons
         :func:`granbounds.planar.faces.polygons` of ``assembly``.
+    contact_point : {"radius-ratio", "mid-gap"}
+        The shared contact point ``x_c`` of the moment potentials
+        (:func:`granbounds.network.particles.contact_fraction`): the particle network's.
 
     Returns
     -------
@@ -149,7 +152,7 @@ def rotating_polygon_network(assembly, faces):
     """
     kn, kt = assembly.contact_stiffness()
     l = assembly.branch_vectors
-    a = contact_fraction(assembly)
+    a = contact_fraction(assembly, contact_point)
     g = faces.rotated_polygon_vectors
     b_left = faces.left_offsets - a[:, None] * l  # X_R - x_c
     b_right = b_left + g  # X_S - x_c
