@@ -102,3 +102,63 @@ def test_analyze_3d_gap_table(tmp_path, run_cli):
     code, out, err = run_cli("analyze", path, "--gap", "1e-3")
     assert code == 0, err
     assert "certified gap (target 0.001, reached" in out
+
+
+def _voigt_block(out):
+    """The 6x6 Voigt rows of the table, as numbers ('0' for round-off entries)."""
+    lines = out.splitlines()
+    start = next(i for i, s in enumerate(lines) if "Voigt notation" in s) + 2
+    rows = [lines[start + k].split() for k in range(6)]
+    assert [r[0] for r in rows] == ["11", "22", "33", "23", "13", "12"]
+    return np.array([[float(v) for v in r[1:]] for r in rows])
+
+
+def test_table_prints_the_voigt_stiffness_of_fcc(tmp_path, run_cli):
+    from granbounds.core.lattice import fcc_lattice
+
+    path = tmp_path / "fcc.npz"
+    kn, kt, R = 1.0, 0.5, 0.5
+    fcc_lattice(3, radius=R, kn=kn, kt=kt).save(path)
+    code, out, err = run_cli("analyze", path, "-q")
+    assert code == 0, err
+    C = _voigt_block(out)
+    # the closed forms of the FCC lattice (12 bonds of length 2R along <110>)
+    s2 = np.sqrt(2.0)
+    c11, c12, c44 = (kn + kt) / (s2 * R), (kn - kt) / (2 * s2 * R), (kn + kt) / (2 * s2 * R)
+    want = np.zeros((6, 6))
+    want[:3, :3] = c12
+    want[np.arange(3), np.arange(3)] = c11
+    want[np.arange(3, 6), np.arange(3, 6)] = c44
+    np.testing.assert_allclose(C, want, rtol=1e-4, atol=0)  # 5 digits printed, zeros as 0
+    # the isotropic fit is K = (C11 + 2 C12)/3, G = (C11 - C12 + 3 C44)/5, and the universal
+    # index of a cubic crystal is (6/5)(sqrt(A) - 1/sqrt(A))^2, A = 2 C44/(C11 - C12)
+    fit = next(s for s in out.splitlines() if "isotropic fit" in s)
+    assert f"K {(c11 + 2 * c12) / 3:.6g}" in fit and f"G {(c11 - c12 + 3 * c44) / 5:.6g}" in fit
+    zener = 2 * c44 / (c11 - c12)
+    index = 1.2 * (np.sqrt(zener) - 1 / np.sqrt(zener)) ** 2
+    assert f"A^U {index:.3g}" in fit
+    code, out, err = run_cli("analyze", path, "--json", "-")
+    doc = json.loads(out)
+    np.testing.assert_allclose(doc["stiffness_voigt"], want, rtol=1e-12, atol=1e-12)
+
+
+def test_kt_zero_3d_table_names_the_mechanism(tmp_path, run_cli):
+    path = tmp_path / "a.npz"
+    random_network_3d(27, 6.0, seed=1, kt=0.0).save(path)
+    code, out, err = run_cli("analyze", path, "--json", tmp_path / "r.json")
+    assert code == 0, err
+    doc = json.loads((tmp_path / "r.json").read_text())
+    # independently: symmetric strains of zero stiffness are the null space of S C S^T
+    from granbounds.core.tensors import symmetric_basis
+
+    S = symmetric_basis(3)
+    w = np.linalg.eigvalsh(S @ np.asarray(doc["stiffness_tensor"]) @ S.T)
+    n = int((w <= 1e-10 * w.max()).sum())
+    assert n > 0 and doc["diagnostics"]["zero_stiffness_strains"] == n
+    assert doc["moduli"]["K"]["exact_stress"] == 0.0
+    line = next(s for s in out.splitlines() if "zero-stiffness" in s)
+    assert f"the network has {n} zero-stiffness strain(s)" in line and "mechanism" in line
+    # a rigid network has no such line
+    random_network_3d(27, 6.0, seed=1, kt=0.5).save(path)
+    code, out, err = run_cli("analyze", path)
+    assert code == 0 and "zero-stiffness" not in out

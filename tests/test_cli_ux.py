@@ -526,3 +526,12 @@ def test_ctrl_c_inside_an_import_lock_callback_is_deferred_not_printed():
     with pytest.raises(KeyboardInterrupt):
         cli._on_interrupt(2, frame("cb", "/home/user/analysis.py"))
     cli._Interrupts.received = False
+
+
+def test_analyze_3d_does_not_load_numba_or_plotting(tmp_path):
+    # the base install's numba and matplotlib serve generate, demo, dem, plots and kt = 0
+    path = tmp_path / "a3.npz"
+    gb.random_network_3d(27, 6.0, seed=1).save(path)
+    loaded = modules_after(f"from granbounds.cli import main\nmain(['analyze', {str(path)!r}])")
+    assert "scipy" in loaded
+    assert not loaded & {"numba", "llvmlite", "matplotlib"}

@@ -903,3 +903,54 @@ def test_lammps_central_spring_bonds_say_kt_is_assumed(tmp_path, capsys):
     assert "is floppy by Maxwell's count (Gamma = 2 < 4" in said
     code, out, err = run(capsys, "analyze", DATA / "lammps_lattice_hybrid.data", "--kt", "1")
     assert code == 0 and "bond style harmonic is a central spring" in err
+
+
+def test_lammps_2d_thickness_is_printed_where_the_table_says_divide(tmp_path, capsys):
+    # a 2D LAMMPS file keeps its zlo zhi: the slab thickness a 3D run's stress divides by
+    text = (DATA / "lattice_hybrid.data").read_text()
+    assert "-0.5 0.5 zlo zhi" in text
+    path = tmp_path / "slab.data"
+    path.write_text(text.replace("-0.5 0.5 zlo zhi", "-0.3 0.45 zlo zhi"))
+    assert read_any(path).assembly.meta["thickness"] == pytest.approx(0.75)
+    code, out, err = run(capsys, "analyze", path, "-q")
+    assert code == 0, err
+    note = " ".join(out.split())
+    assert "The file's cell is 0.75 thick in z (zhi - zlo)" in note
+    assert "reports these moduli divided by 0.75" in note
+    # kept through a conversion: the npz carries it, a data file written back has the slab
+    code, _, err = run(capsys, "convert", path, tmp_path / "slab.npz", "-q")
+    assert code == 0, err
+    code, out, err = run(capsys, "analyze", tmp_path / "slab.npz", "-q")
+    assert code == 0 and "0.75 thick in z" in " ".join(out.split())
+    code, _, err = run(capsys, "convert", tmp_path / "slab.npz", tmp_path / "back.data", "-q")
+    assert code == 0, err
+    assert "-0.375 0.375 zlo zhi" in (tmp_path / "back.data").read_text()
+    # the dump's z bounds too (-0.5 0.5: 1 thick)
+    shutil.copy(DATA / "lattice.dump", tmp_path / "l.dump")
+    shutil.copy(DATA / "lattice_pairs.dump", tmp_path / "l_contacts.dump")
+    assert read_any(tmp_path / "l.dump").assembly.meta["thickness"] == 1.0
+    # a 3D file has no thickness to divide by, and a file with none prints no such line
+    code, out, err = run(capsys, "analyze", DATA / "lammps_cubic.data", "-q")
+    assert code == 0 and "thick in z" not in out
+    square_lattice(3, 3).save(tmp_path / "sq.npz")
+    code, out, err = run(capsys, "analyze", tmp_path / "sq.npz", "-q")
+    assert code == 0 and "thick in z" not in out
+
+
+def test_per_contact_stiffness_is_printed_as_mean_min_max(tmp_path, capsys):
+    a = random_network(60, 4.5, seed=2)
+    kn = np.linspace(1.0, 3.0, a.n_contacts)
+    a = a.with_stiffness(kn=kn, kt=0.5 * kn)
+    a.save(tmp_path / "k.npz")
+    code, out, err = run(capsys, "analyze", tmp_path / "k.npz", "-q")
+    assert code == 0, err
+    pruned = a.without_rattlers()[0]
+    kn_c, kt_c = pruned.contact_stiffness()
+    line = next(s for s in out.splitlines() if s.strip().startswith("kn "))
+    assert f"kn {kn_c.mean():.6g} ({kn_c.min():.6g} to {kn_c.max():.6g})" in line
+    assert f"kt {kt_c.mean():.6g} ({kt_c.min():.6g} to {kt_c.max():.6g})" in line
+    assert "mean (min to max) over the contacts" in line
+    # one stiffness for every contact: one number
+    a.with_stiffness(kn=2.0, kt=1.0).save(tmp_path / "one.npz")
+    code, out, err = run(capsys, "analyze", tmp_path / "one.npz", "-q")
+    assert "  kn 2   kt 1   lambda 0.5" in out.splitlines()

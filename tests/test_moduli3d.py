@@ -262,3 +262,54 @@ def test_isostatic_central_force_packing_has_zero_stress_moduli():
     res8 = analyze_3d(gb.generate_packing3d(500, 8.0, seed=0), kt=0.0)
     assert "zero_stiffness_strains" not in res8.diagnostics
     assert res8.moduli["G"].exact_stress > 0.9 * res8.moduli["G"].exact_strain
+
+
+def test_voigt_is_the_response_to_symmetric_strains():
+    # a non-rotating network's stiffness has no minor symmetry (a rotation loads kt): the
+    # Voigt matrix is that of the symmetric stress under symmetric strains
+    from granbounds.core.tensors import voigt
+
+    C = analyze_3d(random_network_3d(27, 7.0, seed=4)).stiffness_tensor
+    assert np.abs(C[5, 5] - C[5, 7]) > 1e-3 * np.abs(C).max()  # (23)(23) != (23)(32)
+    V = voigt(C)
+    pairs = ((0, 0), (1, 1), (2, 2), (1, 2), (0, 2), (0, 1))
+    rng = np.random.default_rng(0)
+    for _ in range(3):
+        e = rng.normal(size=6)  # eps_11, eps_22, eps_33, gamma_23, gamma_13, gamma_12
+        E = np.zeros((3, 3))
+        for k, (a, b) in enumerate(pairs):
+            E[a, b] += e[k] if a == b else 0.5 * e[k]
+            if a != b:
+                E[b, a] += 0.5 * e[k]
+        sigma = (C @ E.ravel()).reshape(3, 3)
+        sigma = 0.5 * (sigma + sigma.T)
+        np.testing.assert_allclose(V @ e, [sigma[a, b] for a, b in pairs], atol=1e-12)
+
+
+def test_isotropic_fit_and_universal_anisotropy():
+    from granbounds.core.tensors import isotropic_fit, universal_anisotropy
+
+    K, G = 0.7, 0.3
+    i = np.eye(3).ravel()
+    C = K * np.outer(i, i) + 2 * G * deviatoric_projector(3)
+    k, g, distance = isotropic_fit(C, 3)
+    assert (k, g) == (pytest.approx(K, rel=1e-14), pytest.approx(G, rel=1e-14))
+    assert distance < 1e-14
+    assert universal_anisotropy(K, G, K, G) == pytest.approx(0.0, abs=1e-14)
+    # a cubic crystal: A^U = (6/5) (sqrt(A) - 1/sqrt(A))^2, A = 2 C44 / (C11 - C12)
+    # (Ranganathan & Ostoja-Starzewski 2008), from the Voigt and Reuss averages
+    c11, c12, c44 = 3.0, 1.0, 2.0
+    gv = (c11 - c12 + 3 * c44) / 5
+    gr = 5 * (c11 - c12) * c44 / (4 * c44 + 3 * (c11 - c12))
+    kv = kr = (c11 + 2 * c12) / 3
+    zener = 2 * c44 / (c11 - c12)
+    want = 1.2 * (np.sqrt(zener) - 1 / np.sqrt(zener)) ** 2
+    assert universal_anisotropy(kv, gv, kr, gr) == pytest.approx(want, rel=1e-12)
+    assert universal_anisotropy(kv, gv, 0.0, gr) is None  # a mechanism: no Reuss modulus
+
+
+def test_random_network_3d_makes_the_nearest_cube_and_says_so():
+    a = random_network_3d(2000, 8.0, seed=1)
+    assert a.n_particles == 13**3 == 2197 and a.meta["n"] == 2000
+    assert "2,197" in random_network_3d.__doc__
+    assert random_network_3d(1000, 8.0).n_particles == 1000

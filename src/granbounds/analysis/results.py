@@ -178,8 +178,10 @@ class Analysis:
         )
 
     def to_json(self):
-        """The public JSON contract (see README): plain numbers and lists."""
-        return {
+        """The public JSON contract (docs/guide/formats.rst): plain numbers and lists; in
+        3D also ``stiffness_voigt``, the 6x6 Voigt matrix of the stiffness
+        (:func:`granbounds.core.tensors.voigt`)."""
+        out = {
             "n_particles": self.n_particles,
             "n_contacts": self.n_contacts,
             "n_polygons": self.n_polygons,
@@ -196,6 +198,11 @@ class Analysis:
             "refused": dict(self.refused),
             "diagnostics": self.diagnostics,
         }
+        if self.stiffness_tensor.shape == (9, 9):
+            from ..core.tensors import voigt
+
+            out["stiffness_voigt"] = voigt(self.stiffness_tensor).tolist()
+        return out
 
 
 def stiffness_summary(k):

@@ -274,7 +274,16 @@ def run(args):
             sys.stdout.write(text + "\n")
             return 0
         atomic_write_text(args.json, text + "\n")
-    print(format_table(result, args.file, certified=certified, stiffness_from=sources))
+    thickness = None
+    if assembly.dim == 2 and "thickness" in assembly.meta:  # read from a LAMMPS file's cell
+        from ..exchange.dump import meta_thickness
+
+        thickness = meta_thickness(assembly.meta)
+    print(
+        format_table(
+            result, args.file, certified=certified, stiffness_from=sources, thickness=thickness
+        )
+    )
     return 0
 
 
@@ -428,17 +437,92 @@ def _certified_lines(result, certified, fmt):
     return lines
 
 
-def format_table(result, name="", certified=None, stiffness_from=None):
+def _stiffness_text(k):
+    """A contact stiffness of the table: the number, or ``mean (min to max)`` per contact."""
+    if isinstance(k, float):
+        return f"{k:g}"
+    if k["min"] == k["max"]:
+        return f"{k['mean']:g}"
+    return f"{k['mean']:.6g} ({k['min']:.6g} to {k['max']:.6g})"
+
+
+def _stiffness_line(result):
+    kn, kt = result.kn, result.kt
+    per_contact = not (isinstance(kn, float) and isinstance(kt, float))
+    mean_kn = kn if isinstance(kn, float) else kn["mean"]
+    mean_kt = kt if isinstance(kt, float) else kt["mean"]
+    ratio = f"lambda {mean_kt / mean_kn:g}" + (" (of the means)" if per_contact else "")
+    words = "   (mean (min to max) over the contacts)" if per_contact else ""
+    return f"  kn {_stiffness_text(kn)}   kt {_stiffness_text(kt)}   {ratio}{words}"
+
+
+def _units_lines(dim, thickness):
+    """What the numbers are, and in 2D the file's out-of-plane thickness to divide by."""
+    lines = list(UNITS_NOTE[dim])
+    if dim == 2 and thickness is not None:
+        lines += [
+            f"  The file's cell is {thickness:.6g} thick in z (zhi - zlo): a 3D run of this slab",
+            f"  reports these moduli divided by {thickness:.6g} (a LAMMPS 'dimension 2' run "
+            "divides by the area, as here).",
+        ]
+    return lines
+
+
+def _voigt_lines(result):
+    """3D: the exact stiffness tensor in Voigt notation, its isotropic fit and anisotropy."""
+    import numpy as np
+
+    from ..core.tensors import isotropic_fit, universal_anisotropy, voigt
+
+    C = voigt(result.stiffness_tensor)
+    K, G, distance = isotropic_fit(result.stiffness_tensor, 3)
+    names = ("11", "22", "33", "23", "13", "12")
+    lines = [
+        "",
+        "  exact stiffness tensor, Voigt notation C_IJ (I, J = 11 22 33 23 13 12; engineering "
+        "shear strains; 0: below 1e-12 of the largest):",
+        f"  {'':<6}" + "".join(f"{n:>{COLUMN}}" for n in names),
+    ]
+    # entries at round-off of the largest (a lattice's symmetry zeros) print as 0
+    tiny = 1e-12 * float(np.abs(C).max())
+
+    def entry(v):
+        return f" {'0':>{COLUMN - 1}}" if abs(v) <= tiny else f" {v:>{COLUMN - 1}.4e}"
+
+    for i, n in enumerate(names):
+        lines.append(f"  {n:<6}" + "".join(entry(v) for v in C[i]))
+    m = result.moduli
+    aniso = universal_anisotropy(K, G, m["K"].exact_stress or 0.0, m["G"].exact_stress or 0.0)
+    index = "undefined (a mechanism)" if aniso is None else f"{aniso:.3g} (0 if isotropic)"
+    lines.append(
+        f"  isotropic fit K {K:.6g}, G {G:.6g} (= exact_strain); distance from it "
+        f"|C - C_iso| / |C| {distance:.3g}; universal anisotropy index A^U {index}"
+    )
+    return lines
+
+
+def _mechanism_line(d):
+    """exact_stress 0: the zero-stiffness strains that make it so."""
+    n = d.get("zero_stiffness_strains")
+    if not n:
+        return []
+    return [
+        f"  exact_stress 0: the network has {n} zero-stiffness strain(s), symmetric strains "
+        "that cost no energy (a mechanism), so a stress with a part along one has infinite "
+        "compliance"
+    ]
+
+
+def format_table(result, name="", certified=None, stiffness_from=None, thickness=None):
     """A readable report of one :class:`~granbounds.analysis.moduli.Analysis`.
 
     With ``certified`` (a :class:`~granbounds.analysis.bounds.CertifiedBounds`) the neighbourhood
     and
     certified bounds follow the paper's six estimates; with ``stiffness_from`` (``{"kn":
-    where, "kt": where}``) a line says where the stiffnesses came from.
+    where, "kt": where}``) a line says where the stiffnesses came from; ``thickness`` (2D) is
+    the out-of-plane thickness of the file's cell, printed with the units.
     """
     d = result.diagnostics
-    kn = result.kn if isinstance(result.kn, float) else result.kn["mean"]
-    kt = result.kt if isinstance(result.kt, float) else result.kt["mean"]
     cells = (
         f"polygons {result.n_polygons}"
         if result.n_polygons is not None
@@ -448,7 +532,7 @@ def format_table(result, name="", certified=None, stiffness_from=None):
         f"assembly {display_path(name)}".rstrip(),
         f"  particles {result.n_particles}   contacts {result.n_contacts}   {cells}   Gamma "
         f"{result.coordination_number:.4f}   eta {result.solid_fraction:.4f}",
-        f"  kn {kn:g}   kt {kt:g}   lambda {kt / kn:g}",
+        _stiffness_line(result),
     ]
     if stiffness_from and stiffness_from["kn"] == stiffness_from["kt"]:
         lines.append(f"  kn, kt from {stiffness_from['kn']}")
@@ -479,8 +563,11 @@ def format_table(result, name="", certified=None, stiffness_from=None):
         lines.append(row)
     if certified is not None:
         lines.extend(_certified_lines(result, certified, fmt))
+    dim = 3 if result.n_polygons is None else d.get("dim", 2)
+    if dim == 3:
+        lines.extend(_voigt_lines(result))
     lines.append("")
-    lines.extend(UNITS_NOTE[3 if result.n_polygons is None else d.get("dim", 2)])
+    lines.extend(_units_lines(dim, thickness))
     lines.append("")
     chain = d["bound_chain"]
     lines.append(
@@ -518,6 +605,7 @@ def format_table(result, name="", certified=None, stiffness_from=None):
         )
     if "exact_stress_from" in d:
         lines.append(f"  exact_stress from the {d['exact_stress_from']}")
+    lines.extend(_mechanism_line(d))
     if "dual_exact_failed" in d:
         lines.append(f"  note: {d['dual_exact_failed']}")
     if "accuracy" in d:

@@ -169,12 +169,29 @@ def fcc_lattice(n=2, radius=0.5, kn=1.0, kt=0.5):
 def random_network_3d(n=1000, gamma=8.0, seed=0, jitter=0.3, kn=1.0, kt=0.5):
     """A random periodic network of spheres: a jittered cubic lattice with random bonds.
 
-    ``m^3`` particles (``m = round(n^(1/3))``, unit lattice spacing) displaced uniformly by up
-    to ``jitter`` in each coordinate, bonded to near neighbours (within 1.8 spacings): the
-    candidate pairs are ranked by distance times a random factor in [1, 1.5] and the first
-    ``gamma N / 2`` kept, so short bonds are preferred and the contact directions are
-    isotropic on average.  Radii are half the shortest bond of each particle.  Meant for
-    tests and benchmarks, not as a packing.
+    ``m^3`` particles (``m = round(n^(1/3))``, at least 3; unit lattice spacing) displaced
+    uniformly by up to ``jitter`` in each coordinate, bonded to near neighbours (within 1.8
+    spacings): the candidate pairs are ranked by distance times a random factor in [1, 1.5]
+    and the first ``gamma N / 2`` kept, so short bonds are preferred and the contact
+    directions are isotropic on average.  Radii are half the shortest bond of each particle.
+    Meant for tests and benchmarks, not as a packing.
+
+    Parameters
+    ----------
+    n : int
+        About how many spheres: the network has the nearest cube, ``round(n^(1/3))^3``
+        (``n = 2000`` gives 13^3 = 2,197 spheres, ``n = 1000`` exactly 1,000); ``meta["n"]``
+        keeps the number asked for, ``n_particles`` the number made.
+    gamma : float
+        Coordination number ``2M/N``.
+    seed : int
+    jitter : float
+        Largest displacement of a sphere from its lattice site, per coordinate.
+    kn, kt : float
+
+    Returns
+    -------
+    Assembly
     """
     from scipy.spatial import cKDTree
 

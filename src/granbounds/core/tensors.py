@@ -241,12 +241,53 @@ def energy_loadings(dim):
 def voigt(C):
     """(6, 6) Voigt matrix ``C_IJ`` of a 3D stiffness on flattened components (9 x 9).
 
-    Indices 1..6 = 11, 22, 33, 23, 13, 12 (engineering shear strains: ``C_44`` is the
-    stiffness of ``eps_23 = eps_32``, i.e. ``C_2323``).
+    Indices 1..6 = 11, 22, 33, 23, 13, 12 with engineering shear strains
+    (``gamma_23 = 2 eps_23``): ``sigma_I = C_IJ eps_J`` for symmetric strains, ``sigma`` the
+    symmetric part of the stress.  The matrix is that of ``P C P`` (``P`` the symmetric
+    projector), so ``C_44 = C_2323`` where ``C`` has the minor symmetries (rotating
+    particles) and ``(C_(23)(23) + C_(23)(32)) / 2`` where a rotation costs energy
+    (non-rotating particles).
     """
+    sym = symmetric_projector(3) @ np.asarray(C, float) @ symmetric_projector(3)
     pairs = ((0, 0), (1, 1), (2, 2), (1, 2), (0, 2), (0, 1))
     idx = [3 * a + b for a, b in pairs]
-    return np.asarray(C)[np.ix_(idx, idx)]
+    return sym[np.ix_(idx, idx)]
+
+
+def isotropic_fit(C, dim):
+    """The isotropic stiffness nearest to ``C`` and how far ``C`` is from it.
+
+    The projection, in the tensor (Frobenius) norm on the symmetric strains, of ``C`` onto
+    ``d K I I + 2 G P_dev`` (docs/theory/moduli.rst): ``K = I.C.I / d^2`` and
+    ``G = C :: P_dev / (2 tr P_dev)``, the strain-controlled ``K`` and ``G`` of
+    :func:`strain_moduli`.
+
+    Returns
+    -------
+    K, G : float
+    distance : float
+        ``|P C P - C_iso| / |P C P|`` (``P`` the symmetric projector): 0 for an isotropic
+        stiffness.
+    """
+    C = np.asarray(C, float)
+    P = symmetric_projector(dim)
+    i = np.eye(dim).ravel()
+    K = float(i @ C @ i) / dim**2
+    G = shear_strain_modulus(C, dim)
+    iso = K * np.outer(i, i) + 2.0 * G * deviatoric_projector(dim)
+    sym = P @ C @ P
+    norm = float(np.linalg.norm(sym))
+    return K, G, float(np.linalg.norm(sym - iso)) / norm if norm > 0 else 0.0
+
+
+def universal_anisotropy(K_voigt, G_voigt, K_reuss, G_reuss):
+    """``A^U = 5 G_V / G_R + K_V / K_R - 6`` (Ranganathan & Ostoja-Starzewski, PRL 101,
+    055504, 2008), >= 0 and zero only for an isotropic stiffness; ``V`` the strain-controlled
+    (Voigt) and ``R`` the stress-controlled (Reuss) ``K`` and ``G`` of 3D (:func:`strain_moduli`,
+    :func:`stress_moduli`).  None where a Reuss modulus is zero (a mechanism)."""
+    if not (K_reuss > 0 and G_reuss > 0):
+        return None
+    return 5.0 * G_voigt / G_reuss + K_voigt / K_reuss - 6.0
 
 
 # constants of earlier modules, by dimension

@@ -56,10 +56,21 @@ _CONTENT = re.compile(r"^[ \t]*[^ \t\n][^\n]*$", re.M)
 MAX_ITEMS = 100
 
 
+def slab_thickness(cell, box):
+    """The z length ``zhi - zlo`` of a file's cell (3 lengths) read as a 2D assembly
+    (``box`` of 2), else None: the thickness a 3D code's stress of the slab is averaged over."""
+    if cell is not None and len(cell) == 3 and len(box) == 2:
+        return float(cell[2])
+    return None
+
+
 def assemble(
-    path, cell, x, r, ids, pairs, tables, title, fmt, stiffness=None, allow_overlaps=False
-):
-    """Particles in the order of their atom ids (LAMMPS writes them in any order)."""
+    path, cell, x, r, ids, pairs, tables, title, fmt, stiffness=None, allow_overlaps=False,
+    thickness=None,
+):  # fmt: skip
+    """Particles in the order of their atom ids (LAMMPS writes them in any order);
+    ``thickness`` (:func:`slab_thickness`) goes to the meta of a 2D assembly, unless the
+    title holds granbounds' meta (a file granbounds wrote: its slab is granbounds' own)."""
     perm = np.argsort(ids, kind="stable")
     rank = np.empty_like(perm)
     rank[perm] = np.arange(len(perm))
@@ -71,6 +82,8 @@ def assemble(
     if found:
         parsed = parse_meta(found.group(1), path, 1, "the granbounds meta of the title")
         meta = meta if parsed is None else parsed
+    if thickness is not None and not found:  # granbounds' own files carry their meta
+        meta = {**meta, "thickness": thickness}
     return build_assembly(
         path,
         cell,
@@ -349,8 +362,9 @@ def read_dump(
     pairs = read_pairs(contacts, timestep=int(snap.timesteps[k]), of=path)
     idx = lookup(pairs.ids, pairs.table, "atom id")
     return assemble(
-        path, box, x, r, ids, [idx], [pairs.table], "", "lammps-dump", None, allow_overlaps
-    )
+        path, box, x, r, ids, [idx], [pairs.table], "", "lammps-dump", None, allow_overlaps,
+        slab_thickness(cell, box),
+    )  # fmt: skip
 
 
 class Pairs:
@@ -433,7 +447,18 @@ def z_text(assembly):
     if len(assembly.box) == 3:
         return float_text(assembly.x[:, 2]), (0.0, float(assembly.box[2]))
     zr = float(assembly.r.max()) if n else 0.5
+    t = meta_thickness(assembly.meta)
+    if t is not None:  # the slab a file was read with, written back
+        zr = 0.5 * t
     return np.full(n, "0"), (-zr, zr)
+
+
+def meta_thickness(meta):
+    """The ``thickness`` of a 2D assembly's meta (:func:`slab_thickness`), if a length > 0."""
+    t = meta.get("thickness")
+    if isinstance(t, int | float) and not isinstance(t, bool) and 0 < t < float("inf"):
+        return float(t)
+    return None
 
 
 def write_dump(assembly, path, contacts_path):

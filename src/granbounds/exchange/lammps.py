@@ -101,7 +101,7 @@ from ._lammps_styles import (
     warn_types_without_coeffs,
 )
 from ._text import Block, Table, TextFile
-from .dump import assemble, read_pairs, z_text
+from .dump import assemble, read_pairs, slab_thickness, z_text
 
 _STYLE_COMMENT = re.compile(r"atom_style[ \t]+(hybrid(?:[ \t]+[a-z/]+)+|[a-z/]+)", re.I)
 _SECTION = re.compile(r"^[ \t]*([A-Z][A-Za-z]*(?:[ \t]+[A-Z][A-Za-z0-9]*)*)[ \t]*(#.*)?$", re.M)
@@ -315,8 +315,9 @@ def read_data(
         if kt[0] is None and sources is not None:
             sources["kt"] = "default (lambda = 0.5 of the file's kn)"
     return assemble(
-        path, box, x, r, ids, pairs, tables, title, "lammps-data", stiffness, allow_overlaps
-    )
+        path, box, x, r, ids, pairs, tables, title, "lammps-data", stiffness, allow_overlaps,
+        slab_thickness(cell, box),
+    )  # fmt: skip
 
 
 def _bonds(tf, sections, header, lookup, sources, where):
