@@ -19,6 +19,7 @@ VALUED = {
     "--n", "--gamma", "--seed", "--cv", "--aspect", "--lambda", "--kn", "--kt", "--gap",
     "--solver", "--k-omega", "--forces", "--workers", "--scheduler", "--points", "--min",
     "--max", "--realisations", "--atom-style", "--tol", "--frame", "--timestep",
+    "--contact-point",
 } | READS | WRITES  # fmt: skip
 TWO_VALUES = {"--box"}
 
