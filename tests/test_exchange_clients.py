@@ -954,3 +954,36 @@ def test_per_contact_stiffness_is_printed_as_mean_min_max(tmp_path, capsys):
     a.with_stiffness(kn=2.0, kt=1.0).save(tmp_path / "one.npz")
     code, out, err = run(capsys, "analyze", tmp_path / "one.npz", "-q")
     assert "  kn 2   kt 1   lambda 0.5" in out.splitlines()
+
+
+def test_lammps_central_springs_say_what_kt_zero_gives(tmp_path, capsys):
+    # harmonic bonds are central: the table says whether the network LAMMPS runs (kt = 0) is
+    # rigid or floppy, from an exact solve at kt = 0
+    from granbounds import triangular_lattice
+
+    tri = tmp_path / "tri.data"
+    write_assembly(triangular_lattice(4, 2, kn=1.0, kt=0.5), tri)
+    text = tri.read_text()
+    start = text.index("Bond Coeffs")
+    end = text.index("Atoms #")
+    tri.write_text(text[:start] + "Bond Coeffs # harmonic\n\n1 1.5 1.0\n\n" + text[end:])
+    code, out, err = run(capsys, "analyze", tri, "--json", "-", "-q")
+    assert code == 0, err
+    c = json.loads(out)["diagnostics"]["central_springs_at_kt_0"]
+    kn = 3.0  # 2 K
+    # the triangular lattice of central springs (spacing 1): K = sqrt3/2 kn, G = sqrt3/4 kn
+    assert c["bond_style"] == "harmonic" and c["floppy"] is False
+    assert c["K"] == pytest.approx(np.sqrt(3) / 2 * kn, rel=1e-12)
+    assert c["G"] == pytest.approx(np.sqrt(3) / 4 * kn, rel=1e-12)
+    code, out, err = run(capsys, "analyze", tri, "-q")
+    assert "kt = 0 (bond style harmonic alone, as LAMMPS runs it): rigid" in out
+    # the 3x3 square lattice: 3 rows and 3 columns slide at kt = 0, less the 2 translations
+    square = DATA / "lammps_lattice_hybrid.data"
+    code, out, err = run(capsys, "analyze", square, "--json", "-", "-q")
+    c = json.loads(out)["diagnostics"]["central_springs_at_kt_0"]
+    assert c["floppy"] is True and c["floppy_modes"] == 3 + 3 - 2
+    code, out, err = run(capsys, "analyze", square, "-q")
+    assert "floppy, 4 zero-energy mode(s): the moduli above need the assumed kt" in out
+    # with kt given there is nothing assumed, and no second solve
+    code, out, err = run(capsys, "analyze", square, "--kt", "0.2", "-q")
+    assert code == 0 and "alone, as LAMMPS runs it" not in out

@@ -9,6 +9,7 @@ import sys
 from ..analysis.moduli import ESTIMATES, analyze
 from ..core.contact_laws import LAWS
 from ..core.files import atomic_write_text
+from ..errors import GranboundsError
 from ..network.solve import METHODS
 from . import CommandError, display_path
 from ._inputs import (
@@ -195,6 +196,39 @@ def apply_law_to_input(law, assembly):
     return out, note
 
 
+def central_springs_alone(assembly, kn, solver):
+    """What ``kt = 0`` gives, the network of a file's central-spring bonds alone (what LAMMPS
+    simulates with ``bond_style harmonic``): floppy (its zero-energy modes) or rigid (its
+    exact K and G, and the zero-stiffness strains of a mechanism).  One more exact solve."""
+    from ..errors import FloppyNetworkError
+
+    try:
+        res = analyze(assembly, kn=kn, kt=0.0, solver=solver, dual_exact=False)
+    except FloppyNetworkError as exc:
+        return {"floppy": True, "floppy_modes": exc.n_floppy, "at_least": exc.at_least}
+    except GranboundsError as exc:
+        return {"floppy": None, "note": " ".join(str(exc).split())}
+    out = {"floppy": False, **{k: res.moduli[k].exact_strain for k in ("K", "G")}}
+    out["zero_stiffness_strains"] = res.diagnostics.get("zero_stiffness_strains", 0)
+    out["particles_removed"] = len(res.diagnostics.get("floppy_particles_removed", []))
+    return out
+
+
+def _central_line(style, c):
+    head = f"  kt = 0 (bond style {style} alone, as LAMMPS runs it): "
+    if c["floppy"] is None:
+        return head + f"not decided ({c['note']})"
+    if c["floppy"]:
+        n = f"{'at least ' if c['at_least'] else ''}{c['floppy_modes']}"
+        return head + f"floppy, {n} zero-energy mode(s): the moduli above need the assumed kt"
+    line = head + f"rigid, exact_strain K {c['K']:.6g}, G {c['G']:.6g}"
+    if c["zero_stiffness_strains"]:
+        line += f", with {c['zero_stiffness_strains']} zero-stiffness strain(s)"
+    if c["particles_removed"]:
+        line += f" ({c['particles_removed']} particle(s) held by kt alone removed)"
+    return line
+
+
 def input_report(loaded, sources):
     """The ``diagnostics.input`` entry of the JSON: files read, stiffness origins, warnings."""
     return {
@@ -268,6 +302,11 @@ def run(args):
                 allow_unbalanced=args.allow_unbalanced, contact_point=args.contact_point,
             )  # fmt: skip
     task.close()
+    central = loaded.stiffness_from.get("central_springs")
+    if central and law is None and args.kt is None and args.lam is None:
+        with report.task("the central springs alone (kt = 0)"):
+            kt_zero = central_springs_alone(assembly, kn, args.solver)
+        result.diagnostics["central_springs_at_kt_0"] = {"bond_style": central, **kt_zero}
     if args.json:
         text = json.dumps(json_document(args, result, loaded, sources, certified), indent=2)
         if args.json == "-":
@@ -616,6 +655,9 @@ def format_table(result, name="", certified=None, stiffness_from=None, thickness
         )
     if "weak_springs" in d:
         lines.append(f"  note: {d['weak_springs']['note']}")
+    if "central_springs_at_kt_0" in d:
+        c = d["central_springs_at_kt_0"]
+        lines.append(_central_line(c["bond_style"], c))
     for est, why in result.refused.items():
         lines.append(f"  {est} refused: {why}")
     lines.append(f"  time {d['seconds']['total']:.2f} s")

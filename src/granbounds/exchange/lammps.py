@@ -360,6 +360,8 @@ def _bonds(tf, sections, header, lookup, sources, where):
                     sources["kt"] = where[1]
             if central:
                 warn_central(path, sections["Bond Coeffs"][1], central, len(box), r, atoms)
+                if sources is not None:  # for the caller to say what kt = 0 gives
+                    sources["central_springs"] = "/".join(central)
     elif header.get("bonds", ([0], None))[0][0]:
         raise AssemblyFileError(
             f"{path}: line {header['bonds'][1]}: header announces bonds but there is no "
