@@ -69,7 +69,10 @@ def contact_fraction(assembly, contact_point="radius-ratio"):
             1 - a = (R_q - delta/2) / |l| .
 
         For touching particles (``|l| = R_p + R_q``, ``n = l/|l|``) both give the usual
-        ``x_p + R_p n``, and for equal radii both give the middle of the bond.
+        ``x_p + R_p n``, and for equal radii both give the middle of the bond.  The mid-gap
+        ``a`` leaves [0, 1] only where one centre lies inside the other sphere
+        (``|l| < |R_p - R_q|``); the point is still shared, and nothing assumes it between
+        the centres.
 
     Returns
     -------
