@@ -9,6 +9,7 @@ import sys
 from ..analysis.moduli import ESTIMATES, analyze
 from ..core.contact_laws import LAWS
 from ..core.files import atomic_write_text
+from ..errors import GranboundsError
 from ..network.solve import METHODS
 from . import CommandError, display_path
 from ._inputs import (
@@ -76,6 +77,7 @@ def add_parser(sub):
         help="couple stiffness of rotating particles (eq. 6; 'inf' = non-rotating with the "
         "global rotation free); absent: non-rotating particles",
     )
+    add_contact_point_argument(p)
     p.add_argument(
         "--gap",
         type=float,
@@ -113,6 +115,22 @@ def add_parser(sub):
     )
     add_quiet_argument(p)
     p.set_defaults(run=run)
+
+
+def add_contact_point_argument(p):
+    """``--contact-point``, for the commands that take a couple stiffness."""
+    from ..network.particles import CONTACT_POINTS
+
+    p.add_argument(
+        "--contact-point",
+        dest="contact_point",
+        choices=CONTACT_POINTS,
+        default=CONTACT_POINTS[0],
+        help="with rotating particles, the one point where both particles of a bond act: "
+        "radius-ratio x_p + R_p/(R_p + R_q) l, or mid-gap x_p + (R_p - delta/2) n, the "
+        "middle of the gap or overlap delta (YADE's ScGeom; use it to reproduce YADE); "
+        "the same for touching particles",
+    )
 
 
 def resolve_stiffness(args, assembly, file_has_kn, file_has_kt):
@@ -190,6 +208,39 @@ def apply_law_to_input(law, assembly):
     return out, note
 
 
+def central_springs_alone(assembly, kn, solver):
+    """What ``kt = 0`` gives, the network of a file's central-spring bonds alone (what LAMMPS
+    simulates with ``bond_style harmonic``): floppy (its zero-energy modes) or rigid (its
+    exact K and G, and the zero-stiffness strains of a mechanism).  One more exact solve."""
+    from ..errors import FloppyNetworkError
+
+    try:
+        res = analyze(assembly, kn=kn, kt=0.0, solver=solver, dual_exact=False)
+    except FloppyNetworkError as exc:
+        return {"floppy": True, "floppy_modes": exc.n_floppy, "at_least": exc.at_least}
+    except GranboundsError as exc:
+        return {"floppy": None, "note": " ".join(str(exc).split())}
+    out = {"floppy": False, **{k: res.moduli[k].exact_strain for k in ("K", "G")}}
+    out["zero_stiffness_strains"] = res.diagnostics.get("zero_stiffness_strains", 0)
+    out["particles_removed"] = len(res.diagnostics.get("floppy_particles_removed", []))
+    return out
+
+
+def _central_line(style, c):
+    head = f"  kt = 0 (bond style {style} alone, as LAMMPS runs it): "
+    if c["floppy"] is None:
+        return head + f"not decided ({c['note']})"
+    if c["floppy"]:
+        n = f"{'at least ' if c['at_least'] else ''}{c['floppy_modes']}"
+        return head + f"floppy, {n} zero-energy mode(s): the moduli above need the assumed kt"
+    line = head + f"rigid, exact_strain K {c['K']:.6g}, G {c['G']:.6g}"
+    if c["zero_stiffness_strains"]:
+        line += f", with {c['zero_stiffness_strains']} zero-stiffness strain(s)"
+    if c["particles_removed"]:
+        line += f" ({c['particles_removed']} particle(s) held by kt alone removed)"
+    return line
+
+
 def input_report(loaded, sources):
     """The ``diagnostics.input`` entry of the JSON: files read, stiffness origins, warnings."""
     return {
@@ -234,6 +285,7 @@ def run(args):
     result = analyze(
         assembly, kn=kn, kt=kt, solver=args.solver, dual_exact=dual_exact, k_omega=args.k_omega,
         prestress=args.prestress, allow_unbalanced=args.allow_unbalanced,
+        contact_point=args.contact_point,
     )  # fmt: skip
     task.close()
     medium_law = law if law is not None else _recorded_law(assembly)
@@ -263,16 +315,30 @@ def run(args):
             certified = certified_bounds(
                 assembly, gap=args.gap, kn=kn, kt=kt, rings=rings, callback=cg_progress(cg),
                 k_omega=args.k_omega, solver=args.solver, prestress=args.prestress,
-                allow_unbalanced=args.allow_unbalanced,
+                allow_unbalanced=args.allow_unbalanced, contact_point=args.contact_point,
             )  # fmt: skip
     task.close()
+    central = loaded.stiffness_from.get("central_springs")
+    if central and law is None and args.kt is None and args.lam is None:
+        with report.task("the central springs alone (kt = 0)"):
+            kt_zero = central_springs_alone(assembly, kn, args.solver)
+        result.diagnostics["central_springs_at_kt_0"] = {"bond_style": central, **kt_zero}
     if args.json:
         text = json.dumps(json_document(args, result, loaded, sources, certified), indent=2)
         if args.json == "-":
             sys.stdout.write(text + "\n")
             return 0
         atomic_write_text(args.json, text + "\n")
-    print(format_table(result, args.file, certified=certified, stiffness_from=sources))
+    thickness = None
+    if assembly.dim == 2 and "thickness" in assembly.meta:  # read from a LAMMPS file's cell
+        from ..exchange.dump import meta_thickness
+
+        thickness = meta_thickness(assembly.meta)
+    print(
+        format_table(
+            result, args.file, certified=certified, stiffness_from=sources, thickness=thickness
+        )
+    )
     return 0
 
 
@@ -426,17 +492,92 @@ def _certified_lines(result, certified, fmt):
     return lines
 
 
-def format_table(result, name="", certified=None, stiffness_from=None):
+def _stiffness_text(k):
+    """A contact stiffness of the table: the number, or ``mean (min to max)`` per contact."""
+    if isinstance(k, float):
+        return f"{k:g}"
+    if k["min"] == k["max"]:
+        return f"{k['mean']:g}"
+    return f"{k['mean']:.6g} ({k['min']:.6g} to {k['max']:.6g})"
+
+
+def _stiffness_line(result):
+    kn, kt = result.kn, result.kt
+    per_contact = not (isinstance(kn, float) and isinstance(kt, float))
+    mean_kn = kn if isinstance(kn, float) else kn["mean"]
+    mean_kt = kt if isinstance(kt, float) else kt["mean"]
+    ratio = f"lambda {mean_kt / mean_kn:g}" + (" (of the means)" if per_contact else "")
+    words = "   (mean (min to max) over the contacts)" if per_contact else ""
+    return f"  kn {_stiffness_text(kn)}   kt {_stiffness_text(kt)}   {ratio}{words}"
+
+
+def _units_lines(dim, thickness):
+    """What the numbers are, and in 2D the file's out-of-plane thickness to divide by."""
+    lines = list(UNITS_NOTE[dim])
+    if dim == 2 and thickness is not None:
+        lines += [
+            f"  The file's cell is {thickness:.6g} thick in z (zhi - zlo): a 3D run of this slab",
+            f"  reports these moduli divided by {thickness:.6g} (a LAMMPS 'dimension 2' run "
+            "divides by the area, as here).",
+        ]
+    return lines
+
+
+def _voigt_lines(result):
+    """3D: the exact stiffness tensor in Voigt notation, its isotropic fit and anisotropy."""
+    import numpy as np
+
+    from ..core.tensors import isotropic_fit, universal_anisotropy, voigt
+
+    C = voigt(result.stiffness_tensor)
+    K, G, distance = isotropic_fit(result.stiffness_tensor, 3)
+    names = ("11", "22", "33", "23", "13", "12")
+    lines = [
+        "",
+        "  exact stiffness tensor, Voigt notation C_IJ (I, J = 11 22 33 23 13 12; engineering "
+        "shear strains; 0: below 1e-12 of the largest):",
+        f"  {'':<6}" + "".join(f"{n:>{COLUMN}}" for n in names),
+    ]
+    # entries at round-off of the largest (a lattice's symmetry zeros) print as 0
+    tiny = 1e-12 * float(np.abs(C).max())
+
+    def entry(v):
+        return f" {'0':>{COLUMN - 1}}" if abs(v) <= tiny else f" {v:>{COLUMN - 1}.4e}"
+
+    for i, n in enumerate(names):
+        lines.append(f"  {n:<6}" + "".join(entry(v) for v in C[i]))
+    m = result.moduli
+    aniso = universal_anisotropy(K, G, m["K"].exact_stress or 0.0, m["G"].exact_stress or 0.0)
+    index = "undefined (a mechanism)" if aniso is None else f"{aniso:.3g} (0 if isotropic)"
+    lines.append(
+        f"  isotropic fit K {K:.6g}, G {G:.6g} (= exact_strain); distance from it "
+        f"|C - C_iso| / |C| {distance:.3g}; universal anisotropy index A^U {index}"
+    )
+    return lines
+
+
+def _mechanism_line(d):
+    """exact_stress 0: the zero-stiffness strains that make it so."""
+    n = d.get("zero_stiffness_strains")
+    if not n:
+        return []
+    return [
+        f"  exact_stress 0: the network has {n} zero-stiffness strain(s), symmetric strains "
+        "that cost no energy (a mechanism), so a stress with a part along one has infinite "
+        "compliance"
+    ]
+
+
+def format_table(result, name="", certified=None, stiffness_from=None, thickness=None):
     """A readable report of one :class:`~granbounds.analysis.moduli.Analysis`.
 
     With ``certified`` (a :class:`~granbounds.analysis.bounds.CertifiedBounds`) the neighbourhood
     and
     certified bounds follow the paper's six estimates; with ``stiffness_from`` (``{"kn":
-    where, "kt": where}``) a line says where the stiffnesses came from.
+    where, "kt": where}``) a line says where the stiffnesses came from; ``thickness`` (2D) is
+    the out-of-plane thickness of the file's cell, printed with the units.
     """
     d = result.diagnostics
-    kn = result.kn if isinstance(result.kn, float) else result.kn["mean"]
-    kt = result.kt if isinstance(result.kt, float) else result.kt["mean"]
     cells = (
         f"polygons {result.n_polygons}"
         if result.n_polygons is not None
@@ -446,7 +587,7 @@ def format_table(result, name="", certified=None, stiffness_from=None):
         f"assembly {display_path(name)}".rstrip(),
         f"  particles {result.n_particles}   contacts {result.n_contacts}   {cells}   Gamma "
         f"{result.coordination_number:.4f}   eta {result.solid_fraction:.4f}",
-        f"  kn {kn:g}   kt {kt:g}   lambda {kt / kn:g}",
+        _stiffness_line(result),
     ]
     if "cell" in d:
         vectors = ", ".join(
@@ -487,8 +628,11 @@ def format_table(result, name="", certified=None, stiffness_from=None):
         lines.append(row)
     if certified is not None:
         lines.extend(_certified_lines(result, certified, fmt))
+    dim = 3 if result.n_polygons is None else d.get("dim", 2)
+    if dim == 3:
+        lines.extend(_voigt_lines(result))
     lines.append("")
-    lines.extend(UNITS_NOTE[3 if result.n_polygons is None else d.get("dim", 2)])
+    lines.extend(_units_lines(dim, thickness))
     lines.append("")
     chain = d["bound_chain"]
     lines.append(
@@ -500,7 +644,7 @@ def format_table(result, name="", certified=None, stiffness_from=None):
         lines.append(
             f"  k_omega {float(d['k_omega']):g} (k_omega/(kn R_avg^2) = "
             f"{float(d['k_omega_scaled']):.4g}), "
-            f"contact point {d.get('contact_point', 'mid-gap')}"
+            f"contact point {d['contact_point']} ({d['contact_point_formula']})"
         )
     prefix = "rotating " if rotating else ""
     pr = d.get("primal")
@@ -526,6 +670,7 @@ def format_table(result, name="", certified=None, stiffness_from=None):
         )
     if "exact_stress_from" in d:
         lines.append(f"  exact_stress from the {d['exact_stress_from']}")
+    lines.extend(_mechanism_line(d))
     if "dual_exact_failed" in d:
         lines.append(f"  note: {d['dual_exact_failed']}")
     if "accuracy" in d:
@@ -538,6 +683,9 @@ def format_table(result, name="", certified=None, stiffness_from=None):
         lines.append(f"  note: {d['weak_springs']['note']}")
     if "k_omega_as_inf" in d:
         lines.append(f"  note: {d['k_omega_as_inf']['note']}")
+    if "central_springs_at_kt_0" in d:
+        c = d["central_springs_at_kt_0"]
+        lines.append(_central_line(c["bond_style"], c))
     for est, why in result.refused.items():
         lines.append(f"  {est} refused: {why}")
     lines.append(f"  time {d['seconds']['total']:.2f} s")
