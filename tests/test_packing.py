@@ -5,6 +5,8 @@ overlaps with a periodic k-d tree, the power triangulation afresh, forces from t
 law, fabric eigenvalues in closed form.
 """
 
+import hashlib
+
 import numpy as np
 import pytest
 import scipy.sparse as sp
@@ -256,3 +258,35 @@ def test_isotropy_moderate_n():
     a = generate_packing(5000, 5.0, seed=11)
     assert a.meta["fabric_anisotropy"] < 0.06
     assert a.meta["jammed"]["fabric_anisotropy"] < 0.06
+
+
+def array_digest(a):
+    """SHA-256 of every array of the assembly's file (names, dtypes, shapes and bytes)."""
+    h = hashlib.sha256()
+    for name, value in sorted(a.to_arrays().items()):
+        value = np.ascontiguousarray(value)
+        h.update(f"{name} {value.dtype} {value.shape}".encode())
+        h.update(value.tobytes())
+    return h.hexdigest()
+
+
+#: Digests of packings made before the jamming driver moved to granbounds.core.jamming and
+#: the kernels learnt other contact laws (commit 242f24d): the default protocol must keep
+#: giving the same bits.  (Same bits on another platform are not promised: numba may compile
+#: the kernels differently there; update the digests then, after checking the protocol.)
+REFERENCE_DIGESTS = {
+    (("gamma", 4.0), ("n", 150), ("seed", 1)): (
+        "c33729cdf110adb26ff64261d38e1402d82bdbdf4bad7c2bd4b0b817cf59351a"
+    ),
+    (("aspect", 1.5), ("cv", 0.1), ("gamma", 5.5), ("n", 200), ("seed", 2)): (
+        "7f493ac5af4a0a01a9f7c1aa75613699a5fa112f5601263da7b62b1b0c8548c3"
+    ),
+    (("gamma", 3.2), ("n", 120), ("seed", 5)): (
+        "45704de793f342df9a24a4ae8132561d500d5d7b5142b5315bc8f080f24172b3"
+    ),
+}
+
+
+@pytest.mark.parametrize("kwargs", list(REFERENCE_DIGESTS), ids=str)
+def test_same_bits_as_before(kwargs):
+    assert array_digest(generate_packing(**dict(kwargs))) == REFERENCE_DIGESTS[kwargs]

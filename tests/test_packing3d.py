@@ -5,6 +5,7 @@ near-contact pairs with a periodic k-d tree, forces from the harmonic law, fabri
 closed-form normal sets.
 """
 
+import hashlib
 import json
 
 import numpy as np
@@ -359,3 +360,35 @@ def test_lowering_keeps_the_fabric_isotropic(packings):
         m = packings[g].meta
         assert m["fabric_anisotropy"] < m["jammed"]["fabric_anisotropy"]
         assert m["protocol"]["fabric_passes"] >= 1
+
+
+def array_digest(a):
+    """SHA-256 of every array of the assembly's file (names, dtypes, shapes and bytes)."""
+    h = hashlib.sha256()
+    for name, value in sorted(a.to_arrays().items()):
+        value = np.ascontiguousarray(value)
+        h.update(f"{name} {value.dtype} {value.shape}".encode())
+        h.update(value.tobytes())
+    return h.hexdigest()
+
+
+#: Digests of packings made before the jamming driver moved to granbounds.core.jamming and
+#: the kernels learnt other contact laws (commit 242f24d): the default protocol must keep
+#: giving the same bits.  (Same bits on another platform are not promised: numba may compile
+#: the kernels differently there; update the digests then, after checking the protocol.)
+REFERENCE_DIGESTS = {
+    (("dim", 3), ("gamma", 6.0), ("n", 150), ("seed", 3)): (
+        "ab20c6b79148bd3a31fba4e14ff107f04d3e1f1bc171b32016c0d7eea81d05bf"
+    ),
+    (("dim", 3), ("gamma", 4.5), ("n", 80), ("seed", 4)): (
+        "2f4757ddd405b7618c35c6d701065ec3beeaa128892635047237a63da644281a"
+    ),
+    (("dim", 3), ("gamma", 8.0), ("n", 250), ("seed", 0)): (
+        "0ac70e93ff46726618c5b436fddf3ee6fa0358fe293525b42da00219f6ac5aa6"
+    ),
+}
+
+
+@pytest.mark.parametrize("kwargs", list(REFERENCE_DIGESTS), ids=str)
+def test_same_bits_as_before(kwargs):
+    assert array_digest(generate_packing(**dict(kwargs))) == REFERENCE_DIGESTS[kwargs]

@@ -1,19 +1,14 @@
-"""2D settings of the jamming kernels, and the bond removal that keeps the network planar.
+"""The bond removal that keeps a 2D network planar (numba).
 
-The kernels themselves (cell lists, harmonic forces, FIRE) are those of both dimensions,
-:mod:`granbounds.core._jamming_kernels`.
+The jamming kernels (cell lists, harmonic forces, FIRE) and their 2D settings are those of
+both dimensions, :mod:`granbounds.core._jamming_kernels` and :mod:`granbounds.core.jamming`.
 """
 
 from __future__ import annotations
 
 import numba as nb
 
-__all__ = ["CELLS_PER_CUTOFF", "RMS_FRACTION", "greedy_removal"]
-
-#: FIRE also stops when the rms residual is this fraction of the max-residual threshold.
-RMS_FRACTION = 0.1
-#: Cell-list cells as wide as the neighbour cut-off (a 3 x 3 stencil).
-CELLS_PER_CUTOFF = 1
+__all__ = ["greedy_removal"]
 
 
 @nb.njit(cache=True, no_cfunc_wrapper=True)

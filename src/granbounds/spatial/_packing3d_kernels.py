@@ -1,21 +1,14 @@
-"""Sphere-packing specifics: the FIRE and cell-list settings in 3D, and the bond removal.
+"""Sphere-packing specifics: the bond removal (numba).
 
-Disks and spheres jam with the same numba kernels (:mod:`granbounds.core._jamming_kernels`).
+Disks and spheres jam with the same kernels (:mod:`granbounds.core._jamming_kernels`), with
+the settings of each dimension in :mod:`granbounds.core.jamming`.
 """
 
 from __future__ import annotations
 
 import numba as nb
 
-__all__ = ["CELLS_PER_CUTOFF", "RMS_FRACTION", "greedy_unbond"]
-
-#: FIRE also stops when the rms residual is this fraction of the max-residual threshold
-#: (0.1 in 2D: the slow modes of 3D packings near jamming make the last halving of the rms
-#: residual cost as much as the whole decompression).
-RMS_FRACTION = 0.2
-#: Cell-list cells half the neighbour cut-off wide, each sphere searching the cells within
-#: its own reach (about half the volume of cut-off-wide cells in a polydisperse packing).
-CELLS_PER_CUTOFF = 2
+__all__ = ["greedy_unbond"]
 
 
 @nb.njit(cache=True, no_cfunc_wrapper=True)

@@ -3,11 +3,11 @@
 The 3D counterpart of :mod:`.packing`, with the same protocol and conventions:
 
 1. **Radii** lognormal with mean 1 and coefficient of variation ``cv``
-   (:func:`.packing.lognormal_radii`); centres uniform in a periodic cubic cell at a solid
-   fraction above jamming.
+   (:func:`granbounds.core.jamming.lognormal_radii`); centres uniform in a periodic cubic
+   cell at a solid fraction above jamming.
 2. **Jamming**: frictionless harmonic spheres (``f = k delta``, unit ``k`` and masses)
-   relaxed by FIRE (:mod:`granbounds.core._jamming_kernels`, 3D cell lists) and
-   decompressed in stages (:func:`.packing.relax_to_pressure`) until the pressure
+   relaxed by FIRE (:mod:`granbounds.core.jamming`, 3D cell lists) and
+   decompressed in stages (:func:`granbounds.core.jamming.relax_to_pressure`) until the pressure
    ``p = (1/3V) sum_c f_c |l_c|`` is about ``pressure`` (1e-4 k): the touching pairs are the
    force-bearing network.
 3. **Rattlers**: a frictionless sphere needs at least ``d + 1 = 4`` contacts for stable
@@ -42,16 +42,16 @@ from scipy.sparse.csgraph import connected_components
 
 from ..core import _jamming_kernels as jk
 from ..core.assembly import Assembly
-from ..core.limits import check_memory
-from ..errors import TopologyError
-from ..planar.packing import (
+from ..core.jamming import (
+    CELLS_PER_CUTOFF,
     DEFAULT_CV,
     DEFAULT_PRESSURE,
     FORCE_TOL,
     MEAN_RADIUS,
+    RMS_FRACTION,
     SKIN_RANGE,
+    Jammer,
     PackingError,
-    _Jammer,
     bonding_meta,
     check_cv_seed,
     edge_keys,
@@ -63,6 +63,8 @@ from ..planar.packing import (
     relax_to_pressure,
     residual_meta,
 )
+from ..core.limits import check_memory
+from ..errors import TopologyError
 from ..progress import as_reporter
 from . import _packing3d_kernels as kern3
 
@@ -99,38 +101,6 @@ def _norm(l):
     return np.sqrt(np.einsum("ij,ij->i", l, l))
 
 
-class _Jammer3(_Jammer):
-    """Soft frictionless spheres in a fixed periodic cube, radii ``a * r0``."""
-
-    dim = 3
-    rms_fraction = kern3.RMS_FRACTION
-    cells_per_cutoff = kern3.CELLS_PER_CUTOFF
-
-    @property
-    def volume(self):
-        return float(self.box[0] * self.box[1] * self.box[2])
-
-    @property
-    def phi(self):
-        return float(4.0 / 3.0 * np.pi * np.sum((self.a * self.r0) ** 3) / self.volume)
-
-    @property
-    def pressure(self):
-        """``p = (1/3V) sum_pairs f |l|`` in units of the sphere stiffness."""
-        return float(self.out[1] / (3.0 * self.volume))
-
-    def set_phi(self, phi):
-        self.a = float(np.cbrt(phi / self.phi) * self.a)
-        self.v[:] = 0.0
-        self.state[:4] = [0.1 * self.state[4], 0.25, 0.0, 0.0]
-        self.state[5] = 0.0
-        self.skin = SKIN_RANGE[0]
-
-    @staticmethod
-    def _length(l):
-        return _norm(l)
-
-
 def _check(n, gamma, cv, seed):
     if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < MIN_N:
         raise PackingError(f"n must be an integer >= {MIN_N} in 3D, got {n!r}")
@@ -153,7 +123,7 @@ def _jam(r0, rng, pressure, progress):
             f"the largest sphere (radius {r0.max():.3g}) is too large for a cube of side "
             f"{side:.3g}: use a larger n or a smaller cv"
         )
-    jam = _Jammer3(rng.random((n, 3)) * box, r0, box, progress)
+    jam = Jammer(rng.random((n, 3)) * box, r0, box, progress)
     return relax_to_pressure(jam, pressure, bulk_guess=BULK_GUESS, final_steps=FINAL_STEPS)
 
 
@@ -172,7 +142,7 @@ def _near_pairs(x, box, r, need):
                 f"near-contacts for {need} bonds reach across half the cell "
                 f"(side {box.min():.3g}): use a larger n or a smaller gamma"
             )
-        start, nbr, off = jk.neighbour_list(x, box, r, skin, kern3.CELLS_PER_CUTOFF)
+        start, nbr, off = jk.neighbour_list(x, box, r, skin, CELLS_PER_CUTOFF[3])
         p, q, s, off = half_pairs(start, nbr, off, box)
         if len(p) < need:
             skin *= 2.0
@@ -398,7 +368,7 @@ def bond_to_gamma(jammed, gamma):
             "contact_law": "frictionless harmonic spheres, f = k delta, unit k and masses",
             "minimiser": "FIRE 2.0",
             "force_tolerance": FORCE_TOL,
-            "rms_force_tolerance": kern3.RMS_FRACTION * FORCE_TOL,
+            "rms_force_tolerance": RMS_FRACTION[3] * FORCE_TOL,
             "final_stage_steps": FINAL_STEPS,
             "final_stage_converged": bool(jam.stages[-1]["converged"]),
             **jamming_meta(jam, PHI_START),
