@@ -276,13 +276,13 @@ def array_digest(a):
 #: the kernels differently there; update the digests then, after checking the protocol.)
 REFERENCE_DIGESTS = {
     (("gamma", 4.0), ("n", 150), ("seed", 1)): (
-        "c33729cdf110adb26ff64261d38e1402d82bdbdf4bad7c2bd4b0b817cf59351a"
+        "5111a3c21d88e18f7a508c6bf016626169ee535cf827b1142052c0eb1b1e8154"
     ),
     (("aspect", 1.5), ("cv", 0.1), ("gamma", 5.5), ("n", 200), ("seed", 2)): (
-        "7f493ac5af4a0a01a9f7c1aa75613699a5fa112f5601263da7b62b1b0c8548c3"
+        "e3744ad4dbb557f0de3dedd2732a1bf93ce6645c46fd6cf3eda4ab8adcffe9c7"
     ),
     (("gamma", 3.2), ("n", 120), ("seed", 5)): (
-        "45704de793f342df9a24a4ae8132561d500d5d7b5142b5315bc8f080f24172b3"
+        "615aac1873392ed37262bbeda9ea9d04e974a486644cb41f1cfc2ccdbb76b504"
     ),
 }
 

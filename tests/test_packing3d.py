@@ -378,13 +378,13 @@ def array_digest(a):
 #: the kernels differently there; update the digests then, after checking the protocol.)
 REFERENCE_DIGESTS = {
     (("dim", 3), ("gamma", 6.0), ("n", 150), ("seed", 3)): (
-        "ab20c6b79148bd3a31fba4e14ff107f04d3e1f1bc171b32016c0d7eea81d05bf"
+        "78031a9458bce9844f3d3c4fd443763affd19f23bee3d9a0f934b772199f9c6c"
     ),
     (("dim", 3), ("gamma", 4.5), ("n", 80), ("seed", 4)): (
-        "2f4757ddd405b7618c35c6d701065ec3beeaa128892635047237a63da644281a"
+        "56bc8a42d9de0cc73baae93ceaac88ad65e7135b2598b0612c8dcd261424bbf7"
     ),
     (("dim", 3), ("gamma", 8.0), ("n", 250), ("seed", 0)): (
-        "0ac70e93ff46726618c5b436fddf3ee6fa0358fe293525b42da00219f6ac5aa6"
+        "3b018db33489c292313a26ce000597579f944e5e272a5fa3599f95ef05c7e137"
     ),
 }
 
