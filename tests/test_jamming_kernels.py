@@ -97,3 +97,36 @@ def test_fire_relaxes_an_overlapping_cloud(dim):
             break
     assert status == jk.CONVERGED
     assert out[0] < e0
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("law", ["harmonic", "hertz"])
+def test_contact_law_forces_are_the_pair_sums(dim, law):
+    from granbounds.core.contact_laws import contact_law
+
+    x, box, rad = _cloud(dim, 150, 10.0 if dim == 2 else 6.0, seed=8)
+    start, nbr, off = jk.neighbour_list(x, box, rad, 0.2, 1)
+    force = np.empty_like(x)
+    n_touch = np.empty(len(x), np.int64)
+    if law == "harmonic":
+        reference, kind, c = contact_law("harmonic", epsilon=2.5), jk.LAW_HARMONIC, 2.5
+    else:
+        reference = contact_law("hertz", young=3.0, poisson=0.25)
+        kind, c = jk.LAW_HERTZ, reference.effective_modulus
+    e, w, touch, fsum = jk._forces(x, rad, start, nbr, off, force, n_touch, jk.AXES[dim], kind, c)
+    owner = np.repeat(np.arange(len(x)), np.diff(start))
+    l = x[nbr] + off - x[owner]
+    d = np.linalg.norm(l, axis=1)
+    delta = rad[owner] + rad[nbr] - d
+    on = delta > 0
+    f, _kn, _kt = reference.evaluate(delta[on], rad[owner[on]], rad[nbr[on]])
+    pair = (f / d[on])[:, None] * l[on]
+    expected = np.zeros_like(x)
+    np.add.at(expected, nbr[on], pair)
+    np.add.at(expected, owner[on], -pair)
+    assert touch == on.sum() > 0
+    np.testing.assert_allclose(force, expected, rtol=1e-12, atol=1e-12 * np.abs(f).max())
+    energy = reference.energy(delta[on], rad[owner[on]], rad[nbr[on]]).sum()
+    assert e == pytest.approx(energy, rel=1e-12)
+    assert w == pytest.approx(np.sum(f * d[on]), rel=1e-12)
+    assert fsum == pytest.approx(np.sum(f), rel=1e-12)

@@ -20,6 +20,9 @@ import numpy as np
 __all__ = [
     "AXES",
     "CONVERGED",
+    "LAW_HARMONIC",
+    "LAW_HERTZ",
+    "LAW_UNIT",
     "MAX_STEPS",
     "REBUILD",
     "cell_order",
@@ -34,6 +37,14 @@ MAX_STEPS = 2
 
 #: The ``axes`` argument of the kernels for each dimension (its length is the dimension).
 AXES = {2: (0, 1), 3: (0, 1, 2)}
+
+#: Contact laws of the force kernel (``law`` argument, with a stiffness ``c``):
+#: ``f = delta`` (unit stiffness: the generators' packings, whose bits the kernel keeps),
+#: ``f = c delta / sigma^2`` (harmonic soft spheres, ``c = eps``, ``sigma = r_i + r_j``) and
+#: ``f = 4/3 c sqrt(R*) delta^(3/2)`` (Hertz, ``c = E*``, ``R* = r_i r_j / sigma``).
+LAW_UNIT = 0
+LAW_HARMONIC = 1
+LAW_HERTZ = 2
 
 #: Volume of the unit ball, for the expected size of a neighbour list.
 _UNIT_BALL = {2: np.pi, 3: 4.0 / 3.0 * np.pi}
@@ -298,17 +309,21 @@ def cell_order(x, box, cell_size):
 
 
 @nb.njit(**_KERNEL)
-def _forces(x, rad, start, nbr, off, force, n_touch, axes):
-    """Harmonic repulsion ``f = delta`` (unit stiffness) of overlapping particles (half list).
+def _forces(x, rad, start, nbr, off, force, n_touch, axes, law=LAW_UNIT, c=1.0):
+    """Repulsion ``f(delta)`` of overlapping particles (half list) under the contact ``law``.
 
-    The components are scalars, the third compiled out in 2D (as fast as a kernel written
-    for one dimension).  ``g = delta l / |l|`` is evaluated as ``(delta l) / |l|`` in 2D and
-    ``(delta / |l|) l`` in 3D, the orders of the kernels that generated the published
-    packings, so the bits are theirs.
+    ``law`` is :data:`LAW_UNIT` (``f = delta``), :data:`LAW_HARMONIC` or :data:`LAW_HERTZ`
+    with stiffness ``c``.  The components are scalars, the third compiled out in 2D (as fast
+    as a kernel written for one dimension).  ``g = f l / |l|`` is evaluated as
+    ``(f l) / |l|`` in 2D and ``(f / |l|) l`` in 3D, the orders of the kernels that generated
+    the published packings, so with ``f = delta`` the bits are theirs.
 
     Returns the energy, the virial ``sum f |l|``, the number of touching pairs and the sum
     of their forces.
     """
+    # the energy is e f delta: 1/2 for the linear laws, 2/5 for Hertz (U ~ delta^(5/2))
+    e_coef = 0.4 if law == LAW_HERTZ else 0.5
+    c43 = 4.0 / 3.0 * c
     dim = len(axes)
     n = x.shape[0]
     for i in range(n):
@@ -340,26 +355,31 @@ def _forces(x, rad, start, nbr, off, force, n_touch, axes):
             if d2 < s * s and d2 > 0.0:
                 d = math.sqrt(d2)
                 delta = s - d
+                f = delta
+                if law == LAW_HARMONIC:
+                    f = c * delta / (s * s)
+                elif law == LAW_HERTZ:
+                    f = c43 * math.sqrt(ri * rad[j] / s * delta) * delta
                 if dim == 3:
-                    g = delta / d
+                    g = f / d
                     gx = g * dx
                     gy = g * dy
                     gz = g * dz
                     fz -= gz
                     force[j, 2] += gz
                 else:
-                    gx = delta * dx / d
-                    gy = delta * dy / d
+                    gx = f * dx / d
+                    gy = f * dy / d
                 fx -= gx
                 fy -= gy
                 force[j, 0] += gx
                 force[j, 1] += gy
                 n_touch[i] += 1
                 n_touch[j] += 1
-                e += 0.5 * delta * delta
-                w += delta * d
+                e += e_coef * f * delta
+                w += f * d
                 touch += 1
-                fs += delta
+                fs += f
         force[i, 0] += fx
         force[i, 1] += fy
         if dim == 3:
@@ -368,9 +388,10 @@ def _forces(x, rad, start, nbr, off, force, n_touch, axes):
 
 
 def fire(
-    x, v, rad, start, nbr, off, x_ref, skin, ftol, max_steps, fabs, state, out, rms_fraction, axes
-):
-    """FIRE 2.0 minimisation of the harmonic energy (Guenole et al. 2020, semi-implicit Euler).
+    x, v, rad, start, nbr, off, x_ref, skin, ftol, max_steps, fabs, state, out, rms_fraction, axes,
+    law=LAW_UNIT, c=1.0,
+):  # fmt: skip
+    """FIRE 2.0 minimisation of the contact energy (Guenole et al. 2020, semi-implicit Euler).
 
     Parameters
     ----------
@@ -383,6 +404,8 @@ def fire(
         FIRE also stops when the rms residual is this fraction of the max-residual threshold.
     axes : tuple
         ``AXES[d]``: the dimension, as a compile-time constant.
+    law, c : int, float
+        The contact law and its stiffness (:func:`_forces`); default ``f = delta``.
 
     Returns
     -------
@@ -396,14 +419,14 @@ def fire(
     n_touch = np.empty(n, np.int64)
     return _fire(
         x, v, rad, start, nbr, off, x_ref, skin, ftol, max_steps, fabs, state, out,
-        rms_fraction, force, n_touch, axes,
+        rms_fraction, force, n_touch, axes, law, c,
     )  # fmt: skip
 
 
 @nb.njit(**_KERNEL)
 def _fire(
     x, v, rad, start, nbr, off, x_ref, skin, ftol, max_steps, fabs, state, out, rms_fraction,
-    force, n_touch, axes,
+    force, n_touch, axes, law, c,
 ):  # fmt: skip
     """:func:`fire`, with the work arrays ``force`` ``(N, d)`` and ``n_touch`` ``(N,)``."""
     dim = len(axes)
@@ -418,7 +441,7 @@ def _fire(
     limit2 = (0.5 * skin) * (0.5 * skin)
     status = MAX_STEPS
     for step in range(max_steps + 1):
-        e_tot, w_tot, touch, f_tot = _forces(x, rad, start, nbr, off, force, n_touch, axes)
+        e_tot, w_tot, touch, f_tot = _forces(x, rad, start, nbr, off, force, n_touch, axes, law, c)
         fmax2 = 0.0
         disp2 = 0.0
         power = 0.0
