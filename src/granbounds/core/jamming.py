@@ -117,9 +117,14 @@ class Jammer:
     box : (d,) array
     progress : Task or None
         Receives the FIRE steps and a status line.
+    law, c : int, float
+        Contact law of the kernels (``jk.LAW_UNIT``, ``LAW_HARMONIC``, ``LAW_HERTZ``) and its
+        stiffness; by default ``f = delta``, the unit harmonic springs of the generators.
     """
 
-    def __init__(self, x, r0, box, progress):
+    def __init__(self, x, r0, box, progress, law=jk.LAW_UNIT, c=1.0):
+        self.law = law
+        self.c = c
         self.dim = x.shape[1]
         self.rms_fraction = RMS_FRACTION[self.dim]
         self.cells_per_cutoff = CELLS_PER_CUTOFF[self.dim]
@@ -202,6 +207,8 @@ class Jammer:
                 self.out,
                 self.rms_fraction,
                 jk.AXES[self.dim],
+                self.law,
+                self.c,
             )
             done = int(self.state[5] - before)
             self.steps += done
@@ -342,6 +349,8 @@ def relax_to_pressure(
     force_tol=FORCE_TOL,
     stage_tol=STAGE_FORCE_TOL,
     final_steps=None,
+    window=(0.7, 1.5),
+    fabs=None,
 ):
     """Decompress the jammer in stages, FIRE after each, until its pressure is ``pressure``.
 
@@ -361,12 +370,18 @@ def relax_to_pressure(
         it is accepted if the pressure is on target (its state already passed
         ``stage_tol``); the stage record says ``converged: False``.  By default the final
         stage has the budget of any stage and must converge.
+    window : (float, float)
+        The pressure is on target between ``window[0] * pressure`` and
+        ``window[1] * pressure``.
+    fabs : float, optional
+        Absolute floor of FIRE's force tolerance (default ``1e-4 * pressure``).
 
     Returns
     -------
     Jammer, with ``stages`` (list of dicts) set.
     """
-    fabs = 1e-4 * pressure
+    fabs = 1e-4 * pressure if fabs is None else fabs
+    low, high = window
     jammed = []  # (phi, p) of jammed states, in order
     phi_unjammed = 0.0
     stages = []
@@ -379,7 +394,7 @@ def relax_to_pressure(
         stages.append(
             {"phi": jam.phi, "pressure": p, "steps": jam.steps, "converged": bool(converged)}
         )
-        on_target = 0.7 * pressure <= p <= 1.5 * pressure
+        on_target = low * pressure <= p <= high * pressure
         if final and final_steps is not None and on_target:
             break
         if p > 1e-2 * pressure:
@@ -388,7 +403,7 @@ def relax_to_pressure(
             # unjammed (or a loosely converged state that relaxed away): jamming lies above
             phi_unjammed = max(phi_unjammed, jam.phi)
             jammed = [s for s in jammed if s[0] > phi_unjammed]
-        if converged and 0.7 * pressure <= p <= 1.5 * pressure:
+        if converged and low * pressure <= p <= high * pressure:
             if final:
                 break
             final = True  # the pressure is right: balance the forces more tightly
