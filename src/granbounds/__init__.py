@@ -60,6 +60,8 @@ _LAZY = {
     "random_network": "planar.triangulation",
     "generate_packing": "planar.packing",
     "generate_packing3d": "spatial.packing3d",
+    "generate_pressurised": "core.pressurised",
+    "contact_law": "core.contact_laws",
     "read_assembly": "exchange",
     "read_any": "exchange",
     "write_assembly": "exchange",

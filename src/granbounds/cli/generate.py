@@ -1,8 +1,10 @@
-"""``granbounds generate``: a jammed lognormal disk packing with a chosen coordination number."""
+"""``granbounds generate``: a jammed lognormal packing with a chosen coordination number, or
+in equilibrium at a chosen pressure under a contact law (``--pressure``)."""
 
 from __future__ import annotations
 
 import math
+import sys
 import time
 
 from ..planar.packing import DEFAULT_CV, GAMMA_RANGE, generate_packing
@@ -19,7 +21,10 @@ def add_parser(sub):
         "3: spheres in a periodic cube) by FIRE energy minimisation just above jamming, "
         "remove the rattlers and bond the network to coordination number GAMMA (bridging "
         "near-contacts of the power triangulation to raise it, unbonding the weakest contacts "
-        "to lower it).",
+        "to lower it).  With --pressure instead of --gamma: a jammed frictionless packing in "
+        "mechanical equilibrium at pressure P under --contact-law (FIRE, then Newton on the "
+        "sparse Hessian, the solid fraction adjusted to the pressure); its contacts are the "
+        "overlapping pairs, with the law's forces fn and stiffnesses kn, kt.",
     )
     p.add_argument(
         "--n",
@@ -30,8 +35,30 @@ def add_parser(sub):
     p.add_argument(
         "--gamma",
         type=float,
-        required=True,
         help="coordination number 2M/N, in [3, 6] ([4, 10] with --dim 3)",
+    )
+    law = p.add_argument_group("packings at a pressure (instead of --gamma)")
+    law.add_argument(
+        "--pressure",
+        type=float,
+        metavar="P",
+        help="target pressure p = (1/dV) sum fn |l|, in the law's units: epsilon / length^d "
+        "(harmonic), the unit of --young (hertz; Pa in SI, force per length in 2D)",
+    )
+    law.add_argument(
+        "--contact-law",
+        choices=PRESSURE_LAWS,
+        help="harmonic soft spheres (default), frictionless hertz, or hertz-mindlin "
+        "(3D; frictionless compaction, Mindlin's kt stored)",
+    )
+    law.add_argument("--young", type=float, metavar="E", help="Young's modulus (hertz laws)")
+    law.add_argument("--poisson", type=float, metavar="NU", help="Poisson's ratio (hertz laws)")
+    law.add_argument("--epsilon", type=float, help="energy scale of the harmonic law (default 1)")
+    law.add_argument(
+        "--radius",
+        type=float,
+        metavar="R",
+        help="mean particle radius, in the length unit of the law (m for SI; default 1)",
     )
     p.add_argument(
         "--cv",
@@ -59,6 +86,12 @@ def check_packing_arguments(args):
     dim = getattr(args, "dim", 2)
     if dim not in (2, 3):
         raise CommandError(f"--dim must be 2 or 3, got {dim}")
+    if getattr(args, "pressure", None) is not None:
+        return check_pressure_arguments(args)
+    if args.gamma is None:
+        raise CommandError(
+            "give --gamma (a bonded packing) or --pressure (a packing at a pressure)"
+        )
     n_min, (lo, hi) = 10, GAMMA_RANGE
     if dim == 3:  # the 3D generator (and its numba kernels) loads only for a 3D packing
         from ..spatial.packing3d import GAMMA_RANGE as GAMMA_RANGE_3D
@@ -72,6 +105,52 @@ def check_packing_arguments(args):
         raise CommandError(f"--gamma must be in [{lo:g}, {hi:g}]{where}, got {args.gamma}")
     if args.seed < 0:
         raise CommandError(f"--seed must be >= 0, got {args.seed}")
+
+
+#: contact laws a packing at a pressure can be made with
+PRESSURE_LAWS = ("harmonic", "hertz", "hertz-mindlin")
+
+
+def _positive(name, value):
+    if not (math.isfinite(value) and value > 0):
+        raise CommandError(f"{name} must be a finite number > 0, got {value}")
+
+
+def check_pressure_arguments(args):
+    """The one-line complaints about --pressure and the contact law's options."""
+    if args.gamma is not None:
+        raise CommandError(
+            "--gamma and --pressure exclude each other: a packing at a pressure keeps its "
+            "overlapping contacts (its coordination number is the jammed one)"
+        )
+    n_min = 10 if args.dim == 2 else 20
+    if args.n < n_min:
+        raise CommandError(f"--n must be >= {n_min}, got {args.n}")
+    if args.seed < 0:
+        raise CommandError(f"--seed must be >= 0, got {args.seed}")
+    _positive("--pressure", args.pressure)
+    if args.radius is not None:
+        _positive("--radius", args.radius)
+    name = args.contact_law or "harmonic"
+    if name == "harmonic":
+        for option in ("young", "poisson"):
+            if getattr(args, option) is not None:
+                raise CommandError(f"--{option} is a parameter of the hertz laws, not harmonic")
+        if args.epsilon is not None:
+            _positive("--epsilon", args.epsilon)
+        return
+    if args.epsilon is not None:
+        raise CommandError(f"--epsilon is a parameter of the harmonic law, not {name}")
+    for option in ("young", "poisson"):
+        if getattr(args, option) is None:
+            raise CommandError(f"--contact-law {name} needs --young and --poisson")
+    _positive("--young", args.young)
+    if not (math.isfinite(args.poisson) and -1.0 < args.poisson < 0.5):
+        raise CommandError(f"--poisson must be in (-1, 0.5), got {args.poisson}")
+    if name == "hertz-mindlin" and args.dim != 3:
+        raise CommandError(
+            "--contact-law hertz-mindlin is a law of spheres: use --dim 3 (or hertz in 2D)"
+        )
 
 
 def check_arguments(args):
@@ -103,9 +182,65 @@ def summary(assembly, seconds=None):
     return line
 
 
+def pressure_summary(assembly, seconds=None):
+    """The lines reporting a packing at a pressure: the file's summary, and the state."""
+    m = assembly.meta
+    law = m["contact_law"]
+    noun = "spheres" if m["dim"] == 3 else "disks"
+    line = (
+        f"{m['n_particles']} {noun} ({m['rattlers_removed']} rattlers removed), "
+        f"{m['n_contacts']} contacts, {law['name']} law, eta {m['eta']:.4f}"
+    )
+    res = m["residual_force"]
+    state = (
+        f"z {m['coordination_number']:.4f} (z - 2d = {m['excess_coordination']:+.4f}), "
+        f"p {m['pressure']:.6g} (target {m['target_pressure']:g}, reduced "
+        f"{m['reduced_pressure']:.4g}), residual force {res['max']:.1e} of the mean contact "
+        f"force ({res['law_max']:.1e} with the law's forces at the stored positions)"
+    )
+    if seconds is not None:
+        state += f", {seconds:.1f} s"
+    return line, state
+
+
+def run_pressure(args):
+    from ..core.pressurised import generate_pressurised
+
+    name = args.contact_law or "harmonic"
+    if name == "harmonic":
+        params = {} if args.epsilon is None else {"epsilon": args.epsilon}
+    else:
+        params = {"young": args.young, "poisson": args.poisson}
+    t0 = time.perf_counter()
+    assembly = generate_pressurised(
+        args.n,
+        args.pressure,
+        name,
+        dim=args.dim,
+        radius=1.0 if args.radius is None else args.radius,
+        cv=args.cv,
+        aspect=args.aspect,
+        seed=args.seed,
+        progress=reporter_from_args(args),
+        **params,
+    )
+    assembly.save(args.output)
+    line, state = pressure_summary(assembly, time.perf_counter() - t0)
+    print(f"wrote {args.output}: {line}")
+    print(state, file=sys.stderr)
+    return 0
+
+
 def run(args):
     check_arguments(args)
     check_output_paths([args.output])
+    if args.pressure is not None:
+        return run_pressure(args)
+    law_options = ("contact_law", "young", "poisson", "epsilon", "radius")
+    given = [o for o in law_options if getattr(args, o) is not None]
+    if given:
+        option = "--" + given[0].replace("_", "-")
+        raise CommandError(f"{option} goes with --pressure (a packing at a pressure)")
     t0 = time.perf_counter()
     assembly = generate_packing(
         args.n,
