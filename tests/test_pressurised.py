@@ -108,7 +108,11 @@ def test_law_forces_from_positions_balance_to_the_float_floor(packing):
     residual = balance(a.n_particles, pairs, d, length, fn) / fn.mean()
     floor = float_floor(a, kn) / fn.mean()
     assert residual.max() < max(1e-12, 100.0 * floor)
-    assert residual.max() == pytest.approx(a.meta["residual_force"]["law_max"], rel=0.2)
+    # the meta's figure, from the file's branch vectors (these are minimum-image ones: the
+    # same to round-off, so the same floor, not the same digits)
+    law_max = a.meta["residual_force"]["law_max"]
+    assert law_max < max(1e-12, 100.0 * floor)
+    assert 1 / 3 < residual.max() / law_max < 3 or law_max < 1e-12
     # the stored forces are the law's, changed by no more than that floor
     state = law.state(a)
     assert np.abs(a.fn - state.fn).max() < max(1e-12 * fn.mean(), 100.0 * float_floor(a, kn))
@@ -286,3 +290,15 @@ def test_cli_bad_pressure_arguments(tmp_path, capsys, args, message):
     assert len(err.strip().splitlines()) == 1, err
     assert message in err and "Traceback" not in err
     assert not (tmp_path / "x.npz").exists()
+
+
+def test_progress_stages_and_no_print(capsys):
+    events = []
+    generate_pressurised(40, 1e-4, "hertz", dim=2, seed=1, progress=events.append, **E_STAR_1)
+    assert capsys.readouterr() == ("", "")
+    names = [e.name for e in events if e.kind == "start"]
+    assert names[0].startswith("jamming 40 disks") and names[1] == "equilibrium at the pressure"
+    for name in names:  # every event of a stage lies between its start and its end
+        kinds = [e.kind for e in events if e.name == name]
+        assert kinds[0] == "start" and kinds[-1] == "end" and kinds.count("end") == 1
+    assert any("p / p_target" in e.status for e in events if e.kind == "status")

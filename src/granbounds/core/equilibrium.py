@@ -175,23 +175,33 @@ def unit_normal_matrix(n_particles, p, q, normal):
     return _assemble(n_particles, p, q, np.einsum("ci,cj->cij", normal, normal))
 
 
-def _solve_pinned(matrix, rhs, dim, pin, shift=0.0):
+def _solve_pinned(matrix, rhs, dim, pin, shift=0.0, definite=False):
     """Solve ``matrix x = rhs`` with particle ``pin``'s ``d`` unknowns fixed at 0.
 
-    ``shift`` adds ``shift * mean(diag)`` to the diagonal (Levenberg-Marquardt).  Returns
-    None when the factorisation finds the matrix singular.
+    ``shift`` adds ``shift * mean(diag)`` to the diagonal (Levenberg-Marquardt).  The LU
+    factorisation pivots on the diagonal in the order of a symmetric permutation (SuperLU's
+    symmetric mode, a threshold of 0), so for a symmetric matrix it is ``L D L^T`` and the
+    signs of ``U``'s diagonal are its inertia (Sylvester).  With ``definite``, a matrix with a
+    negative pivot is refused.  Returns None when the matrix is refused or singular.
     """
     size = matrix.shape[0]
     free = np.ones(size, bool)
     free[pin * dim : pin * dim + dim] = False
     reduced = matrix[free][:, free].tocsc()
+    diag = reduced.diagonal()
     if shift:
-        diag = reduced.diagonal()
         reduced = reduced + sp.diags(shift * float(np.mean(np.abs(diag))) * np.ones(len(diag)))
     try:
-        lu = splu(reduced.tocsc(), permc_spec="MMD_AT_PLUS_A")
+        lu = splu(
+            reduced.tocsc(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+            options={"SymmetricMode": True},
+        )  # fmt: skip
     except RuntimeError:  # "Factor is exactly singular"
         return None
+    if definite and np.array_equal(lu.perm_r, lu.perm_c):
+        # pivots below round-off of the diagonal count as zero, not as negative curvature
+        if np.any(lu.U.diagonal() < -1e-12 * float(np.mean(np.abs(diag)))):
+            return None
     out = np.zeros(size)
     out[free] = lu.solve(rhs[free])
     if not np.all(np.isfinite(out)):
@@ -225,16 +235,20 @@ def _wrap(x, box):
     return x - np.floor(x / box) * box
 
 
+#: Longest Newton step, in mean radii (the line search shortens it further)
+TRUST = 0.1
 #: Levenberg-Marquardt shifts of the Newton system, in units of the mean diagonal of H
-_SHIFTS = (0.0, 1e-10, 1e-8, 1e-6, 1e-4, 1e-2, 1.0, 1e2)
+_SHIFTS = (0.0, 1e-10, 1e-8, 1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 1e-1, 1.0, 1e2)
 
 
-def newton(x, box, rad, law, tol=1e-14, max_iterations=200, skin=None, progress=None):
+def newton(x, box, rad, law, tol=1e-14, max_iterations=300, skin=None, progress=None):
     """Newton iterations on the sparse Hessian to mechanical equilibrium.
 
     Each step solves ``(H + mu mean(diag H)) dx = F`` (one particle pinned), ``mu`` the
-    least of :data:`_SHIFTS` that gives a descent direction (``F . dx > 0``: away from a
-    minimum ``H`` may be indefinite); the step, at most twice the mean overlap long, is
+    least of :data:`_SHIFTS` that makes the matrix positive definite (its inertia from the
+    factorisation: away from a minimum ``H`` may be indefinite, and a Newton step would
+    head for a saddle), so that ``dx`` is a descent direction; the step, at most twice the
+    mean overlap long, is
     halved until it lowers the energy (Armijo) or, where the energy no longer resolves the
     change, ``|F|``.  The iterations stop at ``max |F_i| <= tol mean(fn)``, when no step
     helps or the residual stops falling (the floating-point floor of the module docstring),
@@ -289,10 +303,10 @@ def newton(x, box, rad, law, tol=1e-14, max_iterations=200, skin=None, progress=
             break
         H = hessian(n, terms)
         pin = int(np.argmax(np.bincount(np.r_[terms.p, terms.q], minlength=n)))
-        trust = 2.0 * float(np.mean(terms.overlap))
+        trust = TRUST * float(np.mean(rad))
         step = None
         for mu in _SHIFTS:
-            dx = _solve_pinned(H, force.ravel(), dim, pin, mu)
+            dx = _solve_pinned(H, force.ravel(), dim, pin, mu, definite=True)
             if dx is None:
                 continue
             descent = float(force.ravel() @ dx)
@@ -323,11 +337,11 @@ def newton(x, box, rad, law, tol=1e-14, max_iterations=200, skin=None, progress=
             progress.set_status(f"|F|max/f {residual:.1e}")
             progress.update(1)
         # Newton halves the residual at least once it converges: three steps that do not,
-        # at a small residual, are the floating-point floor (fifteen at larger ones: contacts
+        # at a small residual, are the floating-point floor (sixty at larger ones: contacts
         # opening and closing, or shifted steps far from the minimum)
         stalled = stalled + 1 if residual > 0.5 * best else 0
         best = min(best, residual)
-        if stalled >= (3 if residual < 1e-6 else 15):
+        if stalled >= (3 if residual < 1e-6 else 60):
             break
         moved = np.max(np.sum((x - x_ref) ** 2, axis=1))
         if moved > (0.5 * skin) ** 2:

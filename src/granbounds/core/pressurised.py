@@ -9,13 +9,19 @@ The protocol, in 2D (disks in a periodic rectangle) and 3D (spheres in a periodi
    :mod:`._jamming_kernels`), decompressed in stages (:func:`.jamming.relax_to_pressure`)
    until the reduced pressure ``p / P0`` is about the target, or :data:`HANDOVER_PRESSURE`
    if that is higher (FIRE's loose stages are not reliable closer to jamming).
-3. **Equilibrium at the pressure**: FIRE to ``1e-3`` of the mean force (:data:`FIRE_POLISH`),
-   rattlers (fewer than ``d + 1`` force-bearing contacts) removed, repeatedly, and Newton
-   iterations on the sparse Hessian (:func:`.equilibrium.newton`) balance the forces to
-   the floating-point floor.  The radii are then rescaled (a secant on
-   ``y = (p / p_target)^(1/beta)``, ``beta = 1`` harmonic, ``3/2`` Hertz, about linear in
-   the solid fraction above jamming, with bisection against the states found unjammed) and
-   the state balanced again, until the pressure is within :data:`PRESSURE_TOL` of the
+3. **Equilibrium at the pressure**: FIRE (loose, then to ``1e-3`` of the mean force,
+   tighter if Newton needs it: :data:`FIRE_POLISH`), rattlers (fewer than ``d + 1``
+   force-bearing contacts) removed, repeatedly, and Newton iterations on the sparse Hessian
+   (:func:`.equilibrium.newton`, shifted to positive definite where it is not) balance the
+   forces to the floating-point floor.  The radii are then rescaled, at most half way to
+   the jamming point the last states imply (a secant on ``y = (p / p_target)^(1/beta)``,
+   ``beta = 1`` harmonic, ``3/2`` Hertz, about linear in the solid fraction above jamming),
+   and the rescaled state balanced by Newton first: a continuation of the equilibrium,
+   which near jamming is far cheaper and surer than FIRE (FIRE needs ~1e5-1e6 steps to
+   reach a state from which Newton converges there, Newton follows the branch in tens of
+   iterations).  States found unjammed bracket the search (bisection); small packings may
+   unjam at a jump above the target, where a new branch is jammed by compressing the
+   unjammed state.  This ends when the pressure is within :data:`PRESSURE_TOL` of the
    target; the cell, centres and radii are finally scaled to the mean ``radius`` and
    balanced once more in those units.
 4. **Forces**: the contacts are the overlapping pairs; ``kn``, ``kt``, ``fn`` come from the
@@ -28,10 +34,10 @@ The protocol, in 2D (disks in a periodic rectangle) and 3D (spheres in a periodi
 Why a fixed cell with a secant/bisection on the solid fraction rather than a barostat: the
 fixed-cell FIRE and its staged decompression exist, are deterministic and tested; with the
 cell fixed the equilibrium is a plain energy minimum that Newton can finish exactly, and the
-pressure of equilibria is a monotonic, nearly linear (after the ``1/beta`` power) function
-of the solid fraction, so a secant reaches 1 % (here ``2e-3``) in a few balanced states,
-and a state that unjams is simply a bracket.  A barostat would add the cell to the dynamics
-and need a stopping rule on both the forces and the stress.
+pressure of equilibria along a branch is a monotonic, nearly linear (after the ``1/beta``
+power) function of the solid fraction, so a secant reaches 1 % (here ``2e-3``) in a few
+balanced states, and a state that unjams is simply a bracket.  A barostat would add the
+cell to the dynamics and need a stopping rule on both the forces and the stress.
 
 Pressure units: ``P0 = eps / D^d`` (harmonic) or ``E* D^(3-d)`` (Hertz), ``D = 2 radius``;
 ``pressure`` is given and reported in the law's own units (pascals for Hertz in SI; force
@@ -60,6 +66,7 @@ from .jamming import (
     FORCE_TOL,
     MEAN_RADIUS,
     SKIN_RANGE,
+    STAGE_FORCE_TOL,
     Jammer,
     PackingError,
     canonical_edges,
@@ -96,7 +103,7 @@ HANDOVER_PRESSURE = 1e-3
 #: The staged decompression accepts a pressure within this factor of the handover one.
 FIRE_WINDOW = (0.7, 1.5)
 #: A secant step goes at most this fraction of the way to the jamming point it implies.
-MAX_STEP_TO_JAMMING = 0.9
+MAX_STEP_TO_JAMMING = 0.5
 #: A balanced state whose force-bearing network holds fewer than this fraction of the
 #: particles (or whose pressure is below 1 % of the target) counts as unjammed.
 MIN_JAMMED_FRACTION = 0.5
@@ -109,6 +116,8 @@ NEWTON_TOL = 1e-14
 #: Newton's result is accepted within this factor of the floating-point floor of its
 #: residual (``ulp(L) max(kn) / mean(fn)``), else FIRE tightens the state and Newton restarts.
 NEWTON_ACCEPT = 100.0
+#: A Newton run ending above this residual failed (FIRE takes over).
+NEWTON_FAILED = 1e-6
 #: FIRE tolerances (max |F_i| / mean fn) tried in turn before Newton: near jamming FIRE's
 #: handover state (2e-2) may still sit on directions of negative curvature, where Newton
 #: rearranges slowly; at 1e-3 it is in the basin of the minimum (seen: 3 negative
@@ -116,11 +125,8 @@ NEWTON_ACCEPT = 100.0
 FIRE_POLISH = (1e-3, 1e-5, 1e-7)
 #: FIRE step budget of each of those stages.
 FIRE_POLISH_STEPS = 200_000
-#: A balanced state within this relative distance of the target pressure is rescaled and
-#: given to Newton directly (no FIRE): the new equilibrium is the continuation of the old.
-NEWTON_FIRST = 0.25
 #: Most secant steps on the cell volume.
-MAX_PRESSURE_STEPS = 20
+MAX_PRESSURE_STEPS = 40
 #: Peak memory per particle placed (sparse LU of the Hessian; measured with margin).
 BYTES_PER_PARTICLE = {2: 4000, 3: 12000}
 #: ``dp*/dphi`` of a jammed harmonic packing (reduced units), before two stages give a
@@ -266,33 +272,45 @@ class _Equilibrium:
 
     def balance(self, newton_first=False):
         """Balance the state: Newton from it (``newton_first``: a balanced state rescaled a
-        little), else, and whenever Newton misses its floating-point floor, FIRE to each
-        tolerance of :data:`FIRE_POLISH` in turn with Newton after each (rattlers removed,
-        repeatedly).
+        little), else, and whenever Newton misses its floating-point floor, FIRE at the
+        loose stage tolerance (the state may have to rearrange) and then at each tolerance
+        of :data:`FIRE_POLISH` in turn, Newton after each one FIRE reaches (rattlers
+        removed, repeatedly).
 
         Raises _Unjammed when the state relaxes to (nearly) zero pressure.
         """
-        jam = self.jam
-        ladder = ((None,) if newton_first else ()) + FIRE_POLISH
-        for tol in ladder:
-            if tol is not None:
-                before = jam.steps
-                # the absolute floor (reduced force units: the mean force at the target is
-                # about the target pressure) lets an unjamming state stop early
-                jam.minimise(tol, FIRE_POLISH_STEPS, tol * self.target)
-                self.fire_polish_steps += jam.steps - before
-                if jam.pressure < 1e-2 * self.target:
-                    raise _Unjammed
-            result, idx = self._newton(self.idx if tol is None else None)
-            self.result, self.idx = result, idx
-            if self.pressure() < 1e-2 * self.target:
-                raise _Unjammed
-            if result.residual <= max(NEWTON_ACCEPT * _floor(result, jam.box), NEWTON_TOL):
+        if newton_first and self._newton_balances(self.idx):
+            return
+        self._fire(STAGE_FORCE_TOL)
+        for k, tol in enumerate(FIRE_POLISH):
+            reached = self._fire(tol)
+            last = k == len(FIRE_POLISH) - 1
+            if (reached or last) and self._newton_balances(None):
                 return
-        raise PackingError(  # pragma: no cover - not seen
-            f"the forces could not be balanced (residual {result.residual:.2e} of the mean "
-            "force after Newton from FIRE's tightest state)"
+        raise PackingError(
+            f"the forces could not be balanced (residual {self.result.residual:.2e} of the "
+            f"mean force after Newton from FIRE's tightest state): use a larger pressure"
         )
+
+    def _fire(self, tol):
+        """FIRE to ``tol`` of the mean force; whether it got there.  Raises _Unjammed."""
+        jam = self.jam
+        before = jam.steps
+        # the absolute floor (reduced force units: the mean force at the target is about the
+        # target pressure) lets an unjamming state stop early
+        reached = jam.minimise(tol, FIRE_POLISH_STEPS, tol * self.target)
+        self.fire_polish_steps += jam.steps - before
+        if jam.pressure < 1e-2 * self.target:
+            raise _Unjammed
+        return reached
+
+    def _newton_balances(self, idx):
+        """Newton (:meth:`_newton`); whether it reached its floating-point floor."""
+        result, idx = self._newton(idx)
+        self.result, self.idx = result, idx
+        if self.pressure() < 1e-2 * self.target:
+            raise _Unjammed
+        return result.residual <= max(NEWTON_ACCEPT * _floor(result, self.jam.box), NEWTON_TOL)
 
     def _newton(self, idx=None):
         """Newton on the particles ``idx`` (default: those that are not rattlers), again
@@ -317,8 +335,8 @@ class _Equilibrium:
             jam.x[idx] = result.x
             t = result.terms
             local = remove_rattlers(len(idx), t.p, t.q, jam.dim + 1)
-            if local.all():
-                return result, idx
+            if local.all() or result.residual > NEWTON_FAILED:
+                return result, idx  # balanced; or not, and FIRE is needed, not fewer particles
             idx = idx[local]
 
     def pressure(self):
@@ -369,6 +387,25 @@ def _next_phi(jammed, phi_unjammed, phi_j_guess, target, beta):
         above = min(f for f, _p in jammed)
         phi = 0.5 * (phi_unjammed + above)
     return phi
+
+
+def _branch_ends_above(jammed, u, target, beta):
+    """Whether the balanced states ``jammed`` (``(u, p)``) cannot reach the target above the
+    unjammed size ``u``: the line through the two nearest above it, at ``u``, is still
+    above the target by more than :data:`PRESSURE_TOL` (the branch unjams at a jump, which
+    small packings do), or they are within ``1e-9`` of ``u``."""
+    above = sorted({f: p for f, p in jammed if f > u}.items())  # one per size, the latest
+    if not above:
+        return False
+    (f2, p2) = above[0]
+    if f2 - u <= 1e-9 * u:
+        return True
+    y2 = (p2 / target) ** (1 / beta)
+    if y2 <= 1.0 + PRESSURE_TOL or len(above) < 2:
+        return False
+    f3, p3 = above[1]
+    slope = ((p3 / target) ** (1 / beta) - y2) / (f3 - f2)
+    return slope > 0 and y2 - slope * (f2 - u) > (1.0 + PRESSURE_TOL) ** (1 / beta)
 
 
 def _jamming_guess(stages, u, p, dim, beta):
@@ -424,7 +461,8 @@ def generate_pressurised(
     seed : int
         The same seed gives the same packing bit for bit.
     progress : Reporter or callable, optional
-        Receives the stages "jamming" (FIRE steps) and "equilibrium" (Newton steps).
+        Receives the stages "jamming" (FIRE steps) and "equilibrium at the pressure" (FIRE
+        and Newton steps, with the pressure and residual reached).
     **law_parameters
         The law's parameters (``epsilon``; ``young``, ``poisson``).
 
@@ -485,7 +523,8 @@ def generate_pressurised(
             # way from wherever they stopped
             jam.stages = []
 
-    with reporter.task("equilibrium at the pressure", unit="Newton steps") as task:
+    with reporter.task("equilibrium at the pressure", unit="FIRE and Newton steps") as task:
+        jam.progress = task  # FIRE's steps from here on count in this stage
         eq = _Equilibrium(jam, law, reduced, task)
         # jamming as FIRE's last two stages put it (y linear in u = a^d, phi / u the solid
         # fraction of every particle placed at a = 1)
@@ -495,27 +534,56 @@ def generate_pressurised(
         ]
         phi_j_guess = None
         jammed, phi_unjammed, saved = [], 0.0, None
-        steps = 0
-        near = False  # the last balanced state is near the target: Newton first
+        steps = compressions = branches = 0
+        probed = False  # whether the branch is being followed below where it unjammed
+        # relative size step of a compression from an unjammed state: to about half the
+        # target pressure, as the bulk guess has it
+        step = 0.5 * (reduced / _BULK_GUESS[dim]) ** (1 / beta)
+        near = False  # whether the state is a balanced one rescaled: Newton first
         while True:
             try:
                 eq.balance(newton_first=near)
             except _Unjammed:
-                phi_unjammed = max(phi_unjammed, jam.a**dim)
-                if saved is None:  # not jammed yet: compress
-                    jam.set_size(jam.a**dim * (1.0 + 2e-3 * 2 ** min(steps, 10)))
+                u = jam.a**dim
+                # a branch that unjams again after its end was probed by continuation:
+                # it does end above the target
+                ends = probed or (
+                    saved is not None
+                    and _branch_ends_above(jammed, u, reduced, beta)
+                    and phi_unjammed == u  # (not a first unjamming far from the branch)
+                )
+                probed = False
+                if saved is None or ends:
+                    # not jammed yet, or the jammed states end (unjam at a jump) above the
+                    # target: compress this unjammed state until it jams again, a new branch
+                    if ends:
+                        jammed, saved, phi_j_guess, branches = [], None, None, branches + 1
+                    phi_unjammed = u
+                    jam.set_size(u * (1.0 + step * 2.0**compressions))
+                    compressions += 1
                 else:
+                    phi_unjammed = max(phi_unjammed, u)
                     eq.restore(saved)
                     jam.set_size(_next_phi(jammed, phi_unjammed, phi_j_guess, reduced, beta))
                 near = False
             else:
+                compressions = 0
                 jammed.append((jam.a**dim, eq.pressure()))
+                task.set_status(
+                    f"p / p_target {jammed[-1][1] / reduced:.4f}, residual "
+                    f"{eq.result.residual:.1e}, {len(eq.idx)} particles"
+                )
                 saved = eq.save()
                 if phi_j_guess is None:
                     phi_j_guess = _jamming_guess(stages, *jammed[-1], dim, beta)
                 if abs(jammed[-1][1] / reduced - 1.0) <= PRESSURE_TOL:
                     break
-                near = abs(jammed[-1][1] / reduced - 1.0) <= NEWTON_FIRST
+                if phi_unjammed and _branch_ends_above(jammed, phi_unjammed, reduced, beta):
+                    # the states found unjammed at phi_unjammed came from a large step; the
+                    # balanced ones stay above the target down to it: probe below it by
+                    # continuation (if they unjam again, the branch ends above the target)
+                    phi_unjammed, probed = 0.0, True
+                near = True  # continuation: Newton from the rescaled state first
                 jam.set_size(_next_phi(jammed, phi_unjammed, phi_j_guess, reduced, beta))
             steps += 1
             if steps > MAX_PRESSURE_STEPS:
@@ -533,7 +601,7 @@ def generate_pressurised(
         eq.newton_iterations += final.iterations
     return _assembly(final, box, r, law, eq, dict(
         n=n, pressure=pressure, reduced=reduced, unit=unit, radius=radius, cv=cv,
-        aspect=aspect, seed=seed, jam=jam, pressure_steps=steps,
+        aspect=aspect, seed=seed, jam=jam, pressure_steps=steps, branches=branches,
     ))  # fmt: skip
 
 
@@ -613,6 +681,7 @@ def _assembly(final, box, r, law, eq, run):
             "newton_iterations": int(eq.newton_iterations),
             "newton_solves": int(eq.newton_solves),
             "pressure_steps": int(run["pressure_steps"]),
+            "branches": int(run["branches"]),
             "pressure_tolerance": PRESSURE_TOL,
             "rattlers": f"fewer than {dim + 1} force-bearing contacts, removed repeatedly",
         },
