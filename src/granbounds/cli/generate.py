@@ -226,7 +226,7 @@ def run_pressure(args):
     )
     assembly.save(args.output)
     line, state = pressure_summary(assembly, time.perf_counter() - t0)
-    print(f"wrote {args.output}: {line}")
+    print(f"wrote {args.output}: {line}", flush=True)
     print(state, file=sys.stderr)
     return 0
 

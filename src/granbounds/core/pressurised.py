@@ -243,6 +243,10 @@ class _Unjammed(Exception):
     """The state relaxed to (nearly) zero pressure: its solid fraction is below jamming."""
 
 
+class _Unbalanced(PackingError):
+    """Neither Newton nor FIRE balanced the state (the driver retries a smaller step)."""
+
+
 class _Equilibrium:
     """Balance the jammer's state by Newton, FIRE tightening it first as needed.
 
@@ -287,7 +291,7 @@ class _Equilibrium:
             last = k == len(FIRE_POLISH) - 1
             if (reached or last) and self._newton_balances(None):
                 return
-        raise PackingError(
+        raise _Unbalanced(
             f"the forces could not be balanced (residual {self.result.residual:.2e} of the "
             f"mean force after Newton from FIRE's tightest state): use a larger pressure"
         )
@@ -543,6 +547,14 @@ def generate_pressurised(
         while True:
             try:
                 eq.balance(newton_first=near)
+            except _Unbalanced:
+                if saved is None:
+                    raise
+                # a smaller step from the last balanced state
+                failed = jam.a**dim
+                eq.restore(saved)
+                jam.set_size(0.5 * (jam.a**dim + failed))
+                near = True
             except _Unjammed:
                 u = jam.a**dim
                 # a branch that unjams again after its end was probed by continuation:
