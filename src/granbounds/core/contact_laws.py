@@ -15,7 +15,7 @@ law                 ``fn``                                      ``kn``, ``kt``
 
 with ``sigma = r_p + r_q``, ``R* = r_p r_q / (r_p + r_q)``, ``a = sqrt(R* delta)`` the
 radius of the contact area, and for identical grains of Young's modulus ``E`` and Poisson's
-ratio ``nu`` (shear modulus ``G = E / (2 (1 + nu))``)
+ratio ``nu`` (shear modulus ``G = E / (2 (1 + nu))``)::
 
     E* = E / (2 (1 - nu^2)),    G* = G / (2 (2 - nu)).
 

@@ -4,7 +4,7 @@ The energy of overlapping particles under a force law (:mod:`.contact_laws`) is
 ``U = sum_c u(delta_c)``, ``delta_c = r_p + r_q - |l_c|``.  With the normal
 ``n_c = l_c / |l_c|`` (from ``p`` to ``q``), the contact force ``f_c = u'(delta_c)`` pushes
 ``q`` along ``n_c`` and ``p`` against it, and the second derivative with respect to the
-relative displacement ``u_q - u_p`` is the block (DESIGN.md sec. 10)
+relative displacement ``u_q - u_p`` is the block (DESIGN.md sec. 10)::
 
     K_c = kn n n^T - (f_c / |l_c|) (I - n n^T),      kn = u''(delta_c),
 

@@ -181,7 +181,7 @@ class Jammer:
         return jk.neighbour_list(self.x, self.box, self.a * self.r0, skin, self.cells_per_cutoff)
 
     def minimise(self, ftol, max_steps, fabs):
-        """FIRE until max |F| <= max(ftol * mean contact force, fabs) or ``max_steps``."""
+        """FIRE until ``max |F| <= max(ftol * mean contact force, fabs)`` or ``max_steps``."""
         mean_r = self.a * float(np.mean(self.r0))
         budget = max_steps
         while True:
