@@ -501,18 +501,7 @@ def generate_pressurised(
     beta = 1.5 if isinstance(law, Hertz) else 1.0
     rng = np.random.default_rng(seed)
     r0 = lognormal_radii(n, cv, rng)
-    volume = (np.pi * np.sum(r0**2) if dim == 2 else 4.0 / 3.0 * np.pi * np.sum(r0**3)) / (
-        PHI_START[dim]
-    )
-    if dim == 2:
-        box = np.array([np.sqrt(volume * aspect), np.sqrt(volume / aspect)])
-    else:
-        box = np.full(3, float(np.cbrt(volume)))
-    if 2.0 * r0.max() + SKIN_RANGE[1] * r0.mean() >= box.min():
-        raise PackingError(
-            f"the largest particle (radius {r0.max():.3g} mean radii) is too large for the "
-            f"cell ({box.min():.3g} mean radii): use a larger n or a smaller cv"
-        )
+    box = _initial_cell(r0, dim, aspect)
     reporter = as_reporter(progress)
     noun = "disks" if dim == 2 else "spheres"
     with reporter.task(f"jamming {n} {noun} ({law.name})", unit="FIRE steps") as task:
@@ -526,84 +515,10 @@ def generate_pressurised(
             # the loose stages wandered near jamming: the balanced states below find the
             # way from wherever they stopped
             jam.stages = []
-
     with reporter.task("equilibrium at the pressure", unit="FIRE and Newton steps") as task:
         jam.progress = task  # FIRE's steps from here on count in this stage
         eq = _Equilibrium(jam, law, reduced, task)
-        # jamming as FIRE's last two stages put it (y linear in u = a^d, phi / u the solid
-        # fraction of every particle placed at a = 1)
-        unit_phi = jam.phi / jam.a**dim
-        stages = [
-            (st["phi"] / unit_phi, st["pressure"]) for st in jam.stages if st["pressure"] > 0
-        ]
-        phi_j_guess = None
-        jammed, phi_unjammed, saved = [], 0.0, None
-        steps = compressions = branches = 0
-        probed = False  # whether the branch is being followed below where it unjammed
-        # relative size step of a compression from an unjammed state: to about half the
-        # target pressure, as the bulk guess has it
-        step = 0.5 * (reduced / _BULK_GUESS[dim]) ** (1 / beta)
-        near = False  # whether the state is a balanced one rescaled: Newton first
-        while True:
-            try:
-                eq.balance(newton_first=near)
-            except _Unbalanced:
-                if saved is None:
-                    raise
-                # a smaller step from the last balanced state
-                failed = jam.a**dim
-                eq.restore(saved)
-                jam.set_size(0.5 * (jam.a**dim + failed))
-                near = True
-            except _Unjammed:
-                u = jam.a**dim
-                # a branch that unjams again after its end was probed by continuation:
-                # it does end above the target
-                ends = probed or (
-                    saved is not None
-                    and _branch_ends_above(jammed, u, reduced, beta)
-                    and phi_unjammed == u  # (not a first unjamming far from the branch)
-                )
-                probed = False
-                if saved is None or ends:
-                    # not jammed yet, or the jammed states end (unjam at a jump) above the
-                    # target: compress this unjammed state until it jams again, a new branch
-                    if ends:
-                        jammed, saved, phi_j_guess, branches = [], None, None, branches + 1
-                    phi_unjammed = u
-                    jam.set_size(u * (1.0 + step * 2.0**compressions))
-                    compressions += 1
-                else:
-                    phi_unjammed = max(phi_unjammed, u)
-                    eq.restore(saved)
-                    jam.set_size(_next_phi(jammed, phi_unjammed, phi_j_guess, reduced, beta))
-                near = False
-            else:
-                compressions = 0
-                jammed.append((jam.a**dim, eq.pressure()))
-                task.set_status(
-                    f"p / p_target {jammed[-1][1] / reduced:.4f}, residual "
-                    f"{eq.result.residual:.1e}, {len(eq.idx)} particles"
-                )
-                saved = eq.save()
-                if phi_j_guess is None:
-                    phi_j_guess = _jamming_guess(stages, *jammed[-1], dim, beta)
-                if abs(jammed[-1][1] / reduced - 1.0) <= PRESSURE_TOL:
-                    break
-                if phi_unjammed and _branch_ends_above(jammed, phi_unjammed, reduced, beta):
-                    # the states found unjammed at phi_unjammed came from a large step; the
-                    # balanced ones stay above the target down to it: probe below it by
-                    # continuation (if they unjam again, the branch ends above the target)
-                    phi_unjammed, probed = 0.0, True
-                near = True  # continuation: Newton from the rescaled state first
-                jam.set_size(_next_phi(jammed, phi_unjammed, phi_j_guess, reduced, beta))
-            steps += 1
-            if steps > MAX_PRESSURE_STEPS:
-                last = f"{jammed[-1][1] / reduced:.4g} of it" if jammed else "unjammed"
-                raise PackingError(
-                    f"the pressure did not settle within {PRESSURE_TOL:g} of the target in "
-                    f"{MAX_PRESSURE_STEPS} steps (last {last}): use a larger n"
-                )
+        steps, branches = _search(eq, reduced, beta, task)
         # physical units: radii radius * r0, the cell and the centres scaled alike; Newton
         # again, for the round-off of the scaling
         factor = radius / jam.a
@@ -615,6 +530,106 @@ def generate_pressurised(
         n=n, pressure=pressure, reduced=reduced, unit=unit, radius=radius, cv=cv,
         aspect=aspect, seed=seed, jam=jam, pressure_steps=steps, branches=branches,
     ))  # fmt: skip
+
+
+def _initial_cell(r0, dim, aspect):
+    """The cell of the random initial state, at solid fraction :data:`PHI_START`."""
+    if dim == 2:
+        volume = np.pi * np.sum(r0**2) / PHI_START[2]
+        box = np.array([np.sqrt(volume * aspect), np.sqrt(volume / aspect)])
+    else:
+        box = np.full(3, float(np.cbrt(4.0 / 3.0 * np.pi * np.sum(r0**3) / PHI_START[3])))
+    if 2.0 * r0.max() + SKIN_RANGE[1] * r0.mean() >= box.min():
+        raise PackingError(
+            f"the largest particle (radius {r0.max():.3g} mean radii) is too large for the "
+            f"cell ({box.min():.3g} mean radii): use a larger n or a smaller cv"
+        )
+    return box
+
+
+def _search(eq, reduced, beta, task):
+    """Balanced states along a secant/bisection in the size ``u = a^d`` until the pressure
+    is within :data:`PRESSURE_TOL` of ``reduced`` (module docstring, step 3).
+
+    Returns
+    -------
+    steps, branches : int
+        Balanced (or unjammed) states tried, and jammed branches left for new ones.
+    """
+    jam = eq.jam
+    dim = jam.dim
+    # jamming as FIRE's last two stages put it (y linear in u = a^d, phi / u the solid
+    # fraction of every particle placed at a = 1)
+    unit_phi = jam.phi / jam.a**dim
+    stages = [(st["phi"] / unit_phi, st["pressure"]) for st in jam.stages if st["pressure"] > 0]
+    phi_j_guess = None
+    jammed, phi_unjammed, saved = [], 0.0, None
+    steps = compressions = branches = 0
+    probed = False  # whether the branch is being followed below where it unjammed
+    # relative size step of a compression from an unjammed state: to about half the target
+    # pressure, as the bulk guess has it
+    step = 0.5 * (reduced / _BULK_GUESS[dim]) ** (1 / beta)
+    near = False  # whether the state is a balanced one rescaled: Newton first
+    while True:
+        try:
+            eq.balance(newton_first=near)
+        except _Unbalanced:
+            if saved is None:
+                raise
+            # a smaller step from the last balanced state
+            failed = jam.a**dim
+            eq.restore(saved)
+            jam.set_size(0.5 * (jam.a**dim + failed))
+            near = True
+        except _Unjammed:
+            u = jam.a**dim
+            # a branch that unjams again after its end was probed by continuation does end
+            # above the target
+            ends = probed or (
+                saved is not None
+                and _branch_ends_above(jammed, u, reduced, beta)
+                and phi_unjammed == u  # (not a first unjamming far from the branch)
+            )
+            probed = False
+            if saved is None or ends:
+                # not jammed yet, or the jammed states end (unjam at a jump) above the
+                # target: compress this unjammed state until it jams again, a new branch
+                if ends:
+                    jammed, saved, phi_j_guess, branches = [], None, None, branches + 1
+                phi_unjammed = u
+                jam.set_size(u * (1.0 + step * 2.0**compressions))
+                compressions += 1
+            else:
+                phi_unjammed = max(phi_unjammed, u)
+                eq.restore(saved)
+                jam.set_size(_next_phi(jammed, phi_unjammed, phi_j_guess, reduced, beta))
+            near = False
+        else:
+            compressions = 0
+            jammed.append((jam.a**dim, eq.pressure()))
+            task.set_status(
+                f"p / p_target {jammed[-1][1] / reduced:.4f}, residual "
+                f"{eq.result.residual:.1e}, {len(eq.idx)} particles"
+            )
+            saved = eq.save()
+            if phi_j_guess is None:
+                phi_j_guess = _jamming_guess(stages, *jammed[-1], dim, beta)
+            if abs(jammed[-1][1] / reduced - 1.0) <= PRESSURE_TOL:
+                return steps, branches
+            if phi_unjammed and _branch_ends_above(jammed, phi_unjammed, reduced, beta):
+                # the states found unjammed at phi_unjammed came from a large step; the
+                # balanced ones stay above the target down to it: probe below it by
+                # continuation (if they unjam again, the branch ends above the target)
+                phi_unjammed, probed = 0.0, True
+            near = True  # continuation: Newton from the rescaled state first
+            jam.set_size(_next_phi(jammed, phi_unjammed, phi_j_guess, reduced, beta))
+        steps += 1
+        if steps > MAX_PRESSURE_STEPS:
+            last = f"{jammed[-1][1] / reduced:.4g} of it" if jammed else "unjammed"
+            raise PackingError(
+                f"the pressure did not settle within {PRESSURE_TOL:g} of the target in "
+                f"{MAX_PRESSURE_STEPS} steps (last {last}): use a larger n"
+            )
 
 
 def _assembly(final, box, r, law, eq, run):
