@@ -21,8 +21,9 @@ at a pressure of ``1e-7``, where ``delta ~ 1e-7 D``).  :func:`project_forces` th
 forces of the stored state: the law's forces changed by the least amount (least squares)
 that balances every particle to round-off, a change of the size of that floor.
 
-Everything is vectorised over contacts (NumPy, SciPy sparse); the LU factorisation is
-SciPy's SuperLU.
+Everything is vectorised over contacts (NumPy, SciPy sparse); the factorisations are
+CHOLMOD's (``cvxopt.cholmod``, a Cholesky that fails on an indefinite matrix, which tells
+Newton to shift it), SuperLU where CHOLMOD cannot serve.
 """
 
 from __future__ import annotations
@@ -178,11 +179,11 @@ def unit_normal_matrix(n_particles, p, q, normal):
 def _solve_pinned(matrix, rhs, dim, pin, shift=0.0, definite=False):
     """Solve ``matrix x = rhs`` with particle ``pin``'s ``d`` unknowns fixed at 0.
 
-    ``shift`` adds ``shift * mean(diag)`` to the diagonal (Levenberg-Marquardt).  The LU
-    factorisation pivots on the diagonal in the order of a symmetric permutation (SuperLU's
-    symmetric mode, a threshold of 0), so for a symmetric matrix it is ``L D L^T`` and the
-    signs of ``U``'s diagonal are its inertia (Sylvester).  With ``definite``, a matrix with a
-    negative pivot is refused.  Returns None when the matrix is refused or singular.
+    ``shift`` adds ``shift * mean(diag)`` to the diagonal (Levenberg-Marquardt).  With
+    ``definite`` the matrix must be positive definite: it is factorised by CHOLMOD
+    (``cvxopt.cholmod``, supernodal), whose Cholesky factorisation fails on any other
+    matrix; else (or should CHOLMOD fail for another reason) by SuperLU.  Returns None when
+    the matrix is refused (not positive definite) or singular.
     """
     size = matrix.shape[0]
     free = np.ones(size, bool)
@@ -191,22 +192,42 @@ def _solve_pinned(matrix, rhs, dim, pin, shift=0.0, definite=False):
     diag = reduced.diagonal()
     if shift:
         reduced = reduced + sp.diags(shift * float(np.mean(np.abs(diag))) * np.ones(len(diag)))
+    out = np.zeros(size)
+    if definite:
+        solved = _cholesky_solve(reduced, rhs[free])
+        if solved is False:
+            return None  # not positive definite
+        if solved is not None:
+            out[free] = solved
+            return out if np.all(np.isfinite(out)) else None
     try:
-        lu = splu(
-            reduced.tocsc(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
-            options={"SymmetricMode": True},
-        )  # fmt: skip
+        lu = splu(reduced, permc_spec="MMD_AT_PLUS_A")
     except RuntimeError:  # "Factor is exactly singular"
         return None
-    if definite and np.array_equal(lu.perm_r, lu.perm_c):
-        # pivots below round-off of the diagonal count as zero, not as negative curvature
-        if np.any(lu.U.diagonal() < -1e-12 * float(np.mean(np.abs(diag)))):
-            return None
-    out = np.zeros(size)
     out[free] = lu.solve(rhs[free])
     if not np.all(np.isfinite(out)):
         return None
     return out
+
+
+def _cholesky_solve(matrix, rhs):
+    """``matrix^-1 rhs`` by CHOLMOD; False if ``matrix`` is not positive definite, None if
+    CHOLMOD is not at hand."""
+    try:
+        import cvxopt
+        import cvxopt.cholmod as cholmod
+    except ImportError:  # pragma: no cover - cvxopt is a dependency
+        return None
+    low = sp.tril(matrix, format="coo")
+    M = cvxopt.spmatrix(low.data, low.row.astype(int), low.col.astype(int), matrix.shape)
+    try:
+        factor = cholmod.symbolic(M, uplo="L")
+        cholmod.numeric(M, factor)
+    except ArithmeticError:
+        return False
+    b = cvxopt.matrix(np.array(rhs, dtype=float))
+    cholmod.solve(factor, b)
+    return np.array(b).ravel()
 
 
 @dataclass
@@ -245,10 +266,10 @@ def newton(x, box, rad, law, tol=1e-14, max_iterations=300, skin=None, progress=
     """Newton iterations on the sparse Hessian to mechanical equilibrium.
 
     Each step solves ``(H + mu mean(diag H)) dx = F`` (one particle pinned), ``mu`` the
-    least of :data:`_SHIFTS` that makes the matrix positive definite (its inertia from the
-    factorisation: away from a minimum ``H`` may be indefinite, and a Newton step would
-    head for a saddle), so that ``dx`` is a descent direction; the step, at most twice the
-    mean overlap long, is
+    least of :data:`_SHIFTS` that makes the matrix positive definite (its Cholesky
+    factorisation succeeds: away from a minimum ``H`` may be indefinite, and a Newton step
+    would head for a saddle), so that ``dx`` is a descent direction; the step, at most
+    :data:`TRUST` mean radii long, is
     halved until it lowers the energy (Armijo) or, where the energy no longer resolves the
     change, ``|F|``.  The iterations stop at ``max |F_i| <= tol mean(fn)``, when no step
     helps or the residual stops falling (the floating-point floor of the module docstring),
@@ -375,7 +396,7 @@ def project_forces(n_particles, p, q, normal, fn, rounds=2):
     pin = int(np.argmax(np.bincount(np.r_[p, q], minlength=n_particles)))
     for _ in range(rounds):
         residual = net_forces(n_particles, p, q, normal, fn).ravel()
-        y = _solve_pinned(AAt, residual, dim, pin)
+        y = _solve_pinned(AAt, residual, dim, pin, definite=True)
         if y is None:
             y = _solve_pinned(AAt, residual, dim, pin, 1e-12)
         if y is None:  # pragma: no cover - a floppy frictionless network is not jammed

@@ -388,7 +388,7 @@ def _next_phi(jammed, phi_unjammed, phi_j_guess, target, beta):
     reach = MAX_STEP_TO_JAMMING * (f2 - phi_j)
     phi = float(np.clip(phi, f2 - reach, f2 + reach))
     if phi <= phi_unjammed * (1.0 + 1e-12):
-        above = min(f for f, _p in jammed)
+        above = min((f for f, _p in jammed if f > phi_unjammed), default=f2)
         phi = 0.5 * (phi_unjammed + above)
     return phi
 
@@ -606,6 +606,8 @@ def _search(eq, reduced, beta, task):
             near = False
         else:
             compressions = 0
+            if jam.a**dim < phi_unjammed:
+                phi_unjammed = 0.0  # jammed below where a larger step unjammed: no bound
             jammed.append((jam.a**dim, eq.pressure()))
             task.set_status(
                 f"p / p_target {jammed[-1][1] / reduced:.4f}, residual "
