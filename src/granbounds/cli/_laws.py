@@ -19,9 +19,9 @@ def add_law_arguments(parser, choices, title, law_help):
     return group
 
 
-def _positive(option, value):
+def check_positive(option, value):
     if not (math.isfinite(value) and value > 0):
-        raise CommandError(f"{option} must be > 0, got {value}")
+        raise CommandError(f"{option} must be a finite number > 0, got {value}")
 
 
 def check_law_arguments(args, dim, default=None):
@@ -45,12 +45,12 @@ def check_law_arguments(args, dim, default=None):
             if getattr(args, option) is not None:
                 raise CommandError(f"--{option} is a parameter of the hertz laws, not {name}")
         if args.epsilon is not None:
-            _positive("--epsilon", args.epsilon)
+            check_positive("--epsilon", args.epsilon)
         return name, ({} if args.epsilon is None else {"epsilon": args.epsilon})
     for option in ("young", "poisson"):
         if getattr(args, option) is None:
             raise CommandError(f"--contact-law {name} needs --young and --poisson")
-    _positive("--young", args.young)
+    check_positive("--young", args.young)
     if not (math.isfinite(args.poisson) and -1.0 < args.poisson < 0.5):
         raise CommandError(f"--poisson must be in (-1, 0.5), got {args.poisson}")
     if name == "hertz-mindlin" and dim != 3:

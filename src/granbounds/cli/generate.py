@@ -10,6 +10,7 @@ import time
 from ..planar.packing import DEFAULT_CV, GAMMA_RANGE, generate_packing
 from . import CommandError
 from ._inputs import check_output_paths
+from ._laws import add_law_arguments, check_law_arguments, check_positive
 from ._progress import add_quiet_argument, reporter_from_args
 
 
@@ -37,7 +38,13 @@ def add_parser(sub):
         type=float,
         help="coordination number 2M/N, in [3, 6] ([4, 10] with --dim 3)",
     )
-    law = p.add_argument_group("packings at a pressure (instead of --gamma)")
+    law = add_law_arguments(
+        p,
+        PRESSURE_LAWS,
+        "packings at a pressure (instead of --gamma)",
+        "harmonic soft spheres (default), frictionless hertz, or hertz-mindlin "
+        "(3D; frictionless compaction, Mindlin's kt stored)",
+    )
     law.add_argument(
         "--pressure",
         type=float,
@@ -45,15 +52,6 @@ def add_parser(sub):
         help="target pressure p = (1/dV) sum fn |l|, in the law's units: epsilon / length^d "
         "(harmonic), the unit of --young (hertz; Pa in SI, force per length in 2D)",
     )
-    law.add_argument(
-        "--contact-law",
-        choices=PRESSURE_LAWS,
-        help="harmonic soft spheres (default), frictionless hertz, or hertz-mindlin "
-        "(3D; frictionless compaction, Mindlin's kt stored)",
-    )
-    law.add_argument("--young", type=float, metavar="E", help="Young's modulus (hertz laws)")
-    law.add_argument("--poisson", type=float, metavar="NU", help="Poisson's ratio (hertz laws)")
-    law.add_argument("--epsilon", type=float, help="energy scale of the harmonic law (default 1)")
     law.add_argument(
         "--radius",
         type=float,
@@ -111,11 +109,6 @@ def check_packing_arguments(args):
 PRESSURE_LAWS = ("harmonic", "hertz", "hertz-mindlin")
 
 
-def _positive(name, value):
-    if not (math.isfinite(value) and value > 0):
-        raise CommandError(f"{name} must be a finite number > 0, got {value}")
-
-
 def check_pressure_arguments(args):
     """The one-line complaints about --pressure and the contact law's options."""
     if args.gamma is not None:
@@ -128,29 +121,10 @@ def check_pressure_arguments(args):
         raise CommandError(f"--n must be >= {n_min}, got {args.n}")
     if args.seed < 0:
         raise CommandError(f"--seed must be >= 0, got {args.seed}")
-    _positive("--pressure", args.pressure)
+    check_positive("--pressure", args.pressure)
     if args.radius is not None:
-        _positive("--radius", args.radius)
-    name = args.contact_law or "harmonic"
-    if name == "harmonic":
-        for option in ("young", "poisson"):
-            if getattr(args, option) is not None:
-                raise CommandError(f"--{option} is a parameter of the hertz laws, not harmonic")
-        if args.epsilon is not None:
-            _positive("--epsilon", args.epsilon)
-        return
-    if args.epsilon is not None:
-        raise CommandError(f"--epsilon is a parameter of the harmonic law, not {name}")
-    for option in ("young", "poisson"):
-        if getattr(args, option) is None:
-            raise CommandError(f"--contact-law {name} needs --young and --poisson")
-    _positive("--young", args.young)
-    if not (math.isfinite(args.poisson) and -1.0 < args.poisson < 0.5):
-        raise CommandError(f"--poisson must be in (-1, 0.5), got {args.poisson}")
-    if name == "hertz-mindlin" and args.dim != 3:
-        raise CommandError(
-            "--contact-law hertz-mindlin is a law of spheres: use --dim 3 (or hertz in 2D)"
-        )
+        check_positive("--radius", args.radius)
+    check_law_arguments(args, args.dim, default="harmonic")
 
 
 def check_arguments(args):
@@ -206,11 +180,7 @@ def pressure_summary(assembly, seconds=None):
 def run_pressure(args):
     from ..core.pressurised import generate_pressurised
 
-    name = args.contact_law or "harmonic"
-    if name == "harmonic":
-        params = {} if args.epsilon is None else {"epsilon": args.epsilon}
-    else:
-        params = {"young": args.young, "poisson": args.poisson}
+    name, params = check_law_arguments(args, args.dim, default="harmonic")
     t0 = time.perf_counter()
     assembly = generate_pressurised(
         args.n,

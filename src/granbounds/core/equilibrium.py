@@ -35,6 +35,7 @@ import scipy.sparse as sp
 from scipy.sparse.linalg import splu
 
 from . import _jamming_kernels as jk
+from .prestress import summed_forces as net_forces
 
 __all__ = [
     "ContactTerms",
@@ -126,16 +127,6 @@ def contact_terms(x, box, rad, p, q, shift, law):
     fn, kn, _kt = law.evaluate(overlap, rp, rq)
     energy = float(np.sum(law.energy(overlap, rp, rq)))
     return ContactTerms(p, q, shift, length, l / length[:, None], overlap, fn, kn, energy)
-
-
-def net_forces(n_particles, p, q, normal, fn):
-    """(N, d) net contact force on every particle: ``+fn n`` on ``q``, ``-fn n`` on ``p``."""
-    dim = normal.shape[1]
-    g = fn[:, None] * normal
-    out = np.empty((n_particles, dim))
-    for k in range(dim):
-        out[:, k] = np.bincount(q, g[:, k], n_particles) - np.bincount(p, g[:, k], n_particles)
-    return out
 
 
 def _assemble(n_particles, p, q, blocks):

@@ -85,12 +85,19 @@ def pressure(assembly):
 
 def net_forces(assembly):
     """(N, d) net contact force on every particle: ``+fn n`` on ``q``, ``-fn n`` on ``p``."""
-    n, d = assembly.n_particles, assembly.dim
-    g = assembly.fn[:, None] * assembly.normals
     p, q = assembly.contacts.T
-    out = np.empty((n, d))
-    for k in range(d):
-        out[:, k] = np.bincount(q, g[:, k], n) - np.bincount(p, g[:, k], n)
+    return summed_forces(assembly.n_particles, p, q, assembly.normals, assembly.fn)
+
+
+def summed_forces(n_particles, p, q, normal, fn):
+    """(N, d) net force of contact forces ``fn`` along unit ``normal`` (M, d) on the
+    particles: ``+fn n`` on ``q``, ``-fn n`` on ``p`` (arrays, for :func:`net_forces` and
+    :mod:`granbounds.core.equilibrium`)."""
+    dim = normal.shape[1]
+    g = fn[:, None] * normal
+    out = np.empty((n_particles, dim))
+    for k in range(dim):
+        out[:, k] = np.bincount(q, g[:, k], n_particles) - np.bincount(p, g[:, k], n_particles)
     return out
 
 
