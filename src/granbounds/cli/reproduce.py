@@ -64,6 +64,21 @@ def add_parser(sub):
         "--quick is then Gamma 5,7,9 x lambda 0.1,0.5,1 at N = 1,000",
     )
     p.add_argument("--realisations", type=int, default=1, help="packings per Gamma")
+    loaded = p.add_mutually_exclusive_group()
+    loaded.add_argument(
+        "--jamming",
+        action="store_true",
+        help="instead: frictionless packings under pressure (harmonic and Hertz, 2D and 3D, "
+        "p 1e-2 to 1e-5, 1e-6 without --quick): K, G with and without prestress, G/K "
+        "against z - 2d, exponents against O'Hern et al., to DIR/jamming.md",
+    )
+    loaded.add_argument(
+        "--glass-beads",
+        action="store_true",
+        help="instead: Hertz-Mindlin glass beads from 10 kPa to 10 MPa, exact K, G with the "
+        "certified bracket against Walton/Digby effective-medium theory, to "
+        "DIR/glass_beads.md",
+    )
     p.add_argument("--seed", type=int, default=0, help="seed of realisation 0")
     add_execution_arguments(p)
     p.set_defaults(run=run)
@@ -90,7 +105,41 @@ def _check_finite_size_memory(args, sizes, dim):
         check_processes_memory(max(sizes), dim, 0 if args.workers == 0 else 1)
 
 
+def run_loaded(args):
+    """``--jamming`` and ``--glass-beads``: the studies of packings under load."""
+    from ..study import loaded
+
+    given = [o for o in ("gamma", "lam", "n", "finite_size") if getattr(args, o) is not None]
+    if given or args.dim != 2:
+        option = "--" + ("dim" if not given else given[0].replace("lam", "lambda"))
+        raise CommandError(f"{option.replace('_', '-')} is an option of the paper's study")
+    name = "jamming" if args.jamming else "glass_beads"
+    out = prepare(args.out, (f"{name}.md", f"{name}.csv", f"{name}.json"))
+    report = reporter_from_args(args)
+    if args.jamming:
+        rows, fits = loaded.jamming_study(out, quick=args.quick, progress=report)
+        n_unstable = sum(r["unstable"] for r in rows)
+        slopes = ", ".join(
+            f"{f['law']} {f['dim']}D G ~ p^{f['G_slope']:.2f} (O'Hern {f['G_ohern']:.2f})"
+            for f in fits
+        )
+        print(
+            f"reproduce --jamming: {len(rows)} packing(s), {n_unstable} unstable; {slopes}; "
+            f"report {out / 'jamming.md'}"
+        )
+        return 0
+    rows = loaded.glass_bead_study(out, quick=args.quick, progress=report)
+    factor = ", ".join(f"{r['pressure'] / 1e6:.3g} MPa {r['emt_over_exact_G']:.2f}" for r in rows)
+    print(
+        f"reproduce --glass-beads: {len(rows)} packing(s); EMT over exact G: {factor}; "
+        f"report {out / 'glass_beads.md'}"
+    )
+    return 0
+
+
 def run(args):
+    if args.jamming or args.glass_beads:
+        return run_loaded(args)
     if args.dim == 3:
         return run_3d(args)
     if args.finite_size_realisations is not None:
