@@ -31,6 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..core.contact_laws import contact_law as make_law
 from ..core.files import atomic_write_text
 from ..progress import as_reporter
 
@@ -124,8 +125,10 @@ def packing(directory, n, pressure, law, dim, seed, radius=1.0, **parameters):
 # -- jamming -------------------------------------------------------------------------------
 
 
-def jamming_point(a):
-    """Moduli of one packing with and without the prestress (units of the law)."""
+def jamming_point(a, unit=1.0):
+    """Moduli of one packing with and without the prestress, and its pressure, in units of
+    ``unit`` (the law's ``P0``: :meth:`~granbounds.core.contact_laws.ContactLaw.
+    pressure_unit`)."""
     from ..analysis.moduli import analyze
 
     loaded = analyze(a)
@@ -135,15 +138,15 @@ def jamming_point(a):
     return {
         "dim": d,
         "n_particles": loaded.n_particles,
-        "pressure": ps["pressure"],
+        "pressure": ps["pressure"] / unit,
         "z": loaded.coordination_number,
         "dz": loaded.coordination_number - 2 * d,
-        "K": loaded.moduli["K"].exact_strain,
-        "G": loaded.moduli["G"].exact_strain,
-        "K0": plain.moduli["K"].exact_strain,
-        "G0": plain.moduli["G"].exact_strain,
-        "K_wave": ps["K_wave"],
-        "G_wave": ps["G_wave"],
+        "K": loaded.moduli["K"].exact_strain / unit,
+        "G": loaded.moduli["G"].exact_strain / unit,
+        "K0": plain.moduli["K"].exact_strain / unit,
+        "G0": plain.moduli["G"].exact_strain / unit,
+        "K_wave": ps["K_wave"] / unit,
+        "G_wave": ps["G_wave"] / unit,
         "unstable": bool(ps["unstable"]),
         "negative_modes_at_pressure": ps["negative_modes_at_pressure"],
         "force_imbalance": ps["force_imbalance"],
@@ -211,8 +214,9 @@ def jamming_study(out, quick=True, progress=None, grid=None):
                 laws = {"young": JAMMING_YOUNG, "poisson": JAMMING_POISSON}
 
             def compute(law=law, dim=dim, p=p, seed=seed, n=n, laws=laws):
-                a = packing(store / "packings", n, p, law, dim, seed, **laws)
-                return jamming_point(a)
+                unit = make_law(law, **laws).pressure_unit(2.0, dim)  # radius 1
+                a = packing(store / "packings", n, p * unit, law, dim, seed, **laws)
+                return jamming_point(a, unit)
 
             tag = f"{law}_{dim}d_p{p:.3g}_s{seed}"
             record, _ = cached_point(store / "points" / f"{tag}.json", params, compute, required)
@@ -253,8 +257,8 @@ def jamming_report(rows, fits, figures):
         "removed; exact moduli with the contact forces' geometric stiffness (K, G) and "
         "without it (K0, G0: the spring network at the same contacts), the wave moduli "
         "G_wave = G - p/2, and whether the packing is unstable (G_wave < 0 or a negative "
-        "eigenvalue of the wave tensor). Units of the law: eps/sigma^d (harmonic), E* "
-        "sigma^(d-3) (Hertz).",
+        "eigenvalue of the wave tensor). Units P0 = eps/D^d (harmonic), E* "
+        "D^(3-d) (Hertz), D the mean diameter: p and the moduli are reduced by P0.",
         "",
         "| law | d | p | z | dz | K | G | K0 | G0 | G/G0 | unstable |",
         "|---|---|---|---|---|---|---|---|---|---|---|",
