@@ -5,6 +5,7 @@ near-contact pairs with a periodic k-d tree, forces from the harmonic law, fabri
 closed-form normal sets.
 """
 
+import hashlib
 import json
 
 import numpy as np
@@ -359,3 +360,35 @@ def test_lowering_keeps_the_fabric_isotropic(packings):
         m = packings[g].meta
         assert m["fabric_anisotropy"] < m["jammed"]["fabric_anisotropy"]
         assert m["protocol"]["fabric_passes"] >= 1
+
+
+def array_digest(a):
+    """SHA-256 of every array of the assembly's file (names, dtypes, shapes and bytes)."""
+    h = hashlib.sha256()
+    for name, value in sorted(a.to_arrays().items()):
+        value = np.ascontiguousarray(value)
+        h.update(f"{name} {value.dtype} {value.shape}".encode())
+        h.update(value.tobytes())
+    return h.hexdigest()
+
+
+#: Digests of packings made before the jamming driver moved to granbounds.core.jamming and
+#: the kernels learnt other contact laws (commit 242f24d): the default protocol must keep
+#: giving the same bits.  (Same bits on another platform are not promised: numba may compile
+#: the kernels differently there; update the digests then, after checking the protocol.)
+REFERENCE_DIGESTS = {
+    (("dim", 3), ("gamma", 6.0), ("n", 150), ("seed", 3)): (
+        "78031a9458bce9844f3d3c4fd443763affd19f23bee3d9a0f934b772199f9c6c"
+    ),
+    (("dim", 3), ("gamma", 4.5), ("n", 80), ("seed", 4)): (
+        "56bc8a42d9de0cc73baae93ceaac88ad65e7135b2598b0612c8dcd261424bbf7"
+    ),
+    (("dim", 3), ("gamma", 8.0), ("n", 250), ("seed", 0)): (
+        "3b018db33489c292313a26ce000597579f944e5e272a5fa3599f95ef05c7e137"
+    ),
+}
+
+
+@pytest.mark.parametrize("kwargs", list(REFERENCE_DIGESTS), ids=str)
+def test_same_bits_as_before(kwargs):
+    assert array_digest(generate_packing(**dict(kwargs))) == REFERENCE_DIGESTS[kwargs]
