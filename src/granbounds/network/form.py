@@ -258,24 +258,38 @@ class Network:
             return 1.0
         return spring_ratio(self.springs[1], self.springs[2])
 
+    @cached_property
+    def _dofs(self):
+        """(M, 2b) int array: the unknowns ``[x_tail; x_head]`` of every edge."""
+        b = self.width
+        return np.concatenate(
+            [b * self.tail[:, None] + np.arange(b), b * self.head[:, None] + np.arange(b)], axis=1
+        )
+
     # -- fields ----------------------------------------------------------------------------
     def uniform_values(self, loadings):
         """(k, M, d + r) edge values ``(A v_c, s_c . A v_c)`` of the uniform field (eqs. 9, 10)."""
         v = self.vectors
-        # d broadcast products: numpy's matmul over many small blocks is far slower
-        out = loadings[:, None, :, 0] * v[None, :, 0, None]
-        for b in range(1, self.dim):
-            out = out + loadings[:, None, :, b] * v[None, :, b, None]
-        r = self.n_rotations
+        d, r = self.dim, self.n_rotations
+        k, m = len(loadings), len(v)
+        out = np.empty((k, m, self.gradient.shape[1] if r else d))
+        # d broadcast products into place: numpy's matmul over many small blocks is far slower
+        for i in range(d):
+            col = loadings[:, None, i, 0] * v[None, :, 0]
+            for b in range(1, d):
+                col = col + loadings[:, None, i, b] * v[None, :, b]
+            out[..., i] = col
         if not r:
             return out
-        rot = np.zeros(out.shape[:2] + (r,))
-        if self.moment_vectors is not None:
+        if self.moment_vectors is None:
+            out[..., self._rot] = 0.0
+        else:
             s = self.moment_vectors
             for j in range(r):
-                rot[..., j] = sum(out[..., a] * s[:, j, a] for a in range(self.dim))
-        parts = [out, rot] + ([] if self.prestress is None else [out])
-        return np.concatenate(parts, axis=-1)
+                out[..., d + j] = sum(out[..., a] * s[:, j, a] for a in range(d))
+        if self.prestress is not None:
+            out[..., self._centre] = out[..., :d]
+        return out
 
     def edge_values(self, loadings, w):
         """(k, M, d + r) ``d_c`` of node fields ``w`` (k, n, b), plus the uniform part of
@@ -285,7 +299,7 @@ class Network:
                 return self.uniform_values(loadings) + w[:, self.head] - w[:, self.tail]
             local = w[:, self.head] - w[:, self.tail]
         else:
-            pair = np.concatenate([w[:, self.tail], w[:, self.head]], axis=-1)  # (k, M, 2b)
+            pair = w.reshape(len(w), -1)[:, self._dofs]  # (k, M, 2b): [w_tail; w_head]
             local = np.matmul(self.gradient[None], pair[..., None])[..., 0]
         if loadings is None:
             return local
@@ -383,10 +397,8 @@ class Network:
 
     def scatter(self, per_edge):
         """(k, b n) sums over edges of ``(k, M, 2b)`` contributions to ``[x_tail; x_head]``."""
-        k, b = len(per_edge), self.width
-        idx = np.concatenate(
-            [b * self.tail[:, None] + np.arange(b), b * self.head[:, None] + np.arange(b)], axis=1
-        ).ravel()
+        k = len(per_edge)
+        idx = self._dofs.ravel()
         out = np.zeros((k, self.n_dofs))
         for kk in range(k):
             out[kk] = np.bincount(idx, weights=per_edge[kk].ravel(), minlength=self.n_dofs)
