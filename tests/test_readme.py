@@ -19,7 +19,8 @@ VALUED = {
     "--n", "--gamma", "--seed", "--cv", "--aspect", "--lambda", "--kn", "--kt", "--gap",
     "--solver", "--k-omega", "--forces", "--workers", "--scheduler", "--points", "--min",
     "--max", "--realisations", "--atom-style", "--tol", "--frame", "--timestep",
-    "--contact-point",
+    "--contact-point", "--pressure", "--contact-law", "--young", "--poisson", "--epsilon",
+    "--radius", "--dim", "--density",
 } | READS | WRITES  # fmt: skip
 TWO_VALUES = {"--box"}
 
