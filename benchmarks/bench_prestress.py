@@ -37,7 +37,15 @@ def loaded(a, seed=0):
     length = np.sqrt(np.einsum("md,md->m", a.branch_vectors, a.branch_vectors))
     fn = 1e-3 * rng.uniform(0.5, 1.5, a.n_contacts) * length.mean()
     return gb.Assembly(
-        box=a.box, x=a.x, r=a.r, contacts=a.contacts, shift=a.shift, kn=1.0, kt=0.5, fn=fn
+        box=a.box,
+        x=a.x,
+        r=a.r,
+        contacts=a.contacts,
+        shift=a.shift,
+        kn=1.0,
+        kt=0.5,
+        fn=fn,
+        meta=a.meta,  # random_network_3d says its long bonds are meant
     )
 
 
