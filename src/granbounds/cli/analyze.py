@@ -568,15 +568,8 @@ def _mechanism_line(d):
     ]
 
 
-def format_table(result, name="", certified=None, stiffness_from=None, thickness=None):
-    """A readable report of one :class:`~granbounds.analysis.moduli.Analysis`.
-
-    With ``certified`` (a :class:`~granbounds.analysis.bounds.CertifiedBounds`) the neighbourhood
-    and
-    certified bounds follow the paper's six estimates; with ``stiffness_from`` (``{"kn":
-    where, "kt": where}``) a line says where the stiffnesses came from; ``thickness`` (2D) is
-    the out-of-plane thickness of the file's cell, printed with the units.
-    """
+def _header_lines(result, name, stiffness_from):
+    """The assembly, its stiffness, cell, forces and removed particles (:func:`format_table`)."""
     d = result.diagnostics
     cells = (
         f"polygons {result.n_polygons}"
@@ -613,32 +606,12 @@ def format_table(result, name="", certified=None, stiffness_from=None, thickness
             f"  kept: {rem.spanning_clusters} interpenetrating networks, each spanning the "
             "cell, with no contact between them: the moduli are their sum"
         )
-    lines.append("")
-    values = [getattr(m, est) for m in result.moduli.values() for est in ESTIMATES]
-    if certified is not None:
-        values += [
-            certified.moduli.get(k, {}).get(e) for k in result.moduli for e in CERTIFIED_ROWS
-        ]
-    fmt = number_format(values)
-    lines.append(f"  {'estimate':<16}" + "".join(f"{k:>{COLUMN}}" for k in result.moduli))
-    for est in ESTIMATES:
-        row = f"  {est:<16}"
-        for m in result.moduli.values():
-            row += _cell(getattr(m, est), "refused", fmt)
-        lines.append(row)
-    if certified is not None:
-        lines.extend(_certified_lines(result, certified, fmt))
-    dim = 3 if result.n_polygons is None else d.get("dim", 2)
-    if dim == 3:
-        lines.extend(_voigt_lines(result))
-    lines.append("")
-    lines.extend(_units_lines(dim, thickness))
-    lines.append("")
-    chain = d["bound_chain"]
-    lines.append(
-        "  bound chain uniform_stress <= local_lower <= exact_stress <= exact_strain <= "
-        f"local_upper <= uniform_strain: {'holds' if chain['holds'] else 'VIOLATED'}"
-    )
+    return lines
+
+
+def _solver_lines(d, chain):
+    """Contact point, solvers and residuals, accuracy and notes (:func:`format_table`)."""
+    lines = []
     rotating = "k_omega" in d
     if rotating:
         lines.append(
@@ -686,6 +659,47 @@ def format_table(result, name="", certified=None, stiffness_from=None, thickness
     if "central_springs_at_kt_0" in d:
         c = d["central_springs_at_kt_0"]
         lines.append(_central_line(c["bond_style"], c))
+    return lines
+
+
+def format_table(result, name="", certified=None, stiffness_from=None, thickness=None):
+    """A readable report of one :class:`~granbounds.analysis.moduli.Analysis`.
+
+    With ``certified`` (a :class:`~granbounds.analysis.bounds.CertifiedBounds`) the neighbourhood
+    and
+    certified bounds follow the paper's six estimates; with ``stiffness_from`` (``{"kn":
+    where, "kt": where}``) a line says where the stiffnesses came from; ``thickness`` (2D) is
+    the out-of-plane thickness of the file's cell, printed with the units.
+    """
+    d = result.diagnostics
+    lines = _header_lines(result, name, stiffness_from)
+    lines.append("")
+    values = [getattr(m, est) for m in result.moduli.values() for est in ESTIMATES]
+    if certified is not None:
+        values += [
+            certified.moduli.get(k, {}).get(e) for k in result.moduli for e in CERTIFIED_ROWS
+        ]
+    fmt = number_format(values)
+    lines.append(f"  {'estimate':<16}" + "".join(f"{k:>{COLUMN}}" for k in result.moduli))
+    for est in ESTIMATES:
+        row = f"  {est:<16}"
+        for m in result.moduli.values():
+            row += _cell(getattr(m, est), "refused", fmt)
+        lines.append(row)
+    if certified is not None:
+        lines.extend(_certified_lines(result, certified, fmt))
+    dim = 3 if result.n_polygons is None else d.get("dim", 2)
+    if dim == 3:
+        lines.extend(_voigt_lines(result))
+    lines.append("")
+    lines.extend(_units_lines(dim, thickness))
+    lines.append("")
+    chain = d["bound_chain"]
+    lines.append(
+        "  bound chain uniform_stress <= local_lower <= exact_stress <= exact_strain <= "
+        f"local_upper <= uniform_strain: {'holds' if chain['holds'] else 'VIOLATED'}"
+    )
+    lines.extend(_solver_lines(d, chain))
     for est, why in result.refused.items():
         lines.append(f"  {est} refused: {why}")
     lines.append(f"  time {d['seconds']['total']:.2f} s")

@@ -136,6 +136,60 @@ def _jam(r0, aspect, rng, pressure, progress):
     return relax_to_pressure(jam, pressure)
 
 
+def _normal_anisotropy(l):
+    """Fabric anisotropy of the directions of branch vectors ``l`` (M, 2)."""
+    return fabric_anisotropy(l / np.hypot(*l.T)[:, None])[0]
+
+
+def _triangulated(x, r, box, p, q, shift):
+    """The power triangulation's edges ``(p, q, shift, keys)``, the contacts' keys, and
+    which contacts are triangulation edges."""
+    n = len(x)
+    tri_c, tri_s = periodic_triangulation(x, box, radii=r)
+    tp, tq, ts = canonical_edges(tri_c[:, 0], tri_c[:, 1], tri_s)
+    tri_keys = edge_keys(tp, tq, ts, n)
+    contact_keys = edge_keys(p, q, shift, n)
+    return (tp, tq, ts, tri_keys), contact_keys, np.isin(contact_keys, tri_keys)
+
+
+def _bond_up(x, r, box, triangulation, contact_keys, target_m):
+    """Bonds raising Gamma: the ``target_m`` triangulation edges with the smallest normalised
+    gap (the contacts first, overlaps being negative gaps); returns ``(p, q, shift, gaps of
+    the bonds that are no contact)``."""
+    tp, tq, ts, tri_keys = triangulation
+    l = x[tq] + ts * box - x[tp]
+    gap = (np.hypot(l[:, 0], l[:, 1]) - r[tp] - r[tq]) / (r[tp] + r[tq])
+    order = np.lexsort((tri_keys, gap))[:target_m]
+    order.sort()
+    added = ~np.isin(tri_keys[order], contact_keys)
+    return tp[order], tq[order], ts[order], gap[order][added]
+
+
+def _bond_down(x, r, box, jammed, in_tri, target_m):
+    """Bonds lowering Gamma: the contacts of the triangulation, the smallest-overlap ones
+    unbonded while the network stays connected and spanning (a dual forest, degree >= 2,
+    then >= 1); returns ``(p, q, shift, n_removed)``, ``n_removed`` None where ``target_m``
+    cannot be reached."""
+    p, q, shift, overlap = jammed
+    bp, bq, bs, ov = p[in_tri], q[in_tri], shift[in_tri], overlap[in_tri]
+    net = Assembly(box=box, x=x, r=r, contacts=np.column_stack([bp, bq]), shift=bs)
+    faces = polygons(net, check_planar=False)
+    degree = net.degree.copy()
+    parent = np.arange(faces.n_polygons)
+    removed = np.zeros(len(bp), bool)
+    order = np.lexsort((np.arange(len(bp)), ov / (r[bp] + r[bq])))
+    need = len(bp) - target_m
+    for min_degree in (2, 1):
+        need -= kern.greedy_removal(
+            order, bp, bq, faces.left, faces.right, degree, parent, removed, need, min_degree
+        )
+        if need == 0:
+            break
+    if need:
+        return bp, bq, bs, None
+    return bp[~removed], bq[~removed], bs[~removed], int(removed.sum())
+
+
 def generate_packing(n, gamma, cv=DEFAULT_CV, aspect=1.0, seed=0, progress=False, dim=2):
     """A jammed isotropic packing of lognormal disks bonded to coordination number ``gamma``.
 
@@ -185,61 +239,23 @@ def generate_packing(n, gamma, cv=DEFAULT_CV, aspect=1.0, seed=0, progress=False
     box, x, r, p, q, shift, overlap, r0, n_rattlers = jammed_contacts(jam, 3, "disks")
     eta_packing = float(np.pi * np.sum(r0**2) / (box[0] * box[1]))
     n_kept = len(x)
-    contact_normals = x[q] + shift * box - x[p]
-    jammed_anisotropy, _ = fabric_anisotropy(
-        contact_normals / np.hypot(*contact_normals.T)[:, None]
-    )
+    jammed_anisotropy = _normal_anisotropy(x[q] + shift * box - x[p])
     n_jammed = len(p)
 
-    tri_c, tri_s = periodic_triangulation(x, box, radii=r)
-    tp, tq, ts = canonical_edges(tri_c[:, 0], tri_c[:, 1], tri_s)
-    tri_keys = edge_keys(tp, tq, ts, n_kept)
-    contact_keys = edge_keys(p, q, shift, n_kept)
-    in_tri = np.isin(contact_keys, tri_keys)
+    triangulation, contact_keys, in_tri = _triangulated(x, r, box, p, q, shift)
     n_not_in_tri = int((~in_tri).sum())
 
     target_m = int(round(gamma * n_kept / 2.0))
     if target_m >= int(in_tri.sum()):
-        # bond the triangulation edges with the smallest normalised gap
-        l = x[tq] + ts * box - x[tp]
-        gap = (np.hypot(l[:, 0], l[:, 1]) - r[tp] - r[tq]) / (r[tp] + r[tq])
-        order = np.lexsort((tri_keys, gap))[:target_m]
-        order.sort()
-        bp, bq, bs, bgap = tp[order], tq[order], ts[order], gap[order]
-        is_contact = np.isin(tri_keys[order], contact_keys)
-        added = ~is_contact
-        n_added, n_removed = int(added.sum()), 0
-        gap_added = bgap[added]
+        bp, bq, bs, gap_added = _bond_up(x, r, box, triangulation, contact_keys, target_m)
+        n_added, n_removed = len(gap_added), 0
     else:
-        bp, bq, bs, ov = p[in_tri], q[in_tri], shift[in_tri], overlap[in_tri]
-        net = Assembly(box=box, x=x, r=r, contacts=np.column_stack([bp, bq]), shift=bs)
-        faces = polygons(net, check_planar=False)
-        degree = net.degree.copy()
-        parent = np.arange(faces.n_polygons)
-        removed = np.zeros(len(bp), bool)
-        order = np.lexsort((np.arange(len(bp)), ov / (r[bp] + r[bq])))
-        need = len(bp) - target_m
-        for min_degree in (2, 1):
-            need -= kern.greedy_removal(
-                order,
-                bp,
-                bq,
-                faces.left,
-                faces.right,
-                degree,
-                parent,
-                removed,
-                need,
-                min_degree,
-            )
-            if need == 0:
-                break
-        if need:
+        bp, bq, bs, n_removed = _bond_down(x, r, box, (p, q, shift, overlap), in_tri, target_m)
+        if n_removed is None:
             raise PackingError(
                 f"could not lower Gamma to {gamma} keeping the network connected and spanning"
             )
-        bp, bq, bs = bp[~removed], bq[~removed], bs[~removed]
-        n_added, n_removed = 0, int(removed.sum())
+        n_added = 0
         gap_added = np.zeros(0)
     contacts = np.column_stack([bp, bq])
     assembly = Assembly(box=box, x=x, r=r, contacts=contacts, shift=bs, kn=1.0, kt=0.5)
