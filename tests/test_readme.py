@@ -98,3 +98,9 @@ def test_the_readme_names_no_unreachable_example_file():
     # the files of the old walk-through that nothing wrote
     text = "\n".join(blocks("sh") + blocks("python"))
     assert not re.search(r"(?<![\w/-])assembly\.npz", text)
+
+
+def test_no_placeholder_is_left_for_measured_numbers():
+    # issue 21 asked for the README's "GAPPED_NUMBERS" to be replaced by measured values
+    assert "GAPPED_NUMBERS" not in README
+    assert "-1.51e-3 in G" in README  # YADE minus granbounds at the default point, measured

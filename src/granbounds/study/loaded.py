@@ -1,14 +1,15 @@
 """Studies of packings under load: jamming, and glass beads against effective-medium theory.
 
 ``granbounds reproduce --jamming`` (:func:`jamming_study`)
-    Frictionless packings at a pressure (:func:`granbounds.core.pressurised.
-    generate_pressurised`), harmonic and Hertzian, 2D and 3D, over four decades of pressure
-    or more: the exact K and G with and without the prestress, the wave moduli, the packings
-    unstable to shear counted, G/K against the excess coordination ``dz = z - 2d`` (slope 1
-    expected: Wyart et al. 2005; O'Hern et al. 2003 measure ``G/K ~ dz``), and the exponents
-    of K and G in the pressure against O'Hern et al.'s scaling (``K ~ p^((a-2)/(a-1))``,
-    ``G ~ p^((a-3/2)/(a-1))`` for the pair potential ``(1 - r/sigma)^a``: harmonic a = 2,
-    Hertz a = 5/2).
+    Frictionless packings at a pressure
+    (:func:`~granbounds.core.pressurised.generate_pressurised`), harmonic and Hertzian, 2D
+    and 3D, over four decades of pressure or more: the exact K and G with and without the
+    prestress, the wave moduli, the packings unstable to shear counted, G/K against the
+    excess coordination ``dz = z - 2d`` (slope 1 expected: Wyart et al. 2005; O'Hern et al.
+    2003 measure ``G/K ~ dz``), and the exponents of K and G in the pressure against O'Hern
+    et al.'s scaling (``K ~ p^((a-2)/(a-1))``, ``G ~ p^((a-3/2)/(a-1))`` for the pair
+    potential ``(1 - r/sigma)^a``: harmonic a = 2, Hertz a = 5/2).  Pressures and moduli are
+    reduced by the law's ``P0`` (``eps/D^d``, ``E* D^(3-d)``).
 ``granbounds reproduce --glass-beads`` (:func:`glass_bead_study`)
     Hertz-Mindlin glass beads (E = 70 GPa, nu = 0.22, radius 0.1 mm) from 10 kPa to 10 MPa:
     the exact K and G with their certified bracket (every contact block is positive definite
@@ -127,8 +128,7 @@ def packing(directory, n, pressure, law, dim, seed, radius=1.0, **parameters):
 
 def jamming_point(a, unit=1.0):
     """Moduli of one packing with and without the prestress, and its pressure, in units of
-    ``unit`` (the law's ``P0``: :meth:`~granbounds.core.contact_laws.ContactLaw.
-    pressure_unit`)."""
+    ``unit`` (the law's ``P0``, from its ``pressure_unit``)."""
     from ..analysis.moduli import analyze
 
     loaded = analyze(a)
