@@ -43,9 +43,11 @@ def plot_jamming(rows, directory):
                           label=f"{name} {law}")  # fmt: skip
                 ax.loglog(*_positive(p, [r[name + "0"] for r in sel]), m, color=colour,
                           mfc="none", alpha=0.6, label=f"{name} {law}, no prestress")  # fmt: skip
-        ax.set_xlabel("pressure p (units of the law)")
-        ax.set_ylabel("modulus")
-        ax.set_title(f"{dim}D: filled with prestress, open without")
+        negative = sum(r["G"] <= 0 for r in rows if r["dim"] == dim)
+        ax.set_xlabel("reduced pressure p / P0")
+        ax.set_ylabel("modulus / P0")
+        note = f"; {negative} with G <= 0 not shown" if negative else ""
+        ax.set_title(f"{dim}D: filled with prestress, open without{note}", fontsize=10)
         ax.legend(fontsize=7)
     fig.tight_layout()
     paths = save_figure(fig, directory / "moduli", formats=("png",))
