@@ -144,6 +144,17 @@ def test_log_reporter_shows_a_stage_that_never_updates():
     assert sum("factorising: running" in x for x in lines) >= 2
 
 
+def test_log_reporter_at_interval_zero_does_not_flood():
+    # every = 0 asks for a line at every update; the ticker of a silent stage still waits
+    # between lines (without a floor it spun: 1.3 million lines in one quick reproduce)
+    buf = io.StringIO()
+    rep = StreamReporter(buf, tty=False, every=0)
+    with rep.task("factorising"):
+        time.sleep(0.5)
+    lines = log_lines(buf.getvalue())
+    assert 2 <= sum("factorising: running" in x for x in lines) <= 10
+
+
 def test_terminal_reporter_draws_a_bar():
     buf = io.StringIO()
     rep = StreamReporter(buf, tty=True, every=0)

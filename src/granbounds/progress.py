@@ -166,6 +166,8 @@ def as_reporter(progress):
 
 #: seconds between two lines of a running stage in a log (environment override)
 DEFAULT_INTERVAL = 10.0
+#: shortest time between two wakes of the ticker that keeps a silent stage's lines coming
+TICK_FLOOR = 0.1
 INTERVAL_VARIABLE = "GRANBOUNDS_PROGRESS_INTERVAL"
 
 
@@ -362,7 +364,9 @@ class StreamReporter(Reporter):
             self._thread.start()
 
     def _tick(self):
-        step = 0.5 if self.tty else min(self.every, 1.0)
+        # at least TICK_FLOOR between two wakes: with ``every = 0`` (a line at every update)
+        # a ticker without a floor would spin and write lines as fast as it can
+        step = 0.5 if self.tty else min(max(self.every, TICK_FLOOR), 1.0)
         while not self._wake.wait(step):
             with self._lock:
                 if not self._open:
