@@ -2,11 +2,13 @@
 
 Everything here is written independently of ``src/granbounds`` from docs/theory (network.rst
 and cell.rst), with explicit Python loops over particles, contacts and faces, so that the
-vectorised code can be compared against it.  Only the assembly's raw arrays are used.
+vectorised code can be compared against it.  Only the assembly's raw arrays are used.  Also
+the digest of an assembly's arrays that the bit-for-bit generator tests compare.
 """
 
 from __future__ import annotations
 
+import hashlib
 import math
 
 import numpy as np
@@ -344,3 +346,13 @@ def sym_part(C):
     T = np.asarray(C).reshape(d, d, d, d)
     S = 0.25 * (T + T.transpose(1, 0, 2, 3) + T.transpose(0, 1, 3, 2) + T.transpose(1, 0, 3, 2))
     return S.reshape(d * d, d * d)
+
+
+def array_digest(a):
+    """SHA-256 of every array of the assembly's file (names, dtypes, shapes and bytes)."""
+    h = hashlib.sha256()
+    for name, value in sorted(a.to_arrays().items()):
+        value = np.ascontiguousarray(value)
+        h.update(f"{name} {value.dtype} {value.shape}".encode())
+        h.update(value.tobytes())
+    return h.hexdigest()

@@ -5,11 +5,10 @@ overlaps with a periodic k-d tree, the power triangulation afresh, forces from t
 law, fabric eigenvalues in closed form.
 """
 
-import hashlib
-
 import numpy as np
 import pytest
 import scipy.sparse as sp
+from reference import array_digest
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
@@ -258,16 +257,6 @@ def test_isotropy_moderate_n():
     a = generate_packing(5000, 5.0, seed=11)
     assert a.meta["fabric_anisotropy"] < 0.06
     assert a.meta["jammed"]["fabric_anisotropy"] < 0.06
-
-
-def array_digest(a):
-    """SHA-256 of every array of the assembly's file (names, dtypes, shapes and bytes)."""
-    h = hashlib.sha256()
-    for name, value in sorted(a.to_arrays().items()):
-        value = np.ascontiguousarray(value)
-        h.update(f"{name} {value.dtype} {value.shape}".encode())
-        h.update(value.tobytes())
-    return h.hexdigest()
 
 
 #: Digests of packings made before the jamming driver moved to granbounds.core.jamming and

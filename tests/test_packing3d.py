@@ -5,12 +5,12 @@ near-contact pairs with a periodic k-d tree, forces from the harmonic law, fabri
 closed-form normal sets.
 """
 
-import hashlib
 import json
 
 import numpy as np
 import pytest
 import scipy.sparse as sp
+from reference import array_digest
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
@@ -360,16 +360,6 @@ def test_lowering_keeps_the_fabric_isotropic(packings):
         m = packings[g].meta
         assert m["fabric_anisotropy"] < m["jammed"]["fabric_anisotropy"]
         assert m["protocol"]["fabric_passes"] >= 1
-
-
-def array_digest(a):
-    """SHA-256 of every array of the assembly's file (names, dtypes, shapes and bytes)."""
-    h = hashlib.sha256()
-    for name, value in sorted(a.to_arrays().items()):
-        value = np.ascontiguousarray(value)
-        h.update(f"{name} {value.dtype} {value.shape}".encode())
-        h.update(value.tobytes())
-    return h.hexdigest()
 
 
 #: Digests of packings made before the jamming driver moved to granbounds.core.jamming and

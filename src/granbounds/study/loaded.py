@@ -27,7 +27,6 @@ from __future__ import annotations
 import csv
 import io
 import json
-import math
 from pathlib import Path
 
 import numpy as np
@@ -35,6 +34,7 @@ import numpy as np
 from ..core.contact_laws import contact_law as make_law
 from ..core.files import atomic_write_text
 from ..progress import as_reporter
+from .records import cached_record
 
 #: the jamming study's grids: pressures (reduced: p / P0), particles per dimension, seeds
 JAMMING_QUICK = {
@@ -78,31 +78,16 @@ POTENTIAL_EXPONENT = {"harmonic": 2.0, "hertz": 2.5}
 # -- points, kept on disk ------------------------------------------------------------------
 
 
-def _finite(record, keys):
-    return all(isinstance(record.get(k), int | float) and math.isfinite(record[k]) for k in keys)
-
-
 def cached_point(path, params, compute, required):
     """``compute()``'s record, kept in ``path`` with its ``params``; reused when the file
-    holds the same parameters and finite ``required`` values, else computed again.
+    holds the same parameters and finite ``required`` values, else computed again
+    (:func:`granbounds.study.records.cached_record`).
 
     Returns
     -------
     record, reused : (dict, bool)
     """
-    path = Path(path)
-    if path.exists():
-        try:
-            stored = json.loads(path.read_text())
-        except (OSError, ValueError):
-            stored = None
-        ok = isinstance(stored, dict) and stored.get("params") == params
-        if ok and isinstance(stored.get("result"), dict) and _finite(stored["result"], required):
-            return stored["result"], True
-    result = compute()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(path, json.dumps({"params": params, "result": result}) + "\n")
-    return result, False
+    return cached_record(path, params, compute, required)
 
 
 def packing(directory, n, pressure, law, dim, seed, radius=1.0, **parameters):

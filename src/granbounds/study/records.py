@@ -11,6 +11,7 @@ from __future__ import annotations
 import csv
 import io
 import json
+import math
 from pathlib import Path
 
 from ..analysis.results import ESTIMATES
@@ -154,3 +155,35 @@ def write_tables(rows, out, grid, generator, extra=None):
         out / "results.json",
         json.dumps(results_document(rows, grid, generator, extra), indent=1) + "\n",
     )
+
+
+def _finite(record, keys):
+    return all(isinstance(record.get(k), int | float) and math.isfinite(record[k]) for k in keys)
+
+
+def cached_record(path, params, compute, required=()):
+    """``compute()``'s JSON result, kept in ``path`` with the ``params`` it belongs to.
+
+    The file is reused when it holds the same parameters (and, for a dict result, finite
+    numbers under the ``required`` keys); a file that cannot be read, whose parameters differ
+    or that holds NaN or Infinity where a number must be is computed again.  The new record is
+    written atomically (an interrupted run leaves no partial file).
+
+    Returns
+    -------
+    result, reused : (object, bool)
+    """
+    path = Path(path)
+    if path.exists():
+        try:
+            stored = json.loads(path.read_text())
+        except (OSError, ValueError):
+            stored = None
+        if isinstance(stored, dict) and stored.get("params") == params and "result" in stored:
+            result = stored["result"]
+            if not required or (isinstance(result, dict) and _finite(result, required)):
+                return result, True
+    result = compute()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(path, json.dumps({"params": params, "result": result}) + "\n")
+    return result, False

@@ -6,12 +6,11 @@ holding the parameters it was computed for), so an interrupted or repeated run r
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 
-from ...core.files import atomic_write_text
+from ..records import cached_record as _cached_json
 
 #: the finite-size study of L_u is at the grid's Gamma nearest this
 FS_GAMMA = 6.0
@@ -148,30 +147,6 @@ def pair_correlation_3d(x, u, box, n_bins=30, r_max=None, max_pairs=MAX_PAIRS, s
         rho = np.where(counts > 0, sums / np.maximum(counts, 1), np.nan) / norm
     r = np.concatenate([[0.0], 0.5 * (edges[1:] + edges[:-1])])
     return r, np.concatenate([[1.0], rho]), int(counts.sum())
-
-
-def _cached_json(path, params, compute):
-    """``compute()``'s JSON result, cached in ``path`` with the ``params`` it belongs to.
-
-    A file whose recorded parameters differ, or that cannot be read, is recomputed; the new
-    record is written atomically (an interrupted run leaves no partial file).
-
-    Returns
-    -------
-    result, reused : (dict, bool)
-    """
-    path = Path(path)
-    if path.exists():
-        try:
-            record = json.loads(path.read_text())
-        except (OSError, ValueError):
-            record = None
-        if isinstance(record, dict) and record.get("params") == params:
-            return record["result"], True
-    result = compute()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(path, json.dumps({"params": params, "result": result}) + "\n")
-    return result, False
 
 
 def _stats_path(out, kind, n, gamma, seed, lam, tail=""):
